@@ -1,0 +1,165 @@
+"""The error model: diagnostics with positions, and one exception tree.
+
+A :class:`Diagnostic` is one message (error or warning) about the user's input,
+with the span it is about and an optional hint.  It renders as::
+
+    story.padl:3:31: error: unknown object 'houseB'
+      3 | walk, alice, 0-120, behind_of(houseB) close.
+        |                               ^^^^^^
+        = hint: did you mean 'houseA'?
+
+Inputs without columns (BVH, scene files) use ``file`` and ``line`` instead of
+a span and render as ``clip.bvh:120: error: ...``.
+
+Every user-facing failure is a :class:`PadlcError` holding one or more error
+diagnostics; stages subclass it.  Internal bugs stay plain Python exceptions.
+"""
+
+from __future__ import annotations
+
+import unicodedata
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Literal, NoReturn, Self
+
+from .source import Span
+
+Severity = Literal["error", "warning"]
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostic:
+    """One message about the input.  ``span`` wins over ``file``/``line``."""
+
+    severity: Severity
+    message: str
+    span: Span | None = None
+    hint: str | None = None
+    file: str | None = None
+    line: int | None = None
+
+    @property
+    def location(self) -> str:
+        if self.span is not None:
+            return str(self.span)
+        if self.file is not None and self.line is not None:
+            return f"{self.file}:{self.line}"
+        return self.file or ""
+
+    def render(self) -> str:
+        loc = self.location
+        head = f"{loc}: {self.severity}: {self.message}" if loc else \
+            f"{self.severity}: {self.message}"
+        out = [head]
+        gutter = 0
+        if self.span is not None and self.span.source is not None:
+            text = self.span.source.line(self.span.line)
+            if text:
+                number = str(self.span.line)
+                gutter = len(number)
+                out.append(f" {number} | {text}")
+                out.append(f" {' ' * gutter} | {_caret(text, self.span)}")
+        if self.hint:
+            out.append(f" {' ' * gutter} = hint: {self.hint}" if gutter
+                       else f"  hint: {self.hint}")
+        return "\n".join(out)
+
+
+def _display_width(ch: str) -> int:
+    return 2 if unicodedata.east_asian_width(ch) in ("W", "F") else 1
+
+
+def _caret(text: str, span: Span) -> str:
+    """The marker line under ``text``: blanks (tabs kept) then ``^`` for the span.
+
+    Wide (CJK) characters count two columns so the caret lines up in a terminal.
+    """
+    start = max(span.col - 1, 0)
+    end = span.end_col - 1 if span.end_line == span.line else len(text)
+    end = max(end, start + 1)
+    pad = "".join("\t" if c == "\t" else " " * _display_width(c) for c in text[:start])
+    marked = text[start:end]
+    width = sum(_display_width(c) for c in marked) if marked else 1
+    return pad + "^" * max(width, 1)
+
+
+def error(message: str, span: Span | None = None, hint: str | None = None) -> Diagnostic:
+    return Diagnostic("error", message, span, hint)
+
+
+def warning(message: str, span: Span | None = None, hint: str | None = None) -> Diagnostic:
+    return Diagnostic("warning", message, span, hint)
+
+
+def render_all(diagnostics: Iterable[Diagnostic]) -> str:
+    return "\n".join(d.render() for d in diagnostics)
+
+
+class PadlcError(Exception):
+    """Base of every error caused by the user's input (exit status 1).
+
+    Holds one or more error diagnostics; ``str(exc)`` is their rendering.
+    """
+
+    def __init__(self, diagnostics: Diagnostic | Iterable[Diagnostic] | str) -> None:
+        if isinstance(diagnostics, str):
+            diagnostics = Diagnostic("error", diagnostics)
+        if isinstance(diagnostics, Diagnostic):
+            diagnostics = (diagnostics,)
+        self.diagnostics: tuple[Diagnostic, ...] = tuple(diagnostics)
+        if not self.diagnostics:
+            raise ValueError("PadlcError needs at least one diagnostic")
+        super().__init__(self.render())
+
+    @classmethod
+    def at(cls, span: Span | None, message: str, hint: str | None = None) -> Self:
+        return cls(Diagnostic("error", message, span, hint))
+
+    @classmethod
+    def in_file(cls, file: str, line: int | None, message: str,
+                hint: str | None = None) -> Self:
+        return cls(Diagnostic("error", message, None, hint, file, line))
+
+    @property
+    def first(self) -> Diagnostic:
+        return self.diagnostics[0]
+
+    @property
+    def span(self) -> Span | None:
+        return self.first.span
+
+    def render(self) -> str:
+        text = render_all(self.diagnostics)
+        n = sum(d.severity == "error" for d in self.diagnostics)
+        if n > 1:
+            text += f"\n{n} errors"
+        return text
+
+    def __str__(self) -> str:
+        return self.render()
+
+
+class InputError(PadlcError):
+    """A file cannot be read at all (missing, not text, not writable)."""
+
+
+class PadlSyntaxError(PadlcError):
+    """The story does not follow the PADL grammar."""
+
+
+class PadlCheckError(PadlcError):
+    """The story parses but means something impossible (all problems together)."""
+
+
+class PcalError(PadlcError):
+    """A PCAL document is malformed or inconsistent."""
+
+
+class SceneError(PadlcError):
+    """A scene file is missing, unreadable or malformed."""
+
+
+def fail(cls: type[PadlcError], span: Span | None, message: str,
+         hint: str | None = None) -> NoReturn:
+    """Raise ``cls`` with one error at ``span`` (a ``NoReturn`` helper, as Jinja does)."""
+    raise cls(Diagnostic("error", message, span, hint))

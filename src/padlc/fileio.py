@@ -1,0 +1,62 @@
+"""Writing outputs so that nothing is ever half-written.
+
+Every output goes to a temporary file in the target's own folder and is
+renamed over the target only when complete (``os.replace`` is atomic on POSIX
+and Windows); an interrupted or failed run leaves the old file, or none.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import InputError
+
+
+def check_writable(path: str | Path) -> None:
+    """Fail early, before any work, if ``path`` cannot be written."""
+    if str(path) == "-":
+        return
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise InputError.in_file(str(path), None, "is a directory; give a file name")
+    if not folder.is_dir():
+        raise InputError.in_file(str(path), None, f"cannot write: folder '{folder}' does "
+                                 "not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError.in_file(str(path), None, f"cannot write: folder '{folder}' is "
+                                 "not writable")
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8, "\\n" line ends) to ``path`` atomically; ``-`` is stdout."""
+    if str(path) == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str | Path, data: bytes) -> None:
+    check_writable(path)
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        # mkstemp creates the file 0600; give outputs the usual umask permissions.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

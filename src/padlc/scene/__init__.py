@@ -1,0 +1,5 @@
+"""Scenes: loading named objects from scene descriptions and mesh files."""
+
+from .catalog import SCENE_SUFFIXES, object_names
+
+__all__ = ["SCENE_SUFFIXES", "object_names"]
