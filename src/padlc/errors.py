@@ -69,6 +69,11 @@ def _display_width(ch: str) -> int:
     return 2 if unicodedata.east_asian_width(ch) in ("W", "F") else 1
 
 
+def display_width(text: str) -> int:
+    """Terminal columns of ``text`` (wide CJK characters count two)."""
+    return sum(_display_width(c) for c in text)
+
+
 def _caret(text: str, span: Span) -> str:
     """The marker line under ``text``: blanks (tabs kept) then ``^`` for the span.
 

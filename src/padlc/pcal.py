@@ -249,15 +249,20 @@ def loads(text: str, name: str = "<pcal>", config: Config = DEFAULT) -> Document
     if len(text) > config.limits.max_input_bytes:
         raise PcalError.in_file(name, None, "file is larger than the limit of "
                                 f"{config.limits.max_input_bytes} bytes")
+    found: list[Diagnostic] = []
     if text.lstrip().startswith("{"):
         from .pcal_json import from_json
         doc = from_json(source)
     else:
-        doc = _Reader(source).read()
-    problems = validate(doc, config)
+        doc, found = _Reader(source, config).read()
+    # The reader has repaired what it reported (e.g. a bad fps), so validate
+    # adds only the consistency problems; report all together, in file order.
+    problems = found + validate(doc, config)
     if problems:
-        raise PcalError([d if d.span or d.file else Diagnostic(
-            d.severity, d.message, None, d.hint, name) for d in problems])
+        problems = [d if d.span or d.file else Diagnostic(d.severity, d.message, None, d.hint,
+                                                          name) for d in problems]
+        problems.sort(key=lambda d: (d.span.line, d.span.col) if d.span else (1 << 30, 0))
+        raise PcalError(problems)
     return doc
 
 
@@ -278,8 +283,9 @@ def _padlc_version() -> str:
 class _Reader:
     HEADERS = ("pcal", "fps", "story", "seed")
 
-    def __init__(self, source: Source) -> None:
+    def __init__(self, source: Source, config: Config) -> None:
         self.source = source
+        self.config = config
         self.diags: list[Diagnostic] = []
 
     def span(self, t: Token) -> Span:
@@ -295,7 +301,7 @@ class _Reader:
             return 0
         return int(v)
 
-    def read(self) -> Document:
+    def read(self) -> tuple[Document, list[Diagnostic]]:
         from .padl.parser import describe_syntax_error
         try:
             tree = lalr("pcal.lark").parse(self.source.text)
@@ -326,10 +332,9 @@ class _Reader:
         if "fps" not in headers and tree.children and not self.diags:
             self.diags.append(Diagnostic("error", "missing 'fps' entry", None, "add: fps 30.",
                                          self.source.name))
-        if self.diags:
-            raise PcalError(self.diags)
-        return Document(headers.get("fps", 30.0), tuple(subjects), tuple(paths),
-                        headers.get("story"), headers.get("seed"), headers.get("pcal", VERSION))
+        doc = Document(headers.get("fps", self.config.fps), tuple(subjects), tuple(paths),
+                       headers.get("story"), headers.get("seed"), headers.get("pcal", VERSION))
+        return doc, self.diags
 
     def expect(self, kw: Token, word: str) -> None:
         if str(kw) != word:
@@ -358,9 +363,18 @@ class _Reader:
         if key == "story":
             headers[key] = unquote(str(value))
         elif key == "fps":
-            headers[key] = float(value)
+            fps = float(value)
+            if not (0 < fps <= self.config.limits.max_fps):
+                self.fail(value, f"fps must be above 0 and at most "
+                          f"{fmt_number(self.config.limits.max_fps)}, not {value}")
+                fps = self.config.fps
+            headers[key] = fps
         else:
-            headers[key] = self.int_of(value, key)
+            seed = self.int_of(value, key)
+            if seed < 0:
+                self.fail(value, f"seed must be 0 or more, not {value}")
+                seed = 0
+            headers[key] = seed
 
     def subject(self, entry: Tree) -> Subject:
         _, id_tok, name, kind, *attrs = entry.children

@@ -189,10 +189,11 @@ class _Checker:
                           'declare one: scene "village.toml".')
             return
         if n.text not in self.scene_objects:
+            objs = self.scene_objects
+            listing = (f"the scene's objects are: {', '.join(objs)}" if len(objs) <= 12 else
+                       f"the scene has {len(objs)} objects, from {objs[0]} to {objs[-1]}")
             self.err(n.span, f"unknown object '{n.text}'",
-                     did_you_mean(n.text, self.scene_objects)
-                     or f"the scene has {len(self.scene_objects)} objects; "
-                        f"run 'padlc check' on a story without it to list them")
+                     did_you_mean(n.text, objs) or (listing if objs else "the scene is empty"))
 
     def position(self, p: s.Value, what: str) -> Position | None:
         if isinstance(p, s.Vector):
@@ -272,7 +273,7 @@ class _Checker:
         params = self.params(st)
         if not ok or initial is None or params is None:
             return None
-        return _Draft(st, index, tuple(names), start.value,
+        return _Draft(st, index, tuple(dict.fromkeys(names)), start.value,
                       end.value if end is not None else None, initial, params)
 
     def params(self, st: s.Statement) -> dict[str, object] | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..errors import display_width
 from ..model import Body
 from .story import Action, Story
 
@@ -40,8 +41,10 @@ def _options(a: Action) -> str:
 
 
 def _table(rows: list[list[str]], indent: str = "  ") -> list[str]:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return [(indent + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))).rstrip()
+    # pad by display width, so that CJK names keep the columns straight
+    widths = [max(display_width(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return [(indent + "  ".join(c + " " * (w - display_width(c))
+                                for c, w in zip(r, widths, strict=True))).rstrip()
             for r in rows]
 
 

@@ -1,0 +1,121 @@
+"""The command line: default command, subcommands, exit codes, outputs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from padlc import pcal
+from padlc.cli import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "village.padl"
+GOLDEN_PCAL = ROOT / "tests" / "golden" / "pcal" / "village.pcal"
+
+
+def run(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return result.exit_code, result.output
+
+
+def test_check_example() -> None:
+    code, out = run("check", str(EXAMPLE))
+    assert code == 0, out
+    assert "statements (5)" in out and "objects referenced (5)" in out
+
+
+def test_default_command_is_compile(tmp_path: Path) -> None:
+    # Until the planner lands, compile says so plainly and writes nothing.
+    out_file = tmp_path / "out.pcal"
+    code, out = run(str(EXAMPLE), "-o", str(out_file))
+    assert code == 1
+    assert "planning is not available yet" in out
+    assert not out_file.exists()
+    code, out2 = run("compile", str(EXAMPLE), "-o", str(out_file))
+    assert (code, out2) == (1, out)
+
+
+def test_default_command_with_options_first(tmp_path: Path) -> None:
+    code, out = run("-o", str(tmp_path / "x.pcal"), str(EXAMPLE))
+    assert code == 1 and "planning is not available yet" in out
+
+
+def test_mistyped_subcommand_is_a_usage_error() -> None:
+    code, out = run("chek", str(EXAMPLE))
+    assert code == 2
+    assert "No such command 'chek'" in out and "Did you mean 'check'?" in out
+
+
+def test_missing_story_file() -> None:
+    code, out = run("check", "nowhere.padl")
+    assert code == 1
+    assert out.strip() == "nowhere.padl: error: no such file"
+
+
+def test_compile_refuses_unwritable_output_before_work(tmp_path: Path) -> None:
+    code, out = run(str(EXAMPLE), "-o", str(tmp_path / "no" / "such" / "dir" / "x.pcal"))
+    assert code == 1 and "does not exist" in out
+
+
+def test_usage_error_exit_2() -> None:
+    code, _ = run("check")
+    assert code == 2
+    code, _ = run(str(EXAMPLE))         # compile without -o
+    assert code == 2
+
+
+def test_quiet_hides_warnings(tmp_path: Path) -> None:
+    story = tmp_path / "s.padl"
+    story.write_text("walk, alice, 0-10, (0, 0, 0).\n", encoding="utf-8")
+    code, out = run("check", str(story))
+    assert code == 0 and "warning:" in out
+    code, out = run("check", "-q", str(story))
+    assert code == 0 and "warning:" not in out
+
+
+def test_pcal_summary_and_conversion(tmp_path: Path) -> None:
+    code, out = run("pcal", str(GOLDEN_PCAL))
+    assert code == 0
+    assert "2 subjects, 7 paths, 331 frames" in out
+    json_file = tmp_path / "v.json"
+    code, _ = run("pcal", str(GOLDEN_PCAL), "-o", str(json_file), "--format", "json")
+    assert code == 0
+    back = tmp_path / "back.pcal"
+    code, _ = run("pcal", str(json_file), "-o", str(back))
+    assert code == 0
+    assert back.read_text(encoding="utf-8") == GOLDEN_PCAL.read_text(encoding="utf-8")
+    assert pcal.read(str(json_file)) == pcal.read(str(GOLDEN_PCAL))
+    # no temporary files left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["back.pcal", "v.json"]
+
+
+def test_python_dash_m_and_console_script() -> None:
+    env = {**os.environ, "PYTHONIOENCODING": "utf-8"}
+    r = subprocess.run([sys.executable, "-m", "padlc", "check", str(EXAMPLE)],
+                       capture_output=True, text=True, env=env, check=False)
+    assert r.returncode == 0, r.stderr
+    assert "statements (5)" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "padlc", "--version"], capture_output=True,
+                       text=True, check=False)
+    assert r.returncode == 0 and r.stdout.startswith("padlc, version ")
+
+
+def test_errors_go_to_stderr_without_traceback() -> None:
+    bad = ROOT / "tests" / "golden" / "invalid" / "many_errors.padl"
+    r = subprocess.run([sys.executable, "-m", "padlc", "check", str(bad)],
+                       capture_output=True, text=True, check=False)
+    assert r.returncode == 1
+    assert r.stdout == ""
+    assert "Traceback" not in r.stderr and "6 errors" in r.stderr
+
+
+@pytest.mark.parametrize("fmt", ["pcal", "json"])
+def test_write_to_stdout(fmt: str) -> None:
+    code, out = run("pcal", str(GOLDEN_PCAL), "-o", "-", "--format", fmt)
+    assert code == 0
+    assert pcal.loads(out) == pcal.read(str(GOLDEN_PCAL))
