@@ -15,15 +15,18 @@ folder, then times, on the same text:
 * ``front end``   -- :func:`padlc.padl.check_source` on a fresh ``Source``:
   the whole thing, text to checked story.
 
-Each measurement is repeated (``--repeats``, after a warm-up) and reported as
-median and minimum wall time (``time.perf_counter``).  Peak memory of one run
-of the bare parse, the two stages and the whole front end is measured
-separately with ``tracemalloc`` (never inside the timed runs).  The goal we
+Each measurement is repeated (``--repeats`` rounds of all five, interleaved,
+after a warm-up) and reported as median and minimum wall time
+(``time.perf_counter``).  Python's cyclic garbage collector stays on, as it is
+for a user, unless ``--no-gc`` is given; it costs a large share of both the
+bare parse and the front end, which allocate many small objects.  Peak memory
+of one run of each case is measured separately with ``tracemalloc`` (never
+inside the timed runs).  The goal we
 track is ``front end / bare parse <= 1.5``.
 
 Run from the repository root in the project's virtualenv::
 
-    python bench/frontend.py [--statements N] [--repeats R] [--json FILE]
+    python bench/frontend.py [--statements N] [--repeats R] [--no-gc] [--json FILE]
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from typing import Any
 
 import lark
 
+from padlc.config import DEFAULT
 from padlc.grammar import grammar_text
 from padlc.padl import check_source
 from padlc.padl.check import check
@@ -157,16 +161,29 @@ class Row:
     peak_mib: float | None
 
 
-def time_it(fn: Callable[[], object], repeats: int) -> list[float]:
-    """Wall times in ms of ``repeats`` calls; a full collection before each call."""
-    times = []
+def time_rounds(cases: list[tuple[str, Callable[[], object]]], repeats: int,
+                gc_off: bool) -> dict[str, list[float]]:
+    """Wall times in ms, ``repeats`` rounds of every case in turn.
+
+    Interleaving the cases spreads any drift of the machine's speed over all of
+    them alike, which keeps the ratios honest on a busy or throttling machine.
+    A full collection runs before each call; with ``gc_off`` the cyclic
+    collector is disabled during the call.
+    """
+    times: dict[str, list[float]] = {what: [] for what, _ in cases}
     for _ in range(repeats):
-        gc.collect()
-        t0 = time.perf_counter()
-        result = fn()
-        t1 = time.perf_counter()
-        del result                  # freeing the tree is not part of the time
-        times.append((t1 - t0) * 1000.0)
+        for what, fn in cases:
+            gc.collect()
+            if gc_off:
+                gc.disable()
+            try:
+                t0 = time.perf_counter()
+                result = fn()
+                t1 = time.perf_counter()
+            finally:
+                gc.enable()
+            del result              # freeing the result is not part of the time
+            times[what].append((t1 - t0) * 1000.0)
     return times
 
 
@@ -184,7 +201,7 @@ def peak_mib(fn: Callable[[], object]) -> float:
     return peak / (1024 * 1024)
 
 
-def run(statements: int, repeats: int, memory: bool) -> dict[str, Any]:
+def run(statements: int, repeats: int, memory: bool, gc_off: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="padlc-bench-") as tmp:
         folder = Path(tmp)
         (folder / SCENE_NAME).write_text(scene_toml(), encoding="utf-8")
@@ -214,7 +231,7 @@ def run(statements: int, repeats: int, memory: bool) -> dict[str, Any]:
         ]
         for _, fn in cases:         # warm-up
             fn()
-        raw = {what: time_it(fn, repeats) for what, fn in cases}
+        raw = time_rounds(cases, repeats, gc_off)
         peaks = {what: (peak_mib(fn) if memory else None) for what, fn in cases}
 
     rows = [Row(what, statistics.median(ts), min(ts), peaks[what]) for what, ts in raw.items()]
@@ -224,6 +241,7 @@ def run(statements: int, repeats: int, memory: bool) -> dict[str, Any]:
                   "characters": len(CHARACTERS), "objects": len(OBJECTS),
                   "warnings": len(warnings)},
         "repeats": repeats,
+        "gc": "off while timing" if gc_off else "on",
         "rows": [asdict(r) for r in rows],
         "times_ms": raw,
         "ratio_median": by["front end"].median_ms / by["bare parse"].median_ms,
@@ -239,13 +257,13 @@ def report(res: dict[str, Any]) -> str:
     lines = [f"input: {inp['statements']} statements, {inp['bytes']} bytes, "
              f"{inp['lines']} lines; {inp['characters']} characters, {inp['objects']} "
              f"scene objects; {inp['warnings']} warnings",
-             f"{res['repeats']} repeats after a warm-up; python {res['environment']['python']}, "
+             f"{res['repeats']} interleaved repeats after a warm-up, gc {res['gc']}; python {res['environment']['python']}, "
              f"lark {res['environment']['lark']}",
              "",
              f"{'what':<14}{'median ms':>12}{'min ms':>12}{'peak MiB':>12}",
              "-" * 50]
     for r in res["rows"]:
-        peak = f"{r['peak_mib']:.1f}" if r["peak_mib"] is not None else "-"
+        peak = f"{r['peak_mib']:.2f}" if r["peak_mib"] is not None else "-"
         lines.append(f"{r['what']:<14}{r['median_ms']:>12.1f}{r['min_ms']:>12.1f}{peak:>12}")
     rows = {r["what"]: r for r in res["rows"]}
     stage_sum = rows["parse stage"]["median_ms"] + rows["check stage"]["median_ms"]
@@ -271,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="action statements in the generated story (default 10000)")
     ap.add_argument("--repeats", type=int, default=7,
                     help="timed runs per measurement (default 7)")
+    ap.add_argument("--no-gc", action="store_true",
+                    help="disable Python's cyclic garbage collector while timing")
     ap.add_argument("--no-memory", action="store_true",
                     help="skip the tracemalloc peak-memory runs")
     ap.add_argument("--json", metavar="FILE", type=Path,
@@ -278,8 +298,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.statements < 1 or args.repeats < 1:
         ap.error("--statements and --repeats must be at least 1")
+    if args.statements > DEFAULT.limits.max_statements:
+        ap.error(f"padlc refuses stories of more than {DEFAULT.limits.max_statements} statements")
 
-    res = run(args.statements, args.repeats, memory=not args.no_memory)
+    res = run(args.statements, args.repeats, memory=not args.no_memory, gc_off=args.no_gc)
     print(report(res))
     if args.json is not None:
         args.json.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")

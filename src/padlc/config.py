@@ -32,10 +32,56 @@ def _default_bodies() -> tuple[Body, ...]:
 
 
 @dataclass(frozen=True, slots=True)
+class SceneConfig:
+    """How mesh scenes are read (see :mod:`padlc.scene.load`)."""
+
+    up: str = "y"                                   # "y" (glTF) or "z" (Z-up sources)
+    terrain_patterns: tuple[str, ...] = ("ground*", "terrain*", "floor*")
+    flat_ratio: float = 0.05        # vertical extent / smaller horizontal extent
+    cover_ratio: float = 0.25       # share of the scene's footprint a ground plane covers
+
+
+@dataclass(frozen=True, slots=True)
+class PlanConfig:
+    """Every number of the planner (Hao & Lin section 2), with its default."""
+
+    cell: float = 1.0               # grid cell size in scene units (the paper's 1x1)
+    candidates: int = 3             # N of the multi-path A* (the paper's experiment)
+    connectivity: int = 4           # 4 (the paper) or 8 (octile option)
+    # Candidates 2..N avoid a band of spread x MAX/2 around earlier ones (0: the
+    # paper's rule, only the earlier cells themselves are blocked).
+    spread: float = 1.0
+    margin: float = 30.0            # free border around a scene without terrain
+    max_cells: int = 25_000_000     # grid size limit (about 5000 x 5000)
+    # Pose sizes from the body (§2.3): the paper's 24 / 14 / 6 for height 30,
+    # width 4, arm 10: MAX = 2 arm + width, rotation = arm + width, MIN = 1.5 width.
+    # A value > 0 overrides the formula.
+    pose_max: float = 0.0
+    pose_rot: float = 0.0
+    pose_min: float = 0.0
+    # Distance words: gap between the object's footprint and the character's
+    # centre, in multiples of the character's height; no word means "close".
+    very_close: float = 0.15
+    close: float = 0.4
+    far: float = 1.2
+    very_far: float = 2.5
+    sector_degrees: float = 45.0    # half-angle of the direction sector of a relation
+    shift_steps: int = 64           # most cells a path cell is shifted (Algorithm 3 step 5)
+    simplify: bool = True           # straighten cell paths into runs between turns
+    # Plausible speeds, in character heights per second (a warning beyond max).
+    walk_speed: float = 0.8
+    run_speed: float = 2.2
+    max_speed_factor: float = 2.5   # warn when a path needs more than factor x speed
+    idle_seconds: float = 2.0       # length of an in-place action with an open end
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     fps: float = 30.0
     bodies: tuple[Body, ...] = field(default_factory=_default_bodies)
     limits: Limits = field(default_factory=Limits)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
 
     def body(self, kind: str = "human") -> Body:
         """The default body of ``kind`` (``human``, ``animal`` or ``object``)."""

@@ -164,6 +164,10 @@ class SceneError(PadlcError):
     """A scene file is missing, unreadable or malformed."""
 
 
+class PlanError(PadlcError):
+    """A story cannot be planned in its scene (a place is blocked, too big a grid)."""
+
+
 def fail(cls: type[PadlcError], span: Span | None, message: str,
          hint: str | None = None) -> NoReturn:
     """Raise ``cls`` with one error at ``span`` (a ``NoReturn`` helper, as Jinja does)."""

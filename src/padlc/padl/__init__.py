@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 from ..config import DEFAULT, Config
@@ -28,7 +29,16 @@ def check_source(source: Source, config: Config = DEFAULT,
     if len(source.text) > config.limits.max_input_bytes:
         raise InputError.in_file(source.name, None, f"story is larger than the limit of "
                                  f"{config.limits.max_input_bytes} bytes")
-    return check(parse(source), config, objects)
+    # The front end builds many small objects that all stay alive until the
+    # story is checked; the cyclic garbage collector finds nothing to free in
+    # them but costs about 40% of the time on large stories, so it is paused.
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return check(parse(source), config, objects)
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 __all__ = ["Story", "check", "check_source", "parse", "read_story"]

@@ -415,6 +415,7 @@ class _Checker:
             ds.sort(key=lambda d: (d.start, d.index))
             prev: _Draft | None = None
             busy: _Draft | None = None      # the statement that ends latest so far
+            place: Position | None = None   # where the subject is after `prev`
             for d in ds:
                 if prev is None:
                     if isinstance(d.initial, Here):
@@ -426,13 +427,14 @@ class _Checker:
                         and busy.end >= d.start:
                     self.overlap(name, busy, busy.end, d)
                 else:
-                    self.follow(name, prev, d)
+                    self.follow(name, prev, d, place)
                 prev = d
+                place = d.end_place(place)
                 if busy is None or (d.end is not None and (busy.end is None or d.end > busy.end)):
                     busy = d
         return tuple(d.finish() for d in drafts)
 
-    def follow(self, name: str, prev: _Draft, d: _Draft) -> None:
+    def follow(self, name: str, prev: _Draft, d: _Draft, ended: Position | None) -> None:
         pend = prev.end if prev.end is not None else d.start - 1
         if pend >= d.start:
             self.overlap(name, prev, pend, d)
@@ -441,7 +443,6 @@ class _Checker:
             prev.open_end = min(prev.open_end if prev.open_end is not None else pend, pend)
         if isinstance(d.initial, Here):
             return
-        ended = prev.end_place()
         if ended is not None and not d.initial.same_place(ended):
             d.cut = True
             self.warn(d.initial.span, f"'{name}' jumps: this statement starts at "
@@ -468,11 +469,12 @@ class _Draft:
         self.open_end: int | None = None
         self.cut = False
 
-    def end_place(self) -> Position | None:
+    def end_place(self, before: Position | None) -> Position | None:
+        """Where the subject is after this statement, given where it was before."""
         target = self.params.get("target")
         if isinstance(target, (Absolute, RelativeTo)):
             return target
-        return None if isinstance(self.initial, Here) else self.initial
+        return before if isinstance(self.initial, Here) else self.initial
 
     def finish(self) -> Action:
         p = self.params

@@ -1,0 +1,220 @@
+"""Path correction (Algorithm 3) and straightening.
+
+The character occupies more than one cell.  Its three pose sizes (§2.3):
+MAX (moving freely), rotation (turning on the spot) and MIN (standing still).
+"A cell holds a pose" means its obstacle clearance is at least half the pose
+plus half a cell (:meth:`Grid.fits`).  The raw A* runs over the cells that
+hold the MIN pose (the paper's S, "the cells the character may occupy").
+
+For each cell of a candidate, in order (the paper's steps):
+
+2. it holds MAX: keep it;
+3. it holds the rotation pose: keep it, add it to JUMP and the next cell to TARGET;
+5. else shift it away from the obstacles, one cell at a time up the clearance
+   gradient (at most ``shift_steps`` cells), and go back to 3;
+4. if shifting cannot reach the rotation clearance (a passage too narrow to
+   turn in), the MIN pose still fits there: the cell becomes the path's
+   terminal cell and the path stops short of the goal.
+6. shifted cells are no longer adjacent: each JUMP -> TARGET gap is closed by a
+   local A* over the cells that hold the rotation pose (MIN as a fallback).
+
+**Open points decided**: the paper tests step 4 before step 5; read literally,
+every A* path, which hugs obstacles, would end at the first cell near one, so
+padlc shifts first and uses the terminal cell only when shifting fails.  The
+local searches run in a window around each gap, and loops that shifting can
+create are cut out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grid import Grid
+from .search import Searcher
+
+_N4 = ((0, 1), (1, 0), (0, -1), (-1, 0))
+
+
+@dataclass(frozen=True, slots=True)
+class Poses:
+    max: float
+    rot: float
+    min: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Corrected:
+    cells: np.ndarray            # (n, 2) int64, 4-connected, start first
+    jump: tuple[tuple[int, int], ...]
+    target: tuple[tuple[int, int], ...]
+    terminal: tuple[int, int] | None   # set when the path stops short of the goal
+    reached: bool
+
+
+def _climb(clear: np.ndarray, cell: tuple[int, int], ok: np.ndarray,
+           steps: int) -> tuple[int, int]:
+    h, w = clear.shape
+    r, c = cell
+    for _ in range(steps):
+        if ok[r, c]:
+            break
+        best, bv = None, clear[r, c]
+        for dr, dc in _N4:
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < h and 0 <= cc < w and clear[rr, cc] > bv:
+                best, bv = (rr, cc), clear[rr, cc]
+        if best is None:
+            break
+        r, c = best
+    return (r, c)
+
+
+def _local(searcher: Searcher | None, mask: np.ndarray, a: tuple[int, int],
+           b: tuple[int, int], pad: int) -> np.ndarray | None:
+    h, w = mask.shape
+    r0, r1 = max(min(a[0], b[0]) - pad, 0), min(max(a[0], b[0]) + pad + 1, h)
+    c0, c1 = max(min(a[1], b[1]) - pad, 0), min(max(a[1], b[1]) + pad + 1, w)
+    sub = mask[r0:r1, c0:c1]
+    s = Searcher(sub.shape) if searcher is None or searcher.shape != sub.shape else searcher
+    p = s.search(sub, (a[0] - r0, a[1] - c0), (b[0] - r0, b[1] - c0), 4)
+    if p is None:
+        return None
+    return p + np.array([r0, c0])
+
+
+def _without_loops(cells: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    where: dict[tuple[int, int], int] = {}
+    for c in cells:
+        if c in where:          # back at an earlier cell: drop the loop
+            k = where[c]
+            for d in out[k + 1:]:
+                del where[d]
+            del out[k + 1:]
+            continue
+        where[c] = len(out)
+        out.append(c)
+    return out
+
+
+def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Corrected:
+    """Algorithm 3 on one candidate ``path (n, 2)`` (from A* over MIN cells)."""
+    clear = grid.clearance
+    fit_max, fit_rot, fit_min = grid.fits(poses.max), grid.fits(poses.rot), grid.fits(poses.min)
+    cells = [tuple(int(v) for v in p) for p in path]
+    start, goal = cells[0], cells[-1]
+    kept: list[tuple[int, int]] = [start]
+    jump: list[tuple[int, int]] = []
+    target: list[tuple[int, int]] = []
+    terminal = None
+    for i in range(1, len(cells)):
+        p = cells[i]
+        nxt = cells[i + 1] if i + 1 < len(cells) else p
+        if p == goal or fit_max[p]:
+            kept.append(p)
+            continue
+        q = p if fit_rot[p] else _climb(clear, p, fit_rot, shift_steps)
+        if fit_rot[q]:
+            kept.append(q)
+            jump.append(q)
+            target.append(nxt)
+            continue
+        terminal = p if fit_min[p] else kept[-1]
+        if terminal != kept[-1]:
+            kept.append(terminal)
+        break
+    # Step 6: close the gaps left by shifting with local searches.
+    joined: list[tuple[int, int]] = [kept[0]]
+    for b in kept[1:]:
+        a = joined[-1]
+        if a == b:
+            continue
+        if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1:
+            joined.append(b)
+            continue
+        pad = max(int(poses.max / grid.cell), 4)
+        seg = None
+        for mask in (fit_rot, fit_min):
+            m = mask.copy()
+            m[a] = m[b] = True
+            seg = _local(None, m, a, b, pad)
+            if seg is not None:
+                break
+        if seg is None:                 # cannot reconnect: stop at a
+            terminal = a
+            break
+        joined.extend(tuple(int(v) for v in c) for c in seg[1:])
+    joined = _without_loops(joined)
+    reached = joined[-1] == goal and terminal is None
+    jset = set(joined)
+    return Corrected(np.array(joined, np.int64),
+                     tuple(j for j in jump if j in jset), tuple(target),
+                     None if reached else (terminal or joined[-1]), reached)
+
+
+def _segment_ok(grid: Grid, a: np.ndarray, b: np.ndarray, need: float) -> bool:
+    """Whether the straight segment between world points a, b keeps ``need`` clearance."""
+    length = float(np.hypot(*(b - a)))
+    n = max(int(length / (grid.cell * 0.25)), 1)
+    t = np.linspace(0.0, 1.0, n + 1)
+    pts = a[None, :] + t[:, None] * (b - a)[None, :]
+    cols = np.floor((pts[:, 0] - grid.x0) / grid.cell).astype(np.int64)
+    rows = np.floor((pts[:, 1] - grid.z0) / grid.cell).astype(np.int64)
+    h, w = grid.shape
+    if rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
+        return False
+    return bool(np.all(grid.clearance[rows, cols] >= need))
+
+
+def straighten(cells: np.ndarray, grid: Grid, poses: Poses) -> np.ndarray:
+    """The cell path as a polyline ``(k, 2)`` of world (x, z) points: each run is
+    extended as far as a straight line keeps the clearance the cells had
+    (capped at the rotation pose), so turns are real turns, not grid steps."""
+    pts = grid.cells_to_world(cells)
+    if len(pts) <= 2:
+        return pts
+    clear = grid.clearance[cells[:, 0], cells[:, 1]]
+    cap = poses.rot / 2 + grid.cell / 2
+    out = [0]
+    i = 0
+    n = len(pts)
+    while i < n - 1:
+        # exponential probe then bisection for the farthest visible cell
+        lo, step = i + 1, 1
+        while True:
+            j = min(i + step, n - 1)
+            need = min(cap, float(clear[i:j + 1].min()))
+            if not _segment_ok(grid, pts[i], pts[j], need):
+                hi = j
+                break
+            lo = j
+            if j == n - 1:
+                hi = n
+                break
+            step *= 2
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            need = min(cap, float(clear[i:mid + 1].min()))
+            if _segment_ok(grid, pts[i], pts[mid], need):
+                lo = mid
+            else:
+                hi = mid
+        out.append(lo)
+        i = lo
+    poly = pts[out]
+    return _drop_collinear(poly)
+
+
+def _drop_collinear(poly: np.ndarray) -> np.ndarray:
+    if len(poly) <= 2:
+        return poly
+    keep = [0]
+    for k in range(1, len(poly) - 1):
+        a, b, c = poly[keep[-1]], poly[k], poly[k + 1]
+        cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+        if abs(cross) > 1e-9:
+            keep.append(k)
+    keep.append(len(poly) - 1)
+    return poly[keep]

@@ -1,0 +1,224 @@
+"""The grid scene (Algorithm 1): obstacles and terrain rasterised onto ground cells.
+
+Glossary:
+
+- cell ``(row, col)``: row along +Z, col along +X; cell (r, c) covers
+  x in [x0 + c*cell, x0 + (c+1)*cell), z in [z0 + r*cell, z0 + (r+1)*cell).
+- ``blocked: (H, W) bool``: True where no character may stand (an obstacle, or
+  off the terrain when the scene has terrain).
+- ``owner: (H, W) int16``: index of the obstacle that blocks the cell, -1 none
+  (-2: off the terrain).
+- ``ground: (H, W) float64``: ground height y at the cell centre.
+- ``clearance: (H, W) float32``: distance, in world units, from the cell centre
+  to the centre of the nearest blocked cell (the grid's outside counts as
+  blocked).  A pose of size P fits in a cell when clearance >= P/2 + cell/2:
+  the obstacle's edge is at least half a cell nearer than its cell centre.
+
+Rectangles (rotated boxes as polygons) block the cells whose interior they
+overlap (the paper's "integer parts of the corner coordinates", without the
+cells that only touch an edge); circles block the cells whose four corners lie
+inside the circle, as the paper says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import DEFAULT, Config
+from ..errors import PlanError
+from ..scene.model import Circle, Rect, Scene
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Grid:
+    x0: float
+    z0: float
+    cell: float
+    blocked: np.ndarray
+    owner: np.ndarray
+    ground: np.ndarray
+    clearance: np.ndarray
+
+    def __post_init__(self) -> None:
+        for a in (self.blocked, self.owner, self.ground, self.clearance):
+            a.flags.writeable = False
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.blocked.shape  # type: ignore[return-value]
+
+    def to_cell(self, x: float, z: float) -> tuple[int, int]:
+        """The cell containing world point (x, z) (may lie outside the grid)."""
+        return (math.floor((z - self.z0) / self.cell), math.floor((x - self.x0) / self.cell))
+
+    def to_world(self, row: int, col: int) -> tuple[float, float]:
+        """World (x, z) of a cell's centre."""
+        return (self.x0 + (col + 0.5) * self.cell, self.z0 + (row + 0.5) * self.cell)
+
+    def cells_to_world(self, cells: np.ndarray) -> np.ndarray:
+        """``(n, 2) int`` cells -> ``(n, 2) float64`` world (x, z) centres."""
+        cells = np.asarray(cells)
+        return np.column_stack([self.x0 + (cells[:, 1] + 0.5) * self.cell,
+                                self.z0 + (cells[:, 0] + 0.5) * self.cell])
+
+    def inside(self, row: int, col: int) -> bool:
+        h, w = self.shape
+        return 0 <= row < h and 0 <= col < w
+
+    def fits(self, pose: float) -> np.ndarray:
+        """``(H, W) bool``: cells where a pose of size ``pose`` fits."""
+        return self.clearance >= pose / 2 + self.cell / 2
+
+
+def _cell_centres(x0: float, z0: float, cell: float, r0: int, r1: int, c0: int, c1: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    cols = x0 + (np.arange(c0, c1) + 0.5) * cell
+    rows = z0 + (np.arange(r0, r1) + 0.5) * cell
+    return np.meshgrid(cols, rows)
+
+
+def _window(bounds: tuple[float, float, float, float], x0: float, z0: float, cell: float,
+            shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    bx0, bz0, bx1, bz1 = bounds
+    h, w = shape
+    c0 = max(math.floor((bx0 - x0) / cell), 0)
+    c1 = min(math.floor((bx1 - x0) / cell) + 1, w)
+    r0 = max(math.floor((bz0 - z0) / cell), 0)
+    r1 = min(math.floor((bz1 - z0) / cell) + 1, h)
+    return r0, r1, c0, c1
+
+
+def _rasterise_rect(fp: Rect, x0: float, z0: float, cell: float,
+                    shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    import shapely
+
+    corners = fp.corners()
+    poly = shapely.Polygon(corners)
+    win = _window((corners[:, 0].min(), corners[:, 1].min(), corners[:, 0].max(),
+                   corners[:, 1].max()), x0, z0, cell, shape)
+    r0, r1, c0, c1 = win
+    if r1 <= r0 or c1 <= c0:
+        return win, np.zeros((0, 0), bool)
+    cx, cz = _cell_centres(x0, z0, cell, r0, r1, c0, c1)
+    if abs(math.remainder(fp.yaw, math.pi / 2)) < 1e-12:
+        # axis-aligned: the overlap test is exact on the corner coordinates
+        hx, hz = (fp.half if abs(math.remainder(fp.yaw, math.pi)) < 1e-12
+                  else fp.half[::-1])
+        ox = np.minimum(cx + cell / 2, fp.center[0] + hx) - np.maximum(cx - cell / 2,
+                                                                        fp.center[0] - hx)
+        oz = np.minimum(cz + cell / 2, fp.center[1] + hz) - np.maximum(cz - cell / 2,
+                                                                        fp.center[1] - hz)
+        return win, (ox > 1e-9) & (oz > 1e-9)
+    boxes = shapely.box(cx - cell / 2, cz - cell / 2, cx + cell / 2, cz + cell / 2)
+    shapely.prepare(poly)
+    mask = shapely.intersects(poly, boxes) & ~shapely.touches(poly, boxes)
+    return win, mask
+
+
+def _rasterise_circle(fp: Circle, x0: float, z0: float, cell: float,
+                      shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    (x, z), r = fp.center, fp.radius
+    win = _window((x - r, z - r, x + r, z + r), x0, z0, cell, shape)
+    r0, r1, c0, c1 = win
+    if r1 <= r0 or c1 <= c0:
+        return win, np.zeros((0, 0), bool)
+    cx, cz = _cell_centres(x0, z0, cell, r0, r1, c0, c1)
+    inside = np.ones(cx.shape, bool)
+    r2 = r * r + 1e-9
+    for dx in (-cell / 2, cell / 2):
+        for dz in (-cell / 2, cell / 2):
+            inside &= (cx + dx - x) ** 2 + (cz + dz - z) ** 2 <= r2
+    return win, inside
+
+
+def _terrain_heights(tris: np.ndarray, x0: float, z0: float, cell: float,
+                     ground: np.ndarray, covered: np.ndarray) -> None:
+    """Raise ``ground`` to the upward-facing triangles' height at each cell centre.
+
+    Written by hand: trimesh's ray queries need rtree/embree and cast one ray per
+    cell; this scans each triangle's bounding window once, vectorised.
+    """
+    shape = ground.shape
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    ny = (b[:, 2] - a[:, 2]) * (c[:, 0] - a[:, 0]) - (b[:, 0] - a[:, 0]) * (c[:, 2] - a[:, 2])
+    for i in np.nonzero(np.abs(ny) > 1e-12)[0]:
+        t = tris[i]
+        win = _window((t[:, 0].min(), t[:, 2].min(), t[:, 0].max(), t[:, 2].max()),
+                      x0, z0, cell, shape)
+        r0, r1, c0, c1 = win
+        if r1 <= r0 or c1 <= c0:
+            continue
+        px, pz = _cell_centres(x0, z0, cell, r0, r1, c0, c1)
+        (xa, ya, za), (xb, yb, zb), (xc, yc, zc) = t
+        det = (zb - zc) * (xa - xc) + (xc - xb) * (za - zc)
+        l1 = ((zb - zc) * (px - xc) + (xc - xb) * (pz - zc)) / det
+        l2 = ((zc - za) * (px - xc) + (xa - xc) * (pz - zc)) / det
+        l3 = 1 - l1 - l2
+        eps = -1e-9
+        inside = (l1 >= eps) & (l2 >= eps) & (l3 >= eps)
+        if not inside.any():
+            continue
+        y = l1 * ya + l2 * yb + l3 * yc
+        g = ground[r0:r1, c0:c1]
+        cov = covered[r0:r1, c0:c1]
+        upd = inside & (~cov | (y > g))
+        g[upd] = y[upd]
+        cov |= inside
+
+
+def build_grid(scene: Scene, config: Config = DEFAULT,
+               extra_points: np.ndarray | None = None) -> Grid:
+    """Rasterise ``scene`` (Algorithm 1).  ``extra_points (n, 2)`` (x, z) must lie
+    in the grid too (absolute positions of the story)."""
+    from scipy import ndimage
+
+    pc = config.plan
+    cell = pc.cell
+    terrain = [o for o in scene.objects if o.kind == "terrain"]
+    xs0, zs0, xs1, zs1 = scene.bounds()
+    if extra_points is not None and len(extra_points):
+        pts = np.asarray(extra_points, dtype=np.float64)
+        if scene.objects:
+            xs0, zs0 = min(xs0, pts[:, 0].min()), min(zs0, pts[:, 1].min())
+            xs1, zs1 = max(xs1, pts[:, 0].max()), max(zs1, pts[:, 1].max())
+        else:
+            xs0, zs0, xs1, zs1 = pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()
+    margin = 0.0 if terrain else pc.margin
+    x0 = math.floor((xs0 - margin) / cell) * cell
+    z0 = math.floor((zs0 - margin) / cell) * cell
+    w = max(math.ceil((xs1 + margin - x0) / cell), 1)
+    h = max(math.ceil((zs1 + margin - z0) / cell), 1)
+    if w * h > pc.max_cells:
+        raise PlanError.in_file(scene.name, None, f"the scene needs a grid of {w} x {h} = "
+                                f"{w * h:,} cells, more than the limit of {pc.max_cells:,}",
+                                "use a larger cell size (--cell)")
+    shape = (h, w)
+    blocked = np.zeros(shape, bool)
+    owner = np.full(shape, -1, np.int16)
+    ground = np.zeros(shape, np.float64)
+    if terrain:
+        covered = np.zeros(shape, bool)
+        for o in terrain:
+            if o.triangles is not None:
+                _terrain_heights(o.triangles, x0, z0, cell, ground, covered)
+        blocked |= ~covered
+        owner[~covered] = -2
+    for i, o in enumerate(scene.objects):
+        if o.kind != "obstacle":
+            continue
+        fp = o.footprint
+        if isinstance(fp, Rect):
+            (r0, r1, c0, c1), mask = _rasterise_rect(fp, x0, z0, cell, shape)
+        else:
+            (r0, r1, c0, c1), mask = _rasterise_circle(fp, x0, z0, cell, shape)
+        if mask.size:
+            blocked[r0:r1, c0:c1] |= mask
+            owner[r0:r1, c0:c1][mask] = i
+    # Distances to the nearest blocked cell; the outside of the grid is blocked.
+    padded = np.pad(~blocked, 1, constant_values=False)
+    dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+    clearance = (dist * cell).astype(np.float32)
+    return Grid(x0, z0, cell, blocked, owner, ground, clearance)

@@ -1,0 +1,317 @@
+"""The planning stage: a checked story + its scene -> a PCAL document.
+
+Per subject, in time order, each statement starts where the previous one
+ended (or at its own initial position, a cut).  A statement with a target is
+planned with multi-path A* (Algorithm 2) over the cells that hold the
+subject's MIN pose, each candidate corrected (Algorithm 3) and straightened,
+and the best one selected (Algorithm 4).  Its frames are spread along the
+chosen polyline by arc length; each straight run becomes one PCAL path.
+A statement without a target gives one stationary path.
+
+Group statements ``{a, b}`` plan each member, side by side: members' places
+are spread across the direction of travel, one MAX pose apart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import pcal
+from ..config import DEFAULT, Config
+from ..errors import Diagnostic, PlanError, error, warning
+from ..model import Body
+from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
+from ..scene.load import load_scene
+from ..scene.model import Scene
+from .correct import Poses, correct, straighten
+from .grid import Grid, build_grid
+from .resolve import Resolved, Resolver
+from .search import Searcher, multi_path
+from .select import Candidate, select
+from .timing import FrameError, spread_frames
+
+
+def poses_of(body: Body, config: Config, scale: float = 1.0) -> Poses:
+    """MAX / rotation / MIN pose sizes (§2.3): 24 / 14 / 6 for the paper's body."""
+    pc = config.plan
+    return Poses((pc.pose_max or 2 * body.arm + body.width) * scale,
+                 (pc.pose_rot or body.arm + body.width) * scale,
+                 (pc.pose_min or 1.5 * body.width) * scale)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class StatementPlan:
+    action: Action
+    subject: str
+    start: tuple[int, int]
+    goal: tuple[int, int] | None
+    candidates: tuple[Candidate, ...]
+    chosen: Candidate | None
+    polyline: np.ndarray                 # (k, 2) world (x, z); k = 1 when stationary
+    start_frame: int
+    end_frame: int
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Plan:
+    story: Story
+    scene: Scene
+    grid: Grid
+    statements: tuple[StatementPlan, ...]
+    document: pcal.Document
+    warnings: tuple[Diagnostic, ...] = field(default=())
+
+
+def load_story_scene(story: Story, config: Config) -> Scene:
+    if story.scene is None:
+        return Scene("(no scene)", ())
+    return load_scene(story.scene, str(story.scene), config)
+
+
+def _absolute_points(story: Story) -> np.ndarray:
+    pts = [(p.point[0], p.point[2]) for a in story.actions for p in (a.initial, a.target)
+           if isinstance(p, Absolute)]
+    return np.array(pts, np.float64).reshape(-1, 2)
+
+
+class _Planner:
+    def __init__(self, story: Story, scene: Scene, config: Config, seed: int,
+                 candidates: int | None) -> None:
+        self.story, self.scene, self.config = story, scene, config
+        self.rng = np.random.default_rng(seed)
+        self.n = candidates or config.plan.candidates
+        self.grid = build_grid(scene, config, _absolute_points(story))
+        self.resolver = Resolver(self.grid, scene, config)
+        self.searcher = Searcher(self.grid.shape)
+        self.diags: list[Diagnostic] = []
+        self.plans: list[StatementPlan] = []
+
+    # positions ------------------------------------------------------------
+    def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float]
+              ) -> tuple[int, int] | None:
+        if isinstance(pos, RelativeTo) and self.story.scene is None:
+            self.diags.append(error(f"'{pos.describe()}' needs a scene to resolve",
+                                    pos.span, 'declare one: scene "village.toml".'))
+            return None
+        r = self.resolver.resolve(pos, poses.min, body.height)
+        if isinstance(r, Diagnostic):
+            self.diags.append(r)
+            return None
+        if offset == (0.0, 0.0):
+            return r.cell
+        x, _, z = r.point
+        cell = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
+        return cell or r.cell
+
+    # one statement ----------------------------------------------------------
+    def statement(self, a: Action, name: str, here: tuple[int, int] | None
+                  ) -> tuple[int, int] | None:
+        body = self.story.character(name).body
+        poses = poses_of(body, self.config, a.scale or 1.0)
+        offset = self._formation(a, name, poses)
+        if isinstance(a.initial, Here):
+            start = here
+        else:
+            start = self.place(a.initial, body, poses, offset)
+        if start is None:
+            return None
+        if a.target is None:
+            end = a.end if a.end is not None else \
+                a.start + max(int(round(self.config.plan.idle_seconds * self.story.fps)), 1) - 1
+            pt = self.grid.cells_to_world(np.array([start]))
+            self.plans.append(StatementPlan(a, name, start, None, (), None, pt, a.start, end))
+            return start
+        goal = self.place(a.target, body, poses, offset)
+        if goal is None:
+            return None
+        chosen, cands = self.route(a, name, start, goal, poses)
+        poly = chosen.polyline if chosen is not None else self.grid.cells_to_world(
+            np.array([start]))
+        end = a.end if a.end is not None else self._natural_end(a, body, chosen)
+        self._check_speed(a, name, body, chosen, end)
+        self.plans.append(StatementPlan(a, name, start, goal, tuple(cands), chosen, poly,
+                                        a.start, end))
+        if chosen is None:
+            return start
+        last = chosen.cells[-1]
+        return (int(last[0]), int(last[1]))
+
+    def route(self, a: Action, name: str, start: tuple[int, int], goal: tuple[int, int],
+              poses: Poses) -> tuple[Candidate | None, list[Candidate]]:
+        g = self.grid
+        free = self.resolver.fits(poses.min)
+        spread = int(round(self.config.plan.spread * poses.max / 2 / g.cell))
+        paths = multi_path(free, start, goal, self.n, self.config.plan.connectivity,
+                           self.searcher, spread)
+        toward = goal
+        if not paths:
+            # No route at all: head for the reachable cell nearest the goal.
+            from scipy import ndimage
+            mask = free.copy()
+            mask[start] = True
+            labels, _ = ndimage.label(mask)
+            comp = labels == labels[start]
+            gx, gz = g.to_world(*goal)
+            near = self.resolver.nearest(comp, gx, gz)
+            if near is not None and near != start:
+                toward = near
+                paths = multi_path(free, start, near, self.n, self.config.plan.connectivity,
+                                   self.searcher, spread)
+        cands = [self._candidate(i, p, goal, poses) for i, p in enumerate(paths, 1)]
+        if not cands:
+            self.diags.append(warning(f"'{name}' cannot move from its place toward the target "
+                                      "at all: it stays where it is", a.target.span
+                                      if a.target else a.span))
+            return None, []
+        best = select(cands, self.rng)
+        if not best.reached:
+            gx, gz = g.to_world(*goal)
+            why = "no free route reaches it" if toward != goal else \
+                "the way is too narrow for the character to turn"
+            self.diags.append(warning(
+                f"'{name}' cannot reach the target of this {a.action} ({why}); it stops "
+                f"{best.goal_distance:.1f} units short", a.target.span if a.target else a.span,
+                f"the target is at ({gx:.1f}, {gz:.1f}); pick a more open place"))
+        return best, cands
+
+    def _candidate(self, index: int, raw: np.ndarray, goal: tuple[int, int],
+                   poses: Poses) -> Candidate:
+        g = self.grid
+        cor = correct(raw, g, poses, self.config.plan.shift_steps)
+        if self.config.plan.simplify:
+            poly = straighten(cor.cells, g, poses)
+        else:
+            poly = g.cells_to_world(cor.cells)
+        seg = np.diff(poly, axis=0)
+        length = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
+        end = cor.cells[-1]
+        gx, gz = g.to_world(*goal)
+        ex, ez = g.to_world(int(end[0]), int(end[1]))
+        clear = g.clearance[cor.cells[:, 0], cor.cells[:, 1]]
+        return Candidate(index, cor.cells, poly, max(len(poly) - 2, 0), len(cor.jump),
+                         cor.reached, length, float(clear.min()), len(raw) - 1,
+                         math.hypot(gx - ex, gz - ez))
+
+    def _formation(self, a: Action, name: str, poses: Poses) -> tuple[float, float]:
+        n = len(a.subjects)
+        if n == 1:
+            return (0.0, 0.0)
+        k = a.subjects.index(name)
+        side = (k - (n - 1) / 2) * poses.max
+        dx, dz = 1.0, 0.0
+        if isinstance(a.target, Absolute) and isinstance(a.initial, Absolute):
+            vx = a.target.point[0] - a.initial.point[0]
+            vz = a.target.point[2] - a.initial.point[2]
+            norm = math.hypot(vx, vz)
+            if norm > 0:
+                dx, dz = -vz / norm, vx / norm
+        return (side * dx, side * dz)
+
+    def _nominal_speed(self, a: Action, body: Body) -> float:
+        pc = self.config.plan
+        return (pc.run_speed if a.action == "run" else pc.walk_speed) * body.height
+
+    def _natural_end(self, a: Action, body: Body, chosen: Candidate | None) -> int:
+        length = chosen.length if chosen else 0.0
+        frames = max(int(math.ceil(length / self._nominal_speed(a, body) * self.story.fps)), 1)
+        return a.start + frames - 1
+
+    def _check_speed(self, a: Action, name: str, body: Body, chosen: Candidate | None,
+                     end: int) -> None:
+        if chosen is None or chosen.length == 0:
+            return
+        seconds = (end - a.start + 1) / self.story.fps
+        need = chosen.length / seconds
+        nominal = self._nominal_speed(a, body)
+        if need > self.config.plan.max_speed_factor * nominal:
+            frames = int(math.ceil(chosen.length / nominal * self.story.fps))
+            self.diags.append(warning(
+                f"'{name}' must {a.action} at {need:.0f} units/s ({need / body.height:.1f} "
+                f"heights/s) to cover {chosen.length:.0f} units in {end - a.start + 1} frames",
+                a.time_span, f"a {a.action} is about {nominal:.0f} units/s: give it about "
+                f"{frames} frames" + ("" if a.action == "run" else ", or make it a run")))
+
+    # whole story ------------------------------------------------------------
+    def run(self) -> Plan:
+        for ch in self.story.characters:
+            here: tuple[int, int] | None = None
+            for a in self.story.timeline(ch.name):
+                here = self.statement(a, ch.name, here)
+        errors = [d for d in self.diags if d.severity == "error"]
+        if errors:
+            raise PlanError(sorted(self.diags, key=_pos))
+        doc = self.document()
+        return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
+                    tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)))
+
+    def document(self) -> pcal.Document:
+        names = [c.name for c in self.story.characters if self.story.timeline(c.name)]
+        ids = {n: i for i, n in enumerate(names, 1)}
+        subjects = tuple(pcal.Subject(ids[n], n, self.story.character(n).body) for n in names)
+        paths: list[pcal.Path] = []
+        order = sorted(self.plans, key=lambda p: (ids[p.subject], p.start_frame))
+        for sp in order:
+            paths.extend(self._paths(sp, ids[sp.subject]))
+        return pcal.Document(self.story.fps, subjects, tuple(paths),
+                             self.story.source.name, self._seed)
+
+    _seed: int = 0
+
+    def _paths(self, sp: StatementPlan, sid: int) -> list[pcal.Path]:
+        a = sp.action
+        params = _params(a)
+        pts = [self._point3(p) for p in sp.polyline]
+        if len(pts) == 1:
+            return [pcal.Path(sid, pts[0], pts[0], sp.start_frame, sp.end_frame, a.action,
+                              params)]
+        try:
+            frames = spread_frames(sp.polyline, sp.start_frame, sp.end_frame)
+        except FrameError as exc:
+            raise PlanError.at(a.time_span, str(exc), "give the statement more frames") from None
+        return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
+                for k, (f0, f1) in enumerate(frames)]
+
+    def _point3(self, xz: np.ndarray) -> tuple[float, float, float]:
+        x, z = float(xz[0]), float(xz[1])
+        cell = self.grid.to_cell(x, z)
+        y = float(self.grid.ground[cell]) if self.grid.inside(*cell) else 0.0
+        return (_round(x), _round(y), _round(z))
+
+
+def _round(v: float) -> float:
+    # a fixed precision keeps PCAL short and immune to float noise (-0.0 too)
+    return round(v, 4) + 0.0
+
+
+def _params(a: Action) -> tuple[tuple[str, pcal.ParamValue], ...]:
+    out: list[tuple[str, pcal.ParamValue]] = [("statement", float(a.index))]
+    if a.object:
+        out.append(("object", a.object))
+    if a.repeat != 1:
+        out.append(("repeat", float(a.repeat)))
+    if a.scale is not None:
+        out.append(("scale", a.scale))
+    if a.colour:
+        out.append(("colour", a.colour))
+    if a.transparency is not None:
+        out.append(("transparency", a.transparency))
+    for e in a.extra:
+        v = e.value
+        out.append((e.key, v.describe() if hasattr(v, "describe") else v))  # type: ignore[union-attr]
+    return tuple(out)
+
+
+def _pos(d: Diagnostic) -> tuple[int, int]:
+    return (d.span.line, d.span.col) if d.span else (1 << 30, 0)
+
+
+def plan_story(story: Story, config: Config = DEFAULT, seed: int = 0,
+               candidates: int | None = None, scene: Scene | None = None) -> Plan:
+    """Plan every statement of ``story``.  Raises :class:`PlanError` with all problems."""
+    scene = scene if scene is not None else load_story_scene(story, config)
+    p = _Planner(story, scene, config, seed, candidates)
+    p._seed = seed
+    return p.run()

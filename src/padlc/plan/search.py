@@ -1,0 +1,295 @@
+"""Grid A* (Algorithm 2), compiled with numba, and the multi-path loop.
+
+Glossary:
+
+- ``passable: (H, W) bool``; cells are flattened to ``idx = row * W + col``.
+- a path is ``(n, 2) int64`` cells (row, col) from start to goal inclusive.
+
+Two searches, both A* with an admissible, consistent heuristic, so both
+return shortest paths:
+
+- 4-connected, unit cost, Manhattan heuristic (the paper).  With unit costs the
+  key f = g + h takes only two values at a time (f and f + 2), so the open list
+  is two stacks instead of a heap.  Ties: the most recently generated node of
+  the lowest f is expanded first (depth-first among equals), which heads
+  straight for the goal on open ground; neighbours are generated in the fixed
+  order +x, +z, -x, -z.  Same input, same path.
+- 8-connected, costs 1 and sqrt(2), octile heuristic: a binary heap keyed
+  (f, -g, -sequence), i.e. lowest f, then deepest, then newest.  Diagonal moves
+  may not cut a blocked corner.
+
+Buffers are allocated once per grid size and reused; stale entries are
+recognised by a per-search generation stamp, so no array is cleared between
+searches (on 2048 x 2048 grids clearing costs more than an easy search).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _astar4(passable, h, w, start, goal, g, parent, seen, closed, gen, cur, nxt):  # pragma: no cover
+    gr, gc = goal // w, goal % w
+    seen[start] = gen
+    g[start] = 0
+    parent[start] = -1
+    f = abs(start // w - gr) + abs(start % w - gc)
+    ncur = 0
+    nnxt = 0
+    cur[ncur] = start
+    ncur += 1
+    while True:
+        if ncur == 0:
+            if nnxt == 0:
+                return -1
+            cur, nxt = nxt, cur
+            ncur, nnxt = nnxt, 0
+            f += 2
+        ncur -= 1
+        node = cur[ncur]
+        if closed[node] == gen:
+            continue
+        closed[node] = gen
+        if node == goal:
+            return g[node]
+        r, c = node // w, node % w
+        gn = g[node] + 1
+        for k in range(4):
+            if k == 0:
+                if c + 1 >= w:
+                    continue
+                nb = node + 1
+                dh = -1 if c < gc else 1
+            elif k == 1:
+                if r + 1 >= h:
+                    continue
+                nb = node + w
+                dh = -1 if r < gr else 1
+            elif k == 2:
+                if c == 0:
+                    continue
+                nb = node - 1
+                dh = -1 if c > gc else 1
+            else:
+                if r == 0:
+                    continue
+                nb = node - w
+                dh = -1 if r > gr else 1
+            if not passable[nb] or closed[nb] == gen:
+                continue
+            if seen[nb] == gen and g[nb] <= gn:
+                continue
+            seen[nb] = gen
+            g[nb] = gn
+            parent[nb] = node
+            if dh < 0:          # f unchanged: same bucket
+                cur[ncur] = nb
+                ncur += 1
+            else:               # f + 2
+                nxt[nnxt] = nb
+                nnxt += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_push(heap, n, f, g, seq, node):  # pragma: no cover
+    if n >= heap.shape[0]:
+        bigger = np.empty((heap.shape[0] * 2, 4), np.float64)
+        bigger[:n] = heap[:n]
+        heap = bigger
+    i = n
+    heap[i, 0], heap[i, 1], heap[i, 2], heap[i, 3] = f, -g, -seq, node
+    while i > 0:
+        p = (i - 1) // 2
+        if (heap[p, 0], heap[p, 1], heap[p, 2]) <= (heap[i, 0], heap[i, 1], heap[i, 2]):
+            break
+        for j in range(4):
+            heap[p, j], heap[i, j] = heap[i, j], heap[p, j]
+        i = p
+    return heap, n + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_pop(heap, n):  # pragma: no cover
+    node = int(heap[0, 3])
+    n -= 1
+    for j in range(4):
+        heap[0, j] = heap[n, j]
+    i = 0
+    while True:
+        a, b, m = 2 * i + 1, 2 * i + 2, i
+        if a < n and (heap[a, 0], heap[a, 1], heap[a, 2]) < (heap[m, 0], heap[m, 1], heap[m, 2]):
+            m = a
+        if b < n and (heap[b, 0], heap[b, 1], heap[b, 2]) < (heap[m, 0], heap[m, 1], heap[m, 2]):
+            m = b
+        if m == i:
+            break
+        for j in range(4):
+            heap[m, j], heap[i, j] = heap[i, j], heap[m, j]
+        i = m
+    return node, n
+
+
+@numba.njit(cache=True, nogil=True)
+def _astar8(passable, h, w, start, goal, gf, parent, seen, closed, gen, heap):  # pragma: no cover
+    sqrt2 = 1.4142135623730951
+    gr, gc = goal // w, goal % w
+    seen[start] = gen
+    gf[start] = 0.0
+    parent[start] = -1
+    dr, dc = abs(start // w - gr), abs(start % w - gc)
+    hs = max(dr, dc) + (sqrt2 - 1.0) * min(dr, dc)
+    heap, n = _heap_push(heap, 0, hs, 0.0, 0, start)
+    seq = 1
+    while n > 0:
+        node, n = _heap_pop(heap, n)
+        if closed[node] == gen:
+            continue
+        closed[node] = gen
+        if node == goal:
+            return gf[node], heap
+        r, c = node // w, node % w
+        for k in range(8):
+            dr = (0, 1, 0, -1, 1, 1, -1, -1)[k]
+            dc = (1, 0, -1, 0, 1, -1, -1, 1)[k]
+            rr, cc = r + dr, c + dc
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if not passable[nb] or closed[nb] == gen:
+                continue
+            if k >= 4 and (not passable[r * w + cc] or not passable[rr * w + c]):
+                continue    # no corner cutting
+            gn = gf[node] + (1.0 if k < 4 else sqrt2)
+            if seen[nb] == gen and gf[nb] <= gn + 1e-12:
+                continue
+            seen[nb] = gen
+            gf[nb] = gn
+            parent[nb] = node
+            ar, ac = abs(rr - gr), abs(cc - gc)
+            hn = max(ar, ac) + (sqrt2 - 1.0) * min(ar, ac)
+            heap, n = _heap_push(heap, n, gn + hn, gn, seq, nb)
+            seq += 1
+    return -1.0, heap
+
+
+@numba.njit(cache=True, nogil=True)
+def _trace(parent, goal, w):  # pragma: no cover
+    n = 0
+    node = goal
+    while node != -1:
+        n += 1
+        node = parent[node]
+    out = np.empty((n, 2), np.int64)
+    node = goal
+    for i in range(n - 1, -1, -1):
+        out[i, 0] = node // w
+        out[i, 1] = node % w
+        node = parent[node]
+    return out
+
+
+class Searcher:
+    """Reusable A* buffers for one grid size."""
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        h, w = shape
+        n = h * w
+        self.shape = (h, w)
+        self.g = np.zeros(n, np.int32)
+        self.gf = np.zeros(n, np.float64)
+        self.parent = np.zeros(n, np.int32)
+        self.seen = np.zeros(n, np.int32)
+        self.closed = np.zeros(n, np.int32)
+        self.cur = np.zeros(n, np.int32)
+        self.nxt = np.zeros(n, np.int32)
+        self.heap = np.zeros((1024, 4), np.float64)
+        self.gen = 0
+
+    def search(self, passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+               connectivity: int = 4) -> np.ndarray | None:
+        """A shortest path ``(n, 2)`` from ``start`` to ``goal`` over ``passable (H, W)``
+        (start and goal are used even if not passable), or None."""
+        h, w = self.shape
+        flat = np.ascontiguousarray(passable, dtype=np.bool_).reshape(-1)
+        s, t = start[0] * w + start[1], goal[0] * w + goal[1]
+        if s == t:
+            return np.array([start], np.int64)
+        keep = flat[s], flat[t]
+        flat = flat.copy() if not (keep[0] and keep[1]) else flat
+        flat[s] = flat[t] = True
+        self.gen += 1
+        if self.gen >= 2**31 - 2:
+            self.seen[:] = 0
+            self.closed[:] = 0
+            self.gen = 1
+        if connectivity == 4:
+            cost = _astar4(flat, h, w, s, t, self.g, self.parent, self.seen, self.closed,
+                           self.gen, self.cur, self.nxt)
+            found = cost >= 0
+        elif connectivity == 8:
+            costf, self.heap = _astar8(flat, h, w, s, t, self.gf, self.parent, self.seen,
+                                       self.closed, self.gen, self.heap)
+            found = costf >= 0
+        else:
+            raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
+        if not found:
+            return None
+        return _trace(self.parent, t, w)  # type: ignore[no-any-return]
+
+
+def path_cost(path: np.ndarray) -> float:
+    """Length of a cell path: 1 per straight move, sqrt(2) per diagonal one."""
+    d = np.abs(np.diff(path, axis=0)).sum(axis=1)
+    return float(np.sum(np.where(d == 2, _SQRT2, 1.0))) if len(d) else 0.0
+
+
+def _block_around(work: np.ndarray, path: np.ndarray, spread: int,
+                  start: tuple[int, int], goal: tuple[int, int]) -> None:
+    """Also block the cells within ``spread`` cells of ``path``, except near the
+    start and goal (so the next candidate can still leave and arrive)."""
+    from scipy import ndimage
+
+    h, w = work.shape
+    r0, c0 = np.maximum(path.min(axis=0) - spread, 0)
+    r1, c1 = np.minimum(path.max(axis=0) + spread + 1, (h, w))
+    win = np.zeros((r1 - r0, c1 - c0), bool)
+    win[path[:, 0] - r0, path[:, 1] - c0] = True
+    y, x = np.ogrid[-spread:spread + 1, -spread:spread + 1]
+    band = ndimage.binary_dilation(win, structure=x * x + y * y <= spread * spread)
+    rr, cc = np.ogrid[r0:r1, c0:c1]
+    for er, ec in (start, goal):
+        band &= (rr - er) ** 2 + (cc - ec) ** 2 > (spread + 1) ** 2
+    work[r0:r1, c0:c1] &= ~band
+
+
+def multi_path(passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+               n: int, connectivity: int = 4, searcher: Searcher | None = None,
+               spread: int = 0) -> list[np.ndarray]:
+    """Algorithm 2: up to ``n`` candidate paths; each search after the first runs
+    with the cells of the earlier candidates impassable (start and goal
+    excepted).  Fewer than ``n`` is a normal outcome.
+
+    ``spread > 0`` (padlc's option, not the paper's) also blocks a band of that
+    many cells around earlier candidates, so that the next one takes a really
+    different route instead of running alongside in the next row of cells.
+    """
+    searcher = searcher or Searcher(passable.shape)
+    work = np.array(passable, dtype=np.bool_, copy=True)
+    out: list[np.ndarray] = []
+    for _ in range(n):
+        p = searcher.search(work, start, goal, connectivity)
+        if p is None:
+            break
+        out.append(p)
+        if len(p) <= 2:     # start next to goal: no disjoint alternative exists
+            break
+        work[p[1:-1, 0], p[1:-1, 1]] = False
+        if spread > 0:
+            _block_around(work, p[1:-1], spread, start, goal)
+    return out

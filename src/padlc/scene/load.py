@@ -1,0 +1,285 @@
+"""Loading scenes: a TOML scene description or any mesh file trimesh reads.
+
+Which mesh objects are terrain (walkable ground) is decided, in this order, by:
+
+1. glTF extras on the node or its mesh: ``"padlc_kind": "terrain"`` or ``"obstacle"``;
+2. the object's name matching one of ``SceneConfig.terrain_patterns``
+   (shell patterns, default ``ground*``, ``terrain*``, ``floor*``);
+3. shape: an object that is flat (vertical extent at most ``flat_ratio`` of its
+   smaller horizontal extent) and covers at least ``cover_ratio`` of the
+   scene's footprint is a ground plane;
+4. anything else is an obstacle.
+
+An object's front is its local +Z after its transform (glTF convention), unless
+extras give ``"padlc_front": "-z"`` (or ``+x``, ``-x``, ``+z``).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import DEFAULT, Config
+from ..errors import SceneError
+from .catalog import SCENE_SUFFIXES, read_toml
+from .model import Circle, Footprint, Kind, Rect, Scene, SceneObject, axes_from_yaw
+
+_AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
+
+
+def load_scene(path: str | Path, display: str | None = None, config: Config = DEFAULT) -> Scene:
+    """Read the scene at ``path``; errors name the file (and line, for TOML)."""
+    path = Path(path)
+    display = display or str(path)
+    if not path.is_file():
+        raise SceneError.in_file(display, None, "no such scene file")
+    suffix = path.suffix.lower()
+    if suffix not in SCENE_SUFFIXES:
+        raise SceneError.in_file(display, None, f"unknown scene format '{path.suffix}' "
+                                 f"(padlc reads {', '.join(SCENE_SUFFIXES)})")
+    if suffix == ".toml":
+        objects = _from_toml(path, display, config)
+    else:
+        objects = _from_mesh_file(path, display, config)
+    names = [o.name for o in objects]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise SceneError.in_file(display, None, f"object names must be unique: {', '.join(dup)}")
+    return Scene(display, tuple(objects))
+
+
+# footprints -------------------------------------------------------------------
+
+def footprint_of(points: np.ndarray, yaw: float) -> Footprint:
+    """The smaller-area footprint (Algorithm 1, step 1) of world points ``(n, 3)``.
+
+    The box is aligned with the object's own axes (``yaw``); the cylinder is
+    vertical, its circle the minimum bounding circle of the points' XZ.
+    """
+    import shapely
+
+    xz = points[:, [0, 2]]
+    front, left = axes_from_yaw(yaw)
+    u = xz @ np.array(left)
+    v = xz @ np.array(front)
+    cu, cv = (u.min() + u.max()) / 2, (v.min() + v.max()) / 2
+    center = cu * np.array(left) + cv * np.array(front)
+    rect = Rect((float(center[0]), float(center[1])),
+                (float(u.max() - u.min()) / 2, float(v.max() - v.min()) / 2), yaw)
+    hull = shapely.MultiPoint(xz).convex_hull
+    circ = shapely.minimum_bounding_circle(hull)
+    c = circ.centroid
+    radius = float(shapely.minimum_bounding_radius(hull))
+    circle = Circle((float(c.x), float(c.y)), radius)
+    return circle if circle.area < rect.area else rect
+
+
+def _yaw_of(T: np.ndarray) -> float:
+    """Yaw of a 4x4 transform: the heading of its local +Z projected on XZ."""
+    z = T[:3, 2]
+    if abs(z[0]) + abs(z[2]) < 1e-12:       # +Z points straight up/down: use +X
+        x = T[:3, 0]
+        return math.atan2(-x[2], x[0])
+    return math.atan2(z[0], z[2])
+
+
+def _object(name: str, kind: Kind, mesh: Any, yaw: float, origin: str) -> SceneObject:
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) == 0:
+        raise SceneError.in_file(origin, None, f"object '{name}' has no vertices")
+    fp = footprint_of(v, yaw)
+    front, left = axes_from_yaw(yaw)
+    tris = np.asarray(mesh.triangles, dtype=np.float64) if kind == "terrain" else None
+    return SceneObject(name, kind, fp, float(v[:, 1].min()), float(v[:, 1].max()),
+                       front, left, origin, tris)
+
+
+# TOML scene descriptions -------------------------------------------------------
+
+def _object_lines(text: str) -> list[int]:
+    return [i for i, line in enumerate(text.splitlines(), 1)
+            if re.match(r"\s*\[\[\s*object\s*\]\]", line)]
+
+
+def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
+    import trimesh
+
+    data = read_toml(path, display)
+    lines = _object_lines(path.read_text(encoding="utf-8"))
+    raw = data.get("object", [])
+    if not isinstance(raw, list):
+        raise SceneError.in_file(display, None, "'object' must be an array of tables ([[object]])")
+    out = []
+    for i, o in enumerate(raw):
+        line = lines[i] if i < len(lines) else None
+        where = f"{display}:{line}" if line else display
+        spec = _Spec(o, where)
+        name = spec.string("name")
+        kind = spec.choice("kind", ("obstacle", "terrain"), "obstacle")
+        pos = spec.vector("position", (0.0, 0.0, 0.0))
+        yaw = math.radians(spec.number("yaw", 0.0))
+        scale = spec.scale()
+        front = spec.choice("front", tuple(_AXES), "+z")
+        shape = spec.choice("shape", ("box", "cylinder", "mesh"), "box")
+        if shape == "box":
+            size = spec.vector("size", None, positive=True)
+            mesh = trimesh.creation.box(extents=size)
+            mesh.apply_translation([0, size[1] / 2, 0])
+        elif shape == "cylinder":
+            r, h = spec.number("radius", None, True), spec.number("height", None, True)
+            mesh = trimesh.creation.cylinder(radius=r, height=h, sections=64)
+            # trimesh's cylinder runs along +Z around the origin: stand it up on its base
+            mesh.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+            mesh.apply_translation([0, h / 2, 0])
+        else:
+            file = path.parent / spec.string("file")
+            try:
+                mesh = trimesh.load(str(file), force="mesh")
+            except Exception as exc:
+                raise SceneError.in_file(where, None, f"object '{name}': cannot load mesh "
+                                         f"'{file}': {exc}") from None
+        T = trimesh.transformations.rotation_matrix(yaw, [0, 1, 0])
+        T[:3, :3] = T[:3, :3] @ np.diag(scale)
+        T[:3, 3] = pos
+        mesh = mesh.copy()
+        mesh.apply_transform(T)
+        obj = _object(name, kind, mesh, yaw, where)
+        if shape == "cylinder":   # exact circle, not the 64-gon's bounding circle
+            obj = _replace_fp(obj, Circle((pos[0], pos[2]), r * max(scale[0], scale[2])))
+        if front != "+z":
+            f, left = axes_from_yaw(yaw + _AXES[front])
+            obj = SceneObject(obj.name, obj.kind, obj.footprint, obj.y_min, obj.y_max, f, left,
+                              obj.origin, obj.triangles)
+        out.append(obj)
+    return out
+
+
+def _replace_fp(o: SceneObject, fp: Footprint) -> SceneObject:
+    return SceneObject(o.name, o.kind, fp, o.y_min, o.y_max, o.front, o.left, o.origin,
+                       o.triangles)
+
+
+class _Spec:
+    """Typed access to one ``[[object]]`` table, with errors naming file:line."""
+
+    def __init__(self, table: Any, where: str) -> None:
+        if not isinstance(table, dict):
+            raise SceneError.in_file(where, None, "an object must be a table")
+        self.t, self.where = table, where
+        self.name = table.get("name", "?")
+
+    def fail(self, msg: str) -> SceneError:
+        return SceneError.in_file(self.where, None, f"object '{self.name}': {msg}")
+
+    def string(self, key: str) -> str:
+        v = self.t.get(key)
+        if not isinstance(v, str) or not v:
+            raise self.fail(f"'{key}' must be a non-empty string")
+        return v
+
+    def number(self, key: str, default: float | None, positive: bool = False) -> float:
+        v = self.t.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or (positive and v <= 0):
+            raise self.fail(f"'{key}' must be a {'positive ' if positive else ''}number")
+        return float(v)
+
+    def vector(self, key: str, default: tuple[float, float, float] | None,
+               positive: bool = False) -> tuple[float, float, float]:
+        v = self.t.get(key, default)
+        ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+            and (not positive or c > 0) for c in v)
+        if not ok:
+            raise self.fail(f"'{key}' must be [x, y, z]" + (" with positive numbers"
+                                                           if positive else ""))
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    def scale(self) -> tuple[float, float, float]:
+        v = self.t.get("scale", 1.0)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = [v, v, v]
+        self.t = {**self.t, "scale": v}
+        return self.vector("scale", None, positive=True)
+
+    def choice(self, key: str, options: tuple[str, ...], default: str) -> str:
+        v = self.t.get(key, default)
+        if v not in options:
+            raise self.fail(f"'{key}' must be one of {', '.join(options)}, not {v!r}")
+        return str(v)
+
+
+# mesh files --------------------------------------------------------------------
+
+def _meta(scene: Any, node: str, geom: Any) -> dict[str, Any]:
+    meta: dict[str, Any] = {}
+    meta.update(getattr(geom, "metadata", None) or {})
+    data = scene.graph.transforms.node_data.get(node, {})
+    meta.update(data.get("metadata") or {})
+    extras = meta.get("extras")
+    if isinstance(extras, dict):
+        meta.update(extras)
+    return meta
+
+
+def _from_mesh_file(path: Path, display: str, config: Config) -> list[SceneObject]:
+    import trimesh
+
+    opts = config.scene
+    kwargs: dict[str, Any] = {"split_objects": True} if path.suffix.lower() == ".obj" else {}
+    try:
+        scene: Any = trimesh.load(str(path), force="scene", **kwargs)
+    except Exception as exc:  # trimesh raises many kinds of exception on bad files
+        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
+    up = np.eye(4)
+    if opts.up == "z":      # Z-up source: (x, y, z) -> (x, z, -y)
+        up = trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0])
+    items = []
+    for node in scene.graph.nodes_geometry:
+        T, gname = scene.graph[node]
+        geom = scene.geometry[gname]
+        if not hasattr(geom, "triangles") or len(geom.vertices) == 0:
+            continue
+        mesh = geom.copy()
+        W = up @ T
+        mesh.apply_transform(W)
+        meta = _meta(scene, node, geom)
+        items.append((str(node), mesh, _yaw_of(W), meta))
+    if not items:
+        raise SceneError.in_file(display, None, "the scene has no objects with geometry")
+    # scene footprint, for the "flat and wide" ground rule
+    allv = np.concatenate([m.vertices for _, m, _, _ in items])
+    span = np.ptp(allv[:, [0, 2]], axis=0)
+    scene_area = max(float(span[0] * span[1]), 1e-12)
+    out = []
+    for name, mesh, yaw, meta in items:
+        kind = _kind_of(name, mesh, meta, scene_area, config)
+        front = meta.get("padlc_front", "+z")
+        if front not in _AXES:
+            raise SceneError.in_file(display, None, f"object '{name}': padlc_front must be "
+                                     f"one of {', '.join(_AXES)}")
+        obj = _object(name, kind, mesh, yaw, f"{display} node '{name}'")
+        if front != "+z":
+            f, left = axes_from_yaw(yaw + _AXES[front])
+            obj = SceneObject(obj.name, obj.kind, obj.footprint, obj.y_min, obj.y_max, f,
+                              left, obj.origin, obj.triangles)
+        out.append(obj)
+    return out
+
+
+def _kind_of(name: str, mesh: Any, meta: dict[str, Any], scene_area: float,
+             config: Config) -> Kind:
+    k = meta.get("padlc_kind")
+    if k in ("terrain", "obstacle"):
+        return k  # type: ignore[no-any-return]
+    if any(fnmatch.fnmatchcase(name.lower(), p.lower()) for p in config.scene.terrain_patterns):
+        return "terrain"
+    ext = np.ptp(np.asarray(mesh.vertices), axis=0)
+    flat = ext[1] <= config.scene.flat_ratio * max(min(ext[0], ext[2]), 1e-12)
+    wide = ext[0] * ext[2] >= config.scene.cover_ratio * scene_area
+    return "terrain" if flat and wide else "obstacle"
