@@ -15,6 +15,7 @@ from padlc.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "village.padl"
+EXAMPLES = sorted((ROOT / "examples").glob("*.padl"))
 GOLDEN_PCAL = ROOT / "tests" / "golden" / "pcal" / "village.pcal"
 
 
@@ -26,23 +27,60 @@ def run(*args: str) -> tuple[int, str]:
 def test_check_example() -> None:
     code, out = run("check", str(EXAMPLE))
     assert code == 0, out
-    assert "statements (5)" in out and "objects referenced (5)" in out
+    assert "statements (6)" in out and "objects referenced (4)" in out
+    assert "resolved positions" in out and "units from the back face of 'houseA'" in out
 
 
 def test_default_command_is_compile(tmp_path: Path) -> None:
-    # Until the planner lands, compile says so plainly and writes nothing.
     out_file = tmp_path / "out.pcal"
     code, out = run(str(EXAMPLE), "-o", str(out_file))
-    assert code == 1
-    assert "planning is not available yet" in out
-    assert not out_file.exists()
-    code, out2 = run("compile", str(EXAMPLE), "-o", str(out_file))
-    assert (code, out2) == (1, out)
+    assert code == 0, out
+    doc = pcal.read(str(out_file))
+    assert [s.name for s in doc.subjects] == ["alice", "bob"]
+    assert doc.frame_count == 391
+    out2 = tmp_path / "again.pcal"
+    code, _ = run("compile", str(EXAMPLE), "-o", str(out2))
+    assert code == 0
+    assert out2.read_bytes() == out_file.read_bytes()          # deterministic
 
 
 def test_default_command_with_options_first(tmp_path: Path) -> None:
     code, out = run("-o", str(tmp_path / "x.pcal"), str(EXAMPLE))
-    assert code == 1 and "planning is not available yet" in out
+    assert code == 0, out
+    assert (tmp_path / "x.pcal").is_file()
+
+
+def test_compile_to_stdout_json_and_explain(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "padlc", str(EXAMPLE), "-o", "-", "--format",
+                        "json", "--explain", "-q"], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    assert pcal.loads(r.stdout).subjects[0].name == "alice"
+    assert "cand  A* moves" in r.stderr and "chosen" in r.stderr
+
+
+def test_seed_changes_only_ties(tmp_path: Path) -> None:
+    outs = []
+    for seed in (0, 0, 1):
+        f = tmp_path / f"s{len(outs)}.pcal"
+        code, out = run(str(EXAMPLE), "-o", str(f), "--seed", str(seed))
+        assert code == 0, out
+        outs.append(f.read_text(encoding="utf-8"))
+    assert outs[0] == outs[1]
+    assert "seed 1." in outs[2]
+
+
+def test_plot_suffix_is_a_usage_error(tmp_path: Path) -> None:
+    code, out = run(str(EXAMPLE), "-o", str(tmp_path / "x.pcal"), "--plot",
+                    str(tmp_path / "m.jpg"))
+    assert code == 2 and ".png or .svg" in out
+    assert not (tmp_path / "x.pcal").exists()
+
+
+@pytest.mark.parametrize("story", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_compiles(story: Path, tmp_path: Path) -> None:
+    code, out = run(str(story), "-o", str(tmp_path / "out.pcal"))
+    assert code == 0, out
+    assert "error" not in out
 
 
 def test_mistyped_subcommand_is_a_usage_error() -> None:
@@ -99,7 +137,7 @@ def test_python_dash_m_and_console_script() -> None:
     r = subprocess.run([sys.executable, "-m", "padlc", "check", str(EXAMPLE)],
                        capture_output=True, text=True, env=env, check=False)
     assert r.returncode == 0, r.stderr
-    assert "statements (5)" in r.stdout
+    assert "statements (6)" in r.stdout
     r = subprocess.run([sys.executable, "-m", "padlc", "--version"], capture_output=True,
                        text=True, check=False)
     assert r.returncode == 0 and r.stdout.startswith("padlc, version ")

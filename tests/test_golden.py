@@ -77,3 +77,17 @@ def test_pcal_errors(doc: Path, monkeypatch: pytest.MonkeyPatch, update_golden: 
     assert code == 1, out
     assert "Traceback" not in out
     _compare(doc.with_suffix(".err"), out, update_golden)
+
+
+PLAN = sorted((GOLDEN / "plan").glob("*.padl"))
+
+
+@pytest.mark.parametrize("story", PLAN, ids=lambda p: p.stem)
+def test_compile_output(story: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                        update_golden: bool) -> None:
+    """PADL -> PCAL on the golden scenes, with the terminal output of --explain."""
+    out_file = tmp_path / "out.pcal"
+    code, out = _run(story.parent, [story.name, "-o", str(out_file), "--explain"], monkeypatch)
+    assert code == 0, out
+    _compare(story.with_suffix(".out"), out, update_golden)
+    _compare(story.with_suffix(".pcal"), out_file.read_text(encoding="utf-8"), update_golden)

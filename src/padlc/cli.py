@@ -11,6 +11,7 @@ import functools
 import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, TypeVar
@@ -18,6 +19,7 @@ from typing import Any, TypeVar
 import click
 
 from . import pcal as pcal_format
+from .config import DEFAULT, Config
 from .errors import Diagnostic, PadlcError
 from .fileio import check_writable, write_text
 from .padl import read_story
@@ -100,6 +102,36 @@ story_arg = click.argument("story", type=click.Path(dir_okay=False, path_type=st
 quiet_opt = click.option("-q", "--quiet", is_flag=True, help="Do not print warnings.")
 
 
+def scene_options(fn: F) -> F:
+    """Options that change how the scene is read and rasterised."""
+    fn = click.option("--cell", type=click.FloatRange(min=0, min_open=True), default=None,
+                      help="Grid cell size in scene units (default 1, as in the paper).")(fn)
+    fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
+                      help="Up axis of mesh scenes (glTF is y; default y).")(fn)
+    fn = click.option("--terrain-pattern", "terrain", multiple=True, metavar="GLOB",
+                      help="Names of walkable terrain objects in mesh scenes (repeatable; "
+                      "default ground*, terrain*, floor*).")(fn)
+    return fn
+
+
+def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
+            candidates: int | None = None, octile: bool = False) -> Config:
+    cfg = DEFAULT
+    plan = cfg.plan
+    if cell is not None:
+        plan = replace(plan, cell=cell)
+    if candidates is not None:
+        plan = replace(plan, candidates=candidates)
+    if octile:
+        plan = replace(plan, connectivity=8)
+    scene = cfg.scene
+    if up is not None:
+        scene = replace(scene, up=up)
+    if terrain:
+        scene = replace(scene, terrain_patterns=tuple(terrain))
+    return replace(cfg, plan=plan, scene=scene)
+
+
 @cli.command("compile")
 @story_arg
 @click.option("-o", "--output", required=True, metavar="OUT",
@@ -108,28 +140,57 @@ quiet_opt = click.option("-q", "--quiet", is_flag=True, help="Do not print warni
               show_default=True, help="Output format.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the planner's tie-breaking between equal candidates.")
+@click.option("--candidates", "-n", type=click.IntRange(min=1, max=64), default=None,
+              help="Candidate paths per statement (multi-path A*; default 3).")
+@click.option("--octile", is_flag=True, help="8-connected search with diagonal moves.")
+@click.option("--explain", is_flag=True, help="Print the candidate table of each statement.")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
+              help="Draw the grid, candidates and chosen paths to MAP (.png or .svg).")
+@scene_options
 @quiet_opt
 @user_errors
-def compile_cmd(story: str, output: str, fmt: str, seed: int, quiet: bool) -> None:
+def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
+                octile: bool, explain: bool, plot: str | None, cell: float | None,
+                up: str | None, terrain: tuple[str, ...], quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
+    if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
+        raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
     check_writable(output)
-    checked = read_story(story)
+    if plot is not None:
+        check_writable(plot)
+    config = _config(cell, up, terrain, candidates, octile)
+    checked = read_story(story, config)
     _print_warnings(checked.warnings, quiet)
-    raise PadlcError(Diagnostic(
-        "error", "planning is not available yet in this version of padlc; "
-        "nothing was written", None,
-        f"'padlc check {story}' shows what the story says", story))
+    from .plan import plan_story
+
+    plan = plan_story(checked, config, seed)
+    _print_warnings(plan.warnings[len(checked.warnings):], quiet)
+    write_text(output, pcal_format.dumps(plan.document, fmt))  # type: ignore[arg-type]
+    if explain:
+        from .plan.report import explain as explain_text
+        click.echo(explain_text(plan), nl=False, err=output == "-")
+    if plot is not None:
+        from .plan.plot import plot_plan
+        plot_plan(plan, plot)
 
 
 @cli.command("check")
 @story_arg
+@scene_options
 @quiet_opt
 @user_errors
-def check_cmd(story: str, quiet: bool) -> None:
-    """Parse and check STORY; print what it understood, without planning."""
-    checked = read_story(story)
+def check_cmd(story: str, cell: float | None, up: str | None, terrain: tuple[str, ...],
+              quiet: bool) -> None:
+    """Parse and check STORY; print what it understood and how each position
+    resolves in the scene, without planning paths."""
+    config = _config(cell, up, terrain)
+    checked = read_story(story, config)
     _print_warnings(checked.warnings, quiet)
-    click.echo(describe(checked), nl=False)
+    from .plan.planner import load_story_scene
+    from .plan.report import resolutions
+
+    resolved = resolutions(checked, load_story_scene(checked, config), config)
+    click.echo(describe(checked, resolved), nl=False)
 
 
 @cli.command("pcal")

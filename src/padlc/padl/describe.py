@@ -48,7 +48,7 @@ def _table(rows: list[list[str]], indent: str = "  ") -> list[str]:
             for r in rows]
 
 
-def describe(story: Story) -> str:
+def describe(story: Story, resolved: dict[int, list[str]] | None = None) -> str:
     """The human-readable summary of ``story`` (stable: golden tests compare it)."""
     out = [f"story {story.source.name}"]
     if story.scene is not None:
@@ -80,6 +80,10 @@ def describe(story: Story) -> str:
         if acts:
             tl.append([c.name, ", ".join(f"{a.frames()} {a.action}" for a in acts)])
     out += _table(tl) if tl else []
+    if resolved:
+        out.append("resolved positions")
+        rows = [[str(i), line] for i, lines in sorted(resolved.items()) for line in lines]
+        out += _table(rows) if rows else []
     objs = story.objects_referenced()
     out.append(f"objects referenced ({len(objs)})" + (": " + ", ".join(objs) if objs else ""))
     return "\n".join(out) + "\n"

@@ -103,7 +103,7 @@ def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Cor
     """Algorithm 3 on one candidate ``path (n, 2)`` (from A* over MIN cells)."""
     clear = grid.clearance
     fit_max, fit_rot, fit_min = grid.fits(poses.max), grid.fits(poses.rot), grid.fits(poses.min)
-    cells = [tuple(int(v) for v in p) for p in path]
+    cells = [(int(p[0]), int(p[1])) for p in path]
     start, goal = cells[0], cells[-1]
     kept: list[tuple[int, int]] = [start]
     jump: list[tuple[int, int]] = []
@@ -145,7 +145,7 @@ def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Cor
         if seg is None:                 # cannot reconnect: stop at a
             terminal = a
             break
-        joined.extend(tuple(int(v) for v in c) for c in seg[1:])
+        joined.extend((int(c[0]), int(c[1])) for c in seg[1:])
     joined = _without_loops(joined)
     reached = joined[-1] == goal and terminal is None
     jset = set(joined)

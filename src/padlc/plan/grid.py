@@ -179,7 +179,7 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
     cell = pc.cell
     terrain = [o for o in scene.objects if o.kind == "terrain"]
     xs0, zs0, xs1, zs1 = scene.bounds()
-    if extra_points is not None and len(extra_points):
+    if extra_points is not None and len(extra_points) and not terrain:
         pts = np.asarray(extra_points, dtype=np.float64)
         if scene.objects:
             xs0, zs0 = min(xs0, pts[:, 0].min()), min(zs0, pts[:, 1].min())

@@ -28,7 +28,7 @@ from ..scene.load import load_scene
 from ..scene.model import Scene
 from .correct import Poses, correct, straighten
 from .grid import Grid, build_grid
-from .resolve import Resolved, Resolver
+from .resolve import Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
 from .timing import FrameError, spread_frames
@@ -88,10 +88,13 @@ class _Planner:
         self.searcher = Searcher(self.grid.shape)
         self.diags: list[Diagnostic] = []
         self.plans: list[StatementPlan] = []
+        self.exact: dict[tuple[int, int], tuple[float, float]] = {}
 
     # positions ------------------------------------------------------------
     def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float]
               ) -> tuple[int, int] | None:
+        """The cell of ``pos``; an absolute position's exact point is remembered in
+        ``self.exact`` so that paths start and end exactly where the story says."""
         if isinstance(pos, RelativeTo) and self.story.scene is None:
             self.diags.append(error(f"'{pos.describe()}' needs a scene to resolve",
                                     pos.span, 'declare one: scene "village.toml".'))
@@ -101,6 +104,8 @@ class _Planner:
             self.diags.append(r)
             return None
         if offset == (0.0, 0.0):
+            if isinstance(pos, Absolute):
+                self.exact[r.cell] = (r.point[0], r.point[2])
             return r.cell
         x, _, z = r.point
         cell = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
@@ -121,7 +126,7 @@ class _Planner:
         if a.target is None:
             end = a.end if a.end is not None else \
                 a.start + max(int(round(self.config.plan.idle_seconds * self.story.fps)), 1) - 1
-            pt = self.grid.cells_to_world(np.array([start]))
+            pt = self._ends(self.grid.cells_to_world(np.array([start])), start, None)
             self.plans.append(StatementPlan(a, name, start, None, (), None, pt, a.start, end))
             return start
         goal = self.place(a.target, body, poses, offset)
@@ -130,6 +135,7 @@ class _Planner:
         chosen, cands = self.route(a, name, start, goal, poses)
         poly = chosen.polyline if chosen is not None else self.grid.cells_to_world(
             np.array([start]))
+        poly = self._ends(poly, start, goal if chosen is not None and chosen.reached else None)
         end = a.end if a.end is not None else self._natural_end(a, body, chosen)
         self._check_speed(a, name, body, chosen, end)
         self.plans.append(StatementPlan(a, name, start, goal, tuple(cands), chosen, poly,
@@ -138,6 +144,17 @@ class _Planner:
             return start
         last = chosen.cells[-1]
         return (int(last[0]), int(last[1]))
+
+    def _ends(self, poly: np.ndarray, start: tuple[int, int], goal: tuple[int, int] | None
+              ) -> np.ndarray:
+        """Replace cell centres at the ends by the story's exact absolute points
+        (they lie in the same cells, so clearance holds to within half a cell)."""
+        poly = np.array(poly, np.float64, copy=True)
+        if start in self.exact:
+            poly[0] = self.exact[start]
+        if goal is not None and goal in self.exact and len(poly) > 1:
+            poly[-1] = self.exact[goal]
+        return poly
 
     def route(self, a: Action, name: str, start: tuple[int, int], goal: tuple[int, int],
               poses: Poses) -> tuple[Candidate | None, list[Candidate]]:
@@ -300,7 +317,9 @@ def _params(a: Action) -> tuple[tuple[str, pcal.ParamValue], ...]:
         out.append(("transparency", a.transparency))
     for e in a.extra:
         v = e.value
-        out.append((e.key, v.describe() if hasattr(v, "describe") else v))  # type: ignore[union-attr]
+        if isinstance(v, tuple) and len(v) != 3:
+            v = " ".join(f"{c:g}" for c in v)      # PCAL vectors have 3 numbers
+        out.append((e.key, v.describe() if hasattr(v, "describe") else v))  # type: ignore[union-attr, arg-type]
     return tuple(out)
 
 

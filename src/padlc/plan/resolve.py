@@ -32,6 +32,11 @@ _FACE = {Relation.IN_FRONT_OF: "front face", Relation.BEHIND_OF: "back face",
          Relation.ON_TOP_OF: "top"}
 
 
+_WORDS = {Relation.IN_FRONT_OF: "in front of", Relation.BEHIND_OF: "behind",
+          Relation.ON_LEFT_OF: "on the left of", Relation.ON_RIGHT_OF: "on the right of",
+          Relation.ON_TOP_OF: "on top of"}
+
+
 @dataclass(frozen=True, slots=True)
 class Resolved:
     cell: tuple[int, int]
@@ -98,13 +103,15 @@ class Resolver:
                 return error(f"{pos.describe()} is outside the scene", pos.span,
                              self._alt(ok, x, z))
             if not ok[cell]:
-                what = "inside an obstacle" if g.blocked[cell] else \
-                    "too close to an obstacle for the character to stand"
-                name = self._owner_name(cell)
-                if name:
-                    what = f"inside '{name}'" if g.blocked[cell] else f"too close to '{name}'"
+                if g.owner[cell] == -2:
+                    what = "off the scene's ground"
+                elif g.blocked[cell]:
+                    what = f"inside '{self._owner_name(cell)}'"
+                else:
+                    what = f"too close to {self._nearest_owner(cell)} for the character " \
+                        "to stand"
                 return error(f"{pos.describe()} is {what}", pos.span, self._alt(ok, x, z))
-            return Resolved(cell, self.point(cell), f"cell {cell}")
+            return Resolved(cell, (x, float(g.ground[cell]), z), f"cell {cell}")
         assert isinstance(pos, RelativeTo)
         try:
             obj = self.scene.object(pos.object)
@@ -122,11 +129,12 @@ class Resolver:
         cos_lim = math.cos(math.radians(self.config.plan.sector_degrees))
         r = np.hypot(X, Z)
         in_sector = (X * d[0] + Z * d[1]) >= cos_lim * r
-        cell = self.nearest(ok & in_sector, wx, wz)
-        if cell is None:
-            return error(f"no free place {pos.relation.value.replace('_', ' ')} "
-                         f"'{obj.name}' where the character can stand", pos.span,
+        found = self.nearest(ok & in_sector, wx, wz)
+        if found is None:
+            return error(f"no free place {_WORDS[pos.relation]} '{obj.name}' where the "
+                         "character can stand", pos.span,
                          self._alt(ok, wx, wz))
+        cell = found
         px, pz = g.to_world(*cell)
         along = (px - cx) * d[0] + (pz - cz) * d[1] - obj.extent_along(d)
         off = math.hypot(px - wx, pz - wz)
@@ -145,6 +153,20 @@ class Resolver:
         if cell is None:
             return error(f"no free place on '{obj.name}'", pos.span)
         return Resolved(cell, self.point(cell), f"cell {cell}, on '{obj.name}'")
+
+    def _nearest_owner(self, cell: tuple[int, int]) -> str:
+        """What is nearest ``cell``: an obstacle by name, or the scene's edge."""
+        h, w = self.grid.shape
+        r, c = cell
+        edge = min(r + 1, c + 1, h - r, w - c) ** 2
+        rows, cols = np.nonzero(self.grid.blocked)
+        if len(rows):
+            d = (rows - r) ** 2 + (cols - c) ** 2
+            k = int(np.argmin(d))
+            if d[k] < edge:
+                name = self._owner_name((int(rows[k]), int(cols[k])))
+                return f"'{name}'" if name else "the edge of the ground"
+        return "the edge of the scene"
 
     def _owner_name(self, cell: tuple[int, int]) -> str | None:
         i = int(self.grid.owner[cell])

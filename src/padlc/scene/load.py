@@ -120,7 +120,8 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
         where = f"{display}:{line}" if line else display
         spec = _Spec(o, where)
         name = spec.string("name")
-        kind = spec.choice("kind", ("obstacle", "terrain"), "obstacle")
+        kind: Kind = "terrain" if spec.choice("kind", ("obstacle", "terrain"),
+                                              "obstacle") == "terrain" else "obstacle"
         pos = spec.vector("position", (0.0, 0.0, 0.0))
         yaw = math.radians(spec.number("yaw", 0.0))
         scale = spec.scale()
@@ -191,7 +192,7 @@ class _Spec:
 
     def vector(self, key: str, default: tuple[float, float, float] | None,
                positive: bool = False) -> tuple[float, float, float]:
-        v = self.t.get(key, default)
+        v: Any = self.t.get(key, default)
         ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
             isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
             and (not positive or c > 0) for c in v)
@@ -257,6 +258,7 @@ def _from_mesh_file(path: Path, display: str, config: Config) -> list[SceneObjec
     span = np.ptp(allv[:, [0, 2]], axis=0)
     scene_area = max(float(span[0] * span[1]), 1e-12)
     out = []
+    items.sort(key=lambda it: it[0])    # by name: independent of the file's node order
     for name, mesh, yaw, meta in items:
         kind = _kind_of(name, mesh, meta, scene_area, config)
         front = meta.get("padlc_front", "+z")

@@ -1,0 +1,75 @@
+"""Words and tables about a plan: how phrases resolved (``padlc check``) and the
+candidate table (``--explain``)."""
+
+from __future__ import annotations
+
+from ..config import Config
+from ..errors import Diagnostic, PlanError
+from ..padl.story import Here, RelativeTo, Story
+from ..scene.model import Scene
+from .grid import build_grid
+from .planner import Plan, _absolute_points, poses_of
+from .resolve import Resolver
+
+
+def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[str]]:
+    """Per statement index, one line per resolved phrase and subject.
+
+    Raises :class:`PlanError` with every phrase that cannot be resolved.
+    """
+    grid = build_grid(scene, config, _absolute_points(story))
+    resolver = Resolver(grid, scene, config)
+    out: dict[int, list[str]] = {}
+    errors: list[Diagnostic] = []
+    seen: set[tuple[int, int]] = set()
+    for a in story.actions:
+        lines: list[str] = []
+        for name in a.subjects:
+            body = story.character(name).body
+            poses = poses_of(body, config, a.scale or 1.0)
+            who = f" for {name}" if len(a.subjects) > 1 else ""
+            for what, pos in (("from", a.initial), ("to", a.target)):
+                if pos is None or isinstance(pos, Here):
+                    continue
+                if story.scene is None and isinstance(pos, RelativeTo):
+                    continue        # no scene: the front end has warned already
+                r = resolver.resolve(pos, poses.min, body.height)
+                if isinstance(r, Diagnostic):
+                    key = (pos.span.line, pos.span.col)
+                    if key not in seen:
+                        seen.add(key)
+                        errors.append(r)
+                    continue
+                x, y, z = r.point
+                lines.append(f"{what} {pos.describe()}{who} -> ({x:g}, {y:g}, {z:g}), {r.note}")
+        out[a.index] = lines
+    if errors:
+        raise PlanError(sorted(errors, key=lambda d: (d.span.line, d.span.col) if d.span
+                               else (1 << 30, 0)))
+    return out
+
+
+def explain(plan: Plan) -> str:
+    """The candidate table of every planned statement."""
+    out = [f"plan of {plan.story.source.name}: grid {plan.grid.shape[1]} x "
+           f"{plan.grid.shape[0]} cells of {plan.grid.cell:g}, origin "
+           f"({plan.grid.x0:g}, {plan.grid.z0:g})"]
+    for sp in plan.statements:
+        a = sp.action
+        head = (f"statement {a.index} (line {a.line}) {a.action} {sp.subject} "
+                f"frames {sp.start_frame}-{sp.end_frame}")
+        if sp.goal is None:
+            out.append(f"{head}: in place at cell {sp.start}")
+            continue
+        out.append(f"{head}: cell {sp.start} -> cell {sp.goal}, "
+                   f"{len(sp.candidates)} candidate(s)")
+        rows = [["cand", "A* moves", "length", "turns", "tight", "reached", "min clear",
+                 "chosen"]]
+        for c in sp.candidates:
+            rows.append([str(c.index), str(c.raw_length), f"{c.length:.1f}", str(c.turns),
+                         str(c.tight), "yes" if c.reached else "no",
+                         f"{c.min_clearance:.1f}", "*" if c is sp.chosen else ""])
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+        out += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True))
+                for r in rows]
+    return "\n".join(out) + "\n"
