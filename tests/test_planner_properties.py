@@ -189,3 +189,23 @@ def test_frames_follow_arc_length(lengths: list, start: int, extra: int) -> None
     if length > 0:
         for (f0, f1), seg in zip(frames, lengths, strict=True):
             assert abs((f1 - f0 + 1) - seg / length * total) <= len(lengths) + 1
+
+
+def test_paper_experiment_chooses_the_path_that_turns_most() -> None:
+    """Hao & Lin §5: N = 3 candidates, the chosen one is the one with most turns."""
+    from pathlib import Path
+
+    from padlc.padl import read_story
+    from padlc.plan import plan_story
+
+    story = read_story(Path(__file__).parent / "golden" / "plan" / "paper.padl")
+    plan = plan_story(story)
+    (sp,) = plan.statements
+    assert len(sp.candidates) == 3
+    reached = [c for c in sp.candidates if c.reached]
+    shortest = min(c.length for c in reached)
+    eligible = [c for c in reached if c.length <= 1.5 * shortest + 1e-9]
+    assert sp.chosen is not None
+    assert sp.chosen.turns == max(c.turns for c in eligible)
+    # the chosen polyline keeps the rotation-pose clearance all along
+    assert sp.chosen.min_clearance >= 14 / 2 + 0.5 - 1e-6

@@ -51,6 +51,9 @@ class PlanConfig:
     # Candidates 2..N avoid a band of spread x MAX/2 around earlier ones (0: the
     # paper's rule, only the earlier cells themselves are blocked).
     spread: float = 1.0
+    # Selection drops goal-reaching candidates longer than max_detour x the
+    # shortest before "most turns" decides (0: the paper's rule alone).
+    max_detour: float = 1.5
     margin: float = 30.0            # free border around a scene without terrain
     max_cells: int = 25_000_000     # grid size limit (about 5000 x 5000)
     # Pose sizes from the body (§2.3): the paper's 24 / 14 / 6 for height 30,

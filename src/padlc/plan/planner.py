@@ -183,7 +183,7 @@ class _Planner:
                                       "at all: it stays where it is", a.target.span
                                       if a.target else a.span))
             return None, []
-        best = select(cands, self.rng)
+        best = select(cands, self.rng, self.config.plan.max_detour)
         if not best.reached:
             gx, gz = g.to_world(*goal)
             why = "no free route reaches it" if toward != goal else \
@@ -207,9 +207,8 @@ class _Planner:
         end = cor.cells[-1]
         gx, gz = g.to_world(*goal)
         ex, ez = g.to_world(int(end[0]), int(end[1]))
-        clear = g.clearance[cor.cells[:, 0], cor.cells[:, 1]]
         return Candidate(index, cor.cells, poly, max(len(poly) - 2, 0), len(cor.jump),
-                         cor.reached, length, float(clear.min()), len(raw) - 1,
+                         cor.reached, length, _line_clearance(g, poly), len(raw) - 1,
                          math.hypot(gx - ex, gz - ez))
 
     def _formation(self, a: Action, name: str, poses: Poses) -> tuple[float, float]:
@@ -296,6 +295,23 @@ class _Planner:
         cell = self.grid.to_cell(x, z)
         y = float(self.grid.ground[cell]) if self.grid.inside(*cell) else 0.0
         return (_round(x), _round(y), _round(z))
+
+
+def _line_clearance(g: Grid, poly: np.ndarray) -> float:
+    """Smallest clearance along the polyline itself (sampled every quarter cell)."""
+    if len(poly) == 1:
+        cell = g.to_cell(float(poly[0, 0]), float(poly[0, 1]))
+        return float(g.clearance[cell])
+    pts = [poly[:1]]
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        n = max(int(np.hypot(*(b - a)) / (g.cell * 0.25)), 1)
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pts.append(a + t * (b - a))
+    p = np.concatenate(pts)
+    h, w = g.shape
+    rows = np.clip(np.floor((p[:, 1] - g.z0) / g.cell).astype(np.int64), 0, h - 1)
+    cols = np.clip(np.floor((p[:, 0] - g.x0) / g.cell).astype(np.int64), 0, w - 1)
+    return float(g.clearance[rows, cols].min())
 
 
 def _round(v: float) -> float:

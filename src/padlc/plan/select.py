@@ -6,6 +6,9 @@
    the rotation points of the corrected, straightened path: its turns (the
    paper's experiment picks "the path that turns most").  Ties are broken by
    the seeded generator (``--seed``), the only randomness of the planner.
+   Before that, candidates longer than ``max_detour`` (default 1.5) times the
+   shortest goal-reaching one are dropped: the paper prefers salience, but
+   not a loop around the whole scene.
 3. C's winner if C is not empty, else A's winner (a partial path: the
    planner warns).  Among partial paths, the one that ends nearest the goal
    wins before turns are compared: a partial path is a fallback, not a show.
@@ -33,13 +36,22 @@ class Candidate:
     goal_distance: float         # from the path's end to the goal, world units
 
 
-def select(cands: Sequence[Candidate], rng: np.random.Generator) -> Candidate:
-    """The best candidate; ``rng`` is drawn from only to break exact ties."""
+def select(cands: Sequence[Candidate], rng: np.random.Generator,
+           max_detour: float = 0.0) -> Candidate:
+    """The best candidate; ``rng`` is drawn from only to break exact ties.
+
+    ``max_detour > 0`` (padlc's guard; the paper has none) first drops goal-reaching
+    candidates longer than that many times the shortest one, so that "most turns"
+    cannot pick a loop around the whole scene.
+    """
     if not cands:
         raise ValueError("no candidates")
     reached = [c for c in cands if c.reached]
     if reached:
         pool = reached
+        if max_detour > 0:
+            shortest = min(c.length for c in pool)
+            pool = [c for c in pool if c.length <= max_detour * shortest + 1e-9]
         best = max(c.turns for c in pool)
         tied = [c for c in pool if c.turns == best]
     else:
