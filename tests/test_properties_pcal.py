@@ -36,9 +36,9 @@ path 2: (0, 0, 0), (0, 0, 0), 0, 10, stand, colour: red, scale: 1.5e-07.
 """
 
 # The reader takes whole numbers (ids, frames, seed) up to 10**15 only: see
-# test_large_ids_and_seed_round_trip (xfail) for the part of the range above.
+# test_large_ids_and_seed_round_trip for the part of the range above.
 READER_INT_MAX = 10**15
-# JSON integer literals beyond float range: see test_json_huge_integers (xfail).
+# JSON integer literals beyond float range: see test_json_huge_integers.
 _FLOAT_RANGE_INT = re.compile(r"\d{309}")
 
 _IDENT = re.compile(r"[^\W\d]\w*\Z")
@@ -170,18 +170,15 @@ def test_example_is_canonical() -> None:
     assert pcal.loads(pcal.dumps(doc, "json"), FILE) == doc
 
 
-@pytest.mark.xfail(
-    strict=True, raises=pcal.PcalError,
-    reason="padlc bug: dumps() accepts subject ids and seeds above 10**15 (validate() has "
-           "no upper bound) but the text reader rejects them ('subject id must be a whole "
-           "number', from _Reader.int_of's abs(v) > 1e15 check), so loads(dumps(doc)) "
-           "fails; minimal input: Document(30.0, (), (), seed=10**15 + 1)")
 @settings(FAST, max_examples=50)
 @example(doc=Document(30.0, (), (), seed=10**15 + 1))
 @given(documents(ids=st.integers(READER_INT_MAX + 1, 2**63),
                  seeds=st.integers(READER_INT_MAX + 1, 2**63), max_subjects=2))
 def test_large_ids_and_seed_round_trip(doc: Document) -> None:
-    assert pcal.loads(pcal.dumps(doc), FILE) == doc
+    # ids and seeds beyond 10**15 are refused by the writer (a padlc bug if it
+    # ever builds one), so every document dumps() accepts reads back
+    with pytest.raises(ValueError, match="from"):
+        pcal.dumps(doc)
 
 
 # ---------------------------------------------------------------------------
@@ -349,14 +346,6 @@ def _json_with_huge_integer(draw: st.DrawFn) -> str:
     return text[:a] + digits + text[b:]
 
 
-@pytest.mark.xfail(
-    strict=True, raises=(OverflowError, ValueError),
-    reason="padlc bug: the JSON reader (pcal_json) crashes on integer literals too large "
-           "for a float instead of raising PcalError: _num() calls math.isfinite() on a "
-           "Python int of 309+ digits (OverflowError: int too large to convert to float), "
-           "and json.loads raises a plain ValueError (not JSONDecodeError) for integers "
-           "of more than 4300 digits; minimal input: "
-           "'{\"pcal\": 1, \"fps\": 1' + '0' * 309 + '}'")
 @settings(FAST, max_examples=50)
 @example(text='{"pcal": 1, "fps": 1' + "0" * 309 + "}")
 @given(text=_json_with_huge_integer())

@@ -54,7 +54,8 @@ class PlanConfig:
     # Selection drops goal-reaching candidates longer than max_detour x the
     # shortest before "most turns" decides (0: the paper's rule alone).
     max_detour: float = 1.5
-    margin: float = 30.0            # free border around a scene without terrain
+    margin: float | None = None     # free border around a scene without terrain; None: room
+                                    # for "very far" of the tallest character plus its height
     max_cells: int = 25_000_000     # grid size limit (about 5000 x 5000)
     # Pose sizes from the body (§2.3): the paper's 24 / 14 / 6 for height 30,
     # width 4, arm 10: MAX = 2 arm + width, rotation = arm + width, MIN = 1.5 width.

@@ -36,6 +36,7 @@ from .model import KINDS, Body, Vec3
 from .source import Source, Span, quote, unquote
 
 VERSION = 1
+MAX_INT = 10 ** 15          # ids and seeds: exact as doubles, so the JSON form is safe too
 ParamValue = float | str | Vec3
 Format = Literal["pcal", "json"]
 _IDENT = re.compile(r"[^\W\d]\w*\Z")
@@ -133,13 +134,13 @@ def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
     if not (math.isfinite(doc.fps) and 0 < doc.fps <= lim.max_fps):
         out.append(error(f"fps must be above 0 and at most {fmt_number(lim.max_fps)}, "
                          f"not {doc.fps!r}"))
-    if doc.seed is not None and doc.seed < 0:
-        out.append(error(f"seed must be 0 or more, not {doc.seed}"))
+    if doc.seed is not None and not 0 <= doc.seed <= MAX_INT:
+        out.append(error(f"seed must be from 0 to {MAX_INT}, not {doc.seed}"))
     ids: dict[int, Subject] = {}
     names: dict[str, Subject] = {}
     for s in doc.subjects:
-        if s.id < 1:
-            out.append(error(f"subject id must be 1 or more, not {s.id}", s.span))
+        if not 1 <= s.id <= MAX_INT:
+            out.append(error(f"subject id must be from 1 to {MAX_INT}, not {s.id}", s.span))
         if s.id in ids:
             out.append(error(f"duplicate subject id {s.id}", s.span,
                              _first_line("first used", ids[s.id].span)))
@@ -296,7 +297,7 @@ class _Reader:
 
     def int_of(self, t: Token, what: str) -> int:
         v = float(t)
-        if not v.is_integer() or abs(v) > 1e15:
+        if not v.is_integer() or abs(v) > MAX_INT:
             self.fail(t, f"{what} must be a whole number, not {t}")
             return 0
         return int(v)

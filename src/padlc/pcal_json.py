@@ -30,14 +30,22 @@ def _get(obj: Any, key: str, where: str) -> Any:
 
 
 def _num(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise _Bad(where, "must be a finite number")
-    return float(v)
+    try:
+        f = float(v)
+    except OverflowError:                   # an int beyond the range of a double
+        raise _Bad(where, "must be a finite number") from None
+    if not math.isfinite(f):
+        raise _Bad(where, "must be a finite number")
+    return f
 
 
 def _int(v: Any, where: str) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise _Bad(where, "must be a whole number")
+    if abs(v) > 10 ** 15:
+        raise _Bad(where, "is too large")
     return v
 
 
@@ -69,6 +77,8 @@ def from_json(source: Source) -> Document:
                                 f"(column {exc.colno})") from None
     except RecursionError:
         raise PcalError.in_file(source.name, None, "JSON nested too deeply") from None
+    except ValueError as exc:               # e.g. an integer of more than 4300 digits
+        raise PcalError.in_file(source.name, None, f"invalid JSON: {exc}") from None
     try:
         return _document(data)
     except _Bad as exc:

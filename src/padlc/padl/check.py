@@ -32,6 +32,7 @@ from .story import Absolute, Action, Character, Extra, ExtraValue, Here, Positio
 KNOWN_KEYS = ("target", "object", "repeat", "transparency", "scale", "colour", "color")
 EXTRA_KEYS: set[str] = set()
 BODY_ATTRS = ("height", "width", "arm")
+MIN_SIZE, MAX_SIZE = 1e-3, 1e6         # body sizes, scene units
 DECLARATIONS = ("scene", "fps", "character")
 
 NAMED_COLOURS = {
@@ -156,9 +157,11 @@ class _Checker:
                          did_you_mean(key, BODY_ATTRS) or f"a body has: {', '.join(BODY_ATTRS)}")
             elif key in given:
                 self.err(a.key.span, f"'{key}' is given twice for '{name}'")
-            elif not math.isfinite(v) or v < 0 or (v == 0 and key != "arm"):
-                self.err(a.value.span, f"{key} must be {'at least' if key == 'arm' else 'above'}"
-                         f" 0, not {a.value.text}")
+            elif not math.isfinite(v) or v < 0 or (v < MIN_SIZE and key != "arm") \
+                    or v > MAX_SIZE:
+                low = "0" if key == "arm" else f"{MIN_SIZE:g}"
+                self.err(a.value.span, f"{key} must be from {low} to {MAX_SIZE:g}, "
+                         f"not {a.value.text}")
             else:
                 given[key] = v
         # Sizes not given keep the kind's proportions at the given height.

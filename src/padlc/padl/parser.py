@@ -85,9 +85,16 @@ class _Builder(Transformer):  # type: ignore[type-arg]
         ns = tuple(self._name(t) for t in rest[:-1])
         return s.Subjects(ns, True, self._span(lbrace).to(self._span(rest[-1])))
 
+    def _frame(self, t: Token) -> s.Frame:
+        # Python refuses int() of more than 4300 digits; anything beyond 18 digits
+        # is far past the frame limit anyway, so it becomes a huge sentinel value.
+        text = str(t)
+        value = int(text) if len(text) <= 19 else (-(10 ** 19) if text[0] == "-" else 10 ** 19)
+        return s.Frame(value, self._span(t))
+
     def time(self, start: Token, end: Token | None = None) -> s.Time:
-        a = s.Frame(int(start), self._span(start))
-        b = s.Frame(int(end), self._span(end)) if end is not None else None
+        a = self._frame(start)
+        b = self._frame(end) if end is not None else None
         return s.Time(a, b, a.span.to(b.span) if b else a.span)
 
     def vector(self, lpar: Token, *rest: Token) -> s.Vector:

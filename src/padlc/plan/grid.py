@@ -103,9 +103,9 @@ def _rasterise_rect(fp: Rect, x0: float, z0: float, cell: float,
     if r1 <= r0 or c1 <= c0:
         return win, np.zeros((0, 0), bool)
     cx, cz = _cell_centres(x0, z0, cell, r0, r1, c0, c1)
-    if abs(math.remainder(fp.yaw, math.pi / 2)) < 1e-12:
+    if abs(math.remainder(fp.yaw, math.pi / 2)) < 1e-6:   # float32 sources land near 90°
         # axis-aligned: the overlap test is exact on the corner coordinates
-        hx, hz = (fp.half if abs(math.remainder(fp.yaw, math.pi)) < 1e-12
+        hx, hz = (fp.half if abs(math.remainder(fp.yaw, math.pi)) < 1e-6
                   else fp.half[::-1])
         ox = np.minimum(cx + cell / 2, fp.center[0] + hx) - np.maximum(cx - cell / 2,
                                                                         fp.center[0] - hx)
@@ -169,8 +169,18 @@ def _terrain_heights(tris: np.ndarray, x0: float, z0: float, cell: float,
         cov |= inside
 
 
+def auto_margin(config: Config, height: float | None = None) -> float:
+    """Free border of a scene without terrain: room for "very far" of the tallest
+    character (``height``, default the config's tallest body) plus its MAX pose."""
+    pc = config.plan
+    if pc.margin is not None:
+        return pc.margin
+    h = height if height is not None else max(b.height for b in config.bodies)
+    return pc.very_far * h + h
+
+
 def build_grid(scene: Scene, config: Config = DEFAULT,
-               extra_points: np.ndarray | None = None) -> Grid:
+               extra_points: np.ndarray | None = None, margin: float | None = None) -> Grid:
     """Rasterise ``scene`` (Algorithm 1).  ``extra_points (n, 2)`` (x, z) must lie
     in the grid too (absolute positions of the story)."""
     from scipy import ndimage
@@ -186,7 +196,12 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
             xs1, zs1 = max(xs1, pts[:, 0].max()), max(zs1, pts[:, 1].max())
         else:
             xs0, zs0, xs1, zs1 = pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()
-    margin = 0.0 if terrain else pc.margin
+    margin = 0.0 if terrain else (margin if margin is not None else auto_margin(config))
+    fw = (xs1 - xs0 + 2 * margin) / cell + 2
+    fh = (zs1 - zs0 + 2 * margin) / cell + 2
+    if not (math.isfinite(fw) and math.isfinite(fh)) or fw * fh > 1e15:   # beyond int maths
+        raise PlanError.in_file(scene.name, None, "the scene needs a grid of more than "
+                                f"{pc.max_cells:,} cells", "use a larger cell size (--cell)")
     x0 = math.floor((xs0 - margin) / cell) * cell
     z0 = math.floor((zs0 - margin) / cell) * cell
     w = max(math.ceil((xs1 + margin - x0) / cell), 1)

@@ -27,7 +27,7 @@ from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
 from ..scene.load import load_scene
 from ..scene.model import Scene
 from .correct import Poses, correct, straighten
-from .grid import Grid, build_grid
+from .grid import Grid, auto_margin, build_grid
 from .resolve import Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
@@ -83,7 +83,9 @@ class _Planner:
         self.story, self.scene, self.config = story, scene, config
         self.rng = np.random.default_rng(seed)
         self.n = candidates or config.plan.candidates
-        self.grid = build_grid(scene, config, _absolute_points(story))
+        tallest = max((c.body.height for c in story.characters), default=None)
+        self.grid = build_grid(scene, config, _absolute_points(story),
+                               auto_margin(config, tallest))
         self.resolver = Resolver(self.grid, scene, config)
         self.searcher = Searcher(self.grid.shape)
         self.diags: list[Diagnostic] = []

@@ -7,7 +7,7 @@ from ..config import Config
 from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
-from .grid import build_grid
+from .grid import auto_margin, build_grid
 from .planner import Plan, _absolute_points, poses_of
 from .resolve import Resolver
 
@@ -17,7 +17,8 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
 
     Raises :class:`PlanError` with every phrase that cannot be resolved.
     """
-    grid = build_grid(scene, config, _absolute_points(story))
+    tallest = max((c.body.height for c in story.characters), default=None)
+    grid = build_grid(scene, config, _absolute_points(story), auto_margin(config, tallest))
     resolver = Resolver(grid, scene, config)
     out: dict[int, list[str]] = {}
     errors: list[Diagnostic] = []

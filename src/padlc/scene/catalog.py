@@ -23,8 +23,8 @@ def _toml_error(display: str, exc: tomllib.TOMLDecodeError) -> SceneError:
     m = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
     msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
     if m:
-        return SceneError.in_file(f"{display}:{m.group(1)}", int(m.group(2)),
-                                  f"invalid TOML: {msg}")
+        return SceneError.in_file(display, int(m.group(1)),
+                                  f"invalid TOML: {msg} (column {m.group(2)})")
     return SceneError.in_file(display, None, f"invalid TOML: {msg}")
 
 

@@ -29,6 +29,8 @@ from ..errors import SceneError
 from .catalog import SCENE_SUFFIXES, read_toml
 from .model import Circle, Footprint, Kind, Rect, Scene, SceneObject, axes_from_yaw
 
+#: Largest coordinate or size accepted (beyond it, geometry maths loses all precision).
+MAX_COORD = 1e7
 _AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
 
 
@@ -92,6 +94,9 @@ def _object(name: str, kind: Kind, mesh: Any, yaw: float, origin: str) -> SceneO
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if len(v) == 0:
         raise SceneError.in_file(origin, None, f"object '{name}' has no vertices")
+    if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORD:
+        raise SceneError.in_file(origin, None, f"object '{name}' has coordinates that are not "
+                                 f"finite or beyond {MAX_COORD:g}")
     fp = footprint_of(v, yaw)
     front, left = axes_from_yaw(yaw)
     tris = np.asarray(mesh.triangles, dtype=np.float64) if kind == "terrain" else None
@@ -117,8 +122,7 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
     out = []
     for i, o in enumerate(raw):
         line = lines[i] if i < len(lines) else None
-        where = f"{display}:{line}" if line else display
-        spec = _Spec(o, where)
+        spec = _Spec(o, display, line)
         name = spec.string("name")
         kind: Kind = "terrain" if spec.choice("kind", ("obstacle", "terrain"),
                                               "obstacle") == "terrain" else "obstacle"
@@ -142,14 +146,14 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             try:
                 mesh = trimesh.load(str(file), force="mesh")
             except Exception as exc:
-                raise SceneError.in_file(where, None, f"object '{name}': cannot load mesh "
+                raise SceneError.in_file(display, line, f"object '{name}': cannot load mesh "
                                          f"'{file}': {exc}") from None
         T = trimesh.transformations.rotation_matrix(yaw, [0, 1, 0])
         T[:3, :3] = T[:3, :3] @ np.diag(scale)
         T[:3, 3] = pos
         mesh = mesh.copy()
         mesh.apply_transform(T)
-        obj = _object(name, kind, mesh, yaw, where)
+        obj = _object(name, kind, mesh, yaw, spec.where)
         if shape == "cylinder":   # exact circle, not the 64-gon's bounding circle
             obj = _replace_fp(obj, Circle((pos[0], pos[2]), r * max(scale[0], scale[2])))
         if front != "+z":
@@ -168,14 +172,19 @@ def _replace_fp(o: SceneObject, fp: Footprint) -> SceneObject:
 class _Spec:
     """Typed access to one ``[[object]]`` table, with errors naming file:line."""
 
-    def __init__(self, table: Any, where: str) -> None:
+    def __init__(self, table: Any, display: str, line: int | None) -> None:
+        self.display, self.line = display, line
         if not isinstance(table, dict):
-            raise SceneError.in_file(where, None, "an object must be a table")
-        self.t, self.where = table, where
+            raise SceneError.in_file(display, line, "an object must be a table")
+        self.t = table
         self.name = table.get("name", "?")
 
+    @property
+    def where(self) -> str:
+        return f"{self.display}:{self.line}" if self.line else self.display
+
     def fail(self, msg: str) -> SceneError:
-        return SceneError.in_file(self.where, None, f"object '{self.name}': {msg}")
+        return SceneError.in_file(self.display, self.line, f"object '{self.name}': {msg}")
 
     def string(self, key: str) -> str:
         v = self.t.get(key)
@@ -186,7 +195,7 @@ class _Spec:
     def number(self, key: str, default: float | None, positive: bool = False) -> float:
         v = self.t.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or (positive and v <= 0):
+                or abs(v) > MAX_COORD or (positive and v <= 0):
             raise self.fail(f"'{key}' must be a {'positive ' if positive else ''}number")
         return float(v)
 
@@ -195,7 +204,7 @@ class _Spec:
         v: Any = self.t.get(key, default)
         ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
             isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-            and (not positive or c > 0) for c in v)
+            and abs(c) <= MAX_COORD and (not positive or c > 0) for c in v)
         if not ok:
             raise self.fail(f"'{key}' must be [x, y, z]" + (" with positive numbers"
                                                            if positive else ""))

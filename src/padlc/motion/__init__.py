@@ -1,0 +1,1 @@
+"""Render: BVH clip database, motion graph, path following (Hao & Lin §4)."""

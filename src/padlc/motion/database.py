@@ -1,0 +1,354 @@
+"""The BVH clip database (Hao & Lin §4): clips by action, normalised, cached.
+
+A database is a folder.  A clip's action is its sub-folder (``walk/02_01.bvh``
+is a walk), unless an index file ``clips.toml`` in the folder lists the clips,
+cutting named clips out of longer takes by frame range::
+
+    [[clip]]
+    file = "reach/13_10.bvh"
+    action = "wave"
+    frames = [120, 480]          # inclusive range of source frames (optional)
+
+    [aliases]
+    idle = "stand"                # an action name -> the action that plays it
+
+Each clip is normalised as the paper does: its root starts at the origin on
+the ground plane (the lowest foot point of the clip at y = 0) facing +Z.  A
+leading T-pose and its blend-out (frames whose joint speed is far above the
+clip's own) are dropped.  Per-clip arrays are cached on disk keyed by the file
+content, so a second render does not parse BVH again.
+
+Glossary: ``pos (F, J, 3)`` world joint positions of a normalised clip;
+``facing (F,)`` radians about +Y of the body's forward direction.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import Diagnostic, PadlcError, warning
+from .bvh import BvhError, parse_bvh
+from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
+
+CACHE_VERSION = 1
+_LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
+
+
+class MotionError(PadlcError):
+    """A clip database or a render request is unusable."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Clip:
+    name: str                    # "walk/02_01" or the index's name
+    action: str
+    source: str                  # file (and frame range)
+    motion: Motion               # normalised
+    pos: np.ndarray              # (F, J, 3) world joint positions of the normalised motion
+    speed: float                 # mean horizontal root speed, units/s
+
+    @property
+    def frames(self) -> int:
+        return self.motion.frames
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ClipDatabase:
+    folder: str
+    skeleton: Skeleton
+    fps: float
+    clips: tuple[Clip, ...]
+    aliases: tuple[tuple[str, str], ...] = ()
+    warnings: tuple[Diagnostic, ...] = field(default=())
+
+    def actions(self) -> tuple[str, ...]:
+        return tuple(sorted({c.action for c in self.clips}))
+
+    def resolve(self, action: str) -> str | None:
+        """The database action that plays ``action`` (itself, an alias, or None)."""
+        if any(c.action == action for c in self.clips):
+            return action
+        for a, b in self.aliases:
+            if a == action and any(c.action == b for c in self.clips):
+                return b
+        return None
+
+    def indices(self, action: str) -> np.ndarray:
+        return np.array([i for i, c in enumerate(self.clips) if c.action == action], np.int64)
+
+    @property
+    def height(self) -> float:
+        """Standing height of the database's skeleton (head top above the feet)."""
+        return _standing_height(self.skeleton)
+
+
+# the skeleton's geometry ---------------------------------------------------------
+
+def lateral_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Pairs (left, right) of joints whose names differ only by a side marker."""
+    out = []
+    index = {n: i for i, n in enumerate(names)}
+    for i, n in enumerate(names):
+        for left, right in _LR:
+            for pre, post in ((left, ""), ("", "_" + left), ("", "." + left)):
+                if n.startswith(pre) and n.endswith(post) and (pre or post):
+                    core = n[len(pre):len(n) - len(post) if post else None]
+                    if pre and not (core[:1].isupper() or core[:1] in "_."):
+                        continue
+                    rn = (right if pre else "") + core + (post.replace(left, right) if post else "")
+                    if rn in index and rn != n:
+                        out.append((i, index[rn]))
+    return sorted(set(out))
+
+
+def _depths(skel: Skeleton) -> np.ndarray:
+    d = np.zeros(skel.size, np.int64)
+    for j in range(skel.size):
+        p = int(skel.parents[j])
+        d[j] = 0 if p < 0 else d[p] + 1
+    return d
+
+
+def hip_pair(skel: Skeleton) -> tuple[int, int] | None:
+    """The side pair nearest the root whose rest positions are apart (the hips/thighs)."""
+    pairs = lateral_pairs(skel.names)
+    if not pairs:
+        return None
+    rest = rest_positions(skel)
+    d = _depths(skel)
+    good = [p for p in pairs if np.linalg.norm(rest[p[0]] - rest[p[1]]) > 1e-6]
+    if not good:
+        return None
+    return min(good, key=lambda p: (d[p[0]], p))
+
+
+def rest_positions(skel: Skeleton) -> np.ndarray:
+    """(J, 3) joint positions of the rest pose (offsets only)."""
+    pos = np.zeros((skel.size, 3))
+    for j in range(skel.size):
+        p = int(skel.parents[j])
+        pos[j] = skel.offsets[j] + (pos[p] if p >= 0 else 0.0)
+    return pos
+
+
+def _standing_height(skel: Skeleton) -> float:
+    rest = rest_positions(skel)
+    pts = [rest]
+    for j, e in enumerate(skel.end_sites):
+        if e is not None:
+            pts.append((rest[j] + np.asarray(e))[None])
+    allp = np.concatenate(pts)
+    return float(allp[:, 1].max() - allp[:, 1].min())
+
+
+def facing(skel: Skeleton, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """(F,) body heading: forward = lateral x up, lateral = left hip - right hip.
+
+    Falls back to the root's local +Z when the skeleton has no side pair.
+    """
+    pair = hip_pair(skel)
+    if pair is None:
+        z = qrot(rot[:, 0], np.array([0.0, 0.0, 1.0]))
+        return np.arctan2(z[:, 0], z[:, 2])
+    lat = pos[:, pair[0]] - pos[:, pair[1]]
+    # forward = lateral x up = (-lat_z * 1, 0, lat_x) ... with up = +Y: cross(l, y) = (-l_z, 0, l_x)
+    fx, fz = -lat[:, 2], lat[:, 0]
+    return np.arctan2(fx, fz)
+
+
+# normalising ---------------------------------------------------------------------
+
+def _blend_in_frames(pos: np.ndarray) -> int:
+    """Leading frames to drop: a T-pose and its blend (joint speed far above normal)."""
+    if len(pos) < 8:
+        return 0
+    step = np.abs(np.diff(pos, axis=0)).max(axis=(1, 2))
+    typical = float(np.median(step))
+    k = 0
+    limit = min(len(step) // 4, 30)
+    while k < limit and step[k] > 4.0 * typical + 1e-9:
+        k += 1
+    return k + 1 if k else 0
+
+
+def normalise(m: Motion) -> tuple[Motion, np.ndarray]:
+    """Root to the origin facing +Z at frame 0, lowest point on the ground."""
+    pos = m.positions()
+    head = facing(m.skeleton, pos[:1], m.rot[:1])[0]
+    turn = qyaw(-head)
+    trans = m.trans.copy()
+    rot = m.rot.copy()
+    origin = trans[0, 0].copy()
+    trans[:, 0, 0] -= origin[0]
+    trans[:, 0, 2] -= origin[2]
+    trans[:, 0] = qrot(turn[None], trans[:, 0])
+    rot[:, 0] = qmul(turn[None], rot[:, 0])
+    out = Motion(m.skeleton, m.fps, trans, rot)
+    p = out.positions()
+    ground = float(p[..., 1].min())
+    trans[:, 0, 1] -= ground
+    p[..., 1] -= ground
+    return Motion(m.skeleton, m.fps, trans, rot), p
+
+
+# loading ---------------------------------------------------------------------------
+
+def _cache_dir() -> Path:
+    base = os.environ.get("PADLC_CACHE") or os.environ.get("XDG_CACHE_HOME")
+    return Path(base) / "padlc" if base else Path.home() / ".cache" / "padlc"
+
+
+def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
+                 cache: bool) -> tuple[Motion, np.ndarray]:
+    key = hashlib.sha256(data + repr((CACHE_VERSION, rng)).encode()).hexdigest()
+    path = _cache_dir() / "clips" / f"{key}.npz"
+    if cache and path.is_file():
+        try:
+            z = np.load(path, allow_pickle=False)
+            skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
+                            tuple(tuple(str(c) for c in row.split()) if row else ()
+                                  for row in z["channels"]),
+                            tuple(None if not np.isfinite(e).all() else (float(e[0]), float(e[1]), float(e[2]))
+                                  for e in z["ends"]))  # type: ignore[misc]
+            return Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"]
+        except (OSError, KeyError, ValueError):
+            pass                         # a damaged cache entry: rebuild it
+    text = data.decode("utf-8-sig", errors="strict")
+    m = parse_bvh(text, name)
+    if rng is not None:
+        a, b = rng
+        if not (0 <= a <= b < m.frames):
+            raise BvhError.in_file(name, None, f"frame range {a}-{b} is outside the clip's "
+                                   f"{m.frames} frames")
+        m = m.slice(a, b + 1)
+    else:
+        drop = _blend_in_frames(m.positions())
+        m = m.slice(drop, m.frames)
+    m, pos = normalise(m)
+    if cache:
+        _store(path, m, pos)
+    return m, pos
+
+
+def _store(path: Path, m: Motion, pos: np.ndarray) -> None:
+    import io
+
+    from ..fileio import write_bytes
+    s = m.skeleton
+    ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], np.float64)
+    buf = io.BytesIO()
+    np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
+             channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
+             fps=np.float64(m.fps), trans=m.trans, rot=m.rot, pos=pos)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes(path, buf.getvalue())
+    except (OSError, PadlcError):
+        pass                             # a read-only home: run without the cache
+
+
+def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
+                                    tuple[tuple[str, str], ...]]:
+    index = folder / "clips.toml"
+    if index.is_file():
+        from ..scene.catalog import _toml_error
+        try:
+            data = tomllib.loads(index.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise MotionError(_toml_error(str(index), exc).diagnostics) from None
+        out = []
+        for k, c in enumerate(data.get("clip", []), 1):
+            if not isinstance(c, dict) or not isinstance(c.get("file"), str) \
+                    or not isinstance(c.get("action"), str):
+                raise MotionError.in_file(str(index), None, f"clip {k} needs 'file' and 'action'")
+            fr = c.get("frames")
+            rng = None
+            if fr is not None:
+                if not (isinstance(fr, list) and len(fr) == 2 and all(isinstance(v, int)
+                                                                      for v in fr)):
+                    raise MotionError.in_file(str(index), None, f"clip {k}: frames must be "
+                                              "[first, last]")
+                rng = (fr[0], fr[1])
+            name = c.get("name") or f"{c['action']}/{Path(c['file']).stem}" + (
+                f"@{rng[0]}-{rng[1]}" if rng else "")
+            out.append((folder / c["file"], c["action"], str(name), rng))
+        aliases = tuple(sorted((str(a), str(b)) for a, b in data.get("aliases", {}).items()))
+        return out, aliases
+    files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
+    out = []
+    for p in files:
+        rel = p.relative_to(folder)
+        action = rel.parts[0] if len(rel.parts) > 1 else p.stem
+        out.append((p, action, rel.with_suffix("").as_posix(), None))
+    return out, ()
+
+
+def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
+                  ) -> ClipDatabase:
+    """Load every clip of ``folder``.  Bad files are skipped with a warning; a
+    skeleton that differs from the first clip's is an error naming the file."""
+    root = Path(folder)
+    if not root.is_dir():
+        raise MotionError.in_file(str(folder), None, "clip database folder not found")
+    entries, aliases = _entries(root)
+    clips: list[Clip] = []
+    warns: list[Diagnostic] = []
+    skel: Skeleton | None = None
+    first = ""
+    for path, action, name, rng in entries:
+        shown = str(path)
+        try:
+            data = path.read_bytes()
+            m, pos = _load_cached(data, shown, rng, cache)
+        except (BvhError, UnicodeDecodeError, OSError) as exc:
+            msg = exc.diagnostics[0].render() if isinstance(exc, BvhError) else \
+                f"{shown}: cannot read: {exc}"
+            warns.append(warning(f"skipped a bad clip: {msg}"))
+            continue
+        if skel is None:
+            skel, first = m.skeleton, shown
+        elif not m.skeleton.same_as(skel):
+            raise MotionError.in_file(shown, None, f"its skeleton differs from {first}'s",
+                                      "all clips of one database share one skeleton")
+        if m.frames < min_frames:
+            warns.append(warning(f"{shown}: skipped: {m.frames} frames, fewer than the "
+                                 f"{min_frames} the smoothness window needs"))
+            continue
+        step = np.linalg.norm(np.diff(m.root[:, [0, 2]], axis=0), axis=1)
+        speed = float(step.sum() / max(m.frames - 1, 1) * m.fps)
+        clips.append(Clip(name, action, shown, m, pos, speed))
+    if not clips or skel is None:
+        raise MotionError.in_file(str(folder), None, "the clip database has no usable clips",
+                                  "put BVH files in sub-folders named after their action: "
+                                  "walk/, run/, ...")
+    fps = clips[0].motion.fps
+    if any(abs(c.motion.fps - fps) > 1e-3 * fps for c in clips):
+        raise MotionError.in_file(str(folder), None, "clips have different frame rates")
+    return ClipDatabase(str(folder), skel, fps, tuple(clips), aliases, tuple(warns))
+
+
+def standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
+    """(trans (J, 3), rot (J, 4)) of a standing frame: the slowest frame of the
+    database (an ``idle``/``stand`` clip's first frame when there is one)."""
+    for name in ("idle", "stand"):
+        act = db.resolve(name)
+        if act is not None:
+            c = db.clips[int(db.indices(act)[0])]
+            return c.motion.trans[0].copy(), c.motion.rot[0].copy()
+    best = (math.inf, 0, 0)
+    for i, c in enumerate(db.clips):
+        if c.frames < 3:
+            continue
+        v = np.linalg.norm(np.diff(c.pos, axis=0), axis=2).mean(axis=1)   # (F-1,)
+        k = int(np.argmin(v))
+        if v[k] < best[0]:
+            best = (float(v[k]), i, k)
+    c = db.clips[best[1]]
+    return c.motion.trans[best[2]].copy(), c.motion.rot[best[2]].copy()

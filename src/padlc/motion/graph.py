@@ -1,0 +1,163 @@
+"""The motion graph: clips are nodes, an edge C1 -> C2 when C1 flows into C2.
+
+Transition cost, the paper's Eq. 5 (default)::
+
+    S(C1, C2) = 1/k * sum_{n=1..k} D(f_n^{C1, last k reversed}, f_n^{C2, first k})
+
+where D is the sum of joint-position distances after aligning both frames'
+root x, z and heading: each window is expressed in the frame of its boundary
+frame (C1's last, C2's first), so the alignment is exact at the junction.
+``method="kovar"`` uses Kovar's optimal 2D alignment of the two windows
+instead (closed form, atan2), with squared distances, C1's last k frames in
+forward order against C2's first k.
+
+All pairs are computed with array operations, in row blocks to bound memory.
+Edges are kept below a threshold relative to the database's own statistics
+(the ``quantile`` of the action's pair costs), then each action's graph is
+pruned to its largest strongly connected component.
+
+Glossary: ``W (N, k, J, 3)`` aligned windows; ``cost (N, N) float64``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import Diagnostic, warning
+from .database import ClipDatabase, facing
+from .skeleton import qrot, qyaw
+
+
+def _aligned(pos: np.ndarray, anchor: int, frames: np.ndarray, head: float) -> np.ndarray:
+    """Frames ``frames`` of ``pos (F, J, 3)`` in the frame of frame ``anchor``:
+    root x, z at 0 and heading along +Z."""
+    w = pos[frames] - np.array([pos[anchor, 0, 0], 0.0, pos[anchor, 0, 2]])
+    return qrot(qyaw(-head)[None, None], w)
+
+
+def windows(db: ClipDatabase, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(start windows, end windows), each ``(N, k, J, 3)``; end windows run
+    backwards from the last frame, as Eq. 5 pairs them."""
+    starts, ends = [], []
+    for c in db.clips:
+        f = c.frames
+        kk = min(k, f)
+        head = facing(db.skeleton, c.pos, c.motion.rot)
+        idx_s = np.arange(kk)
+        idx_e = f - 1 - np.arange(kk)
+        ws = _aligned(c.pos, 0, idx_s, float(head[0]))
+        we = _aligned(c.pos, f - 1, idx_e, float(head[-1]))
+        if kk < k:                       # pad short clips by repeating the boundary frame
+            ws = np.concatenate([ws, np.repeat(ws[-1:], k - kk, 0)])
+            we = np.concatenate([we, np.repeat(we[-1:], k - kk, 0)])
+        starts.append(ws)
+        ends.append(we)
+    return np.stack(starts), np.stack(ends)
+
+
+def cost_matrix(db: ClipDatabase, k: int = 10, method: str = "paper",
+                block: int = 16) -> np.ndarray:
+    """``(N, N)``: cost of going from clip i (rows) into clip j (columns)."""
+    ws, we = windows(db, k)
+    n = len(db.clips)
+    out = np.empty((n, n))
+    if method == "paper":
+        for a in range(0, n, block):
+            d = we[a:a + block, None] - ws[None]                  # (b, N, k, J, 3)
+            out[a:a + block] = np.linalg.norm(d, axis=-1).sum(axis=-1).mean(axis=-1)
+        return out
+    if method == "kovar":
+        # C1's last k frames in forward order against C2's first k
+        we_fwd = we[:, ::-1]
+        return _kovar(we_fwd, ws, block)
+    raise ValueError(f"unknown transition cost '{method}'")
+
+
+def _kovar(a: np.ndarray, b: np.ndarray, block: int) -> np.ndarray:
+    """Kovar, Gleicher & Pighin's frame distance: min over theta, x0, z0 of
+    sum ||p - T p'||^2, T a rotation about y then a ground translation (uniform
+    weights)."""
+    n = a.shape[0]
+    A = a.reshape(n, -1, 3)
+    B = b.reshape(n, -1, 3)
+    m = A.shape[1]
+    sa = A.sum(axis=1)           # (N, 3)
+    sb = B.sum(axis=1)
+    sq_a = (A ** 2).sum(axis=(1, 2))
+    sq_b = (B ** 2).sum(axis=(1, 2))
+    out = np.empty((n, n))
+    for s in range(0, n, block):
+        Ai = A[s:s + block]
+        # cross sums over points: (b, N)
+        xz = np.einsum("ip,jp->ij", Ai[..., 0], B[..., 2])     # sum x_i z'_i
+        zx = np.einsum("ip,jp->ij", Ai[..., 2], B[..., 0])     # sum z_i x'_i
+        xx = np.einsum("ip,jp->ij", Ai[..., 0], B[..., 0])
+        zz = np.einsum("ip,jp->ij", Ai[..., 2], B[..., 2])
+        yy = np.einsum("ip,jp->ij", Ai[..., 1], B[..., 1])
+        xa, za = sa[s:s + block, 0][:, None], sa[s:s + block, 2][:, None]
+        xb, zb = sb[None, :, 0], sb[None, :, 2]
+        theta = np.arctan2((xz - zx) - (xa * zb - xb * za) / m,
+                           (xx + zz) - (xa * xb + za * zb) / m)
+        c, si = np.cos(theta), np.sin(theta)
+        x0 = (xa - xb * c - zb * si) / m
+        z0 = (za + xb * si - zb * c) / m
+        # sum p . T p' with T p' = (c x' + s z' + x0, y', -s x' + c z' + z0)
+        dot = (c * xx + si * (np.einsum("ip,jp->ij", Ai[..., 0], B[..., 2]))
+               - si * zx + c * zz + yy + x0 * xa + z0 * za)
+        tb_sq = sq_b[None] + m * (x0 ** 2 + z0 ** 2) + 2 * (
+            x0 * (c * xb + si * zb) + z0 * (-si * xb + c * zb))
+        out[s:s + block] = np.maximum(sq_a[s:s + block, None] + tb_sq - 2 * dot, 0.0) / m
+    return out
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MotionGraph:
+    db: ClipDatabase
+    cost: np.ndarray                   # (N, N) transition costs
+    edges: np.ndarray                  # (N, N) bool, within one action, pruned
+    alive: np.ndarray                  # (N,) bool: in its action's largest SCC
+    thresholds: tuple[tuple[str, float], ...]
+    warnings: tuple[Diagnostic, ...]
+
+    def successors(self, i: int) -> np.ndarray:
+        return np.nonzero(self.edges[i])[0]
+
+
+def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
+                quantile: float = 0.5) -> MotionGraph:
+    cost = cost_matrix(db, k, method)
+    n = len(db.clips)
+    edges = np.zeros((n, n), bool)
+    alive = np.zeros(n, bool)
+    warns: list[Diagnostic] = []
+    thresholds = []
+    for action in db.actions():
+        idx = db.indices(action)
+        sub = cost[np.ix_(idx, idx)]
+        thr = float(np.quantile(sub, quantile)) if len(idx) > 1 else float(sub.max())
+        thresholds.append((action, thr))
+        e = sub <= thr
+        if len(idx) > 1:
+            ncomp, labels = connected_components(csr_matrix(e), directed=True,
+                                                 connection="strong")
+            sizes = np.bincount(labels, minlength=ncomp)
+            keep = labels == int(np.argmax(sizes))
+        else:
+            keep = np.ones(1, bool)
+        if not keep.all():
+            dropped = int((~keep).sum())
+            frames_all = sum(db.clips[i].frames for i in idx)
+            frames_drop = sum(db.clips[i].frames for i, k_ in zip(idx, keep, strict=True)
+                              if not k_)
+            warns.append(warning(
+                f"motion graph: {dropped} of {len(idx)} '{action}' clips "
+                f"({100 * frames_drop / frames_all:.0f}% of its frames) are not in the largest "
+                f"strongly connected component and are not used"))
+        e &= keep[:, None] & keep[None, :]
+        edges[np.ix_(idx, idx)] = e
+        alive[idx] = keep
+    return MotionGraph(db, cost, edges, alive, tuple(thresholds), tuple(warns))

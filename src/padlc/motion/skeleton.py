@@ -1,0 +1,164 @@
+"""Skeletons, motions and the rotation maths they need.
+
+Glossary (fairmotion's, with BVH conventions):
+
+- ``J`` joints in file order, parents before children; ``F`` frames.
+- ``parents: (J,) int64``, -1 for the root.
+- ``offsets: (J, 3) float64`` rest translation of each joint in its parent's frame.
+- ``trans: (F, J, 3) float64`` local translation per frame (the offset, or the
+  joint's position channels; the root's are its world position).
+- ``rot: (F, J, 4) float64`` local rotations as unit quaternions (w, x, y, z).
+- Euler channels are intrinsic, applied in channel order: ``Zrotation
+  Xrotation Yrotation`` means R = Rz @ Rx @ Ry (scipy's uppercase ``"ZXY"``).
+- world positions ``(F, J, 3)``; +Y up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+ROT_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+POS_CHANNELS = ("Xposition", "Yposition", "Zposition")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Skeleton:
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    end_sites: tuple[tuple[float, float, float] | None, ...]
+
+    def __post_init__(self) -> None:
+        self.parents.flags.writeable = False
+        self.offsets.flags.writeable = False
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def same_as(self, other: Skeleton, tol: float = 1e-4) -> bool:
+        return (self.names == other.names and self.channels == other.channels
+                and np.array_equal(self.parents, other.parents)
+                and np.allclose(self.offsets, other.offsets, atol=tol))
+
+    def scaled(self, factor: float) -> Skeleton:
+        ends = tuple(None if e is None else tuple(float(v) * factor for v in e)
+                     for e in self.end_sites)
+        return Skeleton(self.names, self.parents.copy(), self.offsets * factor, self.channels,
+                        ends)  # type: ignore[arg-type]
+
+    def euler_order(self, j: int) -> str:
+        """scipy's intrinsic order string of joint j's rotation channels ('' if none)."""
+        return "".join(c[0] for c in self.channels[j] if c in ROT_CHANNELS)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Motion:
+    skeleton: Skeleton
+    fps: float
+    trans: np.ndarray       # (F, J, 3)
+    rot: np.ndarray         # (F, J, 4) w, x, y, z
+
+    @property
+    def frames(self) -> int:
+        return int(self.rot.shape[0])
+
+    @property
+    def root(self) -> np.ndarray:
+        """(F, 3) root positions."""
+        return self.trans[:, 0]
+
+    def positions(self) -> np.ndarray:
+        return forward_kinematics(self.skeleton, self.trans, self.rot)
+
+    def slice(self, a: int, b: int) -> Motion:
+        return Motion(self.skeleton, self.fps, self.trans[a:b].copy(), self.rot[a:b].copy())
+
+
+# quaternions (w, x, y, z) ---------------------------------------------------------
+
+def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def qconj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v (..., 3)`` by quaternions ``q (..., 4)``."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def qyaw(angle: np.ndarray | float) -> np.ndarray:
+    """Quaternions of rotations by ``angle`` radians about +Y."""
+    a = np.asarray(angle, dtype=np.float64) / 2
+    z = np.zeros_like(a)
+    return np.stack([np.cos(a), z, np.sin(a), z], axis=-1)
+
+
+def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Spherical interpolation, shortest arc; ``t`` broadcasts against ``a[..., 0]``."""
+    t = np.asarray(t, dtype=np.float64)
+    dot = np.sum(a * b, axis=-1)
+    b = np.where(dot[..., None] < 0, -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-6
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(small, t, np.sin(t * theta) / safe)
+    out = wa[..., None] * a + wb[..., None] * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def heading(q: np.ndarray) -> np.ndarray:
+    """Yaw (radians about +Y) of the local +Z axis rotated by ``q``."""
+    z = qrot(q, np.array([0.0, 0.0, 1.0]))
+    return np.arctan2(z[..., 0], z[..., 2])
+
+
+def euler_to_quat(angles_deg: np.ndarray, order: str) -> np.ndarray:
+    """``(n, k)`` degrees in channel order -> ``(n, 4)`` (w, x, y, z)."""
+    xyzw = Rotation.from_euler(order.upper(), angles_deg, degrees=True).as_quat()
+    return xyzw[:, [3, 0, 1, 2]]
+
+
+def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:
+    """``(n, 4)`` (w, x, y, z) -> ``(n, len(order))`` degrees in channel order."""
+    r = Rotation.from_quat(q[:, [1, 2, 3, 0]])
+    if len(order) == 3:
+        return np.asarray(r.as_euler(order.upper(), degrees=True))
+    raise ValueError(f"cannot write rotation channels '{order}': need three axes")
+
+
+def forward_kinematics(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """World joint positions ``(F, J, 3)``."""
+    f, j = rot.shape[:2]
+    wq = np.empty((f, j, 4))
+    wp = np.empty((f, j, 3))
+    for k in range(j):
+        p = int(skel.parents[k])
+        if p < 0:
+            wq[:, k] = rot[:, k]
+            wp[:, k] = trans[:, k]
+        else:
+            wq[:, k] = qmul(wq[:, p], rot[:, k])
+            wp[:, k] = wp[:, p] + qrot(wq[:, p], trans[:, k])
+    return wp

@@ -1,0 +1,468 @@
+"""Quality report of a rendered animation: does the BVH follow the PCAL plan?
+
+:func:`measure` compares one subject's rendered :class:`Motion` with its PCAL
+paths, statement by statement (a *segment*: consecutive paths with the same
+``statement`` parameter and action), and measures the usual artefacts of
+motion-graph synthesis: path deviation, late arrival, foot skating, pops at
+transitions, and walking through obstacles.  :func:`format_report` prints the
+result as a table; :meth:`QualityReport.to_dict` gives it as JSON-ready data.
+
+Glossary (as in :mod:`padlc.motion.skeleton`; units are the scene's):
+
+- ``F`` frames, ``J`` joints, ``K`` foot joints (``feet``: ``(K,)`` joint indices).
+- ``positions: (F, J, 3) float64`` world joint positions, +Y up, ground plane XZ.
+- ``xz: (..., 2)`` horizontal coordinates (x, z) of points.
+- a *step* is the move from frame ``f`` to ``f + 1``: ``F - 1`` steps; per-step
+  arrays are ``(F - 1, ...)``, step ``k`` joins frames ``k`` and ``k + 1``.
+- ``speed: (F, K) float64`` horizontal foot speeds, units/s (:func:`foot_speeds`).
+- ``contact: (F, K) bool`` True where a foot is planted (:func:`contacts`).
+- ``height``: the character's standing height (the PCAL body height); the
+  contact thresholds are fractions of it so that they work at any scale.
+
+Foot contact (the thresholds are the module constants below): a foot joint is
+in contact at frame ``f`` when
+
+- its height above the *ground* is below ``CONTACT_HEIGHT * height``, where the
+  ground at ``f`` is the lowest height of any foot joint within a centred
+  window of ``GROUND_WINDOW`` seconds (so slopes and steps are followed, and a
+  clip shorter than the window uses its lowest foot height), and
+- its horizontal speed is below ``CONTACT_SPEED * height`` per second.
+
+Speeds are fitted over ``SPEED_WINDOW`` seconds (:func:`foot_speeds`), not taken
+frame to frame: at 120 fps the capture jitter of a planted CMU ankle alone reads
+as 0.1-0.6 heights/s frame to frame, and a 30 fps render would not be
+comparable with a 120 fps source clip.
+
+Foot skate is the mean horizontal foot speed over the contact frames: 0 for a
+planted foot, ``v`` for a foot sliding at ``v``.  The speed condition caps it: a
+foot sliding faster than ``CONTACT_SPEED`` heights/s is not "in contact", so
+skate measures the slow sliding of planted feet, not feet gliding fast; the
+CMU source clips score about 0.10-0.14 heights/s (walks, 0.15-0.21 runs) as
+their ankles roll over heel and toe, and retargeting adds some sliding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import PadlcError
+from ..pcal import Document, Path, Subject
+from ..plan.grid import Grid
+from .skeleton import Motion, Skeleton, forward_kinematics
+
+#: A foot is low enough for contact below this fraction of the height above the ground.
+CONTACT_HEIGHT = 0.03
+#: A foot is slow enough for contact below this many heights per second (horizontal).
+CONTACT_SPEED = 0.25
+#: Seconds of the centred window in which the lowest foot height is the ground.
+GROUND_WINDOW = 1.0
+#: Seconds spanned by the window that foot velocities are fitted over (see foot_speeds).
+SPEED_WINDOW = 1.0 / 15.0
+#: Default arrival tolerance, as a fraction of the height (``measure(arrive_tol=)``).
+ARRIVE_TOL = 0.05
+#: Frames either side of a segment's first frame searched for a pop (seam_jump).
+SEAM_FRAMES = 2
+#: Percentile of the source clips' frame steps reported as clip_step_p99.
+CLIP_STEP_PERCENTILE = 99.0
+
+_FOOT_WORDS = ("foot", "toe", "ankle")
+
+
+@dataclass(frozen=True)
+class SegmentStats:
+    """The measures of one PADL statement of the subject (see :func:`measure`)."""
+
+    statement: int             # the paths' "statement" parameter; -1 if they have none
+    action: str
+    start_frame: int
+    end_frame: int             # inclusive
+    moving: bool               # any path with start != end
+    deviation_mean: float      # xz distance of the root from the segment's polyline
+    deviation_max: float
+    arrival_error: int         # frames late at the end point (0: on time or early)
+    foot_skate: float          # units/s, mean foot speed over contact frames
+    seam_jump: float           # units, largest joint step near the segment start
+    obstacle_frames: int       # frames whose footprint overlaps a blocked cell; -1: no grid
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"statement": self.statement, "action": self.action,
+                "start_frame": self.start_frame, "end_frame": self.end_frame,
+                "moving": self.moving, "deviation_mean": _num(self.deviation_mean),
+                "deviation_max": _num(self.deviation_max),
+                "arrival_error": self.arrival_error, "foot_skate": _num(self.foot_skate),
+                "seam_jump": _num(self.seam_jump), "obstacle_frames": self.obstacle_frames}
+
+
+@dataclass(frozen=True)
+class QualityReport:
+    """The quality of one subject's animation: per segment, and overall."""
+
+    subject: str
+    height: float
+    fps: float
+    frames: int
+    segments: tuple[SegmentStats, ...]
+    foot_skate: float          # units/s over the whole animation
+    clip_step_p99: float       # units; nan without reference clips
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready data: floats rounded to 1e-6, nan and infinities as ``None``."""
+        return {"subject": self.subject, "height": _num(self.height), "fps": _num(self.fps),
+                "frames": self.frames, "foot_skate": _num(self.foot_skate),
+                "clip_step_p99": _num(self.clip_step_p99),
+                "segments": [s.to_dict() for s in self.segments]}
+
+
+def _num(x: float) -> float | None:
+    x = float(x)
+    if not math.isfinite(x):
+        return None
+    return round(x, 6) + 0.0          # +0.0 turns -0.0 into 0.0
+
+
+# skeleton helpers ---------------------------------------------------------------
+
+def rest_pose(skel: Skeleton) -> np.ndarray:
+    """``(J, 3)`` world joint positions with every rotation the identity."""
+    rot = np.zeros((1, skel.size, 4))
+    rot[..., 0] = 1.0
+    return forward_kinematics(skel, skel.offsets[None].copy(), rot)[0]
+
+
+def rest_height(skel: Skeleton) -> float:
+    """Standing height of a skeleton: the vertical extent of its joints in the rest
+    pose (End Sites left out; the CMU/Daz skeleton gives 149.0, ankle to eyes)."""
+    if skel.size == 0:
+        return 0.0
+    y = rest_pose(skel)[:, 1]
+    return float(y.max() - y.min())
+
+
+def foot_joints(skel: Skeleton) -> tuple[int, ...]:
+    """Sorted indices of the foot joints of ``skel``.
+
+    A joint is a foot when its name contains foot, toe or ankle (any case) and it
+    is a leaf or all its children are feet too (so ``LeftFoot -> LeftToeBase``
+    gives both, but ``FootRoll`` with a leg below it gives none).  Without any,
+    the two lowest leaf joints of the rest pose.
+    """
+    n = skel.size
+    children: list[list[int]] = [[] for _ in range(n)]
+    for j, p in enumerate(skel.parents):
+        if p >= 0:
+            children[int(p)].append(j)
+    named = [any(w in name.lower() for w in _FOOT_WORDS) for name in skel.names]
+    foot = [False] * n
+    for j in range(n - 1, -1, -1):          # children come after their parents
+        foot[j] = named[j] and all(foot[c] for c in children[j])
+    found = [j for j in range(n) if foot[j]]
+    if found:
+        return tuple(found)
+    leaves = np.array([j for j in range(n) if not children[j]], dtype=np.int64)
+    if leaves.size == 0:
+        return ()
+    y = rest_pose(skel)[leaves, 1]
+    lowest = leaves[np.argsort(y, kind="stable")[:2]]
+    return tuple(sorted(int(j) for j in lowest))
+
+
+# per-frame measures -----------------------------------------------------------------
+
+def foot_speeds(positions: np.ndarray, feet: Sequence[int], fps: float) -> np.ndarray:
+    """``(F, K)`` horizontal speed (units/s) of each foot at each frame.
+
+    The velocity is the derivative of a Savitzky-Golay fit (quadratic) over a
+    centred window spanning ``SPEED_WINDOW`` seconds (3 frames at 30 fps, 9 at
+    120 fps): exact for feet that stand still or slide at a constant (or
+    constantly changing) velocity, and it keeps the frame-to-frame jitter of
+    120 fps capture from reading as sliding, so clips and renders at different
+    frame rates compare fairly.
+    """
+    from scipy.signal import savgol_filter
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f, k = positions.shape[0], len(feet)
+    xz = positions[:, list(feet)][..., [0, 2]]              # (F, K, 2)
+    if f < 2 or k == 0:
+        return np.zeros((f, k))
+    if f == 2:
+        v = np.repeat(np.diff(xz, axis=0), 2, axis=0) * fps
+    else:
+        half = max(int(round(SPEED_WINDOW * fps / 2)), 1)
+        window = min(2 * half + 1, f if f % 2 else f - 1)
+        v = savgol_filter(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0, mode="interp")
+    return np.linalg.norm(v, axis=-1)
+
+
+def contacts(positions: np.ndarray, feet: Sequence[int], fps: float, height: float,
+             *, height_tol: float = CONTACT_HEIGHT, speed_tol: float = CONTACT_SPEED
+             ) -> np.ndarray:
+    """``(F, K) bool``: where each foot of ``feet`` is planted.
+
+    ``positions (F, J, 3)``; a foot is planted when it is less than
+    ``height_tol * height`` above the ground (the lowest foot height within
+    ``GROUND_WINDOW`` seconds) and its horizontal speed (:func:`foot_speeds`) is
+    below ``speed_tol * height`` per second.
+    """
+    from scipy.ndimage import minimum_filter1d
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f, k = positions.shape[0], len(feet)
+    if f == 0 or k == 0:
+        return np.zeros((f, k), bool)
+    y = positions[:, list(feet), 1]                         # (F, K)
+    window = max(int(round(GROUND_WINDOW * fps)), 1)
+    ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
+    low = (y - ground[:, None]) < height_tol * height
+    return low & (foot_speeds(positions, feet, fps) < speed_tol * height)
+
+
+def _skate(speed: np.ndarray, contact: np.ndarray) -> float:
+    """Mean of ``speed (F, K)`` over the frames in ``contact (F, K)``; 0 without any."""
+    return float(speed[contact].mean()) if contact.any() else 0.0
+
+
+def skate(positions: np.ndarray, feet: Sequence[int], fps: float, height: float) -> float:
+    """Foot skate (units/s): the mean horizontal speed (:func:`foot_speeds`) of the
+    feet over their contact frames (:func:`contacts`); 0 without contacts.
+    ``positions (F, J, 3)``."""
+    positions = np.asarray(positions, dtype=np.float64)
+    return _skate(foot_speeds(positions, feet, fps), contacts(positions, feet, fps, height))
+
+
+def frame_steps(positions: np.ndarray) -> np.ndarray:
+    """``(F - 1,)``: the largest 3-D joint displacement of each step (units)."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.shape[0] < 2 or positions.shape[1] == 0:
+        return np.zeros(max(positions.shape[0] - 1, 0))
+    return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
+
+
+def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarray:
+    """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
+    f = positions.shape[0]
+    if f < 2 or abs(fps_from - fps_to) <= 1e-9 * fps_to:
+        return positions
+    duration = (f - 1) / fps_from
+    t = np.arange(int(math.floor(duration * fps_to + 1e-9)) + 1) * (fps_from / fps_to)
+    i = np.minimum(np.floor(t).astype(np.int64), f - 2)
+    w = (t - i)[:, None, None]
+    return (1.0 - w) * positions[i] + w * positions[i + 1]
+
+
+def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+    """Frame steps (units) of the clips ``reference``, each scaled from its
+    :func:`rest_height` to ``height`` and resampled to ``fps``; concatenated.
+
+    Pass clips without their T-pose lead-in (CMU: drop the first 5 frames): its
+    steps are far above anything in a take and move the 99th percentile.
+    """
+    out = [np.zeros(0)]
+    for clip in reference:
+        h = rest_height(clip.skeleton)
+        scale = height / h if h > 0 else 1.0
+        pos = _resample(clip.positions() * scale, clip.fps, fps)
+        out.append(frame_steps(pos))
+    return np.concatenate(out)
+
+
+# geometry ------------------------------------------------------------------------
+
+def _polyline_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(n,)`` distance of ``points (n, 2)`` from the nearest segment ``a[m] -> b[m]``
+    (``a, b: (m, 2)``; zero-length segments are points)."""
+    ab = b - a                                               # (m, 2)
+    ap = points[:, None, :] - a[None]                        # (n, m, 2)
+    len2 = np.sum(ab * ab, axis=-1)                          # (m,)
+    t = np.sum(ap * ab[None], axis=-1) / np.where(len2 > 0, len2, 1.0)
+    t = np.clip(np.where(len2 > 0, t, 0.0), 0.0, 1.0)        # (n, m)
+    d = ap - t[..., None] * ab[None]
+    return np.linalg.norm(d, axis=-1).min(axis=1)
+
+
+def _blocked_frames(grid: Grid, xz: np.ndarray, radius: float) -> np.ndarray:
+    """``(n,) bool``: where a disc of ``radius`` at ``xz (n, 2)`` overlaps the
+    interior of a blocked cell.  Cells outside the grid are not blocked."""
+    n = xz.shape[0]
+    h, w = grid.shape
+    if n == 0 or h == 0 or w == 0 or radius <= 0:
+        return np.zeros(n, bool)
+    c = grid.cell
+    reach = int(math.ceil(radius / c)) + 1
+    off = np.arange(-reach, reach + 1)
+    dr, dc = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))    # (m,)
+    row0 = np.floor((xz[:, 1] - grid.z0) / c).astype(np.int64)
+    col0 = np.floor((xz[:, 0] - grid.x0) / c).astype(np.int64)
+    rows = row0[:, None] + dr[None]                          # (n, m)
+    cols = col0[:, None] + dc[None]
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    blocked = np.zeros(rows.shape, bool)
+    blocked[inside] = grid.blocked[rows[inside], cols[inside]]
+    x_lo = grid.x0 + cols * c
+    z_lo = grid.z0 + rows * c
+    px, pz = xz[:, :1], xz[:, 1:]
+    dx = np.maximum(np.maximum(x_lo - px, px - (x_lo + c)), 0.0)
+    dz = np.maximum(np.maximum(z_lo - pz, pz - (z_lo + c)), 0.0)
+    overlap = dx * dx + dz * dz < radius * radius
+    return np.any(blocked & overlap, axis=1)
+
+
+# segments -----------------------------------------------------------------------
+
+def _statement(p: Path) -> int:
+    v = p.param("statement")
+    if isinstance(v, (int, float)) and math.isfinite(v):
+        return int(v)
+    return -1
+
+
+def _segments(paths: Sequence[Path]) -> list[list[Path]]:
+    """Consecutive paths with the same statement and action, in time order."""
+    groups: list[list[Path]] = []
+    for p in sorted(paths, key=lambda p: p.start_frame):
+        if groups and (_statement(groups[-1][-1]), groups[-1][-1].action) == \
+                (_statement(p), p.action):
+            groups[-1].append(p)
+        else:
+            groups.append([p])
+    return groups
+
+
+def _arrival_error(dist: np.ndarray, end_frame: int, tol: float) -> int:
+    """Frames after ``end_frame`` until the root first comes within ``tol`` of the
+    end point (``dist (F,)``): 0 when it is there at ``end_frame``, and
+    ``F - end_frame`` when it never gets there."""
+    if dist[end_frame] <= tol:
+        return 0
+    later = np.nonzero(dist[end_frame + 1:] <= tol)[0]
+    return int(later[0]) + 1 if later.size else int(dist.shape[0] - end_frame)
+
+
+def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None = None,
+            feet: tuple[int, ...] | None = None, reference: Sequence[Motion] | None = None,
+            arrive_tol: float | None = None) -> QualityReport:
+    """Compare ``motion`` (one subject's rendered animation, in scene units, frame
+    ``f`` of the BVH = frame ``f`` of ``doc``) with the subject's PCAL paths.
+
+    ``subject``: its name or id.  ``grid``: the planner's grid, for
+    ``obstacle_frames``.  ``feet``: foot joint indices (default
+    :func:`foot_joints`).  ``reference``: the source clips, for
+    ``clip_step_p99`` (see :func:`clip_steps`).  ``arrive_tol``: units
+    (default ``ARRIVE_TOL * height``).
+
+    Per segment: ``deviation`` is the xz distance of the root from the polyline
+    of the segment's paths over its frames; ``arrival_error`` the frames after
+    the segment's end frame until the root is within ``arrive_tol`` (xz) of its
+    end point (0 if it is there by the end frame, also when early; if it never
+    gets there, the frames left after the end frame; 0 for stationary
+    segments); ``foot_skate`` counts the contact frames inside the
+    segment; ``seam_jump`` is the largest :func:`frame_steps` value over the
+    steps between frames ``start - 2`` and ``start + 2``; ``obstacle_frames``
+    counts the frames whose footprint (a disc of diameter ``body.width`` at the
+    root) overlaps the interior of a blocked cell (cells off the grid are free).
+    """
+    subj = _find_subject(doc, subject)
+    fps = float(doc.fps)
+    if motion.frames != doc.frame_count:
+        raise PadlcError(f"the motion of '{subj.name}' has {motion.frames} frames but the "
+                         f"PCAL document has {doc.frame_count}")
+    if abs(motion.fps - fps) > 1e-4 * fps:
+        raise PadlcError(f"the motion of '{subj.name}' runs at {motion.fps:g} fps but the "
+                         f"PCAL document at {fps:g}")
+    height = float(subj.body.height)
+    tol = ARRIVE_TOL * height if arrive_tol is None else float(arrive_tol)
+    feet = foot_joints(motion.skeleton) if feet is None else tuple(int(j) for j in feet)
+    if any(not 0 <= j < motion.skeleton.size for j in feet):
+        raise ValueError(f"foot joint indices {feet} out of range for "
+                         f"{motion.skeleton.size} joints")
+    pos = motion.positions()                                   # (F, J, 3)
+    n = pos.shape[0]
+    root = pos[:, 0, :][:, [0, 2]] if motion.skeleton.size else np.zeros((n, 2))   # (F, 2)
+    speed = foot_speeds(pos, feet, fps)                        # (F, K)
+    contact = contacts(pos, feet, fps, height)                 # (F, K)
+    jumps = frame_steps(pos)                                   # (F - 1,)
+    blocked = (_blocked_frames(grid, root, subj.body.width / 2) if grid is not None
+               else None)                                      # (F,)
+    segments = []
+    for group in _segments(doc.paths_of(subj.id)):
+        s0, s1 = group[0].start_frame, group[-1].end_frame
+        a = np.array([p.start for p in group])[:, [0, 2]]
+        b = np.array([p.end for p in group])[:, [0, 2]]
+        dev = _polyline_distance(root[s0:s1 + 1], a, b)
+        moving = any(p.start != p.end for p in group)
+        arrival = (_arrival_error(np.linalg.norm(root - b[-1], axis=1), s1, tol)
+                   if moving else 0)
+        seam = jumps[max(s0 - SEAM_FRAMES, 0):max(s0 + SEAM_FRAMES, 0)]
+        segments.append(SegmentStats(
+            statement=_statement(group[0]), action=group[0].action,
+            start_frame=s0, end_frame=s1, moving=moving,
+            deviation_mean=float(dev.mean()), deviation_max=float(dev.max()),
+            arrival_error=arrival,
+            foot_skate=_skate(speed[s0:s1 + 1], contact[s0:s1 + 1]),
+            seam_jump=float(seam.max()) if seam.size else 0.0,
+            obstacle_frames=int(blocked[s0:s1 + 1].sum()) if blocked is not None else -1))
+    if reference:
+        steps = clip_steps(reference, height, fps)
+        p99 = float(np.percentile(steps, CLIP_STEP_PERCENTILE)) if steps.size else math.nan
+    else:
+        p99 = math.nan
+    return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
+                         segments=tuple(segments), foot_skate=_skate(speed, contact),
+                         clip_step_p99=p99)
+
+
+def _find_subject(doc: Document, key: str | int) -> Subject:
+    try:
+        return doc.subject(key)
+    except KeyError:
+        pass
+    if isinstance(key, str) and key.strip().isdigit():
+        try:
+            return doc.subject(int(key))
+        except KeyError:
+            pass
+    known = ", ".join(f"{s.id} {s.name}" for s in doc.subjects) or "none"
+    raise PadlcError(f"no subject {key!r} in the PCAL document (subjects: {known})")
+
+
+# text -------------------------------------------------------------------------------
+
+_COLUMNS = ("stmt", "action", "frames", "moving", "dev mean", "dev max", "late",
+            "skate/s", "seam", "obstacle")
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _row(cells: Sequence[str], widths: Sequence[int]) -> str:
+    """One table line: action, frames and moving left-aligned, numbers right-aligned."""
+    return "  " + "  ".join(c.ljust(w) if i in (1, 2, 3) else c.rjust(w)
+                            for i, (c, w) in enumerate(zip(cells, widths, strict=True))).rstrip()
+
+
+def format_report(reports: Sequence[QualityReport]) -> str:
+    """A readable table per report: a heading line, a column header, then one row
+    per segment (distances in units, skate in units/s, ``late`` in frames)."""
+    out: list[str] = []
+    for r in reports:
+        rel = r.foot_skate / r.height if r.height > 0 else math.nan
+        out.append(f"{r.subject}: {r.frames} frames at {r.fps:g} fps, height {r.height:g}; "
+                   f"foot skate {_fmt(r.foot_skate)} units/s ({_fmt(rel, 4)} heights/s); "
+                   f"clip step p99 {_fmt(r.clip_step_p99)}")
+        rows = [[str(s.statement), s.action, f"{s.start_frame}-{s.end_frame}",
+                 "yes" if s.moving else "no", _fmt(s.deviation_mean), _fmt(s.deviation_max),
+                 str(s.arrival_error), _fmt(s.foot_skate), _fmt(s.seam_jump),
+                 "-" if s.obstacle_frames < 0 else str(s.obstacle_frames)]
+                for s in r.segments]
+        widths = [max([len(c)] + [len(row[i]) for row in rows]) for i, c in enumerate(_COLUMNS)]
+        out.append(_row(_COLUMNS, widths))
+        out.extend(_row(row, widths) for row in rows)
+        if not rows:
+            out.append("  (no paths)")
+    return "\n".join(out) + ("\n" if out else "")
