@@ -244,12 +244,14 @@ def test_obstacle_frames() -> None:
 
 
 def test_reference_clip_steps_are_scaled_and_resampled() -> None:
-    # a 60 fps clip of a skeleton 50 high moving 1 unit per frame; for a character
-    # 100 high at 30 fps that is 2 * 2 = 4 units per frame
+    # a 60 fps clip moving 1 unit per frame, scaled from its standing height (End
+    # Sites included, as the renderer scales) to a character 100 high, at 30 fps:
+    # 2 frames per output frame times the scale
+    from padlc.motion.database import standing_height
     ref = motion(line(0, 119, 120), fps=60.0)
     d = doc(((0, 0), (0, 0), 0, 29, "stand", 1))
     r = stats.measure(motion(line(0, 0, 30)), d, "alice", reference=[ref])
-    assert r.clip_step_p99 == pytest.approx(4.0)
+    assert r.clip_step_p99 == pytest.approx(2 * 100 / standing_height(ref.skeleton))
 
 
 def test_frame_count_and_subject_errors() -> None:

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
@@ -24,6 +24,9 @@ from .errors import Diagnostic, PadlcError
 from .fileio import check_writable, write_text
 from .padl import read_story
 from .padl.describe import describe
+
+if TYPE_CHECKING:
+    from .plan.grid import Grid
 
 F = TypeVar("F", bound=Callable[..., Any])
 _STORY_SUFFIXES = (".padl",)
@@ -94,6 +97,8 @@ def cli() -> None:
     \b
     padlc STORY.padl -o OUT.pcal     plan the story (same as 'padlc compile')
     padlc check STORY.padl           show what the story says, without planning
+    padlc render OUT.pcal --bvh-db DIR   synthesise one BVH animation per subject
+    padlc stats OUT.bvh --pcal OUT.pcal  measure an animation against its paths
     padlc pcal FILE.pcal             validate a PCAL file, convert it to JSON
     """
 
@@ -191,6 +196,120 @@ def check_cmd(story: str, cell: float | None, up: str | None, terrain: tuple[str
 
     resolved = resolutions(checked, load_story_scene(checked, config), config)
     click.echo(describe(checked, resolved), nl=False)
+
+
+def _story_grid(story_path: str | None) -> Grid | None:
+    """The planner's grid of the story's scene, for the obstacle measure (or None)."""
+    if not story_path or not Path(story_path).is_file():
+        return None
+    from .plan.grid import auto_margin, build_grid
+    from .plan.planner import _absolute_points, load_story_scene
+
+    story = read_story(story_path)
+    tallest = max((c.body.height for c in story.characters), default=None)
+    return build_grid(load_story_scene(story, DEFAULT), DEFAULT, _absolute_points(story),
+                      auto_margin(DEFAULT, tallest))
+
+
+@cli.command("render")
+@click.argument("pcal_file", type=click.Path(dir_okay=False, path_type=str))
+@click.option("--bvh-db", "db_folder", metavar="DIR", default=None,
+              help="Folder of BVH clips: one sub-folder per action (walk/, run/, ...), or a "
+              "clips.toml index.")
+@click.option("-o", "--output", metavar="OUT", default=None,
+              help="OUT.bvh for one subject; several subjects get OUT_<subject>.bvh, or "
+              "<subject>.bvh inside OUT if it is a folder (or ends with '/').")
+@click.option("--report", metavar="REPORT.json", default=None,
+              help="Also write the quality report of each subject as JSON.")
+@click.option("--cost", type=click.Choice(["paper", "kovar"]), default="paper",
+              show_default=True, help="Transition cost: the paper's Eq. 5 or Kovar's alignment.")
+@click.option("--window", type=click.IntRange(2, 240), default=10, show_default=True,
+              help="Frames compared at a transition (the paper's 10).")
+@click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
+@quiet_opt
+@user_errors
+def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
+               cost: str, window: int, no_cache: bool, quiet: bool) -> None:
+    """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
+    from .motion.render import output_paths, prepare, render, report_json, write_outputs
+
+    if db_folder is None:
+        raise click.UsageError("give a clip database with --bvh-db DIR (a folder of BVH "
+                               "clips in sub-folders named after their actions)")
+    doc = pcal_format.read(pcal_file)
+    if output is not None and output.endswith(("/", os.sep)):
+        try:
+            Path(output).mkdir(parents=True, exist_ok=True)     # "-o renders/" makes it
+        except OSError as exc:
+            raise PadlcError.in_file(output, None, f"cannot create folder: {exc.strerror}") \
+                from None
+    paths = output_paths(doc, output, pcal_file)
+    for p in paths.values():
+        check_writable(p)
+    if report is not None:
+        check_writable(report)
+    db, graph = prepare(db_folder, window, cost, cache=not no_cache)
+    results, warns = render(doc, db, graph)
+    _print_warnings(warns, quiet)
+    for p in write_outputs(results, paths):
+        if not quiet:
+            click.echo(f"wrote {p}", err=True)
+    if report is not None:
+        from .motion import stats
+        grid = _story_grid(doc.story)
+        refs = [c.motion for c in db.clips]
+        reps = [stats.measure(m, doc, name, grid, reference=refs) for name, m in results]
+        write_text(report, report_json(reps))
+        click.echo(stats.format_report(reps), nl=False, err=True)
+
+
+@cli.command("stats")
+@click.argument("bvh_files", nargs=-1, required=True,
+                type=click.Path(dir_okay=False, path_type=str))
+@click.option("--pcal", "pcal_file", required=True, metavar="FILE.pcal",
+              help="The PCAL file the animation was rendered from.")
+@click.option("--subject", default=None, help="Subject of a single BVH (default: from the "
+              "file name, or the only subject).")
+@click.option("--story", default=None, metavar="STORY.padl",
+              help="The story, to count frames where the character enters an obstacle "
+              "(default: the story named in the PCAL file, if it exists).")
+@click.option("--bvh-db", "db_folder", default=None, metavar="DIR",
+              help="The clip database, for the clips' own frame-to-frame motion.")
+@click.option("--json", "json_out", default=None, metavar="REPORT.json",
+              help="Also write the report as JSON.")
+@user_errors
+def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
+              story: str | None, db_folder: str | None, json_out: str | None) -> None:
+    """Measure rendered animations against their PCAL paths."""
+    from .motion import stats
+    from .motion.bvh import read_bvh
+    from .motion.render import report_json
+
+    doc = pcal_format.read(pcal_file)
+    grid = _story_grid(story or doc.story)
+    refs = None
+    if db_folder is not None:
+        from .motion.database import load_database
+        refs = [c.motion for c in load_database(db_folder).clips]
+    reps = []
+    for f in bvh_files:
+        who = subject or _subject_from_name(doc, f)
+        reps.append(stats.measure(read_bvh(f), doc, who, grid, reference=refs))
+    click.echo(stats.format_report(reps), nl=False)
+    if json_out is not None:
+        write_text(json_out, report_json(reps))
+
+
+def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
+    names = [s.name for s in doc.subjects]
+    if len(names) == 1:
+        return names[0]
+    stem = Path(file).stem
+    for n in sorted(names, key=len, reverse=True):
+        if stem == n or stem.endswith("_" + n):
+            return n
+    raise click.UsageError(f"cannot tell which subject {file} shows ({', '.join(names)}); "
+                           "give --subject")
 
 
 @cli.command("pcal")

@@ -86,7 +86,7 @@ class ClipDatabase:
     @property
     def height(self) -> float:
         """Standing height of the database's skeleton (head top above the feet)."""
-        return _standing_height(self.skeleton)
+        return standing_height(self.skeleton)
 
 
 # the skeleton's geometry ---------------------------------------------------------
@@ -138,7 +138,9 @@ def rest_positions(skel: Skeleton) -> np.ndarray:
     return pos
 
 
-def _standing_height(skel: Skeleton) -> float:
+def standing_height(skel: Skeleton) -> float:
+    """Head top above the feet in the rest pose, End Sites included: the height
+    the renderer scales to the character's PCAL height."""
     rest = rest_positions(skel)
     pts = [rest]
     for j, e in enumerate(skel.end_sites):

@@ -53,6 +53,7 @@ import numpy as np
 from ..errors import PadlcError
 from ..pcal import Document, Path, Subject
 from ..plan.grid import Grid
+from .database import standing_height
 from .skeleton import Motion, Skeleton, forward_kinematics
 
 #: A foot is low enough for contact below this fraction of the height above the ground.
@@ -257,14 +258,15 @@ def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarr
 
 def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
     """Frame steps (units) of the clips ``reference``, each scaled from its
-    :func:`rest_height` to ``height`` and resampled to ``fps``; concatenated.
+    its standing height (End Sites included, as the renderer scales) to ``height``
+    and resampled to ``fps``; concatenated.
 
     Pass clips without their T-pose lead-in (CMU: drop the first 5 frames): its
     steps are far above anything in a take and move the 99th percentile.
     """
     out = [np.zeros(0)]
     for clip in reference:
-        h = rest_height(clip.skeleton)
+        h = standing_height(clip.skeleton)   # the renderer's scaling reference
         scale = height / h if h > 0 else 1.0
         pos = _resample(clip.positions() * scale, clip.fps, fps)
         out.append(frame_steps(pos))
@@ -397,7 +399,9 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
         moving = any(p.start != p.end for p in group)
         arrival = (_arrival_error(np.linalg.norm(root - b[-1], axis=1), s1, tol)
                    if moving else 0)
-        seam = jumps[max(s0 - SEAM_FRAMES, 0):max(s0 + SEAM_FRAMES, 0)]
+        # the first frame of the animation is no transition: nothing to pop from
+        seam = jumps[max(s0 - SEAM_FRAMES, 0):max(s0 + SEAM_FRAMES, 0)] if s0 > 0 \
+            else jumps[:0]
         segments.append(SegmentStats(
             statement=_statement(group[0]), action=group[0].action,
             start_frame=s0, end_frame=s1, moving=moving,

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import Diagnostic, warning
 from ..pcal import Document, Path
-from .database import Clip, ClipDatabase, MotionError, facing, standing_pose
+from .database import ClipDatabase, MotionError, facing, standing_pose
 from .graph import MotionGraph
 from .skeleton import Motion, qmul, qrot, qslerp, qyaw
 

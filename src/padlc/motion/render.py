@@ -1,0 +1,76 @@
+"""The render stage composed: PCAL + clip database -> one BVH per subject."""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import Diagnostic, PadlcError
+from ..pcal import Document
+from .bvh import dumps_bvh
+from .database import ClipDatabase, load_database
+from .graph import MotionGraph, build_graph
+from .skeleton import Motion
+from .synth import SynthConfig, render_subject
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Rendered:
+    subject: str
+    motion: Motion
+    path: Path | None
+
+
+def output_paths(doc: Document, output: str | None, pcal_path: str) -> dict[str, Path]:
+    """Where each subject's BVH goes.
+
+    One subject: ``output`` (default: the PCAL file with ``.bvh``).  Several:
+    ``output`` ending in ``/`` or naming a folder gets ``<folder>/<subject>.bvh``;
+    otherwise ``<stem>_<subject>.bvh`` beside it.
+    """
+    names = [s.name for s in doc.subjects]
+    base = Path(output) if output else Path(pcal_path).with_suffix(".bvh")
+    if len(names) == 1 and not (output and (output.endswith(("/", "\\")) or base.is_dir())):
+        return {names[0]: base}
+    if output and (output.endswith(("/", "\\")) or base.is_dir()):
+        return {n: base / f"{_safe(n)}.bvh" for n in names}
+    return {n: base.with_name(f"{base.stem}_{_safe(n)}{base.suffix or '.bvh'}") for n in names}
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^\w.-]", "_", name)
+
+
+def prepare(db_folder: str, window: int = 10, method: str = "paper", cache: bool = True
+            ) -> tuple[ClipDatabase, MotionGraph]:
+    db = load_database(db_folder, min_frames=window, cache=cache)
+    return db, build_graph(db, window, method)
+
+
+def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
+           config: SynthConfig | None = None) -> tuple[list[tuple[str, Motion]], list[Diagnostic]]:
+    if not doc.subjects:
+        raise PadlcError("the PCAL document has no subjects to render")
+    out = []
+    warns: list[Diagnostic] = list(db.warnings) + list(graph.warnings)
+    for s in doc.subjects:
+        m, w = render_subject(db, graph, doc, s.id, config)
+        out.append((s.name, m))
+        warns.extend(w)
+    return out, warns
+
+
+def write_outputs(results: list[tuple[str, Motion]], paths: dict[str, Path]) -> list[Path]:
+    from ..fileio import write_text
+    written = []
+    for name, motion in results:
+        write_text(paths[name], dumps_bvh(motion))
+        written.append(paths[name])
+    return written
+
+
+def report_json(reports: list[object]) -> str:
+    return json.dumps({"subjects": [r.to_dict() for r in reports]},  # type: ignore[attr-defined]
+                      indent=2, ensure_ascii=False, allow_nan=False) + "\n"

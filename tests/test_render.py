@@ -1,0 +1,153 @@
+"""Render the example stories on real motion capture and hold them to the quality bar.
+
+The CMU clips are read in place from ../shared/mocap/cmu (never copied).  The bar
+(from the render issue): mean path deviation under 5% of the character's height,
+every path ending within 1 frame of its end frame, foot skating no worse than
+1.5x the source clips', no seam jump above 2x the clips' own 99th-percentile
+frame-to-frame joint motion.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from padlc import pcal
+from padlc.cli import cli
+from padlc.motion import stats
+from padlc.motion.bvh import parse_bvh, read_bvh
+from padlc.motion.database import load_database, standing_height
+from padlc.motion.graph import build_graph
+from padlc.motion.render import render
+from padlc.padl import read_story
+from padlc.plan import plan_story
+
+ROOT = Path(__file__).resolve().parents[1]
+CMU = ROOT.parent / "shared" / "mocap" / "cmu"
+EXAMPLES = sorted((ROOT / "examples").glob("*.padl"))
+
+pytestmark = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+
+
+@pytest.fixture(scope="module")
+def cmu(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    import os
+    os.environ.setdefault("PADLC_CACHE", str(tmp_path_factory.mktemp("cache")))
+    db = load_database(CMU)
+    return db, build_graph(db)
+
+
+def _source_skate(db, height: float, fps: float, action: str) -> float:
+    """Median foot skating of the database's clips of ``action``, at the render's scale."""
+    vals = []
+    for i in db.indices(action):
+        c = db.clips[int(i)]
+        scale = height / standing_height(db.skeleton)
+        n = max(int(c.frames * fps / c.motion.fps), 2)
+        t = np.linspace(0, c.frames - 1, n)
+        pos = c.pos[np.round(t).astype(int)] * scale
+        feet = stats.foot_joints(db.skeleton)
+        vals.append(stats.skate(pos, feet, fps, height))
+    return float(np.median(vals))
+
+
+@pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
+def test_examples_meet_the_quality_bar(story_path: Path, cmu: tuple) -> None:
+    db, graph = cmu
+    plan = plan_story(read_story(story_path))
+    doc = plan.document
+    results, _ = render(doc, db, graph)
+    refs = [c.motion for c in db.clips]
+    for name, motion in results:
+        h = doc.subject(name).body.height
+        assert motion.frames == doc.frame_count
+        assert motion.fps == doc.fps
+        rep = stats.measure(motion, doc, name, plan.grid, reference=refs)
+        limit_step = 2 * rep.clip_step_p99
+        for seg in rep.segments:
+            if seg.moving:
+                assert seg.deviation_mean < 0.05 * h, (name, seg)
+                assert seg.arrival_error <= 1, (name, seg)
+                src = _source_skate(db, h, doc.fps, db.resolve(seg.action) or "walk")
+                assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
+            assert seg.seam_jump <= limit_step, (name, seg, limit_step)
+
+
+def test_render_command_writes_one_bvh_per_subject(tmp_path: Path, cmu: tuple) -> None:
+    story = ROOT / "examples" / "village.padl"
+    runner = CliRunner()
+    out_pcal = tmp_path / "v.pcal"
+    r = runner.invoke(cli, [str(story), "-o", str(out_pcal), "-q"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(cli, ["render", str(out_pcal), "--bvh-db", str(CMU), "-o",
+                            str(tmp_path / "anim.bvh"), "--report", str(tmp_path / "q.json"),
+                            "-q"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    doc = pcal.read(str(out_pcal))
+    for s in doc.subjects:
+        f = tmp_path / f"anim_{s.name}.bvh"
+        m = read_bvh(str(f))
+        assert m.frames == doc.frame_count
+        assert abs(m.fps - doc.fps) < 1e-3
+    assert (tmp_path / "q.json").is_file()
+    # deterministic: a second render gives the same bytes
+    r2 = runner.invoke(cli, ["render", str(out_pcal), "--bvh-db", str(CMU), "-o",
+                             str(tmp_path / "again") + "/", "-q"], catch_exceptions=False)
+    assert r2.exit_code == 0, r2.output
+    for s in doc.subjects:
+        assert (tmp_path / "again" / f"{s.name}.bvh").read_bytes() == \
+            (tmp_path / f"anim_{s.name}.bvh").read_bytes()
+
+
+def test_output_opens_in_other_readers(tmp_path: Path, cmu: tuple) -> None:
+    """Our BVH, read back by bvhio and by the `bvh` package, gives our joint positions."""
+    db, graph = cmu
+    plan = plan_story(read_story(ROOT / "examples" / "courtyard.padl"))
+    (name, motion), *_ = render(plan.document, db, graph)[0]
+    from padlc.motion.bvh import dumps_bvh
+    text = dumps_bvh(motion)
+    path = tmp_path / "out.bvh"
+    path.write_text(text, encoding="utf-8")
+    ours = parse_bvh(text, "out.bvh").positions()
+    assert np.allclose(ours, motion.positions(), atol=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import bvhio
+        h = bvhio.readAsHierarchy(str(path))
+    names = motion.skeleton.names
+    for f in (0, motion.frames // 2, motion.frames - 1):
+        h.loadPose(f)
+        world = {j.Name: np.array(j.PositionWorld) for j, _, _ in h.layout()}
+        got = np.array([world[n] for n in names])
+        assert np.abs(got - ours[f]).max() < 1e-3 * plan.document.subject(name).body.height
+    from bvh import Bvh
+    from scipy.spatial.transform import Rotation
+    b = Bvh(text)
+    jn = b.get_joints_names()
+    assert list(jn) == list(names)
+    f = motion.frames // 3
+    world_r: dict[str, Rotation] = {}
+    world_p: dict[str, np.ndarray] = {}
+    for n in jn:
+        chans = b.joint_channels(n)
+        vals = b.frame_joint_channels(f, n, chans)
+        rot_axes = "".join(c[0] for c in chans if c.endswith("rotation"))
+        rot_vals = [v for c, v in zip(chans, vals, strict=True) if c.endswith("rotation")]
+        local_r = Rotation.from_euler(rot_axes, rot_vals, degrees=True)
+        pos_vals = {c[0]: v for c, v in zip(chans, vals, strict=True) if c.endswith("position")}
+        off = np.array(b.joint_offset(n), float)
+        if pos_vals:
+            off = np.array([pos_vals["X"], pos_vals["Y"], pos_vals["Z"]])
+        pi = b.joint_parent_index(n)
+        if pi < 0:
+            world_r[n], world_p[n] = local_r, off
+        else:
+            pn = jn[pi]
+            world_r[n] = world_r[pn] * local_r
+            world_p[n] = world_p[pn] + world_r[pn].apply(off)
+    got = np.array([world_p[n] for n in names])
+    assert np.abs(got - ours[f]).max() < 1e-6 * 1000
