@@ -48,6 +48,7 @@ class SynthConfig:
     turn_radius: float = 0.35           # heading smoothing, in body heights of arc length
     speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
     cover: float = 1.15                 # clips cover this many times the path's length
+    max_rate: float = 2.0               # in-place actions play at most this much faster/slower
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -282,12 +283,22 @@ class Synthesiser:
         t, r, h = self._clip(i)
         m = len(t)
         reps = max(seg.repeat, 1)
-        tau = (np.arange(n) / max(n, 1) * reps * (m - 1)) % (m - 1) if m > 1 else np.zeros(n)
+        # Play `repeat` times at the clip's own pace, sped up or slowed down (at
+        # most 2x either way) to fill the statement's frames; loop beyond that.
+        natural = reps * (m - 1)
+        needed = max(n - 1, 1) * self.db.fps / self.fps
+        rate = min(max(natural / needed, 1 / self.cfg.max_rate), self.cfg.max_rate)
+        pos = np.arange(n) * self.db.fps / self.fps * rate
+        tau = pos % (m - 1) if m > 1 else np.zeros(n)
         a = np.floor(tau).astype(np.int64)
         b = np.minimum(a + 1, m - 1)
         f = tau - a
         trans = t[a] * (1 - f)[:, None, None] + t[b] * f[:, None, None]
         rot = qslerp(r[a], r[b], f[:, None])
+        loops = np.nonzero(np.diff(np.floor(pos / max(m - 1, 1))) > 0)[0] + 1
+        nb = max(int(round(self.cfg.blend_seconds * self.fps)), 1)
+        for t0 in loops:                     # blend each loop's seam
+            _blend_seam(trans, rot, int(t0), nb)
         # in place: remove the clip's travel (its linear drift), keep its sway
         xz0, xz1 = t[0, 0, [0, 2]], t[-1, 0, [0, 2]]
         drift = xz0 + (tau / max(m - 1, 1))[:, None] * (xz1 - xz0)
