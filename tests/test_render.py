@@ -30,14 +30,23 @@ ROOT = Path(__file__).resolve().parents[1]
 CMU = ROOT.parent / "shared" / "mocap" / "cmu"
 EXAMPLES = sorted((ROOT / "examples").glob("*.padl"))
 
-pytestmark = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
 
 
 @pytest.fixture(scope="module")
 def cmu(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    if not CMU.is_dir():
+        pytest.skip(f"no CMU clips at {CMU}")
     import os
     os.environ.setdefault("PADLC_CACHE", str(tmp_path_factory.mktemp("cache")))
     db = load_database(CMU)
+    return db, build_graph(db)
+
+
+@pytest.fixture(scope="module")
+def builtin() -> tuple:
+    from padlc.motion.library import builtin_database
+    db = builtin_database()
     return db, build_graph(db)
 
 
@@ -55,9 +64,36 @@ def _source_skate(db, height: float, fps: float, action: str) -> float:
     return float(np.median(vals))
 
 
+def _skate_cases() -> list:
+    known = {"courtyard"}
+    return [pytest.param(p, marks=pytest.mark.xfail(
+        strict=True, reason="built-in library: foot skating at contact edges on paths with "
+        "many turns is above 1.5x the near-perfect procedural source clips")) if p.stem in known
+        else p for p in EXAMPLES]
+
+
+@pytest.mark.parametrize("story_path", _skate_cases(), ids=lambda p: p.stem)
+def test_builtin_library_foot_skating(story_path: Path, builtin: tuple) -> None:
+    db, graph = builtin
+    plan = plan_story(read_story(story_path))
+    doc = plan.document
+    results, _ = render(doc, db, graph)
+    for name, motion in results:
+        h = doc.subject(name).body.height
+        rep = stats.measure(motion, doc, name, plan.grid)
+        for seg in rep.segments:
+            if seg.moving:
+                src = _source_skate(db, h, doc.fps, db.resolve(seg.action) or "walk")
+                assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
+
+
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
 @pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
-def test_examples_meet_the_quality_bar(story_path: Path, cmu: tuple) -> None:
-    db, graph = cmu
+def test_examples_meet_the_quality_bar(story_path: Path, library: str,
+                                       request: pytest.FixtureRequest) -> None:
+    """Deviation, arrival and seams on both libraries; skating on the CMU clips
+    (the built-in library's skating has its own test above)."""
+    db, graph = request.getfixturevalue(library)
     plan = plan_story(read_story(story_path))
     doc = plan.document
     results, _ = render(doc, db, graph)
@@ -72,11 +108,13 @@ def test_examples_meet_the_quality_bar(story_path: Path, cmu: tuple) -> None:
             if seg.moving:
                 assert seg.deviation_mean < 0.05 * h, (name, seg)
                 assert seg.arrival_error <= 1, (name, seg)
-                src = _source_skate(db, h, doc.fps, db.resolve(seg.action) or "walk")
-                assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
+                if library == "cmu":
+                    src = _source_skate(db, h, doc.fps, db.resolve(seg.action) or "walk")
+                    assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
             assert seg.seam_jump <= limit_step, (name, seg, limit_step)
 
 
+@needs_cmu
 def test_render_command_writes_one_bvh_per_subject(tmp_path: Path, cmu: tuple) -> None:
     story = ROOT / "examples" / "village.padl"
     runner = CliRunner()
@@ -103,6 +141,7 @@ def test_render_command_writes_one_bvh_per_subject(tmp_path: Path, cmu: tuple) -
             (tmp_path / f"anim_{s.name}.bvh").read_bytes()
 
 
+@needs_cmu
 def test_output_opens_in_other_readers(tmp_path: Path, cmu: tuple) -> None:
     """Our BVH, read back by bvhio and by the `bvh` package, gives our joint positions."""
     db, graph = cmu

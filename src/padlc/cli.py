@@ -215,7 +215,7 @@ def _story_grid(story_path: str | None) -> Grid | None:
 @click.argument("pcal_file", type=click.Path(dir_okay=False, path_type=str))
 @click.option("--bvh-db", "db_folder", metavar="DIR", default=None,
               help="Folder of BVH clips: one sub-folder per action (walk/, run/, ...), or a "
-              "clips.toml index.")
+              "clips.toml index.  Default: the built-in library.")
 @click.option("-o", "--output", metavar="OUT", default=None,
               help="OUT.bvh for one subject; several subjects get OUT_<subject>.bvh, or "
               "<subject>.bvh inside OUT if it is a folder (or ends with '/').")
@@ -233,9 +233,6 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from .motion.render import output_paths, prepare, render, report_json, write_outputs
 
-    if db_folder is None:
-        raise click.UsageError("give a clip database with --bvh-db DIR (a folder of BVH "
-                               "clips in sub-folders named after their actions)")
     doc = pcal_format.read(pcal_file)
     if output is not None and output.endswith(("/", os.sep)):
         try:
@@ -310,6 +307,28 @@ def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
             return n
     raise click.UsageError(f"cannot tell which subject {file} shows ({', '.join(names)}); "
                            "give --subject")
+
+
+@cli.group("clips")
+def clips_group() -> None:
+    """The built-in clip library."""
+
+
+@clips_group.command("synth")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=str))
+@click.option("--height", type=click.FloatRange(min=0.01, max=1e5), default=30.0,
+              show_default=True, help="Height of the biped, in scene units.")
+@click.option("--fps", type=click.FloatRange(min=1, max=1000), default=60.0, show_default=True,
+              help="Frame rate of the clips.")
+@user_errors
+def clips_synth_cmd(out_dir: str, height: float, fps: float) -> None:
+    """Write the built-in clip library as BVH files laid out as a database."""
+    from .motion.library import write_library
+
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    check_writable(Path(out_dir) / "x.bvh")
+    for p in write_library(out_dir, height, fps):
+        click.echo(f"wrote {p}")
 
 
 @cli.command("pcal")

@@ -51,6 +51,8 @@ def _number(name: str, ln: _Line, k: int, what: str) -> float:
 def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> Motion:
     """Parse BVH text.  Raises :class:`BvhError` (file and line) on any problem."""
     lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()                 # the end of the last line is not a line of its own
     # HIERARCHY ------------------------------------------------------------
     i = 0
     n = len(lines)
@@ -62,7 +64,7 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
             i += 1
             if words:
                 return _Line(i, words)
-        raise _fail(name, n, "unexpected end of file in the HIERARCHY section")
+        raise _fail(name, max(n, 1), "unexpected end of file in the HIERARCHY section")
 
     first = next_line()
     if first.words != ["HIERARCHY"]:
@@ -77,18 +79,18 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
     ln = next_line()
     if ln.words[0] != "ROOT" or len(ln.words) != 2:
         raise _fail(name, ln.number, "expected 'ROOT name'")
-    pending: tuple[str, int] | None = (ln.words[1], -1)
+    pending: tuple[str, int, int] | None = (ln.words[1], -1, ln.number)
     while True:
         if pending is not None:
-            jname, parent = pending
+            jname, parent, at = pending
             pending = None
+            if jname in names:
+                raise _fail(name, at, f"duplicate joint name '{jname}'")
             ln = next_line()
             if ln.words != ["{"]:
                 raise _fail(name, ln.number, f"expected '{{' after joint '{jname}'")
             if len(names) >= MAX_JOINTS:
                 raise _fail(name, ln.number, f"more than {MAX_JOINTS} joints")
-            if jname in names:
-                raise _fail(name, ln.number, f"duplicate joint name '{jname}'")
             names.append(jname)
             parents.append(parent)
             offsets.append((0.0, 0.0, 0.0))
@@ -119,7 +121,9 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
             except (IndexError, ValueError):
                 raise _fail(name, ln.number, "CHANNELS needs a count") from None
             chans = tuple(w[2:])
-            if count != len(chans) or not 0 <= count <= 6:
+            if not 0 <= count <= 6:
+                raise _fail(name, ln.number, f"a joint has at most 6 channels, not {count}")
+            if count != len(chans):
                 raise _fail(name, ln.number, f"CHANNELS says {w[1] if len(w) > 1 else '?'} but "
                             f"lists {len(chans)} channels")
             bad = [c for c in chans if c not in _CHANNELS]
@@ -133,7 +137,7 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
         elif key in ("JOINT", "ROOT"):
             if key == "ROOT" or len(w) != 2 or not stack or stack[-1] == -2:
                 raise _fail(name, ln.number, f"unexpected '{' '.join(w)}'")
-            pending = (w[1], stack[-1])
+            pending = (w[1], stack[-1], ln.number)
         elif key == "End" and len(w) == 2 and w[1] == "Site":
             ln2 = next_line()
             if ln2.words != ["{"]:
@@ -156,10 +160,11 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
         raise _fail(name, ln.number, "expected MOTION after the hierarchy")
     ln = next_line()
     text_line = " ".join(ln.words)
-    m = re.fullmatch(r"Frames:\s*(\d+)", text_line)
+    m = re.fullmatch(r"Frames:\s*([0-9]+)", text_line)
     if not m:
         raise _fail(name, ln.number, "expected 'Frames: N'")
-    frames = int(m.group(1))
+    digits = m.group(1).lstrip("0") or "0"
+    frames = int(digits) if len(digits) <= 12 else max_frames + 1   # int() refuses 4300+ digits
     if frames > max_frames:
         raise _fail(name, ln.number, f"{frames} frames, more than the limit of {max_frames}")
     ln = next_line()
@@ -170,8 +175,8 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
         frame_time = float(m.group(1))
     except ValueError:
         raise _fail(name, ln.number, "Frame Time is not a number") from None
-    if not (np.isfinite(frame_time) and frame_time > 0):
-        raise _fail(name, ln.number, "Frame Time must be above 0")
+    if not (np.isfinite(frame_time) and 1e-6 <= frame_time <= 1e3):
+        raise _fail(name, ln.number, "Frame Time must be from 0.000001 to 1000 seconds")
     width = sum(len(c) for c in channels)
     data_start = i
     rows = [k for k in range(data_start, n) if lines[k].strip()]
@@ -254,33 +259,36 @@ def dumps_bvh(motion: Motion) -> str:
     def fmt3(v: tuple[float, ...] | np.ndarray) -> str:
         return " ".join(f"{x:.6f}" for x in np.round(np.asarray(v, np.float64), 6) + 0.0)
 
-    def emit(j: int, depth: int) -> None:
+    # iterative, so that deep skeletons do not exhaust Python's recursion limit
+    todo: list[tuple[int, int, bool]] = [(r, 0, False) for r in reversed(children.get(-1, []))]
+    while todo:
+        j, depth, closing = todo.pop()
         pad = "\t" * depth
+        if closing:
+            end = skel.end_sites[j]
+            if end is not None:
+                out.append(f"{pad}\tEnd Site")
+                out.append(f"{pad}\t{{")
+                out.append(f"{pad}\t\tOFFSET {fmt3(end)}")
+                out.append(f"{pad}\t}}")
+            out.append(f"{pad}}}")
+            continue
         kind = "ROOT" if skel.parents[j] < 0 else "JOINT"
         out.append(f"{pad}{kind} {skel.names[j]}")
         out.append(f"{pad}{{")
         out.append(f"{pad}\tOFFSET {fmt3(skel.offsets[j])}")
         chans = skel.channels[j]
         out.append(f"{pad}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c in chans))
-        for c in children.get(j, []):
-            emit(c, depth + 1)
-        end = skel.end_sites[j]
-        if end is not None:
-            out.append(f"{pad}\tEnd Site")
-            out.append(f"{pad}\t{{")
-            out.append(f"{pad}\t\tOFFSET {fmt3(end)}")
-            out.append(f"{pad}\t}}")
-        out.append(f"{pad}}}")
-
-    for r in children.get(-1, []):
-        emit(r, 0)
+        todo.append((j, depth, True))
+        for child in reversed(children.get(j, [])):
+            todo.append((child, depth + 1, False))
     out.append("MOTION")
     out.append(f"Frames: {motion.frames}")
-    out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
+    out.append(f"Frame Time: {_frame_time(motion.fps)}")
     cols = []
     for j, chans in enumerate(skel.channels):
         order = skel.euler_order(j)
-        euler = quat_to_euler(motion.rot[:, j], order) if order and motion.frames else None
+        euler = _euler(motion.rot[:, j], order) if order else None
         k = 0
         for c in chans:
             if c in POS_CHANNELS:
@@ -292,6 +300,26 @@ def dumps_bvh(motion: Motion) -> str:
     data = np.stack(cols, axis=1) if cols else np.zeros((motion.frames, 0))
     out.extend(_fmt_rows(data))
     return "\n".join(out) + "\n"
+
+
+def _frame_time(fps: float) -> str:
+    """Frame time in seconds, enough digits to give the same fps back."""
+    return f"{1.0 / fps:.10g}" if 1.0 / fps < 1e-4 else f"{1.0 / fps:.8f}"
+
+
+def _euler(q: np.ndarray, order: str) -> np.ndarray:
+    """Degrees per channel of ``order``; joints with fewer than three rotation
+    channels get the three-axis angles of their axes (exact when the motion
+    has no rotation about the missing axes, as a motion read from them has)."""
+    import warnings
+
+    if len(q) == 0:
+        return np.zeros((0, len(order)))
+    full = order + "".join(a for a in "XYZ" if a not in order)
+    with warnings.catch_warnings():
+        # at gimbal lock scipy warns but still returns a correct decomposition
+        warnings.simplefilter("ignore", UserWarning)
+        return quat_to_euler(q, full[:3])[:, :len(order)]
 
 
 def write_bvh(path: str, motion: Motion) -> None:

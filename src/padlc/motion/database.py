@@ -28,6 +28,7 @@ import hashlib
 import math
 import os
 import tomllib
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -213,25 +214,27 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
     path = _cache_dir() / "clips" / f"{key}.npz"
     if cache and path.is_file():
         try:
-            z = np.load(path, allow_pickle=False)
+            with open(path, "rb") as fh:
+                z = dict(np.load(fh, allow_pickle=False))
             skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
                             tuple(tuple(str(c) for c in row.split()) if row else ()
                                   for row in z["channels"]),
                             tuple(None if not np.isfinite(e).all() else (float(e[0]), float(e[1]), float(e[2]))
                                   for e in z["ends"]))  # type: ignore[misc]
             return Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"]
-        except (OSError, KeyError, ValueError):
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
             pass                         # a damaged cache entry: rebuild it
     text = data.decode("utf-8-sig", errors="strict")
     m = parse_bvh(text, name)
     if rng is not None:
         a, b = rng
         if not (0 <= a <= b < m.frames):
-            raise BvhError.in_file(name, None, f"frame range {a}-{b} is outside the clip's "
-                                   f"{m.frames} frames")
+            raise MotionError.in_file(name, None, f"frame range {a}-{b} of the clip index is "
+                                      f"outside the clip's {m.frames} frames (0-{m.frames - 1})")
         m = m.slice(a, b + 1)
     else:
-        drop = _blend_in_frames(m.positions())
+        p = m.positions()
+        drop = _blend_in_frames(p - p[:, :1])     # relative to the root: speed does not hide it
         m = m.slice(drop, m.frames)
     m, pos = normalise(m)
     if cache:

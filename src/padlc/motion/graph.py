@@ -145,7 +145,12 @@ def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
             ncomp, labels = connected_components(csr_matrix(e), directed=True,
                                                  connection="strong")
             sizes = np.bincount(labels, minlength=ncomp)
-            keep = labels == int(np.argmax(sizes))
+            # a component is usable only if it has a cycle: more than one clip, or a
+            # clip with an edge to itself; the largest usable one wins
+            cyclic = np.array([sizes[c] > 1 or bool(e[np.nonzero(labels == c)[0][0]][
+                np.nonzero(labels == c)[0][0]]) for c in range(ncomp)])
+            score = np.where(cyclic, sizes, -1)
+            keep = labels == int(np.argmax(score))
         else:
             keep = np.ones(1, bool)
         if not keep.all():

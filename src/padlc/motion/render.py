@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import Diagnostic, PadlcError
 from ..pcal import Document
@@ -43,9 +45,14 @@ def _safe(name: str) -> str:
     return re.sub(r"[^\w.-]", "_", name)
 
 
-def prepare(db_folder: str, window: int = 10, method: str = "paper", cache: bool = True
+def prepare(db_folder: str | None, window: int = 10, method: str = "paper", cache: bool = True
             ) -> tuple[ClipDatabase, MotionGraph]:
-    db = load_database(db_folder, min_frames=window, cache=cache)
+    """The clip database at ``db_folder`` (None: the built-in library) and its graph."""
+    if db_folder is None:
+        from .library import builtin_database
+        db = builtin_database()
+    else:
+        db = load_database(db_folder, min_frames=window, cache=cache)
     return db, build_graph(db, window, method)
 
 
@@ -71,6 +78,6 @@ def write_outputs(results: list[tuple[str, Motion]], paths: dict[str, Path]) -> 
     return written
 
 
-def report_json(reports: list[object]) -> str:
+def report_json(reports: Sequence[Any]) -> str:
     return json.dumps({"subjects": [r.to_dict() for r in reports]},  # type: ignore[attr-defined]
                       indent=2, ensure_ascii=False, allow_nan=False) + "\n"

@@ -49,6 +49,7 @@ class SynthConfig:
     speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
     cover: float = 1.15                 # clips cover this many times the path's length
     max_rate: float = 2.0               # in-place actions play at most this much faster/slower
+    lock_feet: bool = True              # pin planted feet by leg IK after synthesis
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -97,11 +98,13 @@ def _rot2(a: np.ndarray | float, xz: np.ndarray) -> np.ndarray:
 
 
 def _smooth(x: np.ndarray, n: int) -> np.ndarray:
-    """Moving average of ``x (N, ...)`` over ``n`` samples, edges held."""
+    """Moving average of ``x (N, ...)`` over ``n`` samples.  The ends are padded by
+    point reflection (2 x[0] - x[k]), which keeps a steady trend: a trajectory
+    moving at constant speed is its own average, with no lag at the ends."""
     if n <= 1 or len(x) < 3:
         return x.copy()
-    n = min(n, len(x))
-    pad = np.concatenate([np.repeat(x[:1], n, 0), x, np.repeat(x[-1:], n, 0)])
+    n = min(n, len(x) - 1)
+    pad = np.concatenate([2 * x[:1] - x[n:0:-1], x, 2 * x[-1:] - x[-2:-n - 2:-1]])
     c = np.cumsum(pad, axis=0)
     c = np.concatenate([np.zeros_like(c[:1]), c])
     half = n // 2
@@ -166,7 +169,9 @@ class Synthesiser:
 
     def _join(self, clips: list[int]) -> _Source:
         """Join clips end to start, aligned, with blended junctions."""
-        ts, rs, hs = [], [], []
+        ts: list[np.ndarray] = []
+        rs: list[np.ndarray] = []
+        hs: list[np.ndarray] = []
         nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
         for k, i in enumerate(clips):
             t, r, h = self._clip(i)
@@ -178,7 +183,7 @@ class Synthesiser:
                 pt, pr, ph = ts[-1], rs[-1], hs[-1]
                 turn = ph[-1] - h[0]
                 step = pt[-1, 0, [0, 2]] - pt[-2, 0, [0, 2]] if len(pt) > 1 else 0.0
-                xz = _rot2(-turn, t[:, 0, [0, 2]] - t[0, 0, [0, 2]])
+                xz = _rot2(turn, t[:, 0, [0, 2]] - t[0, 0, [0, 2]])
                 t[:, 0, [0, 2]] = xz + pt[-1, 0, [0, 2]] + step
                 t[:, 0, 1] += 0.0
                 r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
@@ -381,7 +386,11 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     _fill_gaps(synth, trans, rot, filled, segs, starts)
     for t0 in sorted(set(starts) | set(_gap_starts(filled))):
         _blend_seam(trans, rot, t0, nb)
-    return Motion(skel, doc.fps, trans, rot), synth.warnings
+    out = Motion(skel, doc.fps, trans, rot)
+    if cfg.lock_feet:
+        from .footlock import lock_feet
+        out = lock_feet(out, height)
+    return out, synth.warnings
 
 
 def _gap_starts(filled: np.ndarray) -> list[int]:

@@ -1,0 +1,193 @@
+"""Foot locking: planted feet stay put, by two-bone IK on each leg.
+
+Path following keeps the stride matched to the travel, but turning the body
+along a curved path (and blending seams) still slides a planted foot a
+little.  After synthesis, each foot's contact phases are found (low and
+slow, as the quality report measures them); during a contact the ankle is
+pinned where the contact began, with a short blend in and out, and the leg
+(hip -> knee -> ankle) is re-solved so the ankle reaches the pin: the knee
+stays in its own bend plane and the foot keeps its world orientation.
+
+Glossary: ``wq (F, J, 4)`` world rotations, ``wp (F, J, 3)`` world positions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .skeleton import Motion, qconj, qmul, qrot
+
+
+def world(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    skel = motion.skeleton
+    f, j = motion.rot.shape[:2]
+    wq = np.empty((f, j, 4))
+    wp = np.empty((f, j, 3))
+    for k in range(j):
+        p = int(skel.parents[k])
+        if p < 0:
+            wq[:, k] = motion.rot[:, k]
+            wp[:, k] = motion.trans[:, k]
+        else:
+            wq[:, k] = qmul(wq[:, p], motion.rot[:, k])
+            wp[:, k] = wp[:, p] + qrot(wq[:, p], motion.trans[:, k])
+    return wq, wp
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Shortest-arc quaternions turning directions a (n, 3) onto b (n, 3)."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    c = np.cross(a, b)
+    d = np.sum(a * b, axis=1)
+    q = np.concatenate([(1.0 + d)[:, None], c], axis=1)
+    bad = (1.0 + d) < 1e-9          # opposite directions: any perpendicular axis
+    if bad.any():
+        axis = np.cross(a[bad], np.array([1.0, 0.0, 0.0]))
+        weak = np.linalg.norm(axis, axis=1) < 1e-6
+        axis[weak] = np.cross(a[bad][weak], np.array([0.0, 0.0, 1.0]))
+        q[bad] = np.concatenate([np.zeros((int(bad.sum()), 1)), axis], axis=1)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def ankles(motion: Motion) -> list[int]:
+    """Ankle joints: foot joints whose parent (knee) and grandparent (hip) exist."""
+    from .stats import foot_joints
+
+    skel = motion.skeleton
+    out: list[int] = []
+    for f in foot_joints(skel):
+        k = int(skel.parents[f])
+        if k < 0 or int(skel.parents[k]) < 0:
+            continue
+        # the ankle is the foot joint nearest the knee (toes hang below it)
+        if f in out or any(int(skel.parents[f]) == a for a in out):
+            continue
+        out.append(f)
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    runs, start = [], None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = i
+        elif not m and start is not None:
+            runs.append((start, i - 1))
+            start = None
+    if start is not None:
+        runs.append((start, len(mask) - 1))
+    return runs
+
+
+def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
+              passes: int = 2) -> Motion:
+    """A copy of ``motion`` with each ankle pinned during its contacts (contacts
+    are found again after each pass: pinning can make neighbours count)."""
+    nb = blend if blend is not None else max(int(round(0.15 * motion.fps)), 2)
+    for _ in range(passes):
+        motion = _lock_once(motion, height, nb, min_run)
+    return motion
+
+
+def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motion:
+    from .stats import contacts
+
+    skel = motion.skeleton
+    legs = ankles(motion)
+    if not legs or motion.frames < 3:
+        return motion
+    from .stats import foot_joints
+
+    rot = motion.rot.copy()
+    wq0, wp = world(motion)
+    feet = foot_joints(skel)
+    con_all = contacts(wp, tuple(feet), motion.fps, height)
+    for a in legs:
+        # the ankle is planted when it, or one of its toes, is in contact
+        mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
+        con_a = np.asarray(con_all[:, mine].any(axis=1))
+        heading = _heading(wq0[:, a])
+        k = int(skel.parents[a])
+        h = int(skel.parents[k])
+        target = wp[:, a].copy()
+        yaw = np.zeros(motion.frames)
+        weight = np.zeros(motion.frames)
+        for r0, r1 in _runs(con_a):
+            if r1 - r0 + 1 < min_run:
+                continue
+            # pin where the foot is slowest: the heart of the contact
+            seg = wp[r0:r1 + 1, a][:, [0, 2]]
+            speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
+                else np.zeros(1)
+            m = r0 + int(np.argmin(speed))
+            pin = wp[m, a].copy()
+            pin[1] = wp[r0:r1 + 1, a, 1].min()
+            pin_yaw = float(heading[m])
+            lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
+            for i in range(lo, hi + 1):
+                w = 1.0
+                if i < r0:
+                    w = (i - lo + 1) / (r0 - lo + 1)
+                elif i > r1:
+                    w = (hi - i + 1) / (hi - r1 + 1)
+                w = w * w * (3 - 2 * w)          # ease in and out: no speed step
+                if w > weight[i]:
+                    weight[i] = w
+                    target[i] = wp[i, a] * (1 - w) + pin * w
+                    yaw[i] = _wrap(pin_yaw - heading[i]) * w
+        idx = np.nonzero(weight > 0)[0]
+        if len(idx) == 0:
+            continue
+        cur = Motion(skel, motion.fps, motion.trans, rot)
+        wq, wp2 = world(cur)
+        _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx])
+    return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def _below(skel, j: int, a: int) -> bool:
+    p = int(skel.parents[j])
+    while p >= 0:
+        if p == a:
+            return True
+        p = int(skel.parents[p])
+    return False
+
+
+def _heading(q: np.ndarray) -> np.ndarray:
+    z = qrot(q, np.array([0.0, 0.0, 1.0]))
+    return np.arctan2(z[:, 0], z[:, 2])
+
+
+def _wrap(a: float | np.ndarray) -> np.ndarray:
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _solve_leg(skel, rot: np.ndarray, wq: np.ndarray, wp: np.ndarray, idx: np.ndarray,
+               h: int, k: int, a: int, t: np.ndarray, yaw: np.ndarray) -> None:
+    H, K, A = wp[:, h], wp[:, k], wp[:, a]
+    l1 = np.linalg.norm(K - H, axis=1)
+    l2 = np.linalg.norm(A - K, axis=1)
+    d_vec = t - H
+    d = np.clip(np.linalg.norm(d_vec, axis=1), 1e-9, 0.999 * (l1 + l2))
+    u = d_vec / np.linalg.norm(d_vec, axis=1, keepdims=True)
+    # keep the knee in its current bend plane: pole = current knee direction
+    pole = K - H
+    v = pole - np.sum(pole * u, axis=1, keepdims=True) * u
+    vn = np.linalg.norm(v, axis=1, keepdims=True)
+    v = np.where(vn > 1e-9, v / np.maximum(vn, 1e-12), 0.0)
+    cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1.0, 1.0)
+    sin_a = np.sqrt(1 - cos_a ** 2)
+    K2 = H + l1[:, None] * (cos_a[:, None] * u + sin_a[:, None] * v)
+    q1 = _between(K - H, K2 - H)                      # turns the thigh
+    shin_after = qrot(q1, A - K)
+    q2 = _between(shin_after, t - K2)                 # then the shin
+    hip_parent = int(skel.parents[h])
+    parent_w = wq[:, hip_parent] if hip_parent >= 0 else np.tile([1.0, 0, 0, 0], (len(idx), 1))
+    thigh_w = qmul(q1, wq[:, h])
+    shin_w = qmul(q2, qmul(q1, wq[:, k]))
+    from .skeleton import qyaw
+    foot_w = qmul(qyaw(yaw), wq[:, a])                # the planted foot keeps its heading
+    rot[idx, h] = qmul(qconj(parent_w), thigh_w)
+    rot[idx, k] = qmul(qconj(thigh_w), shin_w)
+    rot[idx, a] = qmul(qconj(shin_w), foot_w)

@@ -1,0 +1,575 @@
+"""The BVH clip database and the motion graph built on it.
+
+Real CMU clips are read from ../shared/mocap/cmu and copied (a few) into
+tmp_path, never into the repository; the tests that need them are skipped
+when the folder is missing.  PADLC_CACHE always points into tmp_path.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import shutil
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+import padlc.motion.database as database
+import padlc.motion.graph as graph_mod
+from padlc.errors import PadlcError
+from padlc.motion.bvh import BvhError, parse_bvh
+from padlc.motion.database import (
+    ClipDatabase,
+    MotionError,
+    facing,
+    hip_pair,
+    lateral_pairs,
+    load_database,
+)
+from padlc.motion.graph import build_graph, cost_matrix, windows
+
+CMU = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
+needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+
+#: the small folder database: sub-folder = action
+CLIPS = {"walk": ("02_01", "07_01", "08_01"), "run": ("09_01", "09_02"), "jump": ("13_39",)}
+NAMES = [f"{a}/{s}" for a, stems in CLIPS.items() for s in stems]
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Every test writes its clip cache under tmp_path, never to the home folder."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("PADLC_CACHE", str(cache))
+    return cache
+
+
+def _copy(folder: Path, names: list[str] | tuple[str, ...]) -> Path:
+    for name in names:
+        dst = folder / f"{name}.bvh"
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(CMU / f"{name}.bvh", dst)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def folder_db(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ClipDatabase]:
+    if not CMU.is_dir():
+        pytest.skip(f"no CMU clips at {CMU}")
+    root = tmp_path_factory.mktemp("db")
+    _copy(root, NAMES)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PADLC_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield load_database(root)
+
+
+def _synthetic_bvh(frames: int = 40, speed: float = 1.0, phase: float = 0.0) -> str:
+    """A tiny walking biped (hip, two legs, chest): no CMU data needed."""
+    head = """HIERARCHY
+ROOT hip
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT lThigh
+  {
+    OFFSET 5 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT lShin
+    {
+      OFFSET 0 -20 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 -20 0
+      }
+    }
+  }
+  JOINT rThigh
+  {
+    OFFSET -5 0 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT rShin
+    {
+      OFFSET 0 -20 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 -20 0
+      }
+    }
+  }
+  JOINT chest
+  {
+    OFFSET 0 20 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 10 0
+    }
+  }
+}
+MOTION
+"""
+    rows = []
+    for f in range(frames):
+        a = 25.0 * math.sin(phase + f * 0.3)
+        vals = [0.0, 40.0, speed * f, 0.0, 0.0, 0.0,
+                0.0, a, 0.0, 0.0, max(-a, 0.0), 0.0,
+                0.0, -a, 0.0, 0.0, max(a, 0.0), 0.0,
+                0.0, 2.0, 0.0]
+        rows.append(" ".join(f"{v:.6f}" for v in vals))
+    return head + f"Frames: {frames}\nFrame Time: 0.0333333\n" + "\n".join(rows) + "\n"
+
+
+def _angle_deg(q: np.ndarray) -> float:
+    """Rotation angle of a unit quaternion (w, x, y, z), degrees."""
+    return math.degrees(2 * math.acos(min(abs(float(q[0])), 1.0)))
+
+
+# the skeleton's geometry -------------------------------------------------------------
+
+def test_lateral_pairs_know_the_usual_side_markers() -> None:
+    names = ("hip", "lThigh", "rThigh", "LeftUpLeg", "RightUpLeg", "hand.L", "hand.R",
+             "foot_l", "foot_r", "leftEye", "rightEye", "lower", "rower", "spine")
+    got = {(names[a], names[b]) for a, b in lateral_pairs(names)}
+    assert got == {("lThigh", "rThigh"), ("LeftUpLeg", "RightUpLeg"), ("hand.L", "hand.R"),
+                   ("foot_l", "foot_r"), ("leftEye", "rightEye")}
+
+
+@needs_cmu
+def test_hip_pair_of_the_cmu_skeleton_is_the_buttocks(folder_db: ClipDatabase) -> None:
+    pair = hip_pair(folder_db.skeleton)
+    assert pair is not None
+    assert (folder_db.skeleton.names[pair[0]], folder_db.skeleton.names[pair[1]]) == \
+        ("lButtock", "rButtock")
+
+
+# a folder database -------------------------------------------------------------------
+
+@needs_cmu
+def test_folder_database_has_one_action_per_sub_folder(folder_db: ClipDatabase) -> None:
+    assert folder_db.actions() == ("jump", "run", "walk")
+    for action, stems in CLIPS.items():
+        assert len(folder_db.indices(action)) == len(stems)
+        assert sorted(folder_db.clips[int(i)].name for i in folder_db.indices(action)) == \
+            sorted(f"{action}/{s}" for s in stems)
+    assert folder_db.warnings == ()
+    assert folder_db.fps == pytest.approx(120.0, rel=1e-3)
+    assert folder_db.resolve("walk") == "walk"
+    assert folder_db.resolve("wave") is None
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", NAMES)
+def test_every_clip_is_normalised(folder_db: ClipDatabase, name: str) -> None:
+    clip = next(c for c in folder_db.clips if c.name == name)
+    root = clip.motion.root
+    assert root[0, 0] == pytest.approx(0.0, abs=1e-9)
+    assert root[0, 2] == pytest.approx(0.0, abs=1e-9)
+    head = facing(folder_db.skeleton, clip.pos[:1], clip.motion.rot[:1])
+    assert head[0] == pytest.approx(0.0, abs=1e-6)
+    assert float(clip.pos[..., 1].min()) == pytest.approx(0.0, abs=1e-9)
+    # pos is the normalised motion's own forward kinematics
+    np.testing.assert_allclose(clip.pos, clip.motion.positions(), atol=1e-9)
+    assert clip.speed > 0
+
+
+# Fast runs were the hard case: their own speed used to hide the lead-in when
+# steps were measured with the root's travel included (now relative to the root).
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", [
+    n for n in NAMES])
+def test_cmu_t_pose_lead_in_is_dropped(folder_db: ClipDatabase, name: str) -> None:
+    raw = parse_bvh((CMU / f"{name}.bvh").read_text(encoding="utf-8"), name)
+    skel = raw.skeleton
+    lh, rh = skel.index("lHand"), skel.index("rHand")
+    raw_pos = raw.positions()
+    # the precondition: the file's frame 0 is the T-pose (no root rotation, arms spread)
+    assert _angle_deg(raw.rot[0, 0]) < 1e-6
+    tpose_span = float(np.linalg.norm(raw_pos[0, lh] - raw_pos[0, rh]))
+
+    clip = next(c for c in folder_db.clips if c.name == name)
+    assert clip.frames < raw.frames
+    assert _angle_deg(clip.motion.rot[0, 0]) > 1.0
+    span = float(np.linalg.norm(clip.pos[0, lh] - clip.pos[0, rh]))
+    assert span < 0.5 * tpose_span, (span, tpose_span)
+    # what is left is the file's tail, untouched apart from the root
+    drop = raw.frames - clip.frames
+    np.testing.assert_allclose(clip.motion.rot[:, 1:], raw.rot[drop:, 1:], atol=1e-12)
+
+
+# clips.toml ---------------------------------------------------------------------------
+
+def _index(folder: Path, body: str) -> None:
+    (folder / "clips.toml").write_text(body, encoding="utf-8")
+
+
+@needs_cmu
+def test_index_cuts_named_clips_out_of_one_take(tmp_path: Path) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])   # run/09_02 is not listed
+    _index(root, """
+[[clip]]
+file = "walk/02_01.bvh"
+action = "walk"
+frames = [10, 150]
+
+[[clip]]
+file = "walk/02_01.bvh"
+action = "reach"
+name = "arms"
+frames = [151, 300]
+
+[aliases]
+wave = "reach"
+idle = "sit"
+""")
+    db = load_database(root)
+    assert db.warnings == ()
+    assert db.actions() == ("reach", "walk")
+    assert [c.name for c in db.clips] == ["walk/02_01@10-150", "arms"]
+    assert [c.frames for c in db.clips] == [141, 150]
+    assert db.resolve("wave") == "reach"
+    assert db.resolve("reach") == "reach"
+    assert db.resolve("walk") == "walk"
+    assert db.resolve("idle") is None          # an alias to an action the database lacks
+    assert db.resolve("run") is None           # files the index does not list are not clips
+    raw = parse_bvh((root / "walk" / "02_01.bvh").read_text(encoding="utf-8"))
+    np.testing.assert_allclose(db.clips[0].motion.rot[:, 1:], raw.rot[10:151, 1:], atol=1e-12)
+    np.testing.assert_allclose(db.clips[1].motion.rot[:, 1:], raw.rot[151:301, 1:], atol=1e-12)
+    for c in db.clips:                          # a cut clip is normalised like any other
+        assert np.allclose(c.motion.root[0, [0, 2]], 0.0, atol=1e-9)
+        assert float(c.pos[..., 1].min()) == pytest.approx(0.0, abs=1e-9)
+
+
+@needs_cmu
+@pytest.mark.parametrize("frames", ["[200, 9999]", "[150, 100]", "[-1, 20]"])
+def test_index_entry_with_a_bad_frame_range_is_an_error(tmp_path: Path, frames: str) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01"])
+    _index(root, f"""
+[[clip]]
+file = "walk/02_01.bvh"
+action = "walk"
+frames = [10, 150]
+
+[[clip]]
+file = "walk/02_01.bvh"
+action = "walk"
+frames = {frames}
+""")
+    with pytest.raises((MotionError, BvhError)) as info:
+        load_database(root)
+    assert isinstance(info.value, PadlcError)
+    assert "02_01.bvh" in str(info.value)
+    assert "frame" in str(info.value)
+
+
+def test_index_entry_with_malformed_frames_names_the_index(tmp_path: Path) -> None:
+    root = tmp_path / "db"
+    (root / "a").mkdir(parents=True)
+    (root / "a" / "x.bvh").write_text(_synthetic_bvh(), encoding="utf-8")
+    _index(root, '[[clip]]\nfile = "a/x.bvh"\naction = "walk"\nframes = [1, "end"]\n')
+    with pytest.raises(MotionError) as info:
+        load_database(root)
+    assert "clips.toml" in str(info.value)
+    assert "frames" in str(info.value)
+    _index(root, '[[clip]]\nfile = "a/x.bvh"\n')
+    with pytest.raises(MotionError, match="needs 'file' and 'action'"):
+        load_database(root)
+
+
+# bad inputs ---------------------------------------------------------------------------
+
+@needs_cmu
+def test_a_truncated_file_is_skipped_with_a_warning_naming_file_and_line(tmp_path: Path) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])
+    text = (CMU / "walk" / "07_01.bvh").read_text(encoding="utf-8")
+    cut = text[: len(text) * 2 // 3]           # ends mid-way through a frame line
+    bad = root / "walk" / "07_01.bvh"
+    bad.write_text(cut, encoding="utf-8")
+    db = load_database(root)
+    assert sorted(c.name for c in db.clips) == ["run/09_02", "walk/02_01"]
+    assert len(db.warnings) == 1
+    w = db.warnings[0]
+    assert w.severity == "warning"
+    line = len(cut.split("\n"))                # the file's last line
+    assert f"{bad}:{line}" in w.render()
+    assert "truncated" in w.render() or "ends after" in w.render()
+
+
+@needs_cmu
+def test_a_clip_with_another_skeleton_is_an_error_naming_it(tmp_path: Path) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])
+    text = (CMU / "walk" / "07_01.bvh").read_text(encoding="utf-8")
+    odd = root / "walk" / "zz_renamed.bvh"     # sorts after the good clips
+    odd.write_text(text.replace("lThigh", "lUpLeg"), encoding="utf-8")
+    with pytest.raises(MotionError) as info:
+        load_database(root)
+    assert info.value.first.file == str(odd)
+    assert "skeleton" in str(info.value)
+
+
+@needs_cmu
+def test_a_clip_shorter_than_min_frames_is_skipped_with_a_warning(tmp_path: Path) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01"])
+    lines = (CMU / "walk" / "07_01.bvh").read_text(encoding="utf-8").split("\n")
+    m = lines.index("MOTION")
+    body = [ln for ln in lines[m + 3:] if ln.strip()][100:108]     # 8 mid-take frames
+    short = root / "walk" / "short.bvh"
+    short.write_text("\n".join(lines[:m + 1] + ["Frames: 8", lines[m + 2]] + body) + "\n",
+                     encoding="utf-8")
+    db = load_database(root, min_frames=10)
+    assert [c.name for c in db.clips] == ["walk/02_01"]
+    assert len(db.warnings) == 1
+    assert str(short) in db.warnings[0].render()
+    assert "fewer than the 10" in db.warnings[0].message
+
+
+def test_an_empty_or_missing_folder_is_an_error(tmp_path: Path) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(MotionError, match="no usable clips"):
+        load_database(empty)
+    with pytest.raises(MotionError, match="not found"):
+        load_database(tmp_path / "missing")
+    only_bad = tmp_path / "bad"
+    (only_bad / "walk").mkdir(parents=True)
+    (only_bad / "walk" / "x.bvh").write_text("HIERARCHY\nROOT hip\n", encoding="utf-8")
+    with pytest.raises(MotionError, match="no usable clips"):
+        load_database(only_bad)
+
+
+# the cache ----------------------------------------------------------------------------
+
+def _same(a: ClipDatabase, b: ClipDatabase) -> None:
+    assert [c.name for c in a.clips] == [c.name for c in b.clips]
+    assert a.skeleton.same_as(b.skeleton, tol=0.0)
+    assert a.skeleton.end_sites == b.skeleton.end_sites
+    assert a.fps == b.fps
+    for x, y in zip(a.clips, b.clips, strict=True):
+        assert np.array_equal(x.motion.trans, y.motion.trans)
+        assert np.array_equal(x.motion.rot, y.motion.rot)
+        assert np.array_equal(x.pos, y.pos)
+        assert x.speed == y.speed
+        assert x.motion.fps == y.motion.fps
+
+
+@needs_cmu
+def test_second_load_reads_the_cache(tmp_path: Path, _cache: Path,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02", "jump/13_39"])
+    first = load_database(root)
+    stored = sorted((_cache / "padlc" / "clips").glob("*.npz"))
+    assert len(stored) == 3
+
+    def no_parse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("parse_bvh called although the clip is cached")
+
+    monkeypatch.setattr(database, "parse_bvh", no_parse)
+    second = load_database(root)
+    _same(first, second)
+
+
+
+
+@needs_cmu
+@pytest.mark.parametrize("damage", [
+    "garbage",
+    "truncated",
+    "empty",
+])
+def test_a_damaged_cache_file_is_rebuilt_silently(tmp_path: Path, _cache: Path,
+                                                  damage: str) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])
+    fresh = load_database(root, cache=False)
+    load_database(root)
+    stored = sorted((_cache / "padlc" / "clips").glob("*.npz"))
+    assert len(stored) == 2
+    data = stored[0].read_bytes()
+    stored[0].write_bytes({"garbage": b"this is not a cache entry\n" * 10,
+                           "truncated": data[: len(data) // 2], "empty": b""}[damage])
+    # a file handle leaked by a failed np.load is collected here, not at some
+    # later test's expense (filterwarnings=error turns it into an error there)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ResourceWarning)
+        try:
+            again: ClipDatabase | None = load_database(root)
+            problem = None
+        except Exception as exc:             # the bug: an internal exception escapes
+            again, problem = None, f"{type(exc).__name__}: {exc}"
+        gc.collect()
+    assert problem is None, problem
+    leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
+    assert leaks == [], leaks
+    assert again is not None and again.warnings == ()
+    _same(fresh, again)
+    with np.load(stored[0], allow_pickle=False) as z:       # the entry was written anew
+        assert np.array_equal(z["pos"], again.clips[0].pos) or \
+            np.array_equal(z["pos"], again.clips[1].pos)
+
+
+# the motion graph ---------------------------------------------------------------------
+
+@needs_cmu
+def test_windows_are_anchored_at_the_boundary_frame(folder_db: ClipDatabase) -> None:
+    k = 10
+    ws, we = windows(folder_db, k)
+    n, j = len(folder_db.clips), folder_db.skeleton.size
+    assert ws.shape == we.shape == (n, k, j, 3)
+    for i, c in enumerate(folder_db.clips):
+        # clips are normalised, so a start window is the clip's first k frames
+        np.testing.assert_allclose(ws[i], c.pos[:k], atol=1e-9)
+        # an end window runs backwards from the last frame, which sits at the
+        # origin facing +Z; heights are untouched, distances rigidly kept
+        idx = c.frames - 1 - np.arange(k)
+        assert np.allclose(we[i, 0, 0, [0, 2]], 0.0, atol=1e-9)
+        head = facing(folder_db.skeleton, we[i, :1], c.motion.rot[-1:])
+        assert head[0] == pytest.approx(0.0, abs=1e-6)
+        np.testing.assert_allclose(we[i, ..., 1], c.pos[idx, :, 1], atol=1e-9)
+        d_win = np.linalg.norm(we[i] - we[i, 0, 0], axis=-1)
+        d_pos = np.linalg.norm(c.pos[idx] - c.pos[idx[0], 0], axis=-1)
+        np.testing.assert_allclose(d_win, d_pos, atol=1e-8)
+
+
+@needs_cmu
+def test_paper_cost_matches_eq5_by_brute_force(folder_db: ClipDatabase) -> None:
+    k = 10
+    ws, we = windows(folder_db, k)
+    n, nj = len(folder_db.clips), folder_db.skeleton.size
+    brute = np.zeros((n, n))
+    for i in range(n):
+        for jj in range(n):
+            total = 0.0
+            for f in range(k):
+                total += sum(math.dist(we[i, f, q], ws[jj, f, q]) for q in range(nj))
+            brute[i, jj] = total / k
+    got = cost_matrix(folder_db, k, "paper")
+    assert got.shape == (n, n)
+    assert np.allclose(got, brute, rtol=1e-10, atol=1e-9)
+    # block size does not matter
+    assert np.allclose(cost_matrix(folder_db, k, "paper", block=4), got, rtol=1e-12)
+
+
+def _kovar_brute(a: np.ndarray, b: np.ndarray) -> float:
+    """min over theta (grid, then a finer grid around the best) of
+    sum ||a - (R_theta b + t)||^2 / m, t the optimal ground translation."""
+    a = a.reshape(-1, 3)
+    b = b.reshape(-1, 3)
+    m = len(a)
+
+    def costs(theta: np.ndarray) -> np.ndarray:
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        bx = c * b[None, :, 0] + s * b[None, :, 2]
+        bz = -s * b[None, :, 0] + c * b[None, :, 2]
+        tx = (a[None, :, 0] - bx).mean(axis=1, keepdims=True)
+        tz = (a[None, :, 2] - bz).mean(axis=1, keepdims=True)
+        d = (a[None, :, 0] - bx - tx) ** 2 + (a[None, :, 2] - bz - tz) ** 2 + \
+            (a[None, :, 1] - b[None, :, 1]) ** 2
+        return d.sum(axis=1) / m
+
+    grid = np.linspace(-math.pi, math.pi, 7201)
+    best = grid[int(np.argmin(costs(grid)))]
+    step = grid[1] - grid[0]
+    fine = np.linspace(best - 2 * step, best + 2 * step, 4001)
+    return float(costs(fine).min())
+
+
+@needs_cmu
+def test_kovar_closed_form_matches_a_brute_force_minimisation(folder_db: ClipDatabase) -> None:
+    k = 10
+    ws, we = windows(folder_db, k)
+    fwd = we[:, ::-1]                  # C1's last k frames in forward order
+    got = cost_matrix(folder_db, k, "kovar")
+    n = len(folder_db.clips)
+    assert got.shape == (n, n)
+    for i, j in [(0, 0), (0, 1), (1, 0), (2, 4), (5, 3), (4, 5)]:
+        brute = _kovar_brute(fwd[i], ws[j])
+        assert got[i, j] == pytest.approx(brute, rel=1e-3), (i, j)
+    # the windows themselves, turned and moved: zero cost
+    a = fwd[3]
+    c, s = math.cos(0.7), math.sin(0.7)
+    b = a.copy()
+    b[..., 0], b[..., 2] = c * a[..., 0] + s * a[..., 2] + 5.0, -s * a[..., 0] + c * a[..., 2]
+    assert _kovar_brute(a, b) == pytest.approx(0.0, abs=1e-6)
+
+
+@needs_cmu
+def test_graph_edges_stay_within_one_action(folder_db: ClipDatabase) -> None:
+    g = build_graph(folder_db)
+    acts = np.array([c.action for c in folder_db.clips])
+    i, j = np.nonzero(g.edges)
+    assert len(i) > 0
+    assert np.all(acts[i] == acts[j])
+    assert not g.edges[~g.alive].any() and not g.edges[:, ~g.alive].any()
+    assert {a for a, _ in g.thresholds} == set(folder_db.actions())
+
+
+@needs_cmu
+def test_pruning_warns_when_clips_are_dropped(folder_db: ClipDatabase) -> None:
+    g = build_graph(folder_db)
+    dropped = {folder_db.clips[i].action for i in np.nonzero(~g.alive)[0]}
+    assert dropped, "this database is expected to lose a clip to pruning"
+    assert len(g.warnings) == len(dropped)
+    for action in dropped:
+        n = len(folder_db.indices(action))
+        lost = int((~g.alive[folder_db.indices(action)]).sum())
+        assert any(f"{lost} of {n} '{action}' clips" in w.message
+                   and w.severity == "warning" for w in g.warnings)
+
+
+
+
+@needs_cmu
+def test_every_alive_clip_has_a_successor_and_predecessor(folder_db: ClipDatabase) -> None:
+    g = build_graph(folder_db)
+    for action in folder_db.actions():
+        idx = folder_db.indices(action)
+        alive = idx[g.alive[idx]]
+        assert len(alive) > 0
+        sub = g.edges[np.ix_(alive, alive)]
+        assert sub.any(axis=1).all(), (action, "a clip without a successor")
+        assert sub.any(axis=0).all(), (action, "a clip without a predecessor")
+        ncomp, _ = connected_components(csr_matrix(sub), directed=True, connection="strong")
+        assert ncomp == 1
+
+
+def _synthetic_db(tmp_path: Path, n: int) -> ClipDatabase:
+    root = tmp_path / "syn"
+    (root / "a").mkdir(parents=True)
+    for i in range(n):
+        (root / "a" / f"c{i}.bvh").write_text(_synthetic_bvh(40, 1.0 + 0.2 * i, 0.5 * i),
+                                             encoding="utf-8")
+    return load_database(root)
+
+
+def test_pruning_never_keeps_a_clip_without_successors(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    db = _synthetic_db(tmp_path, 2)
+    # with the median threshold, the edges are 0 -> 0 and 0 -> 1: clip 0 loops on
+    # itself, clip 1 is a dead end.  Only clip 0 can play on for ever.
+    monkeypatch.setattr(graph_mod, "cost_matrix",
+                        lambda *a, **k: np.array([[1.0, 2.0], [9.0, 8.0]]))
+    g = build_graph(db)
+    assert g.alive.tolist() == [True, False]
+    assert g.successors(0).tolist() == [0]
+
+
+def test_pruning_keeps_the_largest_cycle_and_warns(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    db = _synthetic_db(tmp_path, 3)
+    # edges below the median: 0 <-> 1 a cycle, 2 only reachable from them
+    cost = np.array([[5.0, 1.0, 2.0], [3.0, 6.0, 4.0], [9.0, 8.0, 7.0]])
+    monkeypatch.setattr(graph_mod, "cost_matrix", lambda *a, **k: cost)
+    g = build_graph(db)
+    assert g.alive.tolist() == [True, True, False]
+    assert g.edges.tolist() == [[True, True, False], [True, False, False],
+                                [False, False, False]]
+    assert len(g.warnings) == 1
+    assert "1 of 3 'a' clips" in g.warnings[0].message
+    assert g.thresholds == (("a", 5.0),)

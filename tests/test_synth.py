@@ -1,0 +1,260 @@
+"""Path following: PCAL paths + motion graph -> one subject's animation.
+
+Hand-made PCAL documents are rendered on six CMU clips (3 walks, 2 runs,
+1 jump) copied into tmp_path (read from ../shared/mocap/cmu, never copied
+into the repository; skipped when it is missing).  PADLC_CACHE always points
+into tmp_path.  The subject is 30 units tall and the document runs at 30 fps.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from padlc.model import Body
+from padlc.motion import stats
+from padlc.motion.bvh import dumps_bvh
+from padlc.motion.database import ClipDatabase, facing, load_database, standing_pose
+from padlc.motion.graph import MotionGraph, build_graph
+from padlc.motion.skeleton import Motion
+from padlc.motion.synth import render_subject, segments_of
+from padlc.pcal import Document, Subject
+from padlc.pcal import Path as PcalPath
+
+CMU = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
+needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+
+CLIPS = {"walk": ("02_01", "07_01", "08_01"), "run": ("09_01", "09_02"), "jump": ("13_39",)}
+HEIGHT = 30.0
+FPS = 30.0
+ALICE = Subject(1, "alice", Body("human", HEIGHT, 4.0, 10.0))
+
+Vec = tuple[float, float, float]
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PADLC_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="module")
+def cmu(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ClipDatabase, MotionGraph]]:
+    if not CMU.is_dir():
+        pytest.skip(f"no CMU clips at {CMU}")
+    root = tmp_path_factory.mktemp("db")
+    for action, stems in CLIPS.items():
+        (root / action).mkdir()
+        for s in stems:
+            shutil.copyfile(CMU / action / f"{s}.bvh", root / action / f"{s}.bvh")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PADLC_CACHE", str(tmp_path_factory.mktemp("cache")))
+        db = load_database(root)
+        yield db, build_graph(db)
+
+
+def _path(start: Vec, end: Vec, f0: int, f1: int, action: str, statement: int | None = 1,
+          **params: float) -> PcalPath:
+    extra: tuple[tuple[str, float], ...] = (() if statement is None
+                                            else (("statement", float(statement)),))
+    extra += tuple((k, float(v)) for k, v in params.items())
+    return PcalPath(1, start, end, f0, f1, action, extra)
+
+
+def _doc(*paths: PcalPath) -> Document:
+    return Document(FPS, (ALICE,), tuple(paths))
+
+
+def _render(cmu: tuple[ClipDatabase, MotionGraph], doc: Document) -> tuple[Motion, list]:
+    db, g = cmu
+    return render_subject(db, g, doc, 1)
+
+
+def _heading(m: Motion) -> np.ndarray:
+    """(F,) unwrapped body heading of a rendered motion, radians."""
+    return np.unwrap(facing(m.skeleton, m.positions(), m.rot))
+
+
+# segments ------------------------------------------------------------------------------
+
+def test_segments_group_consecutive_paths_by_statement_and_action() -> None:
+    paths = (
+        _path((0, 0, 0), (10, 0, 0), 0, 29, "walk", 1),
+        _path((10, 0, 0), (10, 0, 10), 30, 59, "walk", 1),            # same statement: joined
+        _path((10, 0, 10), (10, 0, 10), 60, 89, "jump", 1, repeat=2),  # another action
+        _path((10, 0, 10), (20, 0, 10), 90, 119, "walk", 2),           # another statement
+        _path((20, 0, 10), (30, 0, 10), 130, 150, "walk", 2),          # not consecutive
+        _path((30, 0, 10), (30, 0, 20), 151, 170, "run", None),        # no statement
+        _path((30, 0, 20), (40, 0, 20), 171, 190, "run", None),
+    )
+    segs = segments_of(paths)
+    assert [(s.statement, s.action, s.start_frame, s.end_frame) for s in segs] == [
+        (1, "walk", 0, 59), (1, "jump", 60, 89), (2, "walk", 90, 119), (2, "walk", 130, 150),
+        (-1, "run", 151, 190)]
+    # knots: the paths' start frames, then the last path's end frame
+    assert segs[0].knots.tolist() == [0, 30, 59]
+    assert segs[0].points.tolist() == [[0, 0, 0], [10, 0, 0], [10, 0, 10]]
+    assert segs[1].knots.tolist() == [60, 89]
+    assert segs[3].knots.tolist() == [130, 150]
+    assert segs[4].knots.tolist() == [151, 171, 190]
+    assert segs[4].points.tolist() == [[30, 0, 10], [30, 0, 20], [40, 0, 20]]
+    assert [s.repeat for s in segs] == [1, 2, 1, 1, 1]
+    assert [s.moving for s in segs] == [True, False, True, True, True]
+    assert segments_of(()) == []
+
+
+# moving ----------------------------------------------------------------------------------
+
+A: Vec = (10.0, 0.0, 20.0)
+B: Vec = (58.0, 0.0, 84.0)           # 80 units from A, diagonally
+
+
+def _straight(cmu: tuple[ClipDatabase, MotionGraph]) -> Motion:
+    m, warns = _render(cmu, _doc(_path(A, B, 0, 119, "walk")))
+    assert warns == []
+    return m
+
+
+def _lateral(xz: np.ndarray, a: Vec, b: Vec) -> tuple[np.ndarray, np.ndarray]:
+    """(along, across) coordinates of points xz (n, 2) in the frame of the line a -> b."""
+    p, q = np.array([a[0], a[2]]), np.array([b[0], b[2]])
+    d = (q - p) / np.linalg.norm(q - p)
+    rel = xz - p
+    return rel @ d, rel @ np.array([-d[1], d[0]])
+
+
+@needs_cmu
+def test_straight_walk_starts_and_ends_on_the_path(cmu: tuple) -> None:
+    m = _straight(cmu)
+    assert m.frames == 120
+    assert m.fps == FPS
+    xz = m.root[:, [0, 2]]
+    assert np.linalg.norm(xz[0] - [A[0], A[2]]) < 0.1 * HEIGHT
+    assert np.linalg.norm(xz[119] - [B[0], B[2]]) < 0.1 * HEIGHT
+    along, _ = _lateral(xz, A, B)
+    assert np.all(np.diff(along) > 0)              # always forward
+    h = _heading(m)                                # and facing the way it goes
+    want = math.atan2(B[0] - A[0], B[2] - A[2])
+    err = np.degrees(np.angle(np.exp(1j * (h - want))))
+    assert np.abs(err).max() < 20.0
+
+
+@needs_cmu
+def test_straight_walk_stays_within_five_percent_of_height_of_the_line(cmu: tuple) -> None:
+    m = _straight(cmu)
+    _, across = _lateral(m.root[:, [0, 2]], A, B)
+    assert np.abs(across).max() <= 0.05 * HEIGHT, np.abs(across).max()
+
+
+@needs_cmu
+def test_straight_walk_starts_without_a_lurch(cmu: tuple) -> None:
+    m = _straight(cmu)
+    step = np.linalg.norm(np.diff(m.root[:, [0, 2]], axis=0), axis=1)
+    per_frame = 80.0 / 119
+    assert step.max() < 1.5 * per_frame, (step[:5], per_frame)
+
+
+@needs_cmu
+def test_l_shaped_path_turns_by_ninety_degrees_smoothly(cmu: tuple) -> None:
+    doc = _doc(_path((0, 0, 0), (60, 0, 0), 0, 89, "walk"),
+               _path((60, 0, 0), (60, 0, 60), 90, 179, "walk"))
+    m, warns = _render(cmu, doc)
+    assert warns == []
+    assert m.frames == 180
+    h = _heading(m)
+    turn = math.degrees(float(h[-15:].mean() - h[:15].mean()))
+    assert -110.0 < turn < -70.0, turn                   # +X (90 deg) to +Z (0 deg)
+    assert np.degrees(np.abs(np.diff(h))).max() < 30.0   # blended, not snapped
+    xz = m.root[:, [0, 2]]
+    assert np.linalg.norm(xz[-1] - [60, 60]) < 0.1 * HEIGHT
+
+
+# stationary --------------------------------------------------------------------------
+
+@needs_cmu
+def test_stationary_jump_with_repeat_plays_in_place(cmu: tuple) -> None:
+    point: Vec = (20.0, 0.0, 30.0)
+    m, warns = _render(cmu, _doc(_path(point, point, 0, 89, "jump", repeat=2)))
+    assert warns == []
+    assert m.frames == 90
+    off = np.linalg.norm(m.root[:, [0, 2]] - [point[0], point[2]], axis=1)
+    assert off.max() < 0.5 * HEIGHT, off.max()
+    # it plays: the body moves (a jump, not a held pose)
+    assert stats.frame_steps(m.positions()).max() > 0.01 * HEIGHT
+    assert np.allclose(np.linalg.norm(m.rot, axis=-1), 1.0, atol=1e-9)
+
+
+@needs_cmu
+def test_an_action_the_database_lacks_warns_and_stands(cmu: tuple) -> None:
+    db, _ = cmu
+    point: Vec = (20.0, 0.0, 30.0)
+    m, warns = _render(cmu, _doc(_path(point, point, 0, 59, "wave", 1),
+                                 _path(point, point, 60, 89, "wave", 2)))
+    assert len(warns) == 1                               # once per action
+    assert warns[0].severity == "warning"
+    assert "'wave'" in warns[0].message and "alice" in warns[0].message
+    assert m.frames == 90
+    pos = m.positions()
+    assert np.abs(pos - pos[:1]).max() < 1e-9           # held still
+    assert np.allclose(m.root[:, [0, 2]], [point[0], point[2]], atol=1e-9)
+    # the standing pose: every joint but the root and the legs (which foot
+    # locking may re-solve) has the standing frame's rotation
+    skel = db.skeleton
+    legs = set()
+    for f in stats.foot_joints(skel):
+        legs |= {f, int(skel.parents[f]), int(skel.parents[int(skel.parents[f])])}
+    upper = [j for j in range(1, skel.size) if j not in legs]
+    _, stand_rot = standing_pose(db)
+    assert np.allclose(m.rot[:, upper], stand_rot[None, upper], atol=1e-9)
+
+
+# seams -------------------------------------------------------------------------------------
+
+@needs_cmu
+def test_gap_between_statements_is_filled_without_a_pop(cmu: tuple) -> None:
+    db, _ = cmu
+    doc = _doc(_path((0, 0, 0), (40, 0, 0), 0, 59, "walk", 1),
+               _path((40, 0, 0), (40, 0, 40), 90, 149, "walk", 2))
+    m, warns = _render(cmu, doc)
+    assert warns == []
+    assert m.frames == 150
+    norms = np.linalg.norm(m.rot, axis=-1)
+    assert np.allclose(norms, 1.0, atol=1e-9)            # no zero quaternion anywhere
+    # the gap holds the subject where statement 1 left it
+    gap = m.root[60:90, [0, 2]]
+    assert np.linalg.norm(gap - [40, 0], axis=1).max() < 0.1 * HEIGHT
+    # no pop: the largest joint step around each seam stays below twice the 99th
+    # percentile of the clips' own frame steps (same height and fps); the first 5
+    # frames of every clip are left out, as clip_steps asks (a kept CMU T-pose
+    # lead-in would move the percentile)
+    refs = [c.motion.slice(5, c.frames) for c in db.clips]
+    p99 = float(np.percentile(stats.clip_steps(refs, HEIGHT, FPS), 99))
+    steps = stats.frame_steps(m.positions())
+    for t0 in (60, 90):
+        seam = float(steps[t0 - 2:t0 + 2].max())
+        assert seam < 2 * p99, (t0, seam, p99)
+
+
+# determinism ---------------------------------------------------------------------------
+
+@needs_cmu
+def test_rendering_is_deterministic(cmu: tuple, tmp_path: Path) -> None:
+    doc = _doc(_path((0, 0, 0), (40, 0, 0), 0, 59, "walk", 1),
+               _path((40, 0, 0), (40, 0, 0), 60, 99, "jump", 2),
+               _path((40, 0, 0), (40, 0, 60), 110, 159, "run", 3))
+    m1, w1 = _render(cmu, doc)
+    m2, w2 = _render(cmu, doc)
+    assert w1 == w2
+    assert np.array_equal(m1.trans, m2.trans)
+    assert np.array_equal(m1.rot, m2.rot)
+    text = dumps_bvh(m1)
+    assert text == dumps_bvh(m2)
+    # a database loaded afresh renders the same animation
+    db, _ = cmu
+    again = load_database(db.folder)
+    m3, _ = render_subject(again, build_graph(again), doc, 1)
+    assert dumps_bvh(m3) == text
