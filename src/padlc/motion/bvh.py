@@ -304,7 +304,7 @@ def dumps_bvh(motion: Motion) -> str:
 
 def _frame_time(fps: float) -> str:
     """Frame time in seconds, enough digits to give the same fps back."""
-    return f"{1.0 / fps:.10g}" if 1.0 / fps < 1e-4 else f"{1.0 / fps:.8f}"
+    return f"{1.0 / fps:.10g}"
 
 
 def _euler(q: np.ndarray, order: str) -> np.ndarray:
