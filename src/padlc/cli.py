@@ -309,6 +309,62 @@ def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
                            "give --subject")
 
 
+@cli.command("batch")
+@click.argument("stories", nargs=-1, required=True, type=click.Path(path_type=str))
+@click.option("-o", "--output", "out_dir", required=True, metavar="OUT_DIR",
+              help="Folder for the outputs: OUT_DIR/<story>/..., and summary.json.")
+@click.option("--render", "do_render", is_flag=True, help="Also render each story to BVH.")
+@click.option("--bvh-db", "db_folder", default=None, metavar="DIR",
+              help="Clip database for --render (default: the built-in library).")
+@click.option("--workers", type=click.IntRange(0, 1024), default=None,
+              help="Worker processes (default: one per core; 0: in this process).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Planner seed, the same for every story.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786).")
+@user_errors
+def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder: str | None,
+              workers: int | None, seed: int, scheduler: str | None) -> None:
+    """Compile (and render) many stories; a failing story does not stop the others.
+
+    STORIES are .padl files or folders searched for them.  Reruns skip stories
+    whose outputs are up to date.  Exit status 1 if any story failed.
+    """
+    from . import batch
+
+    files: list[str] = []
+    for s in stories:
+        p = Path(s)
+        if p.is_dir():
+            files.extend(str(f) for f in sorted(p.rglob("*.padl")))
+        else:
+            files.append(s)
+    if not files:
+        raise click.UsageError("no .padl stories found")
+    try:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PadlcError.in_file(out_dir, None, f"cannot create the output folder: "
+                                 f"{exc.strerror}") from None
+    check_writable(Path(out_dir) / batch.SUMMARY)
+    jobs = batch.make_jobs(files, out_dir, do_render, db_folder, seed)
+    progress = batch.Progress(len(jobs))
+    try:
+        if scheduler is not None:
+            results = batch.run_dask(jobs, scheduler, progress)
+        elif workers == 0:
+            results = batch.run_serial(jobs, progress)
+        else:
+            n = workers or os.cpu_count() or 1
+            results = batch.run_pool(jobs, min(n, len(jobs)), progress)
+    finally:
+        progress.close()
+    batch.write_summary(out_dir, results)
+    click.echo(batch.summary_table(results), nl=False)
+    if any(r.status == "failed" for r in results):
+        sys.exit(1)
+
+
 @cli.group("clips")
 def clips_group() -> None:
     """The built-in clip library."""

@@ -312,10 +312,14 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
         try:
             data = path.read_bytes()
             m, pos = _load_cached(data, shown, rng, cache)
-        except (BvhError, UnicodeDecodeError, OSError) as exc:
-            msg = exc.diagnostics[0].render() if isinstance(exc, BvhError) else \
-                f"{shown}: cannot read: {exc}"
-            warns.append(warning(f"skipped a bad clip: {msg}"))
+        except BvhError as exc:
+            d = exc.diagnostics[0]
+            warns.append(Diagnostic("warning", f"skipped a bad clip: {d.message}", None,
+                                    d.hint, d.file or shown, d.line))
+            continue
+        except (UnicodeDecodeError, OSError) as exc:
+            warns.append(Diagnostic("warning", f"skipped a bad clip: cannot read it ({exc})",
+                                    None, None, shown))
             continue
         if skel is None:
             skel, first = m.skeleton, shown
