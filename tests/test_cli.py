@@ -157,3 +157,29 @@ def test_write_to_stdout(fmt: str) -> None:
     code, out = run("pcal", str(GOLDEN_PCAL), "-o", "-", "--format", fmt)
     assert code == 0
     assert pcal.loads(out) == pcal.read(str(GOLDEN_PCAL))
+
+
+def test_main_job_with_the_builtin_library(tmp_path: Path) -> None:
+    """The README's main job: compile, render with the built-in library, preview."""
+    pcal_file = tmp_path / "village.pcal"
+    code, out = run(str(EXAMPLE), "-o", str(pcal_file), "-q")
+    assert code == 0, out
+    code, out = run("render", str(pcal_file), "-o", str(tmp_path / "village") + "/", "-q")
+    assert code == 0, out
+    bvhs = sorted((tmp_path / "village").glob("*.bvh"))
+    assert [b.stem for b in bvhs] == ["alice", "bob"]
+    code, out = run("preview", *map(str, bvhs), "--pcal", str(pcal_file), "-o",
+                    str(tmp_path / "village.png"), "--view", "top")
+    assert code == 0, out
+    assert (tmp_path / "village.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, out = run("preview", str(bvhs[0]), "-o", str(tmp_path / "x.jpg"))
+    assert code == 2
+
+
+def test_clips_synth_writes_a_database(tmp_path: Path) -> None:
+    code, out = run("clips", "synth", str(tmp_path / "lib"), "--height", "170", "--fps", "30")
+    assert code == 0, out
+    from padlc.motion.database import load_database
+    db = load_database(tmp_path / "lib", cache=False)
+    assert {"walk", "run", "idle", "wave", "jump", "sit", "turn_left"} <= set(db.actions())
+    assert abs(db.height - 170) < 1e-6

@@ -99,6 +99,7 @@ def cli() -> None:
     padlc check STORY.padl           show what the story says, without planning
     padlc render OUT.pcal --bvh-db DIR   synthesise one BVH animation per subject
     padlc stats OUT.bvh --pcal OUT.pcal  measure an animation against its paths
+    padlc preview OUT.bvh -o OUT.gif     a stick-figure picture of the animation
     padlc pcal FILE.pcal             validate a PCAL file, convert it to JSON
     """
 
@@ -307,6 +308,46 @@ def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
             return n
     raise click.UsageError(f"cannot tell which subject {file} shows ({', '.join(names)}); "
                            "give --subject")
+
+
+@cli.command("preview")
+@click.argument("bvh_files", nargs=-1, required=True,
+                type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", required=True, metavar="OUT",
+              help="OUT.gif (animation), OUT.mp4 (needs ffmpeg) or OUT.png (contact sheet).")
+@click.option("--pcal", "pcal_file", default=None, metavar="FILE.pcal",
+              help="Draw the subjects' planned paths (and name the subjects).")
+@click.option("--story", default=None, metavar="STORY.padl",
+              help="Draw the story's scene (default: the story named in the PCAL file).")
+@click.option("--view", type=click.Choice(["top", "side", "perspective"]),
+              default="perspective", show_default=True)
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Frame rate of the animation (default: real time).")
+@click.option("--frames", "max_frames", type=click.IntRange(min=1), default=300,
+              show_default=True, help="At most this many frames (evenly spaced).")
+@user_errors
+def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
+                story: str | None, view: str, fps: float | None, max_frames: int) -> None:
+    """A stick-figure picture of rendered animations (several subjects in one)."""
+    from .motion.bvh import read_bvh
+    from .motion.preview import FORMATS, preview
+
+    if Path(output).suffix.lower() not in FORMATS:
+        raise click.BadParameter(f"write {', '.join(FORMATS)}", param_hint="-o")
+    check_writable(output)
+    doc = pcal_format.read(pcal_file) if pcal_file else None
+    motions = []
+    for f in bvh_files:
+        name = _subject_from_name(doc, f) if doc is not None else Path(f).stem
+        motions.append((name, read_bvh(f)))
+    grid = scene = None
+    story_path = story or (doc.story if doc is not None else None)
+    if story_path and Path(story_path).is_file():
+        from .plan.planner import load_story_scene
+        grid = _story_grid(story_path)
+        scene = load_story_scene(read_story(story_path), DEFAULT)
+    preview(motions, output, doc=doc, grid=grid, scene=scene, view=view, fps=fps,
+            max_frames=max_frames)
 
 
 @cli.command("batch")

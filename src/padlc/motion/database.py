@@ -25,7 +25,6 @@ Glossary: ``pos (F, J, 3)`` world joint positions of a normalised clip;
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import tomllib
 import zipfile
@@ -344,20 +343,33 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
 
 
 def standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
-    """(trans (J, 3), rot (J, 4)) of a standing frame: the slowest frame of the
-    database (an ``idle``/``stand`` clip's first frame when there is one)."""
+    """(trans (J, 3), rot (J, 4)) of a standing frame.
+
+    An ``idle``/``stand`` clip's first frame when there is one; otherwise, among
+    the database's slowest frames (the slowest tenth), the one closest to the
+    database's typical pose, so that a stray T-pose is never chosen.
+    """
     for name in ("idle", "stand"):
         act = db.resolve(name)
         if act is not None:
             c = db.clips[int(db.indices(act)[0])]
             return c.motion.trans[0].copy(), c.motion.rot[0].copy()
-    best = (math.inf, 0, 0)
+    rel: list[np.ndarray] = []
+    speed: list[np.ndarray] = []
+    where: list[tuple[int, int]] = []
     for i, c in enumerate(db.clips):
         if c.frames < 3:
             continue
-        v = np.linalg.norm(np.diff(c.pos, axis=0), axis=2).mean(axis=1)   # (F-1,)
-        k = int(np.argmin(v))
-        if v[k] < best[0]:
-            best = (float(v[k]), i, k)
-    c = db.clips[best[1]]
-    return c.motion.trans[best[2]].copy(), c.motion.rot[best[2]].copy()
+        r = c.pos - c.pos[:, :1]                                       # (F, J, 3)
+        v = np.linalg.norm(np.diff(c.pos, axis=0), axis=2).mean(axis=1) * c.motion.fps
+        rel.append(r[1:])
+        speed.append(v)
+        where.extend((i, k + 1) for k in range(len(v)))
+    allrel = np.concatenate(rel)
+    allspeed = np.concatenate(speed)
+    typical = np.median(allrel, axis=0)
+    slow = np.nonzero(allspeed <= np.quantile(allspeed, 0.1))[0]
+    dist = np.linalg.norm(allrel[slow] - typical, axis=2).mean(axis=1)
+    i, k = where[int(slow[int(np.argmin(dist))])]
+    c = db.clips[i]
+    return c.motion.trans[k].copy(), c.motion.rot[k].copy()
