@@ -203,13 +203,10 @@ def _story_grid(story_path: str | None) -> Grid | None:
     """The planner's grid of the story's scene, for the obstacle measure (or None)."""
     if not story_path or not Path(story_path).is_file():
         return None
-    from .plan.grid import auto_margin, build_grid
-    from .plan.planner import _absolute_points, load_story_scene
+    from .plan.planner import load_story_scene, story_grid
 
     story = read_story(story_path)
-    tallest = max((c.body.height for c in story.characters), default=None)
-    return build_grid(load_story_scene(story, DEFAULT), DEFAULT, _absolute_points(story),
-                      auto_margin(DEFAULT, tallest))
+    return story_grid(story, load_story_scene(story, DEFAULT), DEFAULT)
 
 
 @cli.command("render")

@@ -414,7 +414,7 @@ def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: n
             j += 1
         # where: the end of the segment before, else the start of the one after
         ref = i - 1 if i > 0 else j
-        x, y, z = trans[ref, 0, 0], trans[ref, 0, 1], trans[ref, 0, 2]
+        x, z = trans[ref, 0, 0], trans[ref, 0, 2]
         hv = qrot(rot[ref, 0], np.array([0.0, 0.0, 1.0]))
         heading = math.atan2(hv[0], hv[2])
         ground = _ground_of(segs, ref)
@@ -425,7 +425,6 @@ def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: n
         r = np.repeat(stand_r[None], j - i, 0)
         r[:, 0] = qmul(qyaw(heading - h0)[None], r[:, 0])
         trans[i:j], rot[i:j] = t, r
-        _ = y
         i = j
 
 

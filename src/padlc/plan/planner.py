@@ -77,15 +77,21 @@ def _absolute_points(story: Story) -> np.ndarray:
     return np.array(pts, np.float64).reshape(-1, 2)
 
 
+def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
+    """The grid a story is planned on: its scene, its absolute points, and (without
+    terrain) a border wide enough for "very far" of its tallest character."""
+    tallest = max((c.body.height for c in story.characters), default=None)
+    return build_grid(scene, config, _absolute_points(story), auto_margin(config, tallest))
+
+
 class _Planner:
     def __init__(self, story: Story, scene: Scene, config: Config, seed: int,
                  candidates: int | None) -> None:
         self.story, self.scene, self.config = story, scene, config
         self.rng = np.random.default_rng(seed)
         self.n = candidates or config.plan.candidates
-        tallest = max((c.body.height for c in story.characters), default=None)
-        self.grid = build_grid(scene, config, _absolute_points(story),
-                               auto_margin(config, tallest))
+        self.seed = seed
+        self.grid = story_grid(story, scene, config)
         self.resolver = Resolver(self.grid, scene, config)
         self.searcher = Searcher(self.grid.shape)
         self.diags: list[Diagnostic] = []
@@ -274,9 +280,7 @@ class _Planner:
         for sp in order:
             paths.extend(self._paths(sp, ids[sp.subject]))
         return pcal.Document(self.story.fps, subjects, tuple(paths),
-                             self.story.source.name, self._seed)
-
-    _seed: int = 0
+                             self.story.source.name, self.seed)
 
     def _paths(self, sp: StatementPlan, sid: int) -> list[pcal.Path]:
         a = sp.action
@@ -349,6 +353,4 @@ def plan_story(story: Story, config: Config = DEFAULT, seed: int = 0,
                candidates: int | None = None, scene: Scene | None = None) -> Plan:
     """Plan every statement of ``story``.  Raises :class:`PlanError` with all problems."""
     scene = scene if scene is not None else load_story_scene(story, config)
-    p = _Planner(story, scene, config, seed, candidates)
-    p._seed = seed
-    return p.run()
+    return _Planner(story, scene, config, seed, candidates).run()

@@ -7,8 +7,7 @@ from ..config import Config
 from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
-from .grid import auto_margin, build_grid
-from .planner import Plan, _absolute_points, poses_of
+from .planner import Plan, poses_of, story_grid
 from .resolve import Resolver
 
 
@@ -17,8 +16,7 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
 
     Raises :class:`PlanError` with every phrase that cannot be resolved.
     """
-    tallest = max((c.body.height for c in story.characters), default=None)
-    grid = build_grid(scene, config, _absolute_points(story), auto_margin(config, tallest))
+    grid = story_grid(story, scene, config)
     resolver = Resolver(grid, scene, config)
     out: dict[int, list[str]] = {}
     errors: list[Diagnostic] = []
