@@ -24,6 +24,7 @@ Glossary: ``pos (F, J, 3)`` world joint positions of a normalised clip;
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tomllib
@@ -343,6 +344,14 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
 
 
 def standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
+    """(trans (J, 3), rot (J, 4)) of a standing frame (see :func:`_standing_pose`);
+    computed once per database, returned as fresh copies."""
+    t, r = _standing_pose(db)
+    return t.copy(), r.copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
     """(trans (J, 3), rot (J, 4)) of a standing frame.
 
     An ``idle``/``stand`` clip's first frame when there is one; otherwise, among

@@ -60,15 +60,25 @@ def windows(db: ClipDatabase, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cost_matrix(db: ClipDatabase, k: int = 10, method: str = "paper",
-                block: int = 16) -> np.ndarray:
+                block: int = 4) -> np.ndarray:
     """``(N, N)``: cost of going from clip i (rows) into clip j (columns)."""
     ws, we = windows(db, k)
     n = len(db.clips)
     out = np.empty((n, n))
     if method == "paper":
+        # coordinates first, (3, N, k*J): the per-pair work is three flat
+        # subtractions and a square root over contiguous memory (memory bound:
+        # this layout is about 5x faster than reducing a trailing axis of 3)
+        m = ws.shape[1] * ws.shape[2]
+        S = np.ascontiguousarray(np.moveaxis(ws.reshape(n, m, 3), -1, 0))   # (3, N, m)
+        E = np.ascontiguousarray(np.moveaxis(we.reshape(n, m, 3), -1, 0))
         for a in range(0, n, block):
-            d = we[a:a + block, None] - ws[None]                  # (b, N, k, J, 3)
-            out[a:a + block] = np.linalg.norm(d, axis=-1).sum(axis=-1).mean(axis=-1)
+            e = E[:, a:a + block, None, :]                                   # (3, b, 1, m)
+            d2 = (e[0] - S[0][None]) ** 2
+            d2 += (e[1] - S[1][None]) ** 2
+            d2 += (e[2] - S[2][None]) ** 2                                   # (b, N, m)
+            # sum over joints, mean over the k frame pairs: sum over m, / k
+            out[a:a + block] = np.sqrt(d2).sum(axis=-1) / ws.shape[1]
         return out
     if method == "kovar":
         # C1's last k frames in forward order against C2's first k
