@@ -111,7 +111,9 @@ def up_to_date(job: Job) -> tuple[str, ...] | None:
         return None
     if data.get("key") != job_key(job):
         return None
-    outs = tuple(data.get("outputs", ()))
+    # the stamp names outputs relative to the job's folder: a rerun from another
+    # working directory still recognises them
+    outs = tuple(str(job.folder / o) for o in data.get("outputs", ()))
     return outs if outs and all(Path(o).is_file() for o in outs) else None
 
 
@@ -161,7 +163,8 @@ def run_job(job: Job) -> JobResult:
                 quality.append(stats.measure(motion, plan.document, name, plan.grid).to_dict())
             seconds["render"] = time.perf_counter() - t1
         # the stamp comes last: a job killed before this point is redone
-        write_text(job.folder / STAMP, json.dumps({"key": job_key(job), "outputs": outputs,
+        rel = [os.path.relpath(o, job.folder) for o in outputs]
+        write_text(job.folder / STAMP, json.dumps({"key": job_key(job), "outputs": rel,
                                                    "quality": quality}, allow_nan=False))
         return JobResult(job.story, job.name, "ok", tuple(outputs), None, seconds, tuple(quality))
     except PadlcError as exc:
@@ -173,14 +176,16 @@ def run_job(job: Job) -> JobResult:
 
 def make_jobs(stories: Sequence[str], out_dir: str, render: bool, bvh_db: str | None,
               seed: int) -> list[Job]:
-    names: dict[str, int] = {}
+    unique: dict[Path, str] = {}
+    for s in stories:                   # a story given twice is one job
+        unique.setdefault(Path(s).resolve(), s)
+    stories = list(unique.values())
     stems = [Path(s).stem for s in stories]
     jobs = []
     for s, stem in zip(stories, stems, strict=True):
         name = stem
         if stems.count(stem) > 1:       # same file name in two folders: keep both
             name = f"{stem}-{hashlib.sha256(str(Path(s).resolve()).encode()).hexdigest()[:8]}"
-        names[name] = names.get(name, 0) + 1
         jobs.append(Job(s, name, out_dir, render, bvh_db, seed))
     return jobs
 
@@ -201,39 +206,44 @@ def run_serial(jobs: Iterable[Job], report: Report) -> list[JobResult]:
 
 def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1
              ) -> list[JobResult]:
-    """A local process pool; a job whose worker died is retried ``retries`` times."""
+    """A local process pool.  When a worker dies the pool breaks and every
+    unfinished job is lost with it; those jobs are then run again one at a time,
+    each in a fresh one-worker pool, so that only a job that really kills its
+    worker uses up its ``retries`` and is reported."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     results: dict[int, JobResult] = {}
-    attempts = dict.fromkeys(range(len(jobs)), 0)
-    pending = list(range(len(jobs)))
-    while pending:
-        lost: list[int] = []
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_job, jobs[i]): i for i in pending}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                attempts[i] += 1
-                try:
-                    r = fut.result()
-                except BrokenProcessPool:
-                    lost.append(i)
-                    continue
-                r = JobResult(r.story, r.name, r.status, r.outputs, r.error, r.seconds,
-                              r.quality, attempts[i])
-                results[i] = r
-                report(r)
-        pending = []
-        for i in lost:
-            if attempts[i] <= retries:
-                pending.append(i)
-            else:
-                r = JobResult(jobs[i].story, jobs[i].name, "failed", (),
-                              "a worker process died while running this story "
-                              f"({attempts[i]} attempts)", attempts=attempts[i])
-                results[i] = r
-                report(r)
+    lost: list[int] = []
+
+    def done(i: int, r: JobResult, attempts: int) -> None:
+        r = JobResult(r.story, r.name, r.status, r.outputs, r.error, r.seconds, r.quality,
+                      attempts)
+        results[i] = r
+        report(r)
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_job, j): i for i, j in enumerate(jobs)}
+        for fut in as_completed(futures):
+            try:
+                done(futures[fut], fut.result(), 1)
+            except BrokenProcessPool:
+                lost.append(futures[fut])
+    for i in sorted(lost):
+        if retries < 1:
+            done(i, JobResult(jobs[i].story, jobs[i].name, "failed", (),
+                              "a worker process died while running this story"), 1)
+            continue
+        for attempt in range(2, retries + 2):
+            try:
+                with ProcessPoolExecutor(max_workers=1) as solo:
+                    done(i, solo.submit(run_job, jobs[i]).result(), attempt)
+                break
+            except BrokenProcessPool:
+                if attempt == retries + 1:
+                    done(i, JobResult(jobs[i].story, jobs[i].name, "failed", (),
+                                      "a worker process died while running this story "
+                                      f"({attempt} attempts)"), attempt)
     return [results[i] for i in range(len(jobs))]
 
 
