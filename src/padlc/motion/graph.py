@@ -100,15 +100,18 @@ def _kovar(a: np.ndarray, b: np.ndarray, block: int) -> np.ndarray:
     sq_a = (A ** 2).sum(axis=(1, 2))
     sq_b = (B ** 2).sum(axis=(1, 2))
     out = np.empty((n, n))
-    for s in range(0, n, block):
-        Ai = A[s:s + block]
-        # cross sums over points: (b, N)
-        xz = np.einsum("ip,jp->ij", Ai[..., 0], B[..., 2])     # sum x_i z'_i
-        zx = np.einsum("ip,jp->ij", Ai[..., 2], B[..., 0])     # sum z_i x'_i
-        xx = np.einsum("ip,jp->ij", Ai[..., 0], B[..., 0])
-        zz = np.einsum("ip,jp->ij", Ai[..., 2], B[..., 2])
-        yy = np.einsum("ip,jp->ij", Ai[..., 1], B[..., 1])
-        xa, za = sa[s:s + block, 0][:, None], sa[s:s + block, 2][:, None]
+    Bx, By, Bz = (np.ascontiguousarray(B[..., c].T) for c in range(3))     # (m, N)
+    rows = max(block, 256)
+    for s in range(0, n, rows):
+        Ai = A[s:s + rows]
+        ax, ay, az = (np.ascontiguousarray(Ai[..., c]) for c in range(3))   # (b, m)
+        # the cross sums over points are matrix products (BLAS): (b, N)
+        xz = ax @ Bz                    # sum x_i z'_i
+        zx = az @ Bx                    # sum z_i x'_i
+        xx = ax @ Bx
+        zz = az @ Bz
+        yy = ay @ By
+        xa, za = sa[s:s + rows, 0][:, None], sa[s:s + rows, 2][:, None]
         xb, zb = sb[None, :, 0], sb[None, :, 2]
         theta = np.arctan2((xz - zx) - (xa * zb - xb * za) / m,
                            (xx + zz) - (xa * xb + za * zb) / m)
@@ -116,11 +119,10 @@ def _kovar(a: np.ndarray, b: np.ndarray, block: int) -> np.ndarray:
         x0 = (xa - xb * c - zb * si) / m
         z0 = (za + xb * si - zb * c) / m
         # sum p . T p' with T p' = (c x' + s z' + x0, y', -s x' + c z' + z0)
-        dot = (c * xx + si * (np.einsum("ip,jp->ij", Ai[..., 0], B[..., 2]))
-               - si * zx + c * zz + yy + x0 * xa + z0 * za)
+        dot = c * xx + si * xz - si * zx + c * zz + yy + x0 * xa + z0 * za
         tb_sq = sq_b[None] + m * (x0 ** 2 + z0 ** 2) + 2 * (
             x0 * (c * xb + si * zb) + z0 * (-si * xb + c * zb))
-        out[s:s + block] = np.maximum(sq_a[s:s + block, None] + tb_sq - 2 * dot, 0.0) / m
+        out[s:s + rows] = np.maximum(sq_a[s:s + rows, None] + tb_sq - 2 * dot, 0.0) / m
     return out
 
 
