@@ -199,7 +199,8 @@ HEADERS: dict[str, list[tuple[re.Pattern[str], list[str]]]] = {
                                       DIGITS_5000]),
         (re.compile(r'scene ("[^"]*")'), ['""', '"."', '"/"', '"missing.toml"',
                                           '"../golden/scene.toml"', '"scene.toml\\u0000"',
-                                          '"\\"', '"a\\nb"', '"square.toml"', '"village.glb"']),
+                                          '"\\"', '"a\\nb"', '"square.toml"', '"village.glb"',
+                                          '"' + "a" * 300 + '"', '"' + "a/" * 3000 + '"']),
         (re.compile(r"height (\S+?)[,.]"), ["0", "-1", "1e-300", "1e999", "1e6", "1000001",
                                             DIGITS_5000]),
         (re.compile(r"\b(\d+)-\d+"), ["-1", "10000001", "10000000", DIGITS_5000, "0"]),
@@ -755,10 +756,12 @@ def atheris_main(args: argparse.Namespace) -> int:
     names = {r: seeds[r][0].name for r in READERS}
     counts = {r: {"inputs": 0, "ok": 0, "padlc": 0, "findings": 0} for r in READERS}
     seen: set[str] = set()
-    state = {"n": 0}
+    state = {"last": time.monotonic()}
 
     def dump_counts() -> None:
+        # libFuzzer ends the process with exit(), so the counts are written as they go
         (findings / "atheris-counts.json").write_text(json.dumps(counts), encoding="utf-8")
+        state["last"] = time.monotonic()
 
     def test_one(data: bytes) -> None:
         if not data:
@@ -777,10 +780,11 @@ def atheris_main(args: argparse.Namespace) -> int:
                     text, encoding="utf-8", errors="surrogatepass")
                 (findings / f"atheris-{reader}-{digest}.txt").write_text(
                     f"reader: {reader}\n{detail}\n\n{tb}", encoding="utf-8")
-        state["n"] += 1
-        if state["n"] % 500 == 0:
+        if status == "finding" or time.monotonic() - state["last"] > 1.0:
             dump_counts()
 
+    import atexit
+    atexit.register(dump_counts)
     dump_counts()
     atheris.instrument_all()
     atheris.Setup([sys.argv[0], f"-max_total_time={int(args.atheris_seconds)}",
@@ -808,6 +812,7 @@ def run_atheris(args: argparse.Namespace, findings: Path) -> dict[str, Any]:
         out["counts"] = None
     out["artifacts"] = sorted(p.name for p in findings.glob("atheris-*")
                               if not p.name.endswith((".json", ".txt", ".input")))
+    out["findings"] = sorted(p.name for p in findings.glob("atheris-*.txt"))
     return out
 
 
@@ -820,7 +825,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         tempfile.mkdtemp(prefix="padlc-fuzz-findings-"))
     findings.mkdir(parents=True, exist_ok=True)
     seeds = load_seeds(Path(args.cmu))
-    print(f"seeds: " + ", ".join(f"{r} {len(seeds[r])}" for r in READERS))
+    print("seeds: " + ", ".join(f"{r} {len(seeds[r])}" for r in READERS))
     for r in READERS:
         for s in seeds[r]:
             print(f"  {r:<5} {s.label} ({len(s.text)} characters)")
@@ -916,7 +921,14 @@ def print_report(res: dict[str, Any]) -> None:
     if res["atheris"] is not None:
         a = res["atheris"]
         print(f"\natheris: {a['seconds']:.0f} s, exit code {a['exit_code']}, counts "
-              f"{a['counts']}, libFuzzer artifacts {a['artifacts']}")
+              f"{a['counts']}")
+        for name in a["findings"]:
+            report = Path(res["findings_dir"]) / name
+            first = report.read_text(encoding="utf-8").splitlines()[1:2]
+            print(f"ATHERIS FINDING {name[:-4]}.input: {first[0] if first else ''}")
+        for name in a["artifacts"]:
+            print(f"ATHERIS ARTIFACT {name} (a crash, timeout or out-of-memory input "
+                  "kept by libFuzzer)")
     print()
     if not res["findings"] and not res["hangs"]:
         print("no findings, no hangs")
@@ -977,7 +989,9 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(res, indent=2, ensure_ascii=False) + "\n",
                              encoding="utf-8")
         print(f"results written to {args.json}")
-    return 1 if res["findings"] or res["hangs"] else 0
+    ath = res["atheris"] or {}
+    return 1 if res["findings"] or res["hangs"] or ath.get("findings") or \
+        ath.get("artifacts") else 0
 
 
 if __name__ == "__main__":

@@ -21,6 +21,11 @@ def check_writable(path: str | Path) -> None:
         return
     p = Path(path)
     folder = p.parent if str(p.parent) else Path(".")
+    try:
+        p.is_dir()
+        folder.is_dir()
+    except (OSError, ValueError) as exc:
+        raise InputError.in_file(str(path), None, f"cannot write: {exc}") from None
     if p.is_dir():
         raise InputError.in_file(str(path), None, "is a directory; give a file name")
     if not folder.is_dir():

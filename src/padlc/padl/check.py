@@ -108,10 +108,17 @@ class _Checker:
         base = Path(self.tree.source.name).parent
         path = Path(name) if Path(name).is_absolute() else base / name
         self.scene = path
-        if not path.exists():
+        try:
+            exists, is_file = path.exists(), path.is_file()
+        except (OSError, ValueError) as exc:    # a name too long, a NUL byte, ...
+            shown = name if len(name) <= 60 else name[:57] + "..."
+            self.err(item.value.span, f"cannot use '{shown}' as a scene file name",
+                     getattr(exc, "strerror", None) or str(exc))
+            return
+        if not exists:
             self.err(item.value.span, f"scene file '{name}' not found", f"looked for {path}")
             return
-        if not path.is_file():
+        if not is_file:
             self.err(item.value.span, f"scene '{name}' is not a file")
             return
         if self.load_objects is None:

@@ -38,7 +38,12 @@ def load_scene(path: str | Path, display: str | None = None, config: Config = DE
     """Read the scene at ``path``; errors name the file (and line, for TOML)."""
     path = Path(path)
     display = display or str(path)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except (OSError, ValueError) as exc:
+        raise SceneError.in_file(display, None, f"cannot use this scene file name: {exc}") \
+            from None
+    if not found:
         raise SceneError.in_file(display, None, "no such scene file")
     suffix = path.suffix.lower()
     if suffix not in SCENE_SUFFIXES:
