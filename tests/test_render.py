@@ -64,15 +64,7 @@ def _source_skate(db, height: float, fps: float, action: str) -> float:
     return float(np.median(vals))
 
 
-def _skate_cases() -> list:
-    known = {"courtyard"}
-    return [pytest.param(p, marks=pytest.mark.xfail(
-        strict=True, reason="built-in library: foot skating at contact edges on paths with "
-        "many turns is above 1.5x the near-perfect procedural source clips")) if p.stem in known
-        else p for p in EXAMPLES]
-
-
-@pytest.mark.parametrize("story_path", _skate_cases(), ids=lambda p: p.stem)
+@pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
 def test_builtin_library_foot_skating(story_path: Path, builtin: tuple) -> None:
     db, graph = builtin
     plan = plan_story(read_story(story_path))
@@ -92,7 +84,7 @@ def test_builtin_library_foot_skating(story_path: Path, builtin: tuple) -> None:
 def test_examples_meet_the_quality_bar(story_path: Path, library: str,
                                        request: pytest.FixtureRequest) -> None:
     """Deviation, arrival and seams on both libraries; skating on the CMU clips
-    (the built-in library's skating has its own test above)."""
+    (the built-in library's skating has its own test above, against its own clips)."""
     db, graph = request.getfixturevalue(library)
     plan = plan_story(read_story(story_path))
     doc = plan.document

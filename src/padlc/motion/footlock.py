@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .skeleton import Motion, qconj, qmul, qrot
+from .stats import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 
 
 def world(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +53,6 @@ def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def ankles(motion: Motion) -> list[int]:
     """Ankle joints: foot joints whose parent (knee) and grandparent (hip) exist."""
-    from .stats import foot_joints
 
     skel = motion.skeleton
     out: list[int] = []
@@ -91,18 +91,19 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: 
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motion:
-    from .stats import contacts
 
     skel = motion.skeleton
     legs = ankles(motion)
     if not legs or motion.frames < 3:
         return motion
-    from .stats import foot_joints
 
     rot = motion.rot.copy()
     wq0, wp = world(motion)
     feet = foot_joints(skel)
-    con_all = contacts(wp, tuple(feet), motion.fps, height)
+    # find contacts a little more generously than the quality report does, so
+    # that its contact frames fall inside the pinned run, not in the blend
+    con_all = contacts(wp, tuple(feet), motion.fps, height,
+                       height_tol=1.5 * CONTACT_HEIGHT, speed_tol=1.6 * CONTACT_SPEED)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]

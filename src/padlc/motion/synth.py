@@ -49,6 +49,8 @@ class SynthConfig:
     speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
     cover: float = 1.15                 # clips cover this many times the path's length
     max_rate: float = 2.0               # in-place actions play at most this much faster/slower
+    min_rate: float = 0.5               # a gait slower than this share of its pace arrives
+                                        # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
 
 
@@ -244,6 +246,18 @@ class Synthesiser:
             clips.append(self._pick(action, clips[-1], speed))
             covered += self._clip_length(clips[-1])
             guard += 1
+        # Too slow for the gait (a walk asked to creep): walk at no less than
+        # `min_rate` of the clips' own pace, arrive early and stand until the end
+        # frame, instead of playing the gait in slow motion (which slides the feet).
+        pace = float(np.median([self.db.clips[i].speed for i in clips])) * self.scale
+        n = len(frames)
+        walk_n = n
+        if pace > 0 and speed < self.cfg.min_rate * pace and n > 2:
+            walk_n = int(np.clip(math.ceil(total / (self.cfg.min_rate * pace) * self.fps) + 1,
+                                 2, n))
+            squeeze = (n - 1) / max(walk_n - 1, 1)
+            t_walk = seg.start_frame + np.minimum(np.arange(n), walk_n - 1) * squeeze
+            s = np.interp(t_walk, seg.knots, cum)
         src = self._join(clips)
         scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
         tau = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
@@ -262,6 +276,20 @@ class Synthesiser:
         out_t[:, 0, 1] = trans[:, 0, 1] + q[:, 1]
         out_r = rot.copy()
         out_r[:, 0] = qmul(qyaw(h_path - head_src), rot[:, 0])
+        if walk_n < n:                       # arrived early: stand at the end point
+            st, sr = self.stand
+            end = pts[-1]
+            rest = n - walk_n
+            out_t[walk_n:] = st[None]
+            out_t[walk_n:, 0, 0] = end[0]
+            out_t[walk_n:, 0, 2] = end[2]
+            out_t[walk_n:, 0, 1] = st[0, 1] + end[1]
+            out_r[walk_n:] = np.repeat(sr[None], rest, 0)
+            out_r[walk_n:, 0] = qmul(qyaw(h_path[walk_n - 1] - _stand_head(self))[None],
+                                     out_r[walk_n:, 0])
+            h_path[walk_n:] = h_path[walk_n - 1]
+            _blend_seam(out_t, out_r, walk_n, max(int(round(self.cfg.blend_seconds * self.fps)),
+                                                  1))
         return out_t, out_r, h_path, src.last_clip
 
     def _clip_length(self, i: int) -> float:

@@ -154,14 +154,31 @@ def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Cor
                      None if reached else (terminal or joined[-1]), reached)
 
 
+def segment_cells(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of every cell the straight segment a -> b passes through.
+
+    Exact: the segment is cut where it crosses a grid line, and each piece's
+    midpoint names its cell (sampling at a fixed step can skip a cell whose
+    corner the segment just clips).
+    """
+    pa = (np.asarray(a, np.float64) - (grid.x0, grid.z0)) / grid.cell
+    pb = (np.asarray(b, np.float64) - (grid.x0, grid.z0)) / grid.cell
+    d = pb - pa
+    ts = [np.array([0.0, 1.0])]
+    for k in range(2):
+        if abs(d[k]) > 1e-12:
+            lo, hi = sorted((pa[k], pb[k]))
+            lines = np.arange(np.floor(lo) + 1, np.ceil(hi))
+            ts.append((lines - pa[k]) / d[k])
+    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    mid = (t[:-1] + t[1:]) / 2 if len(t) > 1 else t
+    pts = pa[None, :] + mid[:, None] * d[None, :]
+    return np.floor(pts[:, 1]).astype(np.int64), np.floor(pts[:, 0]).astype(np.int64)
+
+
 def _segment_ok(grid: Grid, a: np.ndarray, b: np.ndarray, need: float) -> bool:
     """Whether the straight segment between world points a, b keeps ``need`` clearance."""
-    length = float(np.hypot(*(b - a)))
-    n = max(int(length / (grid.cell * 0.25)), 1)
-    t = np.linspace(0.0, 1.0, n + 1)
-    pts = a[None, :] + t[:, None] * (b - a)[None, :]
-    cols = np.floor((pts[:, 0] - grid.x0) / grid.cell).astype(np.int64)
-    rows = np.floor((pts[:, 1] - grid.z0) / grid.cell).astype(np.int64)
+    rows, cols = segment_cells(grid, a, b)
     h, w = grid.shape
     if rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
         return False

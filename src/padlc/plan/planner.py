@@ -304,20 +304,18 @@ class _Planner:
 
 
 def _line_clearance(g: Grid, poly: np.ndarray) -> float:
-    """Smallest clearance along the polyline itself (sampled every quarter cell)."""
-    if len(poly) == 1:
-        cell = g.to_cell(float(poly[0, 0]), float(poly[0, 1]))
-        return float(g.clearance[cell])
-    pts = [poly[:1]]
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
-        n = max(int(np.hypot(*(b - a)) / (g.cell * 0.25)), 1)
-        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts.append(a + t * (b - a))
-    p = np.concatenate(pts)
+    """Smallest clearance of the cells the polyline itself passes through."""
+    from .correct import segment_cells
+
     h, w = g.shape
-    rows = np.clip(np.floor((p[:, 1] - g.z0) / g.cell).astype(np.int64), 0, h - 1)
-    cols = np.clip(np.floor((p[:, 0] - g.x0) / g.cell).astype(np.int64), 0, w - 1)
-    return float(g.clearance[rows, cols].min())
+    if len(poly) == 1:
+        r, c = g.to_cell(float(poly[0, 0]), float(poly[0, 1]))
+        return float(g.clearance[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
+    best = np.inf
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        rows, cols = segment_cells(g, a, b)
+        best = min(best, float(g.clearance[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)].min()))
+    return best
 
 
 def _round(v: float) -> float:
