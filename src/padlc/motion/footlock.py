@@ -15,24 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .skeleton import Motion, qconj, qmul, qrot
+from .skeleton import Motion, heading, qconj, qmul, qrot, world_transforms
 from .stats import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 
 
 def world(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-    skel = motion.skeleton
-    f, j = motion.rot.shape[:2]
-    wq = np.empty((f, j, 4))
-    wp = np.empty((f, j, 3))
-    for k in range(j):
-        p = int(skel.parents[k])
-        if p < 0:
-            wq[:, k] = motion.rot[:, k]
-            wp[:, k] = motion.trans[:, k]
-        else:
-            wq[:, k] = qmul(wq[:, p], motion.rot[:, k])
-            wp[:, k] = wp[:, p] + qrot(wq[:, p], motion.trans[:, k])
-    return wq, wp
+    return world_transforms(motion.skeleton, motion.trans, motion.rot)
 
 
 def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -108,7 +96,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motio
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
         con_a = np.asarray(con_all[:, mine].any(axis=1))
-        heading = _heading(wq0[:, a])
+        foot_heading = heading(wq0[:, a])
         k = int(skel.parents[a])
         h = int(skel.parents[k])
         target = wp[:, a].copy()
@@ -124,7 +112,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motio
             m = r0 + int(np.argmin(speed))
             pin = wp[m, a].copy()
             pin[1] = wp[r0:r1 + 1, a, 1].min()
-            pin_yaw = float(heading[m])
+            pin_yaw = float(foot_heading[m])
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for i in range(lo, hi + 1):
                 w = 1.0
@@ -136,7 +124,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motio
                 if w > weight[i]:
                     weight[i] = w
                     target[i] = wp[i, a] * (1 - w) + pin * w
-                    yaw[i] = _wrap(pin_yaw - heading[i]) * w
+                    yaw[i] = _wrap(pin_yaw - foot_heading[i]) * w
         idx = np.nonzero(weight > 0)[0]
         if len(idx) == 0:
             continue
@@ -153,11 +141,6 @@ def _below(skel, j: int, a: int) -> bool:
             return True
         p = int(skel.parents[p])
     return False
-
-
-def _heading(q: np.ndarray) -> np.ndarray:
-    z = qrot(q, np.array([0.0, 0.0, 1.0]))
-    return np.arctan2(z[:, 0], z[:, 2])
 
 
 def _wrap(a: float | np.ndarray) -> np.ndarray:

@@ -64,7 +64,7 @@ from ..errors import PadlcError
 from ..fileio import check_writable, write_bytes
 from ..plan.plot import STYLE, draw_scene, subject_colour
 from ..scene.model import Circle, Rect, Scene
-from .skeleton import Motion, qmul, qrot
+from .skeleton import Motion, qrot, world_transforms
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -121,17 +121,8 @@ def skeleton_points(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     """World positions of the joints and the BVH end sites, ``(F, J + E, 3)``, and the
     parent of each point ``(J + E,)`` (-1 for a root); end sites follow the joints."""
     skel = motion.skeleton
-    f, j = motion.rot.shape[:2]
-    wq = np.empty((f, j, 4))
-    wp = np.empty((f, j, 3))
-    for k in range(j):
-        p = int(skel.parents[k])
-        if p < 0:
-            wq[:, k] = motion.rot[:, k]
-            wp[:, k] = motion.trans[:, k]
-        else:
-            wq[:, k] = qmul(wq[:, p], motion.rot[:, k])
-            wp[:, k] = wp[:, p] + qrot(wq[:, p], motion.trans[:, k])
+    f = motion.rot.shape[0]
+    wq, wp = world_transforms(skel, motion.trans, motion.rot)
     ends = [(k, e) for k, e in enumerate(skel.end_sites) if e is not None]
     parents = [int(p) for p in skel.parents]
     if not ends:

@@ -148,8 +148,9 @@ def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:
     raise ValueError(f"cannot write rotation channels '{order}': need three axes")
 
 
-def forward_kinematics(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """World joint positions ``(F, J, 3)``."""
+def world_transforms(skel: Skeleton, trans: np.ndarray, rot: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of every joint."""
     f, j = rot.shape[:2]
     wq = np.empty((f, j, 4))
     wp = np.empty((f, j, 3))
@@ -161,4 +162,9 @@ def forward_kinematics(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np
         else:
             wq[:, k] = qmul(wq[:, p], rot[:, k])
             wp[:, k] = wp[:, p] + qrot(wq[:, p], trans[:, k])
-    return wp
+    return wq, wp
+
+
+def forward_kinematics(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """World joint positions ``(F, J, 3)``."""
+    return world_transforms(skel, trans, rot)[1]
