@@ -183,3 +183,16 @@ def test_clips_synth_writes_a_database(tmp_path: Path) -> None:
     db = load_database(tmp_path / "lib", cache=False)
     assert {"walk", "run", "idle", "wave", "jump", "sit", "turn_left"} <= set(db.actions())
     assert abs(db.height - 170) < 1e-6
+
+
+def test_render_a_subject_without_paths(tmp_path: Path) -> None:
+    doc = tmp_path / "d.pcal"
+    doc.write_text("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
+                   "subject 2 b: human, height 30, width 4, arm 10.\n"
+                   "path 1: (0, 0, 0), (30, 0, 0), 0, 40, walk.\n", encoding="utf-8")
+    code, out = run("render", str(doc), "-o", str(tmp_path / "out") + "/")
+    assert code == 0, out
+    assert "'b' has no paths; it stands at the origin" in out
+    from padlc.motion.bvh import read_bvh
+    m = read_bvh(str(tmp_path / "out" / "b.bvh"))
+    assert m.frames == 41

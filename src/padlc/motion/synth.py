@@ -410,6 +410,15 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         filled[a:b] = True
         heading = float(h[-1])
         starts.append(a)
+    if not segs and total:
+        # a subject with no paths at all: it stands at the origin the whole time
+        synth.warnings.append(warning(f"'{subj.name}' has no paths; it stands at the origin"))
+        st, sr = synth.stand
+        trans[:] = st[None]
+        trans[:, 0, 0] = 0.0
+        trans[:, 0, 2] = 0.0
+        rot[:] = sr[None]
+        filled[:] = True
     # frames without a statement: stand where the subject is
     _fill_gaps(synth, trans, rot, filled, segs, starts)
     for t0 in sorted(set(starts) | set(_gap_starts(filled))):
