@@ -82,11 +82,13 @@ class _Checker:
         expected = {s.DeclString: "scene", s.DeclNumber: "fps", s.DeclCharacter: "character"}
         want = expected[type(item)]
         if kw.text != want:
-            hint = did_you_mean(kw.text, [want]) or f"the declarations are: {', '.join(DECLARATIONS)}"
-            if isinstance(item, s.DeclCharacter):
-                hint = did_you_mean(kw.text, [want]) or \
-                    "an action statement separates its fields with commas: walk, alice, 0-120, ..."
-            self.err(kw.span, f"unknown declaration '{kw.text}'", hint)
+            # "walk alice: ..." reads as a character declaration: the likely mistake
+            # is a statement without commas
+            fallback = ("an action statement separates its fields with commas: walk, alice, "
+                        "0-120, ..." if isinstance(item, s.DeclCharacter)
+                        else f"the declarations are: {', '.join(DECLARATIONS)}")
+            self.err(kw.span, f"unknown declaration '{kw.text}'",
+                     did_you_mean(kw.text, [want]) or fallback)
             return
         if isinstance(item, s.DeclString):
             self.scene_decl(item)
