@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
+from mutation import text_mutator
 from padlc import pcal
 from padlc.errors import Diagnostic, PadlcError
 from padlc.model import KINDS, Body
@@ -199,61 +200,13 @@ CHUNK = st.one_of(st.sampled_from(_ODD_CHARS), st.sampled_from(_SPECIAL_TOKENS),
 _OPS = st.sampled_from(["delete", "insert", "insert", "duplicate", "swap", "truncate",
                         "repeat", "tok_delete", "tok_duplicate", "tok_swap", "tok_replace",
                         "number"])
-_REPEATS = st.sampled_from([2, 3, 10, 50, 200, 1000])
-_WIDTH = st.integers(1, 12)
 _NEW_NUMBERS = st.sampled_from(["1e999", "-1e999", "1e-999", "9" * 400, "9" * 5000,
                                 "99999999999", "1000000000000001", "-5", "0", "1.5", "-0",
                                 "3e2", "2.0", "1" + "0" * 309, "true", "null", '"1"'])
 _SPECIAL = st.sampled_from(_SPECIAL_TOKENS)
-_TOKEN = re.compile(r"\w+|\s+|.", re.S)
-_NUMBER_SPOT = re.compile(r"[+-]?\d+(\.\d+)?([eE][+-]?\d+)?")
 
 
-@st.composite
-def mutate(draw: st.DrawFn, text: str, max_mutations: int = 4) -> str:
-    """Apply 1..max_mutations random edits to ``text``."""
-    for _ in range(draw(st.integers(1, max_mutations))):
-        n = len(text)
-        op = draw(_OPS)
-        i = draw(st.integers(0, n))
-        j = min(n, i + draw(_WIDTH))
-        if op == "delete":
-            text = text[:i] + text[j:]
-        elif op == "insert":
-            text = text[:i] + draw(CHUNK) + text[i:]
-        elif op == "duplicate":
-            text = text[:j] + text[i:j] + text[j:]
-        elif op == "swap" and n >= 2:
-            a, b = sorted((min(i, n - 1), draw(st.integers(0, n - 1))))
-            if a < b:
-                text = text[:a] + text[b] + text[a + 1:b] + text[a] + text[b + 1:]
-        elif op == "truncate":
-            text = text[:i]
-        elif op == "repeat":
-            text = text[:j] + text[i:j] * draw(_REPEATS) + text[j:]
-        elif op == "number":
-            spots = [m.span() for m in _NUMBER_SPOT.finditer(text)]
-            if spots:
-                a, b = spots[draw(st.integers(0, len(spots) - 1))]
-                text = text[:a] + draw(_NEW_NUMBERS) + text[b:]
-        elif op.startswith("tok_"):
-            toks = _TOKEN.findall(text)
-            if not toks:
-                continue
-            k = draw(st.integers(0, len(toks) - 1))
-            if op == "tok_delete":
-                del toks[k]
-            elif op == "tok_duplicate":
-                toks.insert(k, toks[k])
-            elif op == "tok_swap":
-                m = draw(st.integers(0, len(toks) - 1))
-                toks[k], toks[m] = toks[m], toks[k]
-            elif draw(st.booleans()):
-                toks[k] = draw(_SPECIAL)
-            else:
-                toks[k] = toks[draw(st.integers(0, len(toks) - 1))]
-            text = "".join(toks)
-    return text
+mutate = text_mutator(CHUNK, _OPS, _NEW_NUMBERS, _SPECIAL)
 
 
 def _event(what: str) -> None:
