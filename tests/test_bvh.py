@@ -117,12 +117,16 @@ def bvhio() -> ModuleType:
         # glm (imported by bvhio) warns that "import glm" is going to be deprecated.
         warnings.simplefilter("ignore", PendingDeprecationWarning)
         warnings.simplefilter("ignore", DeprecationWarning)
-        return pytest.importorskip("bvhio")
+        import bvhio  # a declared test dependency
+
+        return bvhio
 
 
 @pytest.fixture(scope="module")
 def bvh_package() -> type:
-    return pytest.importorskip("bvh").Bvh
+    from bvh import Bvh  # a declared test dependency: never skip a real client
+
+    return Bvh
 
 
 # walk and run use a TAB after 'Frames:' (all the shared clips do); 05_20 has CRLF ends.
