@@ -103,6 +103,33 @@ def test_candidates_are_disjoint(case: tuple, n: int, spread: int) -> None:
         assert dijkstra(free, s, t, False) is None
 
 
+@SETTINGS
+@given(grids(), st.integers(2, 5))
+def test_every_candidate_is_shortest_on_its_own_grid(case: tuple, n: int) -> None:
+    """Each search of Algorithm 2 is exact on the grid with the earlier candidates
+    blocked.  Later searches find some of the goal's approaches taken, which is
+    what the free-neighbour heuristic (``_astar4_multi``) is for."""
+    free, s, t = case
+    work = free.copy()
+    for p in multi_path(free, s, t, n, 4, Searcher(free.shape), 0):
+        _valid(p, work, s, t, False)
+        assert path_cost(p) == pytest.approx(dijkstra(work, s, t, False))
+        work[p[1:-1, 0], p[1:-1, 1]] = False
+
+
+def test_goal_with_one_open_side() -> None:
+    """Only the far side of the goal is open: the path must go round (and the
+    single-target kernel aims at that side, not at the goal)."""
+    free = np.ones((12, 12), bool)
+    free[6, 3:9] = False
+    free[7, 5] = free[8, 4] = free[8, 6] = False    # goal (8, 5): only (9, 5) open
+    path = Searcher(free.shape).search(free, (2, 5), (8, 5))
+    assert path is not None and tuple(path[-2]) == (9, 5)
+    assert path_cost(path) == dijkstra(free, (2, 5), (8, 5), False)
+    free[9, 5] = False                              # no open side: no path, at once
+    assert Searcher(free.shape).search(free, (2, 5), (8, 5)) is None
+
+
 def test_fewer_candidates_in_a_corridor() -> None:
     free = np.zeros((9, 30), bool)
     free[4, :] = True           # one corridor, one cell wide

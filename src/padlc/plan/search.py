@@ -8,7 +8,8 @@ Glossary:
 Two searches, both A* with an admissible, consistent heuristic, so both
 return shortest paths:
 
-- 4-connected, unit cost, Manhattan heuristic (the paper).  With unit costs the
+- 4-connected, unit cost, Manhattan heuristic (the paper), taken to the goal's
+  nearest free neighbour when some are blocked (``_goal_targets``).  With unit costs the
   key f = g + h takes only two values at a time (f and f + 2), so the open list
   is two stacks instead of a heap.  Ties: the most recently generated node of
   the lowest f is expanded first (depth-first among equals), which heads
@@ -33,67 +34,176 @@ import numpy as np
 _SQRT2 = math.sqrt(2.0)
 
 
+# The two 4-connected kernels below share their layout:
+#
+# - ``state: (H*W,) int32``: ``gen`` = open in this search, ``gen + 1`` = closed,
+#   anything else = not reached (``gen`` grows by 2 per search, no clearing);
+# - ``g: (H*W,) int32`` moves from the start; ``move: (H*W,) int8`` the move
+#   (0..3 = +x, +z, -x, -z) that reached the cell, for ``_trace4``;
+# - ``stack: (2*H*W,) int32`` holds both buckets, [0, n) and [n, 2n), addressed
+#   by offset.  Swapping two array variables instead costs numba reference
+#   counting and reloads on every f step (2.5x slower on a maze, measured).  A
+#   bucket never holds more than n entries: within one f level a cell enters
+#   it at most once, since its g would have to be the same.
+#
+# They differ only in how they tell whether a move lowers h.  That test sits
+# in the innermost loop, and one kernel with a run-time switch between the two
+# rules was 40% slower on the maze than this one (measured), hence two.
+
+
 @numba.njit(cache=True, nogil=True)
-def _astar4(passable, h, w, start, goal, g, parent, seen, closed, gen, cur, nxt):  # pragma: no cover
-    gr, gc = goal // w, goal % w
-    seen[start] = gen
+def _astar4(passable, h, w, start, goal, tr, tc, g, move, state, gen, stack):  # pragma: no cover
+    """h = Manhattan distance to (tr, tc) (the goal, or its one free neighbour)."""
+    n = h * w
+    co, no = 0, n
+    shut = gen + 1
+    state[start] = gen
     g[start] = 0
-    parent[start] = -1
-    f = abs(start // w - gr) + abs(start % w - gc)
-    ncur = 0
+    ncur = 1
     nnxt = 0
-    cur[ncur] = start
-    ncur += 1
+    stack[co] = start
     while True:
         if ncur == 0:
             if nnxt == 0:
                 return -1
-            cur, nxt = nxt, cur
+            co, no = no, co
             ncur, nnxt = nnxt, 0
-            f += 2
         ncur -= 1
-        node = cur[ncur]
-        if closed[node] == gen:
+        node = stack[co + ncur]
+        if state[node] == shut:
             continue
-        closed[node] = gen
+        state[node] = shut
         if node == goal:
             return g[node]
-        r, c = node // w, node % w
+        r = node // w
+        c = node - r * w
         gn = g[node] + 1
         for k in range(4):
             if k == 0:
                 if c + 1 >= w:
                     continue
                 nb = node + 1
-                dh = -1 if c < gc else 1
+                down = c < tc
             elif k == 1:
                 if r + 1 >= h:
                     continue
                 nb = node + w
-                dh = -1 if r < gr else 1
+                down = r < tr
             elif k == 2:
                 if c == 0:
                     continue
                 nb = node - 1
-                dh = -1 if c > gc else 1
+                down = c > tc
             else:
                 if r == 0:
                     continue
                 nb = node - w
-                dh = -1 if r > gr else 1
-            if not passable[nb] or closed[nb] == gen:
+                down = r > tr
+            if not passable[nb]:
                 continue
-            if seen[nb] == gen and g[nb] <= gn:
+            st = state[nb]
+            if st == shut or (st == gen and g[nb] <= gn):
                 continue
-            seen[nb] = gen
+            state[nb] = gen
             g[nb] = gn
-            parent[nb] = node
-            if dh < 0:          # f unchanged: same bucket
-                cur[ncur] = nb
+            move[nb] = k
+            if down or nb == goal:  # h - 1: f unchanged, same bucket
+                stack[co + ncur] = nb
                 ncur += 1
-            else:               # f + 2
-                nxt[nnxt] = nb
+            else:                   # h + 1: f + 2
+                stack[no + nnxt] = nb
                 nnxt += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _h4(r, c, tr, tc):  # pragma: no cover
+    best = abs(r - tr[0]) + abs(c - tc[0])
+    for i in range(1, tr.shape[0]):
+        d = abs(r - tr[i]) + abs(c - tc[i])
+        if d < best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def _astar4_multi(passable, h, w, start, goal, tr, tc, g, move, state, gen, stack):  # pragma: no cover
+    """h = 1 + Manhattan distance to the nearest of the cells (tr[i], tc[i])."""
+    n = h * w
+    co, no = 0, n
+    shut = gen + 1
+    state[start] = gen
+    g[start] = 0
+    ncur = 1
+    nnxt = 0
+    stack[co] = start
+    while True:
+        if ncur == 0:
+            if nnxt == 0:
+                return -1
+            co, no = no, co
+            ncur, nnxt = nnxt, 0
+        ncur -= 1
+        node = stack[co + ncur]
+        if state[node] == shut:
+            continue
+        state[node] = shut
+        if node == goal:
+            return g[node]
+        r = node // w
+        c = node - r * w
+        gn = g[node] + 1
+        hn = _h4(r, c, tr, tc)
+        for k in range(4):
+            if k == 0:
+                if c + 1 >= w:
+                    continue
+                nb = node + 1
+            elif k == 1:
+                if r + 1 >= h:
+                    continue
+                nb = node + w
+            elif k == 2:
+                if c == 0:
+                    continue
+                nb = node - 1
+            else:
+                if r == 0:
+                    continue
+                nb = node - w
+            if not passable[nb]:
+                continue
+            st = state[nb]
+            if st == shut or (st == gen and g[nb] <= gn):
+                continue
+            state[nb] = gen
+            g[nb] = gn
+            move[nb] = k
+            rr = nb // w
+            if nb == goal or _h4(rr, nb - rr * w, tr, tc) < hn:
+                stack[co + ncur] = nb
+                ncur += 1
+            else:
+                stack[no + nnxt] = nb
+                nnxt += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _trace4(move, start, goal, w):  # pragma: no cover
+    n = 1
+    node = goal
+    while node != start:
+        k = move[node]
+        node -= 1 if k == 0 else (w if k == 1 else (-1 if k == 2 else -w))
+        n += 1
+    out = np.empty((n, 2), np.int64)
+    node = goal
+    for i in range(n - 1, -1, -1):
+        out[i, 0] = node // w
+        out[i, 1] = node % w
+        if i:
+            k = move[node]
+            node -= 1 if k == 0 else (w if k == 1 else (-1 if k == 2 else -w))
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -194,22 +304,59 @@ def _trace(parent, goal, w):  # pragma: no cover
     return out
 
 
+def _goal_targets(flat: np.ndarray, h: int, w: int, goal: tuple[int, int]
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The cells the 4-connected heuristic measures to, or None if no free cell
+    touches the goal (then no path reaches it).
+
+    The heuristic is the Manhattan distance to the nearest *free* neighbour of
+    the goal, plus one.  When all of them are free that is just the Manhattan
+    distance to the goal.  When some are blocked it is larger, and still exact
+    for the last step, so it stays admissible and consistent (each term changes
+    by one per move and all terms have the same parity, so f still changes by 0
+    or 2 and the two buckets still work).  This matters for Algorithm 2: each
+    candidate takes one of the goal's approaches, and the next search, told
+    nothing, would flood every cell that a path one step longer could use
+    before trying the far side (81% of a 1024 x 1024 grid, measured).
+    """
+    gr, gc = goal
+    rows, cols = [], []
+    inside = 0
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        r, c = gr + dr, gc + dc
+        if 0 <= r < h and 0 <= c < w:
+            inside += 1
+            if flat[r * w + c]:
+                rows.append(r)
+                cols.append(c)
+    if not rows:
+        return None
+    if len(rows) == inside:
+        rows, cols = [gr], [gc]
+    return np.array(rows, np.int64), np.array(cols, np.int64)
+
+
 class Searcher:
-    """Reusable A* buffers for one grid size."""
+    """Reusable A* buffers for one grid size (the 8-connected ones made on first use)."""
 
     def __init__(self, shape: tuple[int, int]) -> None:
         h, w = shape
         n = h * w
         self.shape = (h, w)
         self.g = np.zeros(n, np.int32)
-        self.gf = np.zeros(n, np.float64)
-        self.parent = np.zeros(n, np.int32)
-        self.seen = np.zeros(n, np.int32)
-        self.closed = np.zeros(n, np.int32)
-        self.cur = np.zeros(n, np.int32)
-        self.nxt = np.zeros(n, np.int32)
-        self.heap = np.zeros((1024, 4), np.float64)
+        self.move = np.zeros(n, np.int8)
+        self.state = np.zeros(n, np.int32)
+        self.stack = np.zeros(2 * n, np.int32)
         self.gen = 0
+        self._eight: tuple[np.ndarray, ...] | None = None
+        self.heap = np.zeros((1024, 4), np.float64)
+
+    def _buffers8(self) -> tuple[np.ndarray, ...]:
+        if self._eight is None:
+            n = self.shape[0] * self.shape[1]
+            self._eight = (np.zeros(n, np.float64), np.zeros(n, np.int32),
+                           np.zeros(n, np.int32), np.zeros(n, np.int32))
+        return self._eight
 
     def search(self, passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                connectivity: int = 4) -> np.ndarray | None:
@@ -223,24 +370,31 @@ class Searcher:
         keep = flat[s], flat[t]
         flat = flat.copy() if not (keep[0] and keep[1]) else flat
         flat[s] = flat[t] = True
-        self.gen += 1
-        if self.gen >= 2**31 - 2:
-            self.seen[:] = 0
-            self.closed[:] = 0
-            self.gen = 1
+        self.gen += 2
+        if self.gen >= 2**31 - 4:
+            self.state[:] = 0
+            if self._eight is not None:
+                self._eight[2][:] = 0
+                self._eight[3][:] = 0
+            self.gen = 2
         if connectivity == 4:
-            cost = _astar4(flat, h, w, s, t, self.g, self.parent, self.seen, self.closed,
-                           self.gen, self.cur, self.nxt)
-            found = cost >= 0
-        elif connectivity == 8:
-            costf, self.heap = _astar8(flat, h, w, s, t, self.gf, self.parent, self.seen,
-                                       self.closed, self.gen, self.heap)
-            found = costf >= 0
-        else:
-            raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
-        if not found:
-            return None
-        return _trace(self.parent, t, w)  # type: ignore[no-any-return]
+            targets = _goal_targets(flat, h, w, goal)
+            if targets is None:
+                return None
+            tr, tc = targets
+            if len(tr) == 1:
+                cost = _astar4(flat, h, w, s, t, int(tr[0]), int(tc[0]), self.g, self.move,
+                               self.state, self.gen, self.stack)
+            else:
+                cost = _astar4_multi(flat, h, w, s, t, tr, tc, self.g, self.move,
+                                     self.state, self.gen, self.stack)
+            return None if cost < 0 else _trace4(self.move, s, t, w)  # type: ignore[no-any-return]
+        if connectivity == 8:
+            gf, parent, seen, closed = self._buffers8()
+            costf, self.heap = _astar8(flat, h, w, s, t, gf, parent, seen, closed,
+                                       self.gen, self.heap)
+            return None if costf < 0 else _trace(parent, t, w)  # type: ignore[no-any-return]
+        raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
 
 
 def path_cost(path: np.ndarray) -> float:
