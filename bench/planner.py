@@ -47,9 +47,10 @@ and with a filled one (cache load).  The workers use that cache too, so the
 source tree is not written to.
 
 Times are wall-clock (``time.perf_counter``), medians of ``R`` rounds after a
-warm-up (5 rounds on grids below 1024 x 1024, 3 on larger ones,
-``--repeats`` sets all); a worker stops adding rounds once it has used
-``--budget`` seconds.  The goal we track: padlc's N=3 loop takes at most 0.5x
+warm-up (at least 5 rounds on grids below 1024 x 1024, 3 on larger ones,
+``--repeats`` sets all, and more, up to 25, until ``--min-time`` seconds
+have passed); a worker stops adding rounds once it has used ``--budget``
+seconds.  The goal we track: padlc's N=3 loop takes at most 0.5x
 pyastar2d's time on every workload and at most 0.3x on 1024 x 1024 and
 larger ones.
 
@@ -80,6 +81,7 @@ from typing import Any
 import numpy as np
 
 N_PATHS = 3
+MAX_ROUNDS = 25         # cap on timed rounds per worker (see --min-time)
 GOAL_ALL = 0.5          # padlc N=3 / pyastar2d N=3, every workload
 GOAL_LARGE = 0.3        # ... on grids of LARGE x LARGE cells and more
 LARGE = 1024
@@ -460,7 +462,7 @@ def _as_array(p: Any) -> np.ndarray:
 
 
 def worker(contestant: str, grid_file: str, start: Cell, goal: Cell, repeats: int,
-           budget_s: float) -> dict[str, Any]:
+           budget_s: float, min_time_s: float = 0.0) -> dict[str, Any]:
     t0 = time.perf_counter()
     for mod in MODULES[contestant]:
         importlib.import_module(mod)
@@ -487,12 +489,18 @@ def worker(contestant: str, grid_file: str, start: Cell, goal: Cell, repeats: in
     single_ms: list[float] = []
     loop_ms: list[float] = []
     path = paths = None
-    for _ in range(repeats):
+    # At least `repeats` rounds; more, up to MAX_ROUNDS, until `min_time_s` has
+    # passed, so that the medians of fast contestants rest on enough runs to
+    # outvote a noisy neighbour on a shared machine; never beyond the budget.
+    while True:
         ms, path = _timed(lambda: single(start, goal))
         single_ms.append(ms)
         ms, paths = _timed(lambda: loop(start, goal))
         loop_ms.append(ms)
-        if time.perf_counter() - t_begin > budget_s:
+        spent = time.perf_counter() - t_begin
+        if spent > budget_s or len(loop_ms) >= MAX_ROUNDS:
+            break
+        if len(loop_ms) >= repeats and spent >= min_time_s:
             break
     peak = mem.peak_kib()
 
@@ -624,7 +632,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         continue
                 t0 = time.perf_counter()
                 r = _subprocess(["--worker", c, grid_file, *map(str, start + goal),
-                                 str(w.repeats), str(args.budget)], env, args.timeout)
+                                 str(w.repeats), str(args.budget), str(args.min_time)],
+                                env, args.timeout)
                 entry["results"][c] = r
                 status = r.get("error") or f"{time.perf_counter() - t0:.1f} s"
                 print(f"  {c:<12} {status}", flush=True)
@@ -760,9 +769,9 @@ def report(res: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--worker"]:
-        c, grid_file, r0, c0, r1, c1, reps, budget = argv[1:9]
+        c, grid_file, r0, c0, r1, c1, reps, budget, min_time = argv[1:10]
         out = worker(c, grid_file, (int(r0), int(c0)), (int(r1), int(c1)), int(reps),
-                     float(budget))
+                     float(budget), float(min_time))
         print(RESULT_TAG + json.dumps(out))
         return 0
     if argv[:1] == ["--probe"]:
@@ -783,6 +792,9 @@ def main(argv: list[str] | None = None) -> int:
                          "is predicted to take longer, in seconds (default 20)")
     ap.add_argument("--budget", type=float, default=30.0,
                     help="seconds after which a worker stops adding timed rounds (default 30)")
+    ap.add_argument("--min-time", type=float, default=1.0,
+                    help="keep adding timed rounds (up to %d) until this many seconds have "
+                         "passed (default 1)" % MAX_ROUNDS)
     ap.add_argument("--timeout", type=float, default=300.0,
                     help="seconds after which a worker is killed (default 300)")
     ap.add_argument("--json", metavar="FILE", type=Path,
