@@ -65,3 +65,24 @@ def write_bytes(path: str | Path, data: bytes) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+# the on-disk cache ------------------------------------------------------------------
+
+def cache_dir() -> Path | None:
+    """padlc's cache folder: ``$PADLC_CACHE/padlc``, else ``$XDG_CACHE_HOME/padlc``, else
+    ``~/.cache/padlc``; None when ``PADLC_NO_CACHE`` is set to anything but ``0``."""
+    if os.environ.get("PADLC_NO_CACHE", "0") not in ("", "0"):
+        return None
+    base = os.environ.get("PADLC_CACHE") or os.environ.get("XDG_CACHE_HOME")
+    return Path(base) / "padlc" if base else Path.home() / ".cache" / "padlc"
+
+
+def store_cache(path: Path, data: bytes) -> None:
+    """Write a cache entry atomically; a cache that cannot be written is not an error
+    (a read-only home runs without it)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes(path, data)
+    except (OSError, InputError):
+        pass

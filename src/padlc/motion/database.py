@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import os
 import tomllib
 import zipfile
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Diagnostic, PadlcError, warning
+from ..fileio import cache_dir, store_cache
 from .bvh import BvhError, parse_bvh
 from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
 
@@ -203,16 +203,12 @@ def normalise(m: Motion) -> tuple[Motion, np.ndarray]:
 
 # loading ---------------------------------------------------------------------------
 
-def _cache_dir() -> Path:
-    base = os.environ.get("PADLC_CACHE") or os.environ.get("XDG_CACHE_HOME")
-    return Path(base) / "padlc" if base else Path.home() / ".cache" / "padlc"
-
-
 def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
                  cache: bool) -> tuple[Motion, np.ndarray]:
     key = hashlib.sha256(data + repr((CACHE_VERSION, rng)).encode()).hexdigest()
-    path = _cache_dir() / "clips" / f"{key}.npz"
-    if cache and path.is_file():
+    folder = cache_dir() if cache else None
+    path = folder / "clips" / f"{key}.npz" if folder is not None else None
+    if path is not None and path.is_file():
         try:
             with open(path, "rb") as fh:
                 z = dict(np.load(fh, allow_pickle=False))
@@ -237,7 +233,7 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
         drop = _blend_in_frames(p - p[:, :1])     # relative to the root: speed does not hide it
         m = m.slice(drop, m.frames)
     m, pos = normalise(m)
-    if cache:
+    if path is not None:
         _store(path, m, pos)
     return m, pos
 
@@ -245,18 +241,13 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
 def _store(path: Path, m: Motion, pos: np.ndarray) -> None:
     import io
 
-    from ..fileio import write_bytes
     s = m.skeleton
     ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], np.float64)
     buf = io.BytesIO()
     np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
              channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
              fps=np.float64(m.fps), trans=m.trans, rot=m.rot, pos=pos)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes(path, buf.getvalue())
-    except (OSError, PadlcError):
-        pass                             # a read-only home: run without the cache
+    store_cache(path, buf.getvalue())
 
 
 def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],

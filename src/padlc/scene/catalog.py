@@ -65,11 +65,6 @@ def object_names(path: Path, display: str | None = None) -> tuple[str, ...]:
 
 
 def _mesh_names(path: Path, display: str) -> tuple[str, ...]:
-    import trimesh
+    from .load import mesh_scene    # here: load imports this module
 
-    kwargs: dict[str, Any] = {"split_objects": True} if path.suffix.lower() == ".obj" else {}
-    try:
-        scene: Any = trimesh.load(str(path), force="scene", **kwargs)
-    except Exception as exc:  # trimesh raises many types for bad files
-        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
-    return tuple(scene.graph.nodes_geometry)
+    return mesh_scene(path, display, names_only=True)[0]

@@ -52,7 +52,7 @@ def load_scene(path: str | Path, display: str | None = None, config: Config = DE
     if suffix == ".toml":
         objects = _from_toml(path, display, config)
     else:
-        objects = _from_mesh_file(path, display, config)
+        objects = mesh_scene(path, display, config)[1] or []
     names = [o.name for o in objects]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -242,15 +242,54 @@ def _meta(scene: Any, node: str, geom: Any) -> dict[str, Any]:
     return meta
 
 
-def _from_mesh_file(path: Path, display: str, config: Config) -> list[SceneObject]:
+def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
+               names_only: bool = False) -> tuple[tuple[str, ...], list[SceneObject] | None]:
+    """The node names (file order) and the objects of a mesh file, from the scene
+    cache when it has them (see ``scene/cache.py``).
+
+    With ``names_only`` (the checker, before planning), an error in turning the
+    nodes into objects is left for the planner to report: the names come back
+    with ``None``.
+    """
+    from . import cache
+
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SceneError.in_file(display, None, f"cannot read scene: {exc.strerror or exc}") \
+            from None
+    entry = cache.entry_path(data, display, config)
+    hit = cache.load(entry) if entry is not None and entry.is_file() else None
+    if hit is not None:
+        return hit
+    scene = read_mesh_scene(path, display)
+    nodes = tuple(str(n) for n in scene.graph.nodes_geometry)
+    try:
+        objects = _objects_of(scene, display, config)
+    except SceneError:
+        if names_only:
+            return nodes, None
+        raise
+    if entry is not None:
+        cache.store(entry, nodes, objects)
+    return nodes, objects
+
+
+def read_mesh_scene(path: Path, display: str) -> Any:
+    """The ``trimesh.Scene`` of a mesh file (OBJ split into its objects)."""
+    import trimesh
+
+    kwargs: dict[str, Any] = {"split_objects": True} if path.suffix.lower() == ".obj" else {}
+    try:
+        return trimesh.load(str(path), force="scene", **kwargs)
+    except Exception as exc:  # trimesh raises many kinds of exception on bad files
+        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
+
+
+def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
     import trimesh
 
     opts = config.scene
-    kwargs: dict[str, Any] = {"split_objects": True} if path.suffix.lower() == ".obj" else {}
-    try:
-        scene: Any = trimesh.load(str(path), force="scene", **kwargs)
-    except Exception as exc:  # trimesh raises many kinds of exception on bad files
-        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
     up = np.eye(4)
     if opts.up == "z":      # Z-up source: (x, y, z) -> (x, z, -y)
         up = trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0])
