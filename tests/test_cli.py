@@ -89,6 +89,37 @@ def test_mistyped_subcommand_is_a_usage_error() -> None:
     assert "No such command 'chek'" in out and "Did you mean 'check'?" in out
 
 
+@pytest.mark.parametrize("story, words", [
+    ("wave, a, 10000000, (0,0,0).\n", "1:10: error: this wave would end at frame 10000059"),
+    ("walk, a, 9999990, (0,0,0), target: (300, 0, 0).\n", "error: this walk would end at"),
+])
+def test_planned_end_beyond_the_frame_limit_is_an_error(tmp_path: Path, story: str,
+                                                        words: str) -> None:
+    f = tmp_path / "s.padl"
+    f.write_text(story, encoding="utf-8")
+    code, out = run(str(f), "-o", str(tmp_path / "out.pcal"))
+    assert code == 1 and words in out and "Traceback" not in out
+    assert not (tmp_path / "out.pcal").exists()
+
+
+@pytest.mark.parametrize("cmd", [["compile", str(EXAMPLE), "-o", "-"], ["batch", str(EXAMPLE)]])
+def test_seed_beyond_the_pcal_limit_is_a_usage_error(cmd: list[str], tmp_path: Path) -> None:
+    args = cmd + (["-o", str(tmp_path)] if cmd[0] == "batch" else [])
+    code, out = run(*args, "--seed", str(pcal.MAX_INT + 1))
+    assert code == 2 and "--seed" in out
+
+
+def test_max_detour_option(tmp_path: Path) -> None:
+    """0 lets "most turns" pick among every goal-reaching candidate (the paper's
+    rule); the default guard marks the long ones 'detour' in the table."""
+    code, guarded = run(str(EXAMPLE), "-o", str(tmp_path / "a.pcal"), "--explain")
+    assert code == 0 and " detour" in guarded
+    code, literal = run(str(EXAMPLE), "-o", str(tmp_path / "b.pcal"), "--explain",
+                        "--max-detour", "0")
+    assert code == 0 and " detour" not in literal
+    assert (tmp_path / "a.pcal").read_bytes() != (tmp_path / "b.pcal").read_bytes()
+
+
 def test_missing_story_file() -> None:
     code, out = run("check", "nowhere.padl")
     assert code == 1

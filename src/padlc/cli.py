@@ -121,7 +121,8 @@ def scene_options(fn: F) -> F:
 
 
 def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
-            candidates: int | None = None, octile: bool = False) -> Config:
+            candidates: int | None = None, octile: bool = False,
+            max_detour: float | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
     if cell is not None:
@@ -130,6 +131,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
         plan = replace(plan, candidates=candidates)
     if octile:
         plan = replace(plan, connectivity=8)
+    if max_detour is not None:
+        plan = replace(plan, max_detour=max_detour)
     scene = cfg.scene
     if up is not None:
         scene = replace(scene, up=up)
@@ -144,11 +147,15 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
               help="Where to write the PCAL file ('-' for standard output).")
 @click.option("--format", "fmt", type=click.Choice(["pcal", "json"]), default="pcal",
               show_default=True, help="Output format.")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+@click.option("--seed", type=click.IntRange(min=0, max=pcal_format.MAX_INT), default=0,
+              show_default=True,
               help="Seed of the planner's tie-breaking between equal candidates.")
 @click.option("--candidates", "-n", type=click.IntRange(min=1, max=64), default=None,
               help="Candidate paths per statement (multi-path A*; default 3).")
 @click.option("--octile", is_flag=True, help="8-connected search with diagonal moves.")
+@click.option("--max-detour", type=click.FloatRange(min=0), default=None, metavar="X",
+              help="Choose only among goal-reaching candidates at most X times as long as "
+              "the shortest (default 1.5; 0: the paper's rule, all of them).")
 @click.option("--explain", is_flag=True, help="Print the candidate table of each statement.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
               help="Draw the grid, candidates and chosen paths to MAP (.png or .svg).")
@@ -156,15 +163,16 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @quiet_opt
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
-                octile: bool, explain: bool, plot: str | None, cell: float | None,
-                up: str | None, terrain: tuple[str, ...], quiet: bool) -> None:
+                octile: bool, max_detour: float | None, explain: bool, plot: str | None,
+                cell: float | None, up: str | None, terrain: tuple[str, ...],
+                quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
     if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
         raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
     check_writable(output)
     if plot is not None:
         check_writable(plot)
-    config = _config(cell, up, terrain, candidates, octile)
+    config = _config(cell, up, terrain, candidates, octile, max_detour)
     checked = read_story(story, config)
     _print_warnings(checked.warnings, quiet)
     from .plan import plan_story
@@ -356,8 +364,8 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
               help="Clip database for --render (default: the built-in library).")
 @click.option("--workers", type=click.IntRange(0, 1024), default=None,
               help="Worker processes (default: one per core; 0: in this process).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Planner seed, the same for every story.")
+@click.option("--seed", type=click.IntRange(min=0, max=pcal_format.MAX_INT), default=0,
+              show_default=True, help="Planner seed, the same for every story.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786).")
 @user_errors

@@ -63,6 +63,7 @@ class Plan:
     statements: tuple[StatementPlan, ...]
     document: pcal.Document
     warnings: tuple[Diagnostic, ...] = field(default=())
+    config: Config = DEFAULT
 
 
 def load_story_scene(story: Story, config: Config) -> Scene:
@@ -131,10 +132,13 @@ class _Planner:
             start = self.place(a.initial, body, poses, offset)
         if start is None:
             return None
+        start_pt = self.exact.get(start)
         if a.target is None:
             end = a.end if a.end is not None else \
                 a.start + max(int(round(self.config.plan.idle_seconds * self.story.fps)), 1) - 1
-            pt = self._ends(self.grid.cells_to_world(np.array([start])), start, None)
+            if not self._end_in_limits(a, end):
+                return None
+            pt = self._ends(self.grid.cells_to_world(np.array([start])), start_pt, None)
             self.plans.append(StatementPlan(a, name, start, None, (), None, pt, a.start, end))
             return start
         goal = self.place(a.target, body, poses, offset)
@@ -143,8 +147,11 @@ class _Planner:
         chosen, cands = self.route(a, name, start, goal, poses)
         poly = chosen.polyline if chosen is not None else self.grid.cells_to_world(
             np.array([start]))
-        poly = self._ends(poly, start, goal if chosen is not None and chosen.reached else None)
+        reached = chosen is not None and chosen.reached
+        poly = self._ends(poly, start_pt, self.exact.get(goal) if reached else None)
         end = a.end if a.end is not None else self._natural_end(a, body, chosen)
+        if not self._end_in_limits(a, end):
+            return None
         self._check_speed(a, name, body, chosen, end)
         self.plans.append(StatementPlan(a, name, start, goal, tuple(cands), chosen, poly,
                                         a.start, end))
@@ -153,15 +160,19 @@ class _Planner:
         last = chosen.cells[-1]
         return (int(last[0]), int(last[1]))
 
-    def _ends(self, poly: np.ndarray, start: tuple[int, int], goal: tuple[int, int] | None
-              ) -> np.ndarray:
+    @staticmethod
+    def _ends(poly: np.ndarray, start: tuple[float, float] | None,
+              goal: tuple[float, float] | None) -> np.ndarray:
         """Replace cell centres at the ends by the story's exact absolute points
         (they lie in the same cells, so clearance holds to within half a cell)."""
         poly = np.array(poly, np.float64, copy=True)
-        if start in self.exact:
-            poly[0] = self.exact[start]
-        if goal is not None and goal in self.exact and len(poly) > 1:
-            poly[-1] = self.exact[goal]
+        if start is not None:
+            poly[0] = start
+        if goal is not None:
+            if len(poly) > 1:
+                poly[-1] = goal
+            elif tuple(poly[0]) != tuple(goal):     # start and target in one cell
+                poly = np.vstack([poly, np.array(goal, np.float64)])
         return poly
 
     def route(self, a: Action, name: str, start: tuple[int, int], goal: tuple[int, int],
@@ -185,7 +196,10 @@ class _Planner:
                 toward = near
                 paths = multi_path(free, start, near, self.n, self.config.plan.connectivity,
                                    self.searcher, spread)
-        cands = [self._candidate(i, p, goal, poses) for i, p in enumerate(paths, 1)]
+        # "reached" is about the statement's goal: a path to the nearest reachable
+        # cell is a partial path, whatever its correction says about its own end.
+        cands = [self._candidate(i, p, goal, poses, toward == goal)
+                 for i, p in enumerate(paths, 1)]
         if not cands:
             self.diags.append(warning(f"'{name}' cannot move from its place toward the target "
                                       "at all: it stays where it is", a.target.span
@@ -203,7 +217,7 @@ class _Planner:
         return best, cands
 
     def _candidate(self, index: int, raw: np.ndarray, goal: tuple[int, int],
-                   poses: Poses) -> Candidate:
+                   poses: Poses, to_goal: bool) -> Candidate:
         g = self.grid
         cor = correct(raw, g, poses, self.config.plan.shift_steps)
         if self.config.plan.simplify:
@@ -216,8 +230,19 @@ class _Planner:
         gx, gz = g.to_world(*goal)
         ex, ez = g.to_world(int(end[0]), int(end[1]))
         return Candidate(index, cor.cells, poly, max(len(poly) - 2, 0), len(cor.jump),
-                         cor.reached, length, _line_clearance(g, poly), len(raw) - 1,
+                         cor.reached and to_goal, length, _line_clearance(g, poly), len(raw) - 1,
                          math.hypot(gx - ex, gz - ez))
+
+    def _end_in_limits(self, a: Action, end: int) -> bool:
+        """A statement without an end frame ends when its path is done; that frame
+        must stay within the frame limit too."""
+        lim = self.config.limits.max_frame
+        if end <= lim:
+            return True
+        self.diags.append(error(
+            f"this {a.action} would end at frame {end}, beyond the limit of {lim} frames",
+            a.time_span, f"give it an end frame of at most {lim}: {a.start}-{lim}"))
+        return False
 
     def _formation(self, a: Action, name: str, poses: Poses) -> tuple[float, float]:
         n = len(a.subjects)
@@ -269,7 +294,8 @@ class _Planner:
             raise PlanError(sorted(self.diags, key=_pos))
         doc = self.document()
         return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
-                    tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)))
+                    tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)),
+                    self.config)
 
     def document(self) -> pcal.Document:
         names = [c.name for c in self.story.characters if self.story.timeline(c.name)]

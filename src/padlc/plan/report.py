@@ -49,7 +49,9 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
 
 
 def explain(plan: Plan) -> str:
-    """The candidate table of every planned statement."""
+    """The candidate table of every planned statement.  ``detour`` marks a candidate
+    that reached the goal but was left out of the choice for being longer than
+    ``max_detour`` times the shortest one (``--max-detour``)."""
     out = [f"plan of {plan.story.source.name}: grid {plan.grid.shape[1]} x "
            f"{plan.grid.shape[0]} cells of {plan.grid.cell:g}, origin "
            f"({plan.grid.x0:g}, {plan.grid.z0:g})"]
@@ -64,10 +66,15 @@ def explain(plan: Plan) -> str:
                    f"{len(sp.candidates)} candidate(s)")
         rows = [["cand", "A* moves", "length", "turns", "tight", "reached", "min clear",
                  "chosen"]]
+        detour = plan.config.plan.max_detour
+        reached = [c.length for c in sp.candidates if c.reached]
+        limit = detour * min(reached) + 1e-9 if reached and detour > 0 else float("inf")
         for c in sp.candidates:
+            mark = "*" if c is sp.chosen else ("detour" if c.reached and c.length > limit
+                                               else "")
             rows.append([str(c.index), str(c.raw_length), f"{c.length:.1f}", str(c.turns),
                          str(c.tight), "yes" if c.reached else "no",
-                         f"{c.min_clearance:.1f}", "*" if c is sp.chosen else ""])
+                         f"{c.min_clearance:.1f}", mark])
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
         out += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True))
                 for r in rows]

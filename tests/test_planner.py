@@ -1,0 +1,63 @@
+"""The planner on whole stories: partial paths, exact end points, selection guards."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from padlc.padl import read_story
+from padlc.plan import plan_story
+from padlc.plan.planner import _line_clearance
+
+GOLDEN = Path(__file__).resolve().parent / "golden" / "plan"
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _plan(path: Path, **kw):  # noqa: ANN003, ANN202
+    return plan_story(read_story(path), **kw)
+
+
+def test_unreachable_target_is_a_partial_path_clear_of_walls() -> None:
+    plan = _plan(GOLDEN / "walled.padl")
+    short = [d for d in plan.warnings if "cannot reach the target" in d.message]
+    assert [d.span.line for d in short] == [6, 8]
+    for sp in plan.statements:
+        assert _line_clearance(plan.grid, sp.polyline) > 0, sp.action.index
+    first, second = plan.statements[0], plan.statements[1]
+    assert not first.chosen.reached
+    end = first.polyline[-1]
+    assert np.hypot(end[0] - 100, end[1] - 100) > 30      # not moved onto the target
+    # the next statement ('here') starts where the partial path stopped
+    assert np.array_equal(second.polyline[0], end)
+
+
+def test_start_and_target_in_one_cell_keep_both_points() -> None:
+    plan = _plan(GOLDEN / "walled.padl")
+    last = plan.statements[-1]
+    assert last.polyline.tolist() == [[160.1, 40.1], [160.4, 40.4]]
+
+
+def _village_statement(plan, index):  # noqa: ANN001, ANN202
+    return next(sp for sp in plan.statements if sp.action.index == index)
+
+
+@pytest.mark.parametrize("max_detour", [0.0, 1.5])
+def test_detour_guard(max_detour: float) -> None:
+    """Most turns wins among the candidates no longer than max_detour x the shortest
+    (0: the paper's literal rule, every goal-reaching candidate)."""
+    from dataclasses import replace
+
+    from padlc.config import DEFAULT
+
+    config = replace(DEFAULT, plan=replace(DEFAULT.plan, max_detour=max_detour))
+    plan = _plan(EXAMPLES / "village.padl", config=config)
+    for sp in plan.statements:
+        reached = [c for c in sp.candidates if c.reached]
+        if not reached:
+            continue
+        shortest = min(c.length for c in reached)
+        pool = [c for c in reached if not max_detour or c.length <= max_detour * shortest + 1e-9]
+        assert sp.chosen in pool
+        assert sp.chosen.turns == max(c.turns for c in pool)
