@@ -178,6 +178,37 @@ def test_terrain_by_extras(tmp_path: Path) -> None:
     assert scene.object("crate").triangles is None
 
 
+def _with_node_extras(glb: bytes, extras: dict[str, dict]) -> bytes:
+    """The GLB with ``extras`` set on the named nodes (trimesh writes mesh extras only)."""
+    import json
+    import struct
+
+    n = struct.unpack_from("<I", glb, 12)[0]
+    doc = json.loads(glb[20:20 + n])
+    for node in doc["nodes"]:
+        if node.get("name") in extras:
+            node["extras"] = extras[node["name"]]
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    rest = glb[20 + n:]
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text + rest
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
+def test_node_extras_beat_mesh_extras(tmp_path: Path) -> None:
+    s = trimesh.Scene()
+    _node(s, "stage", _box(10, 10, 10), (0, 0, 0))
+    _node(s, "rug", _box(4, 0.1, 2), (20, 0, 0), kind="terrain")
+    _node(s, "crate", _box(2, 2, 2), (-20, 0, 0))
+    path = tmp_path / "nodes.glb"
+    path.write_bytes(_with_node_extras(s.export(file_type="glb"), {
+        "stage": {"padlc_kind": "terrain"},
+        "rug": {"padlc_kind": "obstacle", "padlc_front": "-x"}}))
+    scene = load_scene(path)
+    assert _kinds(scene) == {"stage": "terrain", "rug": "obstacle", "crate": "obstacle"}
+    assert scene.object("rug").front == pytest.approx((-1.0, 0.0))
+
+
 def test_terrain_by_name_pattern(tmp_path: Path) -> None:
     s = trimesh.Scene()
     # small cubes: neither flat nor wide, so only the name can make them terrain

@@ -232,13 +232,21 @@ class _Spec:
 # mesh files --------------------------------------------------------------------
 
 def _meta(scene: Any, node: str, geom: Any) -> dict[str, Any]:
+    """The extras of a node's mesh, overridden by those of the node itself.  trimesh
+    keeps a glTF node's extras on the edge from its parent (``edge_data``), not on
+    the node (``node_data``, which older versions used): both are read."""
     meta: dict[str, Any] = {}
-    meta.update(getattr(geom, "metadata", None) or {})
-    data = scene.graph.transforms.node_data.get(node, {})
-    meta.update(data.get("metadata") or {})
-    extras = meta.get("extras")
-    if isinstance(extras, dict):
-        meta.update(extras)
+    sources = [getattr(geom, "metadata", None) or {}]
+    forest = scene.graph.transforms
+    sources.append(forest.node_data.get(node, {}).get("metadata") or {})
+    parent = getattr(forest, "parents", {}).get(node)
+    if parent is not None:
+        sources.append(forest.edge_data.get((parent, node), {}).get("metadata") or {})
+    for source in sources:
+        meta.update(source)
+        extras = source.get("extras")
+        if isinstance(extras, dict):
+            meta.update(extras)
     return meta
 
 
