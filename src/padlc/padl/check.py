@@ -25,7 +25,8 @@ from ..errors import Diagnostic, PadlcError, PadlCheckError, error, warning
 from ..model import DISTANCE_WORDS, KINDS, RELATION_WORDS, Body, Relation
 from ..source import Span
 from . import syntax as s
-from .story import Absolute, Action, Character, Extra, ExtraValue, Here, Position, RelativeTo, Story
+from .story import (Absolute, Action, Character, Extra, ExtraValue, Here, Position, RelativeTo,
+                    Story, name_literal)
 
 #: Parameters padlc interprets.  Later stages register the keys they read in
 #: ``EXTRA_KEYS``; any other key is kept and warned about.
@@ -47,7 +48,12 @@ ObjectLoader = Callable[[Path, str], tuple[str, ...]]
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str | None:
     match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"did you mean '{match[0]}'?" if match else None
+    if not match:
+        return None
+    lit = name_literal(match[0])
+    if lit != match[0]:     # not a plain word: show how to write it
+        return f"did you mean {lit}? (a name that is not a plain word goes in quotes)"
+    return f"did you mean '{match[0]}'?"
 
 
 def _fmt(v: float) -> str:

@@ -109,7 +109,10 @@ class _Builder(Transformer):  # type: ignore[type-arg]
         r = self._name(relation)
         d = tuple(self._name(t) for t in distance)
         end = d[-1].span if d else self._span(rpar)
-        return s.Relative(r, self._name(obj), d, r.span.to(end))
+        # a quoted object name reaches names that are not plain words (Blender's
+        # "House.001", a PLY file's "rock.ply")
+        name = s.Name(unquote(obj), self._span(obj)) if obj.type == "STRING" else self._name(obj)
+        return s.Relative(r, name, d, r.span.to(end))
 
     def param(self, key: Token, value: s.Value) -> s.Param:
         k = self._name(key)

@@ -7,12 +7,13 @@ Frames are inclusive: ``0-120`` is 121 frames.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import Diagnostic
 from ..model import Body, Distance, Relation, Vec3
-from ..source import Source, Span
+from ..source import Source, Span, quote
 
 
 def _num(v: float) -> str:
@@ -31,6 +32,14 @@ class Absolute:
         return isinstance(other, Absolute) and other.point == self.point
 
 
+_WORD = re.compile(r"[^\W\d]\w*")
+
+
+def name_literal(name: str) -> str:
+    """How PADL writes an object name: as is if it is a plain word, else quoted."""
+    return name if _WORD.fullmatch(name) else quote(name)
+
+
 @dataclass(frozen=True, slots=True)
 class RelativeTo:
     relation: Relation
@@ -41,7 +50,7 @@ class RelativeTo:
 
     def describe(self) -> str:
         d = f" {self.distance.value}" if self.distance else ""
-        return f"{self.relation.value}({self.object}){d}"
+        return f"{self.relation.value}({name_literal(self.object)}){d}"
 
     def same_place(self, other: Position) -> bool:
         return (isinstance(other, RelativeTo) and other.relation == self.relation
