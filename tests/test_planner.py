@@ -61,3 +61,19 @@ def test_detour_guard(max_detour: float) -> None:
         pool = [c for c in reached if not max_detour or c.length <= max_detour * shortest + 1e-9]
         assert sp.chosen in pool
         assert sp.chosen.turns == max(c.turns for c in pool)
+
+
+def test_every_statement_with_too_few_frames_is_reported(tmp_path: Path) -> None:
+    from padlc.errors import PlanError
+
+    story = tmp_path / "s.padl"
+    story.write_text(f'scene "{EXAMPLES / "village.glb"}".\ncharacter a: human.\n'
+                     "walk, a, 0-0, (10, 0, 10), target: (190, 0, 190).\n"
+                     "walk, a, 1-2, here, target: (10, 0, 10).\n", encoding="utf-8")
+    with pytest.raises(PlanError) as info:
+        _plan(story)
+    errors = [d for d in info.value.diagnostics if d.severity == "error"]
+    assert [d.span.line for d in errors] == [3, 4]
+    assert "1 frame is too few" in errors[0].message and "needs at least" in errors[0].message
+    speed = [d for d in info.value.diagnostics if "must walk at" in d.message]
+    assert len(speed) == 2 and "in 1 frame" in speed[0].message

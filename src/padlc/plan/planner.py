@@ -279,7 +279,8 @@ class _Planner:
             frames = int(math.ceil(chosen.length / nominal * self.story.fps))
             self.diags.append(warning(
                 f"'{name}' must {a.action} at {need:.0f} units/s ({need / body.height:.1f} "
-                f"heights/s) to cover {chosen.length:.0f} units in {end - a.start + 1} frames",
+                f"heights/s) to cover {chosen.length:.0f} units in {end - a.start + 1} "
+                f"frame{'s' if end > a.start else ''}",
                 a.time_span, f"a {a.action} is about {nominal:.0f} units/s: give it about "
                 f"{frames} frames" + ("" if a.action == "run" else ", or make it a run")))
 
@@ -289,10 +290,9 @@ class _Planner:
             here: tuple[int, int] | None = None
             for a in self.story.timeline(ch.name):
                 here = self.statement(a, ch.name, here)
-        errors = [d for d in self.diags if d.severity == "error"]
-        if errors:
-            raise PlanError(sorted(self.diags, key=_pos))
         doc = self.document()
+        if any(d.severity == "error" for d in self.diags):
+            raise PlanError(sorted(self.diags, key=_pos))
         return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
                     tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)),
                     self.config)
@@ -318,7 +318,8 @@ class _Planner:
         try:
             frames = spread_frames(sp.polyline, sp.start_frame, sp.end_frame)
         except FrameError as exc:
-            raise PlanError.at(a.time_span, str(exc), "give the statement more frames") from None
+            self.diags.append(error(str(exc), a.time_span, "give the statement more frames"))
+            return []
         return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
                 for k, (f0, f1) in enumerate(frames)]
 

@@ -21,7 +21,8 @@ def spread_frames(polyline: np.ndarray, start: int, end: int) -> list[tuple[int,
     n = len(seg)
     total = end - start + 1
     if total < n:
-        raise FrameError(f"{total} frames are too few for a path of {n} straight runs")
+        raise FrameError(f"{total} frame{'s are' if total != 1 else ' is'} too few for a "
+                         f"path of {n} straight runs: it needs at least {n}")
     length = float(seg.sum())
     share = seg / length * total if length > 0 else np.full(n, total / n)
     counts = np.maximum(np.floor(share).astype(np.int64), 1)
