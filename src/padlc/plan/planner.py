@@ -275,14 +275,19 @@ class _Planner:
         seconds = (end - a.start + 1) / self.story.fps
         need = chosen.length / seconds
         nominal = self._nominal_speed(a, body)
-        if need > self.config.plan.max_speed_factor * nominal:
+        factor = self.config.plan.max_speed_factor
+        if need > factor * nominal:
             frames = int(math.ceil(chosen.length / nominal * self.story.fps))
+            pace = (f"a {a.action} is about" if a.action in ("walk", "run") else
+                    f"padlc judges a {a.action} at walking pace,")
+            run_ok = (a.action != "run" and
+                      need <= factor * self.config.plan.run_speed * body.height)
             self.diags.append(warning(
                 f"'{name}' must {a.action} at {need:.0f} units/s ({need / body.height:.1f} "
                 f"heights/s) to cover {chosen.length:.0f} units in {end - a.start + 1} "
                 f"frame{'s' if end > a.start else ''}",
-                a.time_span, f"a {a.action} is about {nominal:.0f} units/s: give it about "
-                f"{frames} frames" + ("" if a.action == "run" else ", or make it a run")))
+                a.time_span, f"{pace} {nominal:.0f} units/s: give it about {frames} frames"
+                + (", or make it a run" if run_ok else "")))
 
     # whole story ------------------------------------------------------------
     def run(self) -> Plan:
