@@ -125,7 +125,7 @@ class _Planner:
                   ) -> tuple[int, int] | None:
         body = self.story.character(name).body
         poses = poses_of(body, self.config, a.scale or 1.0)
-        offset = self._formation(a, name, poses)
+        offset = formation_offset(a, name, poses.max)
         if isinstance(a.initial, Here):
             start = here
         else:
@@ -244,21 +244,6 @@ class _Planner:
             a.time_span, f"give it an end frame of at most {lim}: {a.start}-{lim}"))
         return False
 
-    def _formation(self, a: Action, name: str, poses: Poses) -> tuple[float, float]:
-        n = len(a.subjects)
-        if n == 1:
-            return (0.0, 0.0)
-        k = a.subjects.index(name)
-        side = (k - (n - 1) / 2) * poses.max
-        dx, dz = 1.0, 0.0
-        if isinstance(a.target, Absolute) and isinstance(a.initial, Absolute):
-            vx = a.target.point[0] - a.initial.point[0]
-            vz = a.target.point[2] - a.initial.point[2]
-            norm = math.hypot(vx, vz)
-            if norm > 0:
-                dx, dz = -vz / norm, vx / norm
-        return (side * dx, side * dz)
-
     def _nominal_speed(self, a: Action, body: Body) -> float:
         pc = self.config.plan
         return (pc.run_speed if a.action == "run" else pc.walk_speed) * body.height
@@ -333,6 +318,24 @@ class _Planner:
         cell = self.grid.to_cell(x, z)
         y = float(self.grid.ground[cell]) if self.grid.inside(*cell) else 0.0
         return (_round(x), _round(y), _round(z))
+
+
+def formation_offset(a: Action, name: str, spacing: float) -> tuple[float, float]:
+    """Where a group member stands relative to the group's place: side by side,
+    ``spacing`` (its MAX pose) apart, across the direction of travel."""
+    n = len(a.subjects)
+    if n == 1:
+        return (0.0, 0.0)
+    k = a.subjects.index(name)
+    side = (k - (n - 1) / 2) * spacing
+    dx, dz = 1.0, 0.0
+    if isinstance(a.target, Absolute) and isinstance(a.initial, Absolute):
+        vx = a.target.point[0] - a.initial.point[0]
+        vz = a.target.point[2] - a.initial.point[2]
+        norm = math.hypot(vx, vz)
+        if norm > 0:
+            dx, dz = -vz / norm, vx / norm
+    return (side * dx, side * dz)
 
 
 def _line_clearance(g: Grid, poly: np.ndarray) -> float:

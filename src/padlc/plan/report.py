@@ -7,7 +7,7 @@ from ..config import Config
 from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
-from .planner import Plan, poses_of, story_grid
+from .planner import Plan, formation_offset, poses_of, story_grid
 from .resolve import Resolver
 
 
@@ -40,6 +40,15 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
                         errors.append(r)
                     continue
                 x, y, z = r.point
+                dx, dz = formation_offset(a, name, poses.max)
+                if (dx, dz) != (0.0, 0.0):      # as the planner places group members
+                    cell = resolver.nearest(resolver.fits(poses.min), x + dx, z + dz) or r.cell
+                    x, z = grid.to_world(*cell)
+                    y = float(grid.ground[cell])
+                    lines.append(f"{what} {pos.describe()}{who} -> ({x:g}, {y:g}, {z:g}), "
+                                 f"cell {cell}, beside the group's place ({r.point[0]:g}, "
+                                 f"{r.point[1]:g}, {r.point[2]:g})")
+                    continue
                 lines.append(f"{what} {pos.describe()}{who} -> ({x:g}, {y:g}, {z:g}), {r.note}")
         out[a.index] = lines
     if errors:
