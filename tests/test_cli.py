@@ -120,6 +120,34 @@ def test_max_detour_option(tmp_path: Path) -> None:
     assert (tmp_path / "a.pcal").read_bytes() != (tmp_path / "b.pcal").read_bytes()
 
 
+@pytest.mark.parametrize("target", ["/proc/padlc-test.pcal", "/sys/padlc-test.pcal"])
+def test_output_on_a_file_system_that_refuses_writes(target: str) -> None:
+    """/proc and /sys refuse new files even to root, where os.access says yes."""
+    if not Path(target).parent.is_dir():
+        pytest.skip(f"no {Path(target).parent} here")
+    code, out = run(str(EXAMPLE), "-o", target)
+    assert code == 1 and f"{target}: error: cannot write" in out and "Traceback" not in out
+
+
+def test_write_failure_after_the_check_is_an_error(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A disk that fills up between the early check and the write."""
+    from padlc import fileio
+
+    def full(p: Path, data: bytes) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(fileio, "_write_bytes", full)
+    code, out = run(str(EXAMPLE), "-o", str(tmp_path / "out.pcal"))
+    assert code == 1 and "cannot write: No space left on device" in out
+    assert not list(tmp_path.iterdir())
+
+
+def test_clips_synth_into_an_impossible_folder() -> None:
+    code, out = run("clips", "synth", "/proc/padlc-nope/clips")
+    assert code == 1 and "cannot make the folder" in out and "Traceback" not in out
+
+
 def test_missing_story_file() -> None:
     code, out = run("check", "nowhere.padl")
     assert code == 1

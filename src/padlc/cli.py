@@ -21,7 +21,7 @@ import click
 from . import pcal as pcal_format
 from .config import DEFAULT, Config
 from .errors import Diagnostic, PadlcError
-from .fileio import check_writable, write_text
+from .fileio import check_writable, make_folder, write_text
 from .padl import read_story
 from .padl.describe import describe
 
@@ -241,11 +241,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
 
     doc = pcal_format.read(pcal_file)
     if output is not None and output.endswith(("/", os.sep)):
-        try:
-            Path(output).mkdir(parents=True, exist_ok=True)     # "-o renders/" makes it
-        except OSError as exc:
-            raise PadlcError.in_file(output, None, f"cannot create folder: {exc.strerror}") \
-                from None
+        make_folder(output)                                     # "-o renders/" makes it
     paths = output_paths(doc, output, pcal_file)
     for p in paths.values():
         check_writable(p)
@@ -427,7 +423,7 @@ def clips_synth_cmd(out_dir: str, height: float, fps: float) -> None:
     """Write the built-in clip library as BVH files laid out as a database."""
     from .motion.library import write_library
 
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir)
     check_writable(Path(out_dir) / "x.bvh")
     for p in write_library(out_dir, height, fps):
         click.echo(f"wrote {p}")

@@ -31,9 +31,14 @@ def check_writable(path: str | Path) -> None:
     if not folder.is_dir():
         raise InputError.in_file(str(path), None, f"cannot write: folder '{folder}' does "
                                  "not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise InputError.in_file(str(path), None, f"cannot write: folder '{folder}' is "
-                                 "not writable")
+    # Try it: os.access says yes to root and on read-only file systems.
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=folder)
+    except OSError as exc:
+        raise InputError.in_file(str(path), None, f"cannot write: folder '{folder}': "
+                                 f"{exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -47,7 +52,14 @@ def write_text(path: str | Path, text: str) -> None:
 
 def write_bytes(path: str | Path, data: bytes) -> None:
     check_writable(path)
-    p = Path(path)
+    try:
+        _write_bytes(Path(path), data)
+    except OSError as exc:      # a full disk, a file system gone read-only meanwhile, ...
+        raise InputError.in_file(str(path), None, f"cannot write: {exc.strerror or exc}") \
+            from None
+
+
+def _write_bytes(p: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -86,3 +98,12 @@ def store_cache(path: Path, data: bytes) -> None:
         write_bytes(path, data)
     except (OSError, InputError):
         pass
+
+
+def make_folder(path: str | Path) -> None:
+    """``mkdir -p``, with a clear error instead of an OSError."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError.in_file(str(path), None, f"cannot make the folder: "
+                                 f"{exc.strerror or exc}") from None
