@@ -284,6 +284,38 @@ def test_index_entry_with_malformed_frames_names_the_index(tmp_path: Path) -> No
         load_database(root)
 
 
+@pytest.mark.parametrize("body, words", [
+    ("clip = 3\n", "'clip' must be an array of tables"),
+    ('aliases = 5\n[[clip]]\nfile = "a/x.bvh"\naction = "walk"\n', "[aliases] must map"),
+    ('[[clip]]\nfile = "a/x.bvh"\naction = "walk"\nframes = [true, 50]\n', "frames must be"),
+    ('[[clip]]\nfile = "a/x.bvh"\naction = "walk"\n\n[[clip]]\nfile = 7\naction = "run"\n',
+     "clips.toml:5: error: clip 2 needs 'file' and 'action'"),
+])
+def test_index_of_the_wrong_shape_is_an_error_naming_the_index(tmp_path: Path, body: str,
+                                                               words: str) -> None:
+    root = tmp_path / "db"
+    (root / "a").mkdir(parents=True)
+    (root / "a" / "x.bvh").write_text(_synthetic_bvh(), encoding="utf-8")
+    _index(root, body)
+    with pytest.raises(MotionError) as info:
+        load_database(root)
+    assert "clips.toml" in info.value.first.render() and words in info.value.render()
+
+
+def test_a_clip_without_frames_is_skipped_with_a_warning(tmp_path: Path) -> None:
+    root = tmp_path / "db"
+    (root / "walk").mkdir(parents=True)
+    good = _synthetic_bvh()
+    (root / "walk" / "a.bvh").write_text(good, encoding="utf-8")
+    head = good[:good.index("Frames:")]
+    empty = root / "walk" / "b.bvh"
+    empty.write_text(head + "Frames: 0\nFrame Time: 0.0333333\n", encoding="utf-8")
+    db = load_database(root)
+    assert [c.name for c in db.clips] == ["walk/a"]
+    assert len(db.warnings) == 1 and str(empty) in db.warnings[0].render()
+    assert "no frames" in db.warnings[0].message
+
+
 # bad inputs ---------------------------------------------------------------------------
 
 @needs_cmu

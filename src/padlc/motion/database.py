@@ -222,6 +222,8 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
             pass                         # a damaged cache entry: rebuild it
     text = data.decode("utf-8-sig", errors="strict")
     m = parse_bvh(text, name)
+    if m.frames == 0:
+        raise BvhError.in_file(name, None, "the clip has no frames (Frames: 0)")
     if rng is not None:
         a, b = rng
         if not (0 <= a <= b < m.frames):
@@ -250,33 +252,61 @@ def _store(path: Path, m: Motion, pos: np.ndarray) -> None:
     store_cache(path, buf.getvalue())
 
 
+def _index_entries(folder: Path, index: Path
+                   ) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
+                              tuple[tuple[str, str], ...]]:
+    """The clips and aliases a ``clips.toml`` lists; errors name its file and line."""
+    import re
+
+    from ..scene.catalog import _toml_error
+    shown = str(index)
+    try:
+        text = index.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise MotionError(_toml_error(shown, exc).diagnostics) from None
+    lines = [i for i, ln in enumerate(text.splitlines(), 1)
+             if re.match(r"\s*\[\[\s*clip\s*\]\]", ln)]
+    table = data.get("clip", [])
+    if not isinstance(table, list):
+        raise MotionError.in_file(shown, None, "'clip' must be an array of tables ([[clip]])")
+    out = []
+    for k, c in enumerate(table, 1):
+        line = lines[k - 1] if k <= len(lines) else None
+        if not isinstance(c, dict) or not isinstance(c.get("file"), str) \
+                or not isinstance(c.get("action"), str):
+            raise MotionError.in_file(shown, line, f"clip {k} needs 'file' and 'action' "
+                                      "(strings)")
+        fr = c.get("frames")
+        rng = None
+        if fr is not None:
+            if not (isinstance(fr, list) and len(fr) == 2
+                    and all(isinstance(v, int) and not isinstance(v, bool) for v in fr)
+                    and 0 <= fr[0] <= fr[1]):
+                raise MotionError.in_file(shown, line, f"clip {k} ({c['file']}): frames must "
+                                          "be [first, last], whole numbers with 0 <= first "
+                                          "<= last")
+            rng = (fr[0], fr[1])
+        name = c.get("name")
+        if name is not None and not isinstance(name, str):
+            raise MotionError.in_file(shown, line, f"clip {k}: name must be a string")
+        name = name or f"{c['action']}/{Path(c['file']).stem}" + (
+            f"@{rng[0]}-{rng[1]}" if rng else "")
+        out.append((folder / c["file"], c["action"], str(name), rng))
+    table = data.get("aliases", {})
+    if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
+        raise MotionError.in_file(shown, None, "[aliases] must map action names to action "
+                                  'names: idle = "stand"')
+    return out, tuple(sorted((str(a), str(b)) for a, b in table.items()))
+
+
 def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
                                     tuple[tuple[str, str], ...]]:
     index = folder / "clips.toml"
     if index.is_file():
-        from ..scene.catalog import _toml_error
-        try:
-            data = tomllib.loads(index.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise MotionError(_toml_error(str(index), exc).diagnostics) from None
-        out = []
-        for k, c in enumerate(data.get("clip", []), 1):
-            if not isinstance(c, dict) or not isinstance(c.get("file"), str) \
-                    or not isinstance(c.get("action"), str):
-                raise MotionError.in_file(str(index), None, f"clip {k} needs 'file' and 'action'")
-            fr = c.get("frames")
-            rng = None
-            if fr is not None:
-                if not (isinstance(fr, list) and len(fr) == 2 and all(isinstance(v, int)
-                                                                      for v in fr)):
-                    raise MotionError.in_file(str(index), None, f"clip {k}: frames must be "
-                                              "[first, last]")
-                rng = (fr[0], fr[1])
-            name = c.get("name") or f"{c['action']}/{Path(c['file']).stem}" + (
-                f"@{rng[0]}-{rng[1]}" if rng else "")
-            out.append((folder / c["file"], c["action"], str(name), rng))
-        aliases = tuple(sorted((str(a), str(b)) for a, b in data.get("aliases", {}).items()))
-        return out, aliases
+        return _index_entries(folder, index)
     files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
     out = []
     for p in files:
