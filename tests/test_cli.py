@@ -255,3 +255,12 @@ def test_render_a_subject_without_paths(tmp_path: Path) -> None:
     from padlc.motion.bvh import read_bvh
     m = read_bvh(str(tmp_path / "out" / "b.bvh"))
     assert m.frames == 41
+
+
+def test_render_refuses_an_animation_beyond_the_bvh_frame_limit(tmp_path: Path) -> None:
+    doc = tmp_path / "long.pcal"
+    doc.write_text("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
+                   "path 1: (0, 0, 0), (10, 0, 0), 0, 10000000, walk.\n", encoding="utf-8")
+    code, out = run("render", str(doc), "-o", str(tmp_path / "long.bvh"))
+    assert code == 1 and "10000001 frames" in out and "at most 2000000" in out
+    assert not (tmp_path / "long.bvh").exists()

@@ -237,7 +237,8 @@ def _story_grid(story_path: str | None) -> Grid | None:
 def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
                cost: str, window: int, no_cache: bool, quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
-    from .motion.render import output_paths, prepare, render, report_json, write_outputs
+    from .motion.render import (check_length, output_paths, prepare, render, report_json,
+                                write_outputs)
 
     doc = pcal_format.read(pcal_file)
     if output is not None and output.endswith(("/", os.sep)):
@@ -247,8 +248,9 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         check_writable(p)
     if report is not None:
         check_writable(report)
+    check_length(doc, pcal_file)
     db, graph = prepare(db_folder, window, cost, cache=not no_cache)
-    results, warns = render(doc, db, graph)
+    results, warns = render(doc, db, graph, source=pcal_file)
     _print_warnings(warns, quiet)
     for p in write_outputs(results, paths):
         if not quiet:
