@@ -301,7 +301,7 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
         write_text(json_out, report_json(reps))
 
 
-def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
+def _subject_from_name(doc: pcal_format.Document, file: str, has_option: bool = True) -> str:
     names = [s.name for s in doc.subjects]
     if len(names) == 1:
         return names[0]
@@ -309,8 +309,9 @@ def _subject_from_name(doc: pcal_format.Document, file: str) -> str:
     for n in sorted(names, key=len, reverse=True):
         if stem == n or stem.endswith("_" + n):
             return n
+    how = "give --subject, or name" if has_option else "name"
     raise click.UsageError(f"cannot tell which subject {file} shows ({', '.join(names)}); "
-                           "give --subject")
+                           f"{how} the file after it (NAME.bvh or STEM_NAME.bvh)")
 
 
 @cli.command("preview")
@@ -341,7 +342,7 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
     doc = pcal_format.read(pcal_file) if pcal_file else None
     motions = []
     for f in bvh_files:
-        name = _subject_from_name(doc, f) if doc is not None else Path(f).stem
+        name = _subject_from_name(doc, f, has_option=False) if doc is not None else Path(f).stem
         motions.append((name, read_bvh(f)))
     grid = scene = None
     story_path = story or (doc.story if doc is not None else None)
