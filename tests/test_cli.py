@@ -264,3 +264,24 @@ def test_render_refuses_an_animation_beyond_the_bvh_frame_limit(tmp_path: Path) 
     code, out = run("render", str(doc), "-o", str(tmp_path / "long.bvh"))
     assert code == 1 and "10000001 frames" in out and "at most 2000000" in out
     assert not (tmp_path / "long.bvh").exists()
+
+
+def test_stats_finds_the_story_beside_the_pcal_file_or_warns(tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
+    monkeypatch.chdir(EXAMPLE.parent)
+    pcal_file = tmp_path / "v.pcal"
+    code, _ = run("village.padl", "-o", str(pcal_file))
+    assert code == 0
+    code, _ = run("render", str(pcal_file), "-o", str(tmp_path) + "/")
+    assert code == 0
+    bvh = str(tmp_path / "alice.bvh")
+    monkeypatch.chdir(tmp_path)                 # the PCAL says story "village.padl"
+    code, out = run("stats", bvh, "--pcal", str(pcal_file))
+    assert code == 0 and "warning: the story it names, 'village.padl'" in out
+    (tmp_path / "village.padl").write_text(EXAMPLE.read_text(encoding="utf-8").replace(
+        'scene "village.glb"', f'scene "{EXAMPLE.parent / "village.glb"}"'), encoding="utf-8")
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")   # found beside the PCAL file
+    code, out = run("stats", bvh, "--pcal", str(pcal_file))
+    assert code == 0 and "warning: the story" not in out

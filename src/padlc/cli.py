@@ -207,6 +207,22 @@ def check_cmd(story: str, cell: float | None, up: str | None, terrain: tuple[str
     click.echo(describe(checked, resolved), nl=False)
 
 
+def _find_story(named: str | None, pcal_file: str, quiet: bool = False,
+                hint: str = "give --story STORY.padl") -> str | None:
+    """The story a PCAL file names (``story "..."``), as written or beside the PCAL
+    file; a warning, not silence, when it is in neither place."""
+    if not named:
+        return None
+    for cand in (Path(named), Path(pcal_file).parent / named):
+        if cand.is_file():
+            return str(cand)
+    if not quiet:
+        click.echo(f"{pcal_file}: warning: the story it names, '{named}', is not here or "
+                   f"beside it: the scene is left out (obstacle measures, drawing)\n"
+                   f"  hint: {hint}", err=True)
+    return None
+
+
 def _story_grid(story_path: str | None) -> Grid | None:
     """The planner's grid of the story's scene, for the obstacle measure (or None)."""
     if not story_path or not Path(story_path).is_file():
@@ -257,7 +273,9 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
             click.echo(f"wrote {p}", err=True)
     if report is not None:
         from .motion import stats
-        grid = _story_grid(doc.story)
+        grid = _story_grid(_find_story(doc.story, pcal_file, quiet,
+                                       "run from where the story was compiled, or measure "
+                                       "with padlc stats --story"))
         refs = [c.motion for c in db.clips]
         reps = [stats.measure(m, doc, name, grid, reference=refs) for name, m in results]
         write_text(report, report_json(reps))
@@ -287,7 +305,7 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     from .motion.render import report_json
 
     doc = pcal_format.read(pcal_file)
-    grid = _story_grid(story or doc.story)
+    grid = _story_grid(story or _find_story(doc.story, pcal_file))
     refs = None
     if db_folder is not None:
         from .motion.database import load_database
@@ -345,7 +363,8 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
         name = _subject_from_name(doc, f, has_option=False) if doc is not None else Path(f).stem
         motions.append((name, read_bvh(f)))
     grid = scene = None
-    story_path = story or (doc.story if doc is not None else None)
+    story_path = story or (_find_story(doc.story, pcal_file) if doc is not None and pcal_file
+                           else None)
     if story_path and Path(story_path).is_file():
         from .plan.planner import load_story_scene
         grid = _story_grid(story_path)
