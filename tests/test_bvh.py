@@ -484,7 +484,7 @@ def test_oversized_frames_header_fails_fast() -> None:
 
 def test_frames_header_with_5000_digits() -> None:
     err = _bvh_error(TINY.replace("Frames: 3", "Frames: " + "9" * 5000))
-    _assert_at(err, 17, "more than the limit")
+    _assert_at(err, 17, "a 5000-digit frame count, more than the limit")
 
 
 def test_empty_file() -> None:

@@ -164,7 +164,10 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
     if not m:
         raise _fail(name, ln.number, "expected 'Frames: N'")
     digits = m.group(1).lstrip("0") or "0"
-    frames = int(digits) if len(digits) <= 12 else max_frames + 1   # int() refuses 4300+ digits
+    if len(digits) > 12:                # int() refuses 4300+ digits; no need to try
+        raise _fail(name, ln.number, f"a {len(digits)}-digit frame count, more than the "
+                    f"limit of {max_frames}")
+    frames = int(digits)
     if frames > max_frames:
         raise _fail(name, ln.number, f"{frames} frames, more than the limit of {max_frames}")
     ln = next_line()
