@@ -77,3 +77,16 @@ def test_every_statement_with_too_few_frames_is_reported(tmp_path: Path) -> None
     assert "1 frame is too few" in errors[0].message and "needs at least" in errors[0].message
     speed = [d for d in info.value.diagnostics if "must walk at" in d.message]
     assert len(speed) == 2 and "in 1 frame" in speed[0].message
+
+
+def test_grid_limit_from_a_giant_points_at_the_character(tmp_path: Path) -> None:
+    from padlc.errors import PlanError
+
+    story = tmp_path / "g.padl"
+    story.write_text("character g: human, height 1000000.\n"
+                     "walk, g, 0-100, (0,0,0), target: (10,0,0).\n", encoding="utf-8")
+    with pytest.raises(PlanError) as info:
+        _plan(story)
+    d = info.value.first
+    assert d.span is not None and (d.span.line, d.span.col) == (1, 11)
+    assert "more than the limit" in d.message and "border of" in d.hint

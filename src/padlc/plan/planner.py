@@ -81,8 +81,18 @@ def _absolute_points(story: Story) -> np.ndarray:
 def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
     """The grid a story is planned on: its scene, its absolute points, and (without
     terrain) a border wide enough for "very far" of its tallest character."""
-    tallest = max((c.body.height for c in story.characters), default=None)
-    return build_grid(scene, config, _absolute_points(story), auto_margin(config, tallest))
+    tall = max(story.characters, key=lambda c: c.body.height, default=None)
+    margin = auto_margin(config, tall.body.height if tall else None)
+    try:
+        return build_grid(scene, config, _absolute_points(story), margin)
+    except PlanError as exc:
+        if tall is None or any(o.kind == "terrain" for o in scene.objects):
+            raise
+        # Without terrain the border grows with the tallest character: say so, there.
+        d = exc.first
+        raise PlanError.at(tall.span, d.message, f"the scene gets a border of {margin:,.0f} units "
+                           f"for '{tall.name}' (height {tall.body.height:,.0f}) to move in; "
+                           "use a larger cell size (--cell)") from None
 
 
 class _Planner:
