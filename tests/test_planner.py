@@ -90,3 +90,14 @@ def test_grid_limit_from_a_giant_points_at_the_character(tmp_path: Path) -> None
     d = info.value.first
     assert d.span is not None and (d.span.line, d.span.col) == (1, 11)
     assert "more than the limit" in d.message and "border of" in d.hint
+
+
+def test_a_distance_word_that_cannot_be_kept_is_warned(tmp_path: Path) -> None:
+    story = tmp_path / "r.padl"
+    story.write_text(f'scene "{EXAMPLES / "village.glb"}".\ncharacter f: human.\n'
+                     "walk, f, 0-100, behind_of(tree2) very far, target: on_left_of(houseC) "
+                     "very far.\n", encoding="utf-8")
+    plan = _plan(story)
+    lands = [d for d in plan.warnings if "lands" in d.message]
+    assert len(lands) == 1 and lands[0].span.col == 17
+    assert "not the 75.0 asked for" in lands[0].message

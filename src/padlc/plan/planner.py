@@ -122,6 +122,10 @@ class _Planner:
         if isinstance(r, Diagnostic):
             self.diags.append(r)
             return None
+        if r.warning and not any(d.span == pos.span and d.message == r.warning
+                                 for d in self.diags):
+            self.diags.append(warning(r.warning, pos.span, "the nearest free place in that "
+                                      "direction is used; `padlc check` shows where"))
         if offset == (0.0, 0.0):
             if isinstance(pos, Absolute):
                 self.exact[r.cell] = (r.point[0], r.point[2])

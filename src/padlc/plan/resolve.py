@@ -42,6 +42,7 @@ class Resolved:
     cell: tuple[int, int]
     point: tuple[float, float, float]       # world (x, y, z) of the cell centre, on the ground
     note: str                               # how it was chosen, for `padlc check`
+    warning: str | None = None              # the place is far from what the words asked
 
 
 def gap_of(distance: Distance | None, height: float, config: Config) -> float:
@@ -140,9 +141,13 @@ class Resolver:
         off = math.hypot(px - wx, pz - wz)
         note = (f"cell {cell}, {_fmt(along)} units from the {_FACE[pos.relation]} of "
                 f"'{obj.name}'")
+        warn = None
         if off > 2 * g.cell:
             note += f" ({_fmt(off)} from the wanted point, which is not free)"
-        return Resolved(cell, self.point(cell), note)
+            if abs(along - gap) > 0.5 * gap:
+                warn = (f"'{pos.describe()}' lands {_fmt(along)} units from '{obj.name}', "
+                        f"not the {_fmt(gap)} asked for: that place is not free")
+        return Resolved(cell, self.point(cell), note, warn)
 
     def _on_top(self, pos: RelativeTo, obj: SceneObject, ok: np.ndarray) -> Resolved | Diagnostic:
         cx, cz = obj.center
