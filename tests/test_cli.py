@@ -285,3 +285,11 @@ def test_stats_finds_the_story_beside_the_pcal_file_or_warns(tmp_path: Path,
     monkeypatch.chdir(tmp_path / "elsewhere")   # found beside the PCAL file
     code, out = run("stats", bvh, "--pcal", str(pcal_file))
     assert code == 0 and "warning: the story" not in out
+
+
+def test_decomposed_accents_are_the_same_name(tmp_path: Path) -> None:
+    story = tmp_path / "nfc.padl"
+    story.write_bytes("character caf\u00e9: human.\nwalk, cafe\u0301, 0-10, (0,0,0).\n"
+                      .encode("utf-8"))
+    code, out = run("check", str(story))
+    assert code == 0 and "not declared" not in out, out

@@ -8,6 +8,7 @@ count Unicode code points; ``end_col`` is exclusive.
 
 from __future__ import annotations
 
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -103,7 +104,9 @@ def read_source(path: str | Path, display: str | None = None) -> Source:
         line = data[: exc.start].count(b"\n") + 1
         raise InputError.in_file(name, line, "file is not valid UTF-8 text (byte "
                                  f"0x{data[exc.start]:02x} at offset {exc.start})") from None
-    return Source(name, text)
+    # NFC: an "é" typed as e + combining accent is the same name as the one-character
+    # "é" a scene file holds (and a combining mark alone is not a letter to the grammar).
+    return Source(name, unicodedata.normalize("NFC", text))
 
 
 @dataclass(frozen=True, slots=True)
