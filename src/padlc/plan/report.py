@@ -3,6 +3,8 @@ candidate table (``--explain``)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..config import Config
 from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
@@ -60,7 +62,8 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
 def explain(plan: Plan) -> str:
     """The candidate table of every planned statement.  ``detour`` marks a candidate
     that reached the goal but was left out of the choice for being longer than
-    ``max_detour`` times the shortest one (``--max-detour``)."""
+    ``max_detour`` times the shortest one (``--max-detour``); ``(= K)`` one whose
+    straightened path is candidate K's."""
     out = [f"plan of {plan.story.source.name}: grid {plan.grid.shape[1]} x "
            f"{plan.grid.shape[0]} cells of {plan.grid.cell:g}, origin "
            f"({plan.grid.x0:g}, {plan.grid.z0:g})"]
@@ -78,9 +81,15 @@ def explain(plan: Plan) -> str:
         detour = plan.config.plan.max_detour
         reached = [c.length for c in sp.candidates if c.reached]
         limit = detour * min(reached) + 1e-9 if reached and detour > 0 else float("inf")
-        for c in sp.candidates:
+        for k, c in enumerate(sp.candidates):
             mark = "*" if c is sp.chosen else ("detour" if c.reached and c.length > limit
                                                else "")
+            # different A* routes often straighten into the same polyline: say so
+            same = next((e.index for e in sp.candidates[:k]
+                         if e.polyline.shape == c.polyline.shape
+                         and np.array_equal(e.polyline, c.polyline)), None)
+            if same is not None:
+                mark = (mark + " " if mark else "") + f"(= {same})"
             rows.append([str(c.index), str(c.raw_length), f"{c.length:.1f}", str(c.turns),
                          str(c.tight), "yes" if c.reached else "no",
                          f"{c.min_clearance:.1f}", mark])
