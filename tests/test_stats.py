@@ -316,3 +316,69 @@ def test_cmu_walk_contacts_alternate_and_barely_skate() -> None:
     # the same clip at 30 fps measures the same (speeds are fitted over 1/15 s)
     s30 = stats.skate(pos[::4], feet, 30.0, height)
     assert s30 == pytest.approx(s, rel=0.1)
+
+
+# pops anywhere --------------------------------------------------------------------
+
+def test_a_pop_inside_a_statement_is_reported() -> None:
+    # one walking statement, 0-89, the root moving 1 unit a frame along +X; the
+    # right foot pops by 5 at frame 45, far from the statement's start
+    d = doc(((0, 0), (89, 0), 0, 89, "walk", 1), ((89, 0), (89, 0), 90, 119, "stand", 2))
+    root = np.concatenate([line(0, 89, 90), line(89, 89, 30)])
+    feet = motion(root).positions()[:, FEET]
+    feet[45:90, 1] += [0.0, 3.0, 4.0]
+    m = motion(root, feet)
+    r = stats.measure(m, d, "alice")
+    walk, stand = r.segments
+    # the pop is 5 beyond the root's travel, wherever it is ...
+    assert walk.pop == pytest.approx(5.0, abs=1e-9) and walk.pop_frame == 45
+    assert (r.pop, r.pop_frame) == (pytest.approx(5.0, abs=1e-9), 45)
+    # ... the foot springing back at the stand's start is that segment's
+    assert stand.pop == pytest.approx(5.0, abs=1e-9) and stand.pop_frame == 90
+    # a clip join the synthesiser reports there is a seam: the raw step, root included
+    r = stats.measure(m, d, "alice", joins=(44,))
+    assert r.joins == (44,)
+    assert r.segments[0].seams == 1
+    assert r.segments[0].seam_jump == pytest.approx(math.hypot(1.0, 5.0), abs=1e-9)
+    assert r.segments[0].seam_frame == 45
+    # the joins can come with the motion (padlc.motion.synth.SynthMotion)
+    from padlc.motion.synth import SynthMotion
+    sm = SynthMotion(m.skeleton, m.fps, m.trans, m.rot, (44,))
+    assert stats.measure(sm, d, "alice").segments == r.segments
+    # and in the JSON report
+    data = r.to_dict()
+    assert data["pop"] == pytest.approx(5.0) and data["pop_frame"] == 45
+    assert data["joins"] == [44] and data["segments"][0]["seam_frame"] == 45
+    # without the pop: nothing beyond the limbs' own motion (here none)
+    clean = stats.measure(motion(root), d, "alice", joins=(44,))
+    assert clean.pop == pytest.approx(0.0, abs=1e-9)
+    assert clean.segments[0].seam_jump == pytest.approx(1.0, abs=1e-9)     # the travel
+
+
+def test_joint_jumps_discount_travel_but_not_a_teleport() -> None:
+    # a body carried at 10 units a frame does not pop ...
+    fast = motion(line(0, 990, 100)).positions()
+    assert stats.frame_steps(fast).max() == pytest.approx(10.0)
+    assert stats.joint_jumps(fast).max() == pytest.approx(0.0, abs=1e-9)
+    # ... but the whole body jumping 10 ahead for a frame does, root included
+    root = line(0, 99, 100)
+    root[60:, 0] += 10.0
+    jumps = stats.joint_jumps(motion(root).positions())
+    assert jumps.argmax() == 59 and jumps.max() == pytest.approx(10.0, abs=1e-9)
+    d = doc(((0, 0), (109, 0), 0, 99, "walk", 1))
+    r = stats.measure(motion(root), d, "alice")
+    assert (r.segments[0].pop, r.segments[0].pop_frame) == (pytest.approx(10.0), 60)
+    # a cut the story asks for (a statement starting elsewhere) is not a pop
+    cut = doc(((0, 0), (59, 0), 0, 59, "walk", 1), ((70, 0), (109, 0), 60, 99, "walk", 2))
+    r = stats.measure(motion(root), cut, "alice")
+    assert r.pop == pytest.approx(0.0, abs=1e-9)
+    assert r.segments[1].seam_jump == pytest.approx(1.0, abs=1e-9)
+
+
+def test_clip_pop_p99_is_the_same_measure_on_the_clips() -> None:
+    ref = motion(line(0, 119, 120), fps=60.0)          # moves, but never pops
+    d = doc(((0, 0), (0, 0), 0, 29, "stand", 1))
+    r = stats.measure(motion(line(0, 0, 30)), d, "alice", reference=[ref])
+    assert r.clip_pop_p99 == pytest.approx(0.0, abs=1e-9)
+    assert r.clip_step_p99 > 0
+    assert math.isnan(stats.measure(motion(line(0, 0, 30)), d, "alice").clip_pop_p99)

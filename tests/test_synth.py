@@ -258,3 +258,114 @@ def test_rendering_is_deterministic(cmu: tuple, tmp_path: Path) -> None:
     again = load_database(db.folder)
     m3, _ = render_subject(again, build_graph(again), doc, 1)
     assert dumps_bvh(m3) == text
+
+
+# turns between statements ---------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def builtin() -> tuple[ClipDatabase, MotionGraph]:
+    from padlc.motion.library import builtin_database
+    db = builtin_database()
+    return db, build_graph(db)
+
+
+#: Degrees per frame at 30 fps: SynthConfig.max_turn_rate (150 degrees/s, 5 a
+#: frame) plus the gait's own sway of the hips.
+TURN_BOUND = 8.0
+
+SHARP_CORNERS = {
+    # two walks meeting at a 150-degree corner
+    "walk-150": (_path((0, 0, 0), (60, 0, 0), 0, 89, "walk", 1),
+                 _path((60, 0, 0), (60 - 52.0, 0, 30.0), 90, 179, "walk", 2)),
+    # the path doubles back: one statement there, the next one back
+    "walk-180": (_path((0, 0, 0), (60, 0, 0), 0, 89, "walk", 1),
+                 _path((60, 0, 0), (0, 0, 0), 90, 179, "walk", 2)),
+    # a run turning 165 degrees at speed
+    "run-165": (_path((0, 0, 0), (80, 0, 0), 0, 69, "run", 1),
+                _path((80, 0, 0), (80 - 77.3, 0, 20.7), 70, 139, "run", 2)),
+    # standing (an action the CMU set lacks), then walking off behind itself
+    "stand-180": (_path((0, 0, 0), (0, 0, 0), 0, 40, "stand", 1),
+                  _path((0, 0, 0), (0, 0, -60), 41, 130, "walk", 2)),
+}
+
+
+def _turns_smoothly(lib: tuple[ClipDatabase, MotionGraph], paths: tuple) -> None:
+    doc = _doc(*paths)
+    m, _ = render_subject(*lib, doc, 1)
+    seam = paths[1].start_frame
+    h = _heading(m)
+    rate = np.degrees(np.abs(np.diff(h)))
+    assert rate.max() < TURN_BOUND, (int(rate.argmax()), float(rate.max()))
+    # it does turn: the heading at the end is the second statement's direction
+    (x0, _, z0), (x1, _, z1) = paths[1].start, paths[1].end
+    want = math.atan2(x1 - x0, z1 - z0)
+    err = math.degrees(float(np.angle(np.exp(1j * (h[-10:].mean() - want)))))
+    assert abs(err) < 20.0, err
+    # ... around the seam, not afterwards (the turn is centred on the corner)
+    first = math.atan2(paths[0].end[0] - paths[0].start[0],
+                       paths[0].end[2] - paths[0].start[2]) if paths[0].start != paths[0].end \
+        else float(h[0])
+    total = abs(float(np.angle(np.exp(1j * (want - first)))))
+    done = abs(float(np.angle(np.exp(1j * (h[seam] - h[seam - 40])))))
+    assert 0.2 * total < done < 0.8 * total, (math.degrees(done), math.degrees(total))
+    # and the root keeps to the path as before, each statement on time
+    rep = stats.measure(m, doc, "alice")
+    for s in rep.segments:
+        if s.moving:
+            assert s.deviation_mean < 0.05 * HEIGHT, s
+            assert s.arrival_error <= 1, s
+    assert np.isfinite(m.positions()).all()
+
+
+@pytest.mark.parametrize("case", sorted(SHARP_CORNERS))
+def test_heading_turns_smoothly_between_statements_builtin(builtin: tuple, case: str) -> None:
+    _turns_smoothly(builtin, SHARP_CORNERS[case])
+
+
+@needs_cmu
+@pytest.mark.parametrize("case", sorted(SHARP_CORNERS))
+def test_heading_turns_smoothly_between_statements_cmu(cmu: tuple, case: str) -> None:
+    _turns_smoothly(cmu, SHARP_CORNERS[case])
+
+
+def test_path_heading_rounds_corners_and_reversals() -> None:
+    from padlc.motion.synth import path_heading
+    xz = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]])     # +Z, then a right angle to +X
+    s = np.array([0.0, 5.0, 10.0, 15.0, 20.0])
+    h = np.degrees(path_heading(xz, s, 2.0))
+    assert h.tolist() == pytest.approx([0.0, 0.0, 45.0, 90.0, 90.0])
+    # doubling back turns through 180 degrees at a steady rate, no flip
+    back = np.array([[0.0, 0.0], [0.0, 10.0], [0.0, 0.0]])
+    s = np.linspace(6.0, 14.0, 9)
+    h = np.degrees(path_heading(back, s, 4.0))
+    assert abs(h[-1] - h[0]) == pytest.approx(180.0)
+    assert np.allclose(np.abs(np.diff(h)), 22.5)
+
+
+def test_limit_rate_centres_a_jump_and_keeps_slow_changes() -> None:
+    from padlc.motion.synth import limit_rate
+    x = np.concatenate([np.zeros(20), np.full(20, 10.0)])
+    y = limit_rate(x, 1.0)
+    assert np.abs(np.diff(y)).max() <= 1.0 + 1e-12
+    assert y[:14].tolist() == [0.0] * 14 and y[26:].tolist() == [10.0] * 14
+    assert y[20] - 5.0 == pytest.approx(0.5)              # centred on the jump
+    slow = np.linspace(0.0, 5.0, 30)
+    assert np.allclose(limit_rate(slow, 1.0), slow)
+
+
+# joins -------------------------------------------------------------------------------------
+
+@needs_cmu
+def test_render_lists_its_joins_and_the_report_measures_each(cmu: tuple) -> None:
+    doc = _doc(_path((0, 0, 0), (150, 0, 0), 0, 239, "walk", 1),
+               _path((150, 0, 0), (150, 0, 0), 240, 299, "jump", 2, repeat=3))
+    m, _ = _render(cmu, doc)
+    assert isinstance(m.joins, tuple) and list(m.joins) == sorted(set(m.joins))
+    assert 240 in m.joins                                # the statement start
+    inside = [j for j in m.joins if 0 < j < 240]
+    assert inside, m.joins                               # clips joined along the walk
+    rep = stats.measure(m, doc, "alice")
+    assert rep.joins == m.joins
+    walk = rep.segments[0]
+    assert walk.seams == len(inside)
+    assert walk.seam_frame > 0

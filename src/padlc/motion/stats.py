@@ -4,7 +4,8 @@
 paths, statement by statement (a *segment*: consecutive paths with the same
 ``statement`` parameter and action), and measures the usual artefacts of
 motion-graph synthesis: path deviation, late arrival, foot skating, pops at
-transitions, and walking through obstacles.  :func:`format_report` prints the
+transitions (every statement start and every clip join the synthesiser made)
+and anywhere else, and walking through obstacles.  :func:`format_report` prints the
 result as a table; :meth:`QualityReport.to_dict` gives it as JSON-ready data.
 
 Glossary (as in :mod:`padlc.motion.skeleton`; units are the scene's):
@@ -66,7 +67,9 @@ GROUND_WINDOW = 1.0
 SPEED_WINDOW = 1.0 / 15.0
 #: Default arrival tolerance, as a fraction of the height (``measure(arrive_tol=)``).
 ARRIVE_TOL = 0.05
-#: Frames either side of a segment's first frame searched for a pop (seam_jump).
+#: Frames either side of each transition (a segment's first frame, a clip join)
+#: searched for a pop (seam_jump); also half the window of the root's steady
+#: travel in joint_jumps.
 SEAM_FRAMES = 2
 #: Percentile of the source clips' frame steps reported as clip_step_p99.
 CLIP_STEP_PERCENTILE = 99.0
@@ -87,8 +90,12 @@ class SegmentStats:
     deviation_max: float
     arrival_error: int         # frames late at the end point (0: on time or early)
     foot_skate: float          # units/s, mean foot speed over contact frames
-    seam_jump: float           # units, largest joint step near the segment start
+    seam_jump: float           # units, largest joint step near any transition in it
     obstacle_frames: int       # frames whose footprint overlaps a blocked cell; -1: no grid
+    seam_frame: int = -1       # the frame that step lands on; -1: no transition
+    seams: int = 0             # transitions measured (its start unless frame 0, clip joins)
+    pop: float = 0.0           # units, largest joint jump beyond the root's travel, any step
+    pop_frame: int = -1        # the frame that jump lands on; -1: no step
 
     def to_dict(self) -> dict[str, Any]:
         return {"statement": self.statement, "action": self.action,
@@ -96,7 +103,9 @@ class SegmentStats:
                 "moving": self.moving, "deviation_mean": _num(self.deviation_mean),
                 "deviation_max": _num(self.deviation_max),
                 "arrival_error": self.arrival_error, "foot_skate": _num(self.foot_skate),
-                "seam_jump": _num(self.seam_jump), "obstacle_frames": self.obstacle_frames}
+                "seam_jump": _num(self.seam_jump), "seam_frame": self.seam_frame,
+                "seams": self.seams, "pop": _num(self.pop), "pop_frame": self.pop_frame,
+                "obstacle_frames": self.obstacle_frames}
 
 
 @dataclass(frozen=True)
@@ -110,12 +119,18 @@ class QualityReport:
     segments: tuple[SegmentStats, ...]
     foot_skate: float          # units/s over the whole animation
     clip_step_p99: float       # units; nan without reference clips
+    pop: float = 0.0           # units, largest joint_jumps value of the whole animation
+    pop_frame: int = -1        # the frame it lands on; -1: fewer than 2 frames
+    clip_pop_p99: float = math.nan     # the same measure on the reference clips (p99)
+    joins: tuple[int, ...] | None = None   # the synthesiser's transition frames; None: unknown
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready data: floats rounded to 1e-6, nan and infinities as ``None``."""
         return {"subject": self.subject, "height": _num(self.height), "fps": _num(self.fps),
                 "frames": self.frames, "foot_skate": _num(self.foot_skate),
-                "clip_step_p99": _num(self.clip_step_p99),
+                "clip_step_p99": _num(self.clip_step_p99), "pop": _num(self.pop),
+                "pop_frame": self.pop_frame, "clip_pop_p99": _num(self.clip_pop_p99),
+                "joins": None if self.joins is None else list(self.joins),
                 "segments": [s.to_dict() for s in self.segments]}
 
 
@@ -244,6 +259,35 @@ def frame_steps(positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
 
 
+def joint_jumps(positions: np.ndarray, cuts: Sequence[int] = ()) -> np.ndarray:
+    """``(F - 1,)``: the largest 3-D joint displacement of each step beyond what the
+    root's travel explains (units).
+
+    The root's *steady* horizontal travel at step ``k`` is the median (x and z
+    apart) of its horizontal steps over the ``2 * SEAM_FRAMES + 1`` steps
+    centred on ``k``; each joint's step less that travel is its jump.  A body
+    carried along at any speed scores its own limb motion only, while a pop of
+    any joint, the root included (a teleport of one or two frames is outvoted by
+    its neighbours), scores in full.  ``cuts``: steps ``k`` (frame ``k`` to
+    ``k + 1``) where the story itself moves the character (a PADL cut); there
+    the root's own step is taken as its travel, so only the pose change counts.
+    """
+    from scipy.ndimage import median_filter
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f = positions.shape[0]
+    if f < 2 or positions.shape[1] == 0:
+        return np.zeros(max(f - 1, 0))
+    d = np.diff(positions, axis=0)                           # (F - 1, J, 3)
+    travel = np.zeros((f - 1, 3))
+    travel[:, [0, 2]] = median_filter(d[:, 0][:, [0, 2]], size=(2 * SEAM_FRAMES + 1, 1),
+                                      mode="nearest")
+    for k in cuts:
+        if 0 <= k < f - 1:
+            travel[k, [0, 2]] = d[k, 0, [0, 2]]
+    return np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
+
+
 def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarray:
     """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
     f = positions.shape[0]
@@ -264,13 +308,26 @@ def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.nda
     Pass clips without their T-pose lead-in (CMU: drop the first 5 frames): its
     steps are far above anything in a take and move the 99th percentile.
     """
-    out = [np.zeros(0)]
+    return _clip_measures(reference, height, fps)[0]
+
+
+def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+    """:func:`joint_jumps` of the clips ``reference``, scaled and resampled as
+    :func:`clip_steps` does; concatenated."""
+    return _clip_measures(reference, height, fps)[1]
+
+
+def _clip_measures(reference: Sequence[Motion], height: float, fps: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip)."""
+    steps, jumps = [np.zeros(0)], [np.zeros(0)]
     for clip in reference:
         h = standing_height(clip.skeleton)   # the renderer's scaling reference
         scale = height / h if h > 0 else 1.0
         pos = _resample(clip.positions() * scale, clip.fps, fps)
-        out.append(frame_steps(pos))
-    return np.concatenate(out)
+        steps.append(frame_steps(pos))
+        jumps.append(joint_jumps(pos))
+    return np.concatenate(steps), np.concatenate(jumps)
 
 
 # geometry ------------------------------------------------------------------------
@@ -347,7 +404,8 @@ def _arrival_error(dist: np.ndarray, end_frame: int, tol: float) -> int:
 
 def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None = None,
             feet: tuple[int, ...] | None = None, reference: Sequence[Motion] | None = None,
-            arrive_tol: float | None = None) -> QualityReport:
+            arrive_tol: float | None = None, joins: Sequence[int] | None = None
+            ) -> QualityReport:
     """Compare ``motion`` (one subject's rendered animation, in scene units, frame
     ``f`` of the BVH = frame ``f`` of ``doc``) with the subject's PCAL paths.
 
@@ -363,10 +421,27 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     end point (0 if it is there by the end frame, also when early; if it never
     gets there, the frames left after the end frame; 0 for stationary
     segments); ``foot_skate`` counts the contact frames inside the
-    segment; ``seam_jump`` is the largest :func:`frame_steps` value over the
-    steps between frames ``start - 2`` and ``start + 2``; ``obstacle_frames``
-    counts the frames whose footprint (a disc of diameter ``body.width`` at the
-    root) overlaps the interior of a blocked cell (cells off the grid are free).
+    segment; ``obstacle_frames`` counts the frames whose footprint (a disc of
+    diameter ``body.width`` at the root) overlaps the interior of a blocked
+    cell (cells off the grid are free).
+
+    Pops.  A *transition* is a segment's first frame (not frame 0: nothing to
+    pop from) and every frame where the synthesiser joined two clips, looped a
+    clip or started a standing pose: ``joins``, by default the motion's own
+    ``joins`` attribute (:func:`padlc.motion.synth.render_subject` sets it; a
+    BVH read from a file has none, and then only the segment starts are
+    transitions).  A join belongs to the last segment starting before it.
+    ``seam_jump`` is the largest :func:`frame_steps` value over the steps
+    between frames ``t - SEAM_FRAMES`` and ``t + SEAM_FRAMES`` of each
+    transition ``t`` of the segment (``seam_frame`` the frame that step lands
+    on, ``seams`` how many transitions); it compares with ``clip_step_p99``.
+    ``pop`` is the largest :func:`joint_jumps` value of the steps landing on the
+    segment's frames, wherever they are (``pop_frame`` that frame); the
+    report's ``pop`` is the largest of the whole animation, gaps included; it
+    compares with ``clip_pop_p99``, the same measure on the reference clips.
+    At a cut (a segment starting away from where the one before ended) the
+    root's own step is the travel the story asks for, not a pop: only the
+    pose change counts, in both measures.
     """
     subj = _find_subject(doc, subject)
     fps = float(doc.fps)
@@ -387,37 +462,76 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     root = pos[:, 0, :][:, [0, 2]] if motion.skeleton.size else np.zeros((n, 2))   # (F, 2)
     speed = foot_speeds(pos, feet, fps)                        # (F, K)
     contact = contacts(pos, feet, fps, height)                 # (F, K)
-    jumps = frame_steps(pos)                                   # (F - 1,)
+    groups = _segments(doc.paths_of(subj.id))
+    cuts = _cut_steps(groups, n)
+    jumps = joint_jumps(pos, cuts)                             # (F - 1,)
+    steps = frame_steps(pos)                                   # (F - 1,)
+    steps[cuts] = jumps[cuts]
+    if joins is None:
+        joins = getattr(motion, "joins", None)
+    known = None if joins is None else tuple(sorted({int(j) for j in joins if 0 < j < n}))
+    starts = [g[0].start_frame for g in groups]
     blocked = (_blocked_frames(grid, root, subj.body.width / 2) if grid is not None
                else None)                                      # (F,)
     segments = []
-    for group in _segments(doc.paths_of(subj.id)):
+    for gi, group in enumerate(groups):
         s0, s1 = group[0].start_frame, group[-1].end_frame
+        until = starts[gi + 1] if gi + 1 < len(groups) else n
+        marks = sorted(({s0} if s0 > 0 else set())
+                       | {j for j in (known or ()) if s0 < j < until})
+        seam_val, seam_at = 0.0, -1
+        for t in marks:
+            lo, hi = max(t - SEAM_FRAMES, 0), min(t + SEAM_FRAMES, n - 1)
+            if hi > lo:
+                k = lo + int(np.argmax(steps[lo:hi]))
+                if steps[k] > seam_val or seam_at < 0:
+                    seam_val, seam_at = float(steps[k]), k + 1
+        lo, hi = max(s0 - 1, 0), min(s1, n - 1)                # steps landing on s0..s1
+        if hi > lo:
+            k = lo + int(np.argmax(jumps[lo:hi]))
+            pop_val, pop_at = float(jumps[k]), k + 1
+        else:
+            pop_val, pop_at = 0.0, -1
         a = np.array([p.start for p in group])[:, [0, 2]]
         b = np.array([p.end for p in group])[:, [0, 2]]
         dev = _polyline_distance(root[s0:s1 + 1], a, b)
         moving = any(p.start != p.end for p in group)
         arrival = (_arrival_error(np.linalg.norm(root - b[-1], axis=1), s1, tol)
                    if moving else 0)
-        # the first frame of the animation is no transition: nothing to pop from
-        seam = jumps[max(s0 - SEAM_FRAMES, 0):max(s0 + SEAM_FRAMES, 0)] if s0 > 0 \
-            else jumps[:0]
         segments.append(SegmentStats(
             statement=_statement(group[0]), action=group[0].action,
             start_frame=s0, end_frame=s1, moving=moving,
             deviation_mean=float(dev.mean()), deviation_max=float(dev.max()),
             arrival_error=arrival,
             foot_skate=_skate(speed[s0:s1 + 1], contact[s0:s1 + 1]),
-            seam_jump=float(seam.max()) if seam.size else 0.0,
+            seam_jump=seam_val, seam_frame=seam_at, seams=len(marks),
+            pop=pop_val, pop_frame=pop_at,
             obstacle_frames=int(blocked[s0:s1 + 1].sum()) if blocked is not None else -1))
+    p99 = pop99 = math.nan
     if reference:
-        steps = clip_steps(reference, height, fps)
-        p99 = float(np.percentile(steps, CLIP_STEP_PERCENTILE)) if steps.size else math.nan
-    else:
-        p99 = math.nan
+        ref_steps, ref_jumps = _clip_measures(reference, height, fps)
+        if ref_steps.size:
+            p99 = float(np.percentile(ref_steps, CLIP_STEP_PERCENTILE))
+        if ref_jumps.size:
+            pop99 = float(np.percentile(ref_jumps, CLIP_STEP_PERCENTILE))
+    top = int(np.argmax(jumps)) if jumps.size else -1
     return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
                          segments=tuple(segments), foot_skate=_skate(speed, contact),
-                         clip_step_p99=p99)
+                         clip_step_p99=p99, pop=float(jumps[top]) if top >= 0 else 0.0,
+                         pop_frame=top + 1 if top >= 0 else -1, clip_pop_p99=pop99,
+                         joins=known)
+
+
+def _cut_steps(groups: Sequence[Sequence[Path]], frames: int) -> list[int]:
+    """Steps ``k`` (frame ``k`` to ``k + 1``) into a segment that starts away from
+    where the segment before it ended (x, z): the story's own cuts."""
+    out = []
+    for prev, group in zip(groups, groups[1:], strict=False):
+        k = group[0].start_frame - 1
+        a, b = prev[-1].end, group[0].start
+        if 0 <= k < frames - 1 and math.hypot(a[0] - b[0], a[2] - b[2]) > 1e-6:
+            out.append(k)
+    return out
 
 
 def _find_subject(doc: Document, key: str | int) -> Subject:
@@ -437,7 +551,7 @@ def _find_subject(doc: Document, key: str | int) -> Subject:
 # text -------------------------------------------------------------------------------
 
 _COLUMNS = ("stmt", "action", "frames", "moving", "dev mean", "dev max", "late",
-            "skate/s", "seam", "obstacle")
+            "skate/s", "seam", "obstacle", "pop", "at")
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -458,11 +572,13 @@ def format_report(reports: Sequence[QualityReport]) -> str:
         rel = r.foot_skate / r.height if r.height > 0 else math.nan
         out.append(f"{r.subject}: {r.frames} frames at {r.fps:g} fps, height {r.height:g}; "
                    f"foot skate {_fmt(r.foot_skate)} units/s ({_fmt(rel, 4)} heights/s); "
-                   f"clip step p99 {_fmt(r.clip_step_p99)}")
+                   f"clip step p99 {_fmt(r.clip_step_p99)}; largest pop {_fmt(r.pop)} at "
+                   f"frame {r.pop_frame} (clips' p99 {_fmt(r.clip_pop_p99)})")
         rows = [[str(s.statement), s.action, f"{s.start_frame}-{s.end_frame}",
                  "yes" if s.moving else "no", _fmt(s.deviation_mean), _fmt(s.deviation_max),
                  str(s.arrival_error), _fmt(s.foot_skate), _fmt(s.seam_jump),
-                 "-" if s.obstacle_frames < 0 else str(s.obstacle_frames)]
+                 "-" if s.obstacle_frames < 0 else str(s.obstacle_frames), _fmt(s.pop),
+                 "-" if s.pop_frame < 0 else str(s.pop_frame)]
                 for s in r.segments]
         widths = [max([len(c)] + [len(row[i]) for row in rows]) for i, c in enumerate(_COLUMNS)]
         out.append(_row(_COLUMNS, widths))

@@ -17,11 +17,34 @@ rounded into turns instead of snapped.  Because the source plays exactly as
 far as the root moves, the stride matches the travel and the feet do not
 skate on straight runs.  Each path therefore ends on its end frame.
 
+The tangent is smoothed over the subject's whole walk, not one statement's
+polyline: consecutive moving statements that continue one another (the next
+starts on the frame after, where the last one ended) form a *chain*, and the
+heading at arc length s is the mean direction of the chain's legs over
+``[s - r, s + r]`` (``r = turn_radius * height``), so a corner between two
+statements is rounded exactly as one inside a statement.  The mean is taken
+of the legs' unwrapped angles, not of their vectors, so a path that doubles
+back turns through 180 degrees (to the side of the shorter turn) instead of
+flipping where its vectors cancel.  Then the heading of the whole timeline is
+held to ``max_turn_rate`` degrees per second: where it would change faster (a
+sharp corner at speed, a walk starting off in a new direction after standing,
+waving or a gap), the turn is spread over more frames, centred on the
+corner, so the body turns in place or through the corner instead of popping.
+In-place actions keep their own turning (a spin stays a spin); only the
+change of direction between them and what comes before or after is spread.
+The body turns about the point of the path it stands on, so the root stays
+as close to the path as before.
+
 A *stationary* segment plays its action in place ``repeat`` times, time-scaled
 to its frames; frames without a statement (and actions the database lacks)
 hold a standing pose.  Where segments meet, the difference between the last
 pose and the new one is decayed over ``blend_seconds`` (an ease-out weight
 on a slerp of every joint rotation, and on the root height), never a pop.
+
+Every frame where the output switches from one source to another (a clip
+join inside a statement, an in-place clip looping, an early arrival standing,
+a statement or a gap starting) is listed in the result's ``joins``
+(:class:`SynthMotion`), for the quality report to look for pops there.
 
 Glossary: ``tau`` float source frame index; ``s (T,)`` arc length wanted per
 output frame; headings are radians about +Y (0 = facing +Z).
@@ -38,7 +61,7 @@ from ..errors import Diagnostic, warning
 from ..pcal import Document, Path
 from .database import ClipDatabase, MotionError, facing, standing_pose
 from .graph import MotionGraph
-from .skeleton import Motion, qmul, qrot, qslerp, qyaw
+from .skeleton import Motion, qmul, qslerp, qyaw
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,6 +75,18 @@ class SynthConfig:
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
+    max_turn_rate: float = 150.0        # degrees per second the body's heading may turn
+                                        # (5 a frame at 30 fps); 0: no limit
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SynthMotion(Motion):
+    """A rendered :class:`Motion` that knows where the synthesiser switched source:
+    ``joins`` are the frames ``t`` (ascending) for which the step ``t - 1 -> t``
+    crosses a clip join, a loop of an in-place clip, the start of a standing
+    pose, or the start of a statement or a gap."""
+
+    joins: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -120,6 +155,83 @@ def _ease(n: int) -> np.ndarray:
     return 2 * p ** 3 - 3 * p ** 2 + 1
 
 
+def _wrap(a: np.ndarray | float) -> np.ndarray:
+    """Angles in [-pi, pi)."""
+    return (np.asarray(a, dtype=np.float64) + math.pi) % (2 * math.pi) - math.pi
+
+
+def path_heading(xz: np.ndarray, s: np.ndarray, r: float) -> np.ndarray:
+    """``(n,)`` heading (radians, unwrapped) of the polyline ``xz (m, 2)`` at arc
+    lengths ``s (n,)``: the mean of its legs' directions over ``[s - r, s + r]``.
+
+    The legs' angles are unwrapped along the polyline (each corner the shorter
+    turn; a reversal turns by +-180 degrees) and averaged weighted by arc
+    length, the first and last leg extended beyond the ends; zero-length legs
+    count for nothing.  A corner of angle a is thus rounded into a turn at a
+    steady a / (2 r) radians per unit of arc length.
+    """
+    s = np.asarray(s, dtype=np.float64)
+    d = np.diff(np.asarray(xz, dtype=np.float64), axis=0)
+    length = np.linalg.norm(d, axis=1)
+    keep = length > 1e-9
+    if not keep.any():
+        return np.zeros(len(s))
+    theta = np.zeros(len(length))
+    theta[keep] = np.unwrap(np.arctan2(d[keep, 0], d[keep, 1]))
+    first, last = theta[keep][0], theta[keep][-1]
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    area = np.concatenate([[0.0], np.cumsum(theta * length)])
+
+    def integral(x: np.ndarray) -> np.ndarray:
+        return (np.interp(x, cum, area) + np.minimum(x, 0.0) * first
+                + np.maximum(x - cum[-1], 0.0) * last)
+
+    r = max(float(r), 1e-6)
+    return (integral(s + r) - integral(s - r)) / (2 * r)
+
+
+def _rate_pass(x: np.ndarray, rate: float, backward: bool) -> np.ndarray:
+    out = x.copy()
+    idx = range(len(x) - 2, -1, -1) if backward else range(1, len(x))
+    step = 1 if backward else -1
+    for i in idx:
+        prev = out[i + step]
+        out[i] = prev + min(max(x[i] - prev, -rate), rate)
+    return out
+
+
+def limit_rate(x: np.ndarray, rate: float) -> np.ndarray:
+    """``x (n,)`` held to changes of at most ``rate`` per sample, centred in time.
+
+    A forward and a backward rate-limited pass are averaged (the result changes
+    no faster than the rate, and is ``x`` itself where ``x`` changes no faster,
+    away from where it does); done at
+    twice the rate and again at the rate, an isolated jump of size a becomes a
+    ramp at the full rate over a / rate samples centred on the jump, while a
+    sustained faster change is held to the rate.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) < 2 or not rate > 0 or not math.isfinite(rate):
+        return x.copy()
+    for r in (2 * rate, rate):
+        x = 0.5 * (_rate_pass(x, r, False) + _rate_pass(x, r, True))
+    return x
+
+
+@dataclass(slots=True, eq=False)
+class _Piece:
+    """One segment's synthesised frames and what the timeline needs to know."""
+
+    trans: np.ndarray           # (n, J, 3)
+    rot: np.ndarray             # (n, J, 4)
+    head: np.ndarray            # (n,) the heading the frames were given
+    last_clip: int | None
+    pivot: np.ndarray           # (n, 2) the point the body turns about (on the path)
+    steer: bool                 # the heading follows the path (False: in place)
+    joins: list[int]            # frames of the piece (offsets) that start a new source
+    tempo: float = 1.0          # how much faster than their own pace the clips play
+
+
 @dataclass(slots=True)
 class _Source:
     """A joined clip sequence at the clips' frame rate."""
@@ -130,6 +242,7 @@ class _Source:
     path: np.ndarray            # (N, 2) smoothed root xz
     dist: np.ndarray            # (N,) arc length of `path`
     last_clip: int
+    starts: tuple[int, ...] = ()    # source frames where clips 2, 3, ... begin
 
 
 class Synthesiser:
@@ -212,7 +325,8 @@ class Synthesiser:
         head = _smooth(np.unwrap(head), win // 2)
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         dist = np.concatenate([[0.0], np.cumsum(seg)])
-        return _Source(trans, rot, head, path, dist, clips[-1])
+        starts = tuple(int(v) for v in np.cumsum([len(x) for x in ts])[:-1])
+        return _Source(trans, rot, head, path, dist, clips[-1], starts)
 
     # sampling ----------------------------------------------------------------------
     @staticmethod
@@ -229,8 +343,11 @@ class Synthesiser:
         return trans, rot, head, path
 
     # segments ------------------------------------------------------------------------
-    def moving(self, seg: Segment, action: str, prev: int | None, height: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    def moving(self, seg: Segment, action: str, prev: int | None, height: float,
+               chain: tuple[np.ndarray, float] | None = None) -> _Piece:
+        """Walk ``seg`` with clips of ``action``.  ``chain``: the x, z polyline of
+        the chain of statements ``seg`` belongs to and the arc length at which
+        ``seg`` starts on it (default: its own polyline), for the heading."""
         pts = seg.points
         seglen = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seglen)])
@@ -266,10 +383,8 @@ class Synthesiser:
         q = np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1]),
                       np.interp(s, cum, pts[:, 2])], -1)
         r = self.cfg.turn_radius * height
-        ahead = np.stack([np.interp(s + r, cum, pts[:, 0]), np.interp(s + r, cum, pts[:, 2])], -1)
-        behind = np.stack([np.interp(s - r, cum, pts[:, 0]), np.interp(s - r, cum, pts[:, 2])], -1)
-        v = ahead - behind
-        h_path = np.unwrap(np.arctan2(v[:, 0], v[:, 1]))
+        cxz, off = chain if chain is not None else (pts[:, [0, 2]], 0.0)
+        h_path = path_heading(cxz, s + off, r)
         sway = _rot2(-head_src, trans[:, 0, [0, 2]] - spath)
         out_t = trans.copy()
         out_t[:, 0, [0, 2]] = q[:, [0, 2]] + _rot2(h_path, sway)
@@ -290,7 +405,14 @@ class Synthesiser:
             h_path[walk_n:] = h_path[walk_n - 1]
             _blend_seam(out_t, out_r, walk_n, max(int(round(self.cfg.blend_seconds * self.fps)),
                                                   1))
-        return out_t, out_r, h_path, src.last_clip
+        # the output frames whose step crosses into a new clip of the joined source
+        joins = [int(np.searchsorted(tau, j, side="left")) for j in src.starts]
+        joins = [t for t in joins if 0 < t < walk_n]
+        if walk_n < n:
+            joins.append(walk_n)
+        tempo = speed / pace if pace > 0 and walk_n == n else 1.0
+        return _Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
+                      tempo)
 
     def _clip_length(self, i: int) -> float:
         c = self.db.clips[i]
@@ -300,9 +422,10 @@ class Synthesiser:
         return float(np.linalg.norm(np.diff(sm, axis=0), axis=1).sum())
 
     def stationary(self, seg: Segment, action: str | None, prev: int | None, heading: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int | None]:
+                   ) -> _Piece:
         n = seg.end_frame - seg.start_frame + 1
         point = seg.points[0]
+        pivot = np.repeat(point[None, [0, 2]], n, 0)
         if action is None:
             t, r = self.stand
             trans = np.repeat(t[None], n, 0)
@@ -311,7 +434,7 @@ class Synthesiser:
             trans[:, 0, 1] += point[1]
             rot = np.repeat(r[None], n, 0)
             rot[:, 0] = qmul(qyaw(heading - _stand_head(self))[None], rot[:, 0])
-            return trans, rot, np.full(n, heading), prev
+            return _Piece(trans, rot, np.full(n, heading), prev, pivot, False, [])
         i = self._pick(action, prev, None)
         t, r, h = self._clip(i)
         m = len(t)
@@ -340,7 +463,7 @@ class Synthesiser:
         trans[:, 0, 1] += point[1]
         rot[:, 0] = qmul(qyaw(turn)[None], rot[:, 0])
         hh = np.interp(tau, np.arange(m), np.unwrap(h)) + turn
-        return trans, rot, hh, i
+        return _Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate)
 
 
 def _conj(q: np.ndarray) -> np.ndarray:
@@ -370,8 +493,11 @@ def _blend_seam(trans: np.ndarray, rot: np.ndarray, t0: int, n: int) -> None:
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
-                   config: SynthConfig | None = None) -> tuple[Motion, list[Diagnostic]]:
-    """The animation of one subject, at the document's fps, skeleton scaled to its height."""
+                   config: SynthConfig | None = None) -> tuple[SynthMotion, list[Diagnostic]]:
+    """The animation of one subject, at the document's fps, skeleton scaled to its height.
+
+    The motion is a :class:`SynthMotion`: its ``joins`` list every frame where a
+    new source starts (see the module notes)."""
     cfg = config or SynthConfig()
     subj = doc.subject(subject)
     height = subj.body.height
@@ -383,12 +509,18 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     trans = np.zeros((total, jn, 3))
     rot = np.zeros((total, jn, 4))
     filled = np.zeros(total, bool)
+    head = np.zeros(total)                  # the heading each frame was given
+    pivot = np.zeros((total, 2))            # the point each frame turns about
+    steer = np.zeros(total, bool)           # frames whose heading follows the path
+    joins: set[int] = set()
     segs = segments_of(doc.paths_of(subj.id))
+    chains = _chains(segs)
     heading = 0.0
     prev: int | None = None
     nb = max(int(round(cfg.blend_seconds * doc.fps)), 1)
     starts = []
-    for seg in segs:
+    tempo = 1.0
+    for seg, chain in zip(segs, chains, strict=True):
         action = db.resolve(seg.action)
         if action is None and seg.action not in synth._warned:
             synth._warned.add(seg.action)
@@ -402,13 +534,17 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
                 if action is None:
                     raise MotionError.in_file(db.folder, None, f"no clips to move '{subj.name}' "
                                               f"along a '{seg.action}' path (nor walk clips)")
-            t, r, h, prev = synth.moving(seg, action, prev, height)
+            piece = synth.moving(seg, action, prev, height, chain)
         else:
-            t, r, h, prev = synth.stationary(seg, action, prev, heading)
+            piece = synth.stationary(seg, action, prev, heading)
+        prev = piece.last_clip
         a, b = seg.start_frame, seg.end_frame + 1
-        trans[a:b], rot[a:b] = t, r
+        trans[a:b], rot[a:b] = piece.trans, piece.rot
+        head[a:b], pivot[a:b], steer[a:b] = piece.head, piece.pivot, piece.steer
+        joins.update(a + j for j in piece.joins)
         filled[a:b] = True
-        heading = float(h[-1])
+        heading = float(piece.head[-1])
+        tempo = max(tempo, piece.tempo)
         starts.append(a)
     if not segs and total:
         # a subject with no paths at all: it stands at the origin the whole time
@@ -420,14 +556,103 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         rot[:] = sr[None]
         filled[:] = True
     # frames without a statement: stand where the subject is
-    _fill_gaps(synth, trans, rot, filled, segs, starts)
-    for t0 in sorted(set(starts) | set(_gap_starts(filled))):
+    gaps = _gap_starts(filled)
+    _fill_gaps(synth, trans, rot, filled, segs, head, pivot)
+    seams = sorted(set(starts) | set(gaps))
+    if segs and cfg.max_turn_rate > 0:
+        _turn_smoothly(trans, rot, head, pivot, steer, seams, _cuts(segs),
+                       math.radians(cfg.max_turn_rate) / doc.fps, nb)
+    for t0 in seams:
         _blend_seam(trans, rot, t0, nb)
+    joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
     if cfg.lock_feet:
         from .footlock import lock_feet
-        out = lock_feet(out, height)
-    return out, synth.warnings
+        # A gait played faster than its clips swings its feet in fewer frames:
+        # blending into and out of a pin over the clips' own 0.15 s would eat
+        # into the swing and let the foot go in one frame (a pop).  The blend
+        # follows the fastest tempo of the subject's statements.
+        lock_blend = max(int(round(LOCK_BLEND_SECONDS * doc.fps / max(tempo, 1.0))), 2)
+        out = lock_feet(out, height, blend=lock_blend)
+    marks = tuple(sorted(t for t in joins if 0 < t < total))
+    return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks), synth.warnings
+
+
+def _continues(a: Segment, b: Segment) -> bool:
+    """``b`` starts where ``a`` ended (x, z)."""
+    return bool(np.hypot(*(b.points[0, [0, 2]] - a.points[-1, [0, 2]])) <= 1e-6)
+
+
+def _cuts(segs: list[Segment]) -> list[int]:
+    """Start frames of the segments that start away from where the one before ended."""
+    return [b.start_frame for a, b in zip(segs, segs[1:], strict=False) if not _continues(a, b)]
+
+
+def _chains(segs: list[Segment]) -> list[tuple[np.ndarray, float] | None]:
+    """For each moving segment, the x, z polyline of its chain (the consecutive
+    moving segments, each starting on the frame after the one before and where
+    it ended) and the arc length at which the segment starts on it; None for
+    the others."""
+    out: list[tuple[np.ndarray, float] | None] = [None] * len(segs)
+    i = 0
+    while i < len(segs):
+        if not segs[i].moving:
+            i += 1
+            continue
+        j = i + 1
+        while j < len(segs) and segs[j].moving \
+                and segs[j].start_frame == segs[j - 1].end_frame + 1 \
+                and _continues(segs[j - 1], segs[j]):
+            j += 1
+        parts = [segs[i].points[:, [0, 2]]] + [segs[k].points[1:, [0, 2]] for k in range(i + 1, j)]
+        xz = np.concatenate(parts)
+        off = 0.0
+        for k in range(i, j):
+            out[k] = (xz, off)
+            off += float(np.linalg.norm(np.diff(segs[k].points[:, [0, 2]], axis=0), axis=1).sum())
+        i = j
+    return out
+
+
+def _turn_smoothly(trans: np.ndarray, rot: np.ndarray, head: np.ndarray, pivot: np.ndarray,
+                   steer: np.ndarray, seams: list[int], cuts: list[int], rate: float,
+                   smooth: int) -> None:
+    """Hold the timeline's heading to ``rate`` radians per frame (in place).
+
+    The *steered* heading follows ``head`` on moving frames and across each seam
+    (by the shorter turn) and holds still over in-place frames, whose own
+    turning (a spin) is theirs to keep.  It is rate-limited (:func:`limit_rate`)
+    and eased over ``smooth`` frames between cuts, and each frame turned by the
+    difference about its ``pivot``.
+    """
+    n = len(head)
+    if n < 2:
+        return
+    seam = np.zeros(n, bool)
+    seam[[t for t in seams if 0 < t < n]] = True
+    d = np.diff(head)
+    inc = np.where(seam[1:], _wrap(d), np.where(steer[1:], d, 0.0))
+    want = head[0] + np.concatenate([[0.0], np.cumsum(inc)])
+    got = want.copy()
+    bounds = [0] + sorted(t for t in set(cuts) if 0 < t < n) + [n]
+    for a, b in zip(bounds, bounds[1:], strict=False):
+        if b - a > 1:
+            got[a:b] = _smooth(limit_rate(want[a:b], rate), smooth)
+    turn = got - want
+    idx = np.nonzero(np.abs(turn) > 1e-12)[0]
+    if len(idx) == 0:
+        return
+    c = turn[idx]
+    rot[idx, 0] = qmul(qyaw(c), rot[idx, 0])
+    rel = trans[idx, 0][:, [0, 2]] - pivot[idx]
+    xz = pivot[idx] + _rot2(c, rel)
+    trans[idx, 0, 0] = xz[:, 0]
+    trans[idx, 0, 2] = xz[:, 1]
+
+
+#: Seconds of foot locking's blend in and out of a pin at the clips' own pace
+#: (lock_feet's default); a gait played faster gets a shorter blend.
+LOCK_BLEND_SECONDS = 0.15
 
 
 def _gap_starts(filled: np.ndarray) -> list[int]:
@@ -435,7 +660,10 @@ def _gap_starts(filled: np.ndarray) -> list[int]:
 
 
 def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: np.ndarray,
-               segs: list[Segment], starts: list[int]) -> None:
+               segs: list[Segment], head: np.ndarray, pivot: np.ndarray) -> None:
+    """Frames without a statement stand where the subject is (the end of the
+    segment before, else the start of the one after), facing the way it was
+    given there; ``head`` and ``pivot`` are filled in for them."""
     total = len(filled)
     if filled.all() or not segs:
         return
@@ -452,8 +680,7 @@ def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: n
         # where: the end of the segment before, else the start of the one after
         ref = i - 1 if i > 0 else j
         x, z = trans[ref, 0, 0], trans[ref, 0, 2]
-        hv = qrot(rot[ref, 0], np.array([0.0, 0.0, 1.0]))
-        heading = math.atan2(hv[0], hv[2])
+        heading = float(head[ref])
         ground = _ground_of(segs, ref)
         t = np.repeat(stand_t[None], j - i, 0)
         t[:, 0, 0] = x
@@ -462,6 +689,8 @@ def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: n
         r = np.repeat(stand_r[None], j - i, 0)
         r[:, 0] = qmul(qyaw(heading - h0)[None], r[:, 0])
         trans[i:j], rot[i:j] = t, r
+        head[i:j] = heading
+        pivot[i:j] = (x, z)
         i = j
 
 
