@@ -245,7 +245,7 @@ class Gait:
 
 
 WALK = Gait(0.8, 1.9, 0.62, 0.06, 0.012, 0.04, 0.35, 0.25)
-RUN = Gait(2.2, 2.9, 0.38, 0.12, 0.025, 0.16, 0.8, 1.35, True)
+RUN = Gait(2.2, 2.9, 0.34, 0.12, 0.025, 0.16, 0.8, 1.35, True)
 
 
 def _still(n: int, value: float = 0.0) -> np.ndarray:
@@ -291,8 +291,9 @@ def gait_clip(g: Gait, H: float, fps: float, cycles: int = 2,
         u = (ph - g.stance) / (1 - g.stance)     # swing progress 0..1
         # the foot rises before it travels and lands before it stops travelling
         # down: near the ground it moves vertically, as at toe-off and heel strike
+        hold = 0.0 if g.flight else 0.18        # a runner's foot leaves at once
         z_swing = v * ((k + g.stance / 2 - off) * period) + stride * _smoothstep(
-            (u - 0.18) / 0.64)
+            (u - hold) / (1 - 2 * hold))
         z = np.where(in_stance, z_plant, z_swing)
         y = p.ankle * H + np.where(in_stance, 0.0, g.lift * H * np.sin(math.pi * np.clip(u, 0, 1)))
         pose.feet[side] = np.stack([np.full_like(t, sx * p.hip_width * H * 0.9), y, z], 1)
