@@ -369,3 +369,25 @@ def test_render_lists_its_joins_and_the_report_measures_each(cmu: tuple) -> None
     walk = rep.segments[0]
     assert walk.seams == len(inside)
     assert walk.seam_frame > 0
+
+
+def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: Path) -> None:
+    """A walk/ folder holding a standing clip: the path cannot be covered by
+    travel, so the renderer stops joining clips early and says why."""
+    from padlc import pcal
+    from padlc.motion.database import load_database
+    from padlc.motion.graph import build_graph
+    from padlc.motion.library import write_library
+    from padlc.motion.render import render
+
+    lib = tmp_path / "lib"
+    write_library(lib, 30.0, 30.0)
+    db_dir = tmp_path / "db" / "walk"
+    db_dir.mkdir(parents=True)
+    (db_dir / "idle.bvh").write_bytes((lib / "idle" / "idle.bvh").read_bytes())
+    db = load_database(tmp_path / "db", cache=False)
+    doc = pcal.loads("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
+                     "path 1: (0, 0, 0), (40, 0, 0), 0, 180, walk.\n")
+    results, warns = render(doc, db, build_graph(db, 10, "paper"))
+    assert results[0][1].frames == 181
+    assert any("hardly travel" in w.message for w in warns)

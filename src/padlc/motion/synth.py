@@ -358,11 +358,21 @@ class Synthesiser:
         speed = total / seconds
         clips = [self._pick(action, prev, speed)]
         covered = self._clip_length(clips[0])
-        guard = 0
-        while covered < self.cfg.cover * total + height and guard < 10_000:
+        # Clips that barely travel (a mislabelled idle in walk/) would need
+        # thousands of clips to cover the path: never join more source frames
+        # than a few times the statement's own; the time warp stretches them.
+        budget = 4 * len(frames) + 2 * self.db.fps
+        used = self.db.clips[clips[0]].frames
+        while covered < self.cfg.cover * total + height and used < budget:
             clips.append(self._pick(action, clips[-1], speed))
             covered += self._clip_length(clips[-1])
-            guard += 1
+            used += self.db.clips[clips[-1]].frames
+        if covered < 0.5 * total and not any("hardly travel" in w.message
+                                             for w in self.warnings):
+            self.warnings.append(warning(
+                f"the '{action}' clips hardly travel ({covered:.1f} units for a "
+                f"{total:.1f}-unit path): the character slides along it",
+                hint="put travelling clips in that action's folder"))
         # Too slow for the gait (a walk asked to creep): walk at no less than
         # `min_rate` of the clips' own pace, arrive early and stand until the end
         # frame, instead of playing the gait in slow motion (which slides the feet).
