@@ -1,5 +1,6 @@
 """``padlc batch``: failures recorded per story, identical results on every
-executor, resumable reruns, lost workers, kills while writing, early errors.
+executor, resumable reruns, lost workers, kills while writing, early errors,
+SIGINT and SIGTERM.
 
 Most stories here are generated: a character walking back and forth with no
 scene, so that compiling them needs nothing but the planner.  The size of a
@@ -85,6 +86,10 @@ def long_pcal(minutes: float = 10, fps: int = 30) -> str:
 SYNTAX_ERROR = f"fps 30.\n{CHARACTER}\nwalk, a, 0-60, (0, 0, 0) target: (20, 0, 0).\n"
 UNKNOWN_OBJECT = (f'scene "square.toml".\nfps 30.\n{CHARACTER}\n'
                   "walk, a, 0-60, behind_of(nothing) close, target: (20, 0, 0).\n")
+# a warning (line 4) before the error (line 5)
+WARNING_THEN_ERROR = (f'scene "square.toml".\nfps 30.\n{CHARACTER}\n'
+                      "walk, carol, 0-60, (0, 0, 0), target: (20, 0, 20).\n"
+                      "walk, a, 0-60, behind_of(houseZ) close, target: (20, 0, 20).\n")
 
 
 def write(folder: Path, stories: dict[str, str]) -> list[str]:
@@ -223,6 +228,22 @@ def test_failed_stories_are_recorded_with_the_cli_message(tmp_path: Path) -> Non
     assert s2["bad"]["error"] == s["bad"]["error"]
 
 
+def test_the_table_gives_the_first_error_not_a_warning(tmp_path: Path) -> None:
+    folder = tmp_path / "stories"
+    folder.mkdir()
+    shutil.copy(EXAMPLES / "square.toml", folder)
+    [story] = write(folder, {"mixed": WARNING_THEN_ERROR})
+    r = invoke("batch", story, "-o", str(tmp_path / "out"), "--workers", "0")
+    assert r.exit_code == 1
+    error = summary(tmp_path / "out")["mixed"]["error"]
+    # summary.json keeps the whole message, the warning first, as `padlc check` prints it
+    assert error + "\n" == invoke("check", story).stderr
+    assert error.index("warning: character 'carol'") < error.index("error: unknown object")
+    [line] = [x for x in r.stdout.splitlines() if x.startswith("  failed")]
+    assert line == f"  failed  {story}: {story}:5:26: error: unknown object 'houseZ'"
+    assert batch.first_error("internal error:\nTraceback ...") == "internal error:"
+
+
 # 2. the same results everywhere -----------------------------------------------------
 
 def _story_bytes(out_dir: Path) -> dict[str, bytes]:
@@ -351,10 +372,16 @@ def _check_after_kill(results: list[JobResult], jobs: list[Job], victims: set[st
             assert r.attempts == 2
 
 
-@fork_warning
-def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
-    stories = write(tmp_path / "stories", KILL_JOBS)
-    jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)
+def _pool_workers(before: set[int]) -> list[int]:
+    return [pid for pid, cmd in children(os.getpid()) if pid not in before
+            and "resource_tracker" not in cmd and "forkserver" not in cmd]
+
+
+def _run_pool_killing_a_worker(jobs: list[Job], also: Any = None
+                               ) -> tuple[list[JobResult], list[JobResult], list[int]]:
+    """``run_pool(jobs, 2)`` with one of its workers SIGKILLed once m1 and m2 are
+    reported, so while it runs slowA or slowB.  ``also(r, killed)`` sees each report.
+    Returns the results, the reports in order and the killed worker (if found)."""
     reported: list[JobResult] = []
     two_done = threading.Event()
     before = {pid for pid, _ in children(os.getpid())}
@@ -362,6 +389,8 @@ def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
 
     def report(r: JobResult) -> None:
         reported.append(r)
+        if also is not None:
+            also(r, bool(killed))
         if {x.name for x in reported} >= {"m1", "m2"}:
             two_done.set()
 
@@ -370,24 +399,58 @@ def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
         if not two_done.wait(60):
             return
         time.sleep(0.5)
-        workers = [pid for pid, cmd in children(os.getpid()) if pid not in before
-                   and "resource_tracker" not in cmd and "forkserver" not in cmd]
+        workers = _pool_workers(before)
         if workers:
             os.kill(workers[0], signal.SIGKILL)
             killed.append(workers[0])
 
     thread = threading.Thread(target=killer, daemon=True)
     thread.start()
-    t0 = time.perf_counter()
     results = batch.run_pool(jobs, 2, report)
     thread.join(5)
     assert killed, "no pool worker found to kill"
+    return results, reported, killed
+
+
+@fork_warning
+def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
+    stories = write(tmp_path / "stories", KILL_JOBS)
+    jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)
+    t0 = time.perf_counter()
+    results, reported, _ = _run_pool_killing_a_worker(jobs)
     assert time.perf_counter() - t0 < 60
     # every job reported exactly once, the finished ones not redone
     assert sorted(r.name for r in reported) == sorted(j.name for j in jobs)
     by_name = {r.name: r for r in results}
     assert by_name["m1"].attempts == by_name["m2"].attempts == 1
     _check_after_kill(results, jobs, {"slowA", "slowB"})
+
+
+@fork_warning
+def test_after_a_lost_worker_only_the_jobs_in_flight_are_retried(tmp_path: Path) -> None:
+    # the jobs queued behind slowA and slowB were not on the lost pool's workers:
+    # they go on at their first attempt, two at a time again
+    queued = {f"n{k}": big_story(15, 30 + k) for k in range(1, 7)}
+    stories = write(tmp_path / "stories", {**KILL_JOBS, **queued})
+    jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)
+    before = {pid for pid, _ in children(os.getpid())}
+    victims = {"slowA", "slowB"}
+    width: dict[str, int] = {}      # workers alive when a job done after the kill is reported
+
+    def also(r: JobResult, killed: bool) -> None:
+        if killed and r.name not in victims:
+            width[r.name] = len(_pool_workers(before))
+
+    results, _, _ = _run_pool_killing_a_worker(jobs, also)
+    by_name = {r.name: r for r in results}
+    assert {n: r.status for n, r in by_name.items()} == dict.fromkeys(by_name, "ok"), \
+        {n: r.error for n, r in by_name.items()}
+    # both were in flight when the pool broke: both retried, neither to blame
+    assert {n: by_name[n].attempts for n in victims} == dict.fromkeys(victims, 2)
+    assert {n: r.attempts for n, r in by_name.items() if n not in victims} == \
+        dict.fromkeys(set(by_name) - victims, 1)
+    assert width.keys() >= {"m3", "m4", "m5", *queued}
+    assert set(width.values()) == {2}, width         # not one at a time
 
 
 @fork_warning
@@ -531,6 +594,39 @@ def test_unwritable_output_folder_fails_before_any_work(tmp_path: Path, case: st
     assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
 
 
+@pytest.mark.parametrize("address", ["garbage", "http://x", "tcp://127.0.0.1:notaport"])
+def test_a_bad_scheduler_address_fails_before_any_work(tmp_path: Path, address: str) -> None:
+    stories = write(tmp_path / "stories", {"big": big_story(1000), "small": small_story(9)})
+    out = tmp_path / "out"
+    r = invoke("batch", *stories, "-o", str(out), "--scheduler", address)
+    assert r.exit_code == 1
+    assert f"invalid Dask scheduler address '{address}'" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "[1/2]" not in r.stderr
+    assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
+
+
+@pytest.mark.parametrize("case", ["missing", "a-file", "no-clips"])
+def test_a_bad_clip_database_fails_before_any_work(tmp_path: Path, case: str) -> None:
+    stories = write(tmp_path / "stories", {"big": big_story(1000), "small": small_story(9)})
+    db = tmp_path / "db"
+    if case == "a-file":
+        db.write_text("x")
+        reason = "the clip database is not a folder"
+    elif case == "no-clips":
+        (db / "walk").mkdir(parents=True)
+        (db / "walk" / "README").write_text("no BVH here")
+        reason = "the clip database has no clips"
+    else:
+        reason = "clip database folder not found"
+    r = invoke("batch", *stories, "-o", str(tmp_path / "out"), "--render", "--bvh-db", str(db),
+               "--workers", "0")
+    assert r.exit_code == 1
+    assert r.stderr.startswith(f"{db}: error: {reason}\n"), r.stderr
+    assert "Traceback" not in r.stderr and "[1/2]" not in r.stderr
+    # checked per story, the database would fail each only after its compile
+    assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
+
+
 # 7. an interrupted batch resumes ----------------------------------------------------
 
 def test_killed_batch_resumes_where_it_stopped(tmp_path: Path) -> None:
@@ -563,6 +659,79 @@ def test_killed_batch_resumes_where_it_stopped(tmp_path: Path) -> None:
     for entry in summary(out).values():
         [output] = entry["outputs"]
         assert pcal.read(output).frame_count == 50 * 61
+
+
+def _group_alive(pgid: int) -> bool:
+    """Whether a process of group ``pgid`` is still there (zombies excepted)."""
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            state, _, pgrp = stat[stat.rindex(")") + 2:].split()[:3]
+            if int(pgrp) == pgid and state != "Z":
+                return True
+    return False
+
+
+@fork_warning
+@pytest.mark.parametrize("sig, workers, group", [
+    (signal.SIGINT, "2", True),         # Ctrl-C in a terminal: the workers get it too
+    (signal.SIGTERM, "2", False),       # kill PID: the batch ends its workers itself
+    (signal.SIGINT, "0", False),        # the story running in the batch's own process
+], ids=["SIGINT-pool-group", "SIGTERM-pool", "SIGINT-serial"])
+def test_a_stopped_batch_writes_its_summary_and_resumes(
+        tmp_path: Path, sig: signal.Signals, workers: str, group: bool) -> None:
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("needs /proc")
+    # s1 finishes first; "long" is being worked on when the signal comes and needs
+    # far longer than the grace period; most of the others never start
+    names = ["s1", "long", *[f"s{i}" for i in range(2, 11)]]
+    stories = write(tmp_path / "stories", {n: big_story(300, 50) if n == "long" else
+                                           big_story(20, 50 + i) for i, n in enumerate(names)})
+    out = tmp_path / "out"
+    env = {**os.environ, "PADLC_BATCH_GRACE": "0.5"}
+    proc = subprocess.Popen(padlc("batch", *stories, "-o", str(out), "--workers", workers),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    try:
+        wait_for(lambda: any((out / n / STAMP).exists() for n in names)
+                 or proc.poll() is not None, 60, "a first story to finish")
+        assert proc.poll() is None, "the batch ended before the signal"
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=60)   # a hang fails here
+        wait_for(lambda: not _group_alive(proc.pid), 30, "the workers to end")
+    finally:
+        if _group_alive(proc.pid):      # the batch, or workers it left behind
+            os.killpg(proc.pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.communicate()
+    assert proc.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr
+    assert f"padlc: interrupted by {sig.name}" in stderr
+    s = summary(out)
+    assert s.keys() == set(names)
+    done = {n for n, e in s.items() if e["status"] == "ok"}
+    assert "s1" in done and set(statuses(out).values()) <= {"ok", "interrupted"}
+    assert s["long"]["status"] == "interrupted" and s["long"]["attempts"] == 1
+    assert sum(e["attempts"] == 0 for e in s.values()) >= 5, s      # never started
+    assert (f"{len(names)} stories: {len(done)} done, 0 up to date, 0 failed, "
+            f"{len(names) - len(done)} not run (interrupted)\n") in stdout
+    for n in names:                     # only finished stories have a stamp
+        assert (out / n / STAMP).is_file() == (n in done), n
+    stray = [f.name for f in out.rglob("*") if f.name.endswith((".tmp", ".probe"))]
+    assert not stray
+    # a rerun skips what was done and does the rest
+    r = invoke("batch", *stories, "-o", str(out), "--workers", "2")
+    assert r.exit_code == 0, r.output
+    assert statuses(out) == {n: "skipped" if n in done else "ok" for n in names}
+    for entry in summary(out).values():
+        [output] = entry["outputs"]
+        assert pcal.read(output).subjects
 
 
 # 8. progress ----------------------------------------------------------------------

@@ -392,7 +392,8 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     """Compile (and render) many stories; a failing story does not stop the others.
 
     STORIES are .padl files or folders searched for them.  Reruns skip stories
-    whose outputs are up to date.  Exit status 1 if any story failed.
+    whose outputs are up to date.  Exit status 1 if any story failed; 130 (SIGINT)
+    or 143 (SIGTERM) if interrupted: the same command resumes.
     """
     from . import batch
 
