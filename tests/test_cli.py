@@ -293,3 +293,8 @@ def test_decomposed_accents_are_the_same_name(tmp_path: Path) -> None:
                       .encode("utf-8"))
     code, out = run("check", str(story))
     assert code == 0 and "not declared" not in out, out
+
+
+def test_batch_bvh_db_without_render_is_a_usage_error(tmp_path: Path) -> None:
+    code, out = run("batch", str(EXAMPLE), "-o", str(tmp_path / "out"), "--bvh-db", str(tmp_path))
+    assert code == 2 and "--bvh-db is for rendering" in out

@@ -397,6 +397,8 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     """
     from . import batch
 
+    if db_folder is not None and not do_render:
+        raise click.UsageError("--bvh-db is for rendering: add --render")
     files: list[str] = []
     for s in stories:
         p = Path(s)
