@@ -696,8 +696,11 @@ def test_a_stopped_batch_writes_its_summary_and_resumes(
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     try:
-        wait_for(lambda: any((out / n / STAMP).exists() for n in names)
-                 or proc.poll() is not None, 60, "a first story to finish")
+        # a first story done, and "long" begun (its job folder is made when it starts):
+        # a serial batch starts "long" only after writing s1's stamp
+        wait_for(lambda: (any((out / n / STAMP).exists() for n in names)
+                          and (out / "long").is_dir()) or proc.poll() is not None, 60,
+                 "a first story to finish and 'long' to start")
         assert proc.poll() is None, "the batch ended before the signal"
         if group:
             os.killpg(proc.pid, sig)
