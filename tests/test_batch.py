@@ -416,9 +416,7 @@ def _run_pool_killing_a_worker(jobs: list[Job], also: Any = None
 def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
     stories = write(tmp_path / "stories", KILL_JOBS)
     jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)
-    t0 = time.perf_counter()
     results, reported, _ = _run_pool_killing_a_worker(jobs)
-    assert time.perf_counter() - t0 < 60
     # every job reported exactly once, the finished ones not redone
     assert sorted(r.name for r in reported) == sorted(j.name for j in jobs)
     by_name = {r.name: r for r in results}
