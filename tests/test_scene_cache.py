@@ -121,3 +121,27 @@ def test_scene_error_is_not_cached(tmp_path: Path, cache: Path) -> None:
         with pytest.raises(SceneError):
             load_scene(bad)
     assert not list(cache.glob("*.npz"))
+
+
+def test_gltf_key_covers_its_external_buffer(tmp_path: Path, cache: Path) -> None:
+    """A .gltf keeps its geometry in a separate .bin: changing only that file must
+    not read the old entry."""
+    import trimesh
+
+    def scene(size: float) -> trimesh.Scene:
+        s = trimesh.Scene()
+        s.add_geometry(trimesh.creation.box(extents=(size, size, size)), node_name="crate",
+                       geom_name="crate")
+        return s
+
+    files = scene(2.0).export(file_type="gltf")        # model.gltf and its buffer .bin
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    first = load_scene(tmp_path / "model.gltf")
+    bigger = scene(6.0).export(file_type="gltf")
+    assert bigger.keys() == files.keys()
+    for name, data in bigger.items():
+        if name.endswith(".bin"):                       # the JSON stays as it was
+            (tmp_path / name).write_bytes(data)
+    second = load_scene(tmp_path / "model.gltf")
+    assert second.object("crate").footprint != first.object("crate").footprint

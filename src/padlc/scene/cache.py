@@ -6,7 +6,7 @@ together.  A user iterating on a story reloads the same scene each time, so
 the node names and objects a mesh file gives are stored as one ``.npz`` entry
 keyed by:
 
-- the file's bytes;
+- the file's bytes (and a ``.gltf`` file's external buffers, where its geometry is);
 - the name it is shown by (it is in every object's ``origin``);
 - the scene options (``Config.scene``);
 - the loader's own source, so a changed loader never reads an old entry.

@@ -266,7 +266,7 @@ def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
     except OSError as exc:
         raise SceneError.in_file(display, None, f"cannot read scene: {exc.strerror or exc}") \
             from None
-    entry = cache.entry_path(data, display, config)
+    entry = cache.entry_path(data + _gltf_buffers(path, data), display, config)
     hit = cache.load(entry) if entry is not None and entry.is_file() else None
     if hit is not None:
         return hit
@@ -281,6 +281,30 @@ def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
     if entry is not None:
         cache.store(entry, nodes, objects)
     return nodes, objects
+
+
+def _gltf_buffers(path: Path, data: bytes) -> bytes:
+    """The bytes of the external buffers a ``.gltf`` file names, for the cache key
+    (its geometry lives there, not in the JSON).  Unreadable ones add nothing:
+    trimesh then reports the problem."""
+    if path.suffix.lower() != ".gltf":
+        return b""
+    import json
+    from urllib.parse import unquote
+
+    try:
+        doc = json.loads(data)
+        uris = [b.get("uri", "") for b in doc.get("buffers", []) if isinstance(b, dict)]
+    except (ValueError, AttributeError, TypeError):
+        return b""
+    out = []
+    for uri in uris:
+        if isinstance(uri, str) and uri and not uri.startswith("data:"):
+            try:
+                out.append((path.parent / unquote(uri)).read_bytes())
+            except OSError:
+                pass
+    return b"".join(out)
 
 
 def read_mesh_scene(path: Path, display: str) -> Any:
