@@ -408,11 +408,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
             files.append(s)
     if not files:
         raise click.UsageError("no .padl stories found")
-    try:
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise PadlcError.in_file(out_dir, None, f"cannot create the output folder: "
-                                 f"{exc.strerror}") from None
+    make_folder(out_dir, "create the output folder")
     check_writable(Path(out_dir) / batch.SUMMARY)
     jobs = batch.make_jobs(files, out_dir, do_render, db_folder, seed)
     progress = batch.Progress(len(jobs))

@@ -100,10 +100,10 @@ def store_cache(path: Path, data: bytes) -> None:
         pass
 
 
-def make_folder(path: str | Path) -> None:
-    """``mkdir -p``, with a clear error instead of an OSError."""
+def make_folder(path: str | Path, what: str = "make the folder") -> None:
+    """``mkdir -p``, with a clear error ("cannot <what>: ...") instead of an OSError."""
     try:
         Path(path).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError.in_file(str(path), None, f"cannot make the folder: "
+        raise InputError.in_file(str(path), None, f"cannot {what}: "
                                  f"{exc.strerror or exc}") from None
