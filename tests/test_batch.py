@@ -456,16 +456,16 @@ def test_a_story_that_always_kills_its_worker_loses_only_itself(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     if multiprocessing.get_start_method() != "fork":
         pytest.skip("needs forked pool workers to inherit the patched reader")
-    import padlc.padl
+    import padlc.pipeline
 
-    real = padlc.padl.read_story
+    real = padlc.pipeline.read_story
 
     def deadly(path: str, *args: Any, **kwargs: Any) -> Any:
         if Path(path).stem == "poison":
             os.kill(os.getpid(), signal.SIGKILL)        # e.g. the OOM killer, every time
         return real(path, *args, **kwargs)
 
-    monkeypatch.setattr(padlc.padl, "read_story", deadly)
+    monkeypatch.setattr(padlc.pipeline, "read_story", deadly)
     stories = write(tmp_path / "stories", {"poison": small_story(5),
                                            **{f"m{k}": big_story(40, k) for k in range(1, 5)}})
     jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)

@@ -266,25 +266,50 @@ def test_render_refuses_an_animation_beyond_the_bvh_frame_limit(tmp_path: Path) 
     assert not (tmp_path / "long.bvh").exists()
 
 
-def test_stats_finds_the_story_beside_the_pcal_file_or_warns(tmp_path: Path,
-                                                             monkeypatch: pytest.MonkeyPatch
-                                                             ) -> None:
+def test_pcal_names_its_story_relative_to_itself(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    story = src / "village.padl"
+    story.write_text(EXAMPLE.read_text(encoding="utf-8").replace(
+        'scene "village.glb"', f'scene "{EXAMPLE.parent / "village.glb"}"'), encoding="utf-8")
+    out = tmp_path / "out"
+    out.mkdir()
+    monkeypatch.chdir(src)
+    code, _ = run("village.padl", "-o", str(out / "v.pcal"))
+    assert code == 0
+    assert pcal.read(str(out / "v.pcal")).story == "../src/village.padl"
+    code, _ = run("render", str(out / "v.pcal"), "-o", str(out) + "/")
+    assert code == 0
+    bvh = str(out / "alice.bvh")
+    monkeypatch.chdir(tmp_path)                 # found from anywhere: it is relative to the PCAL
+    code, text = run("stats", bvh, "--pcal", str(out / "v.pcal"))
+    assert code == 0
+    assert "warning: the story" not in text
+    moved = tmp_path / "a" / "b"                # a PCAL moved away from its story warns
+    moved.mkdir(parents=True)
+    (moved / "v.pcal").write_text((out / "v.pcal").read_text(encoding="utf-8"), encoding="utf-8")
+    code, text = run("stats", bvh, "--pcal", str(moved / "v.pcal"))
+    assert code == 0
+    assert "warning: the story it names, '../src/village.padl'" in text
+
+
+def test_older_pcal_story_relative_to_the_compile_folder_still_found(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(EXAMPLE.parent)
     pcal_file = tmp_path / "v.pcal"
     code, _ = run("village.padl", "-o", str(pcal_file))
     assert code == 0
-    code, _ = run("render", str(pcal_file), "-o", str(tmp_path) + "/")
+    text = pcal_file.read_text(encoding="utf-8")
+    old = "\n".join(line for line in text.splitlines() if not line.startswith(("story",
+                                                                              "options")))
+    old = old.replace("seed 0.", 'story "village.padl".\nseed 0.')
+    (tmp_path / "old.pcal").write_text(old + "\n", encoding="utf-8")
+    code, _ = run("render", str(tmp_path / "old.pcal"), "-o", str(tmp_path) + "/")
     assert code == 0
-    bvh = str(tmp_path / "alice.bvh")
-    monkeypatch.chdir(tmp_path)                 # the PCAL says story "village.padl"
-    code, out = run("stats", bvh, "--pcal", str(pcal_file))
-    assert code == 0 and "warning: the story it names, 'village.padl'" in out
-    (tmp_path / "village.padl").write_text(EXAMPLE.read_text(encoding="utf-8").replace(
-        'scene "village.glb"', f'scene "{EXAMPLE.parent / "village.glb"}"'), encoding="utf-8")
-    (tmp_path / "elsewhere").mkdir()
-    monkeypatch.chdir(tmp_path / "elsewhere")   # found beside the PCAL file
-    code, out = run("stats", bvh, "--pcal", str(pcal_file))
-    assert code == 0 and "warning: the story" not in out
+    code, out = run("stats", str(tmp_path / "alice.bvh"), "--pcal", str(tmp_path / "old.pcal"))
+    assert code == 0                            # run from where it was compiled: found
+    assert "warning: the story" not in out
 
 
 def test_decomposed_accents_are_the_same_name(tmp_path: Path) -> None:

@@ -10,6 +10,7 @@ Regenerate with `pytest tests/test_golden.py --update-golden` and review the dif
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -85,9 +86,13 @@ PLAN = sorted((GOLDEN / "plan").glob("*.padl"))
 @pytest.mark.parametrize("story", PLAN, ids=lambda p: p.stem)
 def test_compile_output(story: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
                         update_golden: bool) -> None:
-    """PADL -> PCAL on the golden scenes, with the terminal output of --explain."""
-    out_file = tmp_path / "out.pcal"
-    code, out = _run(story.parent, [story.name, "-o", str(out_file), "--explain"], monkeypatch)
+    """PADL -> PCAL on the golden scenes, with the terminal output of --explain.  The
+    PCAL file names its story relative to itself: it is written in a copy of the
+    folder, beside its story, as a user would (``story "paper.padl"``)."""
+    work = tmp_path / "plan"
+    shutil.copytree(story.parent, work, ignore=shutil.ignore_patterns("*.pcal", "*.out"))
+    out_file = work / "out.pcal"
+    code, out = _run(work, [story.name, "-o", str(out_file), "--explain"], monkeypatch)
     assert code == 0, out
     _compare(story.with_suffix(".out"), out, update_golden)
     _compare(story.with_suffix(".pcal"), out_file.read_text(encoding="utf-8"), update_golden)

@@ -1,4 +1,4 @@
-"""The grid scene (Algorithm 1, padlc.plan.grid) and the resolver (padlc.plan.resolve)."""
+"""The grid scene (Algorithm 1, padlc.scene.grid) and the resolver (padlc.plan.resolve)."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from padlc.config import Config, PlanConfig
 from padlc.errors import Diagnostic, PadlcError, PlanError
 from padlc.model import Distance, Relation
 from padlc.padl.story import Absolute, RelativeTo
-from padlc.plan.grid import Grid, build_grid
 from padlc.plan.resolve import Resolved, Resolver
+from padlc.scene.grid import Grid, build_grid
 from padlc.scene.load import load_scene
 from padlc.scene.model import Circle, Rect, Scene, SceneObject, axes_from_yaw
 from padlc.source import Source

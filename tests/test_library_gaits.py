@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from padlc.motion import library, stats
+from padlc.motion import contacts, library
 from padlc.motion.bvh import read_bvh
 from padlc.motion.skeleton import Motion
 
@@ -163,7 +163,7 @@ def test_gait_feet_are_planted_in_stance(motions: dict[str, Motion], name: str) 
         both = down[1:] & down[:-1]
         slide = np.linalg.norm(np.diff(toe[:, [0, 2]], axis=0), axis=1)[both]
         assert slide.max() < 1e-3 * HEIGHT, (name, side, slide.max())
-    skate = stats.skate(pos, stats.foot_joints(m.skeleton), m.fps, HEIGHT)
+    skate = contacts.skate(pos, contacts.foot_joints(m.skeleton), m.fps, HEIGHT)
     assert skate < 0.05 * HEIGHT, (name, skate)
 
 

@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from padlc.plan.correct import Poses, correct, straighten
-from padlc.plan.grid import Grid
 from padlc.plan.search import Searcher, multi_path, path_cost
 from padlc.plan.timing import spread_frames
+from padlc.scene.grid import Grid
 
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])

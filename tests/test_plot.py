@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from padlc.draw.map import plot_plan, subject_colours
+from padlc.draw.style import STYLE, draw_scene
 from padlc.padl import read_story
 from padlc.plan import Plan, plan_story
-from padlc.plan.grid import build_grid
-from padlc.plan.plot import STYLE, draw_scene, plot_plan, subject_colours
+from padlc.scene.grid import build_grid
 from padlc.scene.model import Circle, Rect, Scene, SceneObject
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,9 +12,7 @@ import pytest
 from PIL import Image, ImageSequence
 
 from padlc import pcal
-from padlc.errors import PadlcError
-from padlc.model import Body
-from padlc.motion.preview import (
+from padlc.draw.preview import (
     PREVIEW_STYLE,
     VIEWS,
     bone_tours,
@@ -24,6 +22,8 @@ from padlc.motion.preview import (
     sheet_layout,
     skeleton_points,
 )
+from padlc.errors import PadlcError
+from padlc.model import Body
 from padlc.motion.skeleton import Motion, Skeleton, qmul
 from padlc.scene.model import Circle, Rect, Scene, SceneObject
 
@@ -200,7 +200,7 @@ def test_each_view(tmp_path: Path, pair: list[tuple[str, Motion]], view: str) ->
 
 
 def test_top_view_over_a_grid(tmp_path: Path, pair: list[tuple[str, Motion]]) -> None:
-    from padlc.plan.grid import build_grid
+    from padlc.scene.grid import build_grid
 
     scene = small_scene()
     grid = build_grid(scene, extra_points=np.array([[-5.0, -5.0], [65.0, 35.0]]))
@@ -217,7 +217,7 @@ def _colour_pixels(img: Image.Image, colour: str, tol: int = 40) -> int:
 
 
 def test_two_subjects_in_one_picture(tmp_path: Path, pair: list[tuple[str, Motion]]) -> None:
-    from padlc.plan.plot import subject_colour
+    from padlc.draw.style import subject_colour
 
     out = tmp_path / "two.gif"
     preview(pair, out, view="side", max_frames=4)
@@ -310,10 +310,10 @@ def test_mp4_when_ffmpeg_fails(tmp_path: Path, pair: list[tuple[str, Motion]]) -
 
 @pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
 def test_cmu_village_top_view(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from padlc.draw.style import subject_colour
     from padlc.motion.render import prepare, render
     from padlc.padl import read_story
     from padlc.plan import plan_story
-    from padlc.plan.plot import subject_colour
 
     monkeypatch.setenv("PADLC_CACHE", str(tmp_path / "cache"))
     plan = plan_story(read_story(ROOT / "examples" / "village.padl"))

@@ -18,7 +18,7 @@ from click.testing import CliRunner
 
 from padlc import pcal
 from padlc.cli import cli
-from padlc.motion import stats
+from padlc.motion import contacts, stats
 from padlc.motion.bvh import parse_bvh, read_bvh
 from padlc.motion.database import load_database, standing_height
 from padlc.motion.graph import build_graph
@@ -59,8 +59,8 @@ def _source_skate(db, height: float, fps: float, action: str) -> float:
         n = max(int(c.frames * fps / c.motion.fps), 2)
         t = np.linspace(0, c.frames - 1, n)
         pos = c.pos[np.round(t).astype(int)] * scale
-        feet = stats.foot_joints(db.skeleton)
-        vals.append(stats.skate(pos, feet, fps, height))
+        feet = contacts.foot_joints(db.skeleton)
+        vals.append(contacts.skate(pos, feet, fps, height))
     return float(np.median(vals))
 
 

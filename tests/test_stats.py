@@ -18,11 +18,11 @@ import pytest
 
 from padlc.errors import PadlcError
 from padlc.model import Body
-from padlc.motion import stats
+from padlc.motion import contacts, stats
 from padlc.motion.bvh import read_bvh
 from padlc.motion.skeleton import Motion, Skeleton
 from padlc.pcal import Document, Path, Subject
-from padlc.plan.grid import Grid
+from padlc.scene.grid import Grid
 
 FPS = 30.0
 HEIGHT = 100.0
@@ -94,29 +94,29 @@ def gait(frames: int, stride: float = 30.0, slide: float = 0.0, lift: float = 10
 # foot joints and contacts ----------------------------------------------------------
 
 def test_foot_joints_by_name_and_fallback() -> None:
-    assert stats.foot_joints(skeleton()) == FEET
+    assert contacts.foot_joints(skeleton()) == FEET
     names = ("Hips", "LeftUpLeg", "LeftFoot", "LeftToeBase", "RightUpLeg", "RightFoot",
              "RightToe_End")
     parents = np.array([-1, 0, 1, 2, 0, 4, 5], np.int64)
     offsets = np.array([[0, 0, 0], [10, -5, 0], [0, -45, 0], [0, -3, 8], [-10, -5, 0],
                         [0, -45, 0], [0, -3, 8]], float)
     sk = Skeleton(names, parents, offsets, ((),) * 7, (None,) * 7)
-    assert stats.foot_joints(sk) == (2, 3, 5, 6)
+    assert contacts.foot_joints(sk) == (2, 3, 5, 6)
     # no foot names: the two lowest leaves (not the head, a leaf too)
     names = ("pelvis", "a", "b", "c", "d", "head")
     parents = np.array([-1, 0, 1, 0, 3, 0], np.int64)
     offsets = np.array([[0, 0, 0], [10, -5, 0], [0, -45, 0], [-10, -5, 0], [0, -44, 0],
                         [0, 60, 0]], float)
     sk = Skeleton(names, parents, offsets, ((),) * 6, (None,) * 6)
-    assert stats.foot_joints(sk) == (2, 4)
+    assert contacts.foot_joints(sk) == (2, 4)
     # a "FootRoll" joint with a shin below it is not a foot: fallback again
     names = ("root", "LFootRoll", "l_shin", "r_leg", "r_shin")
     sk = Skeleton(names, PARENTS.copy(), OFFSETS.copy(), ((),) * 5, (None,) * 5)
-    assert stats.foot_joints(sk) == (2, 4)
+    assert contacts.foot_joints(sk) == (2, 4)
 
 
 def test_rest_height() -> None:
-    assert stats.rest_height(skeleton()) == pytest.approx(50.0)
+    assert contacts.rest_height(skeleton()) == pytest.approx(50.0)
 
 
 def test_planted_feet_do_not_skate() -> None:
@@ -125,12 +125,12 @@ def test_planted_feet_do_not_skate() -> None:
     root = np.column_stack([feet[:, :, 0].mean(axis=1), np.full(f, 50.0), np.zeros(f)])
     m = motion(root, feet)
     pos = m.positions()
-    c = stats.contacts(pos, FEET, FPS, HEIGHT)
+    c = contacts.contacts(pos, FEET, FPS, HEIGHT)
     assert c.shape == (f, 2)
     # each foot stands half the time (less the first and last frame of each stance)
     assert 0.35 <= c[:, 0].mean() <= 0.5 and 0.35 <= c[:, 1].mean() <= 0.5
     assert not np.any(c[:, 0] & c[:, 1])
-    assert stats.skate(pos, FEET, FPS, HEIGHT) == pytest.approx(0.0, abs=1e-9)
+    assert contacts.skate(pos, FEET, FPS, HEIGHT) == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.parametrize("fps", [30.0, 120.0])
@@ -140,13 +140,13 @@ def test_sliding_feet_skate_at_their_speed(fps: float) -> None:
     root = line(0, speed * (f - 1) / fps, f)
     m = motion(root, fps=fps)              # feet hang under the root: on the ground
     pos = m.positions()
-    c = stats.contacts(pos, FEET, fps, HEIGHT)
+    c = contacts.contacts(pos, FEET, fps, HEIGHT)
     assert c.all()
-    assert stats.skate(pos, FEET, fps, HEIGHT) == pytest.approx(speed, rel=1e-9)
+    assert contacts.skate(pos, FEET, fps, HEIGHT) == pytest.approx(speed, rel=1e-9)
     # faster than the contact speed: no contact at all, so no skate
     fast = motion(line(0, 40 * (f - 1) / fps, f), fps=fps).positions()
-    assert not stats.contacts(fast, FEET, fps, HEIGHT).any()
-    assert stats.skate(fast, FEET, fps, HEIGHT) == 0.0
+    assert not contacts.contacts(fast, FEET, fps, HEIGHT).any()
+    assert contacts.skate(fast, FEET, fps, HEIGHT) == 0.0
 
 
 def test_sliding_stance_in_a_gait() -> None:
@@ -154,7 +154,7 @@ def test_sliding_stance_in_a_gait() -> None:
     feet = gait(f, slide=6.0)
     root = np.column_stack([feet[:, :, 0].mean(axis=1), np.full(f, 50.0), np.zeros(f)])
     pos = motion(root, feet).positions()
-    assert stats.skate(pos, FEET, FPS, HEIGHT) == pytest.approx(6.0, rel=1e-9)
+    assert contacts.skate(pos, FEET, FPS, HEIGHT) == pytest.approx(6.0, rel=1e-9)
 
 
 def test_frame_steps() -> None:
@@ -295,12 +295,12 @@ def test_cmu_walk_contacts_alternate_and_barely_skate() -> None:
     m = read_bvh(str(CLIP))
     m = m.slice(5, m.frames)                          # frames 1-4 blend from the T-pose
     sk = m.skeleton
-    feet = stats.foot_joints(sk)
+    feet = contacts.foot_joints(sk)
     assert [sk.names[j] for j in feet] == ["rFoot", "lFoot"]
-    height = stats.rest_height(sk)
+    height = contacts.rest_height(sk)
     assert height == pytest.approx(149.0, abs=0.5)
     pos = m.positions()
-    c = stats.contacts(pos, feet, m.fps, height)
+    c = contacts.contacts(pos, feet, m.fps, height)
     assert np.all((c.mean(axis=0) >= 0.3) & (c.mean(axis=0) <= 0.7)), c.mean(axis=0)
     # plants alternate: the frames with one foot down, in order, collapse to
     # R L R L ... (a 2.8 s walk has five plants)
@@ -311,10 +311,10 @@ def test_cmu_walk_contacts_alternate_and_barely_skate() -> None:
     assert plants.count(1) >= 2 and plants.count(2) >= 2
     # skate: measured 19.2 units/s = 0.129 heights/s (the ankles roll over heel
     # and toe while planted; retargeting adds sliding)
-    s = stats.skate(pos, feet, m.fps, height)
+    s = contacts.skate(pos, feet, m.fps, height)
     assert 0.0 < s / height < 0.15
     # the same clip at 30 fps measures the same (speeds are fitted over 1/15 s)
-    s30 = stats.skate(pos[::4], feet, 30.0, height)
+    s30 = contacts.skate(pos[::4], feet, 30.0, height)
     assert s30 == pytest.approx(s, rel=0.1)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from padlc.model import Body
-from padlc.motion import stats
+from padlc.motion import contacts, stats
 from padlc.motion.bvh import dumps_bvh
 from padlc.motion.database import ClipDatabase, facing, load_database, standing_pose
 from padlc.motion.graph import MotionGraph, build_graph
@@ -205,7 +205,7 @@ def test_an_action_the_database_lacks_warns_and_stands(cmu: tuple) -> None:
     # locking may re-solve) has the standing frame's rotation
     skel = db.skeleton
     legs = set()
-    for f in stats.foot_joints(skel):
+    for f in contacts.foot_joints(skel):
         legs |= {f, int(skel.parents[f]), int(skel.parents[int(skel.parents[f])])}
     upper = [j for j in range(1, skel.size) if j not in legs]
     _, stand_rot = standing_pose(db)
@@ -269,7 +269,7 @@ def builtin() -> tuple[ClipDatabase, MotionGraph]:
     return db, build_graph(db)
 
 
-#: Degrees per frame at 30 fps: SynthConfig.max_turn_rate (150 degrees/s, 5 a
+#: Degrees per frame at 30 fps: RenderConfig.max_turn_rate (150 degrees/s, 5 a
 #: frame) plus the gait's own sway of the hips.
 TURN_BOUND = 8.0
 

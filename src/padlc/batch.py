@@ -77,11 +77,13 @@ class JobResult:
     seconds: dict[str, float] = field(default_factory=dict)
     quality: tuple[dict[str, Any], ...] = ()
     attempts: int = 1            # 0: interrupted before it started
+    warnings: tuple[str, ...] = ()   # rendered warning diagnostics, as the CLI prints them
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["outputs"] = list(self.outputs)
         d["quality"] = list(self.quality)
+        d["warnings"] = list(self.warnings)
         return d
 
 
@@ -137,11 +139,11 @@ def up_to_date(job: Job) -> tuple[str, ...] | None:
     return outs if outs and all(Path(o).is_file() for o in outs) else None
 
 
-def _stamp_quality(job: Job) -> tuple[dict[str, Any], ...]:
+def _stamp_field(job: Job, key: str) -> tuple[Any, ...]:
     try:
         return tuple(json.loads((job.folder / STAMP).read_text(encoding="utf-8"))
-                     .get("quality", ()))
-    except (OSError, ValueError):
+                     .get(key, ()))
+    except (OSError, ValueError, AttributeError):
         return ()
 
 
@@ -152,41 +154,40 @@ def run_job(job: Job) -> JobResult:
 
     done = up_to_date(job)
     if done is not None:
-        return JobResult(job.story, job.name, "skipped", done, quality=_stamp_quality(job))
+        return JobResult(job.story, job.name, "skipped", done,
+                         quality=_stamp_field(job, "quality"),
+                         warnings=_stamp_field(job, "warnings"))
     seconds: dict[str, float] = {}
     try:
         job.folder.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
-        from . import pcal
-        from .padl import read_story
-        from .plan import plan_story
+        from . import pipeline
+        from .motion.render import output_paths, write_outputs
 
-        story = read_story(job.story)
-        plan = plan_story(story, seed=job.seed)
+        story = pipeline.read_story(job.story)
+        plan = pipeline.compile_story(story, seed=job.seed)
+        warns = [d.render() for d in plan.warnings]
         pcal_path = job.folder / f"{job.name}.pcal"
-        write_text(pcal_path, pcal.dumps(plan.document))
+        pipeline.write_plan(plan, pcal_path)
         seconds["compile"] = time.perf_counter() - t0
         outputs = [str(pcal_path)]
         quality: list[dict[str, Any]] = []
         if job.render:
             t1 = time.perf_counter()
-            from .motion import stats
-            from .motion.bvh import dumps_bvh
-            from .motion.render import output_paths, prepare, render
-
-            db, graph = prepare(job.bvh_db)
-            results, _ = render(plan.document, db, graph)
+            rendering = pipeline.render_document(plan.document, plan.config, job.bvh_db)
+            warns.extend(d.render() for d in rendering.warnings)
             paths = output_paths(plan.document, str(job.folder) + os.sep, str(pcal_path))
-            for name, motion in results:
-                write_text(paths[name], dumps_bvh(motion))
-                outputs.append(str(paths[name]))
-                quality.append(stats.measure(motion, plan.document, name, plan.grid).to_dict())
+            outputs.extend(str(p) for p in write_outputs(list(rendering.motions), paths))
+            quality = [r.to_dict() for r in pipeline.measure_rendering(rendering, plan.grid,
+                                                                       plan.config)]
             seconds["render"] = time.perf_counter() - t1
         # the stamp comes last: a job killed before this point is redone
         rel = [os.path.relpath(o, job.folder) for o in outputs]
         write_text(job.folder / STAMP, json.dumps({"key": job_key(job), "outputs": rel,
-                                                   "quality": quality}, allow_nan=False))
-        return JobResult(job.story, job.name, "ok", tuple(outputs), None, seconds, tuple(quality))
+                                                   "quality": quality, "warnings": warns},
+                                                  allow_nan=False))
+        return JobResult(job.story, job.name, "ok", tuple(outputs), None, seconds, tuple(quality),
+                         warnings=tuple(warns))
     except PadlcError as exc:
         return JobResult(job.story, job.name, "failed", (), exc.render(), seconds)
     except Exception:   # an internal bug: keep the batch going, keep the evidence
@@ -484,7 +485,7 @@ def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1
 def _dask_client(address: str) -> Any:
     from distributed import Client
 
-    from .errors import Diagnostic, InputError, PadlcError
+    from .errors import BatchError, Diagnostic, InputError
 
     try:
         return Client(address, timeout="20s")
@@ -493,7 +494,7 @@ def _dask_client(address: str) -> Any:
                                     f"{exc}", hint="give the scheduler as tcp://HOST:PORT, "
                                     "e.g. tcp://10.0.0.5:8786")) from None
     except (OSError, TimeoutError) as exc:
-        raise PadlcError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        raise BatchError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
 
 def run_dask(jobs: Sequence[Job], address: str, report: Report, retries: int = 1
@@ -530,7 +531,8 @@ def run_dask(jobs: Sequence[Job], address: str, report: Report, retries: int = 1
                 for i, j in enumerate(jobs):    # done on a worker, the result still on its way
                     if i not in results and (outs := up_to_date(j)) is not None:
                         results[i] = JobResult(j.story, j.name, "skipped", outs,
-                                               quality=_stamp_quality(j))
+                                               quality=_stamp_field(j, "quality"),
+                                               warnings=_stamp_field(j, "warnings"))
                 _interrupted(jobs, results, {}, stop.signum, report, forget=False)
         return [results[i] for i in range(len(jobs))]
     finally:
@@ -596,6 +598,11 @@ def summary_table(results: Sequence[JobResult]) -> str:
             f"{counts['failed']} failed")
     if counts["interrupted"]:
         head += f", {counts['interrupted']} not run (interrupted)"
+    warned = [r for r in results if r.warnings]
+    if warned:
+        n = sum(len(r.warnings) for r in warned)
+        head += (f"; {n} warning{'s' if n != 1 else ''} in {len(warned)} "
+                 f"stor{'ies' if len(warned) != 1 else 'y'} (see {SUMMARY})")
     lines = [head]
     for r in results:
         if r.status == "failed":

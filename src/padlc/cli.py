@@ -26,7 +26,7 @@ from .padl import read_story
 from .padl.describe import describe
 
 if TYPE_CHECKING:
-    from .plan.grid import Grid
+    pass
 
 F = TypeVar("F", bound=Callable[..., Any])
 _STORY_SUFFIXES = (".padl",)
@@ -172,19 +172,19 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     check_writable(output)
     if plot is not None:
         check_writable(plot)
-    config = _config(cell, up, terrain, candidates, octile, max_detour)
-    checked = read_story(story, config)
-    _print_warnings(checked.warnings, quiet)
-    from .plan import plan_story
+    from . import pipeline
 
-    plan = plan_story(checked, config, seed)
+    config = _config(cell, up, terrain, candidates, octile, max_detour)
+    checked = pipeline.read_story(story, config)
+    _print_warnings(checked.warnings, quiet)
+    plan = pipeline.compile_story(checked, config, seed)
     _print_warnings(plan.warnings[len(checked.warnings):], quiet)
-    write_text(output, pcal_format.dumps(plan.document, fmt))  # type: ignore[arg-type]
+    pipeline.write_plan(plan, output, fmt)  # type: ignore[arg-type]
     if explain:
         from .plan.report import explain as explain_text
         click.echo(explain_text(plan), nl=False, err=output == "-")
     if plot is not None:
-        from .plan.plot import plot_plan
+        from .draw.map import plot_plan
         plot_plan(plan, plot)
 
 
@@ -207,32 +207,6 @@ def check_cmd(story: str, cell: float | None, up: str | None, terrain: tuple[str
     click.echo(describe(checked, resolved), nl=False)
 
 
-def _find_story(named: str | None, pcal_file: str, quiet: bool = False,
-                hint: str = "give --story STORY.padl") -> str | None:
-    """The story a PCAL file names (``story "..."``), as written or beside the PCAL
-    file; a warning, not silence, when it is in neither place."""
-    if not named:
-        return None
-    for cand in (Path(named), Path(pcal_file).parent / named):
-        if cand.is_file():
-            return str(cand)
-    if not quiet:
-        click.echo(f"{pcal_file}: warning: the story it names, '{named}', is not here or "
-                   f"beside it: the scene is left out (obstacle measures, drawing)\n"
-                   f"  hint: {hint}", err=True)
-    return None
-
-
-def _story_grid(story_path: str | None) -> Grid | None:
-    """The planner's grid of the story's scene, for the obstacle measure (or None)."""
-    if not story_path or not Path(story_path).is_file():
-        return None
-    from .plan.planner import load_story_scene, story_grid
-
-    story = read_story(story_path)
-    return story_grid(story, load_story_scene(story, DEFAULT), DEFAULT)
-
-
 @cli.command("render")
 @click.argument("pcal_file", type=click.Path(dir_okay=False, path_type=str))
 @click.option("--bvh-db", "db_folder", metavar="DIR", default=None,
@@ -253,10 +227,12 @@ def _story_grid(story_path: str | None) -> Grid | None:
 def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
                cost: str, window: int, no_cache: bool, quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
-    from .motion.render import (check_length, output_paths, prepare, render, report_json,
-                                write_outputs)
+    from . import pipeline
+    from .motion.render import output_paths, report_json, write_outputs
 
-    doc = pcal_format.read(pcal_file)
+    _not_a_story(pcal_file, "render")
+    planned = pipeline.read_plan(pcal_file)
+    doc = planned.document
     if output is not None and output.endswith(("/", os.sep)):
         make_folder(output)                                     # "-o renders/" makes it
     paths = output_paths(doc, output, pcal_file)
@@ -264,20 +240,18 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         check_writable(p)
     if report is not None:
         check_writable(report)
-    check_length(doc, pcal_file)
-    db, graph = prepare(db_folder, window, cost, cache=not no_cache)
-    results, warns = render(doc, db, graph, source=pcal_file)
-    _print_warnings(warns, quiet)
-    for p in write_outputs(results, paths):
+    config = replace(planned.config, render=replace(planned.config.render, window=window,
+                                                    cost=cost))
+    rendering = pipeline.render_document(doc, config, db_folder, cache=not no_cache,
+                                         source=pcal_file)
+    _print_warnings(rendering.warnings, quiet)
+    for p in write_outputs(list(rendering.motions), paths):
         if not quiet:
             click.echo(f"wrote {p}", err=True)
     if report is not None:
         from .motion import stats
-        grid = _story_grid(_find_story(doc.story, pcal_file, quiet,
-                                       "run from where the story was compiled, or measure "
-                                       "with padlc stats --story"))
-        refs = [c.motion for c in db.clips]
-        reps = [stats.measure(m, doc, name, grid, reference=refs) for name, m in results]
+        _print_warnings(planned.warnings, quiet)
+        reps = pipeline.measure_rendering(rendering, planned.grid(), config)
         write_text(report, report_json(reps))
         click.echo(stats.format_report(reps), nl=False, err=True)
 
@@ -296,27 +270,38 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
               help="The clip database, for the clips' own frame-to-frame motion.")
 @click.option("--json", "json_out", default=None, metavar="REPORT.json",
               help="Also write the report as JSON.")
+@quiet_opt
 @user_errors
 def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
-              story: str | None, db_folder: str | None, json_out: str | None) -> None:
+              story: str | None, db_folder: str | None, json_out: str | None,
+              quiet: bool) -> None:
     """Measure rendered animations against their PCAL paths."""
+    from . import pipeline
     from .motion import stats
     from .motion.bvh import read_bvh
     from .motion.render import report_json
 
-    doc = pcal_format.read(pcal_file)
-    grid = _story_grid(story or _find_story(doc.story, pcal_file))
+    if subject is not None and len(bvh_files) > 1:
+        raise click.UsageError("--subject names the subject of a single BVH file; with "
+                               "several, name each file after its subject (NAME.bvh)")
+    planned = pipeline.read_plan(pcal_file, story=story)
+    _print_warnings(planned.warnings, quiet)
+    doc = planned.document
     refs = None
     if db_folder is not None:
         from .motion.database import load_database
         refs = [c.motion for c in load_database(db_folder).clips]
-    reps = []
-    for f in bvh_files:
-        who = subject or _subject_from_name(doc, f)
-        reps.append(stats.measure(read_bvh(f), doc, who, grid, reference=refs))
+    motions = [(subject or _subject_from_name(doc, f), read_bvh(f)) for f in bvh_files]
+    reps = pipeline.measure_motions(motions, doc, planned.grid(), refs, planned.config)
     click.echo(stats.format_report(reps), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps))
+
+
+def _not_a_story(path: str, command: str) -> None:
+    if path.endswith(_STORY_SUFFIXES):
+        raise click.UsageError(f"{path} is a story: compile it first, then {command} the PCAL "
+                               f"file:  padlc {path} -o OUT.pcal && padlc {command} OUT.pcal")
 
 
 def _subject_from_name(doc: pcal_format.Document, file: str, has_option: bool = True) -> str:
@@ -347,28 +332,39 @@ def _subject_from_name(doc: pcal_format.Document, file: str, has_option: bool = 
               help="Frame rate of the animation (default: real time).")
 @click.option("--frames", "max_frames", type=click.IntRange(min=1), default=300,
               show_default=True, help="At most this many frames (evenly spaced).")
+@quiet_opt
 @user_errors
 def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
-                story: str | None, view: str, fps: float | None, max_frames: int) -> None:
+                story: str | None, view: str, fps: float | None, max_frames: int,
+                quiet: bool) -> None:
     """A stick-figure picture of rendered animations (several subjects in one)."""
+    from .draw.preview import FORMATS, preview
     from .motion.bvh import read_bvh
-    from .motion.preview import FORMATS, preview
 
     if Path(output).suffix.lower() not in FORMATS:
         raise click.BadParameter(f"write {', '.join(FORMATS)}", param_hint="-o")
     check_writable(output)
-    doc = pcal_format.read(pcal_file) if pcal_file else None
+    from . import pipeline
+
+    planned = pipeline.read_plan(pcal_file, story=story) if pcal_file else None
+    doc = planned.document if planned is not None else None
     motions = []
     for f in bvh_files:
         name = _subject_from_name(doc, f, has_option=False) if doc is not None else Path(f).stem
-        motions.append((name, read_bvh(f)))
+        m = read_bvh(f)
+        if doc is not None and m.frames != doc.frame_count:
+            raise click.UsageError(f"{f} has {m.frames} frames but {pcal_file} has "
+                                   f"{doc.frame_count}: was it rendered from another PCAL?")
+        motions.append((name, m))
     grid = scene = None
-    story_path = story or (_find_story(doc.story, pcal_file) if doc is not None and pcal_file
-                           else None)
-    if story_path and Path(story_path).is_file():
-        from .plan.planner import load_story_scene
-        grid = _story_grid(story_path)
-        scene = load_story_scene(read_story(story_path), DEFAULT)
+    ss = None
+    if planned is not None:
+        _print_warnings(planned.warnings, quiet)
+        ss = planned.scene()
+    elif story is not None:
+        ss = pipeline.story_scene(story)
+    if ss is not None:
+        grid, scene = ss.grid, ss.scene
     preview(motions, output, doc=doc, grid=grid, scene=scene, view=view, fps=fps,
             max_frames=max_frames)
 

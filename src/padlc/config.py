@@ -71,6 +71,11 @@ class PlanConfig:
     very_far: float = 2.5
     sector_degrees: float = 45.0    # half-angle of the direction sector of a relation
     shift_steps: int = 64           # most cells a path cell is shifted (Algorithm 3 step 5)
+    # Correction (Algorithm 3): "clearance" needs the rotation pose only where the
+    # path turns and walks a straight passage wider than MIN facing along it;
+    # "paper" is the literal rule (every cell shifted to rotation clearance, the
+    # path cut at the first cell that cannot be).
+    correction: str = "clearance"
     simplify: bool = True           # straighten cell paths into runs between turns
     # Plausible speeds, in character heights per second (a warning beyond max).
     walk_speed: float = 0.8
@@ -80,12 +85,54 @@ class PlanConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class RenderConfig:
+    """Every number of the render stage (motion graph, synthesis, foot lock)."""
+
+    window: int = 10                    # frames compared at a transition (the paper's 10)
+    cost: str = "paper"                 # transition cost: "paper" (Eq. 5) or "kovar"
+    blend_seconds: float = 0.3          # seam blending (Kovar: about 1/3 s)
+    smooth_seconds: float = 1.0         # window of the source root's smoothed trajectory
+    turn_radius: float = 0.35           # heading smoothing, in body heights of arc length
+    speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
+    cover: float = 1.15                 # clips cover this many times the path's length
+    max_rate: float = 2.0               # in-place actions play at most this much faster/slower
+    min_rate: float = 0.5               # a gait slower than this share of its pace arrives
+                                        # early and stands instead
+    lock_feet: bool = True              # pin planted feet by leg IK after synthesis
+    max_turn_rate: float = 150.0        # degrees per second the body's heading may turn
+                                        # (5 a frame at 30 fps); 0: no limit
+    # foot lock: blend in and out of a pin over this many seconds at the clips' own
+    # pace (a gait played faster gets a shorter blend); contacts are found more
+    # generously than the report's (these factors x MeasureConfig's thresholds) so
+    # that the report's contact frames fall inside the pinned run, not in the blend
+    lock_blend_seconds: float = 0.15
+    lock_height_factor: float = 1.5
+    lock_speed_factor: float = 1.6
+
+
+@dataclass(frozen=True, slots=True)
+class MeasureConfig:
+    """Thresholds of the quality report and of foot-contact detection
+    (:mod:`padlc.motion.contacts`, :mod:`padlc.motion.stats`)."""
+
+    contact_height: float = 0.03        # a foot is low: below this x height above the ground
+    contact_speed: float = 0.25         # ... and slow: below this x height per second
+    ground_window: float = 1.0          # seconds of the window whose lowest foot is the ground
+    speed_window: float = 1.0 / 15.0    # seconds the foot velocities are fitted over
+    arrive_tol: float = 0.05            # arrival tolerance, x height
+    seam_frames: int = 2                # frames either side of a transition searched for a pop
+    clip_step_percentile: float = 99.0  # percentile of the clips' frame steps reported
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     fps: float = 30.0
     bodies: tuple[Body, ...] = field(default_factory=_default_bodies)
     limits: Limits = field(default_factory=Limits)
     scene: SceneConfig = field(default_factory=SceneConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    measure: MeasureConfig = field(default_factory=MeasureConfig)
 
     def body(self, kind: str = "human") -> Body:
         """The default body of ``kind`` (``human``, ``animal`` or ``object``)."""

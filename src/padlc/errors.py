@@ -17,10 +17,12 @@ diagnostics; stages subclass it.  Internal bugs stay plain Python exceptions.
 
 from __future__ import annotations
 
+import re
+import tomllib
 import unicodedata
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Literal, NoReturn, Self
+from typing import Literal, Self
 
 from .source import Span
 
@@ -92,8 +94,9 @@ def error(message: str, span: Span | None = None, hint: str | None = None) -> Di
     return Diagnostic("error", message, span, hint)
 
 
-def warning(message: str, span: Span | None = None, hint: str | None = None) -> Diagnostic:
-    return Diagnostic("warning", message, span, hint)
+def warning(message: str, span: Span | None = None, hint: str | None = None,
+            file: str | None = None) -> Diagnostic:
+    return Diagnostic("warning", message, span, hint, file)
 
 
 def render_all(diagnostics: Iterable[Diagnostic]) -> str:
@@ -168,7 +171,23 @@ class PlanError(PadlcError):
     """A story cannot be planned in its scene (a place is blocked, too big a grid)."""
 
 
-def fail(cls: type[PadlcError], span: Span | None, message: str,
-         hint: str | None = None) -> NoReturn:
-    """Raise ``cls`` with one error at ``span`` (a ``NoReturn`` helper, as Jinja does)."""
-    raise cls(Diagnostic("error", message, span, hint))
+class BvhError(PadlcError):
+    """A BVH file is malformed (the message names the file and line)."""
+
+
+class MotionError(PadlcError):
+    """A clip database or a render request is unusable."""
+
+
+class BatchError(PadlcError):
+    """A batch cannot run at all (no scheduler, no output folder)."""
+
+
+def toml_error(cls: type[PadlcError], display: str, exc: tomllib.TOMLDecodeError
+               ) -> PadlcError:
+    """tomllib's error as ``cls`` at the file and line it names."""
+    m = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
+    msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
+    if m:
+        return cls.in_file(display, int(m.group(1)), f"invalid TOML: {msg} (column {m.group(2)})")
+    return cls.in_file(display, None, f"invalid TOML: {msg}")

@@ -10,9 +10,11 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import unicodedata
 from pathlib import Path
 
 from .errors import InputError
+from .source import Source
 
 
 def check_writable(path: str | Path) -> None:
@@ -107,3 +109,29 @@ def make_folder(path: str | Path, what: str = "make the folder") -> None:
     except OSError as exc:
         raise InputError.in_file(str(path), None, f"cannot {what}: "
                                  f"{exc.strerror or exc}") from None
+
+
+def read_source(path: str | Path, display: str | None = None) -> Source:
+    """Read a UTF-8 text file into a :class:`Source`.
+
+    Raises :class:`padlc.errors.InputError` (never ``OSError``) so the CLI can
+    print it like any other user error.
+    """
+    name = display if display is not None else str(path)
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError.in_file(name, None, "no such file") from None
+    except IsADirectoryError:
+        raise InputError.in_file(name, None, "is a directory, not a file") from None
+    except OSError as exc:
+        raise InputError.in_file(name, None, f"cannot read file: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError.in_file(name, line, "file is not valid UTF-8 text (byte "
+                                 f"0x{data[exc.start]:02x} at offset {exc.start})") from None
+    # NFC: an "é" typed as e + combining accent is the same name as the one-character
+    # "é" a scene file holds (and a combining mark alone is not a letter to the grammar).
+    return Source(name, unicodedata.normalize("NFC", text))

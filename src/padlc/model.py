@@ -10,6 +10,8 @@ import enum
 from dataclasses import dataclass
 
 Vec3 = tuple[float, float, float]
+#: A value of a PCAL path parameter or option: a number, a word or string, a point.
+ParamValue = float | str | Vec3
 
 KINDS = ("human", "animal", "object")
 

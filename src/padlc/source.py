@@ -8,9 +8,8 @@ count Unicode code points; ``end_col`` is exclusive.
 
 from __future__ import annotations
 
-import unicodedata
+import re
 from dataclasses import dataclass, field
-from pathlib import Path
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -81,34 +80,6 @@ def unquote(literal: str) -> str:
     return "".join(out)
 
 
-def read_source(path: str | Path, display: str | None = None) -> Source:
-    """Read a UTF-8 text file into a :class:`Source`.
-
-    Raises :class:`padlc.errors.InputError` (never ``OSError``) so the CLI can
-    print it like any other user error.
-    """
-    from .errors import InputError
-
-    name = display if display is not None else str(path)
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise InputError.in_file(name, None, "no such file") from None
-    except IsADirectoryError:
-        raise InputError.in_file(name, None, "is a directory, not a file") from None
-    except OSError as exc:
-        raise InputError.in_file(name, None, f"cannot read file: {exc.strerror}") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise InputError.in_file(name, line, "file is not valid UTF-8 text (byte "
-                                 f"0x{data[exc.start]:02x} at offset {exc.start})") from None
-    # NFC: an "é" typed as e + combining accent is the same name as the one-character
-    # "é" a scene file holds (and a combining mark alone is not a letter to the grammar).
-    return Source(name, unicodedata.normalize("NFC", text))
-
-
 @dataclass(frozen=True, slots=True)
 class Span:
     """A range of source text: from (line, col) up to (end_line, end_col), exclusive.
@@ -133,3 +104,11 @@ class Span:
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}:{self.col}"
+
+
+_WORD = re.compile(r"[^\W\d]\w*")
+
+
+def name_literal(name: str) -> str:
+    """How PADL writes an object name: as is if it is a plain word, else quoted."""
+    return name if _WORD.fullmatch(name) else quote(name)

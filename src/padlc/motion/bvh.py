@@ -16,16 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PadlcError
+from ..errors import BvhError
 from .skeleton import POS_CHANNELS, ROT_CHANNELS, Motion, Skeleton, euler_to_quat, quat_to_euler
 
 MAX_JOINTS = 1024
 MAX_FRAMES = 2_000_000
 _CHANNELS = set(POS_CHANNELS + ROT_CHANNELS)
-
-
-class BvhError(PadlcError):
-    """A BVH file is malformed (the message names the file and line)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,7 +236,7 @@ def _to_motion(skel: Skeleton, data: np.ndarray, fps: float) -> Motion:
 
 
 def read_bvh(path: str, max_frames: int = MAX_FRAMES) -> Motion:
-    from ..source import read_source
+    from ..fileio import read_source
     src = read_source(path)
     return parse_bvh(src.text, src.name, max_frames)
 

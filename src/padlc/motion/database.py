@@ -33,17 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import Diagnostic, PadlcError, warning
+from ..errors import BvhError, Diagnostic, MotionError, toml_error, warning
 from ..fileio import cache_dir, store_cache
-from .bvh import BvhError, parse_bvh
+from .bvh import parse_bvh
 from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
 
 CACHE_VERSION = 1
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
-
-
-class MotionError(PadlcError):
-    """A clip database or a render request is unusable."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -258,7 +254,6 @@ def _index_entries(folder: Path, index: Path
     """The clips and aliases a ``clips.toml`` lists; errors name its file and line."""
     import re
 
-    from ..scene.catalog import _toml_error
     shown = str(index)
     try:
         text = index.read_text(encoding="utf-8")
@@ -266,7 +261,7 @@ def _index_entries(folder: Path, index: Path
     except (OSError, UnicodeDecodeError) as exc:
         raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise MotionError(_toml_error(shown, exc).diagnostics) from None
+        raise toml_error(MotionError, shown, exc) from None
     lines = [i for i, ln in enumerate(text.splitlines(), 1)
              if re.match(r"\s*\[\[\s*clip\s*\]\]", ln)]
     table = data.get("clip", [])

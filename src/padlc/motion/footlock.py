@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config import DEFAULT, RenderConfig
+from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 from .skeleton import Motion, heading, qconj, qmul, qrot, world_transforms
-from .stats import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 
 
 def world(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
@@ -69,16 +70,17 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
-              passes: int = 2) -> Motion:
+              passes: int = 2, config: RenderConfig = DEFAULT.render) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count)."""
-    nb = blend if blend is not None else max(int(round(0.15 * motion.fps)), 2)
+    nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     for _ in range(passes):
-        motion = _lock_once(motion, height, nb, min_run)
+        motion = _lock_once(motion, height, nb, min_run, config)
     return motion
 
 
-def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motion:
+def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
+               config: RenderConfig) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -91,7 +93,8 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int) -> Motio
     # find contacts a little more generously than the quality report does, so
     # that its contact frames fall inside the pinned run, not in the blend
     con_all = contacts(wp, tuple(feet), motion.fps, height,
-                       height_tol=1.5 * CONTACT_HEIGHT, speed_tol=1.6 * CONTACT_SPEED)
+                       height_tol=config.lock_height_factor * CONTACT_HEIGHT,
+                       speed_tol=config.lock_speed_factor * CONTACT_SPEED)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]

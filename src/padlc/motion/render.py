@@ -9,13 +9,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import Diagnostic, PadlcError
+from ..config import RenderConfig
+from ..errors import Diagnostic, MotionError
 from ..pcal import Document
 from .bvh import MAX_FRAMES, dumps_bvh
 from .database import ClipDatabase, load_database
 from .graph import MotionGraph, build_graph
 from .skeleton import Motion
-from .synth import SynthConfig, render_subject
+from .synth import render_subject
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -61,18 +62,18 @@ def check_length(doc: Document, source: str | None = None) -> None:
     grows with frames x joints, and a BVH longer than readers (padlc's own
     included) accept would be of no use."""
     if doc.frame_count > MAX_FRAMES:
-        raise PadlcError.in_file(source or doc.story or "PCAL", None,
+        raise MotionError.in_file(source or doc.story or "PCAL", None,
                                  f"the animation has {doc.frame_count} frames; padlc renders "
                                  f"at most {MAX_FRAMES} (the BVH frame limit)",
                                  "render a shorter story, or split it")
 
 
 def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
-           config: SynthConfig | None = None, source: str | None = None
+           config: RenderConfig | None = None, source: str | None = None
            ) -> tuple[list[tuple[str, Motion]], list[Diagnostic]]:
     """One motion per subject of ``doc`` (``source``: the PCAL file, for errors)."""
     if not doc.subjects:
-        raise PadlcError("the PCAL document has no subjects to render")
+        raise MotionError("the PCAL document has no subjects to render")
     check_length(doc, source)
     out = []
     warns: list[Diagnostic] = list(db.warnings) + list(graph.warnings)

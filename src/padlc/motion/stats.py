@@ -51,30 +51,23 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PadlcError
+from ..config import DEFAULT, MeasureConfig
+from ..errors import MotionError
 from ..pcal import Document, Path, Subject
-from ..plan.grid import Grid
+from ..scene.grid import Grid
+from .contacts import (
+    contact_skate,
+    contacts,
+    foot_joints,
+    foot_speeds,
+)
 from .database import standing_height
-from .skeleton import Motion, Skeleton, forward_kinematics
+from .skeleton import Motion
 
-#: A foot is low enough for contact below this fraction of the height above the ground.
-CONTACT_HEIGHT = 0.03
-#: A foot is slow enough for contact below this many heights per second (horizontal).
-CONTACT_SPEED = 0.25
-#: Seconds of the centred window in which the lowest foot height is the ground.
-GROUND_WINDOW = 1.0
-#: Seconds spanned by the window that foot velocities are fitted over (see foot_speeds).
-SPEED_WINDOW = 1.0 / 15.0
-#: Default arrival tolerance, as a fraction of the height (``measure(arrive_tol=)``).
-ARRIVE_TOL = 0.05
-#: Frames either side of each transition (a segment's first frame, a clip join)
-#: searched for a pop (seam_jump); also half the window of the root's steady
-#: travel in joint_jumps.
-SEAM_FRAMES = 2
-#: Percentile of the source clips' frame steps reported as clip_step_p99.
-CLIP_STEP_PERCENTILE = 99.0
-
-_FOOT_WORDS = ("foot", "toe", "ankle")
+# The defaults of MeasureConfig (padlc.config), by their documented names.
+ARRIVE_TOL = DEFAULT.measure.arrive_tol
+SEAM_FRAMES = DEFAULT.measure.seam_frames
+CLIP_STEP_PERCENTILE = DEFAULT.measure.clip_step_percentile
 
 
 @dataclass(frozen=True)
@@ -139,116 +132,6 @@ def _num(x: float) -> float | None:
     if not math.isfinite(x):
         return None
     return round(x, 6) + 0.0          # +0.0 turns -0.0 into 0.0
-
-
-# skeleton helpers ---------------------------------------------------------------
-
-def rest_pose(skel: Skeleton) -> np.ndarray:
-    """``(J, 3)`` world joint positions with every rotation the identity."""
-    rot = np.zeros((1, skel.size, 4))
-    rot[..., 0] = 1.0
-    return forward_kinematics(skel, skel.offsets[None].copy(), rot)[0]
-
-
-def rest_height(skel: Skeleton) -> float:
-    """Standing height of a skeleton: the vertical extent of its joints in the rest
-    pose (End Sites left out; the CMU/Daz skeleton gives 149.0, ankle to eyes)."""
-    if skel.size == 0:
-        return 0.0
-    y = rest_pose(skel)[:, 1]
-    return float(y.max() - y.min())
-
-
-def foot_joints(skel: Skeleton) -> tuple[int, ...]:
-    """Sorted indices of the foot joints of ``skel``.
-
-    A joint is a foot when its name contains foot, toe or ankle (any case) and it
-    is a leaf or all its children are feet too (so ``LeftFoot -> LeftToeBase``
-    gives both, but ``FootRoll`` with a leg below it gives none).  Without any,
-    the two lowest leaf joints of the rest pose.
-    """
-    n = skel.size
-    children: list[list[int]] = [[] for _ in range(n)]
-    for j, p in enumerate(skel.parents):
-        if p >= 0:
-            children[int(p)].append(j)
-    named = [any(w in name.lower() for w in _FOOT_WORDS) for name in skel.names]
-    foot = [False] * n
-    for j in range(n - 1, -1, -1):          # children come after their parents
-        foot[j] = named[j] and all(foot[c] for c in children[j])
-    found = [j for j in range(n) if foot[j]]
-    if found:
-        return tuple(found)
-    leaves = np.array([j for j in range(n) if not children[j]], dtype=np.int64)
-    if leaves.size == 0:
-        return ()
-    y = rest_pose(skel)[leaves, 1]
-    lowest = leaves[np.argsort(y, kind="stable")[:2]]
-    return tuple(sorted(int(j) for j in lowest))
-
-
-# per-frame measures -----------------------------------------------------------------
-
-def foot_speeds(positions: np.ndarray, feet: Sequence[int], fps: float) -> np.ndarray:
-    """``(F, K)`` horizontal speed (units/s) of each foot at each frame.
-
-    The velocity is the derivative of a Savitzky-Golay fit (quadratic) over a
-    centred window spanning ``SPEED_WINDOW`` seconds (3 frames at 30 fps, 9 at
-    120 fps): exact for feet that stand still or slide at a constant (or
-    constantly changing) velocity, and it keeps the frame-to-frame jitter of
-    120 fps capture from reading as sliding, so clips and renders at different
-    frame rates compare fairly.
-    """
-    from scipy.signal import savgol_filter
-
-    positions = np.asarray(positions, dtype=np.float64)
-    f, k = positions.shape[0], len(feet)
-    xz = positions[:, list(feet)][..., [0, 2]]              # (F, K, 2)
-    if f < 2 or k == 0:
-        return np.zeros((f, k))
-    if f == 2:
-        v = np.repeat(np.diff(xz, axis=0), 2, axis=0) * fps
-    else:
-        half = max(int(round(SPEED_WINDOW * fps / 2)), 1)
-        window = min(2 * half + 1, f if f % 2 else f - 1)
-        v = savgol_filter(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0, mode="interp")
-    return np.linalg.norm(v, axis=-1)
-
-
-def contacts(positions: np.ndarray, feet: Sequence[int], fps: float, height: float,
-             *, height_tol: float = CONTACT_HEIGHT, speed_tol: float = CONTACT_SPEED
-             ) -> np.ndarray:
-    """``(F, K) bool``: where each foot of ``feet`` is planted.
-
-    ``positions (F, J, 3)``; a foot is planted when it is less than
-    ``height_tol * height`` above the ground (the lowest foot height within
-    ``GROUND_WINDOW`` seconds) and its horizontal speed (:func:`foot_speeds`) is
-    below ``speed_tol * height`` per second.
-    """
-    from scipy.ndimage import minimum_filter1d
-
-    positions = np.asarray(positions, dtype=np.float64)
-    f, k = positions.shape[0], len(feet)
-    if f == 0 or k == 0:
-        return np.zeros((f, k), bool)
-    y = positions[:, list(feet), 1]                         # (F, K)
-    window = max(int(round(GROUND_WINDOW * fps)), 1)
-    ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
-    low = (y - ground[:, None]) < height_tol * height
-    return low & (foot_speeds(positions, feet, fps) < speed_tol * height)
-
-
-def _skate(speed: np.ndarray, contact: np.ndarray) -> float:
-    """Mean of ``speed (F, K)`` over the frames in ``contact (F, K)``; 0 without any."""
-    return float(speed[contact].mean()) if contact.any() else 0.0
-
-
-def skate(positions: np.ndarray, feet: Sequence[int], fps: float, height: float) -> float:
-    """Foot skate (units/s): the mean horizontal speed (:func:`foot_speeds`) of the
-    feet over their contact frames (:func:`contacts`); 0 without contacts.
-    ``positions (F, J, 3)``."""
-    positions = np.asarray(positions, dtype=np.float64)
-    return _skate(foot_speeds(positions, feet, fps), contacts(positions, feet, fps, height))
 
 
 def frame_steps(positions: np.ndarray) -> np.ndarray:
@@ -404,8 +287,8 @@ def _arrival_error(dist: np.ndarray, end_frame: int, tol: float) -> int:
 
 def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None = None,
             feet: tuple[int, ...] | None = None, reference: Sequence[Motion] | None = None,
-            arrive_tol: float | None = None, joins: Sequence[int] | None = None
-            ) -> QualityReport:
+            arrive_tol: float | None = None, joins: Sequence[int] | None = None,
+            config: MeasureConfig = DEFAULT.measure) -> QualityReport:
     """Compare ``motion`` (one subject's rendered animation, in scene units, frame
     ``f`` of the BVH = frame ``f`` of ``doc``) with the subject's PCAL paths.
 
@@ -446,13 +329,13 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     subj = _find_subject(doc, subject)
     fps = float(doc.fps)
     if motion.frames != doc.frame_count:
-        raise PadlcError(f"the motion of '{subj.name}' has {motion.frames} frames but the "
+        raise MotionError(f"the motion of '{subj.name}' has {motion.frames} frames but the "
                          f"PCAL document has {doc.frame_count}")
     if abs(motion.fps - fps) > 1e-4 * fps:
-        raise PadlcError(f"the motion of '{subj.name}' runs at {motion.fps:g} fps but the "
+        raise MotionError(f"the motion of '{subj.name}' runs at {motion.fps:g} fps but the "
                          f"PCAL document at {fps:g}")
     height = float(subj.body.height)
-    tol = ARRIVE_TOL * height if arrive_tol is None else float(arrive_tol)
+    tol = config.arrive_tol * height if arrive_tol is None else float(arrive_tol)
     feet = foot_joints(motion.skeleton) if feet is None else tuple(int(j) for j in feet)
     if any(not 0 <= j < motion.skeleton.size for j in feet):
         raise ValueError(f"foot joint indices {feet} out of range for "
@@ -460,8 +343,10 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     pos = motion.positions()                                   # (F, J, 3)
     n = pos.shape[0]
     root = pos[:, 0, :][:, [0, 2]] if motion.skeleton.size else np.zeros((n, 2))   # (F, 2)
-    speed = foot_speeds(pos, feet, fps)                        # (F, K)
-    contact = contacts(pos, feet, fps, height)                 # (F, K)
+    speed = foot_speeds(pos, feet, fps, config.speed_window)   # (F, K)
+    contact = contacts(pos, feet, fps, height, height_tol=config.contact_height,
+                       speed_tol=config.contact_speed, ground_window=config.ground_window,
+                       speed_window=config.speed_window)       # (F, K)
     groups = _segments(doc.paths_of(subj.id))
     cuts = _cut_steps(groups, n)
     jumps = joint_jumps(pos, cuts)                             # (F - 1,)
@@ -481,7 +366,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
                        | {j for j in (known or ()) if s0 < j < until})
         seam_val, seam_at = 0.0, -1
         for t in marks:
-            lo, hi = max(t - SEAM_FRAMES, 0), min(t + SEAM_FRAMES, n - 1)
+            lo, hi = max(t - config.seam_frames, 0), min(t + config.seam_frames, n - 1)
             if hi > lo:
                 k = lo + int(np.argmax(steps[lo:hi]))
                 if steps[k] > seam_val or seam_at < 0:
@@ -503,7 +388,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
             start_frame=s0, end_frame=s1, moving=moving,
             deviation_mean=float(dev.mean()), deviation_max=float(dev.max()),
             arrival_error=arrival,
-            foot_skate=_skate(speed[s0:s1 + 1], contact[s0:s1 + 1]),
+            foot_skate=contact_skate(speed[s0:s1 + 1], contact[s0:s1 + 1]),
             seam_jump=seam_val, seam_frame=seam_at, seams=len(marks),
             pop=pop_val, pop_frame=pop_at,
             obstacle_frames=int(blocked[s0:s1 + 1].sum()) if blocked is not None else -1))
@@ -511,12 +396,12 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     if reference:
         ref_steps, ref_jumps = _clip_measures(reference, height, fps)
         if ref_steps.size:
-            p99 = float(np.percentile(ref_steps, CLIP_STEP_PERCENTILE))
+            p99 = float(np.percentile(ref_steps, config.clip_step_percentile))
         if ref_jumps.size:
-            pop99 = float(np.percentile(ref_jumps, CLIP_STEP_PERCENTILE))
+            pop99 = float(np.percentile(ref_jumps, config.clip_step_percentile))
     top = int(np.argmax(jumps)) if jumps.size else -1
     return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
-                         segments=tuple(segments), foot_skate=_skate(speed, contact),
+                         segments=tuple(segments), foot_skate=contact_skate(speed, contact),
                          clip_step_p99=p99, pop=float(jumps[top]) if top >= 0 else 0.0,
                          pop_frame=top + 1 if top >= 0 else -1, clip_pop_p99=pop99,
                          joins=known)
@@ -545,7 +430,7 @@ def _find_subject(doc: Document, key: str | int) -> Subject:
         except KeyError:
             pass
     known = ", ".join(f"{s.id} {s.name}" for s in doc.subjects) or "none"
-    raise PadlcError(f"no subject {key!r} in the PCAL document (subjects: {known})")
+    raise MotionError(f"no subject {key!r} in the PCAL document (subjects: {known})")
 
 
 # text -------------------------------------------------------------------------------

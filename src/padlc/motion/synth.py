@@ -57,26 +57,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import Diagnostic, warning
+from ..config import DEFAULT, RenderConfig
+from ..errors import Diagnostic, MotionError, warning
 from ..pcal import Document, Path
-from .database import ClipDatabase, MotionError, facing, standing_pose
+from .database import ClipDatabase, facing, standing_pose
 from .graph import MotionGraph
 from .skeleton import Motion, qmul, qslerp, qyaw
-
-
-@dataclass(frozen=True, slots=True)
-class SynthConfig:
-    blend_seconds: float = 0.3          # seam blending (Kovar: about 1/3 s)
-    smooth_seconds: float = 1.0         # window of the source root's smoothed trajectory
-    turn_radius: float = 0.35           # heading smoothing, in body heights of arc length
-    speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
-    cover: float = 1.15                 # clips cover this many times the path's length
-    max_rate: float = 2.0               # in-place actions play at most this much faster/slower
-    min_rate: float = 0.5               # a gait slower than this share of its pace arrives
-                                        # early and stands instead
-    lock_feet: bool = True              # pin planted feet by leg IK after synthesis
-    max_turn_rate: float = 150.0        # degrees per second the body's heading may turn
-                                        # (5 a frame at 30 fps); 0: no limit
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -247,7 +233,7 @@ class _Source:
 
 class Synthesiser:
     def __init__(self, db: ClipDatabase, graph: MotionGraph, scale: float, fps: float,
-                 config: SynthConfig) -> None:
+                 config: RenderConfig) -> None:
         self.db, self.graph, self.scale, self.fps, self.cfg = db, graph, scale, fps, config
         self.warnings: list[Diagnostic] = []
         st, sr = standing_pose(db)
@@ -503,12 +489,12 @@ def _blend_seam(trans: np.ndarray, rot: np.ndarray, t0: int, n: int) -> None:
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
-                   config: SynthConfig | None = None) -> tuple[SynthMotion, list[Diagnostic]]:
+                   config: RenderConfig | None = None) -> tuple[SynthMotion, list[Diagnostic]]:
     """The animation of one subject, at the document's fps, skeleton scaled to its height.
 
     The motion is a :class:`SynthMotion`: its ``joins`` list every frame where a
     new source starts (see the module notes)."""
-    cfg = config or SynthConfig()
+    cfg = config or DEFAULT.render
     subj = doc.subject(subject)
     height = subj.body.height
     scale = height / db.height
@@ -582,8 +568,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # blending into and out of a pin over the clips' own 0.15 s would eat
         # into the swing and let the foot go in one frame (a pop).  The blend
         # follows the fastest tempo of the subject's statements.
-        lock_blend = max(int(round(LOCK_BLEND_SECONDS * doc.fps / max(tempo, 1.0))), 2)
-        out = lock_feet(out, height, blend=lock_blend)
+        lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
+        out = lock_feet(out, height, blend=lock_blend, config=cfg)
     marks = tuple(sorted(t for t in joins if 0 < t < total))
     return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks), synth.warnings
 
@@ -658,11 +644,6 @@ def _turn_smoothly(trans: np.ndarray, rot: np.ndarray, head: np.ndarray, pivot: 
     xz = pivot[idx] + _rot2(c, rel)
     trans[idx, 0, 0] = xz[:, 0]
     trans[idx, 0, 2] = xz[:, 1]
-
-
-#: Seconds of foot locking's blend in and out of a pin at the clips' own pace
-#: (lock_feet's default); a gait played faster gets a shorter blend.
-LOCK_BLEND_SECONDS = 0.15
 
 
 def _gap_starts(filled: np.ndarray) -> list[int]:

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from ..config import DEFAULT, Config
 from ..errors import InputError
-from ..source import Source, read_source
+from ..fileio import read_source
+from ..source import Source
 from .check import ObjectLoader, check
 from .parser import parse
 from .story import Story

@@ -15,18 +15,27 @@ included.  Rules decided here (documented in the README):
 
 from __future__ import annotations
 
-import difflib
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PadlcError, PadlCheckError, error, warning
+from ..hints import did_you_mean
 from ..model import DISTANCE_WORDS, KINDS, RELATION_WORDS, Body, Relation
 from ..source import Span
 from . import syntax as s
-from .story import (Absolute, Action, Character, Extra, ExtraValue, Here, Position, RelativeTo,
-                    Story, name_literal)
+from .story import (
+    Absolute,
+    Action,
+    Character,
+    Extra,
+    ExtraValue,
+    Here,
+    Position,
+    RelativeTo,
+    Story,
+)
 
 #: Parameters padlc interprets.  Later stages register the keys they read in
 #: ``EXTRA_KEYS``; any other key is kept and warned about.
@@ -44,16 +53,6 @@ NAMED_COLOURS = {
 }
 
 ObjectLoader = Callable[[Path, str], tuple[str, ...]]
-
-
-def did_you_mean(word: str, choices: Iterable[str]) -> str | None:
-    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    if not match:
-        return None
-    lit = name_literal(match[0])
-    if lit != match[0]:     # not a plain word: show how to write it
-        return f"did you mean {lit}? (a name that is not a plain word goes in quotes)"
-    return f"did you mean '{match[0]}'?"
 
 
 def _fmt(v: float) -> str:

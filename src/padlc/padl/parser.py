@@ -12,22 +12,15 @@ import threading
 from typing import Any
 
 from lark import Token, Transformer, v_args
-from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+from lark.exceptions import UnexpectedInput
 
-from ..errors import Diagnostic, PadlSyntaxError
+from ..errors import PadlSyntaxError
 from ..grammar import lalr
-from ..model import RELATION_WORDS
+from ..hints import describe_syntax_error
 from ..source import Source, Span, unquote
 from . import syntax as s
 
 #: How terminals are named in "expected ..." messages.
-TERMINAL_WORDS = {
-    "COMMA": "','", "DOT": "'.'", "COLON": "':'", "LPAR": "'('", "RPAR": "')'",
-    "LBRACE": "'{'", "RBRACE": "'}'", "MINUS": "'-'",
-    "NAME": "a name", "NUMBER": "a number", "FRAME": "a frame number",
-    "STRING": "a string in double quotes", "$END": "the end of the file",
-}
-_ORDER = list(TERMINAL_WORDS)
 
 
 @v_args(inline=True)
@@ -147,106 +140,3 @@ def parse(source: Source) -> s.Story:
     return s.Story(source, items)
 
 
-# syntax errors in words -------------------------------------------------------
-
-def _expected_words(names: set[str]) -> str:
-    words = sorted({TERMINAL_WORDS.get(n, n) for n in names},
-                   key=lambda w: (_ORDER.index(k) if (k := _key_of(w)) else 99, w))
-    if len(words) == 1:
-        return words[0]
-    return ", ".join(words[:-1]) + " or " + words[-1]
-
-
-def _key_of(word: str) -> str | None:
-    for k, v in TERMINAL_WORDS.items():
-        if v == word:
-            return k
-    return None
-
-
-def _previous_text(text: str, pos: int) -> tuple[str, int]:
-    """The last non-blank character before ``pos`` (skipping comments), and its line."""
-    i = pos - 1
-    while i >= 0:
-        line_start = text.rfind("\n", 0, i + 1) + 1
-        hash_at = _comment_start(text[line_start:i + 1])
-        if hash_at is not None:
-            i = line_start + hash_at - 1
-            continue
-        if not text[i].isspace():
-            return text[i], text.count("\n", 0, i) + 1
-        i -= 1
-    return "", 0
-
-
-def _comment_start(line: str) -> int | None:
-    in_str = False
-    for k, c in enumerate(line):
-        if c == '"':
-            in_str = not in_str
-        elif c == "#" and not in_str:
-            return k
-    return None
-
-
-def _previous_word(text: str, pos: int) -> str:
-    i = pos
-    while i > 0 and text[i - 1].isspace():
-        i -= 1
-    j = i
-    while j > 0 and (text[j - 1].isalnum() or text[j - 1] == "_"):
-        j -= 1
-    return text[j:i]
-
-
-def describe_syntax_error(source: Source, exc: UnexpectedInput,
-                          padl: bool = True) -> Diagnostic:
-    """lark's exception as a diagnostic in words; ``padl`` adds PADL-specific hints."""
-    text = source.text
-    hint: str | None = None
-    if isinstance(exc, UnexpectedToken):
-        tok = exc.token
-        expected = set(exc.expected) if exc.expected else set(exc.accepts or ())
-        if tok.type == "$END":
-            span = source.end_span()
-            msg = f"unexpected end of file; expected {_expected_words(expected)}"
-            if "DOT" in expected:
-                hint = "every statement and declaration ends with '.'"
-            return Diagnostic("error", msg, span, hint)
-        span = Span(source, tok.line, tok.column, tok.end_line, tok.end_column)
-        found = str(tok)
-        msg = f"expected {_expected_words(expected)}, found '{found}'"
-        prev_char, prev_line = _previous_text(text, tok.start_pos or 0)
-        if not padl:
-            pass
-        elif "DOT" in expected and prev_line and prev_line < tok.line and tok.type == "NAME":
-            hint = f"did you forget the '.' at the end of line {prev_line}?"
-        elif _previous_word(text, tok.start_pos or 0) in RELATION_WORDS and "LPAR" in expected | {"LPAR"} \
-                and tok.type == "NAME":
-            rel = _previous_word(text, tok.start_pos or 0)
-            hint = f"put the object in parentheses: {rel}({found})"
-        elif tok.type == "DOT" and "MINUS" in expected and text[tok.end_pos or 0:(tok.end_pos or 0) + 1].isdigit():
-            hint = "frames are whole numbers: 0-120"
-        elif tok.type == "DOT" and "COMMA" in expected:
-            hint = ("an action statement is: action, subject, time, initial position "
-                    "[, key: value ...].")
-        elif "COLON" in expected and tok.type in ("FRAME", "NUMBER", "NAME"):
-            hint = "separate the fields of a statement with commas: walk, alice, 0-120, ..."
-        return Diagnostic("error", msg, span, hint)
-    if isinstance(exc, UnexpectedCharacters):
-        pos = exc.pos_in_stream or 0
-        ch = text[pos] if 0 <= pos < len(text) else ""
-        span = Span(source, exc.line, exc.column, exc.line, exc.column + 1)
-        if ch == '"':
-            return Diagnostic("error", "unterminated string", span,
-                              "close the string with '\"' on the same line")
-        allowed = set(exc.allowed or ())
-        shown = repr(ch)[1:-1] if ch else ch
-        msg = f"unexpected character '{shown}'"
-        if allowed:
-            msg += f"; expected {_expected_words(allowed)}"
-        if ch == "." and "FRAME" in allowed:
-            hint = "frames are whole numbers: 0-120"
-        return Diagnostic("error", msg, span, hint)
-    # UnexpectedEOF and anything else lark may add
-    return Diagnostic("error", "unexpected end of file", source.end_span())

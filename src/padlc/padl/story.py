@@ -7,13 +7,12 @@ Frames are inclusive: ``0-120`` is 121 frames.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import Diagnostic
 from ..model import Body, Distance, Relation, Vec3
-from ..source import Source, Span, quote
+from ..source import Source, Span, name_literal
 
 
 def _num(v: float) -> str:
@@ -30,14 +29,6 @@ class Absolute:
 
     def same_place(self, other: Position) -> bool:
         return isinstance(other, Absolute) and other.point == self.point
-
-
-_WORD = re.compile(r"[^\W\d]\w*")
-
-
-def name_literal(name: str) -> str:
-    """How PADL writes an object name: as is if it is a plain word, else quoted."""
-    return name if _WORD.fullmatch(name) else quote(name)
 
 
 @dataclass(frozen=True, slots=True)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import Grid
+from ..scene.grid import Grid
 from .search import Searcher
 
 _N4 = ((0, 1), (1, 0), (0, -1), (-1, 0))

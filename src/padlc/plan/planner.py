@@ -15,7 +15,7 @@ are spread across the direction of travel, one MAX pose apart.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,10 +24,10 @@ from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PlanError, error, warning
 from ..model import Body
 from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
+from ..scene.grid import Grid, auto_margin, build_grid
 from ..scene.load import load_scene
 from ..scene.model import Scene
 from .correct import Poses, correct, straighten
-from .grid import Grid, auto_margin, build_grid
 from .resolve import Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
@@ -310,7 +310,8 @@ class _Planner:
         for sp in order:
             paths.extend(self._paths(sp, ids[sp.subject]))
         return pcal.Document(self.story.fps, subjects, tuple(paths),
-                             self.story.source.name, self.seed)
+                             self.story.source.name, self.seed,
+                             options=pcal.options_of(self.config))
 
     def _paths(self, sp: StatementPlan, sid: int) -> list[pcal.Path]:
         a = sp.action
@@ -399,5 +400,7 @@ def _pos(d: Diagnostic) -> tuple[int, int]:
 def plan_story(story: Story, config: Config = DEFAULT, seed: int = 0,
                candidates: int | None = None, scene: Scene | None = None) -> Plan:
     """Plan every statement of ``story``.  Raises :class:`PlanError` with all problems."""
+    if candidates is not None:          # one source of truth: it is recorded in the PCAL
+        config = replace(config, plan=replace(config.plan, candidates=candidates))
     scene = scene if scene is not None else load_story_scene(story, config)
-    return _Planner(story, scene, config, seed, candidates).run()
+    return _Planner(story, scene, config, seed, None).run()

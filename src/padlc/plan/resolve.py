@@ -24,8 +24,8 @@ from ..config import Config
 from ..errors import Diagnostic, error
 from ..model import Distance, Relation
 from ..padl.story import Absolute, Position, RelativeTo
+from ..scene.grid import Grid
 from ..scene.model import Scene, SceneObject
-from .grid import Grid
 
 _FACE = {Relation.IN_FRONT_OF: "front face", Relation.BEHIND_OF: "back face",
          Relation.ON_LEFT_OF: "left side", Relation.ON_RIGHT_OF: "right side",

@@ -370,3 +370,34 @@ def _kind_of(name: str, mesh: Any, meta: dict[str, Any], scene_area: float,
     flat = ext[1] <= config.scene.flat_ratio * max(min(ext[0], ext[2]), 1e-12)
     wide = ext[0] * ext[2] >= config.scene.cover_ratio * scene_area
     return "terrain" if flat and wide else "obstacle"
+
+
+def object_names(path: Path, display: str | None = None) -> tuple[str, ...]:
+    """The object names of the scene at ``path``, in file order.
+
+    Raises :class:`SceneError` naming the file when it cannot be read.
+    """
+    display = display or str(path)
+    suffix = path.suffix.lower()
+    if suffix not in SCENE_SUFFIXES:
+        raise SceneError.in_file(display, None, f"unknown scene format '{path.suffix}'"
+                                 f" (padlc reads {', '.join(SCENE_SUFFIXES)})")
+    if suffix == ".toml":
+        data = read_toml(path, display)
+        objs = data.get("object", [])
+        if not isinstance(objs, list):
+            raise SceneError.in_file(display, None, "'object' must be an array of tables "
+                                     "([[object]])")
+        names = []
+        for i, o in enumerate(objs, 1):
+            if not isinstance(o, dict) or not isinstance(o.get("name"), str):
+                raise SceneError.in_file(display, None, f"object {i} has no name")
+            names.append(o["name"])
+        return tuple(names)
+    return _mesh_names(path, display)
+
+
+def _mesh_names(path: Path, display: str) -> tuple[str, ...]:
+    from .load import mesh_scene  # here: load imports this module
+
+    return mesh_scene(path, display, names_only=True)[0]

@@ -28,82 +28,33 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..fileio import write_bytes
-from ..scene.model import Circle, Rect, Scene
-from .grid import Grid
+from ..scene.grid import Grid
+from .style import (
+    HASHSALT,
+    STYLE,
+    Z_CAND,
+    Z_CHOSEN,
+    Z_MARK,
+    Z_TEXT,
+    candidate_colour,
+    draw_scene,
+    subject_colour,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from .planner import Plan, StatementPlan
-    from .select import Candidate
+    from ..plan.planner import Plan, StatementPlan
+    from ..plan.select import Candidate
 
 #: Output formats, by file suffix (lower case).
 FORMATS: Mapping[str, str] = MappingProxyType({".png": "png", ".svg": "svg"})
 
-#: The drawing style, shared with any other picture of a plan.  Read-only: make
-#: a variant with ``{**STYLE, "chosen_width": 4.0}`` and pass it as ``style=``.
-STYLE: Mapping[str, Any] = MappingProxyType({
-    # the grid
-    "free": "#f4f1e8",             # free cells
-    "obstacle": "#4a4a4a",         # cells blocked by an obstacle
-    "off_terrain": "#b8b8b8",      # cells off the terrain (owner == -2)
-    "off_terrain_hatch": "////",
-    "off_terrain_edge": "#8a8a8a",
-    # obstacle footprints
-    "outline": "#111111",
-    "outline_width": 1.0,
-    "name_colour": "#111111",
-    "name_size": 7.0,
-    "name_box": "#ffffff",
-    "name_box_alpha": 0.75,
-    # paths
-    "subject_colours": ("#1f5fbf", "#c0392b", "#2e8b3a", "#8e44ad", "#d4760a",
-                        "#00838f", "#6d4c41", "#c2185b"),
-    "candidate_colours": ("#e6a100", "#17a589", "#e7298a", "#7570b3", "#66a61e",
-                          "#a6761d", "#1b9e77", "#666666"),
-    "candidate_width": 1.0,
-    "candidate_alpha": 0.9,
-    "candidate_label_size": 7.0,
-    "chosen_width": 3.2,
-    "chosen_alpha": 0.85,
-    "unreached_style": ":",        # from a partial path's end to its goal
-    "start_marker": "o",
-    "goal_marker": "*",
-    "start_size": 7.0,
-    "goal_size": 12.0,
-    "marker_edge": "#000000",
-    "statement_label_size": 7.0,
-    # the figure
-    "figsize": (10.0, 7.5),
-    "dpi": 150,
-    "title_size": 11.0,
-    "font": "DejaVu Sans",
-})
-
-# Drawing order, bottom to top.
-_Z_GRID, _Z_OFF, _Z_OUTLINE, _Z_CHOSEN, _Z_CAND, _Z_MARK, _Z_TEXT = 0, 1, 2, 3, 4, 5, 6
 
 # Where along a candidate (fraction of its length) its number goes: near the
 # middle, a little apart for each number so that identical candidates show
 # all their numbers.
 _LABEL_AT = (0.5, 0.38, 0.62, 0.26, 0.74, 0.44, 0.56, 0.32, 0.68)
-
-# Settings that make a picture independent of the user's matplotlibrc and
-# byte-for-byte reproducible.
-_HASHSALT = "padlc"
-
-
-def subject_colour(k: int, style: Mapping[str, Any] = STYLE) -> str:
-    """The colour of the ``k``-th subject (0-based, in story order)."""
-    colours = style["subject_colours"]
-    return str(colours[k % len(colours)])
-
-
-def candidate_colour(index: int, style: Mapping[str, Any] = STYLE) -> str:
-    """The colour of candidate number ``index`` (1-based)."""
-    colours = style["candidate_colours"]
-    return str(colours[(index - 1) % len(colours)])
-
 
 def subject_colours(plan: Plan, style: Mapping[str, Any] = STYLE) -> dict[str, str]:
     """Subject name -> colour, a stable palette by subject order (the PCAL ids)."""
@@ -112,101 +63,6 @@ def subject_colours(plan: Plan, style: Mapping[str, Any] = STYLE) -> dict[str, s
         if sp.subject not in names:
             names.append(sp.subject)
     return {n: subject_colour(k, style) for k, n in enumerate(names)}
-
-
-# ---------------------------------------------------------------------------
-# the scene
-
-def grid_extent(grid: Grid) -> tuple[float, float, float, float]:
-    """(x_min, x_max, z_min, z_max) of the grid, in world units."""
-    h, w = grid.shape
-    return (grid.x0, grid.x0 + w * grid.cell, grid.z0, grid.z0 + h * grid.cell)
-
-
-def _rgb(colour: str) -> np.ndarray:
-    from matplotlib.colors import to_rgb
-    return np.array(to_rgb(colour), np.float64)
-
-
-def grid_image(grid: Grid, style: Mapping[str, Any] = STYLE) -> np.ndarray:
-    """``(H, W, 3) float64`` RGB image of the grid, row 0 (lowest z) first."""
-    img = np.empty(grid.shape + (3,), np.float64)
-    img[...] = _rgb(style["free"])
-    img[grid.blocked] = _rgb(style["obstacle"])
-    img[grid.owner == -2] = _rgb(style["off_terrain"])
-    return img
-
-
-def _mask_path(mask: np.ndarray, grid: Grid) -> Any:
-    """A matplotlib Path outlining the True cells of ``mask`` (world units)."""
-    import shapely
-    from matplotlib.path import Path as MplPath
-
-    boxes = []
-    cell = grid.cell
-    for r in np.nonzero(mask.any(axis=1))[0]:
-        row = np.concatenate(([False], mask[r], [False])).astype(np.int8)
-        edges = np.diff(row)
-        for c0, c1 in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0], strict=True):
-            boxes.append(shapely.box(grid.x0 + c0 * cell, grid.z0 + r * cell,
-                                     grid.x0 + c1 * cell, grid.z0 + (r + 1) * cell))
-    merged = shapely.union_all(boxes)
-    polys = getattr(merged, "geoms", [merged])
-    verts: list[np.ndarray] = []
-    codes: list[np.ndarray] = []
-    for poly in polys:
-        poly = shapely.geometry.polygon.orient(poly, 1.0)   # holes wind the other way
-        for ring in (poly.exterior, *poly.interiors):
-            xy = np.asarray(ring.coords, np.float64)
-            code = np.full(len(xy), MplPath.LINETO, np.uint8)
-            code[0], code[-1] = MplPath.MOVETO, MplPath.CLOSEPOLY
-            verts.append(xy)
-            codes.append(code)
-    return MplPath(np.concatenate(verts), np.concatenate(codes))
-
-
-def draw_scene(ax: Axes, grid: Grid, scene: Scene, style: Mapping[str, Any] = STYLE) -> None:
-    """Draw the grid (as an image) and the obstacles' footprints with their names on
-    ``ax``; set world limits, equal aspect and the axis labels."""
-    from matplotlib.patches import Circle as CirclePatch
-    from matplotlib.patches import PathPatch, Polygon
-
-    extent = grid_extent(grid)
-    ax.imshow(grid_image(grid, style), origin="lower", extent=extent,
-              interpolation="none", zorder=_Z_GRID)
-    off = grid.owner == -2
-    if off.any():
-        ax.add_patch(PathPatch(_mask_path(off, grid), facecolor="none",
-                               edgecolor=style["off_terrain_edge"], linewidth=0.5,
-                               hatch=style["off_terrain_hatch"], zorder=_Z_OFF))
-    for o in scene.objects:
-        if o.kind != "obstacle":
-            continue
-        fp = o.footprint
-        rotation = 0.0
-        if isinstance(fp, Rect):
-            corners = fp.corners()
-            patch: Any = Polygon(corners, closed=True)
-            size = corners.max(axis=0) - corners.min(axis=0)
-            if size[1] > 2 * size[0]:                   # a tall thin wall: name along it
-                rotation = 90.0
-        elif isinstance(fp, Circle):
-            patch = CirclePatch(fp.center, fp.radius)
-        else:  # pragma: no cover - Footprint is Rect | Circle
-            continue
-        patch.set(fill=False, edgecolor=style["outline"], linewidth=style["outline_width"],
-                  zorder=_Z_OUTLINE)
-        ax.add_patch(patch)
-        ax.text(fp.center[0], fp.center[1], o.name, ha="center", va="center",
-                rotation=rotation, rotation_mode="anchor", fontsize=style["name_size"], color=style["name_colour"], zorder=_Z_TEXT,
-                clip_on=True,
-                bbox={"boxstyle": "round,pad=0.15", "facecolor": style["name_box"],
-                      "edgecolor": "none", "alpha": style["name_box_alpha"]})
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("x (scene units)")
-    ax.set_ylabel("z (scene units)")
 
 
 # ---------------------------------------------------------------------------
@@ -232,10 +88,10 @@ def _draw_candidate(ax: Axes, c: Candidate, style: Mapping[str, Any]) -> None:
     colour = candidate_colour(c.index, style)
     poly = np.asarray(c.polyline, np.float64)
     ax.plot(poly[:, 0], poly[:, 1], color=colour, linewidth=style["candidate_width"],
-            alpha=style["candidate_alpha"], solid_capstyle="round", zorder=_Z_CAND)
+            alpha=style["candidate_alpha"], solid_capstyle="round", zorder=Z_CAND)
     x, z = _point_along(poly, _LABEL_AT[(c.index - 1) % len(_LABEL_AT)])
     ax.text(x, z, str(c.index), ha="center", va="center", color=colour,
-            fontsize=style["candidate_label_size"], fontweight="bold", zorder=_Z_TEXT,
+            fontsize=style["candidate_label_size"], fontweight="bold", zorder=Z_TEXT,
             clip_on=True,
             bbox={"boxstyle": "circle,pad=0.15", "facecolor": "white", "edgecolor": colour,
                   "linewidth": 0.6, "alpha": 0.85})
@@ -247,22 +103,22 @@ def _draw_statement(ax: Axes, sp: StatementPlan, grid: Grid, colour: str,
     if sp.chosen is not None and len(poly) > 1:
         ax.plot(poly[:, 0], poly[:, 1], color=colour, linewidth=style["chosen_width"],
                 alpha=style["chosen_alpha"], solid_capstyle="round",
-                solid_joinstyle="round", zorder=_Z_CHOSEN)
+                solid_joinstyle="round", zorder=Z_CHOSEN)
     for c in sp.candidates:
         _draw_candidate(ax, c, style)
     sx, sz = grid.to_world(*sp.start)
     ax.plot([sx], [sz], linestyle="none", marker=style["start_marker"],
             markersize=style["start_size"], markerfacecolor=colour,
-            markeredgecolor=style["marker_edge"], markeredgewidth=0.7, zorder=_Z_MARK)
+            markeredgecolor=style["marker_edge"], markeredgewidth=0.7, zorder=Z_MARK)
     if sp.goal is not None:
         gx, gz = grid.to_world(*sp.goal)
         ex, ez = float(poly[-1, 0]), float(poly[-1, 1])
         if math.hypot(gx - ex, gz - ez) > 1e-9:         # a partial path: show the gap
             ax.plot([ex, gx], [ez, gz], color=colour, linewidth=1.0,
-                    linestyle=style["unreached_style"], zorder=_Z_CHOSEN)
+                    linestyle=style["unreached_style"], zorder=Z_CHOSEN)
         ax.plot([gx], [gz], linestyle="none", marker=style["goal_marker"],
                 markersize=style["goal_size"], markerfacecolor=colour,
-                markeredgecolor=style["marker_edge"], markeredgewidth=0.7, zorder=_Z_MARK)
+                markeredgecolor=style["marker_edge"], markeredgewidth=0.7, zorder=Z_MARK)
 
 
 def _tag_starts(ax: Axes, shown: Sequence[StatementPlan], grid: Grid,
@@ -278,7 +134,7 @@ def _tag_starts(ax: Axes, shown: Sequence[StatementPlan], grid: Grid,
         ax.annotate("#" + ",".join(str(i) for i in idx), grid.to_world(*start), xytext=(5, 5),
                     textcoords="offset points", color=colours[subject],
                     fontsize=style["statement_label_size"], fontweight="bold",
-                    zorder=_Z_TEXT, annotation_clip=True)
+                    zorder=Z_TEXT, annotation_clip=True)
 
 
 def _legend(ax: Axes, plan: Plan, shown: Sequence[StatementPlan], colours: Mapping[str, str],
@@ -355,7 +211,7 @@ def render_plan(plan: Plan, fmt: str, statement: int | None = None,
     from matplotlib.figure import Figure
 
     with matplotlib.style.context("default"), matplotlib.rc_context(
-            {"svg.hashsalt": _HASHSALT, "svg.fonttype": "path", "font.family": style["font"]}):
+            {"svg.hashsalt": HASHSALT, "svg.fonttype": "path", "font.family": style["font"]}):
         fig = Figure(figsize=style["figsize"], dpi=style["dpi"])
         FigureCanvasAgg(fig)
         ax = fig.add_axes((0.07, 0.08, 0.64, 0.84))

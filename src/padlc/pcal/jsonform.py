@@ -1,6 +1,6 @@
 """Reading the JSON form of PCAL (``padlc ... --format json`` writes it).
 
-Kept apart from :mod:`padlc.pcal` because its error reporting is different:
+Kept apart from :mod:`padlc.pcal.text` because its error reporting is different:
 JSON has no PCAL spans, so messages name the file and the JSON path.
 """
 
@@ -10,10 +10,10 @@ import json
 import math
 from typing import Any
 
-from .errors import PcalError
-from .model import Body
-from .pcal import Document, ParamValue, Path, Subject
-from .source import Source
+from ..errors import PcalError
+from ..model import Body
+from ..source import Source
+from .model import Document, ParamValue, Path, Subject
 
 
 class _Bad(Exception):
@@ -94,6 +94,14 @@ def _document(data: Any) -> Document:
     seed = data.get("seed")
     if seed is not None:
         seed = _int(seed, "seed")
+    options_raw = data.get("options", [])
+    if not isinstance(options_raw, list):
+        raise _Bad("options", "must be an array of [key, value] pairs")
+    options = []
+    for i, o in enumerate(options_raw):
+        if not (isinstance(o, list) and len(o) == 2 and isinstance(o[0], str)):
+            raise _Bad(f"options[{i}]", "must be a [key, value] pair")
+        options.append((o[0], _value(o[1], f"options[{i}]")))
     subjects_raw = _get(data, "subjects", "")
     paths_raw = _get(data, "paths", "")
     if not isinstance(subjects_raw, list) or not isinstance(paths_raw, list):
@@ -120,4 +128,25 @@ def _document(data: Any) -> Document:
             _int(_get(p, "end_frame", w), f"{w}.end_frame"),
             _str(_get(p, "action", w), f"{w}.action"),
             tuple((str(k), _value(v, f"{w}.params.{k}")) for k, v in params.items())))
-    return Document(fps, tuple(subjects), tuple(paths), story, seed, version)
+    return Document(fps, tuple(subjects), tuple(paths), story, seed, version, tuple(options))
+
+
+def to_json(doc: Document) -> dict[str, Any]:
+    def num(x: float) -> int | float:
+        x = float(x)
+        return int(x) if x.is_integer() and abs(x) < 1e16 else x
+
+    def val(v: ParamValue) -> Any:
+        return [num(c) for c in v] if isinstance(v, tuple) else (v if isinstance(v, str)
+                                                                  else num(v))
+    return {
+        "pcal": doc.version, "fps": num(doc.fps), "story": doc.story, "seed": doc.seed,
+        "options": [[k, val(v)] for k, v in doc.options],
+        "subjects": [{"id": s.id, "name": s.name, "kind": s.body.kind,
+                      "height": num(s.body.height), "width": num(s.body.width),
+                      "arm": num(s.body.arm)} for s in doc.subjects],
+        "paths": [{"subject": p.subject, "start": val(p.start), "end": val(p.end),
+                   "start_frame": p.start_frame, "end_frame": p.end_frame,
+                   "action": p.action, "params": {k: val(v) for k, v in p.params}}
+                  for p in doc.paths],
+    }

@@ -4,7 +4,7 @@
 scene=plan.scene, view="top")`` draws every subject's skeleton as a stick
 figure (a line from each joint, and each BVH end site, to its parent) in its
 subject's colour, all subjects in one picture, over the scene and the PCAL
-paths, in the drawing style of the planner's map (:mod:`padlc.plan.plot`).
+paths, in the drawing style of the planner's map (:mod:`padlc.draw.map`).
 
 Outputs, by the file's suffix:
 
@@ -62,16 +62,16 @@ import numpy as np
 
 from ..errors import PadlcError
 from ..fileio import check_writable, write_bytes
-from ..plan.plot import STYLE, draw_scene, subject_colour
+from ..motion.skeleton import Motion, qrot, world_transforms
 from ..scene.model import Circle, Rect, Scene
-from .skeleton import Motion, qrot, world_transforms
+from .style import STYLE, draw_scene, subject_colour
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from ..pcal import Document
-    from ..plan.grid import Grid
+    from ..scene.grid import Grid
 
 #: Output formats, by file suffix (lower case).
 FORMATS: Mapping[str, str] = MappingProxyType({".gif": "gif", ".mp4": "mp4", ".png": "png"})
@@ -83,7 +83,7 @@ VIEWS: tuple[str, ...] = ("top", "side", "perspective")
 #: (matplotlib's: -90 looks from the +z side straight on, -60 from front right).
 CAMERA: Mapping[str, float] = MappingProxyType({"elev": 24.0, "azim": -58.0})
 
-#: What the preview adds to :data:`padlc.plan.plot.STYLE`.
+#: What the preview adds to :data:`padlc.draw.map.STYLE`.
 PREVIEW_STYLE: Mapping[str, Any] = MappingProxyType({
     "dpi": 100,
     "width": 8.0,                  # inches, the animation's figure width

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..config import DEFAULT, Config
 from ..errors import PlanError
-from ..scene.model import Circle, Rect, Scene
+from .model import Circle, Rect, Scene
 
 
 @dataclass(frozen=True, slots=True, eq=False)

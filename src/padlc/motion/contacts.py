@@ -1,0 +1,141 @@
+"""Foot contact: which joints are feet, how fast they move, when they are planted.
+
+Shared by the quality report (:mod:`padlc.motion.stats`) and the foot lock
+(:mod:`padlc.motion.footlock`); the thresholds are :class:`padlc.config.MeasureConfig`.
+
+- ``positions: (F, J, 3) float64`` world joint positions, +Y up, ground plane XZ.
+- ``feet: (K,)`` joint indices; ``speed: (F, K) float64`` horizontal foot speeds,
+  units/s; ``contact: (F, K) bool`` True where a foot is planted.
+- ``height``: the character's standing height; thresholds are fractions of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..config import DEFAULT
+from .skeleton import Skeleton, forward_kinematics
+
+#: A foot is low enough for contact below this fraction of the height above the ground.
+CONTACT_HEIGHT = DEFAULT.measure.contact_height
+#: A foot is slow enough for contact below this many heights per second (horizontal).
+CONTACT_SPEED = DEFAULT.measure.contact_speed
+#: Seconds of the centred window in which the lowest foot height is the ground.
+GROUND_WINDOW = DEFAULT.measure.ground_window
+#: Seconds spanned by the window that foot velocities are fitted over (see foot_speeds).
+SPEED_WINDOW = DEFAULT.measure.speed_window
+
+_FOOT_WORDS = ("foot", "toe", "ankle")
+
+# skeleton helpers ---------------------------------------------------------------
+
+def rest_pose(skel: Skeleton) -> np.ndarray:
+    """``(J, 3)`` world joint positions with every rotation the identity."""
+    rot = np.zeros((1, skel.size, 4))
+    rot[..., 0] = 1.0
+    return forward_kinematics(skel, skel.offsets[None].copy(), rot)[0]
+
+
+def rest_height(skel: Skeleton) -> float:
+    """Standing height of a skeleton: the vertical extent of its joints in the rest
+    pose (End Sites left out; the CMU/Daz skeleton gives 149.0, ankle to eyes)."""
+    if skel.size == 0:
+        return 0.0
+    y = rest_pose(skel)[:, 1]
+    return float(y.max() - y.min())
+
+
+def foot_joints(skel: Skeleton) -> tuple[int, ...]:
+    """Sorted indices of the foot joints of ``skel``.
+
+    A joint is a foot when its name contains foot, toe or ankle (any case) and it
+    is a leaf or all its children are feet too (so ``LeftFoot -> LeftToeBase``
+    gives both, but ``FootRoll`` with a leg below it gives none).  Without any,
+    the two lowest leaf joints of the rest pose.
+    """
+    n = skel.size
+    children: list[list[int]] = [[] for _ in range(n)]
+    for j, p in enumerate(skel.parents):
+        if p >= 0:
+            children[int(p)].append(j)
+    named = [any(w in name.lower() for w in _FOOT_WORDS) for name in skel.names]
+    foot = [False] * n
+    for j in range(n - 1, -1, -1):          # children come after their parents
+        foot[j] = named[j] and all(foot[c] for c in children[j])
+    found = [j for j in range(n) if foot[j]]
+    if found:
+        return tuple(found)
+    leaves = np.array([j for j in range(n) if not children[j]], dtype=np.int64)
+    if leaves.size == 0:
+        return ()
+    y = rest_pose(skel)[leaves, 1]
+    lowest = leaves[np.argsort(y, kind="stable")[:2]]
+    return tuple(sorted(int(j) for j in lowest))
+
+
+# per-frame measures -----------------------------------------------------------------
+
+def foot_speeds(positions: np.ndarray, feet: Sequence[int], fps: float,
+                window_seconds: float = SPEED_WINDOW) -> np.ndarray:
+    """``(F, K)`` horizontal speed (units/s) of each foot at each frame.
+
+    The velocity is the derivative of a Savitzky-Golay fit (quadratic) over a
+    centred window spanning ``SPEED_WINDOW`` seconds (3 frames at 30 fps, 9 at
+    120 fps): exact for feet that stand still or slide at a constant (or
+    constantly changing) velocity, and it keeps the frame-to-frame jitter of
+    120 fps capture from reading as sliding, so clips and renders at different
+    frame rates compare fairly.
+    """
+    from scipy.signal import savgol_filter
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f, k = positions.shape[0], len(feet)
+    xz = positions[:, list(feet)][..., [0, 2]]              # (F, K, 2)
+    if f < 2 or k == 0:
+        return np.zeros((f, k))
+    if f == 2:
+        v = np.repeat(np.diff(xz, axis=0), 2, axis=0) * fps
+    else:
+        half = max(int(round(window_seconds * fps / 2)), 1)
+        window = min(2 * half + 1, f if f % 2 else f - 1)
+        v = savgol_filter(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0, mode="interp")
+    return np.linalg.norm(v, axis=-1)
+
+
+def contacts(positions: np.ndarray, feet: Sequence[int], fps: float, height: float,
+             *, height_tol: float = CONTACT_HEIGHT, speed_tol: float = CONTACT_SPEED,
+             ground_window: float = GROUND_WINDOW, speed_window: float = SPEED_WINDOW
+             ) -> np.ndarray:
+    """``(F, K) bool``: where each foot of ``feet`` is planted.
+
+    ``positions (F, J, 3)``; a foot is planted when it is less than
+    ``height_tol * height`` above the ground (the lowest foot height within
+    ``GROUND_WINDOW`` seconds) and its horizontal speed (:func:`foot_speeds`) is
+    below ``speed_tol * height`` per second.
+    """
+    from scipy.ndimage import minimum_filter1d
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f, k = positions.shape[0], len(feet)
+    if f == 0 or k == 0:
+        return np.zeros((f, k), bool)
+    y = positions[:, list(feet), 1]                         # (F, K)
+    window = max(int(round(ground_window * fps)), 1)
+    ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
+    low = (y - ground[:, None]) < height_tol * height
+    return low & (foot_speeds(positions, feet, fps, speed_window) < speed_tol * height)
+
+
+def contact_skate(speed: np.ndarray, contact: np.ndarray) -> float:
+    """Mean of ``speed (F, K)`` over the frames in ``contact (F, K)``; 0 without any."""
+    return float(speed[contact].mean()) if contact.any() else 0.0
+
+
+def skate(positions: np.ndarray, feet: Sequence[int], fps: float, height: float) -> float:
+    """Foot skate (units/s): the mean horizontal speed (:func:`foot_speeds`) of the
+    feet over their contact frames (:func:`contacts`); 0 without contacts.
+    ``positions (F, J, 3)``."""
+    positions = np.asarray(positions, dtype=np.float64)
+    return contact_skate(foot_speeds(positions, feet, fps), contacts(positions, feet, fps, height))
