@@ -90,9 +90,12 @@ def test_compile_output(story: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: 
     PCAL file names its story relative to itself: it is written in a copy of the
     folder, beside its story, as a user would (``story "paper.padl"``)."""
     work = tmp_path / "plan"
-    shutil.copytree(story.parent, work, ignore=shutil.ignore_patterns("*.pcal", "*.out"))
+    shutil.copytree(story.parent, work, ignore=shutil.ignore_patterns("*.pcal", "*.out",
+                                                                     "*.args"))
     out_file = work / "out.pcal"
-    code, out = _run(work, [story.name, "-o", str(out_file), "--explain"], monkeypatch)
+    args = story.with_suffix(".args")       # extra options of a case, one line
+    extra = args.read_text(encoding="utf-8").split() if args.exists() else []
+    code, out = _run(work, [story.name, "-o", str(out_file), "--explain", *extra], monkeypatch)
     assert code == 0, out
     _compare(story.with_suffix(".out"), out, update_golden)
     _compare(story.with_suffix(".pcal"), out_file.read_text(encoding="utf-8"), update_golden)

@@ -122,7 +122,7 @@ def scene_options(fn: F) -> F:
 
 def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
             candidates: int | None = None, octile: bool = False,
-            max_detour: float | None = None) -> Config:
+            max_detour: float | None = None, correction: str | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
     if cell is not None:
@@ -133,6 +133,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
         plan = replace(plan, connectivity=8)
     if max_detour is not None:
         plan = replace(plan, max_detour=max_detour)
+    if correction is not None:
+        plan = replace(plan, correction=correction)
     scene = cfg.scene
     if up is not None:
         scene = replace(scene, up=up)
@@ -156,6 +158,10 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @click.option("--max-detour", type=click.FloatRange(min=0), default=None, metavar="X",
               help="Choose only among goal-reaching candidates at most X times as long as "
               "the shortest (default 1.5; 0: the paper's rule, all of them).")
+@click.option("--correction", type=click.Choice(["clearance", "paper"]), default=None,
+              help="Path correction: 'clearance' (default: a search that keeps its distance "
+              "from walls, the rotation pose needed only where the path turns) or 'paper' "
+              "(Algorithm 3 literally, over a shortest path).")
 @click.option("--explain", is_flag=True, help="Print the candidate table of each statement.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
               help="Draw the grid, candidates and chosen paths to MAP (.png or .svg).")
@@ -163,7 +169,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @quiet_opt
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
-                octile: bool, max_detour: float | None, explain: bool, plot: str | None,
+                octile: bool, max_detour: float | None, correction: str | None, explain: bool,
+                plot: str | None,
                 cell: float | None, up: str | None, terrain: tuple[str, ...],
                 quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
@@ -174,7 +181,7 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
         check_writable(plot)
     from . import pipeline
 
-    config = _config(cell, up, terrain, candidates, octile, max_detour)
+    config = _config(cell, up, terrain, candidates, octile, max_detour, correction)
     checked = pipeline.read_story(story, config)
     _print_warnings(checked.warnings, quiet)
     plan = pipeline.compile_story(checked, config, seed)

@@ -76,6 +76,12 @@ class PlanConfig:
     # "paper" is the literal rule (every cell shifted to rotation clearance, the
     # path cut at the first cell that cannot be).
     correction: str = "clearance"
+    # Clearance-aware search (correction "clearance"): entering a cell costs 1 where
+    # the MAX pose fits, 1 + cost_rot where only the rotation pose fits, 1 + cost_min
+    # where only MIN fits.  A path takes a detour of up to cost_min times the length
+    # of a tight stretch to avoid it (0 and 0: the shortest path, as the paper).
+    cost_rot: int = 1
+    cost_min: int = 8
     simplify: bool = True           # straighten cell paths into runs between turns
     # Plausible speeds, in character heights per second (a warning beyond max).
     walk_speed: float = 0.8

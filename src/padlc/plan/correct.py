@@ -18,6 +18,18 @@ For each cell of a candidate, in order (the paper's steps):
 6. shifted cells are no longer adjacent: each JUMP -> TARGET gap is closed by a
    local A* over the cells that hold the rotation pose (MIN as a fallback).
 
+That is the paper's rule (``--correction paper``).  padlc's default
+(``clearance``, :func:`check_turns`) starts from a clearance-aware search
+(entering a cell costs more where only the rotation or only the MIN pose fits,
+:func:`cost_map`), whose paths keep away from walls wherever there is room, and
+asks for the rotation pose only where the straightened path turns: a straight
+passage that holds MIN but not the rotation pose (a doorway, an alley) is
+walked straight through, facing along it.  A turn where the rotation pose does
+not fit is first straightened away (if the line that skips it keeps the MIN
+clearance), else moved up the clearance gradient (at most ``shift_steps``
+cells) to where it fits; only when neither works is the path cut there, and
+:class:`Cut` says where and how wide the way is.
+
 **Open points decided**: the paper tests step 4 before step 5; read literally,
 every A* path, which hugs obstacles, would end at the first cell near one, so
 padlc shifts first and uses the terminal cell only when shifting fails.  The
@@ -152,6 +164,86 @@ def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Cor
     return Corrected(np.array(joined, np.int64),
                      tuple(j for j in jump if j in jset), tuple(target),
                      None if reached else (terminal or joined[-1]), reached)
+
+
+def cost_map(grid: Grid, poses: Poses, cost_rot: int, cost_min: int) -> np.ndarray:
+    """``(H, W) uint8``: what entering each cell costs the clearance-aware search: 1
+    where the MAX pose fits, ``1 + cost_rot`` where only the rotation pose does,
+    ``1 + cost_min`` where only MIN does, 0 (impassable) elsewhere.  A path thus
+    takes a detour of up to ``cost_min`` times the length of a tight stretch to
+    avoid it: down the middle of a street, through a doorway only when the way
+    around is that much longer."""
+    out = np.zeros(grid.shape, np.uint8)
+    out[grid.fits(poses.min)] = 1 + min(cost_min, 253)
+    out[grid.fits(poses.rot)] = 1 + min(cost_rot, 253)
+    out[grid.fits(poses.max)] = 1
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class Cut:
+    """Where a path had to stop: a turn at ``point`` (world x, z) where the way is
+    ``width`` wide (twice the clearance of its cell) and turning needs ``need``."""
+
+    point: tuple[float, float]
+    cell: tuple[int, int]
+    width: float
+    need: float
+
+
+def check_turns(poly: np.ndarray, grid: Grid, poses: Poses, shift_steps: int
+                ) -> tuple[np.ndarray, int, Cut | None]:
+    """The straightened ``poly (k, 2)`` with every interior vertex (a turn) where
+    the rotation pose fits: a turn where it does not is dropped if the line
+    skipping it keeps the MIN clearance, else moved (up the clearance gradient,
+    at most ``shift_steps`` cells) to where it fits if both its segments keep the
+    MIN clearance; else the path ends at that turn (the MIN pose still fits
+    there) and the :class:`Cut` is returned.  Also returns how many turns were
+    dropped or moved."""
+    if len(poly) <= 2:
+        return poly, 0, None
+    clear = grid.clearance
+    h, w = grid.shape
+    need_rot = poses.rot / 2 + grid.cell / 2
+    need_min = poses.min / 2 + grid.cell / 2
+    fit_rot = grid.fits(poses.rot)
+    out = [poly[0]]
+    fixed = 0
+    for k in range(1, len(poly) - 1):
+        v, nxt, prev = poly[k], poly[k + 1], out[-1]
+        r, c = grid.to_cell(float(v[0]), float(v[1]))
+        r, c = min(max(r, 0), h - 1), min(max(c, 0), w - 1)
+        if clear[r, c] >= need_rot:
+            out.append(v)
+            continue
+        fixed += 1
+        if _segment_ok(grid, prev, nxt, need_min):
+            continue                                    # no turn needed here at all
+        q = _climb(clear, (r, c), fit_rot, shift_steps)
+        if fit_rot[q]:
+            qw = np.array(grid.to_world(*q), np.float64)
+            if _segment_ok(grid, prev, qw, need_min) and _segment_ok(grid, qw, nxt, need_min):
+                out.append(qw)
+                continue
+        out.append(v)
+        return (np.array(out, np.float64), fixed,
+                Cut((float(v[0]), float(v[1])), (r, c), float(2 * clear[r, c]), poses.rot))
+    out.append(poly[-1])
+    return np.array(out, np.float64), fixed, None
+
+
+def polyline_cells(grid: Grid, poly: np.ndarray) -> np.ndarray:
+    """``(n, 2) int64``: the cells the polyline passes through, in order."""
+    if len(poly) == 1:
+        return np.array([grid.to_cell(float(poly[0, 0]), float(poly[0, 1]))], np.int64)
+    parts = []
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        rows, cols = segment_cells(grid, a, b)
+        parts.append(np.stack([rows, cols], axis=1))
+    cells = np.concatenate(parts)
+    keep = np.ones(len(cells), bool)
+    keep[1:] = np.any(cells[1:] != cells[:-1], axis=1)
+    return cells[keep]
 
 
 def segment_cells(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,7 @@ from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
 from ..scene.grid import Grid, auto_margin, build_grid
 from ..scene.load import load_scene
 from ..scene.model import Scene
-from .correct import Poses, correct, straighten
+from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells, straighten
 from .resolve import Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
@@ -108,6 +108,17 @@ class _Planner:
         self.diags: list[Diagnostic] = []
         self.plans: list[StatementPlan] = []
         self.exact: dict[tuple[int, int], tuple[float, float]] = {}
+        self._costs: dict[Poses, np.ndarray] = {}
+
+    def cost(self, poses: Poses) -> np.ndarray | None:
+        """The clearance-aware search's cell costs for ``poses`` (None: the paper's
+        unit-cost search over the MIN cells)."""
+        pc = self.config.plan
+        if pc.correction == "paper":
+            return None
+        if poses not in self._costs:
+            self._costs[poses] = cost_map(self.grid, poses, pc.cost_rot, pc.cost_min)
+        return self._costs[poses]
 
     # positions ------------------------------------------------------------
     def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float]
@@ -194,8 +205,9 @@ class _Planner:
         g = self.grid
         free = self.resolver.fits(poses.min)
         spread = int(round(self.config.plan.spread * poses.max / 2 / g.cell))
+        cost = self.cost(poses)
         paths = multi_path(free, start, goal, self.n, self.config.plan.connectivity,
-                           self.searcher, spread)
+                           self.searcher, spread, cost)
         toward = goal
         if not paths:
             # No route at all: head for the reachable cell nearest the goal.
@@ -209,11 +221,13 @@ class _Planner:
             if near is not None and near != start:
                 toward = near
                 paths = multi_path(free, start, near, self.n, self.config.plan.connectivity,
-                                   self.searcher, spread)
+                                   self.searcher, spread, cost)
         # "reached" is about the statement's goal: a path to the nearest reachable
         # cell is a partial path, whatever its correction says about its own end.
         cands = [self._candidate(i, p, goal, poses, toward == goal)
                  for i, p in enumerate(paths, 1)]
+        if cands and toward == goal and not any(c.reached for c in cands) and cost is not None:
+            cands += self._roomy_candidates(start, goal, poses, len(cands), spread)
         if not cands:
             self.diags.append(warning(f"'{name}' cannot move from its place toward the target "
                                       "at all: it stays where it is", a.target.span
@@ -224,14 +238,68 @@ class _Planner:
             gx, gz = g.to_world(*goal)
             why = "no free route reaches it" if toward != goal else \
                 "the way is too narrow for the character to turn"
+            if toward == goal and best.cut is not None:
+                why = self.describe_cut(best.cut)
             self.diags.append(warning(
                 f"'{name}' cannot reach the target of this {a.action} ({why}); it stops "
                 f"{best.goal_distance:.1f} units short", a.target.span if a.target else a.span,
                 f"the target is at ({gx:.1f}, {gz:.1f}); pick a more open place"))
         return best, cands
 
+    def _roomy_candidates(self, start: tuple[int, int], goal: tuple[int, int], poses: Poses,
+                          after: int, spread: int) -> list[Candidate]:
+        """Candidates over the cells where the rotation pose fits (and the MIN cells
+        within a rotation pose of the start and goal, to leave and arrive), for
+        when every cheaper route had to turn where it could not: a path that can
+        turn anywhere reaches the goal whenever the roomy cells connect."""
+        g = self.grid
+        fit_rot = self.resolver.fits(poses.rot)
+        near = np.zeros(g.shape, bool)
+        k = int(math.ceil(poses.rot / g.cell)) + 1
+        for r, c in (start, goal):
+            rr, cc = np.ogrid[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1]
+            near[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1] = \
+                (rr - r) ** 2 + (cc - c) ** 2 <= k * k
+        roomy = fit_rot | (near & self.resolver.fits(poses.min))
+        paths = multi_path(roomy, start, goal, self.n, self.config.plan.connectivity,
+                           self.searcher, spread, self.cost(poses))
+        return [self._candidate(after + i, p, goal, poses, True)
+                for i, p in enumerate(paths, 1)]
+
+    def describe_cut(self, cut: Cut) -> str:
+        """Where a path was cut, in words: the place, what is on either side, the
+        width there against the width turning needs."""
+        names = self.objects_near(cut.cell, cut.need)
+        beside = (f" between '{names[0]}' and '{names[1]}'" if len(names) > 1 else
+                  f" beside '{names[0]}'" if names else "")
+        return (f"it would have to turn at ({cut.point[0]:.1f}, {cut.point[1]:.1f}){beside}, "
+                f"where the way is {cut.width:.1f} units wide and turning needs "
+                f"{cut.need:.1f}")
+
+    def objects_near(self, cell: tuple[int, int], radius: float) -> list[str]:
+        """Names of the (up to two) obstacles nearest ``cell`` within ``radius``."""
+        g = self.grid
+        k = int(math.ceil(radius / g.cell)) + 1
+        r0, c0 = max(cell[0] - k, 0), max(cell[1] - k, 0)
+        win = g.owner[r0:cell[0] + k + 1, c0:cell[1] + k + 1]
+        rows, cols = np.nonzero(win >= 0)
+        if len(rows) == 0:
+            return []
+        d = (rows + r0 - cell[0]) ** 2 + (cols + c0 - cell[1]) ** 2
+        out: list[str] = []
+        for j in np.argsort(d, kind="stable"):
+            o = int(win[rows[j], cols[j]])
+            name = self.scene.objects[o].name if 0 <= o < len(self.scene.objects) else None
+            if name is not None and name not in out:
+                out.append(name)
+                if len(out) == 2:
+                    break
+        return out
+
     def _candidate(self, index: int, raw: np.ndarray, goal: tuple[int, int],
                    poses: Poses, to_goal: bool) -> Candidate:
+        if self.config.plan.correction != "paper":
+            return self._candidate_clearance(index, raw, goal, poses, to_goal)
         g = self.grid
         cor = correct(raw, g, poses, self.config.plan.shift_steps)
         if self.config.plan.simplify:
@@ -246,6 +314,26 @@ class _Planner:
         return Candidate(index, cor.cells, poly, max(len(poly) - 2, 0), len(cor.jump),
                          cor.reached and to_goal, length, _line_clearance(g, poly), len(raw) - 1,
                          math.hypot(gx - ex, gz - ez))
+
+    def _candidate_clearance(self, index: int, raw: np.ndarray, goal: tuple[int, int],
+                             poses: Poses, to_goal: bool) -> Candidate:
+        """The clearance rule: straighten the raw path, then make every turn one the
+        rotation pose fits (:func:`check_turns`)."""
+        g = self.grid
+        pc = self.config.plan
+        poly = straighten(raw, g, poses) if pc.simplify else g.cells_to_world(raw)
+        poly, fixed, cut = check_turns(poly, g, poses, pc.shift_steps)
+        cells = polyline_cells(g, poly)
+        seg = np.diff(poly, axis=0)
+        length = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
+        gx, gz = g.to_world(*goal)
+        ex, ez = float(poly[-1, 0]), float(poly[-1, 1])
+        reached = cut is None and to_goal
+        if reached:                      # the last point is the goal's cell centre
+            cells[-1] = goal
+        return Candidate(index, cells, poly, max(len(poly) - 2, 0), fixed, reached, length,
+                         _line_clearance(g, poly), len(raw) - 1, math.hypot(gx - ex, gz - ez),
+                         cut)
 
     def _end_in_limits(self, a: Action, end: int) -> bool:
         """A statement without an end frame ends when its path is done; that frame

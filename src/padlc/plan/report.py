@@ -11,6 +11,7 @@ from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
 from .planner import Plan, formation_offset, poses_of, story_grid
 from .resolve import Resolver
+from .select import Candidate
 
 
 def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[str]]:
@@ -77,7 +78,7 @@ def explain(plan: Plan) -> str:
         out.append(f"{head}: cell {sp.start} -> cell {sp.goal}, "
                    f"{len(sp.candidates)} candidate(s)")
         rows = [["cand", "A* moves", "length", "turns", "tight", "reached", "min clear",
-                 "chosen"]]
+                 "chosen", "cut"]]
         detour = plan.config.plan.max_detour
         reached = [c.length for c in sp.candidates if c.reached]
         limit = detour * min(reached) + 1e-9 if reached and detour > 0 else float("inf")
@@ -92,8 +93,16 @@ def explain(plan: Plan) -> str:
                 mark = (mark + " " if mark else "") + f"(= {same})"
             rows.append([str(c.index), str(c.raw_length), f"{c.length:.1f}", str(c.turns),
                          str(c.tight), "yes" if c.reached else "no",
-                         f"{c.min_clearance:.1f}", mark])
+                         f"{c.min_clearance:.1f}", mark, _cut_text(c)])
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-        out += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True))
+        out += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True)).rstrip()
                 for r in rows]
     return "\n".join(out) + "\n"
+
+
+def _cut_text(c: Candidate) -> str:
+    """Where and why correction cut a candidate short ("" if it did not)."""
+    if c.cut is None:
+        return ""
+    x, z = c.cut.point
+    return f"turn at ({x:.1f}, {z:.1f}): {c.cut.width:.1f} wide < {c.cut.need:.1f}"

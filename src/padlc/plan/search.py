@@ -188,6 +188,135 @@ def _astar4_multi(passable, h, w, start, goal, tr, tc, g, move, state, gen, stac
 
 
 @numba.njit(cache=True, nogil=True)
+def _astar4w(passable, cost, h, w, start, goal, tr, tc, near, g, move, state, gen,
+             head, nxt, val):  # pragma: no cover
+    """A* with integer cell costs: entering cell ``nb`` costs ``cost[nb] >= 1``.
+
+    h = Manhattan distance to the nearest of (tr[i], tc[i]), plus ``near`` (1 when
+    those are the goal's free neighbours, 0 when it is the goal itself); 0 at the
+    goal.  Admissible and consistent (every move costs at least 1 and changes the
+    distance by 1), so the path found has the least total cost.
+
+    The open list is a bucket queue ("Dial's algorithm" with a heuristic): since
+    f grows by at most ``max(cost) + 1`` per move and never falls, a ring of
+    ``len(head)`` >= max(cost) + 2 buckets, each a LIFO linked list of entries
+    (``nxt``, ``val``; popped entries are recycled), holds every open f.  LIFO
+    within a bucket: the newest of the lowest f is expanded first, as in the
+    unit-cost kernel.  ``nxt``/``val`` grow when full and are returned.
+    """
+    ring = head.shape[0]
+    for b in range(ring):
+        head[b] = -1
+    cap = nxt.shape[0]
+    top = 0
+    free = -1
+    shut = gen + 1
+    state[start] = gen
+    g[start] = 0
+    sr = start // w
+    f = _h4(sr, start - sr * w, tr, tc) + near
+    # push start
+    nxt[0] = -1
+    val[0] = start
+    head[f % ring] = 0
+    top = 1
+    live = 1
+    while live > 0:
+        b = f % ring
+        e = head[b]
+        if e == -1:
+            f += 1
+            continue
+        head[b] = nxt[e]
+        node = val[e]
+        nxt[e] = free
+        free = e
+        live -= 1
+        if state[node] == shut:
+            continue
+        state[node] = shut
+        if node == goal:
+            return g[node], nxt, val
+        r = node // w
+        c = node - r * w
+        gnode = g[node]
+        for k in range(4):
+            if k == 0:
+                if c + 1 >= w:
+                    continue
+                nb = node + 1
+            elif k == 1:
+                if r + 1 >= h:
+                    continue
+                nb = node + w
+            elif k == 2:
+                if c == 0:
+                    continue
+                nb = node - 1
+            else:
+                if r == 0:
+                    continue
+                nb = node - w
+            if not passable[nb]:
+                continue
+            gn = gnode + cost[nb]
+            st = state[nb]
+            if st == shut or (st == gen and g[nb] <= gn):
+                continue
+            state[nb] = gen
+            g[nb] = gn
+            move[nb] = k
+            if nb == goal:
+                fn = gn
+            else:
+                rr = nb // w
+                fn = gn + _h4(rr, nb - rr * w, tr, tc) + near
+            if free != -1:
+                e = free
+                free = nxt[e]
+            else:
+                if top >= cap:
+                    bigger_n = np.empty(cap * 2, np.int32)
+                    bigger_v = np.empty(cap * 2, np.int32)
+                    bigger_n[:cap] = nxt[:cap]
+                    bigger_v[:cap] = val[:cap]
+                    nxt, val = bigger_n, bigger_v
+                    cap *= 2
+                e = top
+                top += 1
+            bb = fn % ring
+            val[e] = nb
+            nxt[e] = head[bb]
+            head[bb] = e
+            live += 1
+    return -1, nxt, val
+
+
+@numba.njit(cache=True, nogil=True)
+def _block_disks(work, path, spread, sr, sc, er, ec):  # pragma: no cover
+    """Set ``work`` False within ``spread`` cells (a disc) of every cell of ``path``,
+    except within ``spread + 1`` of the start (sr, sc) and the goal (er, ec)."""
+    h, w = work.shape
+    s2 = spread * spread
+    keep = (spread + 1) * (spread + 1)
+    for i in range(path.shape[0]):
+        pr, pc = path[i, 0], path[i, 1]
+        for dr in range(-spread, spread + 1):
+            r = pr + dr
+            if r < 0 or r >= h:
+                continue
+            for dc in range(-spread, spread + 1):
+                if dr * dr + dc * dc > s2:
+                    continue
+                c = pc + dc
+                if c < 0 or c >= w or not work[r, c]:
+                    continue
+                if (r - sr) ** 2 + (c - sc) ** 2 <= keep or (r - er) ** 2 + (c - ec) ** 2 <= keep:
+                    continue
+                work[r, c] = False
+
+
+@numba.njit(cache=True, nogil=True)
 def _trace4(move, start, goal, w):  # pragma: no cover
     n = 1
     node = goal
@@ -246,7 +375,8 @@ def _heap_pop(heap, n):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _astar8(passable, h, w, start, goal, gf, parent, seen, closed, gen, heap):  # pragma: no cover
+def _astar8(passable, cost, h, w, start, goal, gf, parent, seen, closed, gen, heap):  # pragma: no cover
+    """``cost[nb] >= 1``: a move into ``nb`` costs 1 or sqrt(2) times it (all 1: lengths)."""
     sqrt2 = 1.4142135623730951
     gr, gc = goal // w, goal % w
     seen[start] = gen
@@ -275,7 +405,7 @@ def _astar8(passable, h, w, start, goal, gf, parent, seen, closed, gen, heap):  
                 continue
             if k >= 4 and (not passable[r * w + cc] or not passable[rr * w + c]):
                 continue    # no corner cutting
-            gn = gf[node] + (1.0 if k < 4 else sqrt2)
+            gn = gf[node] + (1.0 if k < 4 else sqrt2) * cost[nb]
             if seen[nb] == gen and gf[nb] <= gn + 1e-12:
                 continue
             seen[nb] = gen
@@ -350,6 +480,10 @@ class Searcher:
         self.gen = 0
         self._eight: tuple[np.ndarray, ...] | None = None
         self.heap = np.zeros((1024, 4), np.float64)
+        self._ones: np.ndarray | None = None
+        # bucket queue of the weighted kernel (grown on demand)
+        self.nxt = np.zeros(max(1024, n // 8), np.int32)
+        self.val = np.zeros(max(1024, n // 8), np.int32)
 
     def _buffers8(self) -> tuple[np.ndarray, ...]:
         if self._eight is None:
@@ -359,11 +493,22 @@ class Searcher:
         return self._eight
 
     def search(self, passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
-               connectivity: int = 4) -> np.ndarray | None:
+               connectivity: int = 4, cost: np.ndarray | None = None) -> np.ndarray | None:
         """A shortest path ``(n, 2)`` from ``start`` to ``goal`` over ``passable (H, W)``
-        (start and goal are used even if not passable), or None."""
+        (start and goal are used even if not passable), or None.
+
+        ``cost: (H, W) uint8`` (optional, >= 1 where passable): entering a cell costs
+        that much (times sqrt(2) diagonally), and the path has the least total cost;
+        without it every move costs 1 (the paper's shortest path)."""
         h, w = self.shape
         flat = np.ascontiguousarray(passable, dtype=np.bool_).reshape(-1)
+        cflat = None
+        if cost is not None:
+            cflat = np.ascontiguousarray(cost, dtype=np.uint8).reshape(-1)
+            if cflat[goal[0] * w + goal[1]] == 0 or cflat[start[0] * w + start[1]] == 0:
+                cflat = cflat.copy()
+                cflat[goal[0] * w + goal[1]] = max(int(cflat[goal[0] * w + goal[1]]), 1)
+                cflat[start[0] * w + start[1]] = max(int(cflat[start[0] * w + start[1]]), 1)
         s, t = start[0] * w + start[1], goal[0] * w + goal[1]
         if s == t:
             return np.array([start], np.int64)
@@ -382,6 +527,13 @@ class Searcher:
             if targets is None:
                 return None
             tr, tc = targets
+            if cflat is not None:
+                ring = np.full(int(cflat.max()) + 2, -1, np.int32)
+                near = 0 if (len(tr) == 1 and tr[0] == goal[0] and tc[0] == goal[1]) else 1
+                cost4, self.nxt, self.val = _astar4w(
+                    flat, cflat.astype(np.int32), h, w, s, t, tr, tc, near, self.g, self.move,
+                    self.state, self.gen, ring, self.nxt, self.val)
+                return None if cost4 < 0 else _trace4(self.move, s, t, w)  # type: ignore[no-any-return]
             if len(tr) == 1:
                 cost = _astar4(flat, h, w, s, t, int(tr[0]), int(tc[0]), self.g, self.move,
                                self.state, self.gen, self.stack)
@@ -391,7 +543,13 @@ class Searcher:
             return None if cost < 0 else _trace4(self.move, s, t, w)  # type: ignore[no-any-return]
         if connectivity == 8:
             gf, parent, seen, closed = self._buffers8()
-            costf, self.heap = _astar8(flat, h, w, s, t, gf, parent, seen, closed,
+            if cflat is not None:
+                c8 = cflat.astype(np.float64)
+            else:
+                if self._ones is None:
+                    self._ones = np.ones(h * w, np.float64)
+                c8 = self._ones
+            costf, self.heap = _astar8(flat, c8, h, w, s, t, gf, parent, seen, closed,
                                        self.gen, self.heap)
             return None if costf < 0 else _trace(parent, t, w)  # type: ignore[no-any-return]
         raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
@@ -406,25 +564,16 @@ def path_cost(path: np.ndarray) -> float:
 def _block_around(work: np.ndarray, path: np.ndarray, spread: int,
                   start: tuple[int, int], goal: tuple[int, int]) -> None:
     """Also block the cells within ``spread`` cells of ``path``, except near the
-    start and goal (so the next candidate can still leave and arrive)."""
-    from scipy import ndimage
-
-    h, w = work.shape
-    r0, c0 = np.maximum(path.min(axis=0) - spread, 0)
-    r1, c1 = np.minimum(path.max(axis=0) + spread + 1, (h, w))
-    win = np.zeros((r1 - r0, c1 - c0), bool)
-    win[path[:, 0] - r0, path[:, 1] - c0] = True
-    y, x = np.ogrid[-spread:spread + 1, -spread:spread + 1]
-    band = ndimage.binary_dilation(win, structure=x * x + y * y <= spread * spread)
-    rr, cc = np.ogrid[r0:r1, c0:c1]
-    for er, ec in (start, goal):
-        band &= (rr - er) ** 2 + (cc - ec) ** 2 > (spread + 1) ** 2
-    work[r0:r1, c0:c1] &= ~band
+    start and goal (so the next candidate can still leave and arrive).  A disc
+    per path cell, in a compiled loop: a whole-grid dilation cost a third of a
+    city compile (measured)."""
+    _block_disks(work, np.ascontiguousarray(path, np.int64), int(spread), int(start[0]),
+                 int(start[1]), int(goal[0]), int(goal[1]))
 
 
 def multi_path(passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                n: int, connectivity: int = 4, searcher: Searcher | None = None,
-               spread: int = 0) -> list[np.ndarray]:
+               spread: int = 0, cost: np.ndarray | None = None) -> list[np.ndarray]:
     """Algorithm 2: up to ``n`` candidate paths; each search after the first runs
     with the cells of the earlier candidates impassable (start and goal
     excepted).  Fewer than ``n`` is a normal outcome.
@@ -432,12 +581,13 @@ def multi_path(passable: np.ndarray, start: tuple[int, int], goal: tuple[int, in
     ``spread > 0`` (padlc's option, not the paper's) also blocks a band of that
     many cells around earlier candidates, so that the next one takes a really
     different route instead of running alongside in the next row of cells.
+    ``cost``: the cell costs of a clearance-aware search (:meth:`Searcher.search`).
     """
     searcher = searcher or Searcher(passable.shape)
     work = np.array(passable, dtype=np.bool_, copy=True)
     out: list[np.ndarray] = []
     for _ in range(n):
-        p = searcher.search(work, start, goal, connectivity)
+        p = searcher.search(work, start, goal, connectivity, cost)
         if p is None:
             break
         out.append(p)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .correct import Cut
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Candidate:
@@ -34,6 +36,7 @@ class Candidate:
     min_clearance: float         # smallest clearance along the cells, world units
     raw_length: int              # moves of the raw A* path
     goal_distance: float         # from the path's end to the goal, world units
+    cut: Cut | None = None       # where correction had to stop it (clearance rule)
 
 
 def select(cands: Sequence[Candidate], rng: np.random.Generator,
