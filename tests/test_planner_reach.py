@@ -247,3 +247,53 @@ def test_paper_rule_is_kept_behind_an_option(tmp_path: Path) -> None:
     _, paper = compile_walk(tmp_path, size, objs, start, goal, correction="paper")
     assert dict(paper.options)["correction"] == "paper"
     assert dict(doc.options)["correction"] == "clearance"
+
+
+def _group_ends(doc: pcal.Document) -> tuple[list, list]:
+    starts, ends = [], []
+    for s in doc.subjects:
+        ps = doc.paths_of(s.id)
+        starts.append((ps[0].start[0], ps[0].start[2]))
+        ends.append((ps[-1].end[0], ps[-1].end[2]))
+    return starts, ends
+
+
+def _min_gap(points: list) -> float:
+    return min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:])
+
+
+def test_group_members_never_share_a_spot(tmp_path: Path) -> None:
+    """Three members `in_front_of(house) far` with the house near the scene's edge:
+    each stands at its own place, at least a MAX pose (24) apart, less a cell."""
+    size = (200.0, 160.0)
+    objs = [box("house", 100, 120, 40, 30)]
+    write_scene(tmp_path, size, objs)
+    story = tmp_path / "g.padl"
+    story.write_text('scene "scene.toml".\ncharacter a: human.\ncharacter b: human.\n'
+                     "character c: human.\n"
+                     "walk, {a, b, c}, 0-300, in_front_of(house) far, target: (100, 0, 20).\n",
+                     encoding="utf-8")
+    plan = padlc.compile_story(padlc.read_story(story))
+    starts, ends = _group_ends(plan.document)
+    assert _min_gap(starts) >= 24 - CELL
+    assert _min_gap(ends) >= 24 - CELL
+    assert_clear(plan.document, footprints(objs))
+
+
+def test_a_group_in_a_narrow_place_falls_into_single_file(tmp_path: Path) -> None:
+    """A corridor 30 wide holds one MAX pose across: the group's target places line
+    up one behind the other, with a warning, and never overlap."""
+    size = (240.0, 160.0)
+    objs = [box("north", 120, 115, 120, 70), box("south", 120, 25, 120, 30)]
+    write_scene(tmp_path, size, objs)   # corridor z in (40, 80) between x 60 and 180
+    story = tmp_path / "g.padl"
+    story.write_text('scene "scene.toml".\ncharacter a: human.\ncharacter b: human.\n'
+                     "character c: human.\n"
+                     "walk, {a, b, c}, 0-600, (20, 0, 60), target: (120, 0, 60).\n",
+                     encoding="utf-8")
+    plan = padlc.compile_story(padlc.read_story(story))
+    starts, ends = _group_ends(plan.document)
+    assert _min_gap(ends) >= 24 - CELL
+    assert any("line up one behind the other" in d.message for d in plan.warnings)
+    assert all(abs(z - 60) < 8 for _, z in ends)                      # all inside the corridor
+    assert_clear(plan.document, footprints(objs))

@@ -109,6 +109,7 @@ class _Planner:
         self.plans: list[StatementPlan] = []
         self.exact: dict[tuple[int, int], tuple[float, float]] = {}
         self._costs: dict[Poses, np.ndarray] = {}
+        self.formations: dict[tuple[int, str], list[tuple[int, int]]] = {}
 
     def cost(self, poses: Poses) -> np.ndarray | None:
         """The clearance-aware search's cell costs for ``poses`` (None: the paper's
@@ -121,8 +122,8 @@ class _Planner:
         return self._costs[poses]
 
     # positions ------------------------------------------------------------
-    def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float]
-              ) -> tuple[int, int] | None:
+    def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float],
+              slot: _Slot | None = None) -> tuple[int, int] | None:
         """The cell of ``pos``; an absolute position's exact point is remembered in
         ``self.exact`` so that paths start and end exactly where the story says."""
         if isinstance(pos, RelativeTo) and self.story.scene is None:
@@ -137,24 +138,124 @@ class _Planner:
                                  for d in self.diags):
             self.diags.append(warning(r.warning, pos.span, "the nearest free place in that "
                                       "direction is used; `padlc check` shows where"))
+        x, _, z = r.point
+        if slot is not None:
+            cell = self._member_cell(slot, pos, (x, z), offset, poses)
+            if cell == r.cell and offset == (0.0, 0.0) and isinstance(pos, Absolute):
+                self.exact[r.cell] = (x, z)
+            return cell
         if offset == (0.0, 0.0):
             if isinstance(pos, Absolute):
-                self.exact[r.cell] = (r.point[0], r.point[2])
+                self.exact[r.cell] = (x, z)
             return r.cell
-        x, _, z = r.point
         cell = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
         return cell or r.cell
+
+    def _member_cell(self, slot: _Slot, pos: Position, place: tuple[float, float],
+                     offset: tuple[float, float], poses: Poses) -> tuple[int, int]:
+        """A group member's cell.  The whole formation is laid out when its first
+        member is placed: side by side across the direction of travel, each member
+        at least ``slot.spacing`` from the others; where that does not fit (a member
+        would stand more than half a spacing from its place), single file behind
+        the leader along the direction of travel, with a warning."""
+        if slot.key not in self.formations:
+            self.formations[slot.key] = self._formation(slot, pos, place, poses)
+        cells = self.formations[slot.key]
+        return cells[min(slot.index, len(cells) - 1)]
+
+    def _formation(self, slot: _Slot, pos: Position, place: tuple[float, float],
+                   poses: Poses) -> list[tuple[int, int]]:
+        g = self.grid
+        n, sp = slot.size, slot.spacing
+        dx, dz = slot.direction
+        fit = self.resolver.fits(poses.min)
+        xs = g.x0 + (np.arange(g.shape[1]) + 0.5) * g.cell
+        zs = g.z0 + (np.arange(g.shape[0]) + 0.5) * g.cell
+        reach = int(math.ceil(sp / g.cell)) + 1
+
+        def layout(offsets: list[tuple[float, float]]
+                   ) -> tuple[list[tuple[int, int]] | None, float]:
+            free = fit.copy()
+            cells: list[tuple[int, int]] = []
+            worst = 0.0
+            for ox, oz in offsets:
+                want = (place[0] + ox, place[1] + oz)
+                cell = self.resolver.nearest(free, *want)
+                if cell is None:
+                    return None, math.inf
+                worst = max(worst, math.dist(g.to_world(*cell), want))
+                cells.append(cell)
+                tx, tz = g.to_world(*cell)          # nobody else within a spacing of it
+                r, c = cell
+                r0, c0 = max(r - reach, 0), max(c - reach, 0)
+                sub = free[r0:r + reach + 1, c0:c + reach + 1]
+                ddz = zs[r0:r + reach + 1][:, None] - tz
+                ddx = xs[c0:c + reach + 1][None, :] - tx
+                sub &= ddx * ddx + ddz * ddz >= (sp * 0.999) ** 2
+            return cells, worst
+
+        side = [((k - (n - 1) / 2) * sp * -dz, (k - (n - 1) / 2) * sp * dx) for k in range(n)]
+        cells, worst = layout(side)
+        if cells is None or worst > sp / 2:
+            behind = [(-dx * k * sp, -dz * k * sp) for k in range(n)]
+            alt, alt_worst = layout(behind)
+            if alt is not None and alt_worst < worst:
+                cells = alt
+                self.diags.append(warning(
+                    f"no room for the group side by side at ({place[0]:.1f}, {place[1]:.1f}): "
+                    "its members line up one behind the other", pos.span,
+                    "pick a more open place for the group"))
+        if cells is None:
+            here = self.resolver.nearest(fit, *place) or g.to_cell(*place)
+            self.diags.append(warning("no free place for the group's members apart from one "
+                                      "another: they overlap", pos.span,
+                                      "pick a more open place for the group"))
+            cells = [here] * n
+        return cells
+
+    def _travel(self, a: Action, body: Body, poses: Poses, here: tuple[int, int] | None
+                ) -> tuple[float, float]:
+        """Unit (dx, dz) of a group's travel, from its initial place to its target;
+        (1, 0) when it has none (an in-place action) or they cannot be resolved."""
+        pts: list[tuple[float, float]] = []
+        for pos in (a.initial, a.target):
+            if pos is None:
+                return (1.0, 0.0)
+            if isinstance(pos, Here):
+                if here is None:
+                    return (1.0, 0.0)
+                pts.append(self.grid.to_world(*here))
+                continue
+            if isinstance(pos, RelativeTo) and self.story.scene is None:
+                return (1.0, 0.0)
+            r = self.resolver.resolve(pos, poses.min, body.height)
+            if isinstance(r, Diagnostic):
+                return (1.0, 0.0)
+            pts.append((r.point[0], r.point[2]))
+        dx, dz = pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]
+        n = math.hypot(dx, dz)
+        return (dx / n, dz / n) if n > 0 else (1.0, 0.0)
 
     # one statement ----------------------------------------------------------
     def statement(self, a: Action, name: str, here: tuple[int, int] | None
                   ) -> tuple[int, int] | None:
         body = self.story.character(name).body
         poses = poses_of(body, self.config, a.scale or 1.0)
-        offset = formation_offset(a, name, poses.max)
+        slots: tuple[_Slot | None, _Slot | None] = (None, None)
+        if len(a.subjects) > 1:
+            spacing = max(poses_of(self.story.character(n).body, self.config,
+                                   a.scale or 1.0).max for n in a.subjects)
+            direction = self._travel(a, body, poses, here)
+            offset = formation_offset(a, name, spacing, direction)
+            k = a.subjects.index(name)
+            slots = (_Slot((a.index, "from"), k, len(a.subjects), spacing, direction),
+                     _Slot((a.index, "to"), k, len(a.subjects), spacing, direction))
+        else:
+            offset = (0.0, 0.0)
         if isinstance(a.initial, Here):
             start = here
         else:
-            start = self.place(a.initial, body, poses, offset)
+            start = self.place(a.initial, body, poses, offset, slots[0])
         if start is None:
             return None
         start_pt = self.exact.get(start)
@@ -166,7 +267,7 @@ class _Planner:
             pt = self._ends(self.grid.cells_to_world(np.array([start])), start_pt, None)
             self.plans.append(StatementPlan(a, name, start, None, (), None, pt, a.start, end))
             return start
-        goal = self.place(a.target, body, poses, offset)
+        goal = self.place(a.target, body, poses, offset, slots[1])
         if goal is None:
             return None
         chosen, cands = self.route(a, name, start, goal, poses)
@@ -233,7 +334,8 @@ class _Planner:
                                       "at all: it stays where it is", a.target.span
                                       if a.target else a.span))
             return None, []
-        best = select(cands, self.rng, self.config.plan.max_detour)
+        best = select(cands, self.rng, self.config.plan.max_detour,
+                      shorter_on_ties=self.config.plan.correction != "paper")
         if not best.reached:
             gx, gz = g.to_world(*goal)
             why = "no free route reaches it" if toward != goal else \
@@ -423,15 +525,33 @@ class _Planner:
         return (_round(x), _round(y), _round(z))
 
 
-def formation_offset(a: Action, name: str, spacing: float) -> tuple[float, float]:
+@dataclass(frozen=True, slots=True)
+class _Slot:
+    """A group member's place in its formation: ``key`` (statement, "from"/"to"),
+    its index in the group and the group's size, the spacing (the group's largest MAX pose) and the
+    unit direction of travel."""
+
+    key: tuple[int, str]
+    index: int
+    size: int
+    spacing: float
+    direction: tuple[float, float]
+
+
+def formation_offset(a: Action, name: str, spacing: float,
+                     direction: tuple[float, float] | None = None) -> tuple[float, float]:
     """Where a group member stands relative to the group's place: side by side,
-    ``spacing`` (its MAX pose) apart, across the direction of travel."""
+    ``spacing`` (the MAX pose) apart, across the direction of travel
+    (``direction``, unit (dx, dz); by default from an absolute initial place to an
+    absolute target, else along x)."""
     n = len(a.subjects)
     if n == 1:
         return (0.0, 0.0)
     k = a.subjects.index(name)
     side = (k - (n - 1) / 2) * spacing
     dx, dz = 1.0, 0.0
+    if direction is not None:
+        return (side * -direction[1], side * direction[0])
     if isinstance(a.target, Absolute) and isinstance(a.initial, Absolute):
         vx = a.target.point[0] - a.initial.point[0]
         vz = a.target.point[2] - a.initial.point[2]

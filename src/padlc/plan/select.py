@@ -5,7 +5,8 @@
 2. In each list the path with the most JUMP cells wins.  padlc's JUMP cells are
    the rotation points of the corrected, straightened path: its turns (the
    paper's experiment picks "the path that turns most").  Ties are broken by
-   the seeded generator (``--seed``), the only randomness of the planner.
+   the seeded generator (``--seed``), the only randomness of the planner (the
+   clearance rule first gives a tie to the shortest of the tied candidates).
    Before that, candidates longer than ``max_detour`` (default 1.5) times the
    shortest goal-reaching one are dropped: the paper prefers salience, but
    not a loop around the whole scene.
@@ -40,12 +41,15 @@ class Candidate:
 
 
 def select(cands: Sequence[Candidate], rng: np.random.Generator,
-           max_detour: float = 0.0) -> Candidate:
+           max_detour: float = 0.0, shorter_on_ties: bool = False) -> Candidate:
     """The best candidate; ``rng`` is drawn from only to break exact ties.
 
     ``max_detour > 0`` (padlc's guard; the paper has none) first drops goal-reaching
     candidates longer than that many times the shortest one, so that "most turns"
-    cannot pick a loop around the whole scene.
+    cannot pick a loop around the whole scene.  ``shorter_on_ties`` (the clearance
+    rule's choice) gives a tie in turns to the shortest of the tied candidates
+    before the generator is asked: in a fixed frame window a longer path means a
+    faster, less natural gait.
     """
     if not cands:
         raise ValueError("no candidates")
@@ -57,6 +61,9 @@ def select(cands: Sequence[Candidate], rng: np.random.Generator,
             pool = [c for c in pool if c.length <= max_detour * shortest + 1e-9]
         best = max(c.turns for c in pool)
         tied = [c for c in pool if c.turns == best]
+        if shorter_on_ties:
+            short = min(round(c.length, 6) for c in tied)
+            tied = [c for c in tied if round(c.length, 6) == short]
     else:
         nearest = min(round(c.goal_distance, 6) for c in cands)
         pool = [c for c in cands if round(c.goal_distance, 6) == nearest]
