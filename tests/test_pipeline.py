@@ -113,3 +113,21 @@ def test_render_of_a_story_says_compile_it_first() -> None:
     code, out = run("render", str(VILLAGE))
     assert code == 2
     assert "compile it first" in out
+
+
+def test_quiet_errors_leave_out_the_warnings_beside_them(tmp_path: Path) -> None:
+    (tmp_path / "s.toml").write_text('[scene]\nversion = 1\n\n[[object]]\nname = "house"\n'
+                                     'shape = "box"\nsize = [40, 30, 40]\n'
+                                     "position = [100, 0, 100]\n", encoding="utf-8")
+    story = tmp_path / "s.padl"
+    story.write_text('scene "s.toml".\ncharacter a: human.\n'
+                     "walk, a, 0-5, (10, 0, 10), target: (60, 0, 10).\n"
+                     "walk, a, 6-50, here, target: (100, 0, 100).\n", encoding="utf-8")
+    code, loud = run(str(story), "-o", str(tmp_path / "o.pcal"))
+    assert code == 1
+    assert "warning:" in loud
+    assert "error:" in loud
+    code, quiet = run(str(story), "-o", str(tmp_path / "o.pcal"), "-q")
+    assert code == 1
+    assert "warning:" not in quiet
+    assert "error:" in quiet

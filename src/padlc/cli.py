@@ -75,7 +75,11 @@ def user_errors(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except PadlcError as exc:
-            click.echo(exc.render(), err=True)
+            if kwargs.get("quiet"):         # -q: the errors only, not the warnings beside them
+                errors = [d for d in exc.diagnostics if d.severity == "error"]
+                click.echo(PadlcError(errors or exc.diagnostics).render(), err=True)
+            else:
+                click.echo(exc.render(), err=True)
             sys.exit(1)
         except KeyboardInterrupt:
             click.echo("padlc: interrupted", err=True)
@@ -415,6 +419,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     check_writable(Path(out_dir) / batch.SUMMARY)
     jobs = batch.make_jobs(files, out_dir, do_render, db_folder, seed)
     progress = batch.Progress(len(jobs))
+    stop: batch.BatchInterrupted | None = None
     try:
         if scheduler is not None:
             results = batch.run_dask(jobs, scheduler, progress)
@@ -423,8 +428,14 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
         else:
             n = workers or os.cpu_count() or 1
             results = batch.run_pool(jobs, min(n, len(jobs)), progress)
+    except batch.BatchInterrupted as exc:       # its summary.json is written
+        stop = exc
     finally:
-        progress.close()
+        progress.close()                        # a progress bar goes before the table
+    if stop is not None:
+        click.echo(batch.summary_table(stop.results), nl=False)
+        click.echo(f"padlc: {stop}; the same command resumes the batch", err=True)
+        sys.exit(stop.status)
     batch.write_summary(out_dir, results)
     click.echo(batch.summary_table(results), nl=False)
     if any(r.status == "failed" for r in results):
@@ -459,8 +470,9 @@ def clips_synth_cmd(out_dir: str, height: float, fps: float) -> None:
               help="Write the document in canonical form ('-' for standard output).")
 @click.option("--format", "fmt", type=click.Choice(["pcal", "json"]), default="pcal",
               show_default=True, help="Format of --output.")
+@quiet_opt
 @user_errors
-def pcal_cmd(file: str, output: str | None, fmt: str) -> None:
+def pcal_cmd(file: str, output: str | None, fmt: str, quiet: bool) -> None:
     """Read and validate a PCAL file (text or JSON); summarise or convert it."""
     if output is not None:
         check_writable(output)

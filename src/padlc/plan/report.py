@@ -10,7 +10,7 @@ from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
 from .planner import Plan, formation_offset, poses_of, story_grid
-from .resolve import Resolver
+from .resolve import Resolver, cell_text, point
 from .select import Candidate
 
 
@@ -48,11 +48,11 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
                     cell = resolver.nearest(resolver.fits(poses.min), x + dx, z + dz) or r.cell
                     x, z = grid.to_world(*cell)
                     y = float(grid.ground[cell])
-                    lines.append(f"{what} {pos.describe()}{who} -> ({x:g}, {y:g}, {z:g}), "
-                                 f"cell {cell}, beside the group's place ({r.point[0]:g}, "
-                                 f"{r.point[1]:g}, {r.point[2]:g})")
+                    lines.append(f"{what} {pos.describe()}{who} -> {point(x, y, z)}, "
+                                 f"{cell_text(cell)}, beside the group's place "
+                                 f"{point(*r.point)}")
                     continue
-                lines.append(f"{what} {pos.describe()}{who} -> ({x:g}, {y:g}, {z:g}), {r.note}")
+                lines.append(f"{what} {pos.describe()}{who} -> {point(x, y, z)}, {r.note}")
         out[a.index] = lines
     if errors:
         raise PlanError(sorted(errors, key=lambda d: (d.span.line, d.span.col) if d.span
@@ -73,9 +73,9 @@ def explain(plan: Plan) -> str:
         head = (f"statement {a.index} (line {a.line}) {a.action} {sp.subject} "
                 f"frames {sp.start_frame}-{sp.end_frame}")
         if sp.goal is None:
-            out.append(f"{head}: in place at cell {sp.start}")
+            out.append(f"{head}: in place at {cell_text(sp.start)}")
             continue
-        out.append(f"{head}: cell {sp.start} -> cell {sp.goal}, "
+        out.append(f"{head}: {cell_text(sp.start)} -> {cell_text(sp.goal)}, "
                    f"{len(sp.candidates)} candidate(s)")
         rows = [["cand", "A* moves", "length", "turns", "tight", "reached", "min clear",
                  "chosen", "cut"]]

@@ -24,6 +24,7 @@ from ..config import Config
 from ..errors import Diagnostic, error
 from ..model import Distance, Relation
 from ..padl.story import Absolute, Position, RelativeTo
+from ..pcal import fmt_number
 from ..scene.grid import Grid
 from ..scene.model import Scene, SceneObject
 
@@ -35,6 +36,17 @@ _FACE = {Relation.IN_FRONT_OF: "front face", Relation.BEHIND_OF: "back face",
 _WORDS = {Relation.IN_FRONT_OF: "in front of", Relation.BEHIND_OF: "behind",
           Relation.ON_LEFT_OF: "on the left of", Relation.ON_RIGHT_OF: "on the right of",
           Relation.ON_TOP_OF: "on top of"}
+
+
+
+def cell_text(cell: tuple[int, int]) -> str:
+    """A grid cell in words: rows run along +z, columns along +x."""
+    return f"cell (row {cell[0]}, col {cell[1]})"
+
+
+def point(x: float, y: float, z: float) -> str:
+    """A world point ``(x, y, z)`` rounded to 1e-4, without ``-0`` or float noise."""
+    return "(" + ", ".join(fmt_number(round(v, 4) + 0.0) for v in (x, y, z)) + ")"
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +124,7 @@ class Resolver:
                     what = f"too close to {self._nearest_owner(cell)} for the character " \
                         "to stand"
                 return error(f"{pos.describe()} is {what}", pos.span, self._alt(ok, x, z))
-            return Resolved(cell, (x, float(g.ground[cell]), z), f"cell {cell}")
+            return Resolved(cell, (x, float(g.ground[cell]), z), cell_text(cell))
         assert isinstance(pos, RelativeTo)
         try:
             obj = self.scene.object(pos.object)
@@ -139,7 +151,7 @@ class Resolver:
         px, pz = g.to_world(*cell)
         along = (px - cx) * d[0] + (pz - cz) * d[1] - obj.extent_along(d)
         off = math.hypot(px - wx, pz - wz)
-        note = (f"cell {cell}, {_fmt(along)} units from the {_FACE[pos.relation]} of "
+        note = (f"{cell_text(cell)}, {_fmt(along)} units from the {_FACE[pos.relation]} of "
                 f"'{obj.name}'")
         warn = None
         if off > 2 * g.cell:
@@ -157,7 +169,7 @@ class Resolver:
         cell = self.nearest(ok, cx, cz)
         if cell is None:
             return error(f"no free place on '{obj.name}'", pos.span)
-        return Resolved(cell, self.point(cell), f"cell {cell}, on '{obj.name}'")
+        return Resolved(cell, self.point(cell), f"{cell_text(cell)}, on '{obj.name}'")
 
     def _nearest_owner(self, cell: tuple[int, int]) -> str:
         """What is nearest ``cell``: an obstacle by name, or the scene's edge."""
