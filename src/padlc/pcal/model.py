@@ -12,6 +12,9 @@ from typing import Literal
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, error
 from ..model import KINDS, Body, ParamValue, Vec3
+
+__all__ = ["MAX_INT", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
+           "fmt_number", "fmt_value", "validate"]
 from ..source import Span, quote
 from .options import problem as option_problem
 

@@ -136,7 +136,7 @@ class _Reader:
         if str(kw) != word:
             self.fail(kw, f"expected '{word}', found '{kw}'")
 
-    def header(self, entry: Tree, kw: Token, headers: dict[str, Any], seen: bool) -> None:
+    def header(self, entry: Tree[Any], kw: Token, headers: dict[str, Any], seen: bool) -> None:
         key, value = str(kw), entry.children[1]
         assert isinstance(value, Token)
         if key not in self.HEADERS:
@@ -174,7 +174,7 @@ class _Reader:
                 seed = 0
             headers[key] = seed
 
-    def options(self, entry: Tree, kw: Token, headers: dict[str, Any]) -> None:
+    def options(self, entry: Tree[Any], kw: Token, headers: dict[str, Any]) -> None:
         """``options key: value, ...``: checked here, with spans; bad ones are dropped."""
         if str(kw) != "options":
             self.fail(kw, f"unknown entry '{kw}'", did_you_mean(str(kw), self.HEADERS))
@@ -197,7 +197,7 @@ class _Reader:
                 out.append((key, v))
         headers["options"] = tuple(out)
 
-    def subject(self, entry: Tree) -> Subject:
+    def subject(self, entry: Tree[Any]) -> Subject:
         _, id_tok, name, kind, *attrs = entry.children
         sizes: dict[str, float] = {}
         for a in attrs:
@@ -214,7 +214,7 @@ class _Reader:
         return Subject(self.int_of(id_tok, "subject id"), str(name), body,  # type: ignore[arg-type]
                        self.span(entry.children[0]))  # type: ignore[arg-type]
 
-    def path(self, entry: Tree) -> Path:
+    def path(self, entry: Tree[Any]) -> Path:
         kw, sid, start, end, f0, f1, action, *params = entry.children
         pairs: list[tuple[str, ParamValue]] = []
         for p in params:

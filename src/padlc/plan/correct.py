@@ -93,7 +93,8 @@ def _local(searcher: Searcher | None, mask: np.ndarray, a: tuple[int, int],
     p = s.search(sub, (a[0] - r0, a[1] - c0), (b[0] - r0, b[1] - c0), 4)
     if p is None:
         return None
-    return p + np.array([r0, c0])
+    out: np.ndarray = p + np.array([r0, c0])
+    return out
 
 
 def _without_loops(cells: list[tuple[int, int]]) -> list[tuple[int, int]]:

@@ -148,8 +148,8 @@ class _Planner:
             if isinstance(pos, Absolute):
                 self.exact[r.cell] = (x, z)
             return r.cell
-        cell = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
-        return cell or r.cell
+        near = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
+        return near or r.cell
 
     def _member_cell(self, slot: _Slot, pos: Position, place: tuple[float, float],
                      offset: tuple[float, float], poses: Poses) -> tuple[int, int]:
@@ -597,7 +597,7 @@ def _params(a: Action) -> tuple[tuple[str, pcal.ParamValue], ...]:
         v = e.value
         if isinstance(v, tuple) and len(v) != 3:
             v = " ".join(f"{c:g}" for c in v)      # PCAL vectors have 3 numbers
-        out.append((e.key, v.describe() if hasattr(v, "describe") else v))  # type: ignore[union-attr, arg-type]
+        out.append((e.key, v.describe() if hasattr(v, "describe") else v))
     return tuple(out)
 
 

@@ -533,14 +533,14 @@ class Searcher:
                 cost4, self.nxt, self.val = _astar4w(
                     flat, cflat.astype(np.int32), h, w, s, t, tr, tc, near, self.g, self.move,
                     self.state, self.gen, ring, self.nxt, self.val)
-                return None if cost4 < 0 else _trace4(self.move, s, t, w)  # type: ignore[no-any-return]
+                return None if cost4 < 0 else _trace4(self.move, s, t, w)
             if len(tr) == 1:
                 cost = _astar4(flat, h, w, s, t, int(tr[0]), int(tc[0]), self.g, self.move,
                                self.state, self.gen, self.stack)
             else:
                 cost = _astar4_multi(flat, h, w, s, t, tr, tc, self.g, self.move,
                                      self.state, self.gen, self.stack)
-            return None if cost < 0 else _trace4(self.move, s, t, w)  # type: ignore[no-any-return]
+            return None if cost < 0 else _trace4(self.move, s, t, w)
         if connectivity == 8:
             gf, parent, seen, closed = self._buffers8()
             if cflat is not None:
@@ -551,7 +551,7 @@ class Searcher:
                 c8 = self._ones
             costf, self.heap = _astar8(flat, c8, h, w, s, t, gf, parent, seen, closed,
                                        self.gen, self.heap)
-            return None if costf < 0 else _trace(parent, t, w)  # type: ignore[no-any-return]
+            return None if costf < 0 else _trace(parent, t, w)
         raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
 
 

@@ -48,7 +48,8 @@ class Grid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.blocked.shape  # type: ignore[return-value]
+        h, w = self.blocked.shape
+        return (int(h), int(w))
 
     def to_cell(self, x: float, z: float) -> tuple[int, int]:
         """The cell containing world point (x, z) (may lie outside the grid)."""
