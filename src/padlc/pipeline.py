@@ -24,22 +24,26 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import pcal
 from .config import DEFAULT, Config
 from .errors import Diagnostic, warning
 from .fileio import write_text
-from .motion.database import ClipDatabase
-from .motion.graph import MotionGraph
-from .motion.render import check_length, prepare, render
-from .motion.skeleton import Motion
-from .motion.stats import QualityReport, measure
 from .padl import read_story as _read_story
 from .padl.story import Story
 from .plan import Plan, plan_story
 from .plan.planner import load_story_scene, story_grid
 from .scene.grid import Grid
 from .scene.model import Scene
+
+if TYPE_CHECKING:
+    # The render stage is imported when first used: a compile does not pay the
+    # half second its imports take (scipy.spatial.transform, measured).
+    from .motion.database import ClipDatabase
+    from .motion.graph import MotionGraph
+    from .motion.skeleton import Motion
+    from .motion.stats import QualityReport
 
 __all__ = ["Planned", "Rendering", "StoryScene", "compile_story", "measure_rendering",
            "read_plan", "read_story", "render_document", "story_scene", "write_plan"]
@@ -154,6 +158,8 @@ def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | 
                     *, cache: bool = True, source: str | None = None) -> Rendering:
     """Synthesise ``doc``'s motion over the clip database at ``bvh_db`` (None: the
     built-in library).  ``source``: the PCAL file, for errors."""
+    from .motion.render import check_length, prepare, render
+
     check_length(doc, source)
     rc = config.render
     db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache)
@@ -164,6 +170,8 @@ def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | 
 def measure_rendering(rendering: Rendering, grid: Grid | None = None,
                       config: Config = DEFAULT) -> tuple[QualityReport, ...]:
     """The quality report of each subject (``grid``: for the obstacle measure)."""
+    from .motion.stats import measure
+
     refs = [c.motion for c in rendering.database.clips]
     return tuple(measure(m, rendering.document, name, grid, reference=refs,
                          config=config.measure) for name, m in rendering.motions)
@@ -173,5 +181,7 @@ def measure_motions(motions: Sequence[tuple[str, Motion]], doc: pcal.Document,
                     grid: Grid | None = None, reference: Sequence[Motion] | None = None,
                     config: Config = DEFAULT) -> tuple[QualityReport, ...]:
     """The quality report of BVH files read back (``stats``)."""
+    from .motion.stats import measure
+
     return tuple(measure(m, doc, name, grid, reference=reference, config=config.measure)
                  for name, m in motions)
