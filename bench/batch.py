@@ -258,9 +258,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "dask-2 / pool-2 (time ratio, cluster overhead)": t["dask-2"] / t["pool-2"],
         "pool-1 / serial (time ratio, process overhead)": t["pool-1"] / t["serial"],
     }
-    from importlib.metadata import version
+    from padlc.version import padlc_version
     env = {"python": sys.version.split()[0], "platform": platform.platform(),
-           "machine": platform.machine(), "cpus": os.cpu_count(), "padlc": version("padlc"),
+           "machine": platform.machine(), "cpus": os.cpu_count(), "padlc": padlc_version(),
            "dask": dask.__version__, "distributed": distributed.__version__}
     return {"env": env, "load_before": load_before, "load_after": os.getloadavg(), "stories": n, "seed": args.seed, "story_bytes": size,
             "cluster_start_seconds": cluster_start, "cluster_close_seconds": cluster_close,

@@ -855,10 +855,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.atheris_seconds > 0 and atheris_available():
         print(f"atheris: {args.atheris_seconds} s of libFuzzer ...", flush=True)
         atheris_res = run_atheris(args, findings)
+    from padlc.version import padlc_version
     res = {
         "env": {"python": sys.version.split()[0], "platform": platform.platform(),
                 "cpus": os.cpu_count(), "hypothesis": hypothesis.__version__,
-                "atheris": atheris_available(), "padlc": _padlc_version()},
+                "atheris": atheris_available(), "padlc": padlc_version()},
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "findings_dir": str(findings), "fuzz_seconds": fuzz_seconds,
         "seeds": {r: [s.label for s in seeds[r]] for r in READERS},
@@ -870,11 +871,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     (findings / "summary.json").write_text(json.dumps(res, indent=2, ensure_ascii=False) + "\n",
                                            encoding="utf-8")
     return res
-
-
-def _padlc_version() -> str:
-    from importlib.metadata import version
-    return version("padlc")
 
 
 def _short(text: str | None, n: int = 300) -> str:

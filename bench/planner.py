@@ -56,7 +56,7 @@ larger ones.
 
 Run from the repository root in the project's virtualenv::
 
-    python bench/planner.py [--quick] [--repeats R] [--seed S] [--json FILE]
+    python bench/planner.py [--quick | --tiny] [--repeats R] [--seed S] [--json FILE]
 """
 
 from __future__ import annotations
@@ -586,7 +586,9 @@ def _nx_prediction_s(results: dict[str, dict[str, Any]], done: list[dict[str, An
     return build / 1000.0, one_round / 1000.0
 
 
-def workloads(quick: bool, repeats: int | None) -> list[Workload]:
+def workloads(quick: bool, repeats: int | None, tiny: bool = False) -> list[Workload]:
+    if tiny:                # a smoke run of every code path, not a measurement
+        return [Workload(f"{k}-{n}", k, n, repeats or 1) for k, n in (("rect", 64), ("maze", 64))]
     spec = ([("rect", 256), ("rect", 512), ("maze", 512)] if quick else
             [("rect", 256), ("rect", 1024), ("maze", 1024), ("rect", 2048)])
     return [Workload(f"{k}-{n}", k, n, repeats or (3 if quick or n >= LARGE else 5))
@@ -607,7 +609,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             res["numba"] = {"compile": _subprocess(["--probe"], env, 600),
                             "cache_load": _subprocess(["--probe"], env, 600)}
         done: list[dict[str, Any]] = []
-        for w in workloads(args.quick, args.repeats):
+        for w in workloads(args.quick, args.repeats, args.tiny):
             free, start, goal, attempt = make_workload(w, args.seed)
             grid_file = os.path.join(tmp, f"{w.name}.npy")
             np.save(grid_file, free)
@@ -781,6 +783,9 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true",
                     help="smaller grids (256, 512, maze 512), 3 rounds: about half a minute")
+    ap.add_argument("--tiny", action="store_true",
+                    help="64 x 64 rectangles and maze, 1 round: a smoke run of the script "
+                         "(the test suite's), not a measurement")
     ap.add_argument("--repeats", type=int, default=None,
                     help="timed rounds per workload (default 5 below 1024x1024, 3 from there)")
     ap.add_argument("--seed", type=int, default=SEED, help=f"workload seed (default {SEED})")
@@ -793,8 +798,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=float, default=30.0,
                     help="seconds after which a worker stops adding timed rounds (default 30)")
     ap.add_argument("--min-time", type=float, default=1.0,
-                    help="keep adding timed rounds (up to %d) until this many seconds have "
-                         "passed (default 1)" % MAX_ROUNDS)
+                    help=f"keep adding timed rounds (up to {MAX_ROUNDS}) until this many "
+                         "seconds have passed (default 1)")
     ap.add_argument("--timeout", type=float, default=300.0,
                     help="seconds after which a worker is killed (default 300)")
     ap.add_argument("--json", metavar="FILE", type=Path,

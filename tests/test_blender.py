@@ -26,6 +26,7 @@ from padlc.plan import plan_story
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "tests" / "blender" / "import_bvh.py"
 CMU = ROOT.parent / "shared" / "mocap" / "cmu"
+pytestmark = pytest.mark.slow               # each test starts Blender in a subprocess
 
 
 def _bpy_python() -> str:

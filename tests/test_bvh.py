@@ -95,7 +95,8 @@ def _assert_at(err: PadlcError, line: int, fragment: str) -> None:
     first = _first_line(err)
     assert first.startswith(f"{NAME}:{line}: error:"), first
     assert fragment in first, first
-    assert err.first.file == NAME and err.first.line == line
+    assert err.first.file == NAME
+    assert err.first.line == line
 
 
 # ---------------------------------------------------------------------------
@@ -280,7 +281,8 @@ ZERO_FRAMES = TINY.replace("Frames: 3", "Frames: 0").split("0 10 0 0")[0]
 
 def test_zero_frames_parse() -> None:
     motion = parse_bvh(ZERO_FRAMES)
-    assert motion.frames == 0 and motion.positions().shape == (0, 2, 3)
+    assert motion.frames == 0
+    assert motion.positions().shape == (0, 2, 3)
 
 
 def test_zero_frames_round_trip() -> None:
@@ -335,7 +337,8 @@ def test_round_trip_chain_of_max_joints() -> None:
 
 def test_tiny_is_valid() -> None:
     m = parse_bvh(TINY)
-    assert m.frames == 3 and m.skeleton.names == ("hip", "knee")
+    assert m.frames == 3
+    assert m.skeleton.names == ("hip", "knee")
     assert m.skeleton.end_sites == (None, (0.0, -5.0, 0.0))
     assert m.fps == pytest.approx(1 / 0.0333333)
 
@@ -644,4 +647,5 @@ def test_fuzz_parse_gives_motion_or_padlc_error(text: str) -> None:
     assert motion.trans.shape == (motion.frames, j, 3)
     assert motion.rot.shape == (motion.frames, j, 4)
     assert motion.fps > 0      # may be inf: see test_frame_time_with_infinite_fps
-    assert np.all(np.isfinite(motion.trans)) and np.all(np.isfinite(motion.rot))
+    assert np.all(np.isfinite(motion.trans))
+    assert np.all(np.isfinite(motion.rot))

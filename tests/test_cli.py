@@ -27,8 +27,10 @@ def run(*args: str) -> tuple[int, str]:
 def test_check_example() -> None:
     code, out = run("check", str(EXAMPLE))
     assert code == 0, out
-    assert "statements (6)" in out and "objects referenced (4)" in out
-    assert "resolved positions" in out and "units from the back face of 'houseA'" in out
+    assert "statements (6)" in out
+    assert "objects referenced (4)" in out
+    assert "resolved positions" in out
+    assert "units from the back face of 'houseA'" in out
 
 
 def test_default_command_is_compile(tmp_path: Path) -> None:
@@ -40,7 +42,7 @@ def test_default_command_is_compile(tmp_path: Path) -> None:
     assert doc.frame_count == 391
     out2 = tmp_path / "again.pcal"
     code, _ = run("compile", str(EXAMPLE), "-o", str(out2))
-    assert code == 0
+    assert code == 0, _
     assert out2.read_bytes() == out_file.read_bytes()          # deterministic
 
 
@@ -55,7 +57,8 @@ def test_compile_to_stdout_json_and_explain(tmp_path: Path) -> None:
                         "json", "--explain", "-q"], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     assert pcal.loads(r.stdout).subjects[0].name == "alice"
-    assert "cand  A* moves" in r.stderr and "chosen" in r.stderr
+    assert "cand  A* moves" in r.stderr
+    assert "chosen" in r.stderr
 
 
 def test_seed_changes_only_ties(tmp_path: Path) -> None:
@@ -72,21 +75,26 @@ def test_seed_changes_only_ties(tmp_path: Path) -> None:
 def test_plot_suffix_is_a_usage_error(tmp_path: Path) -> None:
     code, out = run(str(EXAMPLE), "-o", str(tmp_path / "x.pcal"), "--plot",
                     str(tmp_path / "m.jpg"))
-    assert code == 2 and ".png or .svg" in out
+    assert code == 2, out
+    assert ".png or .svg" in out
     assert not (tmp_path / "x.pcal").exists()
 
 
 @pytest.mark.parametrize("story", EXAMPLES, ids=lambda p: p.stem)
 def test_every_example_compiles(story: Path, tmp_path: Path) -> None:
+    """... without a warning: an example shows a story as it should be written (no walk
+    too fast to animate, no typo)."""
     code, out = run(str(story), "-o", str(tmp_path / "out.pcal"))
     assert code == 0, out
     assert "error" not in out
+    assert "warning" not in out
 
 
 def test_mistyped_subcommand_is_a_usage_error() -> None:
     code, out = run("chek", str(EXAMPLE))
-    assert code == 2
-    assert "No such command 'chek'" in out and "Did you mean 'check'?" in out
+    assert code == 2, out
+    assert "No such command 'chek'" in out
+    assert "Did you mean 'check'?" in out
 
 
 @pytest.mark.parametrize("story, words", [
@@ -98,7 +106,9 @@ def test_planned_end_beyond_the_frame_limit_is_an_error(tmp_path: Path, story: s
     f = tmp_path / "s.padl"
     f.write_text(story, encoding="utf-8")
     code, out = run(str(f), "-o", str(tmp_path / "out.pcal"))
-    assert code == 1 and words in out and "Traceback" not in out
+    assert code == 1, out
+    assert words in out
+    assert "Traceback" not in out
     assert not (tmp_path / "out.pcal").exists()
 
 
@@ -106,17 +116,20 @@ def test_planned_end_beyond_the_frame_limit_is_an_error(tmp_path: Path, story: s
 def test_seed_beyond_the_pcal_limit_is_a_usage_error(cmd: list[str], tmp_path: Path) -> None:
     args = cmd + (["-o", str(tmp_path)] if cmd[0] == "batch" else [])
     code, out = run(*args, "--seed", str(pcal.MAX_INT + 1))
-    assert code == 2 and "--seed" in out
+    assert code == 2, out
+    assert "--seed" in out
 
 
 def test_max_detour_option(tmp_path: Path) -> None:
     """0 lets "most turns" pick among every goal-reaching candidate (the paper's
     rule); the default guard marks the long ones 'detour' in the table."""
     code, guarded = run(str(EXAMPLE), "-o", str(tmp_path / "a.pcal"), "--explain")
-    assert code == 0 and " detour" in guarded
+    assert code == 0, guarded
+    assert " detour" in guarded
     code, literal = run(str(EXAMPLE), "-o", str(tmp_path / "b.pcal"), "--explain",
                         "--max-detour", "0")
-    assert code == 0 and " detour" not in literal
+    assert code == 0, literal
+    assert " detour" not in literal
     assert (tmp_path / "a.pcal").read_bytes() != (tmp_path / "b.pcal").read_bytes()
 
 
@@ -126,7 +139,9 @@ def test_output_on_a_file_system_that_refuses_writes(target: str) -> None:
     if not Path(target).parent.is_dir():
         pytest.skip(f"no {Path(target).parent} here")
     code, out = run(str(EXAMPLE), "-o", target)
-    assert code == 1 and f"{target}: error: cannot write" in out and "Traceback" not in out
+    assert code == 1, out
+    assert f"{target}: error: cannot write" in out
+    assert "Traceback" not in out
 
 
 def test_write_failure_after_the_check_is_an_error(tmp_path: Path,
@@ -139,52 +154,58 @@ def test_write_failure_after_the_check_is_an_error(tmp_path: Path,
 
     monkeypatch.setattr(fileio, "_write_bytes", full)
     code, out = run(str(EXAMPLE), "-o", str(tmp_path / "out.pcal"))
-    assert code == 1 and "cannot write: No space left on device" in out
+    assert code == 1, out
+    assert "cannot write: No space left on device" in out
     assert not list(tmp_path.iterdir())
 
 
 def test_clips_synth_into_an_impossible_folder() -> None:
     code, out = run("clips", "synth", "/proc/padlc-nope/clips")
-    assert code == 1 and "cannot make the folder" in out and "Traceback" not in out
+    assert code == 1, out
+    assert "cannot make the folder" in out
+    assert "Traceback" not in out
 
 
 def test_missing_story_file() -> None:
     code, out = run("check", "nowhere.padl")
-    assert code == 1
+    assert code == 1, out
     assert out.strip() == "nowhere.padl: error: no such file"
 
 
 def test_compile_refuses_unwritable_output_before_work(tmp_path: Path) -> None:
     code, out = run(str(EXAMPLE), "-o", str(tmp_path / "no" / "such" / "dir" / "x.pcal"))
-    assert code == 1 and "does not exist" in out
+    assert code == 1, out
+    assert "does not exist" in out
 
 
 def test_usage_error_exit_2() -> None:
     code, _ = run("check")
-    assert code == 2
+    assert code == 2, _
     code, _ = run(str(EXAMPLE))         # compile without -o
-    assert code == 2
+    assert code == 2, _
 
 
 def test_quiet_hides_warnings(tmp_path: Path) -> None:
     story = tmp_path / "s.padl"
     story.write_text("walk, alice, 0-10, (0, 0, 0).\n", encoding="utf-8")
     code, out = run("check", str(story))
-    assert code == 0 and "warning:" in out
+    assert code == 0, out
+    assert "warning:" in out
     code, out = run("check", "-q", str(story))
-    assert code == 0 and "warning:" not in out
+    assert code == 0, out
+    assert "warning:" not in out
 
 
 def test_pcal_summary_and_conversion(tmp_path: Path) -> None:
     code, out = run("pcal", str(GOLDEN_PCAL))
-    assert code == 0
+    assert code == 0, out
     assert "2 subjects, 7 paths, 331 frames" in out
     json_file = tmp_path / "v.json"
     code, _ = run("pcal", str(GOLDEN_PCAL), "-o", str(json_file), "--format", "json")
-    assert code == 0
+    assert code == 0, _
     back = tmp_path / "back.pcal"
     code, _ = run("pcal", str(json_file), "-o", str(back))
-    assert code == 0
+    assert code == 0, _
     assert back.read_text(encoding="utf-8") == GOLDEN_PCAL.read_text(encoding="utf-8")
     assert pcal.read(str(json_file)) == pcal.read(str(GOLDEN_PCAL))
     # no temporary files left behind
@@ -199,7 +220,8 @@ def test_python_dash_m_and_console_script() -> None:
     assert "statements (6)" in r.stdout
     r = subprocess.run([sys.executable, "-m", "padlc", "--version"], capture_output=True,
                        text=True, check=False)
-    assert r.returncode == 0 and r.stdout.startswith("padlc, version ")
+    assert r.returncode == 0
+    assert r.stdout.startswith("padlc, version ")
 
 
 def test_errors_go_to_stderr_without_traceback() -> None:
@@ -208,13 +230,14 @@ def test_errors_go_to_stderr_without_traceback() -> None:
                        capture_output=True, text=True, check=False)
     assert r.returncode == 1
     assert r.stdout == ""
-    assert "Traceback" not in r.stderr and "6 errors" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert "6 errors" in r.stderr
 
 
 @pytest.mark.parametrize("fmt", ["pcal", "json"])
 def test_write_to_stdout(fmt: str) -> None:
     code, out = run("pcal", str(GOLDEN_PCAL), "-o", "-", "--format", fmt)
-    assert code == 0
+    assert code == 0, out
     assert pcal.loads(out) == pcal.read(str(GOLDEN_PCAL))
 
 
@@ -232,7 +255,7 @@ def test_main_job_with_the_builtin_library(tmp_path: Path) -> None:
     assert code == 0, out
     assert (tmp_path / "village.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     code, out = run("preview", str(bvhs[0]), "-o", str(tmp_path / "x.jpg"))
-    assert code == 2
+    assert code == 2, out
 
 
 def test_clips_synth_writes_a_database(tmp_path: Path) -> None:
@@ -262,7 +285,9 @@ def test_render_refuses_an_animation_beyond_the_bvh_frame_limit(tmp_path: Path) 
     doc.write_text("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
                    "path 1: (0, 0, 0), (10, 0, 0), 0, 10000000, walk.\n", encoding="utf-8")
     code, out = run("render", str(doc), "-o", str(tmp_path / "long.bvh"))
-    assert code == 1 and "10000001 frames" in out and "at most 2000000" in out
+    assert code == 1, out
+    assert "10000001 frames" in out
+    assert "at most 2000000" in out
     assert not (tmp_path / "long.bvh").exists()
 
 
@@ -277,20 +302,20 @@ def test_pcal_names_its_story_relative_to_itself(tmp_path: Path,
     out.mkdir()
     monkeypatch.chdir(src)
     code, _ = run("village.padl", "-o", str(out / "v.pcal"))
-    assert code == 0
+    assert code == 0, _
     assert pcal.read(str(out / "v.pcal")).story == "../src/village.padl"
     code, _ = run("render", str(out / "v.pcal"), "-o", str(out) + "/")
-    assert code == 0
+    assert code == 0, _
     bvh = str(out / "alice.bvh")
     monkeypatch.chdir(tmp_path)                 # found from anywhere: it is relative to the PCAL
     code, text = run("stats", bvh, "--pcal", str(out / "v.pcal"))
-    assert code == 0
+    assert code == 0, text
     assert "warning: the story" not in text
     moved = tmp_path / "a" / "b"                # a PCAL moved away from its story warns
     moved.mkdir(parents=True)
     (moved / "v.pcal").write_text((out / "v.pcal").read_text(encoding="utf-8"), encoding="utf-8")
     code, text = run("stats", bvh, "--pcal", str(moved / "v.pcal"))
-    assert code == 0
+    assert code == 0, text
     assert "warning: the story it names, '../src/village.padl'" in text
 
 
@@ -299,14 +324,14 @@ def test_older_pcal_story_relative_to_the_compile_folder_still_found(
     monkeypatch.chdir(EXAMPLE.parent)
     pcal_file = tmp_path / "v.pcal"
     code, _ = run("village.padl", "-o", str(pcal_file))
-    assert code == 0
+    assert code == 0, _
     text = pcal_file.read_text(encoding="utf-8")
     old = "\n".join(line for line in text.splitlines() if not line.startswith(("story",
                                                                               "options")))
     old = old.replace("seed 0.", 'story "village.padl".\nseed 0.')
     (tmp_path / "old.pcal").write_text(old + "\n", encoding="utf-8")
     code, _ = run("render", str(tmp_path / "old.pcal"), "-o", str(tmp_path) + "/")
-    assert code == 0
+    assert code == 0, _
     code, out = run("stats", str(tmp_path / "alice.bvh"), "--pcal", str(tmp_path / "old.pcal"))
     assert code == 0                            # run from where it was compiled: found
     assert "warning: the story" not in out
@@ -317,9 +342,23 @@ def test_decomposed_accents_are_the_same_name(tmp_path: Path) -> None:
     story.write_bytes("character caf\u00e9: human.\nwalk, cafe\u0301, 0-10, (0,0,0).\n"
                       .encode("utf-8"))
     code, out = run("check", str(story))
-    assert code == 0 and "not declared" not in out, out
+    assert code == 0, out
+    assert "not declared" not in out, out
 
 
 def test_batch_bvh_db_without_render_is_a_usage_error(tmp_path: Path) -> None:
     code, out = run("batch", str(EXAMPLE), "-o", str(tmp_path / "out"), "--bvh-db", str(tmp_path))
-    assert code == 2 and "--bvh-db is for rendering" in out
+    assert code == 2, out
+    assert "--bvh-db is for rendering" in out
+
+
+def test_check_reports_a_scene_typo_with_its_hint(tmp_path: Path) -> None:
+    """An unknown key in the TOML scene stops the check, with the scene's line and hint."""
+    (tmp_path / "s.toml").write_text('[[object]]\nname = "well"\nsize = [2, 2, 2]\nyaww = 45\n',
+                                     encoding="utf-8")
+    story = tmp_path / "s.padl"
+    story.write_text('scene "s.toml".\nwave, a, 0-30, on_left_of(well).\n', encoding="utf-8")
+    code, out = run("check", str(story))
+    assert code == 1, out
+    assert "error: cannot read scene 's.toml'" in out
+    assert "s.toml:4:1: object 'well': unknown key 'yaww'; did you mean 'yaw'?" in out

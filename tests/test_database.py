@@ -299,7 +299,8 @@ def test_index_of_the_wrong_shape_is_an_error_naming_the_index(tmp_path: Path, b
     _index(root, body)
     with pytest.raises(MotionError) as info:
         load_database(root)
-    assert "clips.toml" in info.value.first.render() and words in info.value.render()
+    assert "clips.toml" in info.value.first.render()
+    assert words in info.value.render()
 
 
 def test_a_clip_without_frames_is_skipped_with_a_warning(tmp_path: Path) -> None:
@@ -312,7 +313,8 @@ def test_a_clip_without_frames_is_skipped_with_a_warning(tmp_path: Path) -> None
     empty.write_text(head + "Frames: 0\nFrame Time: 0.0333333\n", encoding="utf-8")
     db = load_database(root)
     assert [c.name for c in db.clips] == ["walk/a"]
-    assert len(db.warnings) == 1 and str(empty) in db.warnings[0].render()
+    assert len(db.warnings) == 1
+    assert str(empty) in db.warnings[0].render()
     assert "no frames" in db.warnings[0].message
 
 
@@ -377,6 +379,111 @@ def test_an_empty_or_missing_folder_is_an_error(tmp_path: Path) -> None:
         load_database(only_bad)
 
 
+# the built-in library written out (padlc clips synth) -------------------------------
+
+ALIAS_DOC = ("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
+             "path 1: (0, 0, 0), (40, 0, 0), 0, 60, stroll.\n"
+             "path 1: (40, 0, 0), (40, 0, 0), 61, 120, stand.\n")
+
+
+@pytest.fixture(scope="module")
+def synth_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from padlc.motion.library import write_library
+
+    folder = tmp_path_factory.mktemp("synth") / "lib"
+    written = write_library(folder, 30.0, 30.0)
+    assert written[-1] == folder / "clips.toml"         # the index comes last
+    return folder
+
+
+def test_synth_output_is_the_builtin_library(synth_folder: Path) -> None:
+    """Loaded from its files, the written library has the built-in one's actions, clips
+    and aliases, and no warnings."""
+    from padlc.motion.library import ALIASES, builtin_database
+
+    db = load_database(synth_folder, cache=False)
+    builtin = builtin_database(30.0, 30.0)
+    assert db.actions() == builtin.actions()
+    assert [c.name for c in db.clips] == [c.name for c in builtin.clips]
+    assert [c.frames for c in db.clips] == [c.frames for c in builtin.clips]
+    assert db.aliases == builtin.aliases
+    assert db.fps == pytest.approx(builtin.fps)          # through "Frame Time: 0.033333"
+    assert not db.warnings
+    for alias, action in ALIASES:
+        assert db.resolve(alias) == action
+    assert db.resolve("moonwalk") is None
+
+
+def test_synth_output_plays_aliases(synth_folder: Path) -> None:
+    """'stroll' and 'stand' render with walk and idle clips, without a missing-clip warning;
+    without the index they are missing (what the index is for)."""
+    from padlc import pcal
+    from padlc.motion.render import render
+
+    doc = pcal.loads(ALIAS_DOC)
+    db = load_database(synth_folder, cache=False)
+    results, warns = render(doc, db, build_graph(db, 10, "paper"))
+    assert results[0][1].frames == 121
+    assert [w.message for w in warns] == []
+    bare = synth_folder.parent / "bare"
+    shutil.copytree(synth_folder, bare)
+    (bare / "clips.toml").unlink()
+    db = load_database(bare, cache=False)
+    _, warns = render(doc, db, build_graph(db, 10, "paper"))
+    assert any("no 'stroll' clips" in w.message for w in warns)
+
+
+def test_synth_index_is_valid_toml_naming_every_clip(synth_folder: Path) -> None:
+    import tomllib
+
+    index = tomllib.loads((synth_folder / "clips.toml").read_text(encoding="utf-8"))
+    files = sorted(p.relative_to(synth_folder).as_posix() for p in synth_folder.rglob("*.bvh"))
+    assert sorted(c["file"] for c in index["clip"]) == files
+    for c in index["clip"]:
+        assert c["action"] == c["file"].split("/")[0]
+    assert index["aliases"]["stroll"] == "walk"
+
+
+def test_describe_database(synth_folder: Path) -> None:
+    from padlc.motion.database import describe_database
+
+    db = load_database(synth_folder, cache=False)
+    text = describe_database(db)
+    lines = text.splitlines()
+    assert lines[0] == f"clip database {synth_folder}"
+    assert lines[1] == "  8 clips, 8 actions, 30 fps, 21 joints, standing height 30"
+    assert lines[2] == "actions (8): idle, jump, run, sit, turn_left, turn_right, walk, wave"
+    assert lines[3] == "clips (8)"
+    assert lines[4].split() == ["action", "clip", "frames", "seconds", "units/s", "heights/s",
+                                "source"]
+    walk = next(ln for ln in lines if ln.split()[:1] == ["walk"])
+    cells = walk.split()
+    assert cells[:3] == ["walk", "walk/walk", "64"]
+    assert cells[3] == "2.13"                          # 64 frames at 30 fps
+    assert float(cells[4]) == pytest.approx(db.clips[0].speed, abs=0.005)
+    assert float(cells[5]) == pytest.approx(0.8, abs=0.01)
+    assert cells[6] == str(synth_folder / "walk" / "walk.bvh")
+    assert "aliases (5)" in lines
+    assert "  stroll -> walk" in lines
+    assert "warnings" not in text
+
+
+def test_describe_database_notes_dead_aliases_and_warnings(tmp_path: Path) -> None:
+    from padlc.motion.database import describe_database
+    from padlc.motion.library import write_library
+
+    write_library(tmp_path / "lib", 30.0, 30.0)
+    index = tmp_path / "lib" / "clips.toml"
+    text = index.read_text(encoding="utf-8").replace('action = "jump"', 'action = "leap"')
+    index.write_text(text, encoding="utf-8")
+    (tmp_path / "lib" / "walk" / "walk.bvh").write_text("HIERARCHY\nROOT hip\n",
+                                                       encoding="utf-8")
+    out = describe_database(load_database(tmp_path / "lib", cache=False))
+    assert "  hop -> jump (no clips: not played)" in out.splitlines()
+    assert "warnings (1)" in out.splitlines()
+    assert "skipped a bad clip" in out
+
+
 # the cache ----------------------------------------------------------------------------
 
 def _same(a: ClipDatabase, b: ClipDatabase) -> None:
@@ -439,7 +546,8 @@ def test_a_damaged_cache_file_is_rebuilt_silently(tmp_path: Path, _cache: Path,
     assert problem is None, problem
     leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
     assert leaks == [], leaks
-    assert again is not None and again.warnings == ()
+    assert again is not None
+    assert again.warnings == ()
     _same(fresh, again)
     with np.load(stored[0], allow_pickle=False) as z:       # the entry was written anew
         assert np.array_equal(z["pos"], again.clips[0].pos) or \
@@ -538,7 +646,8 @@ def test_graph_edges_stay_within_one_action(folder_db: ClipDatabase) -> None:
     i, j = np.nonzero(g.edges)
     assert len(i) > 0
     assert np.all(acts[i] == acts[j])
-    assert not g.edges[~g.alive].any() and not g.edges[:, ~g.alive].any()
+    assert not g.edges[~g.alive].any()
+    assert not g.edges[:, ~g.alive].any()
     assert {a for a, _ in g.thresholds} == set(folder_db.actions())
 
 

@@ -210,7 +210,8 @@ def test_terrain_blocks_outside_and_sets_heights() -> None:
     # on the terrain: the box top, free except the rock
     np.testing.assert_allclose(g.ground[inside], 2.5)
     rock_cells = g.owner == 2
-    assert rock_cells.any() and not (rock_cells & ~inside).any()
+    assert rock_cells.any()
+    assert not (rock_cells & ~inside).any()
     assert not g.blocked[inside & ~rock_cells].any()
 
 
@@ -287,7 +288,8 @@ def test_clearance_of_empty_grid_counts_outside_as_blocked() -> None:
 def test_cell_world_round_trip() -> None:
     scene = Scene("s", (_obstacle("c", Circle((-13.3, 7.7), 2.0)),))
     g = build_grid(scene, _cfg(0.75, margin=2.0))
-    assert g.x0 <= -15.3 and g.z0 <= 5.7
+    assert g.x0 <= -15.3
+    assert g.z0 <= 5.7
     h, w = g.shape
     rows, cols = np.mgrid[0:h, 0:w]
     cells = np.column_stack([rows.ravel(), cols.ravel()])
@@ -303,8 +305,11 @@ def test_cell_world_round_trip() -> None:
     assert world[0].tolist() == list(g.to_world(0, 0))
     assert world[-1].tolist() == list(g.to_world(h - 1, w - 1))
     assert g.cells_to_world(np.zeros((0, 2), int)).shape == (0, 2)
-    assert g.inside(0, 0) and g.inside(h - 1, w - 1)
-    assert not g.inside(-1, 0) and not g.inside(h, 0) and not g.inside(0, w)
+    assert g.inside(0, 0)
+    assert g.inside(h - 1, w - 1)
+    assert not g.inside(-1, 0)
+    assert not g.inside(h, 0)
+    assert not g.inside(0, w)
     assert g.to_cell(g.x0 - 0.01, g.z0) == (0, -1)
 
 
@@ -336,8 +341,10 @@ def test_cell_limit() -> None:
     d = exc.value.first
     assert d.severity == "error"
     assert d.file == "big.toml"
-    assert "1,000" in d.message and "102 x 102" in d.message
-    assert d.hint is not None and "cell" in d.hint
+    assert "1,000" in d.message
+    assert "102 x 102" in d.message
+    assert d.hint is not None
+    assert "cell" in d.hint
     # a larger cell fits
     g = build_grid(scene, replace(config, plan=replace(config.plan, cell=4.0)))
     assert g.shape[0] * g.shape[1] <= 1000
@@ -387,13 +394,15 @@ def test_in_front_of_turned_object_is_on_its_plus_x_side(
     assert isinstance(front, Resolved)
     x, y, z = front.point
     # the front face is at x = 3 (half depth); "close" is 0.4 x height = 12 beyond it
-    assert x > 3.0 and abs(z) <= 1.0
+    assert x > 3.0
+    assert abs(z) <= 1.0
     assert x - 3.0 == pytest.approx(12.0, abs=1.0)
     assert y == 0.0
     assert "front face of 'shed'" in front.note
     behind = res.resolve(_rel(Relation.BEHIND_OF, "shed"), MIN_POSE, HEIGHT)
     assert isinstance(behind, Resolved)
-    assert behind.point[0] < -3.0 and abs(behind.point[2]) <= 1.0
+    assert behind.point[0] < -3.0
+    assert abs(behind.point[2]) <= 1.0
     assert -3.0 - behind.point[0] == pytest.approx(12.0, abs=1.0)
 
 
@@ -402,9 +411,12 @@ def test_left_and_right_of_turned_object(turned: tuple[Scene, SceneObject, Resol
     assert shed.left == pytest.approx((0.0, -1.0))        # local +X turned by 90: world -Z
     left = res.resolve(_rel(Relation.ON_LEFT_OF, "shed"), MIN_POSE, HEIGHT)
     right = res.resolve(_rel(Relation.ON_RIGHT_OF, "shed"), MIN_POSE, HEIGHT)
-    assert isinstance(left, Resolved) and isinstance(right, Resolved)
-    assert left.point[2] < -8.0 and abs(left.point[0]) <= 1.0
-    assert right.point[2] > 8.0 and abs(right.point[0]) <= 1.0
+    assert isinstance(left, Resolved)
+    assert isinstance(right, Resolved)
+    assert left.point[2] < -8.0
+    assert abs(left.point[0]) <= 1.0
+    assert right.point[2] > 8.0
+    assert abs(right.point[0]) <= 1.0
 
 
 def test_distance_words_order(turned: tuple[Scene, SceneObject, Resolver]) -> None:
@@ -422,7 +434,8 @@ def test_distance_words_order(turned: tuple[Scene, SceneObject, Resolver]) -> No
     # no word means "close"
     plain = res.resolve(_rel(Relation.IN_FRONT_OF, "shed"), MIN_POSE, HEIGHT)
     close = res.resolve(_rel(Relation.IN_FRONT_OF, "shed", Distance.CLOSE), MIN_POSE, HEIGHT)
-    assert isinstance(plain, Resolved) and isinstance(close, Resolved)
+    assert isinstance(plain, Resolved)
+    assert isinstance(close, Resolved)
     assert plain.cell == close.cell
 
 
@@ -469,14 +482,18 @@ def test_position_inside_obstacle_is_an_error(
 def test_other_resolver_errors(turned: tuple[Scene, SceneObject, Resolver]) -> None:
     _, _, res = turned
     near = res.resolve(Absolute((5.5, 0.0, 0.5), SPAN), MIN_POSE, HEIGHT)
-    assert isinstance(near, Diagnostic) and near.severity == "error"
+    assert isinstance(near, Diagnostic)
+    assert near.severity == "error"
     assert "too close to 'shed'" in near.message
     outside = res.resolve(Absolute((500.0, 0.0, 0.0), SPAN), MIN_POSE, HEIGHT)
-    assert isinstance(outside, Diagnostic) and "outside the scene" in outside.message
+    assert isinstance(outside, Diagnostic)
+    assert "outside the scene" in outside.message
     unknown = res.resolve(_rel(Relation.IN_FRONT_OF, "barn"), MIN_POSE, HEIGHT)
-    assert isinstance(unknown, Diagnostic) and "unknown object 'barn'" in unknown.message
+    assert isinstance(unknown, Diagnostic)
+    assert "unknown object 'barn'" in unknown.message
     top = res.resolve(_rel(Relation.ON_TOP_OF, "shed"), MIN_POSE, HEIGHT)
-    assert isinstance(top, Diagnostic) and "on top of obstacle 'shed'" in top.message
+    assert isinstance(top, Diagnostic)
+    assert "on top of obstacle 'shed'" in top.message
     ok = res.resolve(Absolute((50.0, 7.0, -20.25), SPAN), MIN_POSE, HEIGHT)
     assert isinstance(ok, Resolved)
     assert ok.point == (50.0, 0.0, -20.25)          # y comes from the ground
@@ -490,6 +507,8 @@ def test_off_terrain_is_an_error() -> None:
     config = _cfg(1.0)
     res = Resolver(build_grid(scene, config), scene, config)
     d = res.resolve(Absolute((70.0, 0.0, 70.0), SPAN), MIN_POSE, HEIGHT)
-    assert isinstance(d, Diagnostic) and d.severity == "error"
+    assert isinstance(d, Diagnostic)
+    assert d.severity == "error"
     assert "off the scene's ground" in d.message
-    assert d.hint is not None and "nearest place" in d.hint
+    assert d.hint is not None
+    assert "nearest place" in d.hint

@@ -2,9 +2,9 @@
 imports itself back through others (in-function imports included: hiding a
 circle inside a function is still a circle).
 
-Layers, lowest first: the core (source, errors, model, config, grammar, fileio,
-hints, pcal), scene, padl, plan, motion, draw, pipeline, batch, cli.  A module
-may import its own layer and the ones below.  ``TYPE_CHECKING`` imports count
+Layers, lowest first: the core (source, errors, model, numbers, version, config,
+grammar, fileio, hints, pcal), scene, padl, plan, motion, draw, pipeline, batch,
+cli.  A module may import its own layer and the ones below.  ``TYPE_CHECKING`` imports count
 for the layer rule (a type from above is a dependency on it) but not for
 circles (they never run).
 """
@@ -19,7 +19,8 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "padlc"
 
 LAYERS = [
-    {"source", "errors", "model", "config", "grammar", "fileio", "hints", "pcal"},
+    {"source", "errors", "model", "numbers", "version", "config", "grammar", "fileio", "hints",
+     "pcal"},
     {"scene"},
     {"padl"},
     {"plan"},

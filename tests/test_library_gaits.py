@@ -73,7 +73,8 @@ def test_gait_pelvis_stays_near_its_standing_height(motions: dict[str, Motion],
     y = motions[name].positions()[:, 0, 1] / standing_pelvis      # (F,)
     # (a run with footprints out of reach sank to 0.24-0.31; both gaits now stay
     # at 0.82-0.87: knees a little bent, as the legs' two-bone IK wants them)
-    assert 0.80 <= y.min() and y.max() <= 1.02, (name, y.min(), y.max())
+    assert 0.80 <= y.min(), (name, y.min(), y.max())
+    assert y.max() <= 1.02, (name, y.min(), y.max())
     # the body bounces a little: it is driven, not pinned at one height
     assert 0.01 < y.max() - y.min() < 0.12, (name, y.min(), y.max())
 
@@ -142,7 +143,8 @@ def test_run_is_faster_than_walk_and_both_go_steadily_forward(motions: dict[str,
     for name, g in GAITS.items():
         assert speeds[name] == pytest.approx(g.speed * HEIGHT, rel=0.02)
         dz = np.diff(motions[name].root[:, 2])
-        assert dz.min() > 0.8 * dz.mean() and dz.max() < 1.2 * dz.mean(), name
+        assert dz.min() > 0.8 * dz.mean(), name
+        assert dz.max() < 1.2 * dz.mean(), name
         drift = np.abs(motions[name].root[:, 0]).max()
         assert drift < 0.05 * HEIGHT, (name, drift)
 

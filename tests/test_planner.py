@@ -74,9 +74,11 @@ def test_every_statement_with_too_few_frames_is_reported(tmp_path: Path) -> None
         _plan(story)
     errors = [d for d in info.value.diagnostics if d.severity == "error"]
     assert [d.span.line for d in errors] == [3, 4]
-    assert "1 frame is too few" in errors[0].message and "needs at least" in errors[0].message
+    assert "1 frame is too few" in errors[0].message
+    assert "needs at least" in errors[0].message
     speed = [d for d in info.value.diagnostics if "must walk at" in d.message]
-    assert len(speed) == 2 and "in 1 frame" in speed[0].message
+    assert len(speed) == 2
+    assert "in 1 frame" in speed[0].message
 
 
 def test_grid_limit_from_a_giant_points_at_the_character(tmp_path: Path) -> None:
@@ -88,8 +90,10 @@ def test_grid_limit_from_a_giant_points_at_the_character(tmp_path: Path) -> None
     with pytest.raises(PlanError) as info:
         _plan(story)
     d = info.value.first
-    assert d.span is not None and (d.span.line, d.span.col) == (1, 11)
-    assert "more than the limit" in d.message and "border of" in d.hint
+    assert d.span is not None
+    assert (d.span.line, d.span.col) == (1, 11)
+    assert "more than the limit" in d.message
+    assert "border of" in d.hint
 
 
 def test_a_distance_word_that_cannot_be_kept_is_warned(tmp_path: Path) -> None:
@@ -99,5 +103,6 @@ def test_a_distance_word_that_cannot_be_kept_is_warned(tmp_path: Path) -> None:
                      "very far.\n", encoding="utf-8")
     plan = _plan(story)
     lands = [d for d in plan.warnings if "lands" in d.message]
-    assert len(lands) == 1 and lands[0].span.col == 17
+    assert len(lands) == 1
+    assert lands[0].span.col == 17
     assert "not the 75.0 asked for" in lands[0].message

@@ -61,7 +61,8 @@ def dijkstra(free: np.ndarray, s: tuple, t: tuple, diagonal: bool) -> float | No
 
 
 def _valid(path: np.ndarray, free: np.ndarray, s: tuple, t: tuple, diagonal: bool) -> None:
-    assert tuple(path[0]) == s and tuple(path[-1]) == t
+    assert tuple(path[0]) == s
+    assert tuple(path[-1]) == t
     steps = np.abs(np.diff(path, axis=0))
     if diagonal:
         assert np.all(steps.max(axis=1) == 1)
@@ -124,7 +125,8 @@ def test_goal_with_one_open_side() -> None:
     free[6, 3:9] = False
     free[7, 5] = free[8, 4] = free[8, 6] = False    # goal (8, 5): only (9, 5) open
     path = Searcher(free.shape).search(free, (2, 5), (8, 5))
-    assert path is not None and tuple(path[-2]) == (9, 5)
+    assert path is not None
+    assert tuple(path[-2]) == (9, 5)
     assert path_cost(path) == dijkstra(free, (2, 5), (8, 5), False)
     free[9, 5] = False                              # no open side: no path, at once
     assert Searcher(free.shape).search(free, (2, 5), (8, 5)) is None
@@ -208,7 +210,8 @@ def test_frames_follow_arc_length(lengths: list, start: int, extra: int) -> None
     pts[1:, 0] = np.cumsum(lengths)
     end = start + len(lengths) - 1 + extra
     frames = spread_frames(pts, start, end)
-    assert frames[0][0] == start and frames[-1][1] == end
+    assert frames[0][0] == start
+    assert frames[-1][1] == end
     assert all(f0 <= f1 for f0, f1 in frames)
     assert all(b[0] == a[1] + 1 for a, b in zip(frames[:-1], frames[1:], strict=True))
     total = end - start + 1

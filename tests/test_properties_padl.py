@@ -22,6 +22,7 @@ from hypothesis.control import currently_in_test_context
 from mutation import text_mutator
 from padlc.errors import Diagnostic, PadlcError
 from padlc.model import DISTANCE_WORDS, KINDS, RELATION_WORDS, Relation
+from padlc.numbers import fmt_number
 from padlc.padl import check_source
 from padlc.padl.check import BODY_ATTRS, KNOWN_KEYS, NAMED_COLOURS
 from padlc.padl.story import Absolute, Here, RelativeTo, Story
@@ -164,10 +165,6 @@ PLACE3 = st.sampled_from(["vec", "rel", "here"])
 PLACE2 = st.sampled_from(["vec", "rel"])
 
 
-def _fmt(v: float) -> str:
-    return str(int(v)) if v.is_integer() and abs(v) < 1e16 else repr(v)
-
-
 def number_text(draw: st.DrawFn, values: st.SearchStrategy[float],
                 ok=lambda v: True) -> tuple[str, float]:
     """A NUMBER token for a value drawn from ``values``, in one of several spellings."""
@@ -176,7 +173,7 @@ def number_text(draw: st.DrawFn, values: st.SearchStrategy[float],
     if style == "repr":
         text = repr(f)
     elif style == "fmt":
-        text = _fmt(f)
+        text = fmt_number(f)
     elif style == "exp":
         text = f"{f:.3e}"
     elif style == "EXP":
@@ -184,9 +181,9 @@ def number_text(draw: st.DrawFn, values: st.SearchStrategy[float],
     elif style == "fixed":
         text = f"{f:.4f}"
     elif style == "plus":
-        text = _fmt(f) if _fmt(f).startswith("-") else "+" + _fmt(f)
+        text = fmt_number(f) if fmt_number(f).startswith("-") else "+" + fmt_number(f)
     else:
-        t = _fmt(f)
+        t = fmt_number(f)
         text = ("-00" + t[1:]) if t.startswith("-") else "00" + t
     if not _NUMBER.match(text) or not math.isfinite(float(text)) or not ok(float(text)):
         text = repr(f)
@@ -410,6 +407,7 @@ def _same_extra(got, exp) -> bool:
     return got == exp and type(got) is type(exp)
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=300)
 @given(valid_stories())
 def test_valid_stories_check(gen: Gen) -> None:
@@ -494,6 +492,7 @@ def _avoid_int_limit(text: str) -> None:
     assume(not _INT_LIMIT_RUN.search(text))
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=2000)
 @example(text=EXAMPLE.replace("0-120", "0-99999999999"))
 @example(text=EXAMPLE.replace("(40.0, 0, 12.5)", "(1e999, 0, 12.5)"))
@@ -513,6 +512,7 @@ def test_mutated_seed_stories_raise_only_padlc_errors(text: str) -> None:
     check_or_padlc_error(text)
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=500)
 @given(text=valid_stories(max_statements=5).flatmap(lambda g: mutate(g.text)))
 def test_mutated_generated_stories_raise_only_padlc_errors(text: str) -> None:

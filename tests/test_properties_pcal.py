@@ -126,6 +126,7 @@ def documents(draw: st.DrawFn, ids: st.SearchStrategy[int] = IDS,
 # round trips
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=400)
 @given(documents())
 def test_text_round_trip(doc: Document) -> None:
@@ -133,6 +134,7 @@ def test_text_round_trip(doc: Document) -> None:
     assert pcal.loads(text, FILE) == doc
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=400)
 @given(documents())
 def test_json_round_trip(doc: Document) -> None:
@@ -140,6 +142,7 @@ def test_json_round_trip(doc: Document) -> None:
     assert pcal.loads(text, FILE) == doc
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=300)
 @given(documents())
 def test_canonical_text_is_a_fixed_point(doc: Document) -> None:
@@ -244,6 +247,7 @@ JSON_SEEDS = st.one_of(st.just(pcal.dumps(pcal.loads(EXAMPLE), "json")),
                        _SMALL_DOCS.map(lambda d: pcal.dumps(d, "json")))
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=1200)
 @example(text=EXAMPLE.replace("fps 30.", "fps 1e999."))
 @example(text=EXAMPLE.replace("0, 40,", "0, " + "9" * 5000 + ","))
@@ -259,6 +263,7 @@ def test_mutated_text_raises_only_padlc_errors(text: str) -> None:
     read_or_padlc_error(text)
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=1200)
 @example(text='{"pcal": 1, "fps": 1e999, "subjects": [], "paths": []}')
 @example(text='{"pcal": 1, "fps": 30, "subjects": [], "paths": [' + "[" * 100000 + "]")

@@ -79,6 +79,7 @@ def test_builtin_library_foot_skating(story_path: Path, builtin: tuple) -> None:
                 assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("library", ["cmu", "builtin"])
 @pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
 def test_examples_meet_the_quality_bar(story_path: Path, library: str,

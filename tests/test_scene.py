@@ -14,7 +14,7 @@ import trimesh
 from padlc.config import Config, SceneConfig
 from padlc.errors import PadlcError, SceneError
 from padlc.scene.examples import EXAMPLES, write_examples
-from padlc.scene.load import footprint_of, load_scene
+from padlc.scene.load import footprint_of, load_scene, object_names
 from padlc.scene.model import Circle, Rect, Scene, SceneObject
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -174,7 +174,8 @@ def test_terrain_by_extras(tmp_path: Path) -> None:
     scene = load_scene(_glb(tmp_path, s))
     assert _kinds(scene) == {"stage": "terrain", "ground_rock": "obstacle", "crate": "obstacle"}
     stage = scene.object("stage")
-    assert stage.triangles is not None and stage.triangles.shape == (12, 3, 3)
+    assert stage.triangles is not None
+    assert stage.triangles.shape == (12, 3, 3)
     assert scene.object("crate").triangles is None
 
 
@@ -344,7 +345,8 @@ def test_toml_scene(tmp_path: Path) -> None:
     shed = scene.object("shed")
     assert shed.origin == "farm.toml:10"
     assert shed.front == pytest.approx((1.0, 0.0), abs=1e-12)
-    assert isinstance(shed.footprint, Rect) and shed.footprint.half == pytest.approx((5.0, 2.0))
+    assert isinstance(shed.footprint, Rect)
+    assert shed.footprint.half == pytest.approx((5.0, 2.0))
     assert shed.center == pytest.approx((20.0, 10.0))
     silo = scene.object("silo")
     assert silo.footprint == Circle((-15.0, 5.0), 6.0)        # exact, scaled
@@ -371,7 +373,8 @@ def test_toml_error_names_file_and_object_line(tmp_path: Path) -> None:
         load_scene(path, display="farm.toml")
     msg = str(exc.value)
     assert msg.startswith(f"farm.toml:{line}: error: ")
-    assert "'bad'" in msg and "'size'" in msg
+    assert "'bad'" in msg
+    assert "'size'" in msg
     # without a display name, the path as given
     with pytest.raises(SceneError) as exc:
         load_scene(path)
@@ -442,11 +445,87 @@ def test_toml_structure_errors(tmp_path: Path, text: str, words: list[str]) -> N
 
 
 def test_duplicate_names(tmp_path: Path) -> None:
+    """A name used twice: the error is at the second use and names the line of the first."""
     text = ('[[object]]\nname = "a"\nsize = [1, 1, 1]\n[[object]]\nname = "b"\n'
             'size = [1, 1, 1]\n[[object]]\nname = "a"\nsize = [2, 2, 2]\n')
     with pytest.raises(SceneError) as exc:
         load_scene(_write(tmp_path, "s.toml", text), display="s.toml")
-    assert str(exc.value).startswith("s.toml: error: object names must be unique: a")
+    msg = str(exc.value)
+    assert msg.startswith("s.toml:8:9: error: object name 'a' is already used on line 2\n")
+    assert ' 8 | name = "a"' in msg
+    assert "unique" in msg
+
+
+def test_duplicate_names_found_by_the_checker_too(tmp_path: Path) -> None:
+    """object_names (what ``padlc check`` reads) reports the same error."""
+    text = '[[object]]\nname = "a"\n\n[[object]]\nname = "a"\n'
+    with pytest.raises(SceneError) as exc:
+        object_names(_write(tmp_path, "s.toml", text), "s.toml")
+    assert str(exc.value).startswith("s.toml:5:9: error: object name 'a' is already used on line 2")
+
+
+def test_duplicate_names_in_inline_tables(tmp_path: Path) -> None:
+    """Objects written as inline tables have no lines of their own: the error has none."""
+    text = 'object = [{name = "a", size = [1, 1, 1]}, {name = "a", size = [1, 1, 1]}]\n'
+    with pytest.raises(SceneError) as exc:
+        load_scene(_write(tmp_path, "s.toml", text), display="s.toml")
+    assert str(exc.value) == "s.toml: error: object names must be unique: 'a' is used twice"
+
+
+@pytest.mark.parametrize("text, head, hint", [
+    # a typo in an object, indented
+    ('[scene]\nversion = 1\n\n[[object]]\nname = "a"\nsize = [1, 1, 1]\n  yaww = 45\n',
+     "s.toml:7:3: error: object 'a': unknown key 'yaww'", "did you mean 'yaw'?"),
+    # in the second object: its own line, not the first object's
+    ('[[object]]\nname = "a"\nsize = [1, 1, 1]\n\n[[object]]\nname = "b"\nsize = [1, 1, 1]\n'
+     'colour = "red"\n',
+     "s.toml:8:1: error: object 'b': unknown key 'colour'", "the keys of an object are: name,"),
+    # a quoted key
+    ('[[object]]\nname = "a"\nsize = [1, 1, 1]\n"positon" = [0, 0, 0]\n',
+     "s.toml:4:2: error: object 'a': unknown key 'positon'", "did you mean 'position'?"),
+    # a sub-table of an object
+    ('[[object]]\nname = "a"\nsize = [1, 1, 1]\n[object.extras]\nx = 1\n',
+     "s.toml:4:9: error: object 'a': unknown key 'extras'", "the keys of an object are"),
+    # before the object's name: the name is still known
+    ('[[object]]\nshap = "box"\nname = "a"\nsize = [1, 1, 1]\n',
+     "s.toml:2:1: error: object 'a': unknown key 'shap'", "did you mean 'shape'?"),
+    # [scene] and the top level
+    ('[scene]\nversoin = 1\n[[object]]\nname = "a"\nsize = [1, 1, 1]\n',
+     "s.toml:2:1: error: unknown key 'versoin' in [scene]", "did you mean 'version'?"),
+    ('[scenes]\nversion = 1\n',
+     "s.toml:1:2: error: unknown table or key 'scenes'", "did you mean 'scene'?"),
+    ('objects = 3\n',
+     "s.toml:1:1: error: unknown table or key 'objects'", "did you mean 'object'?"),
+    # an inline table has no line of its own: the file only
+    ('object = [{name = "a", size = [1, 1, 1], yaww = 3}]\n',
+     "s.toml: error: object 'a': unknown key 'yaww'", "did you mean 'yaw'?"),
+])
+def test_unknown_keys_are_errors(tmp_path: Path, text: str, head: str, hint: str) -> None:
+    path = _write(tmp_path, "s.toml", text)
+    for read in (lambda: load_scene(path, display="s.toml"), lambda: object_names(path, "s.toml")):
+        with pytest.raises(SceneError) as exc:
+            read()
+        msg = str(exc.value)
+        assert msg.splitlines()[0] == head
+        assert f"hint: {hint}" in msg
+
+
+def test_key_lines_ignore_look_alikes(tmp_path: Path) -> None:
+    """A header or key mentioned in a comment or a string does not move the line."""
+    text = ('# [[object]] in a comment\n[[object]]\nname = "yaww = 1"\nsize = [1, 1, 1]\n'
+            '# yaww = 2\nyaww = 3\n')
+    with pytest.raises(SceneError) as exc:
+        load_scene(_write(tmp_path, "s.toml", text), display="s.toml")
+    assert str(exc.value).startswith("s.toml:6:1: error: object 'yaww = 1': unknown key 'yaww'")
+
+
+def test_every_documented_key_is_known(tmp_path: Path) -> None:
+    """The example scenes and the golden ones use only known keys (they load)."""
+    golden = sorted((ROOT / "tests" / "golden").rglob("*.toml"))
+    for path in [ROOT / "examples" / "square.toml", *golden]:
+        if path.name == "broken.toml":
+            continue
+        object_names(path)
 
 
 @pytest.mark.parametrize("name, data", [
@@ -474,13 +553,29 @@ def test_bad_files_raise_scene_error(tmp_path: Path, name: str, data: bytes | No
 
 
 def test_huge_coordinates_raise_scene_error(tmp_path: Path) -> None:
+    """Coordinates beyond MAX_COORD are refused at the object, saying the limit."""
     text = ('[[object]]\nname = "a"\nsize = [1, 1, 1]\nposition = [1e308, 0, 0]\n'
             '[[object]]\nname = "b"\nsize = [1, 1, 1]\nposition = [-1e308, 0, 0]\n')
     path = _write(tmp_path, "s.toml", text)
-    try:
+    with pytest.raises(SceneError) as exc:
         load_scene(path, display="s.toml")
-    except SceneError:
-        pass        # a clear error is fine, so is loading
+    assert str(exc.value) == ("s.toml:1: error: object 'a': 'position' must be [x, y, z] with "
+                              "numbers from -10000000 to 10000000, not 1e+308")
+
+
+@pytest.mark.parametrize("body, value", [
+    ("size = [1, 1, 1]\nposition = [0, 0, inf]", "inf"),
+    ("size = [1, 1, 1]\nposition = [0, nan, 0]", "nan"),
+    ("size = [20000000, 1, 1]", "20000000"),
+    ("size = [1, 1, 1]\nyaw = 1e9", "1000000000"),
+])
+def test_coordinates_beyond_the_limit(tmp_path: Path, body: str, value: str) -> None:
+    path = _write(tmp_path, "s.toml", f'[[object]]\nname = "a"\n{body}\n')
+    with pytest.raises(SceneError) as exc:
+        load_scene(path, display="s.toml")
+    msg = str(exc.value)
+    assert "from -10000000 to 10000000" in msg
+    assert msg.endswith(f", not {value}")
 
 
 # the example scenes ---------------------------------------------------------------------

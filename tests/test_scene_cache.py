@@ -64,6 +64,7 @@ def test_compile_output_is_the_same_cold_warm_and_uncached(tmp_path: Path, cache
     assert len(list(cache.glob("*.npz"))) == 1
 
 
+@pytest.mark.slow
 def test_warm_compile_does_not_import_trimesh(tmp_path: Path, cache: Path) -> None:
     code = ("import sys; from padlc.cli import cli\n"
             "try: cli(['village.padl', '-o', sys.argv[1]])\n"

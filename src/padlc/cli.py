@@ -12,7 +12,6 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -24,19 +23,13 @@ from .errors import Diagnostic, PadlcError
 from .fileio import check_writable, make_folder, write_text
 from .padl import read_story
 from .padl.describe import describe
+from .version import padlc_version
 
 if TYPE_CHECKING:
     pass
 
 F = TypeVar("F", bound=Callable[..., Any])
 _STORY_SUFFIXES = (".padl",)
-
-
-def _version() -> str:
-    try:
-        return version("padlc")
-    except PackageNotFoundError:
-        return "0+unknown"
 
 
 def _looks_like_story(arg: str) -> bool:
@@ -93,7 +86,7 @@ def user_errors(fn: F) -> F:
 
 
 @click.group(cls=DefaultGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(_version(), prog_name="padlc")
+@click.version_option(padlc_version(), prog_name="padlc")
 def cli() -> None:
     """padlc: compile a story's path description (PADL) into planned,
     collision-free paths (PCAL) and character animation (BVH).
@@ -444,7 +437,20 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
 
 @cli.group("clips")
 def clips_group() -> None:
-    """The built-in clip library."""
+    """Clip databases: write the built-in library, list a database."""
+
+
+@clips_group.command("list")
+@click.argument("folder", required=False, type=click.Path(file_okay=False, path_type=str))
+@click.option("--no-cache", is_flag=True, help="Read every clip from its BVH file.")
+@user_errors
+def clips_list_cmd(folder: str | None, no_cache: bool) -> None:
+    """List a clip database's actions and clips (default: the built-in library)."""
+    from .motion.database import describe_database, load_database
+    from .motion.library import builtin_database
+
+    db = builtin_database() if folder is None else load_database(folder, cache=not no_cache)
+    click.echo(describe_database(db), nl=False)
 
 
 @clips_group.command("synth")

@@ -48,8 +48,8 @@ def _key_of(word: str) -> str | None:
     return None
 
 
-def _previous_text(text: str, pos: int) -> tuple[str, int]:
-    """The last non-blank character before ``pos`` (skipping comments), and its line."""
+def _previous_line(text: str, pos: int) -> int:
+    """The line of the last non-blank character before ``pos`` (skipping comments); 0: none."""
     i = pos - 1
     while i >= 0:
         line_start = text.rfind("\n", 0, i + 1) + 1
@@ -58,9 +58,9 @@ def _previous_text(text: str, pos: int) -> tuple[str, int]:
             i = line_start + hash_at - 1
             continue
         if not text[i].isspace():
-            return text[i], text.count("\n", 0, i) + 1
+            return text.count("\n", 0, i) + 1
         i -= 1
-    return "", 0
+    return 0
 
 
 def _comment_start(line: str) -> int | None:
@@ -100,7 +100,7 @@ def describe_syntax_error(source: Source, exc: UnexpectedInput,
         span = Span(source, tok.line, tok.column, tok.end_line, tok.end_column)
         found = str(tok)
         msg = f"expected {_expected_words(expected)}, found '{found}'"
-        prev_char, prev_line = _previous_text(text, tok.start_pos or 0)
+        prev_line = _previous_line(text, tok.start_pos or 0)
         if not padl:
             pass
         elif "DOT" in expected and prev_line and prev_line < tok.line and tok.type == "NAME":

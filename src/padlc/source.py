@@ -52,11 +52,6 @@ class Source:
         col = len(self.line(n)) + 1
         return Span(self, n, col, n, col + 1)
 
-    def whole_line(self, line: int) -> Span:
-        """A span covering all of line ``line`` (for formats without columns)."""
-        text = self.line(line)
-        return Span(self, line, 1, line, max(len(text), 1) + 1)
-
 
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r"}
 _QUOTE = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}

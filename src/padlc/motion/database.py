@@ -39,6 +39,7 @@ from .bvh import parse_bvh
 from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
 
 CACHE_VERSION = 1
+INDEX_NAME = "clips.toml"               # a database folder's optional clip index
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
 
 
@@ -262,7 +263,7 @@ def _index_entries(folder: Path, index: Path
         raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise toml_error(MotionError, shown, exc) from None
-    lines = [i for i, ln in enumerate(text.splitlines(), 1)
+    lines = [i for i, ln in enumerate(text.split("\n"), 1)          # as tomllib counts
              if re.match(r"\s*\[\[\s*clip\s*\]\]", ln)]
     table = data.get("clip", [])
     if not isinstance(table, list):
@@ -299,7 +300,7 @@ def _index_entries(folder: Path, index: Path
 
 def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
                                     tuple[tuple[str, str], ...]]:
-    index = folder / "clips.toml"
+    index = folder / INDEX_NAME
     if index.is_file():
         return _index_entries(folder, index)
     files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
@@ -398,3 +399,43 @@ def _standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
     i, k = where[int(slow[int(np.argmin(dist))])]
     c = db.clips[i]
     return c.motion.trans[k].copy(), c.motion.rot[k].copy()
+
+
+# describing ------------------------------------------------------------------------
+
+def describe_database(db: ClipDatabase) -> str:
+    """What ``padlc clips list`` prints: the database's actions and, per clip, its
+    frames, length and travel speed (the mean horizontal root speed, in units and
+    in standing heights per second), then the aliases and the load's warnings."""
+    from ..errors import display_width
+    from ..numbers import fmt_number
+
+    height = db.height
+    actions = db.actions()
+    out = [f"clip database {db.folder}",
+           f"  {len(db.clips)} clip{'s' * (len(db.clips) != 1)}, {len(actions)} "
+           f"action{'s' * (len(actions) != 1)}, {fmt_number(db.fps, 6)} fps, "
+           f"{db.skeleton.size} joints, standing height {fmt_number(height, 4)}",
+           f"actions ({len(actions)}): {', '.join(actions)}"]
+    head = ("action", "clip", "frames", "seconds", "units/s", "heights/s", "source")
+    rows = [head]
+    for c in sorted(db.clips, key=lambda c: (c.action, c.name)):
+        rows.append((c.action, c.name, str(c.frames), f"{c.frames / db.fps:.2f}",
+                     f"{c.speed:.2f}", f"{c.speed / height:.2f}" if height > 0 else "-",
+                     c.source))
+    widths = [max(display_width(r[i]) for r in rows) for i in range(len(head))]
+    left = {0, 1, 6}
+    out.append(f"clips ({len(db.clips)})")
+    for r in rows:
+        cells = [c + " " * (w - display_width(c)) if i in left else c.rjust(w)
+                 for i, (c, w) in enumerate(zip(r, widths, strict=True))]
+        out.append(("  " + "  ".join(cells)).rstrip())
+    if db.aliases:
+        out.append(f"aliases ({len(db.aliases)})")
+        for alias, action in db.aliases:
+            note = "" if db.resolve(alias) is not None else " (no clips: not played)"
+            out.append(f"  {alias} -> {action}{note}")
+    if db.warnings:
+        out.append(f"warnings ({len(db.warnings)})")
+        out.extend("  " + d.render().replace("\n", "\n  ") for d in db.warnings)
+    return "\n".join(out) + "\n"

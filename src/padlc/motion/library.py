@@ -5,7 +5,9 @@ memory, a BVH skeleton for a human of a given height (hips, spine, chest, neck,
 head, shoulders, arms, forearms, hands, thighs, shins, feet, toes; Y up, facing
 +Z, left on +X) and cyclic clips for walk, run, idle, wave, jump, sit and
 turning in place.  ``padlc clips synth OUT_DIR`` writes the same library as BVH
-files laid out as a database (``walk/walk.bvh``, ...).
+files laid out as a database (``walk/walk.bvh``, ...), with a ``clips.toml``
+index that lists them and carries the library's aliases (``stroll`` plays
+``walk``), so that the written folder renders as the built-in library does.
 
 Gaits are built foot-first: each foot is planted at a fixed world point for
 its stance phase and swings to its next footprint along a raised arc; the legs
@@ -22,6 +24,7 @@ rotation matrices ``(F, 3, 3)``; quaternions (w, x, y, z).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .database import Clip, ClipDatabase, normalise
+from .database import INDEX_NAME, Clip, ClipDatabase, normalise
 from .skeleton import Motion, Skeleton
 
 ROOT_CH = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
@@ -419,6 +422,11 @@ CLIPS: dict[str, Callable[[float, float], _Pose]] = {
 }
 
 
+#: Action names the library plays with another action's clips: (alias, action).
+ALIASES = (("hop", "jump"), ("jog", "run"), ("stand", "idle"), ("stroll", "walk"),
+           ("turn", "turn_left"))
+
+
 def library_motions(height: float = 30.0, fps: float = 60.0) -> dict[str, Motion]:
     skel = build_skeleton(height)
     return {name: _solve(skel, make(height, fps), fps) for name, make in CLIPS.items()}
@@ -435,12 +443,13 @@ def builtin_database(height: float = 30.0, fps: float = 60.0) -> ClipDatabase:
         speed = float(step.sum() / max(m.frames - 1, 1) * m.fps)
         clips.append(Clip(f"{name}/{name}", name, f"(built-in {name})", m, pos, speed))
     assert skel is not None
-    aliases = (("stand", "idle"), ("stroll", "walk"), ("jog", "run"), ("hop", "jump"),
-               ("turn", "turn_left"))
-    return ClipDatabase("(built-in library)", skel, fps, tuple(clips), aliases)
+    return ClipDatabase("(built-in library)", skel, fps, tuple(clips), ALIASES)
 
 
 def write_library(folder: str | Path, height: float = 30.0, fps: float = 60.0) -> list[Path]:
+    """Write the library into ``folder`` as a clip database: ``<action>/<action>.bvh``
+    per clip and the index ``clips.toml`` (last), which lists them and the aliases.
+    Returns the files written."""
     from ..fileio import write_text
     from .bvh import dumps_bvh
 
@@ -452,4 +461,41 @@ def write_library(folder: str | Path, height: float = 30.0, fps: float = 60.0) -
         path = d / f"{name}.bvh"
         write_text(path, dumps_bvh(m))
         out.append(path)
+    index = root / INDEX_NAME
+    write_text(index, library_index([p.relative_to(root) for p in out], height, fps))
+    out.append(index)
     return out
+
+
+def library_index(files: list[Path], height: float, fps: float) -> str:
+    """The ``clips.toml`` of a written library: one ``[[clip]]`` per file (its action
+    is its folder) and the ``[aliases]`` whose action is among them."""
+    from ..numbers import fmt_number
+    from ..version import padlc_version
+
+    lines = [f"# padlc's built-in clip library, height {fmt_number(height)}, {fmt_number(fps)} fps,",
+             f"# written by padlc {padlc_version()} (padlc clips synth).",
+             "# With this index, a database loads the clips listed here, not the folders:",
+             "# list any clip you add (file, action; frames = [first, last] cuts a take).",
+             ""]
+    actions = []
+    for f in files:
+        action = f.parts[0]
+        actions.append(action)
+        lines += ["[[clip]]", f"file = {_toml_string(f.as_posix())}",
+                  f"action = {_toml_string(action)}", ""]
+    lines += ["# an action name = the action whose clips play it", "[aliases]"]
+    lines += [f"{_toml_key(a)} = {_toml_string(b)}" for a, b in ALIASES if b in actions]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_key(text: str) -> str:
+    return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else _toml_string(text)
+
+
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string."""
+    import json
+
+    # JSON's escapes are TOML's, except that TOML also escapes DEL
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")

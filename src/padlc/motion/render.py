@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,13 +16,6 @@ from .database import ClipDatabase, load_database
 from .graph import MotionGraph, build_graph
 from .skeleton import Motion
 from .synth import render_subject
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Rendered:
-    subject: str
-    motion: Motion
-    path: Path | None
 
 
 def output_paths(doc: Document, output: str | None, pcal_path: str) -> dict[str, Path]:

@@ -23,6 +23,7 @@ from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PadlcError, PadlCheckError, error, warning
 from ..hints import did_you_mean
 from ..model import DISTANCE_WORDS, KINDS, RELATION_WORDS, Body, Relation
+from ..numbers import fmt_number
 from ..source import Span
 from . import syntax as s
 from .story import (
@@ -37,10 +38,8 @@ from .story import (
     Story,
 )
 
-#: Parameters padlc interprets.  Later stages register the keys they read in
-#: ``EXTRA_KEYS``; any other key is kept and warned about.
+#: Parameters padlc interprets; any other key is kept (for later stages) and warned about.
 KNOWN_KEYS = ("target", "object", "repeat", "transparency", "scale", "colour", "color")
-EXTRA_KEYS: set[str] = set()
 BODY_ATTRS = ("height", "width", "arm")
 MIN_SIZE, MAX_SIZE = 1e-3, 1e6         # body sizes, scene units
 DECLARATIONS = ("scene", "fps", "character")
@@ -53,10 +52,6 @@ NAMED_COLOURS = {
 }
 
 ObjectLoader = Callable[[Path, str], tuple[str, ...]]
-
-
-def _fmt(v: float) -> str:
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
 
 
 class _Checker:
@@ -134,8 +129,9 @@ class _Checker:
             self.scene_objects = self.load_objects(path, str(path))
         except PadlcError as exc:
             for d in exc.diagnostics:
+                said = f"{d.location}: {d.message}" if d.location else d.message
                 self.err(item.value.span, f"cannot read scene '{name}'",
-                         f"{d.location}: {d.message}" if d.location else d.message)
+                         f"{said}; {d.hint}" if d.hint else said)
 
     def fps_decl(self, item: s.DeclNumber) -> None:
         if self.fps_span is not None:
@@ -146,7 +142,7 @@ class _Checker:
         v = item.value.value
         if not (0 < v <= self.config.limits.max_fps) or not math.isfinite(v):
             self.err(item.value.span, f"fps must be above 0 and at most "
-                     f"{_fmt(self.config.limits.max_fps)}, not {item.value.text}")
+                     f"{fmt_number(self.config.limits.max_fps)}, not {item.value.text}")
             return
         self.fps = v
 
@@ -194,8 +190,8 @@ class _Checker:
         hint = did_you_mean(n.text, declared) or \
             f"declare it to choose its size: character {n.text}: human, height 30."
         self.warn(n.span, f"character '{n.text}' is not declared; it gets the default human "
-                  f"body (height {_fmt(body.height)}, width {_fmt(body.width)}, "
-                  f"arm {_fmt(body.arm)})", hint)
+                  f"body (height {fmt_number(body.height)}, width {fmt_number(body.width)}, "
+                  f"arm {fmt_number(body.arm)})", hint)
         self.characters[n.text] = Character(n.text, body, False, n.span)
 
     def object_name(self, n: s.Name) -> None:
@@ -342,10 +338,8 @@ class _Checker:
                 ok &= c is not None
                 out["colour"] = c
             else:
-                if key not in EXTRA_KEYS:
-                    hint = did_you_mean(key, KNOWN_KEYS + tuple(EXTRA_KEYS))
-                    self.warn(p.key.span, f"unknown parameter '{key}' (kept for later stages)",
-                              hint)
+                self.warn(p.key.span, f"unknown parameter '{key}' (kept for later stages)",
+                          did_you_mean(key, KNOWN_KEYS))
                 value = self.extra_value(v)
                 if value is None:
                     ok = False

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from ..errors import display_width
 from ..model import Body
+from ..numbers import fmt_number
 from .story import Action, Story
 
 
 def _n(v: float) -> str:
-    return str(int(v)) if float(v).is_integer() else f"{v:g}"
+    """A number for the reader: six significant digits."""
+    return fmt_number(v, digits=6)
 
 
 def _body(b: Body) -> str:

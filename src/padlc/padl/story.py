@@ -12,11 +12,8 @@ from pathlib import Path
 
 from ..errors import Diagnostic
 from ..model import Body, Distance, Relation, Vec3
+from ..numbers import fmt_number
 from ..source import Source, Span, name_literal
-
-
-def _num(v: float) -> str:
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,7 +22,7 @@ class Absolute:
     span: Span
 
     def describe(self) -> str:
-        return "(" + ", ".join(_num(v) for v in self.point) + ")"
+        return "(" + ", ".join(fmt_number(v) for v in self.point) + ")"
 
     def same_place(self, other: Position) -> bool:
         return isinstance(other, Absolute) and other.point == self.point

@@ -12,6 +12,7 @@ from typing import Any
 
 from ..errors import PcalError
 from ..model import Body
+from ..numbers import INT_LIMIT
 from ..source import Source
 from .model import Document, ParamValue, Path, Subject
 
@@ -134,7 +135,7 @@ def _document(data: Any) -> Document:
 def to_json(doc: Document) -> dict[str, Any]:
     def num(x: float) -> int | float:
         x = float(x)
-        return int(x) if x.is_integer() and abs(x) < 1e16 else x
+        return int(x) if x.is_integer() and abs(x) < INT_LIMIT else x
 
     def val(v: ParamValue) -> Any:
         return [num(c) for c in v] if isinstance(v, tuple) else (v if isinstance(v, str)

@@ -12,6 +12,7 @@ from typing import Literal
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, error
 from ..model import KINDS, Body, ParamValue, Vec3
+from ..numbers import fmt_number as _core_fmt
 
 __all__ = ["MAX_INT", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
            "fmt_number", "fmt_value", "validate"]
@@ -89,13 +90,12 @@ class Document:
 # numbers --------------------------------------------------------------------
 
 def fmt_number(x: float) -> str:
-    """The canonical text of a number: ``10``, ``-2.5``, ``1e-07`` (never ``-0``)."""
+    """PCAL's text of a number (:func:`padlc.numbers.fmt_number`: ``10``, ``-2.5``,
+    ``1e-07``, never ``-0``); PCAL holds finite numbers only."""
     x = float(x)
     if not math.isfinite(x):
         raise ValueError(f"PCAL cannot hold the number {x!r}")
-    if x.is_integer() and abs(x) < 1e16:
-        return str(int(x))
-    return repr(x)
+    return _core_fmt(x)
 
 
 def fmt_value(v: ParamValue) -> str:

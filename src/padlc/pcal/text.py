@@ -32,6 +32,7 @@ from ..grammar import lalr
 from ..hints import describe_syntax_error, did_you_mean
 from ..model import Body, Vec3
 from ..source import Source, Span, quote, unquote
+from ..version import padlc_version
 from .model import MAX_INT, VERSION, Document, ParamValue, Path, Subject, fmt_number, fmt_value
 from .options import KEYS as OPTION_KEYS
 from .options import problem as option_problem
@@ -64,14 +65,6 @@ def dumps_text(doc: Document) -> str:
 def loads_text(source: Source, config: Config = DEFAULT) -> tuple[Document, list[Diagnostic]]:
     """The document of PCAL text, and the problems the reader found (and repaired)."""
     return _Reader(source, config).read()
-
-
-def _padlc_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version("padlc")
-    except PackageNotFoundError:
-        return "(uninstalled)"
 
 
 class _Reader:
@@ -157,7 +150,7 @@ class _Reader:
         if key == "pcal" and str(value) != str(VERSION):
             # Later versions may change the rest of the format: stop here.
             raise PcalError.at(self.span(value), f"unsupported PCAL version {value} "
-                               f"(padlc {_padlc_version()} reads version {VERSION})")
+                               f"(padlc {padlc_version()} reads version {VERSION})")
         if key == "story":
             headers[key] = unquote(str(value))
         elif key == "fps":

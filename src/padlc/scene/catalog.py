@@ -17,12 +17,13 @@ from ..errors import SceneError, toml_error
 SCENE_SUFFIXES = (".toml", ".glb", ".gltf", ".obj", ".ply", ".stl")
 
 
-def read_toml(path: Path, display: str) -> dict[str, Any]:
+def read_toml(path: Path, display: str) -> tuple[str, dict[str, Any]]:
+    """The text of the TOML file at ``path`` and its tables; errors name the file (and line)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError.in_file(display, None, f"cannot read scene file: {exc}") from None
     try:
-        return tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise toml_error(SceneError, display, exc) from None

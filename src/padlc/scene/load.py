@@ -19,6 +19,7 @@ from __future__ import annotations
 import fnmatch
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,11 +27,15 @@ import numpy as np
 
 from ..config import DEFAULT, Config
 from ..errors import SceneError
+from ..hints import did_you_mean
+from ..numbers import fmt_number
+from ..source import Source
 from .catalog import SCENE_SUFFIXES, read_toml
 from .model import Circle, Footprint, Kind, Rect, Scene, SceneObject, axes_from_yaw
 
 #: Largest coordinate or size accepted (beyond it, geometry maths loses all precision).
 MAX_COORD = 1e7
+_RANGE = f"from -{fmt_number(MAX_COORD)} to {fmt_number(MAX_COORD)}"
 _AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
 
 
@@ -111,24 +116,145 @@ def _object(name: str, kind: Kind, mesh: Any, yaw: float, origin: str) -> SceneO
 
 # TOML scene descriptions -------------------------------------------------------
 
-def _object_lines(text: str) -> list[int]:
-    return [i for i, line in enumerate(text.splitlines(), 1)
-            if re.match(r"\s*\[\[\s*object\s*\]\]", line)]
+#: The keys a TOML scene description may use: at the top, in ``[scene]``, in ``[[object]]``.
+TOP_KEYS = ("scene", "object")
+SCENE_KEYS = ("version", "name")
+OBJECT_KEYS = ("name", "kind", "shape", "size", "radius", "height", "file", "position", "yaw",
+               "scale", "front")
+
+# a table header alone on its line ("[a.b]", "[[a]]"), a comment may follow
+_HEADER = re.compile(r"""\s*(\[\[?)\s*([\w\-."' ]+?)\s*\]\]?\s*(?:#.*)?$""")
+
+
+class _Layout:
+    """Where the tables and keys of a TOML text are, by line (tomllib keeps no positions).
+
+    A plain scan: a table header is alone on its line, a key starts its line
+    (``key = ...``).  Text that fools the scan (a header-like line inside a
+    multi-line string) costs a line number: :meth:`objects` gives up (the errors
+    name the file only) when its count disagrees with the parsed tables.
+    """
+
+    def __init__(self, source: Source) -> None:
+        self.source = source
+        self.count = source.line_count
+        self.headers: list[tuple[int, str, bool]] = []     # (line, dotted name, [[array]])
+        for i in range(1, self.count + 1):
+            m = _HEADER.match(source.line(i))
+            if m:
+                name = ".".join(p.strip().strip("\"'") for p in m.group(2).split("."))
+                self.headers.append((i, name, m.group(1) == "[["))
+
+    @property
+    def top(self) -> tuple[int, int]:
+        """The lines before the first table header."""
+        return 1, self.headers[0][0] if self.headers else self.count + 1
+
+    def tables(self, name: str, array: bool) -> list[tuple[int, int]]:
+        """The ``(header line, end line)`` of each table ``name``, its sub-tables included."""
+        out = []
+        for k, (line, n, arr) in enumerate(self.headers):
+            if n == name and arr == array:
+                end = next((ln for ln, n2, _ in self.headers[k + 1:]
+                            if not n2.startswith(name + ".")), self.count + 1)
+                out.append((line, end))
+        return out
+
+    def objects(self, count: int) -> list[tuple[int, int] | None]:
+        found: list[tuple[int, int] | None] = list(self.tables("object", True))
+        return found if len(found) == count else [None] * count
+
+    def key_line(self, key: str, lines: tuple[int, int], headers: tuple[int, int],
+                 table: str = "") -> int | None:
+        """The line that sets ``key``: ``key = ...`` within ``lines``, else a header
+        ``[table.key]`` (or ``[table.key.more]``) within ``headers``."""
+        k = re.escape(key)
+        pattern = re.compile(rf"""\s*(?:{k}|"{k}"|'{k}')\s*[=.]""")
+        for i in range(lines[0], min(lines[1], self.count + 1)):
+            if pattern.match(self.source.line(i)) and not _HEADER.match(self.source.line(i)):
+                return i
+        dotted = f"{table}.{key}" if table else key
+        for line, n, _ in self.headers:
+            if headers[0] <= line < headers[1] and (n == dotted or n.startswith(dotted + ".")):
+                return line
+        return None
+
+    def error(self, line: int | None, word: str, message: str, hint: str | None = None,
+              fallback: int | None = None, value: bool = False) -> SceneError:
+        """An error at ``word`` on ``line`` (shown with the line; ``value``: the ``word``
+        after its ``=``), else at line ``fallback``."""
+        if line is None:
+            return SceneError.in_file(self.source.name, fallback, message, hint)
+        text = self.source.line(line)
+        col = text.find(word, text.find("=") + 1 if value else 0) + 1 or 1
+        return SceneError.at(self.source.span(line, col, line, col + len(word)), message, hint)
+
+
+def _unknown_keys(table: dict[str, Any], known: tuple[str, ...], what: str, message: str,
+                  where: Callable[[str], int | None], layout: _Layout,
+                  fallback: int | None = None) -> None:
+    """An error for the first key of ``table`` not in ``known`` (``message`` names the key)."""
+    for key in table:
+        if key not in known:
+            hint = did_you_mean(key, known) or f"the keys of {what} are: {', '.join(known)}"
+            raise layout.error(where(key), key, message.replace("{key}", key), hint, fallback)
+
+
+def _toml_objects(path: Path, display: str) -> list[_Spec]:
+    """The ``[[object]]`` tables of a TOML scene description, each with its line,
+    checked for unknown keys, a name, and names used twice."""
+    text, data = read_toml(path, display)
+    layout = _Layout(Source(display, text))
+    everywhere = (1, layout.count + 1)
+    _unknown_keys(data, TOP_KEYS, "a scene description", "unknown table or key '{key}'",
+                  lambda k: layout.key_line(k, layout.top, everywhere), layout)
+    scene = data.get("scene", {})
+    if not isinstance(scene, dict):
+        raise layout.error(layout.key_line("scene", layout.top, everywhere), "scene",
+                           "'scene' must be a table ([scene])")
+    tables = layout.tables("scene", False)
+    at = tables[0] if tables else (0, 0)       # (0, 0): not written as a [scene] header
+
+    def in_scene(k: str) -> int | None:
+        return layout.key_line(k, at, at, "scene")
+
+    _unknown_keys(scene, SCENE_KEYS, "[scene]", "unknown key '{key}' in [scene]", in_scene,
+                  layout, at[0] or None)
+    raw = data.get("object", [])
+    if not isinstance(raw, list):
+        raise layout.error(layout.key_line("object", layout.top, everywhere), "object",
+                           "'object' must be an array of tables ([[object]])")
+    specs: list[_Spec] = []
+    first_of: dict[str, int | None] = {}            # name -> the line of its first use
+    for i, (table, lines) in enumerate(zip(raw, layout.objects(len(raw)), strict=True), 1):
+        spec = _Spec(table, display, lines[0] if lines else None, i)
+
+        def where(k: str, lines: tuple[int, int] | None = lines) -> int | None:
+            return layout.key_line(k, lines, lines, "object") if lines else None
+
+        spec.string("name")
+        _unknown_keys(spec.t, OBJECT_KEYS, "an object", spec.label + ": unknown key '{key}'",
+                      where, layout, spec.line)
+        name, line = spec.name, where("name")
+        if name in first_of:
+            first = first_of[name]
+            if line is None or first is None:
+                raise SceneError.in_file(display, spec.line,
+                                         f"object names must be unique: '{name}' is used twice")
+            raise layout.error(line, name, f"object name '{name}' is already used on "
+                               f"line {first}", "object names must be unique in a scene",
+                               value=True)
+        first_of[name] = line
+        specs.append(spec)
+    return specs
 
 
 def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
     import trimesh
 
-    data = read_toml(path, display)
-    lines = _object_lines(path.read_text(encoding="utf-8"))
-    raw = data.get("object", [])
-    if not isinstance(raw, list):
-        raise SceneError.in_file(display, None, "'object' must be an array of tables ([[object]])")
     out = []
-    for i, o in enumerate(raw):
-        line = lines[i] if i < len(lines) else None
-        spec = _Spec(o, display, line)
-        name = spec.string("name")
+    for spec in _toml_objects(path, display):
+        name, line = spec.name, spec.line
         kind: Kind = "terrain" if spec.choice("kind", ("obstacle", "terrain"),
                                               "obstacle") == "terrain" else "obstacle"
         pos = spec.vector("position", (0.0, 0.0, 0.0))
@@ -177,19 +303,21 @@ def _replace_fp(o: SceneObject, fp: Footprint) -> SceneObject:
 class _Spec:
     """Typed access to one ``[[object]]`` table, with errors naming file:line."""
 
-    def __init__(self, table: Any, display: str, line: int | None) -> None:
+    def __init__(self, table: Any, display: str, line: int | None, index: int) -> None:
         self.display, self.line = display, line
         if not isinstance(table, dict):
             raise SceneError.in_file(display, line, "an object must be a table")
-        self.t = table
-        self.name = table.get("name", "?")
+        self.t: dict[str, Any] = table
+        name = table.get("name")
+        self.name: str = name if isinstance(name, str) and name else ""
+        self.label = f"object '{name}'" if self.name else f"object {index}"
 
     @property
     def where(self) -> str:
         return f"{self.display}:{self.line}" if self.line else self.display
 
     def fail(self, msg: str) -> SceneError:
-        return SceneError.in_file(self.display, self.line, f"object '{self.name}': {msg}")
+        return SceneError.in_file(self.display, self.line, f"{self.label}: {msg}")
 
     def string(self, key: str) -> str:
         v = self.t.get(key)
@@ -199,20 +327,25 @@ class _Spec:
 
     def number(self, key: str, default: float | None, positive: bool = False) -> float:
         v = self.t.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or abs(v) > MAX_COORD or (positive and v <= 0):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (positive and v <= 0):
             raise self.fail(f"'{key}' must be a {'positive ' if positive else ''}number")
+        if not math.isfinite(v) or abs(v) > MAX_COORD:
+            raise self.fail(f"'{key}' must be a number {_RANGE}, not {fmt_number(v)}")
         return float(v)
 
     def vector(self, key: str, default: tuple[float, float, float] | None,
                positive: bool = False) -> tuple[float, float, float]:
         v: Any = self.t.get(key, default)
         ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-            and abs(c) <= MAX_COORD and (not positive or c > 0) for c in v)
+            isinstance(c, (int, float)) and not isinstance(c, bool)
+            and (not positive or c > 0) for c in v)
         if not ok:
             raise self.fail(f"'{key}' must be [x, y, z]" + (" with positive numbers"
                                                            if positive else ""))
+        bad = [c for c in v if not math.isfinite(c) or abs(c) > MAX_COORD]
+        if bad:
+            raise self.fail(f"'{key}' must be [x, y, z] with numbers {_RANGE}, "
+                            f"not {fmt_number(bad[0])}")
         return (float(v[0]), float(v[1]), float(v[2]))
 
     def scale(self) -> tuple[float, float, float]:
@@ -383,21 +516,9 @@ def object_names(path: Path, display: str | None = None) -> tuple[str, ...]:
         raise SceneError.in_file(display, None, f"unknown scene format '{path.suffix}'"
                                  f" (padlc reads {', '.join(SCENE_SUFFIXES)})")
     if suffix == ".toml":
-        data = read_toml(path, display)
-        objs = data.get("object", [])
-        if not isinstance(objs, list):
-            raise SceneError.in_file(display, None, "'object' must be an array of tables "
-                                     "([[object]])")
-        names = []
-        for i, o in enumerate(objs, 1):
-            if not isinstance(o, dict) or not isinstance(o.get("name"), str):
-                raise SceneError.in_file(display, None, f"object {i} has no name")
-            names.append(o["name"])
-        return tuple(names)
+        return tuple(spec.name for spec in _toml_objects(path, display))
     return _mesh_names(path, display)
 
 
 def _mesh_names(path: Path, display: str) -> tuple[str, ...]:
-    from .load import mesh_scene  # here: load imports this module
-
     return mesh_scene(path, display, names_only=True)[0]

@@ -1,0 +1,85 @@
+"""Each benchmark script in bench/ runs end to end at a tiny size.
+
+Not a measurement: the point is that the scripts keep working as padlc
+changes (they import its internals).  Each runs in a subprocess from the
+repository root, as bench/README.md says, with a timeout; it must exit 0,
+print its table and write its ``--json`` results.  About 20 s in all.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from padlc.motion.library import write_library
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT = 120.0
+
+
+def _frontend(tmp: Path) -> list[str]:
+    return ["--statements", "50", "--repeats", "1", "--no-memory"]
+
+
+def _planner(tmp: Path) -> list[str]:
+    return ["--tiny", "--min-time", "0", "--budget", "1"]
+
+
+def _render(tmp: Path) -> list[str]:
+    clips = tmp / "clips"                       # the built-in library: no CMU clips needed
+    write_library(clips, 30.0, 30.0)
+    return ["--clips", str(clips), "--sizes", "8", "--repeats", "1", "--budget", "0",
+            "--loop-max", "8"]
+
+
+def _batch(tmp: Path) -> list[str]:
+    return ["--stories", "4"]
+
+
+def _fuzz(tmp: Path) -> list[str]:
+    return ["--examples", "30", "--seconds", "0", "--minimise-calls", "0",
+            "--atheris-seconds", "0", "--findings", str(tmp / "findings"),
+            "--cmu", str(tmp / "no-cmu")]
+
+
+#: script -> (its tiny-size arguments, the header of the table it prints)
+SCRIPTS = {
+    "frontend.py": (_frontend, r"^what\s+median ms\s+min ms"),
+    "planner.py": (_planner, r"^workload\s+contestant\s+setup ms"),
+    "render.py": (_render, r"^\s+N\s+frames\s+cold load"),
+    "batch.py": (_batch, r"^mode\s+seconds\s+stories/min"),
+    "fuzz.py": (_fuzz, r"^reader\s+inputs\s+ok"),
+}
+
+
+def test_every_script_is_smoke_tested() -> None:
+    scripts = {p.name for p in (ROOT / "bench").glob("*.py")}
+    # city.py compares with city_peer.py, a helper it runs; it is not smoke-run yet
+    assert scripts - {"city.py", "city_peer.py"} == set(SCRIPTS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(SCRIPTS))
+def test_bench_script_runs_at_a_tiny_size(script: str, tmp_path: Path) -> None:
+    make_args, header = SCRIPTS[script]
+    out_json = tmp_path / "results.json"
+    cmd = [sys.executable, str(ROOT / "bench" / script), *make_args(tmp_path),
+           "--json", str(out_json)]
+    env = dict(os.environ, PADLC_CACHE=str(tmp_path / "cache"), TMPDIR=str(tmp_path))
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=TIMEOUT, check=False)
+    said = f"$ {' '.join(cmd)}\n{r.stdout}\n{r.stderr}"
+    assert r.returncode == 0, said
+    lines = r.stdout.splitlines()
+    at = [i for i, ln in enumerate(lines) if re.match(header, ln)]
+    assert at, f"no table header /{header}/ in the output:\n{said}"
+    assert re.fullmatch(r"-{20,}", lines[at[0] + 1]), said     # the rule under the header
+    assert lines[at[0] + 2].strip(), said                          # and a first row
+    assert "Traceback" not in r.stderr, said
+    assert isinstance(json.loads(out_json.read_text(encoding="utf-8")), dict)
