@@ -12,7 +12,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 
 from .errors import Diagnostic
 from .model import RELATION_WORDS
-from .source import Source, Span, name_literal
+from .source import Source, Span, name_literal, quote
 
 TERMINAL_WORDS = {
     "COMMA": "','", "DOT": "'.'", "COLON": "':'", "LPAR": "'('", "RPAR": "')'",
@@ -63,6 +63,42 @@ def _previous_line(text: str, pos: int) -> int:
     return 0
 
 
+def _unended_line(text: str, pos: int) -> int:
+    """The line before the one holding ``pos`` when that line looks like the start of
+    a statement (``word,`` first) and the text before it does not end with ``.``
+    (comments skipped): a statement left without its full stop.  0: no such line."""
+    line_start = text.rfind("\n", 0, pos) + 1
+    line = text[line_start:]
+    head = line.lstrip()
+    word = len(head) - len(head.lstrip("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_"))
+    if word == 0 or not head[word:].lstrip().startswith(","):
+        return 0
+    i = line_start - 1
+    while i >= 0:
+        start = text.rfind("\n", 0, i + 1) + 1
+        hash_at = _comment_start(text[start:i + 1])
+        if hash_at is not None:
+            i = start + hash_at - 1
+            continue
+        if not text[i].isspace():
+            return 0 if text[i] == "." else text.count("\n", 0, i) + 1
+        i -= 1
+    return 0
+
+
+def _dotted_name(text: str, pos: int) -> str | None:
+    """The object name around a '.' at ``pos`` inside a relation's parentheses
+    (``in_front_of(House.001)``), or None."""
+    open_at = text.rfind("(", 0, pos)
+    close_at = text.find(")", pos)
+    if open_at < 0 or close_at < 0 or "\n" in text[open_at:close_at]:
+        return None
+    name = text[open_at + 1:close_at].strip()
+    if not name or '"' in name or "," in name:
+        return None
+    return name
+
+
 def _comment_start(line: str) -> int | None:
     in_str = False
     for k, c in enumerate(line):
@@ -101,8 +137,17 @@ def describe_syntax_error(source: Source, exc: UnexpectedInput,
         found = str(tok)
         msg = f"expected {_expected_words(expected)}, found '{found}'"
         prev_line = _previous_line(text, tok.start_pos or 0)
+        unended = _unended_line(text, tok.start_pos or 0) if padl else 0
+        dotted = (_dotted_name(text, tok.start_pos or 0) if padl and tok.type == "DOT"
+                  and "RPAR" in expected else None)
         if not padl:
             pass
+        elif unended and unended < tok.line:
+            hint = f"did you forget the '.' at the end of line {unended}?"
+        elif dotted is not None:
+            rel = _previous_word(text, text.rfind("(", 0, tok.start_pos or 0))
+            hint = (f"a name that is not a plain word goes in quotes: "
+                    f"{rel}({quote(dotted)})")
         elif "DOT" in expected and prev_line and prev_line < tok.line and tok.type == "NAME":
             hint = f"did you forget the '.' at the end of line {prev_line}?"
         elif _previous_word(text, tok.start_pos or 0) in RELATION_WORDS and "LPAR" in expected | {"LPAR"} \
