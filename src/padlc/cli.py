@@ -246,8 +246,24 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         check_writable(report)
     config = replace(planned.config, render=replace(planned.config.render, window=window,
                                                     cost=cost))
-    rendering = pipeline.render_document(doc, config, db_folder, cache=not no_cache,
-                                         source=pcal_file)
+    bar = None
+    if not quiet and sys.stderr.isatty() and len(doc.subjects) > 1:     # a long render shows
+        from tqdm import tqdm  # how far it has got
+
+        bar = tqdm(total=len(doc.subjects), unit="subject", desc="rendering", leave=False,
+                   file=sys.stderr)
+
+    def done(name: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+    try:
+        rendering = pipeline.render_document(doc, config, db_folder, cache=not no_cache,
+                                             source=pcal_file, progress=done)
+    finally:
+        if bar is not None:
+            bar.close()
     _print_warnings(rendering.warnings, quiet)
     for p in write_outputs(list(rendering.motions), paths):
         if not quiet:

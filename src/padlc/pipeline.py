@@ -21,7 +21,7 @@ grid the story was planned on.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -155,15 +155,17 @@ class Rendering:
 
 
 def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | None = None,
-                    *, cache: bool = True, source: str | None = None) -> Rendering:
+                    *, cache: bool = True, source: str | None = None,
+                    progress: Callable[[str], None] | None = None) -> Rendering:
     """Synthesise ``doc``'s motion over the clip database at ``bvh_db`` (None: the
-    built-in library).  ``source``: the PCAL file, for errors."""
+    built-in library).  ``source``: the PCAL file, for errors; ``progress(name)``
+    is called as each subject is done."""
     from .motion.render import check_length, prepare, render
 
     check_length(doc, source)
     rc = config.render
     db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache)
-    results, warns = render(doc, db, graph, rc, source=source)
+    results, warns = render(doc, db, graph, rc, source=source, progress=progress)
     return Rendering(doc, tuple(results), db, graph, tuple(warns))
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -61,9 +61,11 @@ def check_length(doc: Document, source: str | None = None) -> None:
 
 
 def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
-           config: RenderConfig | None = None, source: str | None = None
+           config: RenderConfig | None = None, source: str | None = None,
+           progress: Callable[[str], None] | None = None
            ) -> tuple[list[tuple[str, Motion]], list[Diagnostic]]:
-    """One motion per subject of ``doc`` (``source``: the PCAL file, for errors)."""
+    """One motion per subject of ``doc`` (``source``: the PCAL file, for errors);
+    ``progress(name)`` is called after each subject."""
     if not doc.subjects:
         raise MotionError("the PCAL document has no subjects to render")
     check_length(doc, source)
@@ -73,6 +75,8 @@ def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
         m, w = render_subject(db, graph, doc, s.id, config)
         out.append((s.name, m))
         warns.extend(w)
+        if progress is not None:
+            progress(s.name)
     return out, warns
 
 
