@@ -19,7 +19,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "padlc"
 
 LAYERS = [
-    {"source", "errors", "model", "numbers", "version", "config", "grammar", "fileio", "hints",
+    {"source", "errors", "model", "numbers", "version", "arrays", "config", "grammar", "fileio", "hints",
      "pcal"},
     {"scene"},
     {"padl"},

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import CellCosts, Cells, CellValues, Floats, Ints, Mask, Points2
 from ..scene.grid import Grid
 from .search import Searcher
 
@@ -58,14 +59,14 @@ class Poses:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Corrected:
-    cells: np.ndarray            # (n, 2) int64, 4-connected, start first
+    cells: Cells                 # (n, 2) int64, 4-connected, start first
     jump: tuple[tuple[int, int], ...]
     target: tuple[tuple[int, int], ...]
     terminal: tuple[int, int] | None   # set when the path stops short of the goal
     reached: bool
 
 
-def _climb(clear: np.ndarray, cell: tuple[int, int], ok: np.ndarray,
+def _climb(clear: CellValues, cell: tuple[int, int], ok: Mask,
            steps: int) -> tuple[int, int]:
     h, w = clear.shape
     r, c = cell
@@ -83,8 +84,8 @@ def _climb(clear: np.ndarray, cell: tuple[int, int], ok: np.ndarray,
     return (r, c)
 
 
-def _local(searcher: Searcher | None, mask: np.ndarray, a: tuple[int, int],
-           b: tuple[int, int], pad: int) -> np.ndarray | None:
+def _local(searcher: Searcher | None, mask: Mask, a: tuple[int, int],
+           b: tuple[int, int], pad: int) -> Cells | None:
     h, w = mask.shape
     r0, r1 = max(min(a[0], b[0]) - pad, 0), min(max(a[0], b[0]) + pad + 1, h)
     c0, c1 = max(min(a[1], b[1]) - pad, 0), min(max(a[1], b[1]) + pad + 1, w)
@@ -93,7 +94,7 @@ def _local(searcher: Searcher | None, mask: np.ndarray, a: tuple[int, int],
     p = s.search(sub, (a[0] - r0, a[1] - c0), (b[0] - r0, b[1] - c0), 4)
     if p is None:
         return None
-    out: np.ndarray = p + np.array([r0, c0])
+    out: Cells = p + np.array([r0, c0])
     return out
 
 
@@ -112,7 +113,7 @@ def _without_loops(cells: list[tuple[int, int]]) -> list[tuple[int, int]]:
     return out
 
 
-def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Corrected:
+def correct(path: Cells, grid: Grid, poses: Poses, shift_steps: int) -> Corrected:
     """Algorithm 3 on one candidate ``path (n, 2)`` (from A* over MIN cells)."""
     clear = grid.clearance
     fit_max, fit_rot, fit_min = grid.fits(poses.max), grid.fits(poses.rot), grid.fits(poses.min)
@@ -167,7 +168,7 @@ def correct(path: np.ndarray, grid: Grid, poses: Poses, shift_steps: int) -> Cor
                      None if reached else (terminal or joined[-1]), reached)
 
 
-def cost_map(grid: Grid, poses: Poses, cost_rot: int, cost_min: int) -> np.ndarray:
+def cost_map(grid: Grid, poses: Poses, cost_rot: int, cost_min: int) -> CellCosts:
     """``(H, W) uint8``: what entering each cell costs the clearance-aware search: 1
     where the MAX pose fits, ``1 + cost_rot`` where only the rotation pose does,
     ``1 + cost_min`` where only MIN does, 0 (impassable) elsewhere.  A path thus
@@ -192,8 +193,8 @@ class Cut:
     need: float
 
 
-def check_turns(poly: np.ndarray, grid: Grid, poses: Poses, shift_steps: int
-                ) -> tuple[np.ndarray, int, Cut | None]:
+def check_turns(poly: Points2, grid: Grid, poses: Poses, shift_steps: int
+                ) -> tuple[Points2, int, Cut | None]:
     """The straightened ``poly (k, 2)`` with every interior vertex (a turn) where
     the rotation pose fits: a turn where it does not is dropped if the line
     skipping it keeps the MIN clearance, else moved (up the clearance gradient,
@@ -233,7 +234,7 @@ def check_turns(poly: np.ndarray, grid: Grid, poses: Poses, shift_steps: int
     return np.array(out, np.float64), fixed, None
 
 
-def polyline_cells(grid: Grid, poly: np.ndarray) -> np.ndarray:
+def polyline_cells(grid: Grid, poly: Points2) -> Cells:
     """``(n, 2) int64``: the cells the polyline passes through, in order."""
     if len(poly) == 1:
         return np.array([grid.to_cell(float(poly[0, 0]), float(poly[0, 1]))], np.int64)
@@ -247,7 +248,7 @@ def polyline_cells(grid: Grid, poly: np.ndarray) -> np.ndarray:
     return cells[keep]
 
 
-def segment_cells(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def segment_cells(grid: Grid, a: Floats, b: Floats) -> tuple[Ints, Ints]:
     """(rows, cols) of every cell the straight segment a -> b passes through.
 
     Exact: the segment is cut where it crosses a grid line, and each piece's
@@ -269,7 +270,7 @@ def segment_cells(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray,
     return np.floor(pts[:, 1]).astype(np.int64), np.floor(pts[:, 0]).astype(np.int64)
 
 
-def _segment_ok(grid: Grid, a: np.ndarray, b: np.ndarray, need: float) -> bool:
+def _segment_ok(grid: Grid, a: Floats, b: Floats, need: float) -> bool:
     """Whether the straight segment between world points a, b keeps ``need`` clearance."""
     rows, cols = segment_cells(grid, a, b)
     h, w = grid.shape
@@ -278,7 +279,7 @@ def _segment_ok(grid: Grid, a: np.ndarray, b: np.ndarray, need: float) -> bool:
     return bool(np.all(grid.clearance[rows, cols] >= need))
 
 
-def straighten(cells: np.ndarray, grid: Grid, poses: Poses) -> np.ndarray:
+def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:
     """The cell path as a polyline ``(k, 2)`` of world (x, z) points: each run is
     extended as far as a straight line keeps the clearance the cells had
     (capped at the rotation pose), so turns are real turns, not grid steps."""
@@ -317,7 +318,7 @@ def straighten(cells: np.ndarray, grid: Grid, poses: Poses) -> np.ndarray:
     return _drop_collinear(poly)
 
 
-def _drop_collinear(poly: np.ndarray) -> np.ndarray:
+def _drop_collinear(poly: Points2) -> Points2:
     if len(poly) <= 2:
         return poly
     keep = [0]

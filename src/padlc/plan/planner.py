@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import pcal
+from ..arrays import CellCosts, Cells, Floats, Points2
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PlanError, error, warning
 from ..model import Body
@@ -50,7 +51,7 @@ class StatementPlan:
     goal: tuple[int, int] | None
     candidates: tuple[Candidate, ...]
     chosen: Candidate | None
-    polyline: np.ndarray                 # (k, 2) world (x, z); k = 1 when stationary
+    polyline: Points2                    # (k, 2) world (x, z); k = 1 when stationary
     start_frame: int
     end_frame: int
 
@@ -72,7 +73,7 @@ def load_story_scene(story: Story, config: Config) -> Scene:
     return load_scene(story.scene, str(story.scene), config)
 
 
-def _absolute_points(story: Story) -> np.ndarray:
+def _absolute_points(story: Story) -> Points2:
     pts = [(p.point[0], p.point[2]) for a in story.actions for p in (a.initial, a.target)
            if isinstance(p, Absolute)]
     return np.array(pts, np.float64).reshape(-1, 2)
@@ -108,10 +109,10 @@ class _Planner:
         self.diags: list[Diagnostic] = []
         self.plans: list[StatementPlan] = []
         self.exact: dict[tuple[int, int], tuple[float, float]] = {}
-        self._costs: dict[Poses, np.ndarray] = {}
+        self._costs: dict[Poses, CellCosts] = {}
         self.formations: dict[tuple[int, str], list[tuple[int, int]]] = {}
 
-    def cost(self, poses: Poses) -> np.ndarray | None:
+    def cost(self, poses: Poses) -> CellCosts | None:
         """The clearance-aware search's cell costs for ``poses`` (None: the paper's
         unit-cost search over the MIN cells)."""
         pc = self.config.plan
@@ -287,8 +288,8 @@ class _Planner:
         return (int(last[0]), int(last[1]))
 
     @staticmethod
-    def _ends(poly: np.ndarray, start: tuple[float, float] | None,
-              goal: tuple[float, float] | None) -> np.ndarray:
+    def _ends(poly: Points2, start: tuple[float, float] | None,
+              goal: tuple[float, float] | None) -> Points2:
         """Replace cell centres at the ends by the story's exact absolute points
         (they lie in the same cells, so clearance holds to within half a cell)."""
         poly = np.array(poly, np.float64, copy=True)
@@ -398,7 +399,7 @@ class _Planner:
                     break
         return out
 
-    def _candidate(self, index: int, raw: np.ndarray, goal: tuple[int, int],
+    def _candidate(self, index: int, raw: Cells, goal: tuple[int, int],
                    poses: Poses, to_goal: bool) -> Candidate:
         if self.config.plan.correction != "paper":
             return self._candidate_clearance(index, raw, goal, poses, to_goal)
@@ -417,7 +418,7 @@ class _Planner:
                          cor.reached and to_goal, length, _line_clearance(g, poly), len(raw) - 1,
                          math.hypot(gx - ex, gz - ez))
 
-    def _candidate_clearance(self, index: int, raw: np.ndarray, goal: tuple[int, int],
+    def _candidate_clearance(self, index: int, raw: Cells, goal: tuple[int, int],
                              poses: Poses, to_goal: bool) -> Candidate:
         """The clearance rule: straighten the raw path, then make every turn one the
         rotation pose fits (:func:`check_turns`)."""
@@ -518,7 +519,7 @@ class _Planner:
         return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
                 for k, (f0, f1) in enumerate(frames)]
 
-    def _point3(self, xz: np.ndarray) -> tuple[float, float, float]:
+    def _point3(self, xz: Floats) -> tuple[float, float, float]:
         x, z = float(xz[0]), float(xz[1])
         cell = self.grid.to_cell(x, z)
         y = float(self.grid.ground[cell]) if self.grid.inside(*cell) else 0.0
@@ -561,7 +562,7 @@ def formation_offset(a: Action, name: str, spacing: float,
     return (side * dx, side * dz)
 
 
-def _line_clearance(g: Grid, poly: np.ndarray) -> float:
+def _line_clearance(g: Grid, poly: Points2) -> float:
     """Smallest clearance of the cells the polyline itself passes through."""
     from .correct import segment_cells
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Mask
 from ..config import Config
 from ..errors import Diagnostic, error
 from ..model import Distance, Relation
@@ -81,12 +82,12 @@ class Resolver:
 
     def __init__(self, grid: Grid, scene: Scene, config: Config) -> None:
         self.grid, self.scene, self.config = grid, scene, config
-        self._fits: dict[float, np.ndarray] = {}
+        self._fits: dict[float, Mask] = {}
         h, w = grid.shape
         self._xs = grid.x0 + (np.arange(w) + 0.5) * grid.cell
         self._zs = grid.z0 + (np.arange(h) + 0.5) * grid.cell
 
-    def fits(self, pose: float) -> np.ndarray:
+    def fits(self, pose: float) -> Mask:
         if pose not in self._fits:
             self._fits[pose] = self.grid.fits(pose)
         return self._fits[pose]
@@ -95,7 +96,7 @@ class Resolver:
         x, z = self.grid.to_world(*cell)
         return (x, float(self.grid.ground[cell]), z)
 
-    def nearest(self, mask: np.ndarray, x: float, z: float) -> tuple[int, int] | None:
+    def nearest(self, mask: Mask, x: float, z: float) -> tuple[int, int] | None:
         """The cell of ``mask`` whose centre is nearest (x, z); ties by (row, col)."""
         rows, cols = np.nonzero(mask)
         if len(rows) == 0:
@@ -161,7 +162,7 @@ class Resolver:
                         f"not the {_fmt(gap)} asked for: that place is not free")
         return Resolved(cell, self.point(cell), note, warn)
 
-    def _on_top(self, pos: RelativeTo, obj: SceneObject, ok: np.ndarray) -> Resolved | Diagnostic:
+    def _on_top(self, pos: RelativeTo, obj: SceneObject, ok: Mask) -> Resolved | Diagnostic:
         cx, cz = obj.center
         if obj.kind == "obstacle":
             return error(f"cannot stand on top of obstacle '{obj.name}'", pos.span,
@@ -189,7 +190,7 @@ class Resolver:
         i = int(self.grid.owner[cell])
         return self.scene.objects[i].name if i >= 0 else None
 
-    def _alt(self, ok: np.ndarray, x: float, z: float) -> str | None:
+    def _alt(self, ok: Mask, x: float, z: float) -> str | None:
         alt = self.nearest(ok, x, z)
         if alt is None:
             return "the scene has no free cell for this character"

@@ -27,9 +27,13 @@ searches (on 2048 x 2048 grids clearing costs more than an easy search).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
+
+from ..arrays import CellCosts, Cells, Floats, Ints, Mask
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -434,8 +438,8 @@ def _trace(parent, goal, w):  # pragma: no cover
     return out
 
 
-def _goal_targets(flat: np.ndarray, h: int, w: int, goal: tuple[int, int]
-                  ) -> tuple[np.ndarray, np.ndarray] | None:
+def _goal_targets(flat: Mask, h: int, w: int, goal: tuple[int, int]
+                  ) -> tuple[Ints, Ints] | None:
     """The cells the 4-connected heuristic measures to, or None if no free cell
     touches the goal (then no path reaches it).
 
@@ -478,22 +482,22 @@ class Searcher:
         self.state = np.zeros(n, np.int32)
         self.stack = np.zeros(2 * n, np.int32)
         self.gen = 0
-        self._eight: tuple[np.ndarray, ...] | None = None
+        self._eight: tuple[npt.NDArray[Any], ...] | None = None
         self.heap = np.zeros((1024, 4), np.float64)
-        self._ones: np.ndarray | None = None
+        self._ones: Floats | None = None
         # bucket queue of the weighted kernel (grown on demand)
         self.nxt = np.zeros(max(1024, n // 8), np.int32)
         self.val = np.zeros(max(1024, n // 8), np.int32)
 
-    def _buffers8(self) -> tuple[np.ndarray, ...]:
+    def _buffers8(self) -> tuple[npt.NDArray[Any], ...]:
         if self._eight is None:
             n = self.shape[0] * self.shape[1]
             self._eight = (np.zeros(n, np.float64), np.zeros(n, np.int32),
                            np.zeros(n, np.int32), np.zeros(n, np.int32))
         return self._eight
 
-    def search(self, passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
-               connectivity: int = 4, cost: np.ndarray | None = None) -> np.ndarray | None:
+    def search(self, passable: Mask, start: tuple[int, int], goal: tuple[int, int],
+               connectivity: int = 4, cost: CellCosts | None = None) -> Cells | None:
         """A shortest path ``(n, 2)`` from ``start`` to ``goal`` over ``passable (H, W)``
         (start and goal are used even if not passable), or None.
 
@@ -555,13 +559,13 @@ class Searcher:
         raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
 
 
-def path_cost(path: np.ndarray) -> float:
+def path_cost(path: Cells) -> float:
     """Length of a cell path: 1 per straight move, sqrt(2) per diagonal one."""
     d = np.abs(np.diff(path, axis=0)).sum(axis=1)
     return float(np.sum(np.where(d == 2, _SQRT2, 1.0))) if len(d) else 0.0
 
 
-def _block_around(work: np.ndarray, path: np.ndarray, spread: int,
+def _block_around(work: Mask, path: Cells, spread: int,
                   start: tuple[int, int], goal: tuple[int, int]) -> None:
     """Also block the cells within ``spread`` cells of ``path``, except near the
     start and goal (so the next candidate can still leave and arrive).  A disc
@@ -571,9 +575,9 @@ def _block_around(work: np.ndarray, path: np.ndarray, spread: int,
                  int(start[1]), int(goal[0]), int(goal[1]))
 
 
-def multi_path(passable: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+def multi_path(passable: Mask, start: tuple[int, int], goal: tuple[int, int],
                n: int, connectivity: int = 4, searcher: Searcher | None = None,
-               spread: int = 0, cost: np.ndarray | None = None) -> list[np.ndarray]:
+               spread: int = 0, cost: CellCosts | None = None) -> list[Cells]:
     """Algorithm 2: up to ``n`` candidate paths; each search after the first runs
     with the cells of the earlier candidates impassable (start and goal
     excepted).  Fewer than ``n`` is a normal outcome.
@@ -585,7 +589,7 @@ def multi_path(passable: np.ndarray, start: tuple[int, int], goal: tuple[int, in
     """
     searcher = searcher or Searcher(passable.shape)
     work = np.array(passable, dtype=np.bool_, copy=True)
-    out: list[np.ndarray] = []
+    out: list[Cells] = []
     for _ in range(n):
         p = searcher.search(work, start, goal, connectivity, cost)
         if p is None:

@@ -22,14 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Cells, Points2
 from .correct import Cut
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Candidate:
     index: int                   # 1-based, in search order
-    cells: np.ndarray            # (n, 2) int64 corrected cell path
-    polyline: np.ndarray         # (k, 2) float64 world (x, z) straightened path
+    cells: Cells                 # (n, 2) int64 corrected cell path
+    polyline: Points2            # (k, 2) float64 world (x, z) straightened path
     turns: int                   # JUMP cells = interior vertices of the polyline
     tight: int                   # cells that needed the rotation pose (JUMP list of step 3)
     reached: bool

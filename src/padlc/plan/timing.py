@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..arrays import Points2
+
 
 class FrameError(ValueError):
     pass
 
 
-def spread_frames(polyline: np.ndarray, start: int, end: int) -> list[tuple[int, int]]:
+def spread_frames(polyline: Points2, start: int, end: int) -> list[tuple[int, int]]:
     """``polyline (k, 2)``, k >= 2 -> k - 1 inclusive (start, end) frame ranges."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
     n = len(seg)

@@ -26,7 +26,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
+from ..arrays import Cells, CellValues, Floats, Mask, Points2
 from ..config import DEFAULT, Config
 from ..errors import PlanError
 from .model import Circle, Rect, Scene
@@ -37,10 +39,10 @@ class Grid:
     x0: float
     z0: float
     cell: float
-    blocked: np.ndarray
-    owner: np.ndarray
-    ground: np.ndarray
-    clearance: np.ndarray
+    blocked: Mask                   # (H, W) bool
+    owner: npt.NDArray[np.int16]    # (H, W) int16
+    ground: CellValues              # (H, W) float64
+    clearance: CellValues           # (H, W) float32
 
     def __post_init__(self) -> None:
         for a in (self.blocked, self.owner, self.ground, self.clearance):
@@ -59,7 +61,7 @@ class Grid:
         """World (x, z) of a cell's centre."""
         return (self.x0 + (col + 0.5) * self.cell, self.z0 + (row + 0.5) * self.cell)
 
-    def cells_to_world(self, cells: np.ndarray) -> np.ndarray:
+    def cells_to_world(self, cells: Cells) -> Points2:
         """``(n, 2) int`` cells -> ``(n, 2) float64`` world (x, z) centres."""
         cells = np.asarray(cells)
         return np.column_stack([self.x0 + (cells[:, 1] + 0.5) * self.cell,
@@ -69,13 +71,13 @@ class Grid:
         h, w = self.shape
         return 0 <= row < h and 0 <= col < w
 
-    def fits(self, pose: float) -> np.ndarray:
+    def fits(self, pose: float) -> Mask:
         """``(H, W) bool``: cells where a pose of size ``pose`` fits."""
         return self.clearance >= pose / 2 + self.cell / 2
 
 
 def _cell_centres(x0: float, z0: float, cell: float, r0: int, r1: int, c0: int, c1: int
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  ) -> tuple[Floats, Floats]:
     cols = x0 + (np.arange(c0, c1) + 0.5) * cell
     rows = z0 + (np.arange(r0, r1) + 0.5) * cell
     return np.meshgrid(cols, rows)
@@ -93,7 +95,7 @@ def _window(bounds: tuple[float, float, float, float], x0: float, z0: float, cel
 
 
 def _rasterise_rect(fp: Rect, x0: float, z0: float, cell: float,
-                    shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+                    shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], Mask]:
     import shapely
 
     corners = fp.corners()
@@ -120,7 +122,7 @@ def _rasterise_rect(fp: Rect, x0: float, z0: float, cell: float,
 
 
 def _rasterise_circle(fp: Circle, x0: float, z0: float, cell: float,
-                      shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+                      shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], Mask]:
     (x, z), r = fp.center, fp.radius
     win = _window((x - r, z - r, x + r, z + r), x0, z0, cell, shape)
     r0, r1, c0, c1 = win
@@ -135,8 +137,8 @@ def _rasterise_circle(fp: Circle, x0: float, z0: float, cell: float,
     return win, inside
 
 
-def _terrain_heights(tris: np.ndarray, x0: float, z0: float, cell: float,
-                     ground: np.ndarray, covered: np.ndarray) -> None:
+def _terrain_heights(tris: Floats, x0: float, z0: float, cell: float,
+                     ground: CellValues, covered: Mask) -> None:
     """Raise ``ground`` to the upward-facing triangles' height at each cell centre.
 
     Written by hand: trimesh's ray queries need rtree/embree and cast one ray per
@@ -181,7 +183,7 @@ def auto_margin(config: Config, height: float | None = None) -> float:
 
 
 def build_grid(scene: Scene, config: Config = DEFAULT,
-               extra_points: np.ndarray | None = None, margin: float | None = None) -> Grid:
+               extra_points: Points2 | None = None, margin: float | None = None) -> Grid:
     """Rasterise ``scene`` (Algorithm 1).  ``extra_points (n, 2)`` (x, z) must lie
     in the grid too (absolute positions of the story)."""
     from scipy import ndimage
