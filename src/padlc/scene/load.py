@@ -17,8 +17,10 @@ extras give ``"padlc_front": "-z"`` (or ``+x``, ``-x``, ``+z``).
 from __future__ import annotations
 
 import fnmatch
+import hashlib
 import math
 import re
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -58,8 +60,8 @@ def load_scene(path: str | Path, display: str | None = None, config: Config = DE
         objects = _from_toml(path, display, config)
     else:
         objects = mesh_scene(path, display, config)[1] or []
-    names = [o.name for o in objects]
-    dup = sorted({n for n in names if names.count(n) > 1})
+    counts = Counter(o.name for o in objects)
+    dup = sorted(n for n, k in counts.items() if k > 1)
     if dup:
         raise SceneError.in_file(display, None, f"object names must be unique: {', '.join(dup)}")
     return Scene(display, tuple(objects))
@@ -399,9 +401,17 @@ def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
     except OSError as exc:
         raise SceneError.in_file(display, None, f"cannot read scene: {exc.strerror or exc}") \
             from None
-    entry = cache.entry_path(data + _gltf_buffers(path, data), display, config)
+    blob = data + _gltf_buffers(path, data)
+    memo_key = (hashlib.blake2b(blob, digest_size=16).digest(), display, config.scene)
+    entry = cache.entry_path(blob, display, config)
+    if memo_key in _MEMO:           # the checker read it already (for its names)
+        nodes, objects = _MEMO[memo_key]
+        if entry is not None and not entry.is_file():
+            cache.store(entry, nodes, objects)
+        return nodes, objects
     hit = cache.load(entry) if entry is not None and entry.is_file() else None
     if hit is not None:
+        _remember(memo_key, hit)
         return hit
     scene = read_mesh_scene(path, display)
     nodes = tuple(str(n) for n in scene.graph.nodes_geometry)
@@ -413,7 +423,22 @@ def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
         raise
     if entry is not None:
         cache.store(entry, nodes, objects)
+    _remember(memo_key, (nodes, objects))
     return nodes, objects
+
+
+# The last mesh scene read, in this process: the checker (names) and the planner
+# (objects) read the same file one after the other, and without the disk cache
+# (PADLC_NO_CACHE, a read-only cache folder) it was loaded twice.
+_MEMO: dict[tuple[bytes, str, Any], tuple[tuple[str, ...], list[SceneObject]]] = {}
+
+
+def _remember(key: tuple[bytes, str, Any],
+              value: tuple[tuple[str, ...], list[SceneObject] | None]) -> None:
+    if value[1] is None:
+        return
+    _MEMO.clear()
+    _MEMO[key] = (value[0], value[1])
 
 
 def _gltf_buffers(path: Path, data: bytes) -> bytes:
@@ -451,6 +476,21 @@ def read_mesh_scene(path: Path, display: str) -> Any:
         raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
 
 
+class _Placed:
+    """A mesh's vertices in the scene's frame, ``(n, 3)``, and its faces ``(m, 3)``."""
+
+    __slots__ = ("faces", "vertices")
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        self.vertices = vertices
+        self.faces = faces
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """``(m, 3, 3)`` the corners of each face."""
+        return self.vertices[self.faces]
+
+
 def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
     import trimesh
 
@@ -464,9 +504,11 @@ def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
         geom = scene.geometry[gname]
         if not hasattr(geom, "triangles") or len(geom.vertices) == 0:
             continue
-        mesh = geom.copy()
         W = up @ T
-        mesh.apply_transform(W)
+        # only the placed vertices are needed: copying the whole mesh (caches,
+        # normals, visuals) to transform it cost 3 s on a 10,000-object city
+        mesh = _Placed(trimesh.transform_points(np.asarray(geom.vertices, np.float64), W),
+                       np.asarray(geom.faces))
         meta = _meta(scene, node, geom)
         items.append((str(node), mesh, _yaw_of(W), meta))
     if not items:
