@@ -45,16 +45,17 @@ at the target.
 Run from the repository root in the project's virtualenv, with the ``bench``
 extra (pyastar2d) installed::
 
-    python bench/city.py [--tiny] [--scaling] [--rounds R] [--seed S]
-                         [--sizes LIST] [--objects LIST] [--keep DIR] [--json FILE]
+    python bench/city.py [--tiny] [--scaling] [--rounds R] [--scaling-rounds R]
+                         [--budget S] [--sizes LIST] [--objects LIST] [--no-table]
+                         [--no-cold] [--seed S] [--keep DIR] [--explain] [--json FILE]
 
 The default run is the 1024 x 1024 city with 500 objects (``--rounds``
 rounds, default 5) and a scaling table of 256 to 2048 units at 500 objects
-and 100 / 1000 objects at 1024 (``--scaling-rounds``, default 3): about 3
+and 100 / 1000 objects at 1024 (``--scaling-rounds``, default 3): about 2
 minutes on a 2-core machine.  ``--scaling`` crosses every size from 256 to
-4096 with 100, 1000 and 10,000 objects (a 4096 city takes about 30 s a padlc
-run); a city stops adding rounds once its rounds took ``--budget`` seconds
-(default 60), so the big ones run once.  ``--tiny`` runs the 256 / 100 city
+4096 with 100, 1000 and 10,000 objects (about 13 minutes; a 4096 city takes
+10 to 20 s a padlc run); a city stops adding rounds once its rounds took ``--budget`` seconds
+(default 60), so the big ones run fewer.  ``--tiny`` runs the 256 / 100 city
 once, in under 10 s (a smoke run).  The cities are generated into a
 temporary folder (``--keep DIR`` keeps them, with the PCAL and peer output),
 and every cache folder the runs use lies inside it.
@@ -273,6 +274,16 @@ def write_city(folder: Path, size: int, objects: int, seed: int = 0) -> City:
 
 # running ----------------------------------------------------------------------------
 
+def source_state() -> str:
+    """The checkout padlc runs from: ``git describe --always --dirty``, if there is one."""
+    try:
+        p = subprocess.run(["git", "-C", str(HERE), "describe", "--always", "--dirty"],
+                           capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+    return p.stdout.strip() or "?"
+
+
 def padlc_command() -> list[str]:
     exe = Path(sys.executable).with_name("padlc")
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "padlc"]
@@ -293,9 +304,14 @@ def _run(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, subproc
     return time.perf_counter() - t0, p
 
 
+class Problem(Exception):
+    """A run that failed: reported, and the benchmark goes on with the next city."""
+
+
 def _check(p: subprocess.CompletedProcess[str], what: str) -> None:
     if p.returncode != 0:
-        raise SystemExit(f"PROBLEM: {what} exited with {p.returncode}:\n{p.stdout}{p.stderr}")
+        tail = "\n".join((p.stdout + p.stderr).strip().splitlines()[-12:])
+        raise Problem(f"{what} exited with {p.returncode}:\n{tail}")
 
 
 def padlc_result(pcal_file: Path, city: City, output: str) -> dict[str, Any]:
@@ -304,7 +320,7 @@ def padlc_result(pcal_file: Path, city: City, output: str) -> dict[str, Any]:
 
     doc = pcal.read(str(pcal_file))
     if not doc.paths:
-        raise SystemExit(f"PROBLEM: {pcal_file} has no paths")
+        raise Problem(f"{pcal_file} has no paths")
     length = sum(math.dist((p.start[0], p.start[2]), (p.end[0], p.end[2])) for p in doc.paths)
     end = doc.paths[-1].end
     short = math.dist((end[0], end[2]), city.goal)
@@ -380,7 +396,7 @@ def bench_city(size: int, objects: int, seed: int, rounds: int, work: Path,
         times["warm"].append(t)
         ratios["warm"].append(t / times["peer"][-1])
     shutil.rmtree(warm_cache, ignore_errors=True)
-    med = {k: statistics.median(v) if v else None for k, v in {**times}.items()}
+    med = {k: statistics.median(v) if v else None for k, v in times.items()}
     return {"size": size, "objects": len(city.buildings), "seed": seed,
             "coverage": city.coverage, "plaza": city.plaza, "start": city.start,
             "goal": city.goal, "glb_bytes": glb.stat().st_size, "generate_s": gen_s,
@@ -472,24 +488,39 @@ def main(argv: list[str] | None = None) -> int:
     tmp = None if args.keep else tempfile.TemporaryDirectory(prefix="padlc-city-")
     work = args.keep or Path(tmp.name)     # type: ignore[union-attr]
     rows: list[dict[str, Any]] = []
+    problems: list[str] = []
     t_all = time.perf_counter()
     load0 = os.getloadavg()
     try:
         for size, objects, rounds in todo:
             print(f"  city {size} x {size}, {objects} objects, {rounds} round(s) ...",
                   file=sys.stderr, flush=True)
-            rows.append(bench_city(size, objects, args.seed, rounds, work,
-                                   cold=not args.no_cold, budget=args.budget))
+            try:
+                r = bench_city(size, objects, args.seed, rounds, work,
+                               cold=not args.no_cold, budget=args.budget)
+            except Problem as exc:
+                problems.append(f"PROBLEM: {size} x {size} city, {objects} objects: {exc}")
+                print(problems[-1], file=sys.stderr, flush=True)
+                continue
+            rows.append(r)
+            print(f"    padlc cold {_s(r['median']['cold'])} s, warm {_s(r['median']['warm'])}"
+                  f" s, peer {_s(r['median']['peer'])} s ({r['rounds']} round(s))",
+                  file=sys.stderr, flush=True)
     finally:
         if tmp is not None:
             tmp.cleanup()
     load1 = os.getloadavg()
+    state = source_state()
     print(f"padlc city benchmark: whole processes, wall seconds, medians of R rounds "
-          f"(python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores, "
-          f"load {load0[0]:.2f} -> {load1[0]:.2f})")
+          f"(padlc {state}, python {platform.python_version()}, {platform.machine()}, "
+          f"{os.cpu_count()} cores, load {load0[0]:.2f} -> {load1[0]:.2f})")
     print(f"padlc: {' '.join(Path(c).name for c in padlc_command())} city.padl -o out.pcal; "
           "peer: python bench/city_peer.py (trimesh + shapely + pyastar2d, N=3)")
     print()
+    for line in problems:
+        print(line.splitlines()[0])
+    if not rows:
+        return 1
     print(table(rows))
     print("(padlc A* moves: each candidate of its multi-path A*, from --explain; path: the "
           "PCAL path's length;\n short: its end's distance from the target; peer moves: "
@@ -514,10 +545,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"total {time.perf_counter() - t_all:.0f} s")
     if args.json:
         args.json.write_text(json.dumps({
-            "python": platform.python_version(), "platform": platform.platform(),
+            "padlc": state, "python": platform.python_version(),
+            "platform": platform.platform(),
             "cores": os.cpu_count(), "load": [load0, load1],
-            "rows": rows}, indent=1), encoding="utf-8")
-    return 0
+            "rows": rows, "problems": problems}, indent=1), encoding="utf-8")
+    return 1 if problems else 0
 
 
 if __name__ == "__main__":

@@ -42,6 +42,10 @@ def _batch(tmp: Path) -> list[str]:
     return ["--stories", "4"]
 
 
+def _city(tmp: Path) -> list[str]:
+    return ["--tiny"]
+
+
 def _fuzz(tmp: Path) -> list[str]:
     return ["--examples", "30", "--seconds", "0", "--minimise-calls", "0",
             "--atheris-seconds", "0", "--findings", str(tmp / "findings"),
@@ -55,13 +59,14 @@ SCRIPTS = {
     "render.py": (_render, r"^\s+N\s+frames\s+cold load"),
     "batch.py": (_batch, r"^mode\s+seconds\s+stories/min"),
     "fuzz.py": (_fuzz, r"^reader\s+inputs\s+ok"),
+    "city.py": (_city, r"^\s*size\s+objects\s+cover"),
 }
 
 
 def test_every_script_is_smoke_tested() -> None:
     scripts = {p.name for p in (ROOT / "bench").glob("*.py")}
-    # city.py compares with city_peer.py, a helper it runs; it is not smoke-run yet
-    assert scripts - {"city.py", "city_peer.py"} == set(SCRIPTS)
+    # city_peer.py is the peer city.py runs, not a bench of its own
+    assert scripts - {"city_peer.py"} == set(SCRIPTS)
 
 
 @pytest.mark.slow
