@@ -60,7 +60,8 @@ def small_story(k: int) -> str:
 
 
 def big_story(statements: int, k: int = 40, frames: int = 60) -> str:
-    """A walk back and forth between (0, 0, 0) and (k, 0, 0): ~10 ms of compile a statement."""
+    """A walk back and forth between (0, 0, 0) and (k, 0, 0): about 1 ms of compile a
+    statement (it was 10 ms; tests that need a job in flight must not time it)."""
     lines = ["fps 30.", CHARACTER]
     start = 0
     for i in range(statements):
@@ -350,8 +351,8 @@ def test_rerun_skips_up_to_date_stories_and_redoes_changed_ones(tmp_path: Path) 
 
 # 4. lost workers -------------------------------------------------------------------
 
-KILL_JOBS = {"m1": big_story(15, 11), "m2": big_story(15, 12), "slowA": big_story(250, 13),
-             "slowB": big_story(250, 14), "m3": big_story(15, 15), "m4": big_story(15, 16),
+KILL_JOBS = {"m1": big_story(15, 11), "m2": big_story(15, 12), "slowA": big_story(500, 13),
+             "slowB": big_story(500, 14), "m3": big_story(15, 15), "m4": big_story(15, 16),
              "m5": big_story(15, 17)}
 
 
@@ -394,11 +395,18 @@ def _run_pool_killing_a_worker(jobs: list[Job], also: Any = None
         if {x.name for x in reported} >= {"m1", "m2"}:
             two_done.set()
 
+    slow = [j.folder for j in jobs if j.name in ("slowA", "slowB")]
+
     def killer() -> None:
-        # m1 and m2 done: the two workers have taken slowA and slowB (the queue is FIFO)
+        # m1 and m2 done: the two workers take slowA and slowB (the queue is FIFO);
+        # kill one as soon as both have begun (a job makes its folder first), not
+        # after a fixed time that a fast machine may finish them in
         if not two_done.wait(60):
             return
-        time.sleep(0.5)
+        deadline = time.monotonic() + 60
+        while not all(f.is_dir() for f in slow) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(0.05)
         workers = _pool_workers(before)
         if workers:
             os.kill(workers[0], signal.SIGKILL)
@@ -689,7 +697,9 @@ def test_a_stopped_batch_writes_its_summary_and_resumes(
     stories = write(tmp_path / "stories", {n: big_story(300, 50) if n == "long" else
                                            big_story(20, 50 + i) for i, n in enumerate(names)})
     out = tmp_path / "out"
-    env = {**os.environ, "PADLC_BATCH_GRACE": "0.5"}
+    # "long" compiles in about 0.5-1 s on a loaded 2-core machine: a grace period
+    # well under that, or it may finish in time
+    env = {**os.environ, "PADLC_BATCH_GRACE": "0.1"}
     proc = subprocess.Popen(padlc("batch", *stories, "-o", str(out), "--workers", workers),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
@@ -733,6 +743,29 @@ def test_a_stopped_batch_writes_its_summary_and_resumes(
     for entry in summary(out).values():
         [output] = entry["outputs"]
         assert pcal.read(output).subjects
+
+
+def test_a_stopped_runner_raises_a_plain_exception_not_an_exit(tmp_path: Path) -> None:
+    """The library does not end the process: a stopped runner writes summary.json
+    and raises BatchInterrupted (no SystemExit); the CLI exits with its status."""
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers need the main thread")
+    stories = write(tmp_path / "stories", {f"s{i}": small_story(10 + i) for i in range(3)})
+    out = tmp_path / "out"
+    jobs = batch.make_jobs(stories, str(out), False, None, 0)
+
+    def report(r: JobResult) -> None:       # a SIGTERM right after the first story
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(batch.BatchInterrupted) as e:
+        batch.run_serial(jobs, report)
+    assert signal.getsignal(signal.SIGTERM) == before           # the batch's handler is gone
+    assert not isinstance(e.value, SystemExit)
+    assert (e.value.signum, e.value.status) == (signal.SIGTERM, 143)
+    assert str(e.value) == "interrupted by SIGTERM: 2 stories not run"
+    assert [r.status for r in e.value.results] == ["ok", "interrupted", "interrupted"]
+    assert statuses(out) == {"s0": "ok", "s1": "interrupted", "s2": "interrupted"}
 
 
 # 8. progress ----------------------------------------------------------------------

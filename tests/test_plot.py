@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from padlc.draw.map import plot_plan, subject_colours
-from padlc.draw.style import STYLE, draw_scene
+from padlc.draw.style import STYLE, draw_scene, grid_extent
 from padlc.padl import read_story
 from padlc.plan import Plan, plan_story
 from padlc.scene.grid import build_grid
@@ -134,3 +134,55 @@ def test_draw_scene_off_terrain() -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     assert buf.getvalue().startswith(PNG_SIGNATURE)
+
+
+def test_the_map_is_the_scene_seen_from_above() -> None:
+    """x to the right, +z toward the bottom of the picture (a camera above the
+    scene, looking down -y): an obstacle at (+x, +z) is in the lower right."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_rgb
+    from matplotlib.figure import Figure
+
+    scene = Scene("test", (SceneObject("box", "obstacle", Rect((30.0, 30.0), (15.0, 15.0), 0.0),
+                                       0.0, 5.0, (0.0, 1.0), (1.0, 0.0), "test"),))
+    grid = build_grid(scene, extra_points=np.array([[-60.0, -60.0], [60.0, 60.0]]))
+    x0, x1, z0, z1 = grid_extent(grid)
+    assert (x0 + x1, z0 + z1) == (0.0, 0.0)         # the picture's centre is the origin
+    fig = Figure(figsize=(4, 4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    draw_scene(ax, grid, scene)
+    ax.set_axis_off()
+    assert ax.yaxis_inverted() and not ax.xaxis_inverted()
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(np.float64)   # type: ignore[attr-defined]
+    dark = np.abs(img - np.array(to_rgb(STYLE["obstacle"])) * 255).max(axis=-1) < 10
+    rows, cols = np.nonzero(dark)
+    assert rows.size > 100
+    h, w = dark.shape
+    assert rows.min() > h / 2 and cols.min() > w / 2, (rows.min(), cols.min(), h, w)
+
+
+def test_font_family_falls_back_to_a_font_that_has_the_glyphs() -> None:
+    from padlc.draw.style import _charset, _installed, font_family
+
+    assert font_family(["houseA", "alice: chosen path"]) == [STYLE["font"]]
+    rare = "\u1d81"                 # not in DejaVu Sans, in STIX (shipped with matplotlib)
+    families = font_family(["well" + rare])
+    assert families[0] == STYLE["font"] and len(families) == 2
+    assert ord(rare) in _charset(dict(_installed())[families[1]])
+    # CJK: a font that has the glyphs if one is installed, else nothing more
+    cjk = font_family(["房子A", "小明"])
+    assert cjk[0] == STYLE["font"]
+    for name in cjk[1:]:
+        assert {ord(c) for c in "房子小明"} & _charset(dict(_installed())[name])
+
+
+def test_cjk_names_draw_without_glyph_warnings(tmp_path: Path) -> None:
+    """The golden unicode story (a character 小明, an object 房子A): with or
+    without a CJK font installed, drawing its map warns nothing (pytest turns
+    warnings into errors)."""
+    cjk = plan_story(read_story(ROOT / "tests" / "golden" / "unicode.padl"))
+    for suffix in (".png", ".svg"):
+        plot_plan(cjk, tmp_path / f"map{suffix}")
+        assert (tmp_path / f"map{suffix}").stat().st_size > 1000

@@ -12,16 +12,10 @@ import pytest
 from PIL import Image, ImageSequence
 
 from padlc import pcal
-from padlc.draw.preview import (
-    PREVIEW_STYLE,
-    VIEWS,
-    bone_tours,
-    ffmpeg_path,
-    gif_durations,
-    preview,
-    sheet_layout,
-    skeleton_points,
-)
+from padlc.draw.encode import ffmpeg_path, gif_durations
+from padlc.draw.layout import sheet_layout
+from padlc.draw.prepare import bone_tours, skeleton_points
+from padlc.draw.preview import PREVIEW_STYLE, VIEWS, preview
 from padlc.errors import PadlcError
 from padlc.model import Body
 from padlc.motion.skeleton import Motion, Skeleton, qmul
@@ -209,6 +203,43 @@ def test_top_view_over_a_grid(tmp_path: Path, pair: list[tuple[str, Motion]]) ->
     assert len(_frames(out)) == 5
 
 
+def _dark_where(a: Image.Image, b: Image.Image) -> tuple[float, float]:
+    """(row, column) centre of the pixels much darker in ``a`` than in ``b``."""
+    la = np.asarray(a.convert("L"), np.float64)
+    lb = np.asarray(b.convert("L"), np.float64)
+    rows, cols = np.nonzero(lb - la > 40)
+    assert rows.size > 20, rows.size
+    return float(np.median(rows)), float(np.median(cols))
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".png"])
+@pytest.mark.parametrize("view", ["top", "perspective"])
+def test_the_scene_is_seen_from_above(tmp_path: Path, view: str, suffix: str) -> None:
+    """x to the right and +z toward the bottom, as a camera above the scene sees
+    it (the planner's map too); the perspective is that view tilted toward the
+    viewer.  Two pictures, an obstacle at (+x, +z) in one and at (-x, -z) in the
+    other (the limits come from the figure and the path, not the obstacles)."""
+    from padlc.scene.grid import build_grid
+
+    body = Body("human", 14.0, 4.0, 5.0)
+    doc = pcal.Document(30.0, (pcal.Subject(1, "alice", body),),
+                        (pcal.Path(1, (-40.0, 0.0, -40.0), (40.0, 0.0, 40.0), 0, 9, "walk"),))
+    pictures = []
+    for sign in (1.0, -1.0):
+        box = Rect((25.0 * sign, 25.0 * sign), (6.0, 6.0), 0.0)
+        scene = Scene("t", (SceneObject("box", "obstacle", box, 0.0, 8.0, (0.0, 1.0),
+                                        (1.0, 0.0), "t"),))
+        grid = build_grid(scene, extra_points=np.array([[-45.0, -45.0], [45.0, 45.0]]))
+        out = tmp_path / f"{sign:+.0f}{suffix}"
+        preview([("alice", walker(10, speed=0.0))], out, doc=doc, grid=grid, scene=scene,
+                view=view, max_frames=1, sheet=1)
+        pictures.append(_frames(out)[0])
+    plus_row, plus_col = _dark_where(pictures[0], pictures[1])
+    minus_row, minus_col = _dark_where(pictures[1], pictures[0])
+    assert plus_row > minus_row + 20                  # +z: lower in the picture
+    assert plus_col > minus_col + 20                  # +x: to the right
+
+
 def _colour_pixels(img: Image.Image, colour: str, tol: int = 40) -> int:
     from matplotlib.colors import to_rgb
     target = np.array(to_rgb(colour)) * 255
@@ -246,6 +277,20 @@ def test_shorter_motion_holds_its_last_frame(tmp_path: Path) -> None:
     assert not np.array_equal(np.asarray(frames[0].crop(crop)), late[0])
     preview(short, b, view="side", max_frames=60)
     assert len(_frames(b)) == 20
+
+
+def test_cjk_names_draw_without_glyph_warnings(tmp_path: Path) -> None:
+    """A subject 小明 (the legend) and an obstacle 房子 (its name): drawn in a font
+    that has the glyphs if one is installed, else quietly as empty boxes
+    (pytest turns any warning into an error)."""
+    box = Rect((25.0, 10.0), (4.0, 3.0), 0.3)
+    scene = Scene("t", (SceneObject("房子", "obstacle", box, 0.0, 12.0, (0.0, 1.0), (1.0, 0.0),
+                                    "t"),))
+    for view in VIEWS:
+        for suffix in (".gif", ".png"):
+            out = tmp_path / f"{view}{suffix}"
+            preview([("小明", walker(10))], out, scene=scene, view=view, max_frames=2, sheet=2)
+            assert out.stat().st_size > 1000
 
 
 def test_deterministic(tmp_path: Path, pair: list[tuple[str, Motion]]) -> None:

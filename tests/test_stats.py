@@ -18,7 +18,7 @@ import pytest
 
 from padlc.errors import PadlcError
 from padlc.model import Body
-from padlc.motion import contacts, stats
+from padlc.motion import contacts, stats, steps
 from padlc.motion.bvh import read_bvh
 from padlc.motion.skeleton import Motion, Skeleton
 from padlc.pcal import Document, Path, Subject
@@ -160,8 +160,8 @@ def test_sliding_stance_in_a_gait() -> None:
 def test_frame_steps() -> None:
     pos = np.zeros((4, 2, 3))
     pos[2:, 1] = [3.0, 4.0, 0.0]
-    assert stats.frame_steps(pos).tolist() == [0.0, 5.0, 0.0]
-    assert stats.frame_steps(pos[:1]).shape == (0,)
+    assert steps.frame_steps(pos).tolist() == [0.0, 5.0, 0.0]
+    assert steps.frame_steps(pos[:1]).shape == (0,)
 
 
 # measure -----------------------------------------------------------------------------
@@ -184,6 +184,21 @@ def test_exact_path_has_no_deviation_and_is_on_time() -> None:
     # by id, and by the id as text
     assert stats.measure(motion(root), d, 1).segments == r.segments
     assert stats.measure(motion(root), d, "1").segments == r.segments
+
+
+def test_segments_are_the_synthesisers() -> None:
+    """The report measures the segments the synthesiser renders (one definition,
+    padlc.motion.segments): a gap in time splits paths of one statement."""
+    from padlc.motion.segments import segments_of
+
+    d = doc(((0, 0), (20, 0), 0, 19, "walk", 1), ((20, 0), (40, 0), 20, 39, "walk", 1),
+            ((40, 0), (60, 0), 50, 69, "walk", 1), ((60, 0), (60, 0), 70, 89, "wave", 2))
+    r = stats.measure(motion(line(0, 60, 90)), d, "alice")
+    assert [(s.statement, s.action, s.start_frame, s.end_frame) for s in r.segments] == [
+        (1, "walk", 0, 39), (1, "walk", 50, 69), (2, "wave", 70, 89)]
+    assert [(s.statement, s.action, s.start_frame, s.end_frame) for s in r.segments] == [
+        (s.statement, s.action, s.start_frame, s.end_frame) for s in segments_of(d.paths)]
+    assert [s.moving for s in r.segments] == [True, True, False]
 
 
 def test_offset_root_deviates_by_the_offset() -> None:
@@ -358,12 +373,12 @@ def test_a_pop_inside_a_statement_is_reported() -> None:
 def test_joint_jumps_discount_travel_but_not_a_teleport() -> None:
     # a body carried at 10 units a frame does not pop ...
     fast = motion(line(0, 990, 100)).positions()
-    assert stats.frame_steps(fast).max() == pytest.approx(10.0)
-    assert stats.joint_jumps(fast).max() == pytest.approx(0.0, abs=1e-9)
+    assert steps.frame_steps(fast).max() == pytest.approx(10.0)
+    assert steps.joint_jumps(fast).max() == pytest.approx(0.0, abs=1e-9)
     # ... but the whole body jumping 10 ahead for a frame does, root included
     root = line(0, 99, 100)
     root[60:, 0] += 10.0
-    jumps = stats.joint_jumps(motion(root).positions())
+    jumps = steps.joint_jumps(motion(root).positions())
     assert jumps.argmax() == 59 and jumps.max() == pytest.approx(10.0, abs=1e-9)
     d = doc(((0, 0), (109, 0), 0, 99, "walk", 1))
     r = stats.measure(motion(root), d, "alice")

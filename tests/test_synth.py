@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 
 from padlc.model import Body
-from padlc.motion import contacts, stats
+from padlc.motion import contacts, stats, steps
 from padlc.motion.bvh import dumps_bvh
 from padlc.motion.database import ClipDatabase, facing, load_database, standing_pose
 from padlc.motion.graph import MotionGraph, build_graph
+from padlc.motion.segments import segments_of
 from padlc.motion.skeleton import Motion
-from padlc.motion.synth import render_subject, segments_of
+from padlc.motion.synth import render_subject
 from padlc.pcal import Document, Subject
 from padlc.pcal import Path as PcalPath
 
@@ -184,7 +185,7 @@ def test_stationary_jump_with_repeat_plays_in_place(cmu: tuple) -> None:
     off = np.linalg.norm(m.root[:, [0, 2]] - [point[0], point[2]], axis=1)
     assert off.max() < 0.5 * HEIGHT, off.max()
     # it plays: the body moves (a jump, not a held pose)
-    assert stats.frame_steps(m.positions()).max() > 0.01 * HEIGHT
+    assert steps.frame_steps(m.positions()).max() > 0.01 * HEIGHT
     assert np.allclose(np.linalg.norm(m.rot, axis=-1), 1.0, atol=1e-9)
 
 
@@ -232,10 +233,10 @@ def test_gap_between_statements_is_filled_without_a_pop(cmu: tuple) -> None:
     # frames of every clip are left out, as clip_steps asks (a kept CMU T-pose
     # lead-in would move the percentile)
     refs = [c.motion.slice(5, c.frames) for c in db.clips]
-    p99 = float(np.percentile(stats.clip_steps(refs, HEIGHT, FPS), 99))
-    steps = stats.frame_steps(m.positions())
+    p99 = float(np.percentile(steps.clip_steps(refs, HEIGHT, FPS), 99))
+    moves = steps.frame_steps(m.positions())
     for t0 in (60, 90):
-        seam = float(steps[t0 - 2:t0 + 2].max())
+        seam = float(moves[t0 - 2:t0 + 2].max())
         assert seam < 2 * p99, (t0, seam, p99)
 
 
@@ -329,7 +330,7 @@ def test_heading_turns_smoothly_between_statements_cmu(cmu: tuple, case: str) ->
 
 
 def test_path_heading_rounds_corners_and_reversals() -> None:
-    from padlc.motion.synth import path_heading
+    from padlc.motion.heading import path_heading
     xz = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]])     # +Z, then a right angle to +X
     s = np.array([0.0, 5.0, 10.0, 15.0, 20.0])
     h = np.degrees(path_heading(xz, s, 2.0))
@@ -343,7 +344,7 @@ def test_path_heading_rounds_corners_and_reversals() -> None:
 
 
 def test_limit_rate_centres_a_jump_and_keeps_slow_changes() -> None:
-    from padlc.motion.synth import limit_rate
+    from padlc.motion.heading import limit_rate
     x = np.concatenate([np.zeros(20), np.full(20, 10.0)])
     y = limit_rate(x, 1.0)
     assert np.abs(np.diff(y)).max() <= 1.0 + 1e-12

@@ -7,7 +7,8 @@ candidate number) and its chosen path (thick, in its subject's colour), with a
 circle at each start and a star at each goal.  ``statement=N`` draws only the
 PADL statement N (``StatementPlan.action.index``).
 
-World axes: x to the right, z up, equal aspect, in scene units.
+World axes: the scene seen from above, x to the right and +z toward the bottom
+(:func:`padlc.draw.style.draw_scene`), equal aspect, in scene units.
 
 The drawing style lives in :data:`STYLE` and :func:`draw_scene` draws the grid
 and footprints on any matplotlib axes, so that other pictures (a preview) can
@@ -38,6 +39,7 @@ from .style import (
     Z_TEXT,
     candidate_colour,
     draw_scene,
+    drawing,
     subject_colour,
 )
 
@@ -205,25 +207,24 @@ def render_plan(plan: Plan, fmt: str, statement: int | None = None,
     if fmt not in FORMATS.values():
         raise ValueError(f"unknown picture format '{fmt}': use png or svg")
     shown = _select(plan, statement)
-    import matplotlib
-    import matplotlib.style
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    with matplotlib.style.context("default"), matplotlib.rc_context(
-            {"svg.hashsalt": HASHSALT, "svg.fonttype": "path", "font.family": style["font"]}):
+    colours = subject_colours(plan, style)
+    title = _title(plan, shown, statement)
+    texts = [title, *colours, *(o.name for o in plan.scene.objects)]
+    with drawing(texts, style, {"svg.hashsalt": HASHSALT, "svg.fonttype": "path"}):
         fig = Figure(figsize=style["figsize"], dpi=style["dpi"])
         FigureCanvasAgg(fig)
         ax = fig.add_axes((0.07, 0.08, 0.64, 0.84))
         ax.set_anchor("W")
         draw_scene(ax, plan.grid, plan.scene, style)
-        colours = subject_colours(plan, style)
         for sp in shown:
             _draw_statement(ax, sp, plan.grid, colours[sp.subject], style)
         if statement is None:
             _tag_starts(ax, shown, plan.grid, colours, style)
         _legend(ax, plan, shown, colours, style)
-        ax.set_title(_title(plan, shown, statement), fontsize=style["title_size"])
+        ax.set_title(title, fontsize=style["title_size"])
         buf = io.BytesIO()
         if fmt == "png":
             fig.savefig(buf, format="png", dpi=style["dpi"], metadata={"Software": None},

@@ -5,13 +5,22 @@ their names.
 Seen from above: x to the right and +z toward the bottom of the picture, as a
 camera above the scene looking down (-y) sees a right-handed, Y-up scene; so
 ``on_left_of(well)`` is on the well's left in every picture.
+
+Names come from the user's story and scene, in any script.  :func:`drawing`
+draws with :data:`STYLE`'s font and, for the characters it lacks, installed
+fonts that have them (:func:`font_family`; matplotlib falls back glyph by
+glyph); a character no installed font has is drawn as the font's empty box,
+without matplotlib's "Glyph ... missing from font" warning.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+import warnings
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -70,6 +79,12 @@ Z_GRID, Z_OFF, Z_OUTLINE, Z_CHOSEN, Z_CAND, Z_MARK, Z_TEXT = 0, 1, 2, 3, 4, 5, 6
 # byte-for-byte reproducible.
 HASHSALT = "padlc"
 
+# matplotlib's warning for a character its fonts lack
+_MISSING_GLYPH = r"Glyph \d+ .*missing from (current )?font"
+# a font that draws a placeholder for every character: it has no real glyphs
+_PLACEHOLDER_FONTS = ("Last Resort",)
+
+
 def subject_colour(k: int, style: Mapping[str, Any] = STYLE) -> str:
     """The colour of the ``k``-th subject (0-based, in story order)."""
     colours = style["subject_colours"]
@@ -80,6 +95,72 @@ def candidate_colour(index: int, style: Mapping[str, Any] = STYLE) -> str:
     """The colour of candidate number ``index`` (1-based)."""
     colours = style["candidate_colours"]
     return str(colours[(index - 1) % len(colours)])
+
+
+# ---------------------------------------------------------------------------
+# fonts
+
+@functools.cache
+def _charset(path: str) -> frozenset[int]:
+    """The characters (code points) the font file at ``path`` has glyphs for."""
+    from matplotlib import font_manager
+    try:
+        return frozenset(font_manager.get_font(path).get_charmap())
+    except (OSError, RuntimeError, ValueError):      # an unreadable font file: no glyphs
+        return frozenset()
+
+
+@functools.cache
+def _installed() -> tuple[tuple[str, str], ...]:
+    """(family name, file) of each installed font family, by name; its regular face."""
+    from matplotlib import font_manager
+    entries = sorted(font_manager.fontManager.ttflist,
+                     key=lambda e: (e.name, e.weight != 400, e.style != "normal", e.fname))
+    out: dict[str, str] = {}
+    for e in entries:
+        if not e.name.startswith(_PLACEHOLDER_FONTS):
+            out.setdefault(e.name, e.fname)
+    return tuple(out.items())
+
+
+def font_family(texts: Iterable[str], style: Mapping[str, Any] = STYLE) -> list[str]:
+    """The font families to draw ``texts`` in: ``style["font"]``, then for the
+    characters it lacks, installed fonts that have them (each the one that has
+    most of those left, ties by name); just ``[style["font"]]`` when it has them
+    all, which keeps such pictures byte-identical."""
+    from matplotlib import font_manager
+    primary = str(style["font"])
+    chars = {ord(c) for t in texts for c in t if c.isprintable() and not c.isspace()}
+    missing = chars - _charset(font_manager.findfont(font_manager.FontProperties(
+        family=primary)))
+    families = [primary]
+    while missing:
+        best, most = None, 0
+        for name, path in _installed():             # by name: the first wins a tie
+            n = len(missing & _charset(path))
+            if n > most and name not in families:
+                best, most = (name, path), n
+        if best is None:
+            break                                   # no installed font has the rest
+        families.append(best[0])
+        missing -= _charset(best[1])
+    return families
+
+
+@contextmanager
+def drawing(texts: Iterable[str], style: Mapping[str, Any] = STYLE,
+            rc: Mapping[str, Any] | None = None) -> Iterator[None]:
+    """Draw inside matplotlib's default style with ``rc`` settings and the font
+    family for ``texts`` (:func:`font_family`), with matplotlib's missing-glyph
+    warnings silenced: nothing global is touched."""
+    import matplotlib
+    import matplotlib.style
+
+    settings = {**(rc or {}), "font.family": font_family(texts, style)}
+    with matplotlib.style.context("default"), matplotlib.rc_context(cast(Any, settings)), \
+            warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_MISSING_GLYPH, category=UserWarning)
+        yield
 
 
 # ---------------------------------------------------------------------------
@@ -135,7 +216,8 @@ def _mask_path(mask: np.ndarray, grid: Grid) -> Any:
 
 def draw_scene(ax: Axes, grid: Grid, scene: Scene, style: Mapping[str, Any] = STYLE) -> None:
     """Draw the grid (as an image) and the obstacles' footprints with their names on
-    ``ax``; set world limits, equal aspect and the axis labels."""
+    ``ax``, seen from above (x to the right, +z toward the bottom); set world
+    limits, equal aspect and the axis labels."""
     from matplotlib.patches import Circle as CirclePatch
     from matplotlib.patches import PathPatch, Polygon
 
@@ -171,7 +253,7 @@ def draw_scene(ax: Axes, grid: Grid, scene: Scene, style: Mapping[str, Any] = ST
                 bbox={"boxstyle": "round,pad=0.15", "facecolor": style["name_box"],
                       "edgecolor": "none", "alpha": style["name_box_alpha"]})
     ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
+    ax.set_ylim(extent[3], extent[2])               # seen from above: +z down the picture
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (scene units)")
     ax.set_ylabel("z (scene units)")

@@ -1,12 +1,13 @@
 """Quality report of a rendered animation: does the BVH follow the PCAL plan?
 
 :func:`measure` compares one subject's rendered :class:`Motion` with its PCAL
-paths, statement by statement (a *segment*: consecutive paths with the same
-``statement`` parameter and action), and measures the usual artefacts of
+paths, statement by statement (the segments of :mod:`padlc.motion.segments`,
+the same the synthesiser renders), and measures the usual artefacts of
 motion-graph synthesis: path deviation, late arrival, foot skating, pops at
 transitions (every statement start and every clip join the synthesiser made)
-and anywhere else, and walking through obstacles.  :func:`format_report` prints the
-result as a table; :meth:`QualityReport.to_dict` gives it as JSON-ready data.
+and anywhere else, and walking through obstacles.
+:meth:`QualityReport.to_dict` gives the result as JSON-ready data;
+:func:`padlc.motion.report_table.format_report` prints it as a table.
 
 Glossary (as in :mod:`padlc.motion.skeleton`; units are the scene's):
 
@@ -15,13 +16,16 @@ Glossary (as in :mod:`padlc.motion.skeleton`; units are the scene's):
 - ``xz: (..., 2)`` horizontal coordinates (x, z) of points.
 - a *step* is the move from frame ``f`` to ``f + 1``: ``F - 1`` steps; per-step
   arrays are ``(F - 1, ...)``, step ``k`` joins frames ``k`` and ``k + 1``.
-- ``speed: (F, K) float64`` horizontal foot speeds, units/s (:func:`foot_speeds`).
-- ``contact: (F, K) bool`` True where a foot is planted (:func:`contacts`).
+- ``speed: (F, K) float64`` horizontal foot speeds, units/s
+  (:func:`padlc.motion.contacts.foot_speeds`).
+- ``contact: (F, K) bool`` True where a foot is planted
+  (:func:`padlc.motion.contacts.contacts`).
 - ``height``: the character's standing height (the PCAL body height); the
   contact thresholds are fractions of it so that they work at any scale.
 
-Foot contact (the thresholds are the module constants below): a foot joint is
-in contact at frame ``f`` when
+Foot contact (:mod:`padlc.motion.contacts`; the thresholds are
+:class:`padlc.config.MeasureConfig`'s): a foot joint is in contact at frame
+``f`` when
 
 - its height above the *ground* is below ``CONTACT_HEIGHT * height``, where the
   ground at ``f`` is the lowest height of any foot joint within a centred
@@ -29,7 +33,7 @@ in contact at frame ``f`` when
   clip shorter than the window uses its lowest foot height), and
 - its horizontal speed is below ``CONTACT_SPEED * height`` per second.
 
-Speeds are fitted over ``SPEED_WINDOW`` seconds (:func:`foot_speeds`), not taken
+Speeds are fitted over ``SPEED_WINDOW`` seconds, not taken
 frame to frame: at 120 fps the capture jitter of a planted CMU ankle alone reads
 as 0.1-0.6 heights/s frame to frame, and a 30 fps render would not be
 comparable with a 120 fps source clip.
@@ -53,7 +57,7 @@ import numpy as np
 
 from ..config import DEFAULT, MeasureConfig
 from ..errors import MotionError
-from ..pcal import Document, Path, Subject
+from ..pcal import Document, Subject
 from ..scene.grid import Grid
 from .contacts import (
     contact_skate,
@@ -61,12 +65,15 @@ from .contacts import (
     foot_joints,
     foot_speeds,
 )
-from .database import standing_height
+from .report_table import format_report as format_report  # re-exported: the CLI prints it
+from .segments import cuts as story_cuts
+from .segments import segments_of
 from .skeleton import Motion
+from .steps import SEAM_FRAMES as SEAM_FRAMES  # re-exported: one of the documented names
+from .steps import clip_measures, frame_steps, joint_jumps
 
 # The defaults of MeasureConfig (padlc.config), by their documented names.
 ARRIVE_TOL = DEFAULT.measure.arrive_tol
-SEAM_FRAMES = DEFAULT.measure.seam_frames
 CLIP_STEP_PERCENTILE = DEFAULT.measure.clip_step_percentile
 
 
@@ -134,85 +141,6 @@ def _num(x: float) -> float | None:
     return round(x, 6) + 0.0          # +0.0 turns -0.0 into 0.0
 
 
-def frame_steps(positions: np.ndarray) -> np.ndarray:
-    """``(F - 1,)``: the largest 3-D joint displacement of each step (units)."""
-    positions = np.asarray(positions, dtype=np.float64)
-    if positions.shape[0] < 2 or positions.shape[1] == 0:
-        return np.zeros(max(positions.shape[0] - 1, 0))
-    return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
-
-
-def joint_jumps(positions: np.ndarray, cuts: Sequence[int] = ()) -> np.ndarray:
-    """``(F - 1,)``: the largest 3-D joint displacement of each step beyond what the
-    root's travel explains (units).
-
-    The root's *steady* horizontal travel at step ``k`` is the median (x and z
-    apart) of its horizontal steps over the ``2 * SEAM_FRAMES + 1`` steps
-    centred on ``k``; each joint's step less that travel is its jump.  A body
-    carried along at any speed scores its own limb motion only, while a pop of
-    any joint, the root included (a teleport of one or two frames is outvoted by
-    its neighbours), scores in full.  ``cuts``: steps ``k`` (frame ``k`` to
-    ``k + 1``) where the story itself moves the character (a PADL cut); there
-    the root's own step is taken as its travel, so only the pose change counts.
-    """
-    from scipy.ndimage import median_filter
-
-    positions = np.asarray(positions, dtype=np.float64)
-    f = positions.shape[0]
-    if f < 2 or positions.shape[1] == 0:
-        return np.zeros(max(f - 1, 0))
-    d = np.diff(positions, axis=0)                           # (F - 1, J, 3)
-    travel = np.zeros((f - 1, 3))
-    travel[:, [0, 2]] = median_filter(d[:, 0][:, [0, 2]], size=(2 * SEAM_FRAMES + 1, 1),
-                                      mode="nearest")
-    for k in cuts:
-        if 0 <= k < f - 1:
-            travel[k, [0, 2]] = d[k, 0, [0, 2]]
-    return np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
-
-
-def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarray:
-    """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
-    f = positions.shape[0]
-    if f < 2 or abs(fps_from - fps_to) <= 1e-9 * fps_to:
-        return positions
-    duration = (f - 1) / fps_from
-    t = np.arange(int(math.floor(duration * fps_to + 1e-9)) + 1) * (fps_from / fps_to)
-    i = np.minimum(np.floor(t).astype(np.int64), f - 2)
-    w = (t - i)[:, None, None]
-    return (1.0 - w) * positions[i] + w * positions[i + 1]
-
-
-def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
-    """Frame steps (units) of the clips ``reference``, each scaled from its
-    its standing height (End Sites included, as the renderer scales) to ``height``
-    and resampled to ``fps``; concatenated.
-
-    Pass clips without their T-pose lead-in (CMU: drop the first 5 frames): its
-    steps are far above anything in a take and move the 99th percentile.
-    """
-    return _clip_measures(reference, height, fps)[0]
-
-
-def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
-    """:func:`joint_jumps` of the clips ``reference``, scaled and resampled as
-    :func:`clip_steps` does; concatenated."""
-    return _clip_measures(reference, height, fps)[1]
-
-
-def _clip_measures(reference: Sequence[Motion], height: float, fps: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip)."""
-    steps, jumps = [np.zeros(0)], [np.zeros(0)]
-    for clip in reference:
-        h = standing_height(clip.skeleton)   # the renderer's scaling reference
-        scale = height / h if h > 0 else 1.0
-        pos = _resample(clip.positions() * scale, clip.fps, fps)
-        steps.append(frame_steps(pos))
-        jumps.append(joint_jumps(pos))
-    return np.concatenate(steps), np.concatenate(jumps)
-
-
 # geometry ------------------------------------------------------------------------
 
 def _polyline_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -254,25 +182,29 @@ def _blocked_frames(grid: Grid, xz: np.ndarray, radius: float) -> np.ndarray:
     return np.any(blocked & overlap, axis=1)
 
 
-# segments -----------------------------------------------------------------------
+# the measures --------------------------------------------------------------------
 
-def _statement(p: Path) -> int:
-    v = p.param("statement")
-    if isinstance(v, (int, float)) and math.isfinite(v):
-        return int(v)
-    return -1
+def _seam(steps: np.ndarray, marks: Sequence[int], window: int) -> tuple[float, int]:
+    """The largest of ``steps (F - 1,)`` within ``window`` steps of the transitions
+    ``marks``, and the frame that step lands on (-1: no transition)."""
+    n = steps.shape[0] + 1
+    val, at = 0.0, -1
+    for t in marks:
+        lo, hi = max(t - window, 0), min(t + window, n - 1)
+        if hi > lo:
+            k = lo + int(np.argmax(steps[lo:hi]))
+            if steps[k] > val or at < 0:
+                val, at = float(steps[k]), k + 1
+    return val, at
 
 
-def _segments(paths: Sequence[Path]) -> list[list[Path]]:
-    """Consecutive paths with the same statement and action, in time order."""
-    groups: list[list[Path]] = []
-    for p in sorted(paths, key=lambda p: p.start_frame):
-        if groups and (_statement(groups[-1][-1]), groups[-1][-1].action) == \
-                (_statement(p), p.action):
-            groups[-1].append(p)
-        else:
-            groups.append([p])
-    return groups
+def _pop(jumps: np.ndarray, s0: int, s1: int) -> tuple[float, int]:
+    """The largest of ``jumps (F - 1,)`` landing on frames ``s0..s1``, and its frame."""
+    lo, hi = max(s0 - 1, 0), min(s1, jumps.shape[0])
+    if hi <= lo:
+        return 0.0, -1
+    k = lo + int(np.argmax(jumps[lo:hi]))
+    return float(jumps[k]), k + 1
 
 
 def _arrival_error(dist: np.ndarray, end_frame: int, tol: float) -> int:
@@ -294,8 +226,8 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
 
     ``subject``: its name or id.  ``grid``: the planner's grid, for
     ``obstacle_frames``.  ``feet``: foot joint indices (default
-    :func:`foot_joints`).  ``reference``: the source clips, for
-    ``clip_step_p99`` (see :func:`clip_steps`).  ``arrive_tol``: units
+    :func:`padlc.motion.contacts.foot_joints`).  ``reference``: the source clips, for
+    ``clip_step_p99`` (see :func:`padlc.motion.steps.clip_steps`).  ``arrive_tol``: units
     (default ``ARRIVE_TOL * height``).
 
     Per segment: ``deviation`` is the xz distance of the root from the polyline
@@ -314,11 +246,11 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     ``joins`` attribute (:func:`padlc.motion.synth.render_subject` sets it; a
     BVH read from a file has none, and then only the segment starts are
     transitions).  A join belongs to the last segment starting before it.
-    ``seam_jump`` is the largest :func:`frame_steps` value over the steps
+    ``seam_jump`` is the largest :func:`~padlc.motion.steps.frame_steps` value over the steps
     between frames ``t - SEAM_FRAMES`` and ``t + SEAM_FRAMES`` of each
     transition ``t`` of the segment (``seam_frame`` the frame that step lands
     on, ``seams`` how many transitions); it compares with ``clip_step_p99``.
-    ``pop`` is the largest :func:`joint_jumps` value of the steps landing on the
+    ``pop`` is the largest :func:`~padlc.motion.steps.joint_jumps` value of the steps landing on the
     segment's frames, wherever they are (``pop_frame`` that frame); the
     report's ``pop`` is the largest of the whole animation, gaps included; it
     compares with ``clip_pop_p99``, the same measure on the reference clips.
@@ -347,45 +279,33 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     contact = contacts(pos, feet, fps, height, height_tol=config.contact_height,
                        speed_tol=config.contact_speed, ground_window=config.ground_window,
                        speed_window=config.speed_window)       # (F, K)
-    groups = _segments(doc.paths_of(subj.id))
-    cuts = _cut_steps(groups, n)
+    segs = segments_of(doc.paths_of(subj.id))
+    cuts = [k for k in (f - 1 for f in story_cuts(segs)) if 0 <= k < n - 1]
     jumps = joint_jumps(pos, cuts)                             # (F - 1,)
     steps = frame_steps(pos)                                   # (F - 1,)
     steps[cuts] = jumps[cuts]
     if joins is None:
         joins = getattr(motion, "joins", None)
     known = None if joins is None else tuple(sorted({int(j) for j in joins if 0 < j < n}))
-    starts = [g[0].start_frame for g in groups]
+    starts = [seg.start_frame for seg in segs]
     blocked = (_blocked_frames(grid, root, subj.body.width / 2) if grid is not None
                else None)                                      # (F,)
     segments = []
-    for gi, group in enumerate(groups):
-        s0, s1 = group[0].start_frame, group[-1].end_frame
-        until = starts[gi + 1] if gi + 1 < len(groups) else n
+    for gi, seg in enumerate(segs):
+        s0, s1 = seg.start_frame, seg.end_frame
+        until = starts[gi + 1] if gi + 1 < len(segs) else n
         marks = sorted(({s0} if s0 > 0 else set())
                        | {j for j in (known or ()) if s0 < j < until})
-        seam_val, seam_at = 0.0, -1
-        for t in marks:
-            lo, hi = max(t - config.seam_frames, 0), min(t + config.seam_frames, n - 1)
-            if hi > lo:
-                k = lo + int(np.argmax(steps[lo:hi]))
-                if steps[k] > seam_val or seam_at < 0:
-                    seam_val, seam_at = float(steps[k]), k + 1
-        lo, hi = max(s0 - 1, 0), min(s1, n - 1)                # steps landing on s0..s1
-        if hi > lo:
-            k = lo + int(np.argmax(jumps[lo:hi]))
-            pop_val, pop_at = float(jumps[k]), k + 1
-        else:
-            pop_val, pop_at = 0.0, -1
-        a = np.array([p.start for p in group])[:, [0, 2]]
-        b = np.array([p.end for p in group])[:, [0, 2]]
+        seam_val, seam_at = _seam(steps, marks, config.seam_frames)
+        pop_val, pop_at = _pop(jumps, s0, s1)
+        a = np.array([p.start for p in seg.paths])[:, [0, 2]]
+        b = np.array([p.end for p in seg.paths])[:, [0, 2]]
         dev = _polyline_distance(root[s0:s1 + 1], a, b)
-        moving = any(p.start != p.end for p in group)
         arrival = (_arrival_error(np.linalg.norm(root - b[-1], axis=1), s1, tol)
-                   if moving else 0)
+                   if seg.moving else 0)
         segments.append(SegmentStats(
-            statement=_statement(group[0]), action=group[0].action,
-            start_frame=s0, end_frame=s1, moving=moving,
+            statement=seg.statement, action=seg.action,
+            start_frame=s0, end_frame=s1, moving=seg.moving,
             deviation_mean=float(dev.mean()), deviation_max=float(dev.max()),
             arrival_error=arrival,
             foot_skate=contact_skate(speed[s0:s1 + 1], contact[s0:s1 + 1]),
@@ -394,7 +314,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
             obstacle_frames=int(blocked[s0:s1 + 1].sum()) if blocked is not None else -1))
     p99 = pop99 = math.nan
     if reference:
-        ref_steps, ref_jumps = _clip_measures(reference, height, fps)
+        ref_steps, ref_jumps = clip_measures(reference, height, fps)
         if ref_steps.size:
             p99 = float(np.percentile(ref_steps, config.clip_step_percentile))
         if ref_jumps.size:
@@ -405,18 +325,6 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
                          clip_step_p99=p99, pop=float(jumps[top]) if top >= 0 else 0.0,
                          pop_frame=top + 1 if top >= 0 else -1, clip_pop_p99=pop99,
                          joins=known)
-
-
-def _cut_steps(groups: Sequence[Sequence[Path]], frames: int) -> list[int]:
-    """Steps ``k`` (frame ``k`` to ``k + 1``) into a segment that starts away from
-    where the segment before it ended (x, z): the story's own cuts."""
-    out = []
-    for prev, group in zip(groups, groups[1:], strict=False):
-        k = group[0].start_frame - 1
-        a, b = prev[-1].end, group[0].start
-        if 0 <= k < frames - 1 and math.hypot(a[0] - b[0], a[2] - b[2]) > 1e-6:
-            out.append(k)
-    return out
 
 
 def _find_subject(doc: Document, key: str | int) -> Subject:
@@ -431,43 +339,3 @@ def _find_subject(doc: Document, key: str | int) -> Subject:
             pass
     known = ", ".join(f"{s.id} {s.name}" for s in doc.subjects) or "none"
     raise MotionError(f"no subject {key!r} in the PCAL document (subjects: {known})")
-
-
-# text -------------------------------------------------------------------------------
-
-_COLUMNS = ("stmt", "action", "frames", "moving", "dev mean", "dev max", "late",
-            "skate/s", "seam", "obstacle", "pop", "at")
-
-
-def _fmt(x: float, digits: int = 3) -> str:
-    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _row(cells: Sequence[str], widths: Sequence[int]) -> str:
-    """One table line: action, frames and moving left-aligned, numbers right-aligned."""
-    return "  " + "  ".join(c.ljust(w) if i in (1, 2, 3) else c.rjust(w)
-                            for i, (c, w) in enumerate(zip(cells, widths, strict=True))).rstrip()
-
-
-def format_report(reports: Sequence[QualityReport]) -> str:
-    """A readable table per report: a heading line, a column header, then one row
-    per segment (distances in units, skate in units/s, ``late`` in frames)."""
-    out: list[str] = []
-    for r in reports:
-        rel = r.foot_skate / r.height if r.height > 0 else math.nan
-        out.append(f"{r.subject}: {r.frames} frames at {r.fps:g} fps, height {r.height:g}; "
-                   f"foot skate {_fmt(r.foot_skate)} units/s ({_fmt(rel, 4)} heights/s); "
-                   f"clip step p99 {_fmt(r.clip_step_p99)}; largest pop {_fmt(r.pop)} at "
-                   f"frame {r.pop_frame} (clips' p99 {_fmt(r.clip_pop_p99)})")
-        rows = [[str(s.statement), s.action, f"{s.start_frame}-{s.end_frame}",
-                 "yes" if s.moving else "no", _fmt(s.deviation_mean), _fmt(s.deviation_max),
-                 str(s.arrival_error), _fmt(s.foot_skate), _fmt(s.seam_jump),
-                 "-" if s.obstacle_frames < 0 else str(s.obstacle_frames), _fmt(s.pop),
-                 "-" if s.pop_frame < 0 else str(s.pop_frame)]
-                for s in r.segments]
-        widths = [max([len(c)] + [len(row[i]) for row in rows]) for i, c in enumerate(_COLUMNS)]
-        out.append(_row(_COLUMNS, widths))
-        out.extend(_row(row, widths) for row in rows)
-        if not rows:
-            out.append("  (no paths)")
-    return "\n".join(out) + ("\n" if out else "")

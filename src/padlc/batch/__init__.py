@@ -1,0 +1,40 @@
+"""Batch runs: many stories compiled (and rendered), on a process pool or a Dask cluster.
+
+Each story is one *job* (:mod:`padlc.batch.jobs`).  A job's outputs go to
+``OUT_DIR/<name>/`` (``name`` is the story's file stem, made unique when two
+stories share one) together with a stamp file holding a hash of everything
+the outputs depend on: the story's bytes, its scene file's bytes, the clip
+database's files (names, sizes, times), the options and padlc's version.  A
+rerun skips jobs whose stamp matches and whose outputs all exist, and redoes
+the rest: an interrupted batch resumes.
+
+The runners (:mod:`padlc.batch.runners`): :func:`run_serial` in this process,
+:func:`run_pool` on a local process pool, :func:`run_dask` on a Dask
+cluster.  A failing story does not stop the others: its error, the same
+``file:line:col`` message the CLI prints, is recorded in ``summary.json``
+(:mod:`padlc.batch.report`).  A worker that dies (killed, out of memory) loses
+only the jobs it had in flight: those are retried once, each alone, then
+reported, and the rest go on on a fresh pool.  The same seeds give the same
+outputs whether jobs run serially, on the pool or on the cluster.
+
+SIGINT and SIGTERM stop a batch (:mod:`padlc.batch.signals`): nothing more is
+started, the stories being worked on get a short grace period to finish (then
+their workers are terminated), ``summary.json`` is written with the unfinished
+jobs marked "interrupted", and the runner raises :class:`BatchInterrupted`,
+which carries the results and the exit status for a command to end with, 130
+(SIGINT) or 143 (SIGTERM).  An interrupted story leaves no stamp, so a rerun
+does it again.  ``PADLC_BATCH_GRACE`` sets the grace period (seconds, default
+3).
+"""
+
+from __future__ import annotations
+
+from .jobs import STAMP, Job, JobResult, check_database, job_key, make_jobs, run_job, up_to_date
+from .report import SUMMARY, Progress, first_error, summary_table, write_summary
+from .runners import Report, run_dask, run_pool, run_serial
+from .signals import GRACE, BatchInterrupted, grace_period
+
+__all__ = ["GRACE", "STAMP", "SUMMARY", "BatchInterrupted", "Job", "JobResult", "Progress",
+           "Report", "check_database", "first_error", "grace_period", "job_key", "make_jobs",
+           "run_dask", "run_job", "run_pool", "run_serial", "summary_table", "up_to_date",
+           "write_summary"]

@@ -1,0 +1,366 @@
+"""One segment's frames from the clips: a walk along its path, or an action in place.
+
+:class:`Synthesiser` makes a :class:`Piece` of each segment of a subject
+(:mod:`padlc.motion.segments`); :func:`padlc.motion.synth.render_subject` lays
+the pieces on the subject's timeline.
+
+A *moving* segment walks the motion graph of its action from the best entry
+clip, choosing at each step the successor with the lowest transition cost plus
+speed mismatch, until the clips cover the path's length.  The clips are joined
+end to start (each aligned to the previous clip's last root position and
+heading) and the joints are blended across each junction.
+
+The joined source is then *time-warped* so that its travelled distance
+follows the path's own timing: output frame t plays source time tau(t) with
+d_src(tau) = s(t), where s(t) is the arc length the PCAL paths ask for at
+frame t.  The root is placed on the path at s(t), plus the clip's own sway
+turned into the path's direction, and the body turns with the path's
+tangent, smoothed over a fraction of the body height
+(:func:`padlc.motion.heading.path_heading`) so that corners are rounded into
+turns instead of snapped.  Because the source plays exactly as far as the
+root moves, the stride matches the travel and the feet do not skate on
+straight runs.  Each path therefore ends on its end frame.
+
+A *stationary* segment plays its action in place ``repeat`` times, time-scaled
+to its frames (an action the database lacks stands).  Seams inside a piece (an
+in-place clip looping, an early arrival standing) are blended with
+:func:`blend_seam`: the difference between the last pose and the new one is
+decayed over ``blend_seconds`` (an ease-out weight on a slerp of every joint
+rotation, and on the root height), never a pop.
+
+Glossary: ``tau`` float source frame index; ``s (n,)`` arc length wanted per
+output frame; headings are radians about +Y (0 = facing +Z); ``trans (n, J, 3)``
+and ``rot (n, J, 4)`` joint translations and rotations (quaternions w, x, y, z).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import RenderConfig
+from ..errors import Diagnostic, MotionError, warning
+from .database import ClipDatabase, facing, standing_pose
+from .graph import MotionGraph
+from .heading import path_heading, smooth, turn_xz
+from .segments import Segment
+from .skeleton import forward_kinematics, qmul, qslerp, qyaw
+
+
+def _ease(n: int) -> np.ndarray:
+    """Blend weights 1 -> 0 over n frames (Kovar's 2p^3 - 3p^2 + 1)."""
+    p = (np.arange(n) + 1) / (n + 1)
+    return 2 * p ** 3 - 3 * p ** 2 + 1
+
+
+@dataclass(slots=True, eq=False)
+class Piece:
+    """One segment's synthesised frames and what the timeline needs to know."""
+
+    trans: np.ndarray           # (n, J, 3)
+    rot: np.ndarray             # (n, J, 4)
+    head: np.ndarray            # (n,) the heading the frames were given
+    last_clip: int | None
+    pivot: np.ndarray           # (n, 2) the point the body turns about (on the path)
+    steer: bool                 # the heading follows the path (False: in place)
+    joins: list[int]            # frames of the piece (offsets) that start a new source
+    tempo: float = 1.0          # how much faster than their own pace the clips play
+
+
+@dataclass(slots=True)
+class _Source:
+    """A joined clip sequence at the clips' frame rate."""
+
+    trans: np.ndarray           # (N, J, 3)
+    rot: np.ndarray             # (N, J, 4)
+    head: np.ndarray            # (N,) smoothed facing
+    path: np.ndarray            # (N, 2) smoothed root xz
+    dist: np.ndarray            # (N,) arc length of `path`
+    last_clip: int
+    starts: tuple[int, ...] = ()    # source frames where clips 2, 3, ... begin
+
+
+class Synthesiser:
+    """The pieces of one subject: clips of ``db`` scaled by ``scale``, played at
+    ``fps``.  ``warnings`` collects what it had to make up (an action the
+    database lacks, clips that hardly travel), each said once."""
+
+    def __init__(self, db: ClipDatabase, graph: MotionGraph, scale: float, fps: float,
+                 config: RenderConfig) -> None:
+        self.db, self.graph, self.scale, self.fps, self.cfg = db, graph, scale, fps, config
+        self.warnings: list[Diagnostic] = []
+        st, sr = standing_pose(db)
+        st = st * scale
+        st[0, [0, 2]] = 0.0
+        self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
+        self._warned: set[str] = set()
+
+    def stand_heading(self) -> float:
+        """The heading of the standing pose (radians)."""
+        t, r = self.stand
+        pos = forward_kinematics(self.db.skeleton, t[None], r[None])
+        return float(facing(self.db.skeleton, pos, r[None])[0])
+
+    def piece(self, seg: Segment, who: str, prev: int | None, heading: float, height: float,
+              chain: tuple[np.ndarray, float] | None) -> Piece:
+        """``seg``'s frames for the subject ``who`` (``height`` tall): walked if it
+        moves (with walk clips if its action has none), else played in place
+        (standing if its action has no clips) facing ``heading``.  ``prev``: the
+        clip the piece before ended on."""
+        db = self.db
+        action = db.resolve(seg.action)
+        if action is None and seg.action not in self._warned:
+            self._warned.add(seg.action)
+            self.warnings.append(warning(
+                f"the clip database has no '{seg.action}' clips (it has "
+                f"{', '.join(db.actions())}); '{who}' stands instead",
+                hint="add clips in a sub-folder of that name, or an alias in clips.toml"))
+        if not seg.moving:
+            return self.stationary(seg, action, prev, heading)
+        if action is None:
+            action = db.resolve("walk")
+            if action is None:
+                raise MotionError.in_file(db.folder, None, f"no clips to move '{who}' "
+                                          f"along a '{seg.action}' path (nor walk clips)")
+        return self.moving(seg, action, prev, height, chain)
+
+    # clips ------------------------------------------------------------------
+    def _clip(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self.db.clips[i]
+        return c.motion.trans * self.scale, c.motion.rot, facing(self.db.skeleton,
+                                                                 c.pos, c.motion.rot)
+
+    def _candidates(self, action: str) -> np.ndarray:
+        idx = self.db.indices(action)
+        alive = idx[self.graph.alive[idx]]
+        return alive if len(alive) else idx
+
+    def _pick(self, action: str, prev: int | None, speed: float | None) -> int:
+        cands = self._candidates(action)
+        if prev is not None and self.db.clips[prev].action == action:
+            succ = self.graph.successors(prev)
+            if len(succ):
+                cands = succ
+        score = np.zeros(len(cands))
+        if prev is not None:
+            row = self.graph.cost[prev, cands]
+            score += row / (np.median(self.graph.cost) + 1e-12)
+        if speed is not None and speed > 0:
+            sp = np.array([self.db.clips[i].speed * self.scale for i in cands])
+            score += self.cfg.speed_weight * np.abs(sp - speed) / speed
+        return int(cands[int(np.argmin(score))])      # argmin: first on ties (fixed order)
+
+    def _join(self, clips: list[int]) -> _Source:
+        """Join clips end to start, aligned, with blended junctions."""
+        ts: list[np.ndarray] = []
+        rs: list[np.ndarray] = []
+        hs: list[np.ndarray] = []
+        nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
+        for k, i in enumerate(clips):
+            t, r, h = self._clip(i)
+            t, r = t.copy(), r.copy()
+            if k == 0:
+                t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
+            else:
+                # align frame 0 of this clip to one step past the previous last frame
+                pt, pr, ph = ts[-1], rs[-1], hs[-1]
+                turn = ph[-1] - h[0]
+                step = pt[-1, 0, [0, 2]] - pt[-2, 0, [0, 2]] if len(pt) > 1 else 0.0
+                xz = turn_xz(turn, t[:, 0, [0, 2]] - t[0, 0, [0, 2]])
+                t[:, 0, [0, 2]] = xz + pt[-1, 0, [0, 2]] + step
+                t[:, 0, 1] += 0.0
+                r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
+                h = h + turn
+                # blend the joints (and root height) from the previous pose
+                n = min(nb, len(t))
+                w = _ease(n)
+                d = qmul(pr[-1], _conj(r[0]))             # (J, 4) offsets at the seam
+                dy = pt[-1, 0, 1] - t[0, 0, 1]
+                ident = np.zeros_like(d)
+                ident[:, 0] = 1.0
+                for p in range(n):
+                    off = qslerp(ident, d, w[p])
+                    r[p] = qmul(off, r[p])
+                    t[p, 0, 1] += dy * w[p]
+            ts.append(t)
+            rs.append(r)
+            hs.append(h)
+        trans = np.concatenate(ts)
+        rot = np.concatenate(rs)
+        head = np.concatenate(hs)
+        win = max(int(round(self.cfg.smooth_seconds * self.db.fps)), 1)
+        path = smooth(trans[:, 0, [0, 2]], win)
+        head = smooth(np.unwrap(head), win // 2)
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        dist = np.concatenate([[0.0], np.cumsum(seg)])
+        starts = tuple(int(v) for v in np.cumsum([len(x) for x in ts])[:-1])
+        return _Source(trans, rot, head, path, dist, clips[-1], starts)
+
+    # sampling ----------------------------------------------------------------------
+    @staticmethod
+    def _sample(src: _Source, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+        n = len(src.rot)
+        tau = np.clip(tau, 0, n - 1)
+        a = np.floor(tau).astype(np.int64)
+        b = np.minimum(a + 1, n - 1)
+        f = tau - a
+        trans = src.trans[a] * (1 - f)[:, None, None] + src.trans[b] * f[:, None, None]
+        rot = qslerp(src.rot[a], src.rot[b], f[:, None])
+        head = src.head[a] * (1 - f) + src.head[b] * f
+        path = src.path[a] * (1 - f)[:, None] + src.path[b] * f[:, None]
+        return trans, rot, head, path
+
+    # segments ------------------------------------------------------------------------
+    def moving(self, seg: Segment, action: str, prev: int | None, height: float,
+               chain: tuple[np.ndarray, float] | None = None) -> Piece:
+        """Walk ``seg`` with clips of ``action``.  ``chain``: the x, z polyline of
+        the chain of statements ``seg`` belongs to and the arc length at which
+        ``seg`` starts on it (default: its own polyline), for the heading."""
+        pts = seg.points
+        seglen = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seglen)])
+        total = float(cum[-1])
+        frames = np.arange(seg.start_frame, seg.end_frame + 1, dtype=np.float64)
+        s = np.interp(frames, seg.knots, cum)
+        seconds = max((seg.end_frame - seg.start_frame) / self.fps, 1e-9)
+        speed = total / seconds
+        clips = [self._pick(action, prev, speed)]
+        covered = self._clip_length(clips[0])
+        # Clips that barely travel (a mislabelled idle in walk/) would need
+        # thousands of clips to cover the path: never join more source frames
+        # than a few times the statement's own; the time warp stretches them.
+        budget = 4 * len(frames) + 2 * self.db.fps
+        used = self.db.clips[clips[0]].frames
+        while covered < self.cfg.cover * total + height and used < budget:
+            clips.append(self._pick(action, clips[-1], speed))
+            covered += self._clip_length(clips[-1])
+            used += self.db.clips[clips[-1]].frames
+        if covered < 0.5 * total and not any("hardly travel" in w.message
+                                             for w in self.warnings):
+            self.warnings.append(warning(
+                f"the '{action}' clips hardly travel ({covered:.1f} units for a "
+                f"{total:.1f}-unit path): the character slides along it",
+                hint="put travelling clips in that action's folder"))
+        # Too slow for the gait (a walk asked to creep): walk at no less than
+        # `min_rate` of the clips' own pace, arrive early and stand until the end
+        # frame, instead of playing the gait in slow motion (which slides the feet).
+        pace = float(np.median([self.db.clips[i].speed for i in clips])) * self.scale
+        n = len(frames)
+        walk_n = n
+        if pace > 0 and speed < self.cfg.min_rate * pace and n > 2:
+            walk_n = int(np.clip(math.ceil(total / (self.cfg.min_rate * pace) * self.fps) + 1,
+                                 2, n))
+            squeeze = (n - 1) / max(walk_n - 1, 1)
+            t_walk = seg.start_frame + np.minimum(np.arange(n), walk_n - 1) * squeeze
+            s = np.interp(t_walk, seg.knots, cum)
+        src = self._join(clips)
+        scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
+        tau = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
+        trans, rot, head_src, spath = self._sample(src, tau)
+        # the path's point and smoothed heading at arc length s
+        q = np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1]),
+                      np.interp(s, cum, pts[:, 2])], -1)
+        r = self.cfg.turn_radius * height
+        cxz, off = chain if chain is not None else (pts[:, [0, 2]], 0.0)
+        h_path = path_heading(cxz, s + off, r)
+        sway = turn_xz(-head_src, trans[:, 0, [0, 2]] - spath)
+        out_t = trans.copy()
+        out_t[:, 0, [0, 2]] = q[:, [0, 2]] + turn_xz(h_path, sway)
+        out_t[:, 0, 1] = trans[:, 0, 1] + q[:, 1]
+        out_r = rot.copy()
+        out_r[:, 0] = qmul(qyaw(h_path - head_src), rot[:, 0])
+        if walk_n < n:                       # arrived early: stand at the end point
+            st, sr = self.stand
+            end = pts[-1]
+            rest = n - walk_n
+            out_t[walk_n:] = st[None]
+            out_t[walk_n:, 0, 0] = end[0]
+            out_t[walk_n:, 0, 2] = end[2]
+            out_t[walk_n:, 0, 1] = st[0, 1] + end[1]
+            out_r[walk_n:] = np.repeat(sr[None], rest, 0)
+            out_r[walk_n:, 0] = qmul(qyaw(h_path[walk_n - 1] - self.stand_heading())[None],
+                                     out_r[walk_n:, 0])
+            h_path[walk_n:] = h_path[walk_n - 1]
+            blend_seam(out_t, out_r, walk_n, max(int(round(self.cfg.blend_seconds * self.fps)),
+                                                  1))
+        # the output frames whose step crosses into a new clip of the joined source
+        joins = [int(np.searchsorted(tau, j, side="left")) for j in src.starts]
+        joins = [t for t in joins if 0 < t < walk_n]
+        if walk_n < n:
+            joins.append(walk_n)
+        tempo = speed / pace if pace > 0 and walk_n == n else 1.0
+        return Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
+                      tempo)
+
+    def _clip_length(self, i: int) -> float:
+        c = self.db.clips[i]
+        xz = c.motion.root[:, [0, 2]] * self.scale
+        win = max(int(round(self.cfg.smooth_seconds * self.db.fps)), 1)
+        sm = smooth(xz, win)
+        return float(np.linalg.norm(np.diff(sm, axis=0), axis=1).sum())
+
+    def stationary(self, seg: Segment, action: str | None, prev: int | None, heading: float
+                   ) -> Piece:
+        n = seg.end_frame - seg.start_frame + 1
+        point = seg.points[0]
+        pivot = np.repeat(point[None, [0, 2]], n, 0)
+        if action is None:
+            t, r = self.stand
+            trans = np.repeat(t[None], n, 0)
+            trans[:, 0, 0] += point[0]
+            trans[:, 0, 2] += point[2]
+            trans[:, 0, 1] += point[1]
+            rot = np.repeat(r[None], n, 0)
+            rot[:, 0] = qmul(qyaw(heading - self.stand_heading())[None], rot[:, 0])
+            return Piece(trans, rot, np.full(n, heading), prev, pivot, False, [])
+        i = self._pick(action, prev, None)
+        t, r, h = self._clip(i)
+        m = len(t)
+        reps = max(seg.repeat, 1)
+        # Play `repeat` times at the clip's own pace, sped up or slowed down (at
+        # most 2x either way) to fill the statement's frames; loop beyond that.
+        natural = reps * (m - 1)
+        needed = max(n - 1, 1) * self.db.fps / self.fps
+        rate = min(max(natural / needed, 1 / self.cfg.max_rate), self.cfg.max_rate)
+        pos = np.arange(n) * self.db.fps / self.fps * rate
+        tau = pos % (m - 1) if m > 1 else np.zeros(n)
+        a = np.floor(tau).astype(np.int64)
+        b = np.minimum(a + 1, m - 1)
+        f = tau - a
+        trans = t[a] * (1 - f)[:, None, None] + t[b] * f[:, None, None]
+        rot = qslerp(r[a], r[b], f[:, None])
+        loops = np.nonzero(np.diff(np.floor(pos / max(m - 1, 1))) > 0)[0] + 1
+        nb = max(int(round(self.cfg.blend_seconds * self.fps)), 1)
+        for t0 in loops:                     # blend each loop's seam
+            blend_seam(trans, rot, int(t0), nb)
+        # in place: remove the clip's travel (its linear drift), keep its sway
+        xz0, xz1 = t[0, 0, [0, 2]], t[-1, 0, [0, 2]]
+        drift = xz0 + (tau / max(m - 1, 1))[:, None] * (xz1 - xz0)
+        turn = heading - h[0]
+        trans[:, 0, [0, 2]] = point[[0, 2]] + turn_xz(turn, trans[:, 0, [0, 2]] - drift)
+        trans[:, 0, 1] += point[1]
+        rot[:, 0] = qmul(qyaw(turn)[None], rot[:, 0])
+        hh = np.interp(tau, np.arange(m), np.unwrap(h)) + turn
+        return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate)
+
+
+def _conj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def blend_seam(trans: np.ndarray, rot: np.ndarray, t0: int, n: int) -> None:
+    """Decay the pose difference between frame ``t0 - 1`` and the new frames from
+    ``t0`` on, over ``n`` frames (in place)."""
+    if t0 <= 0 or t0 >= len(rot):
+        return
+    n = min(n, len(rot) - t0)
+    w = _ease(n)
+    d = qmul(rot[t0 - 1], _conj(rot[t0]))
+    ident = np.zeros_like(d)
+    ident[:, 0] = 1.0
+    dy = trans[t0 - 1, 0, 1] - trans[t0, 0, 1]
+    for p in range(n):
+        rot[t0 + p] = qmul(qslerp(ident, d, w[p]), rot[t0 + p])
+        trans[t0 + p, 0, 1] += dy * w[p]

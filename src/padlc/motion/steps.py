@@ -1,0 +1,103 @@
+"""Frame-to-frame measures of a motion: how far the joints move each step, and how
+much of that the root's travel does not explain (a pop).  Used by the quality
+report (:mod:`padlc.motion.stats`) on a rendering and on the source clips it is
+compared with.
+
+Glossary: ``positions: (F, J, 3) float64`` world joint positions, +Y up; a
+*step* is the move from frame ``f`` to ``f + 1``, so per-step arrays are
+``(F - 1,)``, step ``k`` joining frames ``k`` and ``k + 1``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..config import DEFAULT
+from .database import standing_height
+from .skeleton import Motion
+
+#: Steps on each side of a step whose median is the root's steady travel
+#: (and of a transition, in the report): :class:`padlc.config.MeasureConfig`'s default.
+SEAM_FRAMES = DEFAULT.measure.seam_frames
+
+
+def frame_steps(positions: np.ndarray) -> np.ndarray:
+    """``(F - 1,)``: the largest 3-D joint displacement of each step (units)."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.shape[0] < 2 or positions.shape[1] == 0:
+        return np.zeros(max(positions.shape[0] - 1, 0))
+    return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
+
+
+def joint_jumps(positions: np.ndarray, cuts: Sequence[int] = ()) -> np.ndarray:
+    """``(F - 1,)``: the largest 3-D joint displacement of each step beyond what the
+    root's travel explains (units).
+
+    The root's *steady* horizontal travel at step ``k`` is the median (x and z
+    apart) of its horizontal steps over the ``2 * SEAM_FRAMES + 1`` steps
+    centred on ``k``; each joint's step less that travel is its jump.  A body
+    carried along at any speed scores its own limb motion only, while a pop of
+    any joint, the root included (a teleport of one or two frames is outvoted by
+    its neighbours), scores in full.  ``cuts``: steps ``k`` (frame ``k`` to
+    ``k + 1``) where the story itself moves the character (a PADL cut); there
+    the root's own step is taken as its travel, so only the pose change counts.
+    """
+    from scipy.ndimage import median_filter
+
+    positions = np.asarray(positions, dtype=np.float64)
+    f = positions.shape[0]
+    if f < 2 or positions.shape[1] == 0:
+        return np.zeros(max(f - 1, 0))
+    d = np.diff(positions, axis=0)                           # (F - 1, J, 3)
+    travel = np.zeros((f - 1, 3))
+    travel[:, [0, 2]] = median_filter(d[:, 0][:, [0, 2]], size=(2 * SEAM_FRAMES + 1, 1),
+                                      mode="nearest")
+    for k in cuts:
+        if 0 <= k < f - 1:
+            travel[k, [0, 2]] = d[k, 0, [0, 2]]
+    return np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
+
+
+def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarray:
+    """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
+    f = positions.shape[0]
+    if f < 2 or abs(fps_from - fps_to) <= 1e-9 * fps_to:
+        return positions
+    duration = (f - 1) / fps_from
+    t = np.arange(int(math.floor(duration * fps_to + 1e-9)) + 1) * (fps_from / fps_to)
+    i = np.minimum(np.floor(t).astype(np.int64), f - 2)
+    w = (t - i)[:, None, None]
+    return (1.0 - w) * positions[i] + w * positions[i + 1]
+
+
+def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+    """Frame steps (units) of the clips ``reference``, each scaled from its
+    its standing height (End Sites included, as the renderer scales) to ``height``
+    and resampled to ``fps``; concatenated.
+
+    Pass clips without their T-pose lead-in (CMU: drop the first 5 frames): its
+    steps are far above anything in a take and move the 99th percentile.
+    """
+    return clip_measures(reference, height, fps)[0]
+
+
+def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+    """:func:`joint_jumps` of the clips ``reference``, scaled and resampled as
+    :func:`clip_steps` does; concatenated."""
+    return clip_measures(reference, height, fps)[1]
+
+
+def clip_measures(reference: Sequence[Motion], height: float, fps: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip)."""
+    steps, jumps = [np.zeros(0)], [np.zeros(0)]
+    for clip in reference:
+        h = standing_height(clip.skeleton)   # the renderer's scaling reference
+        scale = height / h if h > 0 else 1.0
+        pos = _resample(clip.positions() * scale, clip.fps, fps)
+        steps.append(frame_steps(pos))
+        jumps.append(joint_jumps(pos))
+    return np.concatenate(steps), np.concatenate(jumps)
