@@ -211,7 +211,8 @@ def test_failed_stories_are_recorded_with_the_cli_message(tmp_path: Path) -> Non
         assert s[name]["error"] + "\n" == check.stderr == compiled.stderr
         assert re.match(rf"{re.escape(story)}:\d+:\d+: error: ", s[name]["error"])
         assert "^" in s[name]["error"].splitlines()[2]           # source line, then caret
-        assert s[name]["outputs"] == [] and not list((out / name).glob("*.pcal"))
+        assert s[name]["outputs"] == []
+        assert not list((out / name).glob("*.pcal"))
         assert f"failed  {story}: {s[name]['error'].splitlines()[0]}" in r.stdout
     assert "behind_of(nothing)" in s["unknown"]["error"]
     for name in ("g10", "g30", "square"):
@@ -252,6 +253,7 @@ def _story_bytes(out_dir: Path) -> dict[str, bytes]:
             for f in sorted(out_dir.rglob("*")) if f.suffix in (".pcal", ".bvh")}
 
 
+@pytest.mark.slow
 @dask_warnings
 def test_same_outputs_serially_on_the_pool_and_on_dask(tmp_path: Path) -> None:
     from distributed import LocalCluster
@@ -282,7 +284,8 @@ def test_same_outputs_serially_on_the_pool_and_on_dask(tmp_path: Path) -> None:
 
     reference = _story_bytes(serial)
     assert len([f for f in reference if f.endswith(".pcal")]) == 4
-    assert "village/alice.bvh" in reference and "g10/a.bvh" in reference
+    assert "village/alice.bvh" in reference
+    assert "g10/a.bvh" in reference
     assert b"seed 3." in reference["g10/g10.pcal"]
     for other in (pool, dask):
         got = _story_bytes(other)
@@ -360,7 +363,8 @@ def _check_after_kill(results: list[JobResult], jobs: list[Job], victims: set[st
     assert [r.name for r in results] == [j.name for j in jobs]     # nothing lost
     for r in results:
         if r.name in victims and r.status == "failed":
-            assert r.error is not None and "worker process died" in r.error, r.error
+            assert r.error is not None
+            assert "worker process died" in r.error, r.error
             continue
         assert r.status == "ok", (r.name, r.error)
         [output] = r.outputs
@@ -420,6 +424,7 @@ def _run_pool_killing_a_worker(jobs: list[Job], also: Any = None
     return results, reported, killed
 
 
+@pytest.mark.slow
 @fork_warning
 def test_pool_survives_a_killed_worker(tmp_path: Path) -> None:
     stories = write(tmp_path / "stories", KILL_JOBS)
@@ -478,7 +483,8 @@ def test_a_story_that_always_kills_its_worker_loses_only_itself(
                                            **{f"m{k}": big_story(40, k) for k in range(1, 5)}})
     jobs = batch.make_jobs(stories, str(tmp_path / "out"), False, None, 0)
     results = batch.run_pool(jobs, 2, lambda r: None)
-    assert results[0].status == "failed" and "worker process died" in (results[0].error or "")
+    assert results[0].status == "failed"
+    assert "worker process died" in (results[0].error or "")
     assert [r.status for r in results[1:]] == ["ok"] * 4, [r.error for r in results[1:]]
 
 
@@ -525,6 +531,7 @@ def _kill_trials(cmd: list[str], out: Path, reference: bytes, seconds: float, se
     return seen
 
 
+@pytest.mark.slow
 def test_sigkill_never_leaves_a_partial_pcal_or_bvh(tmp_path: Path) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -568,11 +575,19 @@ def test_sigkill_never_leaves_a_partial_pcal_or_bvh(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("case", ["parent-is-a-file", "out-is-a-file", "read-only-folder",
                                   "read-only-parent"])
-def test_unwritable_output_folder_fails_before_any_work(tmp_path: Path, case: str) -> None:
+def test_unwritable_output_folder_fails_before_any_work(tmp_path: Path, case: str,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     root = os.geteuid() == 0
     if case.startswith("read-only") and root:
         pytest.skip("root ignores folder permissions")
-    # the big story would take seconds to compile: the error must come first
+    # the error must come before any story is worked on: no job may start
+    started: list[str] = []
+
+    def no_job(job: Job) -> JobResult:
+        started.append(job.story)
+        raise AssertionError(f"a job started before the output folder was checked: {job.story}")
+
+    monkeypatch.setattr(batch.runners, "run_job", no_job)
     stories = write(tmp_path / "stories", {"big": big_story(1000), "small": small_story(9)})
     if case == "parent-is-a-file":
         (tmp_path / "file").write_text("x")
@@ -587,17 +602,18 @@ def test_unwritable_output_folder_fails_before_any_work(tmp_path: Path, case: st
         (tmp_path / "ro").mkdir(mode=0o500)
         out, reason = tmp_path / "ro" / "out", "cannot create the output folder"
     try:
-        t0 = time.perf_counter()
         r = invoke("batch", *stories, "-o", str(out), "--workers", "0")
-        elapsed = time.perf_counter() - t0
     finally:
         if (tmp_path / "ro").exists():
             (tmp_path / "ro").chmod(0o700)
     assert r.exit_code == 1
-    assert str(out) in r.stderr and reason in r.stderr and "Traceback" not in r.stderr
+    assert str(out) in r.stderr
+    assert reason in r.stderr
+    assert "Traceback" not in r.stderr
     assert r.stderr.count("\n") == 1, r.stderr                   # one line, no progress
-    assert elapsed < 3
-    assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
+    assert started == []
+    assert not list(tmp_path.rglob("*.pcal"))
+    assert not list(tmp_path.rglob(STAMP))
 
 
 @pytest.mark.parametrize("address", ["garbage", "http://x", "tcp://127.0.0.1:notaport"])
@@ -607,8 +623,10 @@ def test_a_bad_scheduler_address_fails_before_any_work(tmp_path: Path, address: 
     r = invoke("batch", *stories, "-o", str(out), "--scheduler", address)
     assert r.exit_code == 1
     assert f"invalid Dask scheduler address '{address}'" in r.stderr, r.stderr
-    assert "Traceback" not in r.stderr and "[1/2]" not in r.stderr
-    assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
+    assert "Traceback" not in r.stderr
+    assert "[1/2]" not in r.stderr
+    assert not list(tmp_path.rglob("*.pcal"))
+    assert not list(tmp_path.rglob(STAMP))
 
 
 @pytest.mark.parametrize("case", ["missing", "a-file", "no-clips"])
@@ -628,9 +646,11 @@ def test_a_bad_clip_database_fails_before_any_work(tmp_path: Path, case: str) ->
                "--workers", "0")
     assert r.exit_code == 1
     assert r.stderr.startswith(f"{db}: error: {reason}\n"), r.stderr
-    assert "Traceback" not in r.stderr and "[1/2]" not in r.stderr
+    assert "Traceback" not in r.stderr
+    assert "[1/2]" not in r.stderr
     # checked per story, the database would fail each only after its compile
-    assert not list(tmp_path.rglob("*.pcal")) and not list(tmp_path.rglob(STAMP))
+    assert not list(tmp_path.rglob("*.pcal"))
+    assert not list(tmp_path.rglob(STAMP))
 
 
 # 7. an interrupted batch resumes ----------------------------------------------------
@@ -653,7 +673,8 @@ def test_killed_batch_resumes_where_it_stopped(tmp_path: Path) -> None:
         if proc.stderr:
             proc.stderr.close()
     done = {n for n in names if (out / n / STAMP).exists()}
-    assert {"s1", "s2"} <= done and len(done) < len(names), done
+    assert {"s1", "s2"} <= done, done
+    assert len(done) < len(names), done
     assert not (out / SUMMARY).exists()
     assert "[1/6] ok" in err
     for n in names:                         # whatever is there is complete
@@ -681,6 +702,7 @@ def _group_alive(pgid: int) -> bool:
     return False
 
 
+@pytest.mark.slow
 @fork_warning
 @pytest.mark.parametrize("sig, workers, group", [
     (signal.SIGINT, "2", True),         # Ctrl-C in a terminal: the workers get it too
@@ -727,8 +749,10 @@ def test_a_stopped_batch_writes_its_summary_and_resumes(
     s = summary(out)
     assert s.keys() == set(names)
     done = {n for n, e in s.items() if e["status"] == "ok"}
-    assert "s1" in done and set(statuses(out).values()) <= {"ok", "interrupted"}
-    assert s["long"]["status"] == "interrupted" and s["long"]["attempts"] == 1
+    assert "s1" in done
+    assert set(statuses(out).values()) <= {"ok", "interrupted"}
+    assert s["long"]["status"] == "interrupted"
+    assert s["long"]["attempts"] == 1
     assert sum(e["attempts"] == 0 for e in s.values()) >= 5, s      # never started
     assert (f"{len(names)} stories: {len(done)} done, 0 up to date, 0 failed, "
             f"{len(names) - len(done)} not run (interrupted)\n") in stdout
@@ -778,7 +802,8 @@ def test_progress_is_plain_lines_when_not_a_terminal(tmp_path: Path) -> None:
     assert r.exit_code == 1
     line = re.compile(r"^\[(\d)/3\] (ok|failed|skipped) (\S+) \(\d+ stories/min\)$")
     lines = r.stderr.splitlines()
-    assert "\r" not in r.stderr and len(lines) == 3, r.stderr
+    assert "\r" not in r.stderr, r.stderr
+    assert len(lines) == 3, r.stderr
     got = [line.match(x) for x in lines]
     assert all(got), lines
     assert [m.group(1) for m in got] == ["1", "2", "3"]           # type: ignore[union-attr]
@@ -789,8 +814,29 @@ def test_progress_is_plain_lines_when_not_a_terminal(tmp_path: Path) -> None:
     assert [x.split()[1] for x in r2.stderr.splitlines()] == ["skipped", "failed", "skipped"]
 
 
+def test_quiet_batch_prints_errors_and_the_table_only(tmp_path: Path) -> None:
+    # carol is no declared character: the story compiles, with warnings
+    warned = f"fps 30.\n{CHARACTER}\nwalk, carol, 0-60, (0, 0, 0), target: (20, 0, 20).\n"
+    stories = write(tmp_path / "stories", {"warned": warned, "bad": SYNTAX_ERROR})
+    loud = invoke("batch", *stories, "-o", str(tmp_path / "loud"), "--workers", "0")
+    quiet = invoke("batch", *stories, "-o", str(tmp_path / "quiet"), "--workers", "0", "-q")
+    assert loud.exit_code == 1
+    assert quiet.exit_code == 1
+    assert len(loud.stderr.splitlines()) == 2, loud.stderr        # the progress lines
+    assert quiet.stderr == ""                                      # no progress
+    head, *failed = quiet.stdout.splitlines()
+    assert head == "2 stories: 1 done, 0 up to date, 1 failed"     # no warning count
+    assert re.fullmatch(re.escape(head) + r"; \d+ warnings? in 1 story \(see summary\.json\)",
+                        loud.stdout.splitlines()[0]), loud.stdout
+    assert failed == loud.stdout.splitlines()[1:]                  # the error is kept
+    assert failed == [f"  failed  {stories[1]}: {summary(tmp_path / 'quiet')['bad']['error']}"
+                      .splitlines()[0]]
+    assert summary(tmp_path / "quiet")["warned"]["warnings"]       # still recorded
+
+
 # 4b. a lost Dask worker ---------------------------------------------------------
 
+@pytest.mark.slow
 @dask_warnings
 def test_dask_batch_survives_a_killed_worker(tmp_path: Path) -> None:
     from distributed import LocalCluster
@@ -820,7 +866,8 @@ def test_dask_batch_survives_a_killed_worker(tmp_path: Path) -> None:
     finally:
         cluster.close()
     assert proc.returncode == 0, stderr
-    assert f"{len(jobs)} stories: " in stdout and ", 0 failed" in stdout
+    assert f"{len(jobs)} stories: " in stdout
+    assert ", 0 failed" in stdout
     assert sum((out / n / STAMP).exists() for n in jobs) == len(jobs)
     s = summary(out)
     assert s.keys() == jobs.keys()

@@ -47,7 +47,9 @@ def test_options_are_recorded_and_rebuild_the_same_grid(tmp_path: Path) -> None:
     assert code == 0, text
     doc = pcal.read(str(out))
     opts = dict(doc.options)
-    assert opts["cell"] == 2 and opts["connectivity"] == 8 and opts["candidates"] == 2
+    assert opts["cell"] == 2
+    assert opts["connectivity"] == 8
+    assert opts["candidates"] == 2
     assert [v for k, v in doc.options if k == "terrain"] == ["ground*", "path*"]
     planned = padlc.read_plan(str(out))
     assert planned.config.plan.cell == 2

@@ -48,7 +48,8 @@ def test_png(drawn: dict[str, bytes]) -> None:
     # the IHDR chunk: width and height in pixels, about 150 dpi on a 10 x 7.5 in figure
     width = int.from_bytes(data[16:20], "big")
     height = int.from_bytes(data[20:24], "big")
-    assert 800 < width < 2500 and 600 < height < 2000
+    assert 800 < width < 2500
+    assert 600 < height < 2000
 
 
 def test_svg_is_xml(drawn: dict[str, bytes]) -> None:
@@ -153,14 +154,16 @@ def test_the_map_is_the_scene_seen_from_above() -> None:
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     draw_scene(ax, grid, scene)
     ax.set_axis_off()
-    assert ax.yaxis_inverted() and not ax.xaxis_inverted()
+    assert ax.yaxis_inverted()
+    assert not ax.xaxis_inverted()
     fig.canvas.draw()
     img = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(np.float64)   # type: ignore[attr-defined]
     dark = np.abs(img - np.array(to_rgb(STYLE["obstacle"])) * 255).max(axis=-1) < 10
     rows, cols = np.nonzero(dark)
     assert rows.size > 100
     h, w = dark.shape
-    assert rows.min() > h / 2 and cols.min() > w / 2, (rows.min(), cols.min(), h, w)
+    assert rows.min() > h / 2, (rows.min(), cols.min(), h, w)
+    assert cols.min() > w / 2, (rows.min(), cols.min(), h, w)
 
 
 def test_font_family_falls_back_to_a_font_that_has_the_glyphs() -> None:
@@ -169,7 +172,8 @@ def test_font_family_falls_back_to_a_font_that_has_the_glyphs() -> None:
     assert font_family(["houseA", "alice: chosen path"]) == [STYLE["font"]]
     rare = "\u1d81"                 # not in DejaVu Sans, in STIX (shipped with matplotlib)
     families = font_family(["well" + rare])
-    assert families[0] == STYLE["font"] and len(families) == 2
+    assert families[0] == STYLE["font"]
+    assert len(families) == 2
     assert ord(rare) in _charset(dict(_installed())[families[1]])
     # CJK: a font that has the glyphs if one is installed, else nothing more
     cjk = font_family(["房子A", "小明"])

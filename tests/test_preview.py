@@ -16,7 +16,7 @@ from padlc.draw.encode import ffmpeg_path, gif_durations
 from padlc.draw.layout import sheet_layout
 from padlc.draw.prepare import bone_tours, skeleton_points
 from padlc.draw.preview import PREVIEW_STYLE, VIEWS, preview
-from padlc.errors import PadlcError
+from padlc.errors import DrawError, PadlcError
 from padlc.model import Body
 from padlc.motion.skeleton import Motion, Skeleton, qmul
 from padlc.scene.model import Circle, Rect, Scene, SceneObject
@@ -125,7 +125,8 @@ def test_sheet_layout() -> None:
     assert sheet_layout(1) == (1, 1)
     assert sheet_layout(2) == (1, 2)
     rows, cols = sheet_layout(7)
-    assert rows * cols >= 7 and (rows - 1) * cols < 7
+    assert rows * cols >= 7
+    assert (rows - 1) * cols < 7
     with pytest.raises(ValueError):
         sheet_layout(0)
 
@@ -178,7 +179,8 @@ def test_png_contact_sheet(tmp_path: Path, pair: list[tuple[str, Motion]]) -> No
     w, h = _png_size((tmp_path / "side.png").read_bytes())
     rows, cols = sheet_layout(6)
     assert w == round(cols * pw * dpi)
-    assert h % rows == 0 and h < w / 2
+    assert h % rows == 0
+    assert h < w / 2
 
 
 @pytest.mark.parametrize("view", VIEWS)
@@ -325,7 +327,7 @@ def test_mp4_writes_or_says_it_needs_ffmpeg(tmp_path: Path,
                                            pair: list[tuple[str, Motion]]) -> None:
     out = tmp_path / "walk.mp4"
     if ffmpeg_path() is None:
-        with pytest.raises(PadlcError, match=r"mp4 needs ffmpeg.*\.gif or \.png"):
+        with pytest.raises(DrawError, match=r"mp4 needs ffmpeg.*\.gif or \.png"):
             preview(pair, out, max_frames=6)
         assert not out.exists()
     else:
@@ -336,9 +338,10 @@ def test_mp4_writes_or_says_it_needs_ffmpeg(tmp_path: Path,
 def test_mp4_without_ffmpeg(tmp_path: Path, pair: list[tuple[str, Motion]]) -> None:
     with matplotlib.rc_context({"animation.ffmpeg_path": str(tmp_path / "no-ffmpeg")}):
         assert ffmpeg_path() is None
-        with pytest.raises(PadlcError) as e:
+        with pytest.raises(DrawError) as e:
             preview(pair, tmp_path / "walk.mp4")
-    assert "walk.mp4" in str(e.value) and "needs ffmpeg" in str(e.value)
+    assert "walk.mp4" in str(e.value)
+    assert "needs ffmpeg" in str(e.value)
 
 
 def test_mp4_when_ffmpeg_fails(tmp_path: Path, pair: list[tuple[str, Motion]]) -> None:
@@ -346,13 +349,14 @@ def test_mp4_when_ffmpeg_fails(tmp_path: Path, pair: list[tuple[str, Motion]]) -
     fake.write_text("#!/bin/sh\necho 'broken encoder' >&2\nexit 3\n")
     fake.chmod(0o755)
     with matplotlib.rc_context({"animation.ffmpeg_path": str(fake)}):
-        with pytest.raises(PadlcError, match="ffmpeg could not write the mp4: broken encoder"):
+        with pytest.raises(DrawError, match="ffmpeg could not write the mp4: broken encoder"):
             preview(pair, tmp_path / "walk.mp4", max_frames=4)
     assert not (tmp_path / "walk.mp4").exists()
 
 
 # a real animation ----------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
 def test_cmu_village_top_view(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from padlc.draw.style import subject_colour

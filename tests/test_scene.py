@@ -176,7 +176,9 @@ def test_terrain_by_extras(tmp_path: Path) -> None:
     stage = scene.object("stage")
     assert stage.triangles is not None
     assert stage.triangles.shape == (12, 3, 3)
-    assert scene.object("crate").triangles is None
+    crate = scene.object("crate").triangles       # obstacles keep theirs too: the surface model
+    assert crate is not None
+    assert crate.shape == (12, 3, 3)
 
 
 def _with_node_extras(glb: bytes, extras: dict[str, dict]) -> bytes:

@@ -128,7 +128,8 @@ def test_planted_feet_do_not_skate() -> None:
     c = contacts.contacts(pos, FEET, FPS, HEIGHT)
     assert c.shape == (f, 2)
     # each foot stands half the time (less the first and last frame of each stance)
-    assert 0.35 <= c[:, 0].mean() <= 0.5 and 0.35 <= c[:, 1].mean() <= 0.5
+    assert 0.35 <= c[:, 0].mean() <= 0.5
+    assert 0.35 <= c[:, 1].mean() <= 0.5
     assert not np.any(c[:, 0] & c[:, 1])
     assert contacts.skate(pos, FEET, FPS, HEIGHT) == pytest.approx(0.0, abs=1e-9)
 
@@ -286,7 +287,8 @@ def test_report_dict_and_table() -> None:
     r = stats.measure(motion(root), d, "alice", reference=[motion(line(0, 10, 20))])
     data = r.to_dict()
     json.dumps(data, allow_nan=False)
-    assert data["subject"] == "alice" and len(data["segments"]) == 3
+    assert data["subject"] == "alice"
+    assert len(data["segments"]) == 3
     assert data["segments"][2]["action"] == "run"
     assert all(round(v, 6) == v for s in data["segments"] for v in s.values()
                if isinstance(v, float))
@@ -297,7 +299,8 @@ def test_report_dict_and_table() -> None:
     assert len(lines) == 2 * (2 + 3)                  # heading, columns, one row a segment
     rows = [ln for ln in lines if ln.split()[0].isdigit()]
     assert [row.split()[1] for row in rows] == ["walk", "stand", "run"] * 2
-    assert "0-59" in rows[0] and "90-119" in rows[2]
+    assert "0-59" in rows[0]
+    assert "90-119" in rows[2]
 
 
 # real data ------------------------------------------------------------------------
@@ -323,7 +326,8 @@ def test_cmu_walk_contacts_alternate_and_barely_skate() -> None:
     down = label[label > 0]
     plants = down[np.concatenate([[True], down[1:] != down[:-1]])].tolist()
     assert len(plants) >= 4
-    assert plants.count(1) >= 2 and plants.count(2) >= 2
+    assert plants.count(1) >= 2
+    assert plants.count(2) >= 2
     # skate: measured 19.2 units/s = 0.129 heights/s (the ankles roll over heel
     # and toe while planted; retargeting adds sliding)
     s = contacts.skate(pos, feet, m.fps, height)
@@ -346,10 +350,12 @@ def test_a_pop_inside_a_statement_is_reported() -> None:
     r = stats.measure(m, d, "alice")
     walk, stand = r.segments
     # the pop is 5 beyond the root's travel, wherever it is ...
-    assert walk.pop == pytest.approx(5.0, abs=1e-9) and walk.pop_frame == 45
+    assert walk.pop == pytest.approx(5.0, abs=1e-9)
+    assert walk.pop_frame == 45
     assert (r.pop, r.pop_frame) == (pytest.approx(5.0, abs=1e-9), 45)
     # ... the foot springing back at the stand's start is that segment's
-    assert stand.pop == pytest.approx(5.0, abs=1e-9) and stand.pop_frame == 90
+    assert stand.pop == pytest.approx(5.0, abs=1e-9)
+    assert stand.pop_frame == 90
     # a clip join the synthesiser reports there is a seam: the raw step, root included
     r = stats.measure(m, d, "alice", joins=(44,))
     assert r.joins == (44,)
@@ -362,8 +368,10 @@ def test_a_pop_inside_a_statement_is_reported() -> None:
     assert stats.measure(sm, d, "alice").segments == r.segments
     # and in the JSON report
     data = r.to_dict()
-    assert data["pop"] == pytest.approx(5.0) and data["pop_frame"] == 45
-    assert data["joins"] == [44] and data["segments"][0]["seam_frame"] == 45
+    assert data["pop"] == pytest.approx(5.0)
+    assert data["pop_frame"] == 45
+    assert data["joins"] == [44]
+    assert data["segments"][0]["seam_frame"] == 45
     # without the pop: nothing beyond the limbs' own motion (here none)
     clean = stats.measure(motion(root), d, "alice", joins=(44,))
     assert clean.pop == pytest.approx(0.0, abs=1e-9)
@@ -379,7 +387,8 @@ def test_joint_jumps_discount_travel_but_not_a_teleport() -> None:
     root = line(0, 99, 100)
     root[60:, 0] += 10.0
     jumps = steps.joint_jumps(motion(root).positions())
-    assert jumps.argmax() == 59 and jumps.max() == pytest.approx(10.0, abs=1e-9)
+    assert jumps.argmax() == 59
+    assert jumps.max() == pytest.approx(10.0, abs=1e-9)
     d = doc(((0, 0), (109, 0), 0, 99, "walk", 1))
     r = stats.measure(motion(root), d, "alice")
     assert (r.segments[0].pop, r.segments[0].pop_frame) == (pytest.approx(10.0), 60)

@@ -197,7 +197,8 @@ def test_an_action_the_database_lacks_warns_and_stands(cmu: tuple) -> None:
                                  _path(point, point, 60, 89, "wave", 2)))
     assert len(warns) == 1                               # once per action
     assert warns[0].severity == "warning"
-    assert "'wave'" in warns[0].message and "alice" in warns[0].message
+    assert "'wave'" in warns[0].message
+    assert "alice" in warns[0].message
     assert m.frames == 90
     pos = m.positions()
     assert np.abs(pos - pos[:1]).max() < 1e-9           # held still
@@ -348,7 +349,8 @@ def test_limit_rate_centres_a_jump_and_keeps_slow_changes() -> None:
     x = np.concatenate([np.zeros(20), np.full(20, 10.0)])
     y = limit_rate(x, 1.0)
     assert np.abs(np.diff(y)).max() <= 1.0 + 1e-12
-    assert y[:14].tolist() == [0.0] * 14 and y[26:].tolist() == [10.0] * 14
+    assert y[:14].tolist() == [0.0] * 14
+    assert y[26:].tolist() == [10.0] * 14
     assert y[20] - 5.0 == pytest.approx(0.5)              # centred on the jump
     slow = np.linspace(0.0, 5.0, 30)
     assert np.allclose(limit_rate(slow, 1.0), slow)
@@ -361,7 +363,8 @@ def test_render_lists_its_joins_and_the_report_measures_each(cmu: tuple) -> None
     doc = _doc(_path((0, 0, 0), (150, 0, 0), 0, 239, "walk", 1),
                _path((150, 0, 0), (150, 0, 0), 240, 299, "jump", 2, repeat=3))
     m, _ = _render(cmu, doc)
-    assert isinstance(m.joins, tuple) and list(m.joins) == sorted(set(m.joins))
+    assert isinstance(m.joins, tuple)
+    assert list(m.joins) == sorted(set(m.joins))
     assert 240 in m.joins                                # the statement start
     inside = [j for j in m.joins if 0 < j < 240]
     assert inside, m.joins                               # clips joined along the walk

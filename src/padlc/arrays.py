@@ -29,3 +29,11 @@ Quats: TypeAlias = npt.NDArray[np.float64]
 Floats: TypeAlias = npt.NDArray[np.float64]
 #: ``(...,) int64``: any other integer array (its shape in the docstring).
 Ints: TypeAlias = npt.NDArray[np.int64]
+#: ``(...,) bool``: any other boolean array, e.g. ``(F, K)`` foot contacts.
+Bools: TypeAlias = npt.NDArray[np.bool_]
+#: ``(..., 3, 3) float64``: rotation matrices (columns: the rotated x, y, z axes).
+Matrices: TypeAlias = npt.NDArray[np.float64]
+#: ``(..., 3) float64``: RGB colours in [0, 1], e.g. an ``(H, W, 3)`` image of the grid.
+Colours: TypeAlias = npt.NDArray[np.float64]
+#: ``(H, W, 4) uint8``: an RGBA picture (a rendered frame).
+Pixels: TypeAlias = npt.NDArray[np.uint8]

@@ -111,6 +111,10 @@ def scene_options(fn: F) -> F:
                       help="Grid cell size in scene units (default 1, as in the paper).")(fn)
     fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
                       help="Up axis of mesh scenes (glTF is y; default y).")(fn)
+    fn = click.option("--footprints", type=click.Choice(["surface", "hull"]), default=None,
+                      help="Mesh scenes: 'surface' (default) finds where a character can walk "
+                      "from the triangles (rooms, doors, headroom, steps); 'hull' blocks each "
+                      "object's convex footprint.")(fn)
     fn = click.option("--terrain-pattern", "terrain", multiple=True, metavar="GLOB",
                       help="Names of walkable terrain objects in mesh scenes (repeatable; "
                       "default ground*, terrain*, floor*).")(fn)
@@ -119,7 +123,8 @@ def scene_options(fn: F) -> F:
 
 def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
             candidates: int | None = None, octile: bool = False,
-            max_detour: float | None = None, correction: str | None = None) -> Config:
+            max_detour: float | None = None, correction: str | None = None,
+            footprints: str | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
     if cell is not None:
@@ -137,6 +142,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
         scene = replace(scene, up=up)
     if terrain:
         scene = replace(scene, terrain_patterns=tuple(terrain))
+    if footprints is not None:
+        scene = replace(scene, footprints=footprints)
     return replace(cfg, plan=plan, scene=scene)
 
 
@@ -167,9 +174,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
                 octile: bool, max_detour: float | None, correction: str | None, explain: bool,
-                plot: str | None,
-                cell: float | None, up: str | None, terrain: tuple[str, ...],
-                quiet: bool) -> None:
+                plot: str | None, cell: float | None, up: str | None, footprints: str | None,
+                terrain: tuple[str, ...], quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
     if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
         raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
@@ -178,7 +184,7 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
         check_writable(plot)
     from . import pipeline
 
-    config = _config(cell, up, terrain, candidates, octile, max_detour, correction)
+    config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints)
     checked = pipeline.read_story(story, config)
     _print_warnings(checked.warnings, quiet)
     plan = pipeline.compile_story(checked, config, seed)
@@ -197,11 +203,11 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
 @scene_options
 @quiet_opt
 @user_errors
-def check_cmd(story: str, cell: float | None, up: str | None, terrain: tuple[str, ...],
-              quiet: bool) -> None:
+def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | None,
+              terrain: tuple[str, ...], quiet: bool) -> None:
     """Parse and check STORY; print what it understood and how each position
     resolves in the scene, without planning paths."""
-    config = _config(cell, up, terrain)
+    config = _config(cell, up, terrain, footprints=footprints)
     checked = read_story(story, config)
     _print_warnings(checked.warnings, quiet)
     from .plan.planner import load_story_scene
@@ -269,11 +275,11 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         if not quiet:
             click.echo(f"wrote {p}", err=True)
     if report is not None:
-        from .motion import stats
+        from .motion.report_table import format_report
         _print_warnings(planned.warnings, quiet)
         reps = pipeline.measure_rendering(rendering, planned.grid(), config)
         write_text(report, report_json(reps))
-        click.echo(stats.format_report(reps), nl=False, err=True)
+        click.echo(format_report(reps), nl=False, err=True)
 
 
 @cli.command("stats")
@@ -297,9 +303,9 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
               quiet: bool) -> None:
     """Measure rendered animations against their PCAL paths."""
     from . import pipeline
-    from .motion import stats
     from .motion.bvh import read_bvh
     from .motion.render import report_json
+    from .motion.report_table import format_report
 
     if subject is not None and len(bvh_files) > 1:
         raise click.UsageError("--subject names the subject of a single BVH file; with "
@@ -313,7 +319,7 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
         refs = [c.motion for c in load_database(db_folder).clips]
     motions = [(subject or _subject_from_name(doc, f), read_bvh(f)) for f in bvh_files]
     reps = pipeline.measure_motions(motions, doc, planned.grid(), refs, planned.config)
-    click.echo(stats.format_report(reps), nl=False)
+    click.echo(format_report(reps), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps))
 
@@ -402,14 +408,17 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
               show_default=True, help="Planner seed, the same for every story.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786).")
+@quiet_opt
 @user_errors
 def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder: str | None,
-              workers: int | None, seed: int, scheduler: str | None) -> None:
+              workers: int | None, seed: int, scheduler: str | None, quiet: bool) -> None:
     """Compile (and render) many stories; a failing story does not stop the others.
 
     STORIES are .padl files or folders searched for them.  Reruns skip stories
     whose outputs are up to date.  Exit status 1 if any story failed; 130 (SIGINT)
-    or 143 (SIGTERM) if interrupted: the same command resumes.
+    or 143 (SIGTERM) if interrupted: the same command resumes.  With -q, no
+    progress and no warning count: the errors and the table only (summary.json
+    still records every story's warnings).
     """
     from . import batch
 
@@ -427,7 +436,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     make_folder(out_dir, "create the output folder")
     check_writable(Path(out_dir) / batch.SUMMARY)
     jobs = batch.make_jobs(files, out_dir, do_render, db_folder, seed)
-    progress = batch.Progress(len(jobs))
+    progress = batch.Progress(len(jobs), quiet=quiet)
     stop: batch.BatchInterrupted | None = None
     try:
         if scheduler is not None:
@@ -442,11 +451,11 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     finally:
         progress.close()                        # a progress bar goes before the table
     if stop is not None:
-        click.echo(batch.summary_table(stop.results), nl=False)
+        click.echo(batch.summary_table(stop.results, warnings=not quiet), nl=False)
         click.echo(f"padlc: {stop}; the same command resumes the batch", err=True)
         sys.exit(stop.status)
     batch.write_summary(out_dir, results)
-    click.echo(batch.summary_table(results), nl=False)
+    click.echo(batch.summary_table(results, warnings=not quiet), nl=False)
     if any(r.status == "failed" for r in results):
         sys.exit(1)
 

@@ -39,6 +39,13 @@ class SceneConfig:
     terrain_patterns: tuple[str, ...] = ("ground*", "terrain*", "floor*")
     flat_ratio: float = 0.05        # vertical extent / smaller horizontal extent
     cover_ratio: float = 0.25       # share of the scene's footprint a ground plane covers
+    # Mesh scenes: "surface" finds where a character can walk from the triangles
+    # (padlc.scene.surface: spans, headroom, steps); "hull" blocks each object's
+    # convex footprint, whatever is inside or above it (the old behaviour).
+    footprints: str = "surface"
+    max_slope: float = 45.0         # degrees: steeper surfaces are walls
+    step_ratio: float = 0.09        # highest step climbed, x the tallest character's height
+                                    # (about a third of the knee height)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +64,11 @@ class PlanConfig:
     margin: float | None = None     # free border around a scene without terrain; None: room
                                     # for "very far" of the tallest character plus its height
     max_cells: int = 25_000_000     # grid size limit (about 5000 x 5000)
+    # A scene more than focus_ratio times the area the story uses (its places and
+    # the objects it names, padded by focus_pad x the region's larger side) is
+    # gridded over that region only (0: always the whole scene).
+    focus_ratio: float = 4.0
+    focus_pad: float = 0.5
     # Pose sizes from the body (§2.3): the paper's 24 / 14 / 6 for height 30,
     # width 4, arm 10: MAX = 2 arm + width, rotation = arm + width, MIN = 1.5 width.
     # A value > 0 overrides the formula.
@@ -88,6 +100,9 @@ class PlanConfig:
     run_speed: float = 2.2
     max_speed_factor: float = 2.5   # warn when a path needs more than factor x speed
     idle_seconds: float = 2.0       # length of an in-place action with an open end
+    # PCAL heights are linear along each path: runs are split where the ground
+    # leaves that line by more than this x the character's height (draping)
+    drape_tolerance: float = 0.02
 
 
 @dataclass(frozen=True, slots=True)

@@ -179,6 +179,10 @@ class MotionError(PadlcError):
     """A clip database or a render request is unusable."""
 
 
+class DrawError(PadlcError):
+    """A picture cannot be written: a missing encoder, a failed ffmpeg."""
+
+
 class BatchError(PadlcError):
     """A batch cannot run at all (no scheduler, no output folder)."""
 

@@ -24,22 +24,26 @@ SUMMARY = "summary.json"
 
 
 class Progress:
-    """A progress bar on a terminal (tqdm), plain log lines otherwise."""
+    """A progress bar on a terminal (tqdm), plain log lines otherwise; nothing at
+    all when ``quiet`` (it still counts)."""
 
-    def __init__(self, total: int, stream: Any = None) -> None:
+    def __init__(self, total: int, stream: Any = None, quiet: bool = False) -> None:
         self.stream = stream or sys.stderr
         self.total = total
         self.done = 0
         self.failed = 0
+        self.quiet = quiet
         self.start = time.perf_counter()
         self.bar = None
-        if getattr(self.stream, "isatty", lambda: False)():
+        if not quiet and getattr(self.stream, "isatty", lambda: False)():
             from tqdm import tqdm
             self.bar = tqdm(total=total, file=self.stream, unit="story", dynamic_ncols=True)
 
     def __call__(self, r: JobResult) -> None:
         self.done += 1
         self.failed += r.status == "failed"
+        if self.quiet:
+            return
         if self.bar is not None:
             self.bar.set_postfix(failed=self.failed, refresh=False)
             self.bar.update(1)
@@ -73,7 +77,10 @@ def first_error(error: str | None) -> str:
     return lines[0] if lines else ""
 
 
-def summary_table(results: Sequence[JobResult]) -> str:
+def summary_table(results: Sequence[JobResult], warnings: bool = True) -> str:
+    """The closing table: the counts, then each failed story with its first error.
+    ``warnings``: the counts end with how many warnings the stories gave (False:
+    left out, as under ``-q``; ``summary.json`` has them either way)."""
     counts = {s: sum(r.status == s for r in results)
               for s in ("ok", "skipped", "failed", "interrupted")}
     head = (f"{len(results)} stories: {counts['ok']} done, {counts['skipped']} up to date, "
@@ -81,7 +88,7 @@ def summary_table(results: Sequence[JobResult]) -> str:
     if counts["interrupted"]:
         head += f", {counts['interrupted']} not run (interrupted)"
     warned = [r for r in results if r.warnings]
-    if warned:
+    if warned and warnings:
         n = sum(len(r.warnings) for r in warned)
         head += (f"; {n} warning{'s' if n != 1 else ''} in {len(warned)} "
                  f"stor{'ies' if len(warned) != 1 else 'y'} (see {SUMMARY})")

@@ -21,13 +21,18 @@ import io
 import subprocess
 import tempfile
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 
-from ..errors import PadlcError
+from ..errors import DrawError
 from .layout import Fit, Panel, animation_figure, fit_3d, legend, panel_size, sheet_layout
 from .prepare import Setup, Timeline
+
+if TYPE_CHECKING:
+    from matplotlib.transforms import BboxBase
+
+    from ..arrays import Pixels
 
 
 def gif_durations(n: int, seconds: float) -> list[int]:
@@ -37,6 +42,17 @@ def gif_durations(n: int, seconds: float) -> list[int]:
     return [int(max(d, 2)) * 10 for d in np.diff(edges)]
 
 
+class _AggCanvas(Protocol):
+    """What the animator uses of matplotlib's Agg canvas (its blitting methods are
+    not annotated in matplotlib)."""
+
+    def draw(self) -> None: ...
+    def copy_from_bbox(self, bbox: BboxBase) -> object: ...
+    def restore_region(self, region: object) -> None: ...
+    def buffer_rgba(self) -> memoryview: ...
+    def get_width_height(self, *, physical: bool = False) -> tuple[int, int]: ...
+
+
 class Animator:
     """Renders animation frames: the static picture (scene, paths, legend) is drawn
     once, and each frame blits the stick figures and the frame number over it."""
@@ -44,9 +60,7 @@ class Animator:
     def __init__(self, su: Setup, tl: Timeline) -> None:
         self.fig, self.panel, self.title = animation_figure(su)
         self.tl = tl
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-        self.canvas = cast(FigureCanvasAgg, self.fig.canvas)
+        self.canvas = cast(_AggCanvas, self.fig.canvas)       # animation_figure's: Agg
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(self.fig.bbox)
         self.moving = self.panel.artists() + [self.title]
@@ -55,7 +69,7 @@ class Animator:
     def __len__(self) -> int:
         return int(self.tl.frames.shape[1])
 
-    def rgba(self, k: int) -> np.ndarray:
+    def rgba(self, k: int) -> Pixels:
         """Frame ``k`` as ``(H, W, 4) uint8`` RGBA: a view of the canvas's own
         buffer, valid until the next call."""
         self.canvas.restore_region(self.background)
@@ -63,7 +77,7 @@ class Animator:
         self.title.set_text(self.tl.label(k))
         for a in self.moving:
             self.fig.draw_artist(a)
-        return np.asarray(self.canvas.buffer_rgba())
+        return np.asarray(self.canvas.buffer_rgba(), np.uint8)
 
     def image(self, k: int) -> Any:
         from PIL import Image
@@ -104,9 +118,9 @@ def ffmpeg_path() -> str | None:
     return str(FFMpegWriter.bin_path())
 
 
-def no_ffmpeg(out: str | Path) -> PadlcError:
+def no_ffmpeg(out: str | Path) -> DrawError:
     """The error for an .mp4 ``out`` without ffmpeg."""
-    return PadlcError.in_file(
+    return DrawError.in_file(
         str(out), None, "cannot write an mp4: mp4 needs ffmpeg, which was not found (on "
         "PATH, or as matplotlib's animation.ffmpeg_path); write .gif or .png instead",
         hint="install ffmpeg (e.g. apt-get install ffmpeg), or give out.gif")
@@ -115,7 +129,7 @@ def no_ffmpeg(out: str | Path) -> PadlcError:
 def write_mp4(su: Setup, tl: Timeline, seconds: float, ffmpeg: str,
                out: str | Path) -> bytes:
     """The frames of ``tl``, ``seconds`` apart, as H.264 in an MP4, encoded by
-    ``ffmpeg``; its failure is a :class:`PadlcError` about ``out``."""
+    ``ffmpeg``; its failure is a :class:`~padlc.errors.DrawError` about ``out``."""
     anim = Animator(su, tl)
     w, h = anim.size                                # even: see layout.even
     with tempfile.TemporaryDirectory(prefix="padlc-preview-") as tmp:
@@ -129,8 +143,8 @@ def write_mp4(su: Setup, tl: Timeline, seconds: float, ffmpeg: str,
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.PIPE)
         except OSError as e:
-            raise PadlcError.in_file(str(out), None,
-                                     f"cannot run ffmpeg ({ffmpeg}): {e.strerror or e}") from None
+            raise DrawError.in_file(str(out), None,
+                                    f"cannot run ffmpeg ({ffmpeg}): {e.strerror or e}") from None
         assert proc.stdin is not None
         try:
             for k in range(len(anim)):
@@ -149,7 +163,7 @@ def write_mp4(su: Setup, tl: Timeline, seconds: float, ffmpeg: str,
         if proc.returncode != 0 or not target.is_file():
             lines = err.decode("utf-8", "replace").strip().splitlines()
             tail = lines[-1] if lines else f"exit status {proc.returncode}"
-            raise PadlcError.in_file(str(out), None, f"ffmpeg could not write the mp4: {tail}")
+            raise DrawError.in_file(str(out), None, f"ffmpeg could not write the mp4: {tail}")
         return target.read_bytes()
 
 

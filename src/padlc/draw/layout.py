@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..arrays import Floats, Ints, Points2, Points3
 from ..scene.model import Circle, Rect, Scene
 from .prepare import Setup, StickFigure, limits
 from .style import draw_scene
@@ -52,7 +53,7 @@ CAMERA: Mapping[str, float] = MappingProxyType({"elev": 24.0, "azim": -58.0})
 _Z_PATH, _Z_FIGURE = 3.5, 7.0      # above the map's grid / outline, below nothing
 
 
-def _footprint_xy(fp: Rect | Circle) -> np.ndarray:
+def _footprint_xy(fp: Rect | Circle) -> Points2:
     if isinstance(fp, Rect):
         return fp.corners()
     a = np.linspace(0.0, 2 * math.pi, 48, endpoint=False)
@@ -125,8 +126,8 @@ class Panel:
 
     # static parts ---------------------------------------------------------
 
-    def _setup_2d(self, runs: Sequence[tuple[str, np.ndarray]], lo: np.ndarray,
-                  hi: np.ndarray, grid: Grid | None, scene: Scene | None,
+    def _setup_2d(self, runs: Sequence[tuple[str, Points3]], lo: Floats,
+                  hi: Floats, grid: Grid | None, scene: Scene | None,
                   style: Mapping[str, Any], small: bool) -> None:
         from matplotlib.patches import Rectangle
 
@@ -170,8 +171,8 @@ class Panel:
             ax.set_xlabel("x (scene units)")
             ax.set_ylabel("z (scene units)" if top else "y (scene units)")
 
-    def _setup_3d(self, runs: Sequence[tuple[str, np.ndarray]], lo: np.ndarray,
-                  hi: np.ndarray, scene: Scene | None, style: Mapping[str, Any],
+    def _setup_3d(self, runs: Sequence[tuple[str, Points3]], lo: Floats,
+                  hi: Floats, scene: Scene | None, style: Mapping[str, Any],
                   small: bool) -> None:
         import shapely
         from matplotlib.ticker import MaxNLocator
@@ -228,7 +229,7 @@ class Panel:
 
     # the figures ------------------------------------------------------------
 
-    def show(self, frames: Sequence[int] | np.ndarray) -> None:
+    def show(self, frames: Sequence[int] | Ints) -> None:
         """Pose each subject at its frame ``frames[i]``."""
         for i, s in enumerate(self.subjects):
             p = s.points[int(frames[i])]

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..arrays import Points2
 from ..fileio import write_bytes
 from ..scene.grid import Grid
 from .style import (
@@ -70,7 +71,7 @@ def subject_colours(plan: Plan, style: Mapping[str, Any] = STYLE) -> dict[str, s
 # ---------------------------------------------------------------------------
 # the paths
 
-def _point_along(poly: np.ndarray, frac: float) -> tuple[float, float]:
+def _point_along(poly: Points2, frac: float) -> tuple[float, float]:
     """The point at ``frac`` of the polyline's arc length."""
     if len(poly) == 1:
         return (float(poly[0, 0]), float(poly[0, 1]))

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..arrays import Floats, Ints, Points3, Positions
 from ..motion.skeleton import Motion, qrot, world_transforms
 from .style import subject_colour
 
@@ -38,11 +39,11 @@ class StickFigure:
     name: str
     colour: str
     fps: float
-    points: np.ndarray             # (F, P, 3) world: joints, then end sites
-    tours: tuple[np.ndarray, ...]  # point indices: one line drawing every bone
+    points: Positions              # (F, P, 3) world: joints, then end sites
+    tours: tuple[Ints, ...]        # point indices: one line drawing every bone
 
 
-def skeleton_points(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+def skeleton_points(motion: Motion) -> tuple[Positions, Ints]:
     """World positions of the joints and the BVH end sites, ``(F, J + E, 3)``, and the
     parent of each point ``(J + E,)`` (-1 for a root); end sites follow the joints."""
     skel = motion.skeleton
@@ -59,7 +60,7 @@ def skeleton_points(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([wp, tips], axis=1), np.array(parents, np.int64)
 
 
-def bone_tours(parents: np.ndarray) -> tuple[np.ndarray, ...]:
+def bone_tours(parents: Ints) -> tuple[Ints, ...]:
     """For each root, the point indices of a walk over its tree that goes down every
     bone and back up: one polyline draws the whole skeleton, without gaps."""
     n = len(parents)
@@ -110,7 +111,7 @@ def stick_figures(motions: Sequence[tuple[str, Motion]], doc: Document | None,
 
 
 def path_runs(doc: Document | None, style: Mapping[str, Any]
-              ) -> list[tuple[str, np.ndarray]]:
+              ) -> list[tuple[str, Points3]]:
     """Each subject's PCAL paths as contiguous polylines ``(k, 3)`` with its colour."""
     if doc is None:
         return []
@@ -138,9 +139,9 @@ def path_runs(doc: Document | None, style: Mapping[str, Any]
 class Timeline:
     """The frames an animation or a contact sheet shows, all subjects together."""
 
-    frames: np.ndarray             # (S, n) frame index of each subject at each output frame
-    labels: np.ndarray             # (n,) the frame number shown (at the highest fps)
-    times: np.ndarray              # (n,) seconds
+    frames: Ints                   # (S, n) frame index of each subject at each output frame
+    labels: Ints                   # (n,) the frame number shown (at the highest fps)
+    times: Floats                  # (n,) seconds
     last: int                      # the last frame number
     step: float                    # seconds between output frames (real time)
 
@@ -168,8 +169,8 @@ def timeline(figures: Sequence[StickFigure], count: int) -> Timeline:
 # ---------------------------------------------------------------------------
 # the limits
 
-def bounds(figures: Sequence[StickFigure], runs: Sequence[tuple[str, np.ndarray]]
-           ) -> tuple[np.ndarray, np.ndarray]:
+def bounds(figures: Sequence[StickFigure], runs: Sequence[tuple[str, Points3]]
+           ) -> tuple[Floats, Floats]:
     """``(3,)`` lowest and highest world coordinates of every figure at every
     frame and of every path."""
     lo = np.min([s.points.min(axis=(0, 1)) for s in figures], axis=0)
@@ -180,7 +181,7 @@ def bounds(figures: Sequence[StickFigure], runs: Sequence[tuple[str, np.ndarray]
     return lo, hi
 
 
-def limits(lo: np.ndarray, hi: np.ndarray, axes: Sequence[int], pad: float = 0.06,
+def limits(lo: Floats, hi: Floats, axes: Sequence[int], pad: float = 0.06,
            least: float = 0.2) -> list[tuple[float, float]]:
     """Padded (lo, hi) of the world axes ``axes``; each at least ``least`` of the widest."""
     span = max(float(hi[a] - lo[a]) for a in axes)
@@ -200,9 +201,9 @@ class Setup:
 
     view: str
     figures: list[StickFigure]
-    runs: list[tuple[str, np.ndarray]]
-    lo: np.ndarray
-    hi: np.ndarray
+    runs: list[tuple[str, Points3]]
+    lo: Floats                     # (3,)
+    hi: Floats                     # (3,)
     grid: Grid | None
     scene: Scene | None
     style: Mapping[str, Any]

@@ -10,7 +10,7 @@ Outputs, by the file's suffix (:data:`FORMATS`; :mod:`padlc.draw.encode`):
 
 - ``.gif``: an animation (at most ``max_frames`` frames, evenly subsampled);
 - ``.mp4``: the same frames as H.264 video, through ffmpeg (matplotlib's
-  ``animation.ffmpeg_path``); without ffmpeg a :class:`PadlcError` says so;
+  ``animation.ffmpeg_path``); without ffmpeg a :class:`~padlc.errors.DrawError` says so;
 - ``.png``: a contact sheet of ``sheet`` evenly spaced frames in a grid of
   small panels (:func:`padlc.draw.layout.sheet_layout`), each titled with its
   frame number.
@@ -120,8 +120,9 @@ def preview(motions: Sequence[tuple[str, Motion]], out: str | Path, *,
     a contact sheet of ``sheet`` frames.
 
     Raises :class:`ValueError` for another suffix, an unknown view or a bad
-    number (the CLI's usage errors), :class:`PadlcError` for an .mp4 without
-    ffmpeg or an output that cannot be written.
+    number (the CLI's usage errors), :class:`~padlc.errors.DrawError` for an .mp4
+    without ffmpeg or that ffmpeg fails to write, :class:`~padlc.errors.InputError`
+    for an output that cannot be written.
     """
     fmt = _format(out)
     _check(view, motions, fps, max_frames, sheet)

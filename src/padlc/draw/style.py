@@ -23,7 +23,9 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
+from ..arrays import Colours, Mask, Points2
 from ..scene.grid import Grid
 from ..scene.model import Circle, Rect, Scene
 
@@ -172,12 +174,12 @@ def grid_extent(grid: Grid) -> tuple[float, float, float, float]:
     return (grid.x0, grid.x0 + w * grid.cell, grid.z0, grid.z0 + h * grid.cell)
 
 
-def _rgb(colour: str) -> np.ndarray:
+def _rgb(colour: str) -> Colours:
     from matplotlib.colors import to_rgb
     return np.array(to_rgb(colour), np.float64)
 
 
-def grid_image(grid: Grid, style: Mapping[str, Any] = STYLE) -> np.ndarray:
+def grid_image(grid: Grid, style: Mapping[str, Any] = STYLE) -> Colours:
     """``(H, W, 3) float64`` RGB image of the grid, row 0 (lowest z) first."""
     img = np.empty(grid.shape + (3,), np.float64)
     img[...] = _rgb(style["free"])
@@ -186,7 +188,7 @@ def grid_image(grid: Grid, style: Mapping[str, Any] = STYLE) -> np.ndarray:
     return img
 
 
-def _mask_path(mask: np.ndarray, grid: Grid) -> Any:
+def _mask_path(mask: Mask, grid: Grid) -> Any:
     """A matplotlib Path outlining the True cells of ``mask`` (world units)."""
     import shapely
     from matplotlib.path import Path as MplPath
@@ -201,8 +203,8 @@ def _mask_path(mask: np.ndarray, grid: Grid) -> Any:
                                      grid.x0 + c1 * cell, grid.z0 + (r + 1) * cell))
     merged = shapely.union_all(boxes)
     polys = getattr(merged, "geoms", [merged])
-    verts: list[np.ndarray] = []
-    codes: list[np.ndarray] = []
+    verts: list[Points2] = []
+    codes: list[npt.NDArray[np.uint8]] = []       # matplotlib Path codes
     for poly in polys:
         poly = shapely.geometry.polygon.orient(poly, 1.0)   # holes wind the other way
         for ring in (poly.exterior, *poly.interiors):

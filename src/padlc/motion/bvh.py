@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Floats, Quats
 from ..errors import BvhError
 from .skeleton import POS_CHANNELS, ROT_CHANNELS, Motion, Skeleton, euler_to_quat, quat_to_euler
 
@@ -216,7 +217,7 @@ def _last_joint(stack: list[int]) -> int:
     raise AssertionError("End Site without a joint")
 
 
-def _to_motion(skel: Skeleton, data: np.ndarray, fps: float) -> Motion:
+def _to_motion(skel: Skeleton, data: Floats, fps: float) -> Motion:
     f, jn = data.shape[0], skel.size
     trans = np.broadcast_to(skel.offsets, (f, jn, 3)).copy()
     rot = np.zeros((f, jn, 4))
@@ -243,7 +244,7 @@ def read_bvh(path: str, max_frames: int = MAX_FRAMES) -> Motion:
 
 # writer ----------------------------------------------------------------------
 
-def _fmt_rows(values: np.ndarray) -> list[str]:
+def _fmt_rows(values: Floats) -> list[str]:
     v = np.round(values, 6) + 0.0        # +0.0 turns -0.0 into 0.0
     return [" ".join(f"{x:.6f}" for x in row) for row in v]
 
@@ -255,7 +256,7 @@ def dumps_bvh(motion: Motion) -> str:
     for j, p in enumerate(skel.parents):
         children.setdefault(int(p), []).append(j)
 
-    def fmt3(v: tuple[float, ...] | np.ndarray) -> str:
+    def fmt3(v: tuple[float, ...] | Floats) -> str:
         return " ".join(f"{x:.6f}" for x in np.round(np.asarray(v, np.float64), 6) + 0.0)
 
     # iterative, so that deep skeletons do not exhaust Python's recursion limit
@@ -306,7 +307,7 @@ def _frame_time(fps: float) -> str:
     return f"{1.0 / fps:.10g}"
 
 
-def _euler(q: np.ndarray, order: str) -> np.ndarray:
+def _euler(q: Quats, order: str) -> Floats:
     """Degrees per channel of ``order``; joints with fewer than three rotation
     channels get the three-axis angles of their axes (exact when the motion
     has no rotation about the missing axes, as a motion read from them has)."""

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..arrays import Bools, Floats, Points3, Positions
 from ..config import DEFAULT
 from .skeleton import Skeleton, forward_kinematics
 
@@ -31,11 +32,12 @@ _FOOT_WORDS = ("foot", "toe", "ankle")
 
 # skeleton helpers ---------------------------------------------------------------
 
-def rest_pose(skel: Skeleton) -> np.ndarray:
+def rest_pose(skel: Skeleton) -> Points3:
     """``(J, 3)`` world joint positions with every rotation the identity."""
     rot = np.zeros((1, skel.size, 4))
     rot[..., 0] = 1.0
-    return forward_kinematics(skel, skel.offsets[None].copy(), rot)[0]
+    pose: Points3 = forward_kinematics(skel, skel.offsets[None].copy(), rot)[0]
+    return pose
 
 
 def rest_height(skel: Skeleton) -> float:
@@ -77,8 +79,8 @@ def foot_joints(skel: Skeleton) -> tuple[int, ...]:
 
 # per-frame measures -----------------------------------------------------------------
 
-def foot_speeds(positions: np.ndarray, feet: Sequence[int], fps: float,
-                window_seconds: float = SPEED_WINDOW) -> np.ndarray:
+def foot_speeds(positions: Positions, feet: Sequence[int], fps: float,
+                window_seconds: float = SPEED_WINDOW) -> Floats:
     """``(F, K)`` horizontal speed (units/s) of each foot at each frame.
 
     The velocity is the derivative of a Savitzky-Golay fit (quadratic) over a
@@ -101,13 +103,14 @@ def foot_speeds(positions: np.ndarray, feet: Sequence[int], fps: float,
         half = max(int(round(window_seconds * fps / 2)), 1)
         window = min(2 * half + 1, f if f % 2 else f - 1)
         v = savgol_filter(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0, mode="interp")
-    return np.linalg.norm(v, axis=-1)
+    speed: Floats = np.linalg.norm(v, axis=-1)
+    return speed
 
 
-def contacts(positions: np.ndarray, feet: Sequence[int], fps: float, height: float,
+def contacts(positions: Positions, feet: Sequence[int], fps: float, height: float,
              *, height_tol: float = CONTACT_HEIGHT, speed_tol: float = CONTACT_SPEED,
              ground_window: float = GROUND_WINDOW, speed_window: float = SPEED_WINDOW
-             ) -> np.ndarray:
+             ) -> Bools:
     """``(F, K) bool``: where each foot of ``feet`` is planted.
 
     ``positions (F, J, 3)``; a foot is planted when it is less than
@@ -125,15 +128,16 @@ def contacts(positions: np.ndarray, feet: Sequence[int], fps: float, height: flo
     window = max(int(round(ground_window * fps)), 1)
     ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
     low = (y - ground[:, None]) < height_tol * height
-    return low & (foot_speeds(positions, feet, fps, speed_window) < speed_tol * height)
+    planted: Bools = low & (foot_speeds(positions, feet, fps, speed_window) < speed_tol * height)
+    return planted
 
 
-def contact_skate(speed: np.ndarray, contact: np.ndarray) -> float:
+def contact_skate(speed: Floats, contact: Bools) -> float:
     """Mean of ``speed (F, K)`` over the frames in ``contact (F, K)``; 0 without any."""
     return float(speed[contact].mean()) if contact.any() else 0.0
 
 
-def skate(positions: np.ndarray, feet: Sequence[int], fps: float, height: float) -> float:
+def skate(positions: Positions, feet: Sequence[int], fps: float, height: float) -> float:
     """Foot skate (units/s): the mean horizontal speed (:func:`foot_speeds`) of the
     feet over their contact frames (:func:`contacts`); 0 without contacts.
     ``positions (F, J, 3)``."""

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arrays import Floats, Ints, Points3, Positions, Quats
 from ..errors import BvhError, Diagnostic, MotionError, toml_error, warning
 from ..fileio import cache_dir, store_cache
 from .bvh import parse_bvh
@@ -49,7 +50,7 @@ class Clip:
     action: str
     source: str                  # file (and frame range)
     motion: Motion               # normalised
-    pos: np.ndarray              # (F, J, 3) world joint positions of the normalised motion
+    pos: Positions               # (F, J, 3) world joint positions of the normalised motion
     speed: float                 # mean horizontal root speed, units/s
 
     @property
@@ -78,7 +79,7 @@ class ClipDatabase:
                 return b
         return None
 
-    def indices(self, action: str) -> np.ndarray:
+    def indices(self, action: str) -> Ints:
         return np.array([i for i, c in enumerate(self.clips) if c.action == action], np.int64)
 
     @property
@@ -106,7 +107,7 @@ def lateral_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
     return sorted(set(out))
 
 
-def _depths(skel: Skeleton) -> np.ndarray:
+def _depths(skel: Skeleton) -> Ints:
     d = np.zeros(skel.size, np.int64)
     for j in range(skel.size):
         p = int(skel.parents[j])
@@ -127,7 +128,7 @@ def hip_pair(skel: Skeleton) -> tuple[int, int] | None:
     return min(good, key=lambda p: (d[p[0]], p))
 
 
-def rest_positions(skel: Skeleton) -> np.ndarray:
+def rest_positions(skel: Skeleton) -> Points3:
     """(J, 3) joint positions of the rest pose (offsets only)."""
     pos = np.zeros((skel.size, 3))
     for j in range(skel.size):
@@ -148,7 +149,7 @@ def standing_height(skel: Skeleton) -> float:
     return float(allp[:, 1].max() - allp[:, 1].min())
 
 
-def facing(skel: Skeleton, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+def facing(skel: Skeleton, pos: Positions, rot: Quats) -> Floats:
     """(F,) body heading: forward = lateral x up, lateral = left hip - right hip.
 
     Falls back to the root's local +Z when the skeleton has no side pair.
@@ -160,12 +161,13 @@ def facing(skel: Skeleton, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
     lat = pos[:, pair[0]] - pos[:, pair[1]]
     # forward = lateral x up = (-lat_z * 1, 0, lat_x) ... with up = +Y: cross(l, y) = (-l_z, 0, l_x)
     fx, fz = -lat[:, 2], lat[:, 0]
-    return np.arctan2(fx, fz)
+    yaw: Floats = np.arctan2(fx, fz)
+    return yaw
 
 
 # normalising ---------------------------------------------------------------------
 
-def _blend_in_frames(pos: np.ndarray) -> int:
+def _blend_in_frames(pos: Positions) -> int:
     """Leading frames to drop: a T-pose and its blend (joint speed far above normal)."""
     if len(pos) < 8:
         return 0
@@ -178,7 +180,7 @@ def _blend_in_frames(pos: np.ndarray) -> int:
     return k + 1 if k else 0
 
 
-def normalise(m: Motion) -> tuple[Motion, np.ndarray]:
+def normalise(m: Motion) -> tuple[Motion, Positions]:
     """Root to the origin facing +Z at frame 0, lowest point on the ground."""
     pos = m.positions()
     head = facing(m.skeleton, pos[:1], m.rot[:1])[0]
@@ -201,7 +203,7 @@ def normalise(m: Motion) -> tuple[Motion, np.ndarray]:
 # loading ---------------------------------------------------------------------------
 
 def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
-                 cache: bool) -> tuple[Motion, np.ndarray]:
+                 cache: bool) -> tuple[Motion, Positions]:
     key = hashlib.sha256(data + repr((CACHE_VERSION, rng)).encode()).hexdigest()
     folder = cache_dir() if cache else None
     path = folder / "clips" / f"{key}.npz" if folder is not None else None
@@ -212,8 +214,9 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
             skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
                             tuple(tuple(str(c) for c in row.split()) if row else ()
                                   for row in z["channels"]),
-                            tuple(None if not np.isfinite(e).all() else (float(e[0]), float(e[1]), float(e[2]))
-                                  for e in z["ends"]))  # type: ignore[misc]
+                            tuple(None if not np.isfinite(e).all()
+                                  else (float(e[0]), float(e[1]), float(e[2]))
+                                  for e in z["ends"]))
             return Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"]
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
             pass                         # a damaged cache entry: rebuild it
@@ -237,7 +240,7 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
     return m, pos
 
 
-def _store(path: Path, m: Motion, pos: np.ndarray) -> None:
+def _store(path: Path, m: Motion, pos: Positions) -> None:
     import io
 
     s = m.skeleton
@@ -304,7 +307,7 @@ def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] |
     if index.is_file():
         return _index_entries(folder, index)
     files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
-    out = []
+    out: list[tuple[Path, str, str, tuple[int, int] | None]] = []
     for p in files:
         rel = p.relative_to(folder)
         action = rel.parts[0] if len(rel.parts) > 1 else p.stem
@@ -360,7 +363,7 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
     return ClipDatabase(str(folder), skel, fps, tuple(clips), aliases, tuple(warns))
 
 
-def standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
+def standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
     """(trans (J, 3), rot (J, 4)) of a standing frame (see :func:`_standing_pose`);
     computed once per database, returned as fresh copies."""
     t, r = _standing_pose(db)
@@ -368,7 +371,7 @@ def standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=8)
-def _standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
+def _standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
     """(trans (J, 3), rot (J, 4)) of a standing frame.
 
     An ``idle``/``stand`` clip's first frame when there is one; otherwise, among
@@ -380,8 +383,8 @@ def _standing_pose(db: ClipDatabase) -> tuple[np.ndarray, np.ndarray]:
         if act is not None:
             c = db.clips[int(db.indices(act)[0])]
             return c.motion.trans[0].copy(), c.motion.rot[0].copy()
-    rel: list[np.ndarray] = []
-    speed: list[np.ndarray] = []
+    rel: list[Positions] = []
+    speed: list[Floats] = []
     where: list[tuple[int, int]] = []
     for i, c in enumerate(db.clips):
         if c.frames < 3:

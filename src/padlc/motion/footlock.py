@@ -15,16 +15,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
-from .skeleton import Motion, heading, qconj, qmul, qrot, world_transforms
+from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 
-def world(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+def world(motion: Motion) -> tuple[Quats, Positions]:
     return world_transforms(motion.skeleton, motion.trans, motion.rot)
 
 
-def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _between(a: Points3, b: Points3) -> Quats:
     """Shortest-arc quaternions turning directions a (n, 3) onto b (n, 3)."""
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
     b = b / np.linalg.norm(b, axis=1, keepdims=True)
@@ -37,7 +38,8 @@ def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         weak = np.linalg.norm(axis, axis=1) < 1e-6
         axis[weak] = np.cross(a[bad][weak], np.array([0.0, 0.0, 1.0]))
         q[bad] = np.concatenate([np.zeros((int(bad.sum()), 1)), axis], axis=1)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+    unit: Quats = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return unit
 
 
 def ankles(motion: Motion) -> list[int]:
@@ -56,8 +58,9 @@ def ankles(motion: Motion) -> list[int]:
     return out
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    runs, start = [], None
+def _runs(mask: Bools) -> list[tuple[int, int]]:
+    runs: list[tuple[int, int]] = []
+    start: int | None = None
     for i, m in enumerate(mask):
         if m and start is None:
             start = i
@@ -137,7 +140,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 
-def _below(skel, j: int, a: int) -> bool:
+def _below(skel: Skeleton, j: int, a: int) -> bool:
     p = int(skel.parents[j])
     while p >= 0:
         if p == a:
@@ -146,12 +149,12 @@ def _below(skel, j: int, a: int) -> bool:
     return False
 
 
-def _wrap(a: float | np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+def _wrap(a: float | Floats) -> Floats:
+    return (np.asarray(a, np.float64) + np.pi) % (2 * np.pi) - np.pi
 
 
-def _solve_leg(skel, rot: np.ndarray, wq: np.ndarray, wp: np.ndarray, idx: np.ndarray,
-               h: int, k: int, a: int, t: np.ndarray, yaw: np.ndarray) -> None:
+def _solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
+               h: int, k: int, a: int, t: Points3, yaw: Floats) -> None:
     H, K, A = wp[:, h], wp[:, k], wp[:, a]
     l1 = np.linalg.norm(K - H, axis=1)
     l2 = np.linalg.norm(A - K, axis=1)
@@ -173,7 +176,6 @@ def _solve_leg(skel, rot: np.ndarray, wq: np.ndarray, wp: np.ndarray, idx: np.nd
     parent_w = wq[:, hip_parent] if hip_parent >= 0 else np.tile([1.0, 0, 0, 0], (len(idx), 1))
     thigh_w = qmul(q1, wq[:, h])
     shin_w = qmul(q2, qmul(q1, wq[:, k]))
-    from .skeleton import qyaw
     foot_w = qmul(qyaw(yaw), wq[:, a])                # the planted foot keeps its heading
     rot[idx, h] = qmul(qconj(parent_w), thigh_w)
     rot[idx, k] = qmul(qconj(thigh_w), shin_w)

@@ -27,19 +27,20 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..arrays import Bools, Floats, Ints, Positions
 from ..errors import Diagnostic, warning
 from .database import ClipDatabase, facing
 from .skeleton import qrot, qyaw
 
 
-def _aligned(pos: np.ndarray, anchor: int, frames: np.ndarray, head: float) -> np.ndarray:
+def _aligned(pos: Positions, anchor: int, frames: Ints, head: float) -> Positions:
     """Frames ``frames`` of ``pos (F, J, 3)`` in the frame of frame ``anchor``:
     root x, z at 0 and heading along +Z."""
     w = pos[frames] - np.array([pos[anchor, 0, 0], 0.0, pos[anchor, 0, 2]])
     return qrot(qyaw(-head)[None, None], w)
 
 
-def windows(db: ClipDatabase, k: int) -> tuple[np.ndarray, np.ndarray]:
+def windows(db: ClipDatabase, k: int) -> tuple[Positions, Positions]:
     """(start windows, end windows), each ``(N, k, J, 3)``; end windows run
     backwards from the last frame, as Eq. 5 pairs them."""
     starts, ends = [], []
@@ -60,7 +61,7 @@ def windows(db: ClipDatabase, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cost_matrix(db: ClipDatabase, k: int = 10, method: str = "paper",
-                block: int = 4) -> np.ndarray:
+                block: int = 4) -> Floats:
     """``(N, N)``: cost of going from clip i (rows) into clip j (columns)."""
     ws, we = windows(db, k)
     n = len(db.clips)
@@ -87,7 +88,7 @@ def cost_matrix(db: ClipDatabase, k: int = 10, method: str = "paper",
     raise ValueError(f"unknown transition cost '{method}'")
 
 
-def _kovar(a: np.ndarray, b: np.ndarray, block: int) -> np.ndarray:
+def _kovar(a: Positions, b: Positions, block: int) -> Floats:
     """Kovar, Gleicher & Pighin's frame distance: min over theta, x0, z0 of
     sum ||p - T p'||^2, T a rotation about y then a ground translation (uniform
     weights)."""
@@ -129,13 +130,13 @@ def _kovar(a: np.ndarray, b: np.ndarray, block: int) -> np.ndarray:
 @dataclass(frozen=True, slots=True, eq=False)
 class MotionGraph:
     db: ClipDatabase
-    cost: np.ndarray                   # (N, N) transition costs
-    edges: np.ndarray                  # (N, N) bool, within one action, pruned
-    alive: np.ndarray                  # (N,) bool: in its action's largest SCC
+    cost: Floats                       # (N, N) transition costs
+    edges: Bools                       # (N, N) bool, within one action, pruned
+    alive: Bools                       # (N,) bool: in its action's largest SCC
     thresholds: tuple[tuple[str, float], ...]
     warnings: tuple[Diagnostic, ...]
 
-    def successors(self, i: int) -> np.ndarray:
+    def successors(self, i: int) -> Ints:
         return np.nonzero(self.edges[i])[0]
 
 

@@ -34,17 +34,20 @@ import math
 
 import numpy as np
 
+from ..arrays import Bools, Floats, Points2, Positions, Quats
 from .segments import Segment, continues
 from .skeleton import qmul, qyaw
 
 
-def turn_xz(a: np.ndarray | float, xz: np.ndarray) -> np.ndarray:
+def turn_xz(a: Floats | float, xz: Points2) -> Points2:
     """Turn (x, z) vectors by yaw ``a`` (the same turn as :func:`qyaw`)."""
     c, s = np.cos(a), np.sin(a)
-    return np.stack([xz[..., 0] * c + xz[..., 1] * s, -xz[..., 0] * s + xz[..., 1] * c], -1)
+    out: Points2 = np.stack([xz[..., 0] * c + xz[..., 1] * s, -xz[..., 0] * s + xz[..., 1] * c],
+                            -1)
+    return out
 
 
-def smooth(x: np.ndarray, n: int) -> np.ndarray:
+def smooth(x: Floats, n: int) -> Floats:
     """Moving average of ``x (N, ...)`` over ``n`` samples.  The ends are padded by
     point reflection (2 x[0] - x[k]), which keeps a steady trend: a trajectory
     moving at constant speed is its own average, with no lag at the ends."""
@@ -56,15 +59,16 @@ def smooth(x: np.ndarray, n: int) -> np.ndarray:
     c = np.concatenate([np.zeros_like(c[:1]), c])
     half = n // 2
     idx = np.arange(len(x)) + n
-    return (c[idx + half + 1] - c[idx - half]) / (2 * half + 1)
+    out: Floats = (c[idx + half + 1] - c[idx - half]) / (2 * half + 1)
+    return out
 
 
-def _wrap(a: np.ndarray | float) -> np.ndarray:
+def _wrap(a: Floats | float) -> Floats:
     """Angles in [-pi, pi)."""
     return (np.asarray(a, dtype=np.float64) + math.pi) % (2 * math.pi) - math.pi
 
 
-def path_heading(xz: np.ndarray, s: np.ndarray, r: float) -> np.ndarray:
+def path_heading(xz: Points2, s: Floats, r: float) -> Floats:
     """``(n,)`` heading (radians, unwrapped) of the polyline ``xz (m, 2)`` at arc
     lengths ``s (n,)``: the mean of its legs' directions over ``[s - r, s + r]``.
 
@@ -86,15 +90,17 @@ def path_heading(xz: np.ndarray, s: np.ndarray, r: float) -> np.ndarray:
     cum = np.concatenate([[0.0], np.cumsum(length)])
     area = np.concatenate([[0.0], np.cumsum(theta * length)])
 
-    def integral(x: np.ndarray) -> np.ndarray:
-        return (np.interp(x, cum, area) + np.minimum(x, 0.0) * first
-                + np.maximum(x - cum[-1], 0.0) * last)
+    def integral(x: Floats) -> Floats:
+        out: Floats = (np.interp(x, cum, area) + np.minimum(x, 0.0) * first
+                       + np.maximum(x - cum[-1], 0.0) * last)
+        return out
 
     r = max(float(r), 1e-6)
-    return (integral(s + r) - integral(s - r)) / (2 * r)
+    mean: Floats = (integral(s + r) - integral(s - r)) / (2 * r)
+    return mean
 
 
-def _rate_pass(x: np.ndarray, rate: float, backward: bool) -> np.ndarray:
+def _rate_pass(x: Floats, rate: float, backward: bool) -> Floats:
     out = x.copy()
     idx = range(len(x) - 2, -1, -1) if backward else range(1, len(x))
     step = 1 if backward else -1
@@ -104,7 +110,7 @@ def _rate_pass(x: np.ndarray, rate: float, backward: bool) -> np.ndarray:
     return out
 
 
-def limit_rate(x: np.ndarray, rate: float) -> np.ndarray:
+def limit_rate(x: Floats, rate: float) -> Floats:
     """``x (n,)`` held to changes of at most ``rate`` per sample, centred in time.
 
     A forward and a backward rate-limited pass are averaged (the result changes
@@ -122,12 +128,12 @@ def limit_rate(x: np.ndarray, rate: float) -> np.ndarray:
     return x
 
 
-def chains(segs: list[Segment]) -> list[tuple[np.ndarray, float] | None]:
+def chains(segs: list[Segment]) -> list[tuple[Points2, float] | None]:
     """For each moving segment, the x, z polyline of its chain (the consecutive
     moving segments, each starting on the frame after the one before and where
     it ended) and the arc length at which the segment starts on it; None for
     the others."""
-    out: list[tuple[np.ndarray, float] | None] = [None] * len(segs)
+    out: list[tuple[Points2, float] | None] = [None] * len(segs)
     i = 0
     while i < len(segs):
         if not segs[i].moving:
@@ -148,8 +154,8 @@ def chains(segs: list[Segment]) -> list[tuple[np.ndarray, float] | None]:
     return out
 
 
-def turn_smoothly(trans: np.ndarray, rot: np.ndarray, head: np.ndarray, pivot: np.ndarray,
-                  steer: np.ndarray, seams: list[int], cuts: list[int], rate: float,
+def turn_smoothly(trans: Positions, rot: Quats, head: Floats, pivot: Points2,
+                  steer: Bools, seams: list[int], cuts: list[int], rate: float,
                   window: int) -> None:
     """Hold the timeline's heading to ``rate`` radians per frame (in place).
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..arrays import Floats, Matrices, Points3, Quats
 from .database import INDEX_NAME, Clip, ClipDatabase, normalise
 from .skeleton import Motion, Skeleton
 
@@ -68,11 +69,13 @@ def build_skeleton(height: float = 30.0, p: Proportions | None = None) -> Skelet
     joints: list[tuple[str, int, tuple[float, float, float], tuple[str, ...],
                        tuple[float, float, float] | None]] = []
 
+    def scaled(v: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (v[0] * H, v[1] * H, v[2] * H)
+
     def add(name: str, parent: int, off: tuple[float, float, float],
             end: tuple[float, float, float] | None = None, root: bool = False) -> int:
-        joints.append((name, parent, tuple(v * H for v in off),  # type: ignore[arg-type]
-                       ROOT_CH if root else ROT_CH,
-                       None if end is None else tuple(v * H for v in end)))  # type: ignore[arg-type]
+        joints.append((name, parent, scaled(off), ROOT_CH if root else ROT_CH,
+                       None if end is None else scaled(end)))
         return len(joints) - 1
 
     hips = add("Hips", -1, (0.0, p.hip, 0.0), root=True)
@@ -98,34 +101,43 @@ def build_skeleton(height: float = 30.0, p: Proportions | None = None) -> Skelet
 
 # rotation helpers ----------------------------------------------------------------
 
-def _rx(a: np.ndarray) -> np.ndarray:
-    return Rotation.from_euler("x", np.asarray(a, np.float64).reshape(-1, 1)).as_matrix()
+def _about(axis: str, a: Floats) -> Matrices:
+    """``(F, 3, 3)`` rotations by the angles ``a (F,)`` about ``axis``."""
+    m: Matrices = Rotation.from_euler(axis, np.asarray(a, np.float64).reshape(-1, 1)).as_matrix()
+    return m
 
 
-def _ry(a: np.ndarray) -> np.ndarray:
-    return Rotation.from_euler("y", np.asarray(a, np.float64).reshape(-1, 1)).as_matrix()
+def _rx(a: Floats) -> Matrices:
+    return _about("x", a)
 
 
-def _rz(a: np.ndarray) -> np.ndarray:
-    return Rotation.from_euler("z", np.asarray(a, np.float64).reshape(-1, 1)).as_matrix()
+def _ry(a: Floats) -> Matrices:
+    return _about("y", a)
 
 
-def _quat(m: np.ndarray) -> np.ndarray:
+def _rz(a: Floats) -> Matrices:
+    return _about("z", a)
+
+
+def _quat(m: Matrices) -> Quats:
     xyzw = Rotation.from_matrix(m).as_quat()
     q = xyzw[:, [3, 0, 1, 2]]
-    return q * np.where(q[:, :1] < 0, -1.0, 1.0)        # a fixed hemisphere: w >= 0
+    out: Quats = q * np.where(q[:, :1] < 0, -1.0, 1.0)        # a fixed hemisphere: w >= 0
+    return out
 
 
-def _norm(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+def _norm(v: Points3) -> Points3:
+    out: Points3 = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return out
 
 
-def _frame(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _frame(x: Points3, y: Points3) -> Matrices:
     """Rotation matrices whose columns are x, y, x cross y (x, y orthonormal)."""
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
+    m: Matrices = np.stack([x, y, np.cross(x, y)], axis=-1)
+    return m
 
 
-def _smoothstep(u: np.ndarray) -> np.ndarray:
+def _smoothstep(u: Floats) -> Floats:
     u = np.clip(u, 0.0, 1.0)
     return u * u * (3 - 2 * u)
 
@@ -136,19 +148,19 @@ def _smoothstep(u: np.ndarray) -> np.ndarray:
 class _Pose:
     """World-space drive of one clip: the pelvis and the feet; arms and spine angles."""
 
-    root: np.ndarray            # (F, 3) pelvis position
-    yaw: np.ndarray             # (F,) pelvis heading
-    pitch: np.ndarray           # (F,) pelvis forward lean
-    roll: np.ndarray            # (F,) pelvis side tilt
-    feet: dict[str, np.ndarray]          # side -> (F, 3) ankle targets
-    foot_pitch: dict[str, np.ndarray]    # side -> (F,) toe down angle
-    foot_yaw: dict[str, np.ndarray]      # side -> (F,) heading of each foot
-    arm_swing: dict[str, np.ndarray]     # side -> (F,) shoulder forward angle
-    arm_down: dict[str, np.ndarray]      # side -> (F,) angle from T-pose down
-    elbow: dict[str, np.ndarray]         # side -> (F,) elbow bend
-    spine_twist: np.ndarray     # (F,) yaw of the chest against the pelvis
-    spine_bend: np.ndarray      # (F,) forward bend of the chest
-    head_nod: np.ndarray        # (F,)
+    root: Points3               # (F, 3) pelvis position
+    yaw: Floats                 # (F,) pelvis heading
+    pitch: Floats               # (F,) pelvis forward lean
+    roll: Floats                # (F,) pelvis side tilt
+    feet: dict[str, Points3]         # side -> (F, 3) ankle targets
+    foot_pitch: dict[str, Floats]    # side -> (F,) toe down angle
+    foot_yaw: dict[str, Floats]      # side -> (F,) heading of each foot
+    arm_swing: dict[str, Floats]     # side -> (F,) shoulder forward angle
+    arm_down: dict[str, Floats]      # side -> (F,) angle from T-pose down
+    elbow: dict[str, Floats]         # side -> (F,) elbow bend
+    spine_twist: Floats         # (F,) yaw of the chest against the pelvis
+    spine_bend: Floats          # (F,) forward bend of the chest
+    head_nod: Floats            # (F,)
 
 
 def _reachable(skel: Skeleton, pose: _Pose) -> None:
@@ -202,7 +214,7 @@ def _solve(skel: Skeleton, pose: _Pose, fps: float) -> Motion:
     return Motion(skel, fps, trans, rot)
 
 
-def _leg(skel: Skeleton, pose: _Pose, side: str, hips_w: np.ndarray, rot: np.ndarray,
+def _leg(skel: Skeleton, pose: _Pose, side: str, hips_w: Matrices, rot: Quats,
          ix: dict[str, int]) -> None:
     up, leg, foot = ix[f"{side}UpLeg"], ix[f"{side}Leg"], ix[f"{side}Foot"]
     l1 = float(np.linalg.norm(skel.offsets[leg]))
@@ -251,7 +263,7 @@ WALK = Gait(0.8, 1.9, 0.62, 0.06, 0.012, 0.04, 0.35, 0.25)
 RUN = Gait(2.2, 2.9, 0.34, 0.12, 0.025, 0.16, 0.8, 1.35, True)
 
 
-def _still(n: int, value: float = 0.0) -> np.ndarray:
+def _still(n: int, value: float = 0.0) -> Floats:
     return np.full(n, value, np.float64)
 
 

@@ -40,16 +40,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Floats, Ints, Points2, Positions, Quats
 from ..config import RenderConfig
 from ..errors import Diagnostic, MotionError, warning
 from .database import ClipDatabase, facing, standing_pose
 from .graph import MotionGraph
 from .heading import path_heading, smooth, turn_xz
 from .segments import Segment
-from .skeleton import forward_kinematics, qmul, qslerp, qyaw
+from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
 
 
-def _ease(n: int) -> np.ndarray:
+def _ease(n: int) -> Floats:
     """Blend weights 1 -> 0 over n frames (Kovar's 2p^3 - 3p^2 + 1)."""
     p = (np.arange(n) + 1) / (n + 1)
     return 2 * p ** 3 - 3 * p ** 2 + 1
@@ -59,11 +60,11 @@ def _ease(n: int) -> np.ndarray:
 class Piece:
     """One segment's synthesised frames and what the timeline needs to know."""
 
-    trans: np.ndarray           # (n, J, 3)
-    rot: np.ndarray             # (n, J, 4)
-    head: np.ndarray            # (n,) the heading the frames were given
+    trans: Positions            # (n, J, 3)
+    rot: Quats                  # (n, J, 4)
+    head: Floats                # (n,) the heading the frames were given
     last_clip: int | None
-    pivot: np.ndarray           # (n, 2) the point the body turns about (on the path)
+    pivot: Points2              # (n, 2) the point the body turns about (on the path)
     steer: bool                 # the heading follows the path (False: in place)
     joins: list[int]            # frames of the piece (offsets) that start a new source
     tempo: float = 1.0          # how much faster than their own pace the clips play
@@ -73,11 +74,11 @@ class Piece:
 class _Source:
     """A joined clip sequence at the clips' frame rate."""
 
-    trans: np.ndarray           # (N, J, 3)
-    rot: np.ndarray             # (N, J, 4)
-    head: np.ndarray            # (N,) smoothed facing
-    path: np.ndarray            # (N, 2) smoothed root xz
-    dist: np.ndarray            # (N,) arc length of `path`
+    trans: Positions            # (N, J, 3)
+    rot: Quats                  # (N, J, 4)
+    head: Floats                # (N,) smoothed facing
+    path: Points2               # (N, 2) smoothed root xz
+    dist: Floats                # (N,) arc length of `path`
     last_clip: int
     starts: tuple[int, ...] = ()    # source frames where clips 2, 3, ... begin
 
@@ -104,7 +105,7 @@ class Synthesiser:
         return float(facing(self.db.skeleton, pos, r[None])[0])
 
     def piece(self, seg: Segment, who: str, prev: int | None, heading: float, height: float,
-              chain: tuple[np.ndarray, float] | None) -> Piece:
+              chain: tuple[Points2, float] | None) -> Piece:
         """``seg``'s frames for the subject ``who`` (``height`` tall): walked if it
         moves (with walk clips if its action has none), else played in place
         (standing if its action has no clips) facing ``heading``.  ``prev``: the
@@ -127,12 +128,12 @@ class Synthesiser:
         return self.moving(seg, action, prev, height, chain)
 
     # clips ------------------------------------------------------------------
-    def _clip(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _clip(self, i: int) -> tuple[Positions, Quats, Floats]:
         c = self.db.clips[i]
         return c.motion.trans * self.scale, c.motion.rot, facing(self.db.skeleton,
                                                                  c.pos, c.motion.rot)
 
-    def _candidates(self, action: str) -> np.ndarray:
+    def _candidates(self, action: str) -> Ints:
         idx = self.db.indices(action)
         alive = idx[self.graph.alive[idx]]
         return alive if len(alive) else idx
@@ -154,9 +155,9 @@ class Synthesiser:
 
     def _join(self, clips: list[int]) -> _Source:
         """Join clips end to start, aligned, with blended junctions."""
-        ts: list[np.ndarray] = []
-        rs: list[np.ndarray] = []
-        hs: list[np.ndarray] = []
+        ts: list[Positions] = []
+        rs: list[Quats] = []
+        hs: list[Floats] = []
         nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
         for k, i in enumerate(clips):
             t, r, h = self._clip(i)
@@ -176,7 +177,7 @@ class Synthesiser:
                 # blend the joints (and root height) from the previous pose
                 n = min(nb, len(t))
                 w = _ease(n)
-                d = qmul(pr[-1], _conj(r[0]))             # (J, 4) offsets at the seam
+                d = qmul(pr[-1], qconj(r[0]))             # (J, 4) offsets at the seam
                 dy = pt[-1, 0, 1] - t[0, 0, 1]
                 ident = np.zeros_like(d)
                 ident[:, 0] = 1.0
@@ -200,7 +201,7 @@ class Synthesiser:
 
     # sampling ----------------------------------------------------------------------
     @staticmethod
-    def _sample(src: _Source, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _sample(src: _Source, tau: Floats) -> tuple[Positions, Quats, Floats, Points2]:
         n = len(src.rot)
         tau = np.clip(tau, 0, n - 1)
         a = np.floor(tau).astype(np.int64)
@@ -214,7 +215,7 @@ class Synthesiser:
 
     # segments ------------------------------------------------------------------------
     def moving(self, seg: Segment, action: str, prev: int | None, height: float,
-               chain: tuple[np.ndarray, float] | None = None) -> Piece:
+               chain: tuple[Points2, float] | None = None) -> Piece:
         """Walk ``seg`` with clips of ``action``.  ``chain``: the x, z polyline of
         the chain of statements ``seg`` belongs to and the arc length at which
         ``seg`` starts on it (default: its own polyline), for the heading."""
@@ -346,18 +347,14 @@ class Synthesiser:
         return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate)
 
 
-def _conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def blend_seam(trans: np.ndarray, rot: np.ndarray, t0: int, n: int) -> None:
+def blend_seam(trans: Positions, rot: Quats, t0: int, n: int) -> None:
     """Decay the pose difference between frame ``t0 - 1`` and the new frames from
     ``t0`` on, over ``n`` frames (in place)."""
     if t0 <= 0 or t0 >= len(rot):
         return
     n = min(n, len(rot) - t0)
     w = _ease(n)
-    d = qmul(rot[t0 - 1], _conj(rot[t0]))
+    d = qmul(rot[t0 - 1], qconj(rot[t0]))
     ident = np.zeros_like(d)
     ident[:, 0] = 1.0
     dy = trans[t0 - 1, 0, 1] - trans[t0, 0, 1]

@@ -6,7 +6,7 @@ import json
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..config import RenderConfig
 from ..errors import Diagnostic, MotionError
@@ -16,6 +16,9 @@ from .database import ClipDatabase, load_database
 from .graph import MotionGraph, build_graph
 from .skeleton import Motion
 from .synth import render_subject
+
+if TYPE_CHECKING:
+    from .stats import QualityReport
 
 
 def output_paths(doc: Document, output: str | None, pcal_path: str) -> dict[str, Path]:
@@ -69,7 +72,7 @@ def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
     if not doc.subjects:
         raise MotionError("the PCAL document has no subjects to render")
     check_length(doc, source)
-    out = []
+    out: list[tuple[str, Motion]] = []
     warns: list[Diagnostic] = list(db.warnings) + list(graph.warnings)
     for s in doc.subjects:
         m, w = render_subject(db, graph, doc, s.id, config)
@@ -89,6 +92,6 @@ def write_outputs(results: list[tuple[str, Motion]], paths: dict[str, Path]) -> 
     return written
 
 
-def report_json(reports: Sequence[Any]) -> str:
-    return json.dumps({"subjects": [r.to_dict() for r in reports]},  # type: ignore[attr-defined]
+def report_json(reports: Sequence[QualityReport]) -> str:
+    return json.dumps({"subjects": [r.to_dict() for r in reports]},
                       indent=2, ensure_ascii=False, allow_nan=False) + "\n"

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Floats, Points3
 from ..pcal import Path
 
 
@@ -33,8 +34,8 @@ class Segment:
     action: str
     start_frame: int
     end_frame: int              # inclusive
-    points: np.ndarray          # (k + 1, 3) path knots
-    knots: np.ndarray           # (k + 1,) frames at which the knots are reached
+    points: Points3             # (k + 1, 3) path knots
+    knots: Floats               # (k + 1,) frames at which the knots are reached
     repeat: int                 # the "repeat" parameter of its first path (default 1)
     paths: tuple[Path, ...] = ()
 

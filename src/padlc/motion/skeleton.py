@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..arrays import Floats, Ints, Points3, Positions, Quats
+
 ROT_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 POS_CHANNELS = ("Xposition", "Yposition", "Zposition")
 
@@ -27,8 +29,8 @@ POS_CHANNELS = ("Xposition", "Yposition", "Zposition")
 @dataclass(frozen=True, slots=True, eq=False)
 class Skeleton:
     names: tuple[str, ...]
-    parents: np.ndarray
-    offsets: np.ndarray
+    parents: Ints              # (J,) -1 for the root
+    offsets: Positions         # (J, 3)
     channels: tuple[tuple[str, ...], ...]
     end_sites: tuple[tuple[float, float, float] | None, ...]
 
@@ -49,10 +51,11 @@ class Skeleton:
                 and np.allclose(self.offsets, other.offsets, atol=tol))
 
     def scaled(self, factor: float) -> Skeleton:
-        ends = tuple(None if e is None else tuple(float(v) * factor for v in e)
+        ends = tuple(None if e is None else (float(e[0]) * factor, float(e[1]) * factor,
+                                        float(e[2]) * factor)
                      for e in self.end_sites)
         return Skeleton(self.names, self.parents.copy(), self.offsets * factor, self.channels,
-                        ends)  # type: ignore[arg-type]
+                        ends)
 
     def euler_order(self, j: int) -> str:
         """scipy's intrinsic order string of joint j's rotation channels ('' if none)."""
@@ -63,19 +66,19 @@ class Skeleton:
 class Motion:
     skeleton: Skeleton
     fps: float
-    trans: np.ndarray       # (F, J, 3)
-    rot: np.ndarray         # (F, J, 4) w, x, y, z
+    trans: Positions        # (F, J, 3)
+    rot: Quats              # (F, J, 4) w, x, y, z
 
     @property
     def frames(self) -> int:
         return int(self.rot.shape[0])
 
     @property
-    def root(self) -> np.ndarray:
+    def root(self) -> Positions:
         """(F, 3) root positions."""
         return self.trans[:, 0]
 
-    def positions(self) -> np.ndarray:
+    def positions(self) -> Positions:
         return forward_kinematics(self.skeleton, self.trans, self.rot)
 
     def slice(self, a: int, b: int) -> Motion:
@@ -84,35 +87,39 @@ class Motion:
 
 # quaternions (w, x, y, z) ---------------------------------------------------------
 
-def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def qmul(a: Quats, b: Quats) -> Quats:
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    out: Quats = np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                           aw * bx + ax * bw + ay * bz - az * by,
+                           aw * by - ax * bz + ay * bw + az * bx,
+                           aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    return out
 
 
-def qconj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+def qconj(q: Quats) -> Quats:
+    out: Quats = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return out
 
 
-def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+def qrot(q: Quats, v: Points3) -> Points3:
     """Rotate vectors ``v (..., 3)`` by quaternions ``q (..., 4)``."""
     w = q[..., :1]
     u = q[..., 1:]
     t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    out: Points3 = v + w * t + np.cross(u, t)
+    return out
 
 
-def qyaw(angle: np.ndarray | float) -> np.ndarray:
+def qyaw(angle: Floats | float) -> Quats:
     """Quaternions of rotations by ``angle`` radians about +Y."""
     a = np.asarray(angle, dtype=np.float64) / 2
     z = np.zeros_like(a)
-    return np.stack([np.cos(a), z, np.sin(a), z], axis=-1)
+    q: Quats = np.stack([np.cos(a), z, np.sin(a), z], axis=-1)
+    return q
 
 
-def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+def qslerp(a: Quats, b: Quats, t: Floats | float) -> Quats:
     """Spherical interpolation, shortest arc; ``t`` broadcasts against ``a[..., 0]``."""
     t = np.asarray(t, dtype=np.float64)
     dot = np.sum(a * b, axis=-1)
@@ -125,31 +132,33 @@ def qslerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
     wb = np.where(small, t, np.sin(t * theta) / safe)
     out = wa[..., None] * a + wb[..., None] * b
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    unit: Quats = out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return unit
 
 
-def heading(q: np.ndarray) -> np.ndarray:
+def heading(q: Quats) -> Floats:
     """Yaw (radians about +Y) of the local +Z axis rotated by ``q``."""
     z = qrot(q, np.array([0.0, 0.0, 1.0]))
-    return np.arctan2(z[..., 0], z[..., 2])
+    yaw: Floats = np.arctan2(z[..., 0], z[..., 2])
+    return yaw
 
 
-def euler_to_quat(angles_deg: np.ndarray, order: str) -> np.ndarray:
+def euler_to_quat(angles_deg: Floats, order: str) -> Quats:
     """``(n, k)`` degrees in channel order -> ``(n, 4)`` (w, x, y, z)."""
-    xyzw = Rotation.from_euler(order.upper(), angles_deg, degrees=True).as_quat()
+    xyzw: Quats = Rotation.from_euler(order.upper(), angles_deg, degrees=True).as_quat()
     return xyzw[:, [3, 0, 1, 2]]
 
 
-def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:
+def quat_to_euler(q: Quats, order: str) -> Floats:
     """``(n, 4)`` (w, x, y, z) -> ``(n, len(order))`` degrees in channel order."""
     r = Rotation.from_quat(q[:, [1, 2, 3, 0]])
     if len(order) == 3:
-        return np.asarray(r.as_euler(order.upper(), degrees=True))
+        return np.asarray(r.as_euler(order.upper(), degrees=True), np.float64)
     raise ValueError(f"cannot write rotation channels '{order}': need three axes")
 
 
-def world_transforms(skel: Skeleton, trans: np.ndarray, rot: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def world_transforms(skel: Skeleton, trans: Positions, rot: Quats
+                     ) -> tuple[Quats, Positions]:
     """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of every joint."""
     f, j = rot.shape[:2]
     wq = np.empty((f, j, 4))
@@ -165,6 +174,6 @@ def world_transforms(skel: Skeleton, trans: np.ndarray, rot: np.ndarray
     return wq, wp
 
 
-def forward_kinematics(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np.ndarray:
+def forward_kinematics(skel: Skeleton, trans: Positions, rot: Quats) -> Positions:
     """World joint positions ``(F, J, 3)``."""
     return world_transforms(skel, trans, rot)[1]

@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import Bools, Floats, Points2
 from ..config import DEFAULT, MeasureConfig
 from ..errors import MotionError
 from ..pcal import Document, Subject
@@ -65,7 +66,7 @@ from .contacts import (
     foot_joints,
     foot_speeds,
 )
-from .report_table import format_report as format_report  # re-exported: the CLI prints it
+from .report_table import format_report as format_report  # re-exported, beside measure
 from .segments import cuts as story_cuts
 from .segments import segments_of
 from .skeleton import Motion
@@ -143,7 +144,7 @@ def _num(x: float) -> float | None:
 
 # geometry ------------------------------------------------------------------------
 
-def _polyline_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _polyline_distance(points: Points2, a: Points2, b: Points2) -> Floats:
     """``(n,)`` distance of ``points (n, 2)`` from the nearest segment ``a[m] -> b[m]``
     (``a, b: (m, 2)``; zero-length segments are points)."""
     ab = b - a                                               # (m, 2)
@@ -152,10 +153,11 @@ def _polyline_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     t = np.sum(ap * ab[None], axis=-1) / np.where(len2 > 0, len2, 1.0)
     t = np.clip(np.where(len2 > 0, t, 0.0), 0.0, 1.0)        # (n, m)
     d = ap - t[..., None] * ab[None]
-    return np.linalg.norm(d, axis=-1).min(axis=1)
+    dist: Floats = np.linalg.norm(d, axis=-1).min(axis=1)
+    return dist
 
 
-def _blocked_frames(grid: Grid, xz: np.ndarray, radius: float) -> np.ndarray:
+def _blocked_frames(grid: Grid, xz: Points2, radius: float) -> Bools:
     """``(n,) bool``: where a disc of ``radius`` at ``xz (n, 2)`` overlaps the
     interior of a blocked cell.  Cells outside the grid are not blocked."""
     n = xz.shape[0]
@@ -179,12 +181,13 @@ def _blocked_frames(grid: Grid, xz: np.ndarray, radius: float) -> np.ndarray:
     dx = np.maximum(np.maximum(x_lo - px, px - (x_lo + c)), 0.0)
     dz = np.maximum(np.maximum(z_lo - pz, pz - (z_lo + c)), 0.0)
     overlap = dx * dx + dz * dz < radius * radius
-    return np.any(blocked & overlap, axis=1)
+    hit: Bools = np.any(blocked & overlap, axis=1)
+    return hit
 
 
 # the measures --------------------------------------------------------------------
 
-def _seam(steps: np.ndarray, marks: Sequence[int], window: int) -> tuple[float, int]:
+def _seam(steps: Floats, marks: Sequence[int], window: int) -> tuple[float, int]:
     """The largest of ``steps (F - 1,)`` within ``window`` steps of the transitions
     ``marks``, and the frame that step lands on (-1: no transition)."""
     n = steps.shape[0] + 1
@@ -198,7 +201,7 @@ def _seam(steps: np.ndarray, marks: Sequence[int], window: int) -> tuple[float, 
     return val, at
 
 
-def _pop(jumps: np.ndarray, s0: int, s1: int) -> tuple[float, int]:
+def _pop(jumps: Floats, s0: int, s1: int) -> tuple[float, int]:
     """The largest of ``jumps (F - 1,)`` landing on frames ``s0..s1``, and its frame."""
     lo, hi = max(s0 - 1, 0), min(s1, jumps.shape[0])
     if hi <= lo:
@@ -207,7 +210,7 @@ def _pop(jumps: np.ndarray, s0: int, s1: int) -> tuple[float, int]:
     return float(jumps[k]), k + 1
 
 
-def _arrival_error(dist: np.ndarray, end_frame: int, tol: float) -> int:
+def _arrival_error(dist: Floats, end_frame: int, tol: float) -> int:
     """Frames after ``end_frame`` until the root first comes within ``tol`` of the
     end point (``dist (F,)``): 0 when it is there at ``end_frame``, and
     ``F - end_frame`` when it never gets there."""

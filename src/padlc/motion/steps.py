@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..arrays import Floats, Positions
 from ..config import DEFAULT
 from .database import standing_height
 from .skeleton import Motion
@@ -24,15 +25,16 @@ from .skeleton import Motion
 SEAM_FRAMES = DEFAULT.measure.seam_frames
 
 
-def frame_steps(positions: np.ndarray) -> np.ndarray:
+def frame_steps(positions: Positions) -> Floats:
     """``(F - 1,)``: the largest 3-D joint displacement of each step (units)."""
     positions = np.asarray(positions, dtype=np.float64)
     if positions.shape[0] < 2 or positions.shape[1] == 0:
         return np.zeros(max(positions.shape[0] - 1, 0))
-    return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
+    steps: Floats = np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
+    return steps
 
 
-def joint_jumps(positions: np.ndarray, cuts: Sequence[int] = ()) -> np.ndarray:
+def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     """``(F - 1,)``: the largest 3-D joint displacement of each step beyond what the
     root's travel explains (units).
 
@@ -58,10 +60,11 @@ def joint_jumps(positions: np.ndarray, cuts: Sequence[int] = ()) -> np.ndarray:
     for k in cuts:
         if 0 <= k < f - 1:
             travel[k, [0, 2]] = d[k, 0, [0, 2]]
-    return np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
+    jumps: Floats = np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
+    return jumps
 
 
-def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarray:
+def _resample(positions: Positions, fps_from: float, fps_to: float) -> Positions:
     """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
     f = positions.shape[0]
     if f < 2 or abs(fps_from - fps_to) <= 1e-9 * fps_to:
@@ -70,10 +73,11 @@ def _resample(positions: np.ndarray, fps_from: float, fps_to: float) -> np.ndarr
     t = np.arange(int(math.floor(duration * fps_to + 1e-9)) + 1) * (fps_from / fps_to)
     i = np.minimum(np.floor(t).astype(np.int64), f - 2)
     w = (t - i)[:, None, None]
-    return (1.0 - w) * positions[i] + w * positions[i + 1]
+    out: Positions = (1.0 - w) * positions[i] + w * positions[i + 1]
+    return out
 
 
-def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> Floats:
     """Frame steps (units) of the clips ``reference``, each scaled from its
     its standing height (End Sites included, as the renderer scales) to ``height``
     and resampled to ``fps``; concatenated.
@@ -84,14 +88,14 @@ def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> np.nda
     return clip_measures(reference, height, fps)[0]
 
 
-def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> np.ndarray:
+def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> Floats:
     """:func:`joint_jumps` of the clips ``reference``, scaled and resampled as
     :func:`clip_steps` does; concatenated."""
     return clip_measures(reference, height, fps)[1]
 
 
 def clip_measures(reference: Sequence[Motion], height: float, fps: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   ) -> tuple[Floats, Floats]:
     """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip)."""
     steps, jumps = [np.zeros(0)], [np.zeros(0)]
     for clip in reference:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import Bools, Floats, Points2, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from ..errors import Diagnostic, warning
 from ..pcal import Document
@@ -121,12 +122,12 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks), synth.warnings
 
 
-def _gap_starts(filled: np.ndarray) -> list[int]:
+def _gap_starts(filled: Bools) -> list[int]:
     return [int(i) for i in range(1, len(filled)) if filled[i - 1] != filled[i]]
 
 
-def _fill_gaps(synth: Synthesiser, trans: np.ndarray, rot: np.ndarray, filled: np.ndarray,
-               segs: list[Segment], head: np.ndarray, pivot: np.ndarray) -> None:
+def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
+               segs: list[Segment], head: Floats, pivot: Points2) -> None:
     """Frames without a statement stand where the subject is (the end of the
     segment before, else the start of the one after), facing the way it was
     given there; ``head`` and ``pivot`` are filled in for them."""

@@ -388,7 +388,7 @@ class _Checker:
         stmts = [i for i in items if isinstance(i, s.Statement)]
         # Declarations first: they apply to the whole story wherever they stand.
         for d in decls:
-            self.declaration(d)  # type: ignore[arg-type]
+            self.declaration(d)
         if len(stmts) > self.config.limits.max_statements:
             self.err(stmts[self.config.limits.max_statements].span,
                      f"the story has {len(stmts)} statements, more than the limit of "

@@ -47,7 +47,7 @@ def _int(v: Any, where: str) -> int:
         raise _Bad(where, "must be a whole number")
     if abs(v) > 10 ** 15:
         raise _Bad(where, "is too large")
-    return v
+    return int(v)
 
 
 def _str(v: Any, where: str) -> str:

@@ -4,7 +4,7 @@ The planner records them in the document's ``options`` entry; whoever reads
 the document (``render --report``, ``stats``, ``preview``) applies them to
 its :class:`~padlc.config.Config` so that it rebuilds the grid the story was
 planned on, not one with the defaults.  Always written: the options a user
-sets on the command line (``cell``, ``up``, ``terrain``, ``connectivity``,
+sets on the command line (``cell``, ``up``, ``terrain``, ``footprints``, ``connectivity``,
 ``candidates``, ``max_detour``, ``spread``, ``correction``); every other
 scene or plan number only when it differs from its default (a library user's
 ``Config``).  ``terrain`` is repeated, one glob per entry; an empty string
@@ -29,9 +29,10 @@ _FIELDS: dict[str, tuple[str, str]] = {
     "terrain": ("scene", "terrain_patterns"),
     **{f.name: ("plan", f.name) for f in fields(PlanConfig) if f.name != "max_cells"},
 }
-ALWAYS = ("cell", "up", "terrain", "connectivity", "candidates", "max_detour", "spread",
-          "correction")
+ALWAYS = ("cell", "up", "terrain", "footprints", "connectivity", "candidates", "max_detour",
+          "spread", "correction")
 _WORDS: dict[str, tuple[str, ...]] = {"up": ("y", "z"), "correction": ("clearance", "paper"),
+                                      "footprints": ("surface", "hull"),
                                       "simplify": ("true", "false")}
 KEYS: tuple[str, ...] = ALWAYS + tuple(k for k in _FIELDS if k not in ALWAYS)
 

@@ -85,7 +85,13 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
     tall = max(story.characters, key=lambda c: c.body.height, default=None)
     margin = auto_margin(config, tall.body.height if tall else None)
     try:
-        return build_grid(scene, config, _absolute_points(story), margin)
+        seeds = _seeds(story, scene)
+        focus = None
+        if seeds:
+            xs, zs = [s[0] for s in seeds], [s[2] for s in seeds]
+            focus = (min(xs), min(zs), max(xs), max(zs))
+        return build_grid(scene, config, _absolute_points(story), margin, seeds,
+                          tall.body.height if tall else None, focus)
     except PlanError as exc:
         if tall is None or any(o.kind == "terrain" for o in scene.objects):
             raise
@@ -94,6 +100,36 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
         raise PlanError.at(tall.span, d.message, f"the scene gets a border of {margin:,.0f} units "
                            f"for '{tall.name}' (height {tall.body.height:,.0f}) to move in; "
                            "use a larger cell size (--cell)") from None
+
+
+def _seeds(story: Story, scene: Scene) -> list[tuple[float, float, float]]:
+    """Where the walkable-surface model starts walking from: the story's absolute
+    positions (at their height) and, around each object the story names, the
+    ground at the object's base (its footprint's corners pushed out by a little,
+    its lowest point's height)."""
+    out: list[tuple[float, float, float]] = []
+    names: set[str] = set()
+    for a in story.actions:
+        for p in (a.initial, a.target):
+            if isinstance(p, Absolute):
+                out.append(p.point)
+            elif isinstance(p, RelativeTo):
+                names.add(p.object)
+        if a.object:
+            names.add(a.object)
+    for o in scene.objects:
+        if o.name not in names or o.kind != "obstacle":
+            continue
+        fp = o.footprint
+        cx, cz = fp.center
+        pts = fp.corners() if hasattr(fp, "corners") else np.array(
+            [(cx + fp.radius * dx, cz + fp.radius * dz) for dx, dz in
+             ((1, 0), (0, 1), (-1, 0), (0, -1))])
+        for x, z in pts:
+            dx, dz = x - cx, z - cz
+            k = 1.0 + 1.0 / max(math.hypot(dx, dz), 1e-9)
+            out.append((cx + dx * k * 1.05, o.y_min, cz + dz * k * 1.05))
+    return out
 
 
 class _Planner:
@@ -507,15 +543,24 @@ class _Planner:
     def _paths(self, sp: StatementPlan, sid: int) -> list[pcal.Path]:
         a = sp.action
         params = _params(a)
-        pts = [self._point3(p) for p in sp.polyline]
-        if len(pts) == 1:
-            return [pcal.Path(sid, pts[0], pts[0], sp.start_frame, sp.end_frame, a.action,
-                              params)]
+        poly = sp.polyline
+        if len(poly) == 1:
+            pt = self._point3(poly[0])
+            return [pcal.Path(sid, pt, pt, sp.start_frame, sp.end_frame, a.action, params)]
         try:
-            frames = spread_frames(sp.polyline, sp.start_frame, sp.end_frame)
+            frames = spread_frames(poly, sp.start_frame, sp.end_frame)
         except FrameError as exc:
             self.diags.append(error(str(exc), a.time_span, "give the statement more frames"))
             return []
+        tol = self.config.plan.drape_tolerance * self.story.character(sp.subject).body.height
+        draped = drape(self.grid, poly, tol)
+        if len(draped) > len(poly):
+            try:                        # the runs follow the ground when the frames allow
+                frames = spread_frames(draped, sp.start_frame, sp.end_frame)
+                poly = draped
+            except FrameError:
+                pass
+        pts = [self._point3(p) for p in poly]
         return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
                 for k, (f0, f1) in enumerate(frames)]
 
@@ -560,6 +605,53 @@ def formation_offset(a: Action, name: str, spacing: float,
         if norm > 0:
             dx, dz = -vz / norm, vx / norm
     return (side * dx, side * dz)
+
+
+def drape(g: Grid, poly: Points2, tol: float) -> Points2:
+    """``poly`` with points added where the ground along a straight run leaves the
+    straight line between its ends' ground heights by more than ``tol`` (a valley
+    crossed, a hill climbed), so that PCAL's linear heights follow the ground:
+    each run is split at its worst cell centre until none is off by more."""
+    from .correct import segment_cells
+
+    h, w = g.shape
+
+    def ground(p: Floats) -> float:
+        r, c = g.to_cell(float(p[0]), float(p[1]))
+        return float(g.ground[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
+
+    out = [poly[0]]
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        stack = [(a, b)]
+        pieces: list[Floats] = []
+        while stack:
+            p, q = stack.pop()
+            rows, cols = segment_cells(g, p, q)
+            ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            rows, cols = rows[ok], cols[ok]
+            if len(rows) < 3:
+                pieces.append(q)
+                continue
+            centres = g.cells_to_world(np.stack([rows, cols], axis=1))
+            d = q - p
+            L2 = float(d @ d)
+            t = np.clip(((centres - p) @ d) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(rows))
+            line = ground(p) + t * (ground(q) - ground(p))
+            off = np.abs(g.ground[rows, cols] - line)
+            # split only a cell or more inside the run: a point by an end would
+            # split the same run again and again
+            L = math.sqrt(L2)
+            inner = (t * L >= g.cell) & ((1.0 - t) * L >= g.cell)
+            off = np.where(inner, off, 0.0)
+            k = int(np.argmax(off))
+            if off[k] <= tol:
+                pieces.append(q)
+                continue
+            m = p + t[k] * d                    # on the run: the xz path is unchanged
+            stack.append((m, q))
+            stack.append((p, m))
+        out.extend(pieces)
+    return np.array(out, np.float64)
 
 
 def _line_clearance(g: Grid, poly: Points2) -> float:

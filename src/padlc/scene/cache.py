@@ -33,7 +33,7 @@ from ..config import Config
 from ..fileio import cache_dir, store_cache
 from .model import Circle, Rect, SceneObject
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2      # 2: every mesh object keeps its triangles (the surface model)
 _SOURCES = ("load.py", "model.py", "cache.py")
 
 
@@ -91,5 +91,6 @@ def store(path: Path, nodes: tuple[str, ...], objects: list[SceneObject]) -> Non
               for i, o in enumerate(objects) if o.triangles is not None}
     meta = {"nodes": list(nodes), "objects": [_encode(o) for o in objects]}
     buf = io.BytesIO()
-    np.savez(buf, meta=np.array(json.dumps(meta)), **arrays)
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(buf, **arrays)  # type: ignore[arg-type]   # numpy's stub types savez's kwargs as bool
     store_cache(path, buf.getvalue())

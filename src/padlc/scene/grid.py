@@ -23,6 +23,7 @@ inside the circle, as the paper says.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,10 +183,39 @@ def auto_margin(config: Config, height: float | None = None) -> float:
     return pc.very_far * h + h
 
 
+def _largest(scene: Scene) -> str:
+    """Which object makes the scene so large, in words ("" for an empty scene)."""
+    best, size = None, 0.0
+    for o in scene.objects:
+        b = Scene(scene.name, (o,)).bounds()
+        s = max(b[2] - b[0], b[3] - b[1])
+        if s > size:
+            best, size = o, s
+    if best is None:
+        return ""
+    b = Scene(scene.name, (best,)).bounds()
+    return (f"; the largest object, '{best.name}' ({best.origin}), spans "
+            f"{b[2] - b[0]:,.0f} x {b[3] - b[1]:,.0f} units")
+
+
 def build_grid(scene: Scene, config: Config = DEFAULT,
-               extra_points: Points2 | None = None, margin: float | None = None) -> Grid:
+               extra_points: Points2 | None = None, margin: float | None = None,
+               seeds: Sequence[tuple[float, float, float]] = (),
+               headroom: float | None = None,
+               focus: tuple[float, float, float, float] | None = None) -> Grid:
     """Rasterise ``scene`` (Algorithm 1).  ``extra_points (n, 2)`` (x, z) must lie
-    in the grid too (absolute positions of the story)."""
+    in the grid too (absolute positions of the story).
+
+    Mesh objects (those with triangles) go through the walkable-surface model
+    (:mod:`padlc.scene.surface`) when ``config.scene.footprints`` is "surface":
+    ``seeds`` are the story's places ``(x, y, z)`` the walk starts from and
+    ``headroom`` the tallest character's height.  Objects without triangles (a
+    TOML box or cylinder) block their footprints, as in the paper.
+
+    ``focus`` (x_min, z_min, x_max, z_max): the part of the scene the story uses.
+    A scene more than ``config.plan.focus_ratio`` times that region's area (a 2 km
+    ground plane under a small town) gets a grid over the region only, padded by
+    ``focus_pad`` times its larger side (and the ``margin``)."""
     from scipy import ndimage
 
     pc = config.plan
@@ -200,24 +230,53 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
         else:
             xs0, zs0, xs1, zs1 = pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()
     margin = 0.0 if terrain else (margin if margin is not None else auto_margin(config))
+    if focus is not None and pc.focus_ratio > 0:
+        f0, g0, f1, g1 = focus
+        pad = pc.focus_pad * max(f1 - f0, g1 - g0) + (margin if margin else auto_margin(config))
+        fx0, fz0, fx1, fz1 = f0 - pad, g0 - pad, f1 + pad, g1 + pad
+        if (xs1 - xs0) * (zs1 - zs0) > pc.focus_ratio * (fx1 - fx0) * (fz1 - fz0):
+            xs0, zs0 = max(xs0, fx0), max(zs0, fz0)
+            xs1, zs1 = min(xs1, fx1), min(zs1, fz1)
+            margin = 0.0
     fw = (xs1 - xs0 + 2 * margin) / cell + 2
     fh = (zs1 - zs0 + 2 * margin) / cell + 2
     if not (math.isfinite(fw) and math.isfinite(fh)) or fw * fh > 1e15:   # beyond int maths
         raise PlanError.in_file(scene.name, None, "the scene needs a grid of more than "
-                                f"{pc.max_cells:,} cells", "use a larger cell size (--cell)")
+                                f"{pc.max_cells:,} cells" + _largest(scene),
+                                "use a larger cell size (--cell)")
     x0 = math.floor((xs0 - margin) / cell) * cell
     z0 = math.floor((zs0 - margin) / cell) * cell
     w = max(math.ceil((xs1 + margin - x0) / cell), 1)
     h = max(math.ceil((zs1 + margin - z0) / cell), 1)
     if w * h > pc.max_cells:
         raise PlanError.in_file(scene.name, None, f"the scene needs a grid of {w} x {h} = "
-                                f"{w * h:,} cells, more than the limit of {pc.max_cells:,}",
-                                "use a larger cell size (--cell)")
+                                f"{w * h:,} cells, more than the limit of {pc.max_cells:,}"
+                                + _largest(scene), "use a larger cell size (--cell)")
     shape = (h, w)
     blocked = np.zeros(shape, bool)
     owner = np.full(shape, -1, np.int16)
     ground = np.zeros(shape, np.float64)
-    if terrain:
+    meshes = [(i, o) for i, o in enumerate(scene.objects) if o.triangles is not None]
+    # the surface model is for mesh obstacles; a scene of described boxes and
+    # cylinders on a terrain keeps the paper's rasterisation
+    surface = (config.scene.footprints == "surface" and bool(seeds)
+               and any(o.kind == "obstacle" for _, o in meshes))
+    if surface:
+        tall = headroom if headroom is not None else 0.0
+        tris: list[Floats] = [np.asarray(o.triangles, np.float64) for _, o in meshes]
+        owners = [np.full(len(t), i, np.int16) for t, (i, _) in zip(tris, meshes, strict=True)]
+        if not terrain:             # nothing to stand on: a plane at the scene's foot
+            y = min(o.y_min for _, o in meshes)
+            X0, Z0, X1, Z1 = x0 - cell, z0 - cell, x0 + (w + 1) * cell, z0 + (h + 1) * cell
+            tris.append(np.array([[[X0, y, Z0], [X0, y, Z1], [X1, y, Z1]],
+                                  [[X0, y, Z0], [X1, y, Z1], [X1, y, Z0]]], np.float64))
+            owners.append(np.full(2, -1, np.int16))
+        from .surface import walkable
+        blocked, level, owner = walkable(
+            np.concatenate(tris), np.concatenate(owners), x0, z0, cell, shape,
+            config.scene.max_slope, config.scene.step_ratio * tall, tall, seeds)
+        ground[...] = level
+    elif terrain:
         covered = np.zeros(shape, bool)
         for o in terrain:
             if o.triangles is not None:
@@ -225,7 +284,7 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
         blocked |= ~covered
         owner[~covered] = -2
     for i, o in enumerate(scene.objects):
-        if o.kind != "obstacle":
+        if o.kind != "obstacle" or (surface and o.triangles is not None):
             continue
         fp = o.footprint
         if isinstance(fp, Rect):

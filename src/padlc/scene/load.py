@@ -111,7 +111,7 @@ def _object(name: str, kind: Kind, mesh: Any, yaw: float, origin: str) -> SceneO
                                  f"finite or beyond {MAX_COORD:g}")
     fp = footprint_of(v, yaw)
     front, left = axes_from_yaw(yaw)
-    tris = np.asarray(mesh.triangles, dtype=np.float64) if kind == "terrain" else None
+    tris = np.asarray(mesh.triangles, dtype=np.float64)       # terrain, and the surface model
     return SceneObject(name, kind, fp, float(v[:, 1].min()), float(v[:, 1].max()),
                        front, left, origin, tris)
 
@@ -272,7 +272,8 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             r, h = spec.number("radius", None, True), spec.number("height", None, True)
             mesh = trimesh.creation.cylinder(radius=r, height=h, sections=64)
             # trimesh's cylinder runs along +Z around the origin: stand it up on its base
-            mesh.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+            mesh.apply_transform(trimesh.transformations.rotation_matrix(  # type: ignore[no-untyped-call]
+            -math.pi / 2, [1, 0, 0]))
             mesh.apply_translation([0, h / 2, 0])
         else:
             file = path.parent / spec.string("file")
@@ -281,12 +282,18 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             except Exception as exc:
                 raise SceneError.in_file(display, line, f"object '{name}': cannot load mesh "
                                          f"'{file}': {exc}") from None
-        T = trimesh.transformations.rotation_matrix(yaw, [0, 1, 0])
+        T = trimesh.transformations.rotation_matrix(  # type: ignore[no-untyped-call]
+            yaw, [0, 1, 0])
         T[:3, :3] = T[:3, :3] @ np.diag(scale)
         T[:3, 3] = pos
         mesh = mesh.copy()
         mesh.apply_transform(T)
         obj = _object(name, kind, mesh, yaw, spec.where)
+        if shape != "mesh" and kind == "obstacle":
+            # a described box or cylinder blocks its footprint (the paper's rule);
+            # only a mesh's triangles go through the walkable-surface model
+            obj = SceneObject(obj.name, obj.kind, obj.footprint, obj.y_min, obj.y_max,
+                              obj.front, obj.left, obj.origin, None)
         if shape == "cylinder":   # exact circle, not the 64-gon's bounding circle
             obj = _replace_fp(obj, Circle((pos[0], pos[2]), r * max(scale[0], scale[2])))
         if front != "+z":
@@ -488,7 +495,8 @@ class _Placed:
     @property
     def triangles(self) -> np.ndarray:
         """``(m, 3, 3)`` the corners of each face."""
-        return self.vertices[self.faces]
+        out: np.ndarray = self.vertices[self.faces]
+        return out
 
 
 def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
@@ -497,7 +505,8 @@ def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
     opts = config.scene
     up = np.eye(4)
     if opts.up == "z":      # Z-up source: (x, y, z) -> (x, z, -y)
-        up = trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0])
+        up = trimesh.transformations.rotation_matrix(  # type: ignore[no-untyped-call]
+            -math.pi / 2, [1, 0, 0])
     items = []
     for node in scene.graph.nodes_geometry:
         T, gname = scene.graph[node]

@@ -1,0 +1,282 @@
+"""Where a character can walk, from the triangles themselves: a height field of
+walkable spans per cell, as Recast (the navigation-mesh builder behind Unity,
+Unreal and Godot) builds one, on padlc's grid.
+
+For each cell, from every triangle of the scene's meshes:
+
+- a **span** is an upward-facing triangle (its normal, by its winding, within
+  ``max_slope`` degrees of +Y) over the cell's centre, at the triangle's height
+  there: a floor, the ground, a table top, a roof, a balcony;
+- a span is **standable** when no geometry occupies the character's body above
+  it: nothing from ``step`` above it (a kerb, a stair step is climbed) up to
+  ``headroom`` (the tallest character's height).  Geometry is every triangle over
+  the cell's centre (a table top above the floor, a low ceiling) and every steep
+  triangle (walls, the sides of furniture) whose footprint on the ground touches
+  the cell, with that triangle's whole height range (conservative for a sloping
+  wall);
+- the **level** of each cell is found by walking: from the story's own places
+  (``seeds``: its absolute positions, the bases of the objects it names) to each
+  neighbour's standable span within reach of the current one: a step, or what a
+  walkable slope rises over a cell (``cell x tan(max_slope)``), whichever is more
+  (a rise with faces steeper than ``max_slope`` is a wall, blocked above).  A cell the walk
+  never reaches is blocked: walls, furniture, the inside of a hill, a table top,
+  the far side of a ledge.
+
+So a room's shell (floor, walls and ceiling in one mesh) is walkable inside and
+its doors are openings; a lamp or a shelf above head height does not block, a
+table does; on a balcony or a bridge deck the level is the one connected to the
+story's places (the ground under a bridge when the story walks on the ground).
+A ramp or stairs are walked where each cell's rise is at most ``step``.
+
+Written by hand in numba: trimesh's ray queries need rtree/embree and cast one
+ray per cell and per level, and no library builds per-cell walkable spans from a
+triangle soup; this scans each triangle's bounding window twice (count, fill).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+
+from ..arrays import CellValues, Mask
+
+_EPS = 1e-9
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _window(a, b, c, origin, cell, n):  # pragma: no cover
+    """The range of cell indices whose centres may lie within [min(a,b,c), max(a,b,c)]."""
+    lo = max(int(math.floor((min(a, b, c) - origin) / cell - 0.5)) + 1, 0)
+    hi = min(int(math.floor((max(a, b, c) - origin) / cell - 0.5)) + 1, n)
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan(tris, x0, z0, cell, h, w, cos_slope, fill, hit_start, hit_y, hit_up, hit_owner,
+          wall_start, wall_lo, wall_hi, wall_owner, owner_of, hit_count, wall_count
+          ):  # pragma: no cover
+    """Count (``fill`` False) or record (True) every triangle's hits over cell centres
+    (height, upward or not) and every steep triangle's cells (its height range).
+
+    Counts go to ``hit_count``/``wall_count`` (H*W,); records to the CSR arrays
+    ``hit_*``/``wall_*`` from ``hit_start``/``wall_start`` (running cursors)."""
+    for i in range(tris.shape[0]):
+        xa, ya, za = tris[i, 0, 0], tris[i, 0, 1], tris[i, 0, 2]
+        xb, yb, zb = tris[i, 1, 0], tris[i, 1, 1], tris[i, 1, 2]
+        xc, yc, zc = tris[i, 2, 0], tris[i, 2, 1], tris[i, 2, 2]
+        ux, uy, uz = xb - xa, yb - ya, zb - za
+        vx, vy, vz = xc - xa, yc - ya, zc - za
+        nx = uy * vz - uz * vy
+        ny = uz * vx - ux * vz
+        nz = ux * vy - uy * vx
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm <= 0.0:
+            continue
+        up = ny >= cos_slope * norm
+        steep = abs(ny) < cos_slope * norm
+        det = (zb - zc) * (xa - xc) + (xc - xb) * (za - zc)
+        if steep or abs(det) < 1e-18:
+            # a wall: the cells its ground footprint (edges sampled at a quarter
+            # cell) passes through, with the triangle's whole height range
+            ylo, yhi = min(ya, yb, yc), max(ya, yb, yc)
+            last = -1
+            for e in range(3):
+                pxa, pza = tris[i, e, 0], tris[i, e, 2]
+                pxb, pzb = tris[i, (e + 1) % 3, 0], tris[i, (e + 1) % 3, 2]
+                n = int(math.ceil(max(abs(pxb - pxa), abs(pzb - pza)) / (cell * 0.25))) + 1
+                for k in range(n + 1):
+                    t = k / n
+                    c = int(math.floor((pxa + (pxb - pxa) * t - x0) / cell))
+                    r = int(math.floor((pza + (pzb - pza) * t - z0) / cell))
+                    if r < 0 or r >= h or c < 0 or c >= w:
+                        continue
+                    idx = r * w + c
+                    if idx == last:
+                        continue
+                    last = idx
+                    if fill:
+                        j = wall_start[idx]
+                        wall_lo[j] = ylo
+                        wall_hi[j] = yhi
+                        wall_owner[j] = owner_of[i]
+                        wall_start[idx] = j + 1
+                    else:
+                        wall_count[idx] += 1
+            if steep or abs(det) < 1e-18:
+                continue
+        c0, c1 = _window(xa, xb, xc, x0, cell, w)
+        r0, r1 = _window(za, zb, zc, z0, cell, h)
+        for r in range(r0, r1):
+            pz = z0 + (r + 0.5) * cell
+            for c in range(c0, c1):
+                px = x0 + (c + 0.5) * cell
+                l1 = ((zb - zc) * (px - xc) + (xc - xb) * (pz - zc)) / det
+                l2 = ((zc - za) * (px - xc) + (xa - xc) * (pz - zc)) / det
+                l3 = 1.0 - l1 - l2
+                if l1 < -1e-9 or l2 < -1e-9 or l3 < -1e-9:
+                    continue
+                idx = r * w + c
+                if fill:
+                    j = hit_start[idx]
+                    hit_y[j] = l1 * ya + l2 * yb + l3 * yc
+                    hit_up[j] = up
+                    hit_owner[j] = owner_of[i]
+                    hit_start[idx] = j + 1
+                else:
+                    hit_count[idx] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _standable(idx, y, step, headroom, hs, he, hit_y, ws, we, wall_lo, wall_hi):  # pragma: no cover
+    """Whether a span at height ``y`` in cell ``idx`` has room for the body above it;
+    returns (ok, index of the blocking hit or -1, of the blocking wall or -1)."""
+    lo, hi = y + step, y + headroom
+    for j in range(hs[idx], he[idx]):
+        if lo < hit_y[j] < hi:
+            return False, j, -1
+    for j in range(ws[idx], we[idx]):
+        if wall_hi[j] > lo and wall_lo[j] < hi:
+            return False, -1, j
+    return True, -1, -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _best_span(idx, target, reach, step, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
+               wall_hi):  # pragma: no cover
+    """The standable span of cell ``idx`` nearest ``target`` within ``reach`` (nan: none)."""
+    best = np.nan
+    gap = reach + 1e-9
+    for j in range(hs[idx], he[idx]):
+        if not hit_up[j]:
+            continue
+        d = abs(hit_y[j] - target)
+        if d <= gap:
+            ok, _, _ = _standable(idx, hit_y[j], step, headroom, hs, he, hit_y, ws, we,
+                                  wall_lo, wall_hi)
+            if ok:
+                best = hit_y[j]
+                gap = d
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def _flood(h, w, seeds, seed_y, step, climb, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
+           wall_hi, level):  # pragma: no cover
+    """Walk from the seed cells to every neighbour span within ``climb`` of the
+    current one; ``level`` (H*W,) gets each reached cell's span height (nan: not
+    reached)."""
+    queue = np.empty(h * w, np.int64)
+    head = 0
+    tail = 0
+    for k in range(seeds.shape[0]):
+        idx = seeds[k]
+        if not np.isnan(level[idx]):
+            continue
+        # the standable span within a step of the seed's height; a seed below every
+        # surface of its cell ((x, 0, z) written over a hill) takes the nearest one,
+        # but not one above a floor that is there and taken (a seat over the floor)
+        y = _best_span(idx, seed_y[k], step, step, headroom, hs, he, hit_y, hit_up, ws, we,
+                       wall_lo, wall_hi)
+        if np.isnan(y):
+            near = False
+            for j in range(hs[idx], he[idx]):
+                if hit_up[j] and abs(hit_y[j] - seed_y[k]) <= step:
+                    near = True
+            if not near:
+                y = _best_span(idx, seed_y[k], np.inf, step, headroom, hs, he, hit_y, hit_up,
+                               ws, we, wall_lo, wall_hi)
+        if not np.isnan(y):
+            level[idx] = y
+            queue[tail] = idx
+            tail += 1
+    while head < tail:
+        idx = queue[head]
+        head += 1
+        r = idx // w
+        c = idx - r * w
+        y = level[idx]
+        for k in range(4):
+            rr = r + (0, 1, 0, -1)[k]
+            cc = c + (1, 0, -1, 0)[k]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if not np.isnan(level[nb]):
+                continue
+            yn = _best_span(nb, y, climb, step, headroom, hs, he, hit_y, hit_up, ws, we,
+                            wall_lo, wall_hi)
+            if not np.isnan(yn):
+                level[nb] = yn
+                queue[tail] = nb
+                tail += 1
+
+
+def walkable(tris: np.ndarray, owner_of: np.ndarray, x0: float, z0: float, cell: float,
+             shape: tuple[int, int], max_slope: float, step: float, headroom: float,
+             seeds: Sequence[tuple[float, float, float]]
+             ) -> tuple[Mask, CellValues, np.ndarray]:
+    """The walkable-surface model of ``tris (n, 3, 3)`` (world, +Y up) on the grid.
+
+    ``owner_of (n,) int16``: each triangle's object index; ``seeds``: world points
+    ``(x, y, z)`` the walk starts from (each takes its cell's standable span
+    nearest its height).  Returns ``blocked (H, W) bool``, ``ground (H, W)
+    float64`` (each walkable cell's level; 0 where blocked) and ``owner (H, W)
+    int16`` (the object whose geometry is nearest above a blocked cell's floor,
+    -1 none known, -2 no walkable surface at all).
+    """
+    h, w = shape
+    n = h * w
+    tris = np.ascontiguousarray(tris, np.float64).reshape(-1, 3, 3)
+    owner_of = np.ascontiguousarray(owner_of, np.int16)
+    cos_slope = math.cos(math.radians(max_slope))
+    hit_count = np.zeros(n, np.int64)
+    wall_count = np.zeros(n, np.int64)
+    e64, ef, eb, e16 = (np.zeros(0, np.int64), np.zeros(0, np.float64), np.zeros(0, np.bool_),
+                        np.zeros(0, np.int16))
+    _scan(tris, x0, z0, cell, h, w, cos_slope, False, e64, ef, eb, e16, e64, ef, ef, e16,
+          owner_of, hit_count, wall_count)
+    hs = np.zeros(n + 1, np.int64)
+    np.cumsum(hit_count, out=hs[1:])
+    ws = np.zeros(n + 1, np.int64)
+    np.cumsum(wall_count, out=ws[1:])
+    hit_y = np.empty(hs[-1], np.float64)
+    hit_up = np.empty(hs[-1], np.bool_)
+    hit_owner = np.empty(hs[-1], np.int16)
+    wall_lo = np.empty(ws[-1], np.float64)
+    wall_hi = np.empty(ws[-1], np.float64)
+    wall_owner = np.empty(ws[-1], np.int16)
+    hcur, wcur = hs[:-1].copy(), ws[:-1].copy()
+    _scan(tris, x0, z0, cell, h, w, cos_slope, True, hcur, hit_y, hit_up, hit_owner, wcur,
+          wall_lo, wall_hi, wall_owner, owner_of, hit_count, wall_count)
+    he, we = hs[1:], ws[1:]
+    seed_cells, seed_y = [], []
+    for sx, sy, sz in seeds:
+        c, r = int(math.floor((sx - x0) / cell)), int(math.floor((sz - z0) / cell))
+        if 0 <= r < h and 0 <= c < w:
+            seed_cells.append(r * w + c)
+            seed_y.append(sy)
+    level = np.full(n, np.nan)
+    # A walkable slope rises up to cell x tan(max_slope) from one cell centre to the
+    # next; a rise that is a wall (a kerb higher than a step) is blocked by its
+    # steep faces already, so neighbours connect within the larger of the two.
+    climb = max(float(step), cell * math.tan(math.radians(min(max_slope, 89.0))))
+    _flood(h, w, np.array(seed_cells, np.int64), np.array(seed_y, np.float64), float(step),
+           climb, float(headroom), hs, he, hit_y, hit_up, ws, we, wall_lo, wall_hi, level)
+    reached = ~np.isnan(level)
+    blocked = ~reached.reshape(shape)
+    ground = np.where(reached, level, 0.0).reshape(shape)
+    owner = np.full(n, -1, np.int16)
+    owner[hit_count + wall_count == 0] = -2
+    # name a blocked cell's blocker: the wall there, else the highest hit
+    has_wall = wall_count > 0
+    last_wall = np.maximum(we - 1, 0)
+    owner[has_wall & ~reached] = wall_owner[last_wall[has_wall & ~reached]] if len(wall_owner) \
+        else -1
+    only_hits = ~has_wall & (hit_count > 0) & ~reached
+    if len(hit_owner):
+        owner[only_hits] = hit_owner[np.maximum(he - 1, 0)[only_hits]]
+    owner[reached] = -1
+    return blocked, ground, owner.reshape(shape)

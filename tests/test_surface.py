@@ -1,0 +1,216 @@
+"""The walkable-surface model (issue 11) on indoor scenes made here and on
+third-party scenes read in place from ../shared/scenes.
+
+Judged independently of the planner's grid: every sampled point of every PCAL
+path is checked with a ray caster written here (Moller-Trumbore over the
+scene's triangles, as trimesh loads them): a ray down from head height must
+first meet an upward surface within a step of the path's height (the character
+stands on something, with nothing in its body above), and horizontal rays at
+knee, waist and chest height must meet no triangle within the MIN pose's
+radius less a cell (the body touches no wall).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import padlc
+from padlc import pcal
+from padlc.config import Config
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+
+
+# an independent ray caster ---------------------------------------------------------
+
+def scene_triangles(path: Path) -> np.ndarray:
+    """``(n, 3, 3)`` world triangles of a mesh file, +Y up (trimesh's own transforms)."""
+    s = trimesh.load(str(path), force="scene")
+    out = []
+    for node in s.graph.nodes_geometry:
+        T, g = s.graph[node]
+        geom = s.geometry[g]
+        if hasattr(geom, "triangles") and len(geom.faces):
+            out.append(trimesh.transform_points(geom.vertices, T)[geom.faces])
+    return np.concatenate(out)
+
+
+def ray_hits(tris: np.ndarray, origin: np.ndarray, direction: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances along the ray to every triangle it meets, and whether each of those
+    faces up (normal by winding, y > 0)."""
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    e1, e2 = b - a, c - a
+    p = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - a
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ direction) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    hit = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9) & (t > 1e-9)
+    normal_y = np.cross(e1, e2)[:, 1]
+    return t[hit], normal_y[hit] > 0
+
+
+def samples(doc: pcal.Document, spacing: float) -> list[tuple[float, float, float]]:
+    out = []
+    for p in doc.paths:
+        a, b = np.array(p.start), np.array(p.end)
+        n = max(int(math.ceil(np.linalg.norm((b - a)[[0, 2]]) / spacing)), 1)
+        out.extend(tuple(a + (b - a) * k / n) for k in range(n + 1))
+    return out
+
+
+def assert_walks_on_surfaces(doc: pcal.Document, tris: np.ndarray, height: float,
+                             step: float, radius: float, cell: float) -> None:
+    """The independent check, at every sample of the PCAL paths."""
+    lo, hi = tris.min(axis=1), tris.max(axis=1)            # (n, 3) boxes: only near ones
+    for x, y, z in samples(doc, max(cell, radius)):
+        top = np.array([x, y + height, z])
+        below = (lo[:, 0] <= x) & (hi[:, 0] >= x) & (lo[:, 2] <= z) & (hi[:, 2] >= z)
+        t, up = ray_hits(tris[below], top, np.array([0.0, -1.0, 0.0]))
+        assert len(t), f"nothing under ({x:.2f}, {y:.2f}, {z:.2f})"
+        first = int(np.argmin(t))
+        floor = y + height - t[first]
+        assert up[first], f"the first surface under ({x:.2f}, {z:.2f}) faces down"
+        assert abs(floor - y) <= step + 1e-6, (x, y, z, floor)
+        near_box = ((lo[:, 0] <= x + radius) & (hi[:, 0] >= x - radius)
+                    & (lo[:, 2] <= z + radius) & (hi[:, 2] >= z - radius)
+                    & (lo[:, 1] <= floor + height) & (hi[:, 1] >= floor))
+        body = tris[near_box]
+        for frac in (0.3, 0.55, 0.8):
+            o = np.array([x, floor + frac * height, z])
+            for ang in np.linspace(0, 2 * math.pi, 8, endpoint=False):
+                d = np.array([math.cos(ang), 0.0, math.sin(ang)])
+                t, _ = ray_hits(body, o, d)
+                near = t.min() if len(t) else math.inf
+                assert near >= radius - cell, (x, y, z, frac, ang, near)
+
+
+def compile_text(folder: Path, text: str, cell: float, footprints: str = "surface"
+                 ) -> padlc.Plan:
+    story = folder / "s.padl"
+    story.write_text(text, encoding="utf-8")
+    d = padlc.DEFAULT
+    config = Config(d.fps, d.bodies, d.limits,
+                    type(d.scene)(**{**{f: getattr(d.scene, f) for f in d.scene.__slots__},
+                                     "footprints": footprints}),
+                    type(d.plan)(**{**{f: getattr(d.plan, f) for f in d.plan.__slots__},
+                                    "cell": cell}), d.render, d.measure)
+    return padlc.compile_story(padlc.read_story(story, config), config)
+
+
+def reached(doc: pcal.Document, goal: tuple[float, float]) -> bool:
+    end = doc.paths[-1].end
+    return math.hypot(end[0] - goal[0], end[2] - goal[1]) < 1e-3
+
+
+# an indoor scene made here ------------------------------------------------------------
+
+def _box(name: str, lo: tuple, hi: tuple) -> trimesh.Trimesh:
+    m = trimesh.creation.box(extents=np.subtract(hi, lo))
+    m.apply_translation(np.add(lo, hi) / 2)
+    m.metadata["name"] = name
+    return m
+
+
+def make_house(folder: Path) -> Path:
+    """Two rooms (floor, walls and ceiling in one mesh, 'shell'), a door between
+    them, a table in the first room, a lamp above head height in the second, a
+    ramp up to a raised platform; metres, +Y up, the paper's axes."""
+    parts = [
+        _box("floor", (0, -0.2, 0), (12, 0, 6)),
+        _box("ceiling", (0, 3.0, 0), (12, 3.2, 6)),
+        _box("wallS", (0, 0, -0.2), (12, 3, 0)), _box("wallN", (0, 0, 6), (12, 3, 6.2)),
+        _box("wallW", (-0.2, 0, 0), (0, 3, 6)), _box("wallE", (12, 0, 0), (12.2, 3, 6)),
+        # the middle wall, with a door 1.2 wide from z = 2.4 to 3.6
+        _box("midA", (5.9, 0, 0), (6.1, 3, 2.4)), _box("midB", (5.9, 0, 3.6), (6.1, 3, 6)),
+    ]
+    shell = trimesh.util.concatenate(parts)
+    s = trimesh.Scene()
+    s.add_geometry(shell, node_name="shell", geom_name="shell")
+    s.add_geometry(_box("table", (2, 0, 2), (4, 0.75, 4)), node_name="table", geom_name="table")
+    s.add_geometry(_box("lamp", (8, 2.2, 2), (10, 2.4, 4)), node_name="lamp", geom_name="lamp")
+    path = folder / "house.glb"
+    path.write_bytes(s.export(file_type="glb"))
+    return path
+
+
+HOUSE_STORY = ('scene "house.glb".\ncharacter bob: human, height 1.75, width 0.4, arm 0.6.\n'
+               "walk, bob, 0-600, (1, 0, 1), target: (9, 0, 3).\n")
+
+
+def test_a_room_shell_is_walkable_inside_through_its_door(tmp_path: Path) -> None:
+    glb = make_house(tmp_path)
+    plan = compile_text(tmp_path, HOUSE_STORY, 0.1)
+    doc = plan.document
+    assert reached(doc, (9.0, 3.0))
+    assert not [d for d in plan.warnings if "cannot reach" in d.message]
+    # through the door: where the path crosses x = 6 it is between z 2.4 and 3.6
+    for p in doc.paths:
+        (x0, _, z0), (x1, _, z1) = p.start, p.end
+        if (x0 - 6) * (x1 - 6) < 0:
+            z = z0 + (z1 - z0) * (6 - x0) / (x1 - x0)
+            assert 2.4 + 0.2 < z < 3.6 - 0.2, z
+    assert_walks_on_surfaces(doc, scene_triangles(glb), 1.75, 0.09 * 1.75, 0.3, 0.1)
+
+
+def test_furniture_blocks_and_a_lamp_above_head_does_not(tmp_path: Path) -> None:
+    make_house(tmp_path)
+    plan = compile_text(tmp_path, HOUSE_STORY, 0.1)
+    g = plan.grid
+    assert g.blocked[g.to_cell(3.0, 3.0)]                  # under the table: no headroom
+    assert not g.blocked[g.to_cell(9.0, 3.0)]              # under the lamp at 2.2 m: free
+    assert abs(float(g.ground[g.to_cell(9.0, 3.0)])) < 1e-9
+    assert g.blocked[g.to_cell(6.0, 1.0)]                  # the middle wall
+    assert not g.blocked[g.to_cell(6.0, 3.0)]              # its door
+
+
+def test_hull_footprints_keep_the_old_behaviour(tmp_path: Path) -> None:
+    """--footprints hull blocks each object's convex footprint: the shell covers the
+    whole house, so the start inside it is an error."""
+    make_house(tmp_path)
+    with pytest.raises(padlc.PadlcError) as exc:
+        compile_text(tmp_path, HOUSE_STORY, 0.1, footprints="hull")
+    assert "shell" in str(exc.value)
+
+
+# third-party scenes ----------------------------------------------------------------------
+
+needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/scenes is not here")
+
+
+@needs_shared
+@pytest.mark.slow
+def test_living_room_walks_inside_the_room(tmp_path: Path) -> None:
+    glb = SHARED / "living_room" / "living_room.glb"
+    plan = compile_text(tmp_path, f'scene "{glb}".\n'
+                        "character bob: human, height 1.75, width 0.4, arm 0.6.\n"
+                        "walk, bob, 0-300, (-3.5, 1, 0.5), target: (0, 1, 8).\n", 0.05)
+    doc = plan.document
+    assert reached(doc, (0.0, 8.0))
+    assert_walks_on_surfaces(doc, scene_triangles(glb), 1.75, 0.09 * 1.75, 0.3, 0.05)
+
+
+@needs_shared
+@pytest.mark.slow
+def test_truck_town_walks_over_its_hills(tmp_path: Path) -> None:
+    gltf = SHARED / "truck_town" / "town_model.gltf"
+    plan = compile_text(tmp_path, f'scene "{gltf}".\n'
+                        "character bob: human, height 1.75, width 0.4, arm 0.6.\n"
+                        "walk, bob, 0-1500, (-20, 0, 20), target: (30, 0, -20).\n", 0.5)
+    doc = plan.document
+    assert reached(doc, (30.0, -20.0))
+    heights = [p.start[1] for p in doc.paths]
+    assert max(heights) - min(heights) > 2.0               # it climbs: the path is draped
+    # half a cell of tolerance more on a 0.5 m grid: the raster's own error
+    assert_walks_on_surfaces(doc, scene_triangles(gltf), 1.75, 0.09 * 1.75 + 0.5 * 0.5,
+                             0.3, 0.5)
