@@ -43,8 +43,6 @@ import numpy as np
 
 from ..arrays import CellValues, Mask
 
-_EPS = 1e-9
-
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _window(a, b, c, origin, cell, n):  # pragma: no cover
