@@ -48,8 +48,8 @@ def _key_of(word: str) -> str | None:
     return None
 
 
-def _previous_line(text: str, pos: int) -> int:
-    """The line of the last non-blank character before ``pos`` (skipping comments); 0: none."""
+def _last_char(text: str, pos: int) -> int:
+    """The index of the last non-blank character before ``pos``, comments skipped; -1: none."""
     i = pos - 1
     while i >= 0:
         line_start = text.rfind("\n", 0, i + 1) + 1
@@ -58,9 +58,15 @@ def _previous_line(text: str, pos: int) -> int:
             i = line_start + hash_at - 1
             continue
         if not text[i].isspace():
-            return text.count("\n", 0, i) + 1
+            return i
         i -= 1
-    return 0
+    return -1
+
+
+def _previous_line(text: str, pos: int) -> int:
+    """The line of the last non-blank character before ``pos`` (skipping comments); 0: none."""
+    i = _last_char(text, pos)
+    return text.count("\n", 0, i) + 1 if i >= 0 else 0
 
 
 def _unended_line(text: str, pos: int) -> int:
@@ -68,22 +74,12 @@ def _unended_line(text: str, pos: int) -> int:
     a statement (``word,`` first) and the text before it does not end with ``.``
     (comments skipped): a statement left without its full stop.  0: no such line."""
     line_start = text.rfind("\n", 0, pos) + 1
-    line = text[line_start:]
-    head = line.lstrip()
+    head = text[line_start:].lstrip()
     word = len(head) - len(head.lstrip("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_"))
     if word == 0 or not head[word:].lstrip().startswith(","):
         return 0
-    i = line_start - 1
-    while i >= 0:
-        start = text.rfind("\n", 0, i + 1) + 1
-        hash_at = _comment_start(text[start:i + 1])
-        if hash_at is not None:
-            i = start + hash_at - 1
-            continue
-        if not text[i].isspace():
-            return 0 if text[i] == "." else text.count("\n", 0, i) + 1
-        i -= 1
-    return 0
+    i = _last_char(text, line_start)
+    return 0 if i < 0 or text[i] == "." else text.count("\n", 0, i) + 1
 
 
 def _dotted_name(text: str, pos: int) -> str | None:

@@ -1,22 +1,5 @@
-"""PCAL: the quantitative path control language -- data model, writer, reader.
-
-A :class:`Document` is what the planner produces and the renderer consumes:
-per subject (by ``id``), a sequence of straight paths, each
-``start (x, y, z), end (x, y, z), start frame, end frame, action`` (frames
-inclusive).  Text form (grammar: ``grammars/pcal.lark``)::
-
-    pcal 1.
-    fps 30.
-    story "village.padl".
-    seed 0.
-    subject 1 alice: human, height 30, width 4, arm 10.
-    path 1: (10, 0, 20), (15, 0, 20), 0, 40, walk, statement: 1.
-
-Numbers are written in one locale-free form (:func:`fmt_number`): integral
-values without a decimal point, others as Python's shortest round-trip
-``repr``; so ``loads(dumps(doc)) == doc`` and outputs are byte-identical
-across runs.  ``dumps(doc, "json")`` gives the same data as JSON.
-"""
+"""PCAL's text form: the canonical writer and the reader with spans (the format
+itself is described in :mod:`padlc.pcal`; grammar: ``grammars/pcal.lark``)."""
 
 
 from __future__ import annotations
