@@ -297,3 +297,20 @@ def test_a_group_in_a_narrow_place_falls_into_single_file(tmp_path: Path) -> Non
     assert any("line up one behind the other" in d.message for d in plan.warnings)
     assert all(abs(z - 60) < 8 for _, z in ends)                      # all inside the corridor
     assert_clear(plan.document, footprints(objs))
+
+
+def test_check_places_group_members_where_the_planner_does(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from padlc.cli import cli
+
+    write_scene(tmp_path, (200.0, 160.0), [box("house", 100, 120, 40, 30)])
+    story = tmp_path / "g.padl"
+    story.write_text('scene "scene.toml".\ncharacter a: human.\ncharacter b: human.\n'
+                     "walk, {a, b}, 0-300, in_front_of(house) far, target: (100, 0, 20).\n",
+                     encoding="utf-8")
+    plan = padlc.compile_story(padlc.read_story(story))
+    starts, _ = _group_ends(plan.document)
+    out = CliRunner().invoke(cli, ["check", str(story)]).output
+    for (x, z), who in zip(starts, ("a", "b"), strict=True):
+        assert f"for {who} -> ({x:g}, 0, {z:g})" in out, out

@@ -188,6 +188,22 @@ class _Planner:
         near = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
         return near or r.cell
 
+    def formation(self, a: Action, name: str, here: tuple[int, int] | None
+                  ) -> tuple[tuple[float, float], tuple[_Slot | None, _Slot | None]]:
+        """A member's offset from its group's place and its slots in the formation at
+        the initial place and at the target (no slots for a single subject)."""
+        if len(a.subjects) == 1:
+            return (0.0, 0.0), (None, None)
+        body = self.story.character(name).body
+        poses = poses_of(body, self.config, a.scale or 1.0)
+        spacing = max(poses_of(self.story.character(n).body, self.config,
+                               a.scale or 1.0).max for n in a.subjects)
+        direction = self._travel(a, body, poses, here)
+        k = a.subjects.index(name)
+        return (formation_offset(a, name, spacing, direction),
+                (_Slot((a.index, "from"), k, len(a.subjects), spacing, direction),
+                 _Slot((a.index, "to"), k, len(a.subjects), spacing, direction)))
+
     def _member_cell(self, slot: _Slot, pos: Position, place: tuple[float, float],
                      offset: tuple[float, float], poses: Poses) -> tuple[int, int]:
         """A group member's cell.  The whole formation is laid out when its first
@@ -278,17 +294,7 @@ class _Planner:
                   ) -> tuple[int, int] | None:
         body = self.story.character(name).body
         poses = poses_of(body, self.config, a.scale or 1.0)
-        slots: tuple[_Slot | None, _Slot | None] = (None, None)
-        if len(a.subjects) > 1:
-            spacing = max(poses_of(self.story.character(n).body, self.config,
-                                   a.scale or 1.0).max for n in a.subjects)
-            direction = self._travel(a, body, poses, here)
-            offset = formation_offset(a, name, spacing, direction)
-            k = a.subjects.index(name)
-            slots = (_Slot((a.index, "from"), k, len(a.subjects), spacing, direction),
-                     _Slot((a.index, "to"), k, len(a.subjects), spacing, direction))
-        else:
-            offset = (0.0, 0.0)
+        offset, slots = self.formation(a, name, here)
         if isinstance(a.initial, Here):
             start = here
         else:

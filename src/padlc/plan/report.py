@@ -9,7 +9,7 @@ from ..config import Config
 from ..errors import Diagnostic, PlanError
 from ..padl.story import Here, RelativeTo, Story
 from ..scene.model import Scene
-from .planner import Plan, formation_offset, poses_of, story_grid
+from .planner import Plan, _Planner, poses_of, story_grid
 from .resolve import Resolver, cell_text, point
 from .select import Candidate
 
@@ -21,6 +21,7 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
     """
     grid = story_grid(story, scene, config)
     resolver = Resolver(grid, scene, config)
+    planner = _Planner(story, scene, config, 0, None)     # places group members as planning does
     out: dict[int, list[str]] = {}
     errors: list[Diagnostic] = []
     seen: set[tuple[int, int]] = set()
@@ -43,9 +44,17 @@ def resolutions(story: Story, scene: Scene, config: Config) -> dict[int, list[st
                         errors.append(r)
                     continue
                 x, y, z = r.point
-                dx, dz = formation_offset(a, name, poses.max)
-                if (dx, dz) != (0.0, 0.0):      # as the planner places group members
-                    cell = resolver.nearest(resolver.fits(poses.min), x + dx, z + dz) or r.cell
+                offset, slots = planner.formation(a, name, None)
+                if slots[0] is not None and isinstance(a.initial, Here):
+                    # the formation turns with the direction of travel, which starts
+                    # where each member stands: known once the story is planned
+                    lines.append(f"{what} {pos.describe()}{who} -> beside the group's place "
+                                 f"{point(x, y, z)}, side by side across the way it comes "
+                                 "from (padlc STORY --explain shows where)")
+                    continue
+                if slots[0] is not None:        # as the planner places group members
+                    cell = planner.place(pos, body, poses, offset,
+                                         slots[0] if what == "from" else slots[1]) or r.cell
                     x, z = grid.to_world(*cell)
                     y = float(grid.ground[cell])
                     lines.append(f"{what} {pos.describe()}{who} -> {point(x, y, z)}, "
