@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -362,3 +363,25 @@ def test_check_reports_a_scene_typo_with_its_hint(tmp_path: Path) -> None:
     assert code == 1, out
     assert "error: cannot read scene 's.toml'" in out
     assert "s.toml:4:1: object 'well': unknown key 'yaww'; did you mean 'yaw'?" in out
+
+
+def test_scene_lists_objects_as_a_table_and_as_json() -> None:
+    code, out = run("scene", str(EXAMPLE.parent / "village.glb"))
+    assert code == 0, out
+    line = next(ln for ln in out.splitlines() if ln.startswith("houseA "))
+    assert "obstacle" in line
+    assert "32, 28, 24" in line
+    code, out = run("scene", str(EXAMPLE.parent / "village.glb"), "--format", "json")
+    assert code == 0, out
+    data = json.loads(out)
+    names = [o["name"] for o in data["objects"]]
+    assert "houseA" in names
+    assert "ground" in names
+    assert {o["kind"] for o in data["objects"]} == {"terrain", "obstacle"}
+
+
+def test_scene_of_a_missing_file_is_an_error(tmp_path: Path) -> None:
+    code, out = run("scene", str(tmp_path / "none.glb"))
+    assert code == 1
+    assert "none.glb" in out
+    assert "Traceback" not in out

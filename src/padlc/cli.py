@@ -495,6 +495,30 @@ def clips_synth_cmd(out_dir: str, height: float, fps: float) -> None:
         click.echo(f"wrote {p}")
 
 
+@cli.command("scene")
+@click.argument("scene_file", type=click.Path(dir_okay=False, path_type=str))
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
+              show_default=True, help="Output format.")
+@click.option("--up", type=click.Choice(["y", "z"]), default=None,
+              help="Up axis of mesh scenes (glTF is y; default y).")
+@click.option("--terrain-pattern", "terrain", multiple=True, metavar="GLOB",
+              help="Names of walkable terrain objects in mesh scenes (repeatable).")
+@user_errors
+def scene_cmd(scene_file: str, fmt: str, up: str | None, terrain: tuple[str, ...]) -> None:
+    """List the objects of SCENE_FILE: names to use in a story, kinds, sizes, fronts."""
+    import json
+
+    from .scene.describe import describe_scene, scene_records
+    from .scene.load import load_scene
+
+    scene = load_scene(scene_file, config=_config(None, up, terrain))
+    if fmt == "json":
+        click.echo(json.dumps({"scene": scene.name, "objects": scene_records(scene)},
+                              indent=2, ensure_ascii=False))
+    else:
+        click.echo(describe_scene(scene), nl=False)
+
+
 @cli.command("pcal")
 @click.argument("file", type=click.Path(dir_okay=False, path_type=str))
 @click.option("-o", "--output", metavar="OUT",
