@@ -11,6 +11,7 @@ segment to the footprints against the MIN pose.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -89,11 +90,8 @@ def compile_walk(folder: Path, size: tuple[float, float], objs: list[dict],
     story.write_text('scene "scene.toml".\ncharacter hero: human, height 30, width 4, arm 10.\n'
                      f"walk, hero, 0-4000, ({start[0]}, 0, {start[1]}), "
                      f"target: ({goal[0]}, 0, {goal[1]}){extra}.\n", encoding="utf-8")
-    config = padlc.DEFAULT
-    config = type(config)(**{**{f: getattr(config, f) for f in config.__slots__},
-                             "plan": type(config.plan)(**{
-                                 **{f: getattr(config.plan, f) for f in config.plan.__slots__},
-                                 "correction": correction})})
+    d = padlc.DEFAULT
+    config = replace(d, plan=replace(d.plan, correction=correction))
     plan = padlc.compile_story(padlc.read_story(story, config), config)
     return plan, plan.document
 

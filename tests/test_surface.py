@@ -13,6 +13,7 @@ radius less a cell (the body touches no wall).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,6 @@ import trimesh
 
 import padlc
 from padlc import pcal
-from padlc.config import Config
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
 
@@ -100,11 +100,8 @@ def compile_text(folder: Path, text: str, cell: float, footprints: str = "surfac
     story = folder / "s.padl"
     story.write_text(text, encoding="utf-8")
     d = padlc.DEFAULT
-    config = Config(d.fps, d.bodies, d.limits,
-                    type(d.scene)(**{**{f: getattr(d.scene, f) for f in d.scene.__slots__},
-                                     "footprints": footprints}),
-                    type(d.plan)(**{**{f: getattr(d.plan, f) for f in d.plan.__slots__},
-                                    "cell": cell}), d.render, d.measure)
+    config = replace(d, scene=replace(d.scene, footprints=footprints),
+                     plan=replace(d.plan, cell=cell))
     return padlc.compile_story(padlc.read_story(story, config), config)
 
 
