@@ -265,7 +265,7 @@ def test_clips_synth_writes_a_database(tmp_path: Path) -> None:
     from padlc.motion.database import load_database
     db = load_database(tmp_path / "lib", cache=False)
     assert {"walk", "run", "idle", "wave", "jump", "sit", "turn_left"} <= set(db.actions())
-    assert abs(db.height - 170) < 1e-6
+    assert abs(db.height - 170) < 0.01 * 170     # measured from the idle clip: breathing, floor
 
 
 def test_render_a_subject_without_paths(tmp_path: Path) -> None:

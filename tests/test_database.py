@@ -32,6 +32,7 @@ from padlc.motion.database import (
     load_database,
 )
 from padlc.motion.graph import build_graph, cost_matrix, windows
+from padlc.motion.skeleton import Motion, qrot, world_transforms
 
 CMU = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
 needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
@@ -164,6 +165,25 @@ def test_folder_database_has_one_action_per_sub_folder(folder_db: ClipDatabase) 
     assert folder_db.resolve("wave") is None
 
 
+def _lowest(m: Motion) -> np.ndarray:
+    """(F,) the lowest point of each frame, End Sites included (toe tips touch
+    the floor, not the ankle joints)."""
+    wq, wp = world_transforms(m.skeleton, m.trans, m.rot)
+    pts = [wp[..., 1]]
+    for j, e in enumerate(m.skeleton.end_sites):
+        if e is not None:
+            pts.append((wp[:, j] + qrot(wq[:, j], np.asarray(e, float)[None]))[:, 1:2])
+    return np.concatenate(pts, axis=1).min(axis=1)
+
+
+def _assert_on_floor(m: Motion, height: float) -> None:
+    """The floor is where the feet stand: the clip's low frames are at y = 0
+    within 1% of height, and nothing goes more than 3% below it."""
+    low = _lowest(m)
+    assert abs(float(np.percentile(low, 5))) < 0.01 * height
+    assert float(low.min()) > -0.03 * height
+
+
 @needs_cmu
 @pytest.mark.parametrize("name", NAMES)
 def test_every_clip_is_normalised(folder_db: ClipDatabase, name: str) -> None:
@@ -173,7 +193,7 @@ def test_every_clip_is_normalised(folder_db: ClipDatabase, name: str) -> None:
     assert root[0, 2] == pytest.approx(0.0, abs=1e-9)
     head = facing(folder_db.skeleton, clip.pos[:1], clip.motion.rot[:1])
     assert head[0] == pytest.approx(0.0, abs=1e-6)
-    assert float(clip.pos[..., 1].min()) == pytest.approx(0.0, abs=1e-9)
+    _assert_on_floor(clip.motion, folder_db.height)
     # pos is the normalised motion's own forward kinematics
     np.testing.assert_allclose(clip.pos, clip.motion.positions(), atol=1e-9)
     assert clip.speed > 0
@@ -245,7 +265,7 @@ idle = "sit"
     np.testing.assert_allclose(db.clips[1].motion.rot[:, 1:], raw.rot[151:301, 1:], atol=1e-12)
     for c in db.clips:                          # a cut clip is normalised like any other
         assert np.allclose(c.motion.root[0, [0, 2]], 0.0, atol=1e-9)
-        assert float(c.pos[..., 1].min()) == pytest.approx(0.0, abs=1e-9)
+        _assert_on_floor(c.motion, db.height)
 
 
 @needs_cmu
@@ -451,7 +471,8 @@ def test_describe_database(synth_folder: Path) -> None:
     text = describe_database(db)
     lines = text.splitlines()
     assert lines[0] == f"clip database {synth_folder}"
-    assert lines[1] == "  8 clips, 8 actions, 30 fps, 21 joints, standing height 30"
+    assert lines[1].startswith("  8 clips, 8 actions, 30 fps, 21 joints, standing height ")
+    assert float(lines[1].rsplit(" ", 1)[1]) == pytest.approx(30, rel=0.01)   # measured
     assert lines[2] == "actions (8): idle, jump, run, sit, turn_left, turn_right, walk, wave"
     assert lines[3] == "clips (8)"
     assert lines[4].split() == ["action", "clip", "frames", "seconds", "units/s", "heights/s",
@@ -461,7 +482,7 @@ def test_describe_database(synth_folder: Path) -> None:
     assert cells[:3] == ["walk", "walk/walk", "64"]
     assert cells[3] == "2.13"                          # 64 frames at 30 fps
     assert float(cells[4]) == pytest.approx(db.clips[0].speed, abs=0.005)
-    assert float(cells[5]) == pytest.approx(0.8, abs=0.01)
+    assert float(cells[5]) == pytest.approx(0.8, abs=0.02)   # 0.8 at the rest height
     assert cells[6] == str(synth_folder / "walk" / "walk.bvh")
     assert "aliases (5)" in lines
     assert "  stroll -> walk" in lines
@@ -652,18 +673,12 @@ def test_graph_edges_stay_within_one_action(folder_db: ClipDatabase) -> None:
 
 
 @needs_cmu
-def test_pruning_warns_when_clips_are_dropped(folder_db: ClipDatabase) -> None:
+def test_pruning_loses_no_clip(folder_db: ClipDatabase) -> None:
+    """The median threshold alone drops clips of small actions; the repair keeps them."""
     g = build_graph(folder_db)
-    dropped = {folder_db.clips[i].action for i in np.nonzero(~g.alive)[0]}
-    assert dropped, "this database is expected to lose a clip to pruning"
-    assert len(g.warnings) == len(dropped)
-    for action in dropped:
-        n = len(folder_db.indices(action))
-        lost = int((~g.alive[folder_db.indices(action)]).sum())
-        assert any(f"{lost} of {n} '{action}' clips" in w.message
-                   and w.severity == "warning" for w in g.warnings)
-
-
+    assert g.alive.all()
+    for w in g.warnings:
+        assert "poor" in w.message and "->" in w.message
 
 
 @needs_cmu
@@ -689,28 +704,32 @@ def _synthetic_db(tmp_path: Path, n: int) -> ClipDatabase:
     return load_database(root)
 
 
-def test_pruning_never_keeps_a_clip_without_successors(tmp_path: Path,
-                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_pruning_repairs_a_dead_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     db = _synthetic_db(tmp_path, 2)
-    # with the median threshold, the edges are 0 -> 0 and 0 -> 1: clip 0 loops on
-    # itself, clip 1 is a dead end.  Only clip 0 can play on for ever.
+    # with the median threshold, the edges are 0 -> 0 and 0 -> 1: clip 1 is a dead
+    # end.  The repair gives it its cheapest way back (1 -> 0, cost 9): both play.
     monkeypatch.setattr(graph_mod, "cost_matrix",
                         lambda *a, **k: np.array([[1.0, 2.0], [9.0, 8.0]]))
     g = build_graph(db)
-    assert g.alive.tolist() == [True, False]
-    assert g.successors(0).tolist() == [0]
+    assert g.alive.tolist() == [True, True]
+    assert 0 in g.successors(1).tolist()
+    ncomp, _ = connected_components(csr_matrix(g.edges), directed=True, connection="strong")
+    assert ncomp == 1
+    assert len(g.warnings) == 1 and "poor" in g.warnings[0].message
+    assert "a/c1 -> a/c0" in g.warnings[0].message
 
 
-def test_pruning_keeps_the_largest_cycle_and_warns(tmp_path: Path,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_pruning_joins_a_clip_outside_the_cycle(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
     db = _synthetic_db(tmp_path, 3)
     # edges below the median: 0 <-> 1 a cycle, 2 only reachable from them
     cost = np.array([[5.0, 1.0, 2.0], [3.0, 6.0, 4.0], [9.0, 8.0, 7.0]])
     monkeypatch.setattr(graph_mod, "cost_matrix", lambda *a, **k: cost)
     g = build_graph(db)
-    assert g.alive.tolist() == [True, True, False]
-    assert g.edges.tolist() == [[True, True, False], [True, False, False],
-                                [False, False, False]]
-    assert len(g.warnings) == 1
-    assert "1 of 3 'a' clips" in g.warnings[0].message
+    assert g.alive.all()
+    ncomp, _ = connected_components(csr_matrix(g.edges), directed=True, connection="strong")
+    assert ncomp == 1
+    assert g.edges[0, 1] and g.edges[1, 0] and g.edges[0, 2]     # the cheap edges stay
+    assert g.edges[2, 2]                                         # 2's cheapest edge out
+    assert g.edges[2, 1] and not g.edges[2, 0]                   # its cheapest way back: 8
     assert g.thresholds == (("a", 5.0),)

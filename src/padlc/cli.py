@@ -32,6 +32,9 @@ F = TypeVar("F", bound=Callable[..., Any])
 _STORY_SUFFIXES = (".padl",)
 
 
+CLIP_AXES = ("y", "z", "x", "-y", "-z", "-x")     # padlc.motion.retarget.AXES
+
+
 def _looks_like_story(arg: str) -> bool:
     return arg.endswith(_STORY_SUFFIXES) or arg == "-" or os.sep in arg or Path(arg).is_file()
 
@@ -231,11 +234,14 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
               show_default=True, help="Transition cost: the paper's Eq. 5 or Kovar's alignment.")
 @click.option("--window", type=click.IntRange(2, 240), default=10, show_default=True,
               help="Frames compared at a transition (the paper's 10).")
+@click.option("--up", "clip_up", type=click.Choice(CLIP_AXES), default=None,
+              help="Up axis of the BVH clips (default: found per clip from the motion).")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
 @quiet_opt
 @user_errors
 def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
-               cost: str, window: int, no_cache: bool, quiet: bool) -> None:
+               cost: str, window: int, clip_up: str | None, no_cache: bool,
+               quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from . import pipeline
     from .motion.render import output_paths, report_json, write_outputs
@@ -251,7 +257,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     if report is not None:
         check_writable(report)
     config = replace(planned.config, render=replace(planned.config.render, window=window,
-                                                    cost=cost))
+                                                    cost=cost, clip_up=clip_up))
     bar = None
     if not quiet and sys.stderr.isatty() and len(doc.subjects) > 1:     # a long render shows
         from tqdm import tqdm  # how far it has got
@@ -462,7 +468,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
 
 @cli.group("clips")
 def clips_group() -> None:
-    """Clip databases: write the built-in library, list a database."""
+    """Clip databases: write the built-in library, list a database, inspect its clips."""
 
 
 @clips_group.command("list")
@@ -476,6 +482,31 @@ def clips_list_cmd(folder: str | None, no_cache: bool) -> None:
 
     db = builtin_database() if folder is None else load_database(folder, cache=not no_cache)
     click.echo(describe_database(db), nl=False)
+
+
+@clips_group.command("info")
+@click.argument("folder", required=False, type=click.Path(file_okay=False, path_type=str))
+@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
+              show_default=True, help="Output format.")
+@click.option("--up", type=click.Choice(CLIP_AXES), default=None,
+              help="The clips' up axis (default: found per clip from the motion).")
+@click.option("--window", type=click.IntRange(2, 240), default=10, show_default=True,
+              help="Frames compared at a transition (as render's --window).")
+@click.option("--no-cache", is_flag=True, help="Read every clip from its BVH file.")
+@user_errors
+def clips_info_cmd(folder: str | None, fmt: str, up: str | None, window: int,
+                   no_cache: bool) -> None:
+    """What padlc found in each clip: roles, up axis, units, height, speed, graph."""
+    import json
+
+    from .motion.clipinfo import describe_info, info_data
+    from .motion.render import prepare
+
+    db, graph = prepare(folder, window, cache=not no_cache, up=up)
+    if fmt == "json":
+        click.echo(json.dumps(info_data(db, graph), indent=2, ensure_ascii=False))
+    else:
+        click.echo(describe_info(db, graph), nl=False)
 
 
 @clips_group.command("synth")

@@ -120,6 +120,7 @@ class RenderConfig:
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
+    clip_up: str | None = None          # the BVH clips' up axis ("z", "-y", ...); None: found
     max_turn_rate: float = 150.0        # degrees per second the body's heading may turn
                                         # (5 a frame at 30 fps); 0: no limit
     # foot lock: blend in and out of a pin over this many seconds at the clips' own

@@ -164,7 +164,7 @@ def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | 
 
     check_length(doc, source)
     rc = config.render
-    db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache)
+    db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache, up=rc.clip_up)
     results, warns = render(doc, db, graph, rc, source=source, progress=progress)
     return Rendering(doc, tuple(results), db, graph, tuple(warns))
 

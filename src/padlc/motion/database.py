@@ -1,22 +1,25 @@
-"""The BVH clip database (Hao & Lin §4): clips by action, normalised, cached.
+"""The BVH clip database (Hao & Lin §4): clips by action, on one skeleton, cached.
 
 A database is a folder.  A clip's action is its sub-folder (``walk/02_01.bvh``
-is a walk), unless an index file ``clips.toml`` in the folder lists the clips,
-cutting named clips out of longer takes by frame range::
+is a walk), unless an index file ``clips.toml`` lists the clips
+(:mod:`padlc.motion.clipindex`: frame ranges, aliases, a ``[skeleton]`` table).
 
-    [[clip]]
-    file = "reach/13_10.bvh"
-    action = "wave"
-    frames = [120, 480]          # inclusive range of source frames (optional)
+Clips may come from several performers and from other rigs.  Each is brought
+to padlc's conventions (:mod:`padlc.motion.retarget`): +Y up (the up axis is
+found from the motion, or forced), joint 0 the joint that carries the motion
+(a static ``Root`` above the hips is dropped), joint roles found by name or
+structure (:mod:`padlc.motion.roles`); clips of other performers (the same
+hierarchy, other bone lengths) are retargeted onto the reference skeleton (the
+first usable clip's, or the index's ``[skeleton] reference``).
 
-    [aliases]
-    idle = "stand"                # an action name -> the action that plays it
-
-Each clip is normalised as the paper does: its root starts at the origin on
-the ground plane (the lowest foot point of the clip at y = 0) facing +Z.  A
-leading T-pose and its blend-out (frames whose joint speed is far above the
-clip's own) are dropped.  Per-clip arrays are cached on disk keyed by the file
-content, so a second render does not parse BVH again.
+Each clip is then normalised as the paper does: its root starts at the origin
+facing +Z, and its floor -- a low percentile of the planted feet's heights, not
+the single lowest point, so a noisy capture stands on the ground -- at y = 0.
+The database's standing height is measured from the clips' upright frames (head
+top above the floor), not from the rest pose.  A leading T-pose and its
+blend-out (frames whose joint speed is far above the clip's own) are dropped.
+Per-clip results are cached on disk keyed by the file content, the options and
+the reference skeleton, so a second render does not parse BVH again.
 
 Glossary: ``pos (F, J, 3)`` world joint positions of a normalised clip;
 ``facing (F,)`` radians about +Y of the body's forward direction.
@@ -26,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import tomllib
+import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,14 +37,59 @@ from pathlib import Path
 import numpy as np
 
 from ..arrays import Floats, Ints, Points3, Positions, Quats
-from ..errors import BvhError, Diagnostic, MotionError, toml_error, warning
+from ..errors import BvhError, Diagnostic, MotionError, warning
 from ..fileio import cache_dir, store_cache
 from .bvh import parse_bvh
+from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writes one
+from .clipindex import Entry, read_index
+from .retarget import (
+    Canonical,
+    canonical,
+    first_difference,
+    floor_and_height,
+    retarget,
+    same_bones,
+    topology_key,
+    units_guess,
+)
+from .roles import Roles
 from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
 
-CACHE_VERSION = 1
-INDEX_NAME = "clips.toml"               # a database folder's optional clip index
+CACHE_VERSION = 2        # 2: clips canonical (+Y up, re-rooted), retargeted, floor from contacts
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
+
+
+@dataclass(frozen=True, slots=True)
+class ClipInfo:
+    """What the loader found and did for one clip (``padlc clips info``)."""
+
+    up: str                      # the file's up axis ("y", "z", "-z", ...)
+    up_forced: bool              # by --up or the index, not found
+    root: str                    # the joint that carries the motion (joint 0 of the clip)
+    dropped: tuple[str, ...]     # static joints above it, dropped
+    roles: tuple[tuple[str, str], ...]   # role -> joint name ('' where none)
+    how: tuple[tuple[str, str], ...]     # role -> "name" | "structure" | "clips.toml"
+    source_height: float         # standing height in the file's own units
+    units: str                   # the unit that height suggests ("cm", "m", "in", "?")
+    scale: float                 # root translation scale of the retargeting (1: none)
+    height: float                # standing height on the database's skeleton
+    speed: float                 # mean horizontal root speed, units/s
+
+    def to_json(self) -> str:
+        return json.dumps([self.up, self.up_forced, self.root, list(self.dropped),
+                           [list(r) for r in self.roles], [list(h) for h in self.how],
+                           self.source_height, self.units, self.scale, self.height,
+                           self.speed])
+
+    @staticmethod
+    def from_json(text: str) -> ClipInfo:
+        v = json.loads(text)
+        if not (isinstance(v, list) and len(v) == 11):
+            raise ValueError("bad clip info")
+        return ClipInfo(str(v[0]), bool(v[1]), str(v[2]), tuple(str(d) for d in v[3]),
+                        tuple((str(a), str(b)) for a, b in v[4]),
+                        tuple((str(a), str(b)) for a, b in v[5]), float(v[6]), str(v[7]),
+                        float(v[8]), float(v[9]), float(v[10]))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -52,6 +100,7 @@ class Clip:
     motion: Motion               # normalised
     pos: Positions               # (F, J, 3) world joint positions of the normalised motion
     speed: float                 # mean horizontal root speed, units/s
+    info: ClipInfo | None = None     # None: made in memory (the built-in library)
 
     @property
     def frames(self) -> int:
@@ -66,6 +115,9 @@ class ClipDatabase:
     clips: tuple[Clip, ...]
     aliases: tuple[tuple[str, str], ...] = ()
     warnings: tuple[Diagnostic, ...] = field(default=())
+    roles: Roles | None = None           # None: found from the skeleton on demand
+    measured_height: float = 0.0         # 0: the rest pose's (see height)
+    skipped: tuple[tuple[str, str], ...] = ()    # (file, why) of clips not loaded
 
     def actions(self) -> tuple[str, ...]:
         return tuple(sorted({c.action for c in self.clips}))
@@ -84,8 +136,10 @@ class ClipDatabase:
 
     @property
     def height(self) -> float:
-        """Standing height of the database's skeleton (head top above the feet)."""
-        return standing_height(self.skeleton)
+        """Standing height of the database's character: head top above the floor,
+        measured from the clips' upright frames (the rest pose's when unmeasured)."""
+        return self.measured_height if self.measured_height > 0 else standing_height(
+            self.skeleton)
 
 
 # the skeleton's geometry ---------------------------------------------------------
@@ -180,8 +234,9 @@ def _blend_in_frames(pos: Positions) -> int:
     return k + 1 if k else 0
 
 
-def normalise(m: Motion) -> tuple[Motion, Positions]:
-    """Root to the origin facing +Z at frame 0, lowest point on the ground."""
+def normalise(m: Motion, floor: float | None = None) -> tuple[Motion, Positions]:
+    """Root to the origin facing +Z at frame 0, ``floor`` (default: the clip's
+    lowest point) at height 0."""
     pos = m.positions()
     head = facing(m.skeleton, pos[:1], m.rot[:1])[0]
     turn = qyaw(-head)
@@ -192,9 +247,8 @@ def normalise(m: Motion) -> tuple[Motion, Positions]:
     trans[:, 0, 2] -= origin[2]
     trans[:, 0] = qrot(turn[None], trans[:, 0])
     rot[:, 0] = qmul(turn[None], rot[:, 0])
-    out = Motion(m.skeleton, m.fps, trans, rot)
-    p = out.positions()
-    ground = float(p[..., 1].min())
+    p = Motion(m.skeleton, m.fps, trans, rot).positions()
+    ground = float(p[..., 1].min()) if floor is None else floor
     trans[:, 0, 1] -= ground
     p[..., 1] -= ground
     return Motion(m.skeleton, m.fps, trans, rot), p
@@ -202,30 +256,68 @@ def normalise(m: Motion) -> tuple[Motion, Positions]:
 
 # loading ---------------------------------------------------------------------------
 
-def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
-                 cache: bool) -> tuple[Motion, Positions]:
-    key = hashlib.sha256(data + repr((CACHE_VERSION, rng)).encode()).hexdigest()
-    folder = cache_dir() if cache else None
-    path = folder / "clips" / f"{key}.npz" if folder is not None else None
-    if path is not None and path.is_file():
-        try:
-            with open(path, "rb") as fh:
-                z = dict(np.load(fh, allow_pickle=False))
-            skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
-                            tuple(tuple(str(c) for c in row.split()) if row else ()
-                                  for row in z["channels"]),
-                            tuple(None if not np.isfinite(e).all()
-                                  else (float(e[0]), float(e[1]), float(e[2]))
-                                  for e in z["ends"]))
-            return Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"]
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
-            pass                         # a damaged cache entry: rebuild it
+@dataclass(frozen=True, slots=True)
+class _Loaded:
+    motion: Motion               # normalised, on the reference skeleton
+    pos: Positions               # (F, J, 3)
+    info: ClipInfo
+
+
+def _cache_key(data: bytes, entry: Entry, up: str | None, roles: tuple[tuple[str, str], ...],
+               reference: str) -> str:
+    return hashlib.sha256(data + repr((CACHE_VERSION, entry.frames, up, roles,
+                                       reference)).encode()).hexdigest()
+
+
+def _skeleton_digest(skel: Skeleton) -> str:
+    h = hashlib.sha256(repr((skel.names, skel.channels, skel.end_sites)).encode())
+    h.update(np.ascontiguousarray(skel.parents).tobytes())
+    h.update(np.ascontiguousarray(skel.offsets).tobytes())
+    return h.hexdigest()
+
+
+def _read_cache(path: Path) -> _Loaded | None:
+    try:
+        with open(path, "rb") as fh:
+            z = dict(np.load(fh, allow_pickle=False))
+        skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
+                        tuple(tuple(str(c) for c in row.split()) if row else ()
+                              for row in z["channels"]),
+                        tuple(None if not np.isfinite(e).all()
+                              else (float(e[0]), float(e[1]), float(e[2]))
+                              for e in z["ends"]))
+        info = ClipInfo.from_json(str(z["info"]))
+        trans = np.broadcast_to(skel.offsets, z["rot"].shape[:2] + (3,)).copy()
+        trans[:, 0] = z["root"]
+        return _Loaded(Motion(skel, float(z["fps"]), trans, z["rot"]), z["pos"], info)
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile):
+        return None                      # a damaged cache entry: rebuild it
+
+
+def _store(path: Path, got: _Loaded) -> None:
+    import io
+
+    m = got.motion
+    s = m.skeleton
+    ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], np.float64)
+    buf = io.BytesIO()
+    np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
+             channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
+             fps=np.float64(m.fps), root=m.trans[:, 0], rot=m.rot, pos=got.pos,
+             info=np.array(got.info.to_json()))
+    store_cache(path, buf.getvalue())
+
+
+def _canonical(data: bytes, entry: Entry, up: str | None,
+               roles: tuple[tuple[str, str], ...]) -> Canonical:
+    """Parse one clip and bring it to padlc's conventions (:mod:`.retarget`)."""
+    name = str(entry.path)
     text = data.decode("utf-8-sig", errors="strict")
     m = parse_bvh(text, name)
     if m.frames == 0:
         raise BvhError.in_file(name, None, "the clip has no frames (Frames: 0)")
-    if rng is not None:
-        a, b = rng
+    if entry.frames is not None:
+        a, b = entry.frames
         if not (0 <= a <= b < m.frames):
             raise MotionError.in_file(name, None, f"frame range {a}-{b} of the clip index is "
                                       f"outside the clip's {m.frames} frames (0-{m.frames - 1})")
@@ -234,133 +326,175 @@ def _load_cached(data: bytes, name: str, rng: tuple[int, int] | None,
         p = m.positions()
         drop = _blend_in_frames(p - p[:, :1])     # relative to the root: speed does not hide it
         m = m.slice(drop, m.frames)
-    m, pos = normalise(m)
-    if path is not None:
-        _store(path, m, pos)
-    return m, pos
+    missing = [f"{r} = '{j}'" for r, j in roles if j not in m.skeleton.names]
+    if missing:
+        raise MotionError.in_file(name, None, f"the clip has no joint named in the index's "
+                                  f"[skeleton] table: {', '.join(missing)}",
+                                  "joints: " + ", ".join(m.skeleton.names[:12])
+                                  + (" ..." if m.skeleton.size > 12 else ""))
+    return canonical(m, up, dict(roles))
 
 
-def _store(path: Path, m: Motion, pos: Positions) -> None:
-    import io
-
-    s = m.skeleton
-    ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], np.float64)
-    buf = io.BytesIO()
-    np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
-             channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
-             fps=np.float64(m.fps), trans=m.trans, rot=m.rot, pos=pos)
-    store_cache(path, buf.getvalue())
-
-
-def _index_entries(folder: Path, index: Path
-                   ) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
-                              tuple[tuple[str, str], ...]]:
-    """The clips and aliases a ``clips.toml`` lists; errors name its file and line."""
-    import re
-
-    shown = str(index)
-    try:
-        text = index.read_text(encoding="utf-8")
-        data = tomllib.loads(text)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise toml_error(MotionError, shown, exc) from None
-    lines = [i for i, ln in enumerate(text.split("\n"), 1)          # as tomllib counts
-             if re.match(r"\s*\[\[\s*clip\s*\]\]", ln)]
-    table = data.get("clip", [])
-    if not isinstance(table, list):
-        raise MotionError.in_file(shown, None, "'clip' must be an array of tables ([[clip]])")
-    out = []
-    for k, c in enumerate(table, 1):
-        line = lines[k - 1] if k <= len(lines) else None
-        if not isinstance(c, dict) or not isinstance(c.get("file"), str) \
-                or not isinstance(c.get("action"), str):
-            raise MotionError.in_file(shown, line, f"clip {k} needs 'file' and 'action' "
-                                      "(strings)")
-        fr = c.get("frames")
-        rng = None
-        if fr is not None:
-            if not (isinstance(fr, list) and len(fr) == 2
-                    and all(isinstance(v, int) and not isinstance(v, bool) for v in fr)
-                    and 0 <= fr[0] <= fr[1]):
-                raise MotionError.in_file(shown, line, f"clip {k} ({c['file']}): frames must "
-                                          "be [first, last], whole numbers with 0 <= first "
-                                          "<= last")
-            rng = (fr[0], fr[1])
-        name = c.get("name")
-        if name is not None and not isinstance(name, str):
-            raise MotionError.in_file(shown, line, f"clip {k}: name must be a string")
-        name = name or f"{c['action']}/{Path(c['file']).stem}" + (
-            f"@{rng[0]}-{rng[1]}" if rng else "")
-        out.append((folder / c["file"], c["action"], str(name), rng))
-    table = data.get("aliases", {})
-    if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
-        raise MotionError.in_file(shown, None, "[aliases] must map action names to action "
-                                  'names: idle = "stand"')
-    return out, tuple(sorted((str(a), str(b)) for a, b in table.items()))
+def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Loaded:
+    """Retarget a canonical clip onto ``ref`` (None: it is the reference),
+    measure its floor and height, and normalise it."""
+    m, roles, scale = c.motion, c.roles, 1.0
+    src_floor, src_height = floor_and_height(m, roles)
+    if ref is not None:
+        if topology_key(m.skeleton) != topology_key(ref.motion.skeleton):
+            raise MotionError.in_file(
+                name, None, f"its skeleton's joints differ from {first}'s: "
+                f"{first_difference(ref.motion.skeleton, m.skeleton)}",
+                "the clips of one database must share one hierarchy (bone lengths may "
+                "differ: clips of other performers are retargeted)")
+        if not same_bones(ref.motion.skeleton, m.skeleton):
+            m, scale = retarget(m, roles, ref.motion.skeleton, ref.roles)
+            roles = ref.roles
+        else:
+            m = Motion(ref.motion.skeleton, m.fps, m.trans, m.rot)
+    floor, height = floor_and_height(m, roles) if scale != 1.0 else (src_floor, src_height)
+    out, pos = normalise(m, floor)
+    info = ClipInfo(c.up, c.up_forced, c.motion.skeleton.names[0], c.dropped,
+                    tuple(sorted(roles.as_names(out.skeleton).items())), roles.how,
+                    src_height, units_guess(src_height), scale, height,
+                    _speed(out))
+    return _Loaded(out, pos, info)
 
 
-def _entries(folder: Path) -> tuple[list[tuple[Path, str, str, tuple[int, int] | None]],
-                                    tuple[tuple[str, str], ...]]:
-    index = folder / INDEX_NAME
-    if index.is_file():
-        return _index_entries(folder, index)
-    files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
-    out: list[tuple[Path, str, str, tuple[int, int] | None]] = []
-    for p in files:
-        rel = p.relative_to(folder)
-        action = rel.parts[0] if len(rel.parts) > 1 else p.stem
-        out.append((p, action, rel.with_suffix("").as_posix(), None))
-    return out, ()
+def _speed(m: Motion) -> float:
+    step = np.linalg.norm(np.diff(m.root[:, [0, 2]], axis=0), axis=1)
+    return float(step.sum() / max(m.frames - 1, 1) * m.fps)
 
 
-def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True
-                  ) -> ClipDatabase:
-    """Load every clip of ``folder``.  Bad files are skipped with a warning; a
-    skeleton that differs from the first clip's is an error naming the file."""
+def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
+                  up: str | None = None) -> ClipDatabase:
+    """Load every clip of ``folder`` onto one skeleton (see the module docstring).
+
+    Unreadable or bad files and clips too short to use are skipped with a warning
+    that says why; a hierarchy that differs from the reference clip's is an error
+    naming both files and the first joint that differs.  ``up`` forces the files'
+    up axis (else the index's ``[skeleton] up``, else found per clip).
+    """
     root = Path(folder)
     if not root.is_dir():
         raise MotionError.in_file(str(folder), None, "clip database folder not found")
-    entries, aliases = _entries(root)
-    clips: list[Clip] = []
+    index = read_index(root)
+    up = up if up is not None else index.up
+    entries = list(index.entries)
+    if index.reference is not None:                     # the reference is loaded first
+        entries.sort(key=lambda e: e.path != index.reference)
+    folder_cache = cache_dir() if cache else None
+    loaded: list[tuple[Entry, _Loaded]] = []
     warns: list[Diagnostic] = []
-    skel: Skeleton | None = None
+    skipped: list[tuple[str, str]] = []
+    ref: Canonical | None = None
+    ref_digest = "reference"
     first = ""
-    for path, action, name, rng in entries:
-        shown = str(path)
+    for entry in entries:
+        shown = str(entry.path)
         try:
-            data = path.read_bytes()
-            m, pos = _load_cached(data, shown, rng, cache)
+            data = entry.path.read_bytes()
+            key = _cache_key(data, entry, up, index.roles, ref_digest)
+            path = folder_cache / "clips" / f"{key}.npz" if folder_cache is not None else None
+            got = _read_cache(path) if path is not None and path.is_file() else None
+            if got is None:
+                c = _canonical(data, entry, up, index.roles)
+                if ref is None and c.motion.frames >= min_frames:
+                    ref, first = c, shown
+                    got = _finish(c, None, shown, shown)
+                else:
+                    got = _finish(c, ref, shown, first)
+                if path is not None:
+                    _store(path, got)
+            if ref is None and got.motion.frames >= min_frames:
+                # a cached reference: its canonical form is its normalised motion
+                first = shown
+                ref = Canonical(got.motion, _roles_of(got), got.info.up, got.info.up_forced,
+                                got.info.dropped)
+            if ref is not None and ref_digest == "reference":
+                ref_digest = _skeleton_digest(ref.motion.skeleton)
         except BvhError as exc:
             d = exc.diagnostics[0]
             warns.append(Diagnostic("warning", f"skipped a bad clip: {d.message}", None,
                                     d.hint, d.file or shown, d.line))
+            skipped.append((shown, d.message))
             continue
         except (UnicodeDecodeError, OSError) as exc:
             warns.append(Diagnostic("warning", f"skipped a bad clip: cannot read it ({exc})",
                                     None, None, shown))
+            skipped.append((shown, f"cannot read it ({exc})"))
             continue
-        if skel is None:
-            skel, first = m.skeleton, shown
-        elif not m.skeleton.same_as(skel):
-            raise MotionError.in_file(shown, None, f"its skeleton differs from {first}'s",
-                                      "all clips of one database share one skeleton")
-        if m.frames < min_frames:
-            warns.append(warning(f"{shown}: skipped: {m.frames} frames, fewer than the "
-                                 f"{min_frames} the smoothness window needs"))
+        if got.motion.frames < min_frames:
+            why = (f"{got.motion.frames} frames, fewer than the {min_frames} the transition "
+                   "window needs")
+            warns.append(warning(f"{shown}: skipped: {why}"))
+            skipped.append((shown, why))
             continue
-        step = np.linalg.norm(np.diff(m.root[:, [0, 2]], axis=0), axis=1)
-        speed = float(step.sum() / max(m.frames - 1, 1) * m.fps)
-        clips.append(Clip(name, action, shown, m, pos, speed))
-    if not clips or skel is None:
-        raise MotionError.in_file(str(folder), None, "the clip database has no usable clips",
-                                  "put BVH files in sub-folders named after their action: "
-                                  "walk/, run/, ...")
+        loaded.append((entry, got))
+    if not loaded or ref is None:
+        reasons = "; ".join(f"{Path(f).name}: {why}" for f, why in skipped[:8])
+        more = f" (and {len(skipped) - 8} more)" if len(skipped) > 8 else ""
+        raise MotionError.in_file(
+            str(folder), None, "the clip database has no usable clips" + (
+                f": {len(skipped)} skipped ({reasons}{more})" if skipped else
+                ": it holds no BVH files"),
+            None if skipped else "put BVH files in sub-folders named after their action: "
+            "walk/, run/, ...")
+    clips = tuple(Clip(e.name, e.action, str(e.path), g.motion, g.pos, g.info.speed, g.info)
+                  for e, g in loaded)
     fps = clips[0].motion.fps
-    if any(abs(c.motion.fps - fps) > 1e-3 * fps for c in clips):
-        raise MotionError.in_file(str(folder), None, "clips have different frame rates")
-    return ClipDatabase(str(folder), skel, fps, tuple(clips), aliases, tuple(warns))
+    odd = [c for c in clips if abs(c.motion.fps - fps) > 1e-3 * fps]
+    if odd:
+        raise MotionError.in_file(odd[0].source, None, f"the clip runs at "
+                                  f"{odd[0].motion.fps:g} fps, {first} at {fps:g}",
+                                  "the clips of one database share one frame rate")
+    warns.extend(_load_notes(clips))
+    # standing height: from the standing clips when there are any, else every clip's
+    # upright frames (walks, mostly: a walking head is about 1% lower)
+    standing = {a for a in ("idle", "stand")} | {b for a, b in index.aliases
+                                                  if a in ("idle", "stand")}
+    pool = [c for c in clips if c.action in standing] or list(clips)
+    height = float(np.median([c.info.height for c in pool if c.info is not None]))
+    return ClipDatabase(str(folder), ref.motion.skeleton, fps, clips, index.aliases,
+                        tuple(warns), ref.roles, height, tuple(skipped))
+
+
+def _roles_of(got: _Loaded) -> Roles:
+    names = dict(got.info.roles)
+    skel = got.motion.skeleton
+
+    def j(role: str) -> int:
+        return skel.names.index(names[role]) if names.get(role) else -1
+
+    return Roles(j("root"), j("hips"), j("head"),
+                 (j("left_thigh"), j("left_knee"), j("left_ankle"), j("left_toe")),
+                 (j("right_thigh"), j("right_knee"), j("right_ankle"), j("right_toe")),
+                 got.info.how)
+
+
+def _load_notes(clips: tuple[Clip, ...]) -> list[Diagnostic]:
+    """One warning per thing the loader assumed: up axes, re-rooting, retargeting."""
+    out = []
+    infos = [(c.source, c.info) for c in clips if c.info is not None]
+    turned = [(f, i) for f, i in infos if i.up != "y" and not i.up_forced]
+    if turned:
+        axes = sorted({i.up for _, i in turned})
+        out.append(warning(f"{len(turned)} of {len(clips)} clips stand along "
+                           f"{'/'.join(axes)} (e.g. {turned[0][0]}): taken as their up "
+                           "axis and turned to +Y",
+                           hint="force the axis with --up or [skeleton] up in clips.toml"))
+    rerooted = [i for _, i in infos if i.dropped]
+    if rerooted:
+        out.append(warning(f"{len(rerooted)} clips move '{rerooted[0].root}', not their root "
+                           f"joint: re-rooted there; joints dropped from the output: "
+                           f"{', '.join(rerooted[0].dropped)}"))
+    scaled = [i for _, i in infos if i.scale != 1.0]
+    if scaled:
+        factors = sorted({round(i.scale, 3) for i in scaled})
+        out.append(warning(f"{len(scaled)} of {len(clips)} clips are of other performers: "
+                           f"retargeted onto {clips[0].source}'s bone lengths (root "
+                           f"translation x{', x'.join(f'{f:g}' for f in factors[:6])})"))
+    return out
 
 
 def standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:

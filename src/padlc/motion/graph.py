@@ -13,8 +13,10 @@ forward order against C2's first k.
 
 All pairs are computed with array operations, in row blocks to bound memory.
 Edges are kept below a threshold relative to the database's own statistics
-(the ``quantile`` of the action's pair costs), then each action's graph is
-pruned to its largest strongly connected component.
+(the ``quantile`` of the action's pair costs); then each action's graph is
+repaired, not pruned: every clip keeps its best edges in and out and is joined
+to the action's strongly connected core, so a small database loses no clip
+(a warning names the poor transitions this keeps).
 
 Glossary: ``W (N, k, J, 3)`` aligned windows; ``cost (N, N) float64``.
 """
@@ -31,6 +33,8 @@ from ..arrays import Bools, Floats, Ints, Positions
 from ..errors import Diagnostic, warning
 from .database import ClipDatabase, facing
 from .skeleton import qrot, qyaw
+
+POOR_QUANTILE = 0.9
 
 
 def _aligned(pos: Positions, anchor: int, frames: Ints, head: float) -> Positions:
@@ -142,6 +146,16 @@ class MotionGraph:
 
 def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
                 quantile: float = 0.5) -> MotionGraph:
+    """The graph of ``db``: per action, the edges cheaper than the ``quantile`` of
+    the action's pair costs, then repaired so that no clip is lost.
+
+    Pruning keeps what it can: every clip keeps its cheapest edge out and its
+    cheapest edge in (within its action), and a clip still outside the action's
+    largest strongly connected component is joined to it by the cheapest edge
+    each way, so every clip of every action is played.  Edges kept above the
+    threshold and dearer than ``POOR_QUANTILE`` of the action's pairs are *poor*
+    transitions: a warning names the worst of them.
+    """
     cost = cost_matrix(db, k, method)
     n = len(db.clips)
     edges = np.zeros((n, n), bool)
@@ -153,29 +167,49 @@ def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
         sub = cost[np.ix_(idx, idx)]
         thr = float(np.quantile(sub, quantile)) if len(idx) > 1 else float(sub.max())
         thresholds.append((action, thr))
-        e = sub <= thr
-        if len(idx) > 1:
-            ncomp, labels = connected_components(csr_matrix(e), directed=True,
-                                                 connection="strong")
-            sizes = np.bincount(labels, minlength=ncomp)
-            # a component is usable only if it has a cycle: more than one clip, or a
-            # clip with an edge to itself; the largest usable one wins
-            cyclic = np.array([sizes[c] > 1 or bool(e[np.nonzero(labels == c)[0][0]][
-                np.nonzero(labels == c)[0][0]]) for c in range(ncomp)])
-            score = np.where(cyclic, sizes, -1)
-            keep = labels == int(np.argmax(score))
-        else:
-            keep = np.ones(1, bool)
-        if not keep.all():
-            dropped = int((~keep).sum())
-            frames_all = sum(db.clips[i].frames for i in idx)
-            frames_drop = sum(db.clips[i].frames for i, k_ in zip(idx, keep, strict=True)
-                              if not k_)
+        e = _repaired(sub, sub <= thr)
+        # poor: a kept edge dearer than nine in ten of the action's pairs
+        poor = e & (sub > max(thr, float(np.quantile(sub, POOR_QUANTILE))))
+        if poor.any():
+            i, j = np.unravel_index(int(np.argmax(np.where(poor, sub, -np.inf))), sub.shape)
             warns.append(warning(
-                f"motion graph: {dropped} of {len(idx)} '{action}' clips "
-                f"({100 * frames_drop / frames_all:.0f}% of its frames) are not in the largest "
-                f"strongly connected component and are not used"))
-        e &= keep[:, None] & keep[None, :]
+                f"motion graph: {int(poor.sum())} '{action}' transition"
+                f"{'s are' if poor.sum() > 1 else ' is'} poor (kept so that every clip is "
+                f"played); the worst, {db.clips[idx[i]].name} -> {db.clips[idx[j]].name}, "
+                f"costs {sub[i, j]:.3g} against the action's threshold {thr:.3g}",
+                hint="more clips of this action give smoother transitions"))
         edges[np.ix_(idx, idx)] = e
-        alive[idx] = keep
+        alive[idx] = True
     return MotionGraph(db, cost, edges, alive, tuple(thresholds), tuple(warns))
+
+
+def _repaired(cost: Floats, e: Bools) -> Bools:
+    """``e (n, n)`` with the edges added that make every clip reachable from and
+    able to reach every other: each row's and column's cheapest edge, then the
+    cheapest edge each way between the largest strongly connected component and
+    every clip outside it (the cheapest such clip first), until one component
+    holds them all."""
+    n = len(cost)
+    e = e.copy()
+    if n == 1:
+        e[0, 0] = True
+        return e
+    rows = np.arange(n)
+    e[rows, np.argmin(cost, axis=1)] = True
+    e[np.argmin(cost, axis=0), rows] = True
+    while True:
+        ncomp, labels = connected_components(csr_matrix(e), directed=True,
+                                             connection="strong")
+        if ncomp == 1:
+            return e
+        main = np.bincount(labels).argmax()
+        inside = labels == main
+        out = np.nonzero(~inside)[0]
+        ins = np.nonzero(inside)[0]
+        # the outside clip whose cheapest round trip with the component is cheapest
+        to = cost[np.ix_(ins, out)]           # component -> clip
+        back = cost[np.ix_(out, ins)]         # clip -> component
+        trip = to.min(axis=0) + back.min(axis=1)
+        c = int(np.argmin(trip))
+        e[ins[int(np.argmin(to[:, c]))], out[c]] = True
+        e[out[c], ins[int(np.argmin(back[c]))]] = True

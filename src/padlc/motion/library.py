@@ -34,6 +34,7 @@ from scipy.spatial.transform import Rotation
 
 from ..arrays import Floats, Matrices, Points3, Quats
 from .database import INDEX_NAME, Clip, ClipDatabase, normalise
+from .roles import find_roles
 from .skeleton import Motion, Skeleton
 
 ROOT_CH = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
@@ -455,7 +456,8 @@ def builtin_database(height: float = 30.0, fps: float = 60.0) -> ClipDatabase:
         speed = float(step.sum() / max(m.frames - 1, 1) * m.fps)
         clips.append(Clip(f"{name}/{name}", name, f"(built-in {name})", m, pos, speed))
     assert skel is not None
-    return ClipDatabase("(built-in library)", skel, fps, tuple(clips), ALIASES)
+    roles = find_roles(skel, clips[0].pos[0])
+    return ClipDatabase("(built-in library)", skel, fps, tuple(clips), ALIASES, roles=roles)
 
 
 def write_library(folder: str | Path, height: float = 30.0, fps: float = 60.0) -> list[Path]:

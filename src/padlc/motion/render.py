@@ -41,14 +41,15 @@ def _safe(name: str) -> str:
     return re.sub(r"[^\w.-]", "_", name)
 
 
-def prepare(db_folder: str | None, window: int = 10, method: str = "paper", cache: bool = True
-            ) -> tuple[ClipDatabase, MotionGraph]:
-    """The clip database at ``db_folder`` (None: the built-in library) and its graph."""
+def prepare(db_folder: str | None, window: int = 10, method: str = "paper", cache: bool = True,
+            up: str | None = None) -> tuple[ClipDatabase, MotionGraph]:
+    """The clip database at ``db_folder`` (None: the built-in library) and its graph;
+    ``up`` forces the clips' up axis."""
     if db_folder is None:
         from .library import builtin_database
         db = builtin_database()
     else:
-        db = load_database(db_folder, min_frames=window, cache=cache)
+        db = load_database(db_folder, min_frames=window, cache=cache, up=up)
     return db, build_graph(db, window, method)
 
 

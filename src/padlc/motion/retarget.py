@@ -1,0 +1,261 @@
+"""From any rig's clip to the database's one skeleton: up axis, root, bone lengths.
+
+Every clip of a database goes through two steps before the motion graph sees it:
+
+1. :func:`canonical` -- the clip in padlc's conventions, whatever the file's:
+
+   - **+Y up.**  The body's long axis (feet to head, median over the clip's
+     frames; not the rest pose, which many files give lying down or in a T) says
+     which file axis is up; the whole take is turned so that it is +Y.  ``up``
+     forces an axis (``"z"``, ``"-y"``, ...).
+   - **The root of motion is joint 0.**  When joint 0 is a static ``Root`` (a
+     common game-studio layout) and a joint below it (the hips) carries the
+     translation, the skeleton is re-rooted there: the hips become joint 0 with
+     their world position and rotation as channels, and the static joints above
+     (and any branch that is not below the hips) are dropped from the output.
+   - **Joint roles** (:mod:`padlc.motion.roles`).
+
+2. :func:`retarget` -- a clip of another performer (same joints and hierarchy,
+   other bone lengths) onto the reference skeleton: local rotations carried
+   over, bone lengths the reference's, root translation scaled by the ratio of
+   leg lengths (so strides and hip height fit the reference's legs).
+
+:func:`floor_and_height` then measures, from the motion and not the rest pose,
+the floor (a low percentile of the feet's heights while they are planted, so
+one noisy frame cannot lift the body) and the standing height (head top above
+the floor, median over upright frames).
+
+Glossary: ``F`` frames, ``J`` joints; ``pos (F, J, 3)`` world joint positions;
+quaternions ``(w, x, y, z)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..arrays import Floats, Positions, Quats
+from .roles import Roles, find_roles, leg_length, side_of
+from .skeleton import POS_CHANNELS, Motion, Skeleton, qmul, qrot, world_transforms
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
+        "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
+FLOOR_PERCENTILE = 5.0      # of planted-foot heights: the floor
+PLANTED_SPEED = 0.5         # a foot is planted below this many heights per second
+UPRIGHT = 0.8               # hips-to-head within acos(0.8) = 37 degrees of +Y: upright
+
+
+@dataclass(frozen=True, slots=True)
+class Canonical:
+    """What :func:`canonical` did to one clip."""
+
+    motion: Motion
+    roles: Roles
+    up: str                      # the file's up axis: "y", "z", "-z", ...
+    up_forced: bool
+    dropped: tuple[str, ...]     # joints above (or beside) the root of motion, dropped
+
+
+def _quat_between(a: Floats, b: Floats) -> Quats:
+    """The shortest rotation taking unit vector a to unit vector b, ``(4,)``."""
+    c = float(np.dot(a, b))
+    if c < -1.0 + 1e-9:                      # opposite: half a turn about a perpendicular
+        axis = np.cross(a, (1.0, 0.0, 0.0))
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, (0.0, 0.0, 1.0))
+        axis /= np.linalg.norm(axis)
+        return np.array([0.0, *axis])
+    q = np.array([1.0 + c, *np.cross(a, b)])
+    out: Quats = q / np.linalg.norm(q)
+    return out
+
+
+def _ends(skel: Skeleton, wq: Quats, wp: Positions) -> tuple[list[int], Positions]:
+    """Joints that have an End Site and its world positions ``(F, E, 3)``."""
+    js = [j for j, e in enumerate(skel.end_sites) if e is not None]
+    if not js:
+        return [], np.zeros((wp.shape[0], 0, 3))
+    off = np.array([skel.end_sites[j] for j in js], np.float64)       # (E, 3)
+    return js, wp[:, js] + qrot(wq[:, js], off[None])
+
+
+def _subtree(skel: Skeleton, j: int) -> list[int]:
+    out = [j]
+    for k in range(j + 1, skel.size):
+        if int(skel.parents[k]) in out:
+            out.append(k)
+    return out
+
+
+def detect_up(skel: Skeleton, pos: Positions, roles: Roles) -> str:
+    """The file axis the body stands along: median over frames of head minus feet."""
+    feet = [j for j in (roles.left[2], roles.right[2]) if j >= 0]
+    low = pos[:, feet].mean(axis=1) if feet else pos[:, roles.hips]
+    v = np.median(pos[:, roles.head] - low, axis=0)
+    if float(np.linalg.norm(v)) < 1e-12:
+        return "y"
+    k = int(np.argmax(np.abs(v)))
+    return ("-" if v[k] < 0 else "") + "xyz"[k]
+
+
+def _moves(traj: Positions, size: float) -> bool:
+    return bool(np.ptp(traj, axis=0).max() > 1e-4 * max(size, 1e-9))
+
+
+def canonical(m: Motion, up: str | None = None,
+              overrides: Mapping[str, str] | None = None) -> Canonical:
+    """The clip +Y up, re-rooted at its root of motion, with its roles found."""
+    skel = m.skeleton
+    pos = m.positions()
+    mid = pos[len(pos) // 2]
+    roles = find_roles(skel, mid, overrides)
+    found = detect_up(skel, pos, roles)
+    axis = up if up is not None else found
+    trans, rot = m.trans.copy(), m.rot.copy()
+    if axis != "y":
+        q = _quat_between(np.array(AXES[axis]), np.array(AXES["y"]))
+        trans[:, 0] = qrot(q[None], trans[:, 0])
+        rot[:, 0] = qmul(q[None], rot[:, 0])
+    m = Motion(skel, m.fps, trans, rot)
+    wq, wp = world_transforms(skel, trans, rot)
+    size = float(np.ptp(wp[len(wp) // 2], axis=0).max())
+    # the root of motion: joint 0 if it moves, else the first moving joint above the hips
+    chain = []
+    j = roles.hips
+    while j >= 0:
+        chain.append(j)
+        j = int(skel.parents[j])
+    chain.reverse()                                  # joint 0 ... hips
+    root = chain[0]
+    if not (_moves(wp[:, root], size) or _moves(rot[:, root], 1.0)):
+        root = next((j for j in chain if _moves(wp[:, j], size)), roles.hips)
+    dropped: tuple[str, ...] = ()
+    if overrides and "root" in overrides:
+        root = skel.names.index(overrides["root"])
+    if root != 0:
+        m, dropped = _reroot(m, root, wq, wp)
+        skel = m.skeleton
+    pose = m.positions()[len(m.rot) // 2]
+    roles = find_roles(skel, pose, {k: v for k, v in (overrides or {}).items()
+                                    if k != "root" and v in skel.names})
+    roles = Roles(0, roles.hips, roles.head, roles.left, roles.right, roles.how)
+    return Canonical(m, roles, found if up is None else up, up is not None, dropped)
+
+
+def _reroot(m: Motion, root: int, wq: Quats, wp: Positions) -> tuple[Motion, tuple[str, ...]]:
+    """``m`` with joint ``root`` as joint 0 carrying its world transform."""
+    s = m.skeleton
+    keep = _subtree(s, root)
+    new = {old: k for k, old in enumerate(keep)}
+    parents = np.array([-1] + [new[int(s.parents[j])] for j in keep[1:]], np.int64)
+    rot_ch = tuple(c for c in s.channels[root] if c.endswith("rotation")) or (
+        "Zrotation", "Xrotation", "Yrotation")
+    channels = (POS_CHANNELS + rot_ch,) + tuple(s.channels[j] for j in keep[1:])
+    skel = Skeleton(tuple(s.names[j] for j in keep), parents, s.offsets[keep].copy(),
+                    channels, tuple(s.end_sites[j] for j in keep))
+    trans = m.trans[:, keep].copy()
+    rot = m.rot[:, keep].copy()
+    trans[:, 0] = wp[:, root]
+    rot[:, 0] = wq[:, root]
+    dropped = tuple(n for j, n in enumerate(s.names) if j not in new)
+    return Motion(skel, m.fps, trans, rot), dropped
+
+
+def topology_key(skel: Skeleton) -> tuple[tuple[str, int], ...]:
+    """What two skeletons must share to be retargeted onto each other: joint
+    names (side and normalised core, so ``mixamorig:Hips`` = ``Hips``) and parents."""
+    return tuple((side_of(n)[0] + ":" + side_of(n)[1], int(p))
+                 for n, p in zip(skel.names, skel.parents, strict=True))
+
+
+def first_difference(a: Skeleton, b: Skeleton) -> str:
+    """The first joint where two skeletons' hierarchies differ, for the error."""
+    ka, kb = topology_key(a), topology_key(b)
+    for i in range(min(len(ka), len(kb))):
+        if ka[i] != kb[i]:
+            pa = a.names[ka[i][1]] if ka[i][1] >= 0 else "(root)"
+            pb = b.names[kb[i][1]] if kb[i][1] >= 0 else "(root)"
+            return (f"joint {i + 1} is '{a.names[i]}' (child of {pa}) in one and "
+                    f"'{b.names[i]}' (child of {pb}) in the other")
+    return f"one has {a.size} joints, the other {b.size}"
+
+
+def same_bones(a: Skeleton, b: Skeleton, tol: float = 1e-4) -> bool:
+    """True when b can use a's offsets unchanged (the root's OFFSET is ignored:
+    its position channels override it)."""
+    return (a.size == b.size and np.array_equal(a.parents, b.parents)
+            and np.allclose(a.offsets[1:], b.offsets[1:], atol=tol))
+
+
+def retarget(m: Motion, roles: Roles, ref: Skeleton, ref_roles: Roles) -> tuple[Motion, float]:
+    """``m`` on the reference skeleton, and the root-translation scale used.
+    The caller has checked ``topology_key(m.skeleton) == topology_key(ref)``."""
+    src_leg = leg_length(m.skeleton, roles)
+    ref_leg = leg_length(ref, ref_roles)
+    scale = ref_leg / src_leg if src_leg > 0 and ref_leg > 0 else 1.0
+    trans = np.broadcast_to(ref.offsets, m.trans.shape).copy()
+    trans[:, 0] = m.trans[:, 0] * scale
+    return Motion(ref, m.fps, trans, m.rot.copy()), scale
+
+
+def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
+                     ) -> tuple[float, float]:
+    """(floor height, standing height) of a +Y-up motion, from the motion.
+
+    The feet are each leg's ankle, toe and End Sites below them; a foot is
+    planted where its lowest point moves slower than ``PLANTED_SPEED`` heights
+    per second.  The floor is the ``FLOOR_PERCENTILE`` of the planted feet's
+    lowest points (all feet's when none is planted).  The height is the head top
+    (highest point of the head's sub-tree, End Sites included) above the floor,
+    median over the upright frames (all frames when none is upright).
+    """
+    skel = m.skeleton
+    wq, wp = world_transforms(skel, m.trans, m.rot)
+    end_j, end_p = _ends(skel, wq, wp)
+    allp = np.concatenate([wp, end_p], axis=1)                  # (F, J + E, 3)
+    owner = list(range(skel.size)) + end_j                       # point -> its joint
+
+    def points_below(j: int) -> list[int]:
+        sub = set(_subtree(skel, j))
+        return [i for i, o in enumerate(owner) if o in sub]
+
+    head_pts = points_below(roles.head)
+    top = allp[:, head_pts, 1].max(axis=1)                       # (F,)
+    feet = [leg[2] for leg in (roles.left, roles.right) if leg[2] >= 0]
+    if not feet:
+        low_all = allp[:, :, 1].min(axis=1)
+        floor = float(np.percentile(low_all, FLOOR_PERCENTILE))
+        return floor, float(np.median(top - floor))
+    lows, speeds = [], []
+    for a in feet:
+        pts = points_below(a)
+        y = allp[:, pts, 1]                                      # (F, P)
+        k = np.argmin(y, axis=1)
+        lows.append(y[np.arange(len(y)), k])
+        xz = allp[:, pts][np.arange(len(y)), k][:, [0, 2]]
+        v = np.zeros(len(y))
+        if len(y) > 1:
+            step = np.linalg.norm(np.diff(xz, axis=0), axis=1) * m.fps
+            v[1:] = step
+            v[0] = step[0]
+        speeds.append(v)
+    low, speed = np.stack(lows, 1), np.stack(speeds, 1)          # (F, 2)
+    rough = float(np.median(top - low.min(axis=1)))
+    planted = speed < PLANTED_SPEED * max(rough, 1e-9)
+    sample = low[planted] if planted.any() else low.ravel()
+    floor = float(np.percentile(sample, FLOOR_PERCENTILE))
+    up = wp[:, roles.head] - wp[:, roles.hips]
+    upright = up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
+    h = (top - floor)[upright] if upright.any() else top - floor
+    return floor, float(np.median(h))
+
+
+def units_guess(height: float) -> str:
+    """The length unit a human standing ``height`` tall was most likely captured in."""
+    for unit, lo, hi in (("m", 1.0, 2.3), ("dm", 10.0, 23.0), ("in", 40.0, 90.0),
+                         ("cm", 100.0, 230.0), ("mm", 1000.0, 2300.0)):
+        if lo <= height <= hi:
+            return unit
+    return "?"
