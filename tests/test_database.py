@@ -707,9 +707,10 @@ def _synthetic_db(tmp_path: Path, n: int) -> ClipDatabase:
 def test_pruning_repairs_a_dead_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     db = _synthetic_db(tmp_path, 2)
     # with the median threshold, the edges are 0 -> 0 and 0 -> 1: clip 1 is a dead
-    # end.  The repair gives it its cheapest way back (1 -> 0, cost 9): both play.
+    # end.  The repair gives it its cheapest way back (1 -> 0, cost 30): both play,
+    # and 1 -> 0, six times the median, is named as poor.
     monkeypatch.setattr(graph_mod, "cost_matrix",
-                        lambda *a, **k: np.array([[1.0, 2.0], [9.0, 8.0]]))
+                        lambda *a, **k: np.array([[1.0, 2.0], [30.0, 8.0]]))
     g = build_graph(db)
     assert g.alive.tolist() == [True, True]
     assert 0 in g.successors(1).tolist()

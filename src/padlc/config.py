@@ -99,6 +99,20 @@ class PlanConfig:
     walk_speed: float = 0.8
     run_speed: float = 2.2
     max_speed_factor: float = 2.5   # warn when a path needs more than factor x speed
+    # Natural timing (plan/timing.py) of walks and runs: "natural" ramps up from
+    # rest and down to a stop at `accel` (runs: `run_accel`) heights/s², in
+    # `ease_steps` runs each, and
+    # cruises within the action's natural range (heights/s); a window longer than
+    # the slowest pace needs arrives early and waits (a stationary "stand" path).
+    # "even": the paper's constant speed over the whole window.
+    timing: str = "natural"
+    walk_speed_min: float = 0.6
+    walk_speed_max: float = 1.4
+    run_speed_min: float = 1.4
+    run_speed_max: float = 3.2
+    accel: float = 1.2
+    run_accel: float = 4.0
+    ease_steps: int = 3
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)

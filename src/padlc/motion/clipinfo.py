@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import display_width
 from ..numbers import fmt_number
 from .database import ClipDatabase
-from .graph import POOR_QUANTILE, MotionGraph
+from .graph import MotionGraph, poor_limit
 
 
 def info_data(db: ClipDatabase, graph: MotionGraph) -> dict[str, Any]:
@@ -62,7 +62,7 @@ def _poor(db: ClipDatabase, graph: MotionGraph) -> list[int]:
     for action in db.actions():
         idx = db.indices(action)
         sub = graph.cost[np.ix_(idx, idx)]
-        limit = max(thr.get(action, np.inf), float(np.quantile(sub, POOR_QUANTILE)))
+        limit = poor_limit(sub, thr.get(action, float(np.inf)))
         bad = graph.edges[np.ix_(idx, idx)] & (sub > limit)
         for k, i in enumerate(idx):
             out[int(i)] = int(bad[k].sum() + bad[:, k].sum())

@@ -34,7 +34,13 @@ from ..errors import Diagnostic, warning
 from .database import ClipDatabase, facing
 from .skeleton import qrot, qyaw
 
-POOR_QUANTILE = 0.9
+POOR_QUANTILE = 0.9     # a kept edge is poor above this quantile of the action's pairs
+POOR_FACTOR = 2.0       # ... and above this many times the threshold (the median)
+
+
+def poor_limit(sub: Floats, threshold: float) -> float:
+    """The cost above which a kept transition of an action is called poor."""
+    return max(POOR_FACTOR * threshold, float(np.quantile(sub, POOR_QUANTILE)))
 
 
 def _aligned(pos: Positions, anchor: int, frames: Ints, head: float) -> Positions:
@@ -153,8 +159,9 @@ def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
     cheapest edge in (within its action), and a clip still outside the action's
     largest strongly connected component is joined to it by the cheapest edge
     each way, so every clip of every action is played.  Edges kept above the
-    threshold and dearer than ``POOR_QUANTILE`` of the action's pairs are *poor*
-    transitions: a warning names the worst of them.
+    threshold, dearer than ``POOR_QUANTILE`` of the action's pairs and than
+    ``POOR_FACTOR`` times the threshold are *poor* transitions: a warning names the
+    worst of them.
     """
     cost = cost_matrix(db, k, method)
     n = len(db.clips)
@@ -168,8 +175,7 @@ def build_graph(db: ClipDatabase, k: int = 10, method: str = "paper",
         thr = float(np.quantile(sub, quantile)) if len(idx) > 1 else float(sub.max())
         thresholds.append((action, thr))
         e = _repaired(sub, sub <= thr)
-        # poor: a kept edge dearer than nine in ten of the action's pairs
-        poor = e & (sub > max(thr, float(np.quantile(sub, POOR_QUANTILE))))
+        poor = e & (sub > poor_limit(sub, thr))
         if poor.any():
             i, j = np.unravel_index(int(np.argmax(np.where(poor, sub, -np.inf))), sub.shape)
             warns.append(warning(

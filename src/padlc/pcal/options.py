@@ -33,7 +33,8 @@ ALWAYS = ("cell", "up", "terrain", "footprints", "connectivity", "candidates", "
           "spread", "correction")
 _WORDS: dict[str, tuple[str, ...]] = {"up": ("y", "z"), "correction": ("clearance", "paper"),
                                       "footprints": ("surface", "hull"),
-                                      "simplify": ("true", "false")}
+                                      "simplify": ("true", "false"),
+                                      "timing": ("natural", "even")}
 KEYS: tuple[str, ...] = ALWAYS + tuple(k for k in _FIELDS if k not in ALWAYS)
 
 

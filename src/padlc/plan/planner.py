@@ -32,7 +32,10 @@ from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells,
 from .resolve import Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
-from .timing import FrameError, spread_frames
+from .timing import FrameError, natural_seconds, natural_timing, spread_frames
+
+RUNS = ("run", "jog")          # actions timed with the run's natural speeds
+WAIT_ACTION = "stand"          # the action of the wait after an early arrival
 
 
 def poses_of(body: Body, config: Config, scale: float = 1.0) -> Poses:
@@ -497,7 +500,12 @@ class _Planner:
 
     def _natural_end(self, a: Action, body: Body, chosen: Candidate | None) -> int:
         length = chosen.length if chosen else 0.0
-        frames = max(int(math.ceil(length / self._nominal_speed(a, body) * self.story.fps)), 1)
+        pc = self.config.plan
+        accel = (pc.run_accel if a.action in RUNS else pc.accel) * body.height
+        seconds = (natural_seconds(length, self._nominal_speed(a, body), accel, 2)
+                   if pc.timing == "natural" else
+                   length / self._nominal_speed(a, body))
+        frames = max(int(math.ceil(seconds * self.story.fps)), 1)
         return a.start + frames - 1
 
     def _check_speed(self, a: Action, name: str, body: Body, chosen: Candidate | None,
@@ -540,26 +548,63 @@ class _Planner:
         subjects = tuple(pcal.Subject(ids[n], n, self.story.character(n).body) for n in names)
         paths: list[pcal.Path] = []
         order = sorted(self.plans, key=lambda p: (ids[p.subject], p.start_frame))
-        for sp in order:
-            paths.extend(self._paths(sp, ids[sp.subject]))
+        moving_in = False                   # the subject arrives at this plan still moving
+        for k, sp in enumerate(order):
+            before = order[k - 1] if k else None
+            after = order[k + 1] if k + 1 < len(order) else None
+            if before is None or before.subject != sp.subject \
+                    or before.end_frame + 1 != sp.start_frame:
+                moving_in = False
+            goes_on = (after is not None and after.subject == sp.subject
+                       and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1)
+            got, moving_in = self._paths(sp, ids[sp.subject], moving_in, goes_on)
+            paths.extend(got)
         return pcal.Document(self.story.fps, subjects, tuple(paths),
                              self.story.source.name, self.seed,
                              options=pcal.options_of(self.config))
 
-    def _paths(self, sp: StatementPlan, sid: int) -> list[pcal.Path]:
+    def _paths(self, sp: StatementPlan, sid: int, moving_in: bool = False,
+               goes_on: bool = False) -> tuple[list[pcal.Path], bool]:
+        """The PCAL paths of one statement, and whether the subject is still moving
+        at its end.  ``moving_in``: it arrives moving from the statement before;
+        ``goes_on``: a moving statement follows on the next frame."""
         a = sp.action
         params = _params(a)
         poly = sp.polyline
         if len(poly) == 1:
             pt = self._point3(poly[0])
-            return [pcal.Path(sid, pt, pt, sp.start_frame, sp.end_frame, a.action, params)]
+            return [pcal.Path(sid, pt, pt, sp.start_frame, sp.end_frame, a.action, params)], False
+        body = self.story.character(sp.subject).body
+        tol = self.config.plan.drape_tolerance * body.height
+        draped = drape(self.grid, poly, tol)
+        timing = None
+        pc = self.config.plan
+        if pc.timing == "natural":
+            lo, hi = ((pc.run_speed_min, pc.run_speed_max) if a.action in RUNS else
+                      (pc.walk_speed_min, pc.walk_speed_max))
+            for line in (draped, poly) if len(draped) > len(poly) else (poly,):
+                timing = natural_timing(line, sp.start_frame, sp.end_frame, self.story.fps,
+                                        (lo * body.height, hi * body.height),
+                                        (pc.run_accel if a.action in RUNS else pc.accel)
+                                        * body.height, not moving_in, not goes_on,
+                                        pc.ease_steps)
+                if timing is not None:
+                    break
+        if timing is not None:
+            pts = [self._point3(p) for p in timing.knots]
+            f = timing.frames
+            out = [pcal.Path(sid, pts[k], pts[k + 1], int(f[k]),
+                             int(f[k + 1]) - (1 if k + 2 < len(pts) else 0), a.action, params)
+                   for k in range(len(pts) - 1)]
+            if timing.arrive < sp.end_frame:           # early: wait, standing, until the end
+                out.append(pcal.Path(sid, pts[-1], pts[-1], timing.arrive + 1, sp.end_frame,
+                                     WAIT_ACTION, params))
+            return out, not timing.eased_out
         try:
             frames = spread_frames(poly, sp.start_frame, sp.end_frame)
         except FrameError as exc:
             self.diags.append(error(str(exc), a.time_span, "give the statement more frames"))
-            return []
-        tol = self.config.plan.drape_tolerance * self.story.character(sp.subject).body.height
-        draped = drape(self.grid, poly, tol)
+            return [], False
         if len(draped) > len(poly):
             try:                        # the runs follow the ground when the frames allow
                 frames = spread_frames(draped, sp.start_frame, sp.end_frame)
@@ -568,7 +613,7 @@ class _Planner:
                 pass
         pts = [self._point3(p) for p in poly]
         return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
-                for k, (f0, f1) in enumerate(frames)]
+                for k, (f0, f1) in enumerate(frames)], goes_on
 
     def _point3(self, xz: Floats) -> tuple[float, float, float]:
         x, z = float(xz[0]), float(xz[1])
