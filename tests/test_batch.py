@@ -519,7 +519,8 @@ def _kill_trials(cmd: list[str], out: Path, reference: bytes, seconds: float, se
             code = proc.wait(30)
         names = sorted(os.listdir(folder))
         for n in names:
-            assert n == out.name or tmp_name.match(n), f"unexpected file {n}"
+            assert n in (out.name, out.name + ".padlc.json") or tmp_name.match(n), \
+                f"unexpected file {n}"      # the BVH, its sidecar, or a temporary file
         if out.exists():
             data = out.read_bytes()
             assert data == reference or (trial == 1 and data == stale), \

@@ -296,7 +296,7 @@ def test_report_dict_and_table() -> None:
                       )["clip_step_p99"] is None
     text = stats.format_report([r, r])
     lines = text.splitlines()
-    assert len(lines) == 2 * (2 + 3)                  # heading, columns, one row a segment
+    assert len(lines) == 2 * (4 + 1 + 3)     # four heading lines, columns, one row a segment
     rows = [ln for ln in lines if ln.split()[0].isdigit()]
     assert [row.split()[1] for row in rows] == ["walk", "stand", "run"] * 2
     assert "0-59" in rows[0]

@@ -244,7 +244,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
                quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from . import pipeline
-    from .motion.render import output_paths, report_json, write_outputs
+    from .motion.render import output_paths, report_json
 
     _not_a_story(pcal_file, "render")
     planned = pipeline.read_plan(pcal_file)
@@ -277,7 +277,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         if bar is not None:
             bar.close()
     _print_warnings(rendering.warnings, quiet)
-    for p in write_outputs(list(rendering.motions), paths):
+    for p in pipeline.write_rendering(rendering, paths, config, db_folder):
         if not quiet:
             click.echo(f"wrote {p}", err=True)
     if report is not None:
@@ -309,7 +309,6 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
               quiet: bool) -> None:
     """Measure rendered animations against their PCAL paths."""
     from . import pipeline
-    from .motion.bvh import read_bvh
     from .motion.render import report_json
     from .motion.report_table import format_report
 
@@ -319,12 +318,9 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     planned = pipeline.read_plan(pcal_file, story=story)
     _print_warnings(planned.warnings, quiet)
     doc = planned.document
-    refs = None
-    if db_folder is not None:
-        from .motion.database import load_database
-        refs = [c.motion for c in load_database(db_folder).clips]
-    motions = [(subject or _subject_from_name(doc, f), read_bvh(f)) for f in bvh_files]
-    reps = pipeline.measure_motions(motions, doc, planned.grid(), refs, planned.config)
+    files = [(subject or _subject_from_name(doc, f), f) for f in bvh_files]
+    reps, warns = pipeline.measure_files(files, planned, db_folder)     # reads the sidecars
+    _print_warnings(warns, quiet)
     click.echo(format_report(reps), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps))

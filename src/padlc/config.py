@@ -158,6 +158,27 @@ class MeasureConfig:
     arrive_tol: float = 0.05            # arrival tolerance, x height
     seam_frames: int = 2                # frames either side of a transition searched for a pop
     clip_step_percentile: float = 99.0  # percentile of the clips' frame steps reported
+    # The honest measures (padlc.motion.measures), fractions of the height, on 30 fps
+    # samples.  Skating: an ankle or toe joint in ground contact (below skate_height
+    # above the floor) sliding more than skate_distance in 1/30 s (8.8 cm and 2.5 cm
+    # for a 1.75 m person: the usual foot skating ratio, whose 2.5 cm it keeps);
+    # contacts leave only above skate_height + contact_band (hysteresis: round-off
+    # cannot flip them).
+    skate_height: float = 0.05
+    skate_distance: float = 0.014
+    contact_band: float = 0.01
+    # a leg stands (for cadence: strikes are stance onsets) when its lowest point is
+    # in contact and its foot points move slower than stance_speed heights/s (it
+    # leaves above stance_speed_leave); stances and swings under min_stance seconds
+    # are dropped
+    stance_speed: float = 0.5
+    stance_speed_leave: float = 1.0
+    min_stance: float = 0.1
+    floor_tolerance: float = 0.01       # floor_frames: lowest foot point further below
+                                        # the floor than this
+    frozen_seconds: float = 0.1         # more than this long without the pose changing
+    frozen_tolerance: float = 1e-4      # ... by this x height (any joint, root-relative)
+    accel_window: float = 0.2           # seconds the root acceleration is fitted over
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,7 +21,7 @@ grid the story was planned on.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -40,13 +40,16 @@ from .scene.model import Scene
 if TYPE_CHECKING:
     # The render stage is imported when first used: a compile does not pay the
     # half second its imports take (scipy.spatial.transform, measured).
+    from .arrays import Floats
     from .motion.database import ClipDatabase
     from .motion.graph import MotionGraph
+    from .motion.measures import SourceCache
     from .motion.skeleton import Motion
     from .motion.stats import QualityReport
 
 __all__ = ["Planned", "Rendering", "StoryScene", "compile_story", "measure_rendering",
-           "read_plan", "read_story", "render_document", "story_scene", "write_plan"]
+           "read_plan", "read_story", "render_document", "story_scene", "write_plan",
+           "write_rendering"]
 
 
 def read_story(path: str | Path, config: Config = DEFAULT) -> Story:
@@ -169,21 +172,199 @@ def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | 
     return Rendering(doc, tuple(results), db, graph, tuple(warns))
 
 
+#: The file beside each rendered BVH holding what its quality report needs and the
+#: BVH does not hold (``OUT.bvh`` -> ``OUT.bvh.padlc.json``).
+SIDECAR_SUFFIX = ".padlc.json"
+SIDECAR_FORMAT = "padlc-render 1"
+
+
+def sidecar_path(bvh: str | Path) -> Path:
+    """Where the sidecar of the BVH file ``bvh`` goes."""
+    p = Path(bvh)
+    return p.with_name(p.name + SIDECAR_SUFFIX)
+
+
+def write_rendering(rendering: Rendering, paths: Mapping[str, Path], config: Config = DEFAULT,
+                    database: str | None = None) -> list[Path]:
+    """Write each subject's BVH to ``paths[name]`` and, beside it, its sidecar
+    (:func:`sidecar_path`; both atomically): the SHA-256 of the BVH text, the
+    synthesiser's clip joins and playback rates (None: unknown), and the clip
+    database (``database``: its folder as given to render, None: the built-in
+    library) with the transition window it was loaded with, so that ``padlc
+    stats`` on the written file measures what ``render --report`` measured."""
+    from .motion.bvh import dumps_bvh
+
+    written = []
+    for name, motion in rendering.motions:
+        text = dumps_bvh(motion)
+        write_text(paths[name], text)
+        write_text(sidecar_path(paths[name]), _sidecar_json(name, motion, text, config, database))
+        written.append(paths[name])
+    return written
+
+
+def _sidecar_json(name: str, motion: Motion, text: str, config: Config,
+                  database: str | None) -> str:
+    import hashlib
+    import json
+
+    joins = getattr(motion, "joins", None)
+    rates = getattr(motion, "rates", None)
+    data = {"format": SIDECAR_FORMAT, "subject": name,
+            "bvh_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+            "frames": motion.frames, "fps": motion.fps,
+            "database": None if database is None else os.path.abspath(database),
+            "window": config.render.window,
+            "joins": None if joins is None else [int(j) for j in joins],
+            "rates": _rates_list(rates)}
+    return json.dumps(data, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def _rates_list(rates: Floats | None) -> list[float | None] | None:
+    """Playback rates as the sidecar holds them: six decimals, None where nan."""
+    import math
+
+    if rates is None:
+        return None
+    vals = [float(r) for r in rates]
+    return [round(r, 6) if math.isfinite(r) else None for r in vals]
+
+
+def _rates_array(rates: object, frames: int) -> Floats | None:
+    """The inverse of :func:`_rates_list` (None unless one rate a frame)."""
+    import numpy as np
+
+    if not isinstance(rates, list) or len(rates) != frames:
+        return None
+    return np.array([np.nan if r is None else float(r) for r in rates])
+
+
+def read_rendered(path: str) -> tuple[Motion, dict[str, object] | None, tuple[Diagnostic, ...]]:
+    """The BVH at ``path`` with its sidecar's joins and rates (a
+    :class:`~padlc.motion.measures.Rendered`), the sidecar's data (None: none, or
+    one that does not belong to this file), and warnings saying why not."""
+    import hashlib
+    import json
+
+    from .fileio import read_source
+    from .motion.bvh import parse_bvh
+    from .motion.measures import Rendered
+
+    src = read_source(path)              # its errors are the user's (a missing file, ...)
+    text = src.text
+    m = parse_bvh(text, src.name)
+    side = sidecar_path(path)
+    data: dict[str, object] | None = None
+    problem = None
+    if not side.is_file():
+        problem = "it has no sidecar"
+    else:
+        try:
+            data = json.loads(side.read_text(encoding="utf-8"))
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            problem = f"its sidecar cannot be read ({exc})"
+        if data is not None and (not isinstance(data, dict)
+                                 or data.get("format") != SIDECAR_FORMAT):
+            problem, data = "its sidecar is not padlc's", None
+        elif data is not None and data.get("bvh_sha256") != \
+                hashlib.sha256(text.encode("utf-8")).hexdigest():
+            problem, data = "its sidecar belongs to another version of it", None
+    if data is None:
+        return m, None, (warning(f"{problem} ({side.name}): the clip joins and playback rates "
+                                 "are unknown", file=path),)
+    joins = data.get("joins")
+    return (Rendered(m.skeleton, m.fps, m.trans, m.rot,
+                     None if not isinstance(joins, list) else tuple(int(j) for j in joins),
+                     _rates_array(data.get("rates"), m.frames)), data, ())
+
+
+def _as_written(motion: Motion) -> Motion:
+    """``motion`` as its BVH reads back (six decimals), with its joins and rates:
+    the report at render time measures exactly what ``stats`` reads."""
+    from .motion.bvh import dumps_bvh, parse_bvh
+    from .motion.measures import Rendered
+
+    m = parse_bvh(dumps_bvh(motion))
+    joins = getattr(motion, "joins", None)
+    return Rendered(m.skeleton, m.fps, m.trans, m.rot,
+                    None if joins is None else tuple(int(j) for j in joins),
+                    _rates_array(_rates_list(getattr(motion, "rates", None)), m.frames))
+
+
 def measure_rendering(rendering: Rendering, grid: Grid | None = None,
                       config: Config = DEFAULT) -> tuple[QualityReport, ...]:
-    """The quality report of each subject (``grid``: for the obstacle measure)."""
+    """The quality report of each subject (``grid``: for the obstacle measure),
+    measured on the motion as its BVH file reads back; the yardsticks are the
+    database's clips of the actions each subject plays."""
+    from .motion.measures import sources_of
     from .motion.stats import measure
 
-    refs = [c.motion for c in rendering.database.clips]
-    return tuple(measure(m, rendering.document, name, grid, reference=refs,
-                         config=config.measure) for name, m in rendering.motions)
+    doc, db = rendering.document, rendering.database
+    cache: SourceCache = {}
+    out = []
+    for name, m in rendering.motions:
+        subj = doc.subject(name)
+        out.append(measure(_as_written(m), doc, name, grid,
+                           sources=sources_of(db, doc.paths_of(subj.id)),
+                           config=config.measure, source_cache=cache))
+    return tuple(out)
 
 
 def measure_motions(motions: Sequence[tuple[str, Motion]], doc: pcal.Document,
                     grid: Grid | None = None, reference: Sequence[Motion] | None = None,
-                    config: Config = DEFAULT) -> tuple[QualityReport, ...]:
-    """The quality report of BVH files read back (``stats``)."""
+                    config: Config = DEFAULT, database: ClipDatabase | None = None,
+                    source_cache: SourceCache | None = None) -> tuple[QualityReport, ...]:
+    """The quality report of BVH files read back (``stats``); ``database``: the
+    clip database they were rendered from, whose clips of each subject's actions
+    are the yardsticks (else ``reference``, for every action)."""
+    from .motion.measures import sources_of
     from .motion.stats import measure
 
-    return tuple(measure(m, doc, name, grid, reference=reference, config=config.measure)
-                 for name, m in motions)
+    cache: SourceCache = {} if source_cache is None else source_cache
+    out = []
+    for name, m in motions:
+        subj = doc.subject(name)
+        src = sources_of(database, doc.paths_of(subj.id)) if database is not None else None
+        out.append(measure(m, doc, name, grid, reference=reference, sources=src,
+                           config=config.measure, source_cache=cache))
+    return tuple(out)
+
+
+def measure_files(files: Sequence[tuple[str, str]], planned: Planned,
+                  db_folder: str | None = None
+                  ) -> tuple[tuple[QualityReport, ...], tuple[Diagnostic, ...]]:
+    """``padlc stats``: the quality report of each ``(subject, BVH file)``, with
+    what the file's sidecar records (clip joins, playback rates, and the clip
+    database, unless ``db_folder`` names one), and warnings."""
+    from .motion.database import load_database
+    from .motion.library import builtin_database
+
+    warns: list[Diagnostic] = []
+    dbs: dict[tuple[str | None, int], ClipDatabase] = {}
+    cache: SourceCache = {}
+    reports: list[QualityReport] = []
+    grid = planned.grid()
+    for subject, path in files:
+        m, side, w = read_rendered(path)
+        warns.extend(w)
+        folder: str | None = db_folder
+        window = planned.config.render.window
+        if side is not None:
+            if folder is None:
+                f = side.get("database")
+                folder = f if isinstance(f, str) else None
+            win = side.get("window")
+            window = win if isinstance(win, int) else window
+        elif folder is None:
+            warns.append(warning(f"no clip database known for {path}: the source clips' "
+                                 "figures are left out", hint="give --bvh-db DIR", file=path))
+        db = None
+        if folder is not None or side is not None:
+            key = (folder, window)
+            if key not in dbs:
+                dbs[key] = (builtin_database() if folder is None
+                            else load_database(folder, min_frames=window))
+            db = dbs[key]
+        reports.extend(measure_motions([(subject, m)], planned.document, grid,
+                                       config=planned.config, database=db, source_cache=cache))
+    return tuple(reports), tuple(warns)

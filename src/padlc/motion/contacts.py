@@ -7,6 +7,10 @@ Shared by the quality report (:mod:`padlc.motion.stats`) and the foot lock
 - ``feet: (K,)`` joint indices; ``speed: (F, K) float64`` horizontal foot speeds,
   units/s; ``contact: (F, K) bool`` True where a foot is planted.
 - ``height``: the character's standing height; thresholds are fractions of it.
+
+:func:`hysteresis` is the rule that keeps contact decisions stable under
+round-off (enter below one threshold, leave above a higher one); the quality
+report's measures (:mod:`padlc.motion.measures`) decide every contact with it.
 """
 
 from __future__ import annotations
@@ -109,14 +113,18 @@ def foot_speeds(positions: Positions, feet: Sequence[int], fps: float,
 
 def contacts(positions: Positions, feet: Sequence[int], fps: float, height: float,
              *, height_tol: float = CONTACT_HEIGHT, speed_tol: float = CONTACT_SPEED,
-             ground_window: float = GROUND_WINDOW, speed_window: float = SPEED_WINDOW
-             ) -> Bools:
+             ground_window: float = GROUND_WINDOW, speed_window: float = SPEED_WINDOW,
+             band: float = 0.0) -> Bools:
     """``(F, K) bool``: where each foot of ``feet`` is planted.
 
     ``positions (F, J, 3)``; a foot is planted when it is less than
     ``height_tol * height`` above the ground (the lowest foot height within
     ``GROUND_WINDOW`` seconds) and its horizontal speed (:func:`foot_speeds`) is
-    below ``speed_tol * height`` per second.
+    below ``speed_tol * height`` per second.  With ``band > 0`` the decision has
+    hysteresis (:func:`hysteresis`): a foot plants below ``(1 - band)`` times
+    both thresholds and lifts above ``(1 + band)`` times either, so that
+    round-off cannot flip it (the built-in library's planted ankle sits exactly
+    ``CONTACT_HEIGHT`` above its toe).
     """
     from scipy.ndimage import minimum_filter1d
 
@@ -127,9 +135,38 @@ def contacts(positions: Positions, feet: Sequence[int], fps: float, height: floa
     y = positions[:, list(feet), 1]                         # (F, K)
     window = max(int(round(ground_window * fps)), 1)
     ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
-    low = (y - ground[:, None]) < height_tol * height
-    planted: Bools = low & (foot_speeds(positions, feet, fps, speed_window) < speed_tol * height)
-    return planted
+    up = y - ground[:, None]
+    speed = foot_speeds(positions, feet, fps, speed_window)
+    if band <= 0:
+        planted: Bools = (up < height_tol * height) & (speed < speed_tol * height)
+        return planted
+    lo, hi = 1.0 - band, 1.0 + band
+    return hysteresis((up < lo * height_tol * height) & (speed < lo * speed_tol * height),
+                      (up > hi * height_tol * height) | (speed > hi * speed_tol * height))
+
+
+def hysteresis(enter: Bools, leave: Bools) -> Bools:
+    """``(G, ...) bool``: a state switched on where ``enter`` and off where ``leave``
+    (``enter`` wins where both hold), held in between; before the first decision
+    it takes that decision's value.
+
+    With ``enter`` = "below a low threshold" and ``leave`` = "above a higher
+    one", a value wandering by round-off around either threshold cannot flip
+    the state: it takes a move across the whole band.
+    """
+    enter = np.asarray(enter, bool)
+    leave = np.asarray(leave, bool) & ~enter
+    decided = enter | leave
+    g = enter.shape[0]
+    if g == 0:
+        return enter.copy()
+    idx = np.where(decided, np.arange(g).reshape((-1,) + (1,) * (enter.ndim - 1)), -1)
+    last = np.maximum.accumulate(idx, axis=0)
+    # before the first decision: that first decision
+    first = np.where(decided.any(axis=0), np.argmax(decided, axis=0), 0)
+    last = np.where(last < 0, first[None], last)
+    state: Bools = np.take_along_axis(enter, last, axis=0)
+    return state
 
 
 def contact_skate(speed: Floats, contact: Bools) -> float:

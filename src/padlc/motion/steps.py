@@ -10,7 +10,6 @@ Glossary: ``positions: (F, J, 3) float64`` world joint positions, +Y up; a
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,6 +17,7 @@ import numpy as np
 from ..arrays import Floats, Positions
 from ..config import DEFAULT
 from .database import standing_height
+from .measures import resample
 from .skeleton import Motion
 
 #: Steps on each side of a step whose median is the root's steady travel
@@ -64,19 +64,6 @@ def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     return jumps
 
 
-def _resample(positions: Positions, fps_from: float, fps_to: float) -> Positions:
-    """``(F, J, 3)`` sampled at ``fps_from`` -> ``(G, J, 3)`` at ``fps_to`` (linear)."""
-    f = positions.shape[0]
-    if f < 2 or abs(fps_from - fps_to) <= 1e-9 * fps_to:
-        return positions
-    duration = (f - 1) / fps_from
-    t = np.arange(int(math.floor(duration * fps_to + 1e-9)) + 1) * (fps_from / fps_to)
-    i = np.minimum(np.floor(t).astype(np.int64), f - 2)
-    w = (t - i)[:, None, None]
-    out: Positions = (1.0 - w) * positions[i] + w * positions[i + 1]
-    return out
-
-
 def clip_steps(reference: Sequence[Motion], height: float, fps: float) -> Floats:
     """Frame steps (units) of the clips ``reference``, each scaled from its
     its standing height (End Sites included, as the renderer scales) to ``height``
@@ -101,7 +88,7 @@ def clip_measures(reference: Sequence[Motion], height: float, fps: float
     for clip in reference:
         h = standing_height(clip.skeleton)   # the renderer's scaling reference
         scale = height / h if h > 0 else 1.0
-        pos = _resample(clip.positions() * scale, clip.fps, fps)
+        pos = resample(clip.positions() * scale, clip.fps, fps)
         steps.append(frame_steps(pos))
         jumps.append(joint_jumps(pos))
     return np.concatenate(steps), np.concatenate(jumps)
