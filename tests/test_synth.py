@@ -200,18 +200,16 @@ def test_an_action_the_database_lacks_warns_and_stands(cmu: tuple) -> None:
     assert "'wave'" in warns[0].message
     assert "alice" in warns[0].message
     assert m.frames == 90
+    assert "playing" in warns[0].message                 # says what it plays instead
     pos = m.positions()
-    assert np.abs(pos - pos[:1]).max() < 1e-9           # held still
-    assert np.allclose(m.root[:, [0, 2]], [point[0], point[2]], atol=1e-9)
-    # the standing pose: every joint but the root and the legs (which foot
-    # locking may re-solve) has the standing frame's rotation
-    skel = db.skeleton
-    legs = set()
-    for f in contacts.foot_joints(skel):
-        legs |= {f, int(skel.parents[f]), int(skel.parents[int(skel.parents[f])])}
-    upper = [j for j in range(1, skel.size) if j not in legs]
-    _, stand_rot = standing_pose(db)
-    assert np.allclose(m.rot[:, upper], stand_rot[None, upper], atol=1e-9)
+    # it stands: upright, in place, feet down -- and it is not a statue
+    off = np.linalg.norm(m.root[:, [0, 2]] - [point[0], point[2]], axis=1)
+    assert off.max() < 0.1 * HEIGHT
+    steps_ = np.linalg.norm(np.diff(pos - pos[:, :1], axis=0), axis=2).max(axis=1)
+    assert (steps_ < 1e-6 * HEIGHT).sum() < 3, "no held frames"
+    assert steps_.max() < 0.02 * HEIGHT, "standing material moves slowly"
+    feet = list(contacts.foot_joints(db.skeleton))
+    assert pos[:, feet, 1].min(axis=1).max() < 0.08 * HEIGHT
 
 
 # seams -------------------------------------------------------------------------------------

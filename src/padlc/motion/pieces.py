@@ -22,7 +22,9 @@ root moves, the stride matches the travel and the feet do not skate on
 straight runs.  Each path therefore ends on its end frame.
 
 A *stationary* segment plays its action in place ``repeat`` times, time-scaled
-to its frames (an action the database lacks stands).  Seams inside a piece (an
+to its frames; standing (an ``idle``/``stand`` segment, an action the database
+lacks, an early arrival) plays the database's idle material at its own pace
+(:mod:`padlc.motion.idle`), never a held frame.  Seams inside a piece (an
 in-place clip looping, an early arrival standing) are blended with
 :func:`blend_seam`: the difference between the last pose and the new one is
 decayed over ``blend_seconds`` (an ease-out weight on a slerp of every joint
@@ -46,6 +48,7 @@ from ..errors import Diagnostic, MotionError, warning
 from .database import ClipDatabase, facing, standing_pose
 from .graph import MotionGraph
 from .heading import path_heading, smooth, turn_xz
+from .idle import idle_frames, idle_of
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
 
@@ -98,6 +101,13 @@ class Synthesiser:
         self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
         self._warned: set[str] = set()
 
+    def idle_frames(self, n: int, point: Floats, heading: float
+                    ) -> tuple[Positions, Quats, Floats]:
+        """``n`` frames standing at ``point (3,)`` facing ``heading``: the
+        database's idle material (:mod:`padlc.motion.idle`), at its own pace."""
+        return idle_frames(idle_of(self.db), n, self.db.fps / self.fps, self.scale, point,
+                           heading)
+
     def stand_heading(self) -> float:
         """The heading of the standing pose (radians)."""
         t, r = self.stand
@@ -112,11 +122,13 @@ class Synthesiser:
         clip the piece before ended on."""
         db = self.db
         action = db.resolve(seg.action)
-        if action is None and seg.action not in self._warned:
+        standing = seg.action in ("stand", "idle")       # the planner's waits among them
+        if action is None and seg.action not in self._warned and not standing:
             self._warned.add(seg.action)
             self.warnings.append(warning(
                 f"the clip database has no '{seg.action}' clips (it has "
-                f"{', '.join(db.actions())}); '{who}' stands instead",
+                f"{', '.join(db.actions())}); '{who}' stands instead, playing "
+                f"{idle_of(db).source}",
                 hint="add clips in a sub-folder of that name, or an alias in clips.toml"))
         if not seg.moving:
             return self.stationary(seg, action, prev, heading)
@@ -273,16 +285,8 @@ class Synthesiser:
         out_r = rot.copy()
         out_r[:, 0] = qmul(qyaw(h_path - head_src), rot[:, 0])
         if walk_n < n:                       # arrived early: stand at the end point
-            st, sr = self.stand
-            end = pts[-1]
-            rest = n - walk_n
-            out_t[walk_n:] = st[None]
-            out_t[walk_n:, 0, 0] = end[0]
-            out_t[walk_n:, 0, 2] = end[2]
-            out_t[walk_n:, 0, 1] = st[0, 1] + end[1]
-            out_r[walk_n:] = np.repeat(sr[None], rest, 0)
-            out_r[walk_n:, 0] = qmul(qyaw(h_path[walk_n - 1] - self.stand_heading())[None],
-                                     out_r[walk_n:, 0])
+            it, ir, _ = self.idle_frames(n - walk_n, pts[-1], float(h_path[walk_n - 1]))
+            out_t[walk_n:], out_r[walk_n:] = it, ir
             h_path[walk_n:] = h_path[walk_n - 1]
             blend_seam(out_t, out_r, walk_n, max(int(round(self.cfg.blend_seconds * self.fps)),
                                                   1))
@@ -307,15 +311,10 @@ class Synthesiser:
         n = seg.end_frame - seg.start_frame + 1
         point = seg.points[0]
         pivot = np.repeat(point[None, [0, 2]], n, 0)
-        if action is None:
-            t, r = self.stand
-            trans = np.repeat(t[None], n, 0)
-            trans[:, 0, 0] += point[0]
-            trans[:, 0, 2] += point[2]
-            trans[:, 0, 1] += point[1]
-            rot = np.repeat(r[None], n, 0)
-            rot[:, 0] = qmul(qyaw(heading - self.stand_heading())[None], rot[:, 0])
-            return Piece(trans, rot, np.full(n, heading), prev, pivot, False, [])
+        if action is None or action in (self.db.resolve("idle"), self.db.resolve("stand")):
+            # standing: the idle material at its own pace, never a held frame
+            trans, rot, head = self.idle_frames(n, point, heading)
+            return Piece(trans, rot, head, prev, pivot, False, [])
         i = self._pick(action, prev, None)
         t, r, h = self._clip(i)
         m = len(t)

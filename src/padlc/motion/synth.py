@@ -130,12 +130,11 @@ def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
                segs: list[Segment], head: Floats, pivot: Points2) -> None:
     """Frames without a statement stand where the subject is (the end of the
     segment before, else the start of the one after), facing the way it was
-    given there; ``head`` and ``pivot`` are filled in for them."""
+    given there, playing the idle material; ``head`` and ``pivot`` are filled
+    in for them."""
     total = len(filled)
     if filled.all() or not segs:
         return
-    stand_t, stand_r = synth.stand
-    h0 = synth.stand_heading()
     i = 0
     while i < total:
         if filled[i]:
@@ -149,14 +148,9 @@ def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
         x, z = trans[ref, 0, 0], trans[ref, 0, 2]
         heading = float(head[ref])
         ground = _ground_of(segs, ref)
-        t = np.repeat(stand_t[None], j - i, 0)
-        t[:, 0, 0] = x
-        t[:, 0, 2] = z
-        t[:, 0, 1] = stand_t[0, 1] + ground
-        r = np.repeat(stand_r[None], j - i, 0)
-        r[:, 0] = qmul(qyaw(heading - h0)[None], r[:, 0])
+        t, r, hh = synth.idle_frames(j - i, np.array([x, ground, z]), heading)
         trans[i:j], rot[i:j] = t, r
-        head[i:j] = heading
+        head[i:j] = hh
         pivot[i:j] = (x, z)
         i = j
 

@@ -1,0 +1,157 @@
+"""Standing still without freezing: idle motion from the database's own clips.
+
+A character that waits (an early arrival, a gap between statements, an action
+the database has no clips for) stands -- but a held frame is a statue.  It
+plays *standing material* instead: the database's ``idle``/``stand`` clip when
+it has one; otherwise the longest stretch of any clip where the body stands
+(root nearly still, no limb swinging, upright, both feet on the floor), the one closest to the
+database's typical standing pose, at most ``MAX_SECONDS`` long.  The stretch
+is played forwards and backwards in turn (a ping-pong loop: the pose never
+jumps, and standing sway and breathing read the same either way), at the
+clips' own pace, with its small drift removed and its sway kept.
+
+Glossary: ``J`` joints; ``window trans (N, J, 3)`` / ``rot (N, J, 4)`` the
+standing frames in the database's units; headings radians about +Y.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..arrays import Bools, Floats, Positions, Quats
+from .database import ClipDatabase, facing, standing_pose
+from .heading import turn_xz
+from .roles import Roles
+from .skeleton import forward_kinematics, qmul, qslerp, qyaw
+
+STILL_SPEED = 0.08          # heights/s: the root moves slower than this ...
+FEET_LOW = 0.05             # ... both feet lower than this x height ...
+UPRIGHT = 0.8               # ... and the hips-to-head axis within 37 degrees of +Y
+LIMB_SPEED = 0.4           # ... no joint faster than this (heights/s; mocap hands jitter)
+MIN_SECONDS = 0.4           # a stretch this long at least (CMU: 0.4-0.65 s before jumps)
+MAX_SECONDS = 4.0           # and at most this much of it is used
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Idle:
+    trans: Positions        # (N, J, 3)
+    rot: Quats              # (N, J, 4)
+    head: Floats            # (N,) facing
+    source: str             # "walk/02_01@120-300", "(a standing frame)"
+
+
+@functools.lru_cache(maxsize=8)
+def idle_of(db: ClipDatabase) -> Idle:
+    """The standing material of ``db`` (see the module notes)."""
+    for name in ("idle", "stand"):
+        act = db.resolve(name)
+        if act is not None:
+            c = db.clips[int(db.indices(act)[0])]
+            return Idle(c.motion.trans, c.motion.rot, facing(db.skeleton, c.pos, c.motion.rot),
+                        c.name)
+    best: tuple[float, int, int, int] | None = None      # (score, clip, a, b)
+    roles = db.roles
+    typical = _typical(db)
+    h = db.height
+    for i, c in enumerate(db.clips):
+        mask = _standing(c.pos, c.motion.fps, h, roles)
+        for a, b in _runs(mask, int(MIN_SECONDS * c.motion.fps)):
+            b = min(b, a + int(MAX_SECONDS * c.motion.fps))
+            rel = c.pos[a:b] - c.pos[a:b, :1]
+            score = float(np.linalg.norm(rel - typical, axis=2).mean()) / h \
+                - 0.02 * (b - a) / c.motion.fps           # closer to typical, then longer
+            if best is None or score < best[0]:
+                best = (score, i, a, b)
+    if best is None:                                     # nothing stands: one frame, held
+        t, r = standing_pose(db)
+        p = forward_kinematics(db.skeleton, t[None], r[None])
+        return Idle(t[None], r[None], facing(db.skeleton, p, r[None]), "(a standing frame)")
+    _, i, a, b = best
+    c = db.clips[i]
+    return Idle(c.motion.trans[a:b], c.motion.rot[a:b],
+                facing(db.skeleton, c.pos[a:b], c.motion.rot[a:b]),
+                f"{c.name}@{a}-{b - 1}")
+
+
+def _typical(db: ClipDatabase) -> Positions:
+    """(J, 3) the median root-relative pose of the database's slowest frames."""
+    rel = [c.pos[::4] - c.pos[::4, :1] for c in db.clips]
+    return np.median(np.concatenate(rel), axis=0)
+
+
+def _standing(pos: Positions, fps: float, height: float, roles: Roles | None) -> Bools:
+    """(F,) bool: the body stands still at each frame of ``pos (F, J, 3)``."""
+    f = len(pos)
+    if f < 3:
+        return np.zeros(f, bool)
+    k = max(int(round(0.25 * fps)), 1)
+    root = pos[:, 0, [0, 2]]
+    kernel = np.ones(k) / k
+    sm = np.stack([np.convolve(root[:, d], kernel, mode="same") for d in range(2)], 1)
+    speed = np.zeros(f)
+    speed[1:] = np.linalg.norm(np.diff(sm, axis=0), axis=1) * fps
+    speed[:k] = speed[-k:] = np.inf                      # the smoothing's edges
+    ok = speed < STILL_SPEED * height
+    # ... and no limb swings (root-relative joint speeds, the fastest joint)
+    rel = pos - pos[:, :1]
+    limb = np.zeros(f)
+    limb[1:] = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) * fps
+    limb = np.convolve(limb, kernel, mode="same")
+    ok &= limb < LIMB_SPEED * height
+    if roles is None:
+        return ok
+    up = pos[:, roles.head] - pos[:, roles.hips]
+    ok &= up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
+    for j in (roles.left[2], roles.right[2]):
+        if j < 0:
+            continue
+        ok &= pos[:, j, 1] < FEET_LOW * height + float(np.percentile(pos[:, j, 1], 5))
+    return ok
+
+
+def _runs(mask: Bools, least: int) -> list[tuple[int, int]]:
+    out = []
+    i, n = 0, len(mask)
+    while i < n:
+        if not mask[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and mask[j]:
+            j += 1
+        if j - i >= max(least, 2):
+            out.append((i, j))
+        i = j
+    return out
+
+
+def idle_frames(idle: Idle, n: int, rate: float, scale: float, point: Floats,
+                heading: float) -> tuple[Positions, Quats, Floats]:
+    """``n`` frames of ``idle`` played ping-pong, ``rate`` source frames a frame,
+    scaled by ``scale``, standing at ``point (3,)`` facing ``heading``:
+    (trans (n, J, 3), rot (n, J, 4), head (n,))."""
+    m = len(idle.rot)
+    # a quarter-frame phase: a turn of the ping-pong never samples one pose twice
+    pos = (np.arange(n) + 0.25) * rate
+    if m > 1:
+        period = 2 * (m - 1)
+        ph = pos % period
+        tau = np.where(ph <= m - 1, ph, period - ph)
+    else:
+        tau = np.zeros(n)
+    a = np.floor(tau).astype(np.int64)
+    b = np.minimum(a + 1, m - 1)
+    f = (tau - a).astype(np.float64)
+    trans = (idle.trans[a] * (1 - f)[:, None, None] + idle.trans[b] * f[:, None, None]) * scale
+    rot = qslerp(idle.rot[a], idle.rot[b], f[:, None])
+    centre = idle.trans[:, 0, [0, 2]].mean(axis=0) * scale
+    turn = heading - float(idle.head[0])
+    trans[:, 0, [0, 2]] = point[[0, 2]] + turn_xz(turn, trans[:, 0, [0, 2]] - centre)
+    trans[:, 0, 1] += point[1]
+    rot[:, 0] = qmul(qyaw(turn)[None], rot[:, 0])
+    head = np.interp(tau, np.arange(m), np.unwrap(idle.head)) + turn if m > 1 \
+        else np.full(n, heading)
+    return trans, rot, head
