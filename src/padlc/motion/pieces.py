@@ -71,6 +71,7 @@ class Piece:
     steer: bool                 # the heading follows the path (False: in place)
     joins: list[int]            # frames of the piece (offsets) that start a new source
     tempo: float = 1.0          # how much faster than their own pace the clips play
+    rates: Floats | None = None     # (n,) source seconds played per second; None: unknown
 
 
 @dataclass(slots=True)
@@ -296,8 +297,10 @@ class Synthesiser:
         if walk_n < n:
             joins.append(walk_n)
         tempo = speed / pace if pace > 0 and walk_n == n else 1.0
+        rates = np.gradient(tau) * self.fps / self.db.fps if n > 1 else np.ones(n)
+        rates[walk_n:] = 1.0                 # standing: idle material at its own pace
         return Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
-                      tempo)
+                     tempo, rates)
 
     def _clip_length(self, i: int) -> float:
         c = self.db.clips[i]
@@ -314,7 +317,7 @@ class Synthesiser:
         if action is None or action in (self.db.resolve("idle"), self.db.resolve("stand")):
             # standing: the idle material at its own pace, never a held frame
             trans, rot, head = self.idle_frames(n, point, heading)
-            return Piece(trans, rot, head, prev, pivot, False, [])
+            return Piece(trans, rot, head, prev, pivot, False, [], 1.0, np.ones(n))
         i = self._pick(action, prev, None)
         t, r, h = self._clip(i)
         m = len(t)
@@ -343,7 +346,8 @@ class Synthesiser:
         trans[:, 0, 1] += point[1]
         rot[:, 0] = qmul(qyaw(turn)[None], rot[:, 0])
         hh = np.interp(tau, np.arange(m), np.unwrap(h)) + turn
-        return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate)
+        return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate,
+                     np.full(n, rate))
 
 
 def blend_seam(trans: Positions, rot: Quats, t0: int, n: int) -> None:

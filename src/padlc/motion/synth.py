@@ -10,7 +10,9 @@ the one after).  The body's heading over the whole timeline is then held to
 meet, the difference between the last pose and the new one is decayed over
 ``blend_seconds`` (an ease-out weight on a slerp of every joint rotation, and
 on the root height), never a pop.  Last, the feet are pinned where they stand
-(:mod:`padlc.motion.footlock`).
+(:mod:`padlc.motion.footlock`) and the body is raised wherever a foot would go
+below the floor (:mod:`padlc.motion.floor`).  ``rates`` records, per frame, how
+fast the clips play (source seconds per second).
 
 Every frame where the output switches from one source to another (a clip
 join inside a statement, an in-place clip looping, an early arrival standing,
@@ -32,11 +34,15 @@ import numpy as np
 from ..arrays import Bools, Floats, Points2, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from ..errors import Diagnostic, warning
+
+FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 from ..pcal import Document
 from .database import ClipDatabase
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import Synthesiser, blend_seam
+from .contacts import foot_joints
+from .floor import keep_above_floor
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion, qmul, qyaw
 
@@ -49,6 +55,7 @@ class SynthMotion(Motion):
     pose, or the start of a statement or a gap."""
 
     joins: tuple[int, ...] = ()
+    rates: Floats | None = None     # (T,) source seconds played per second; None: unknown
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
@@ -68,6 +75,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     trans = np.zeros((total, jn, 3))
     rot = np.zeros((total, jn, 4))
     filled = np.zeros(total, bool)
+    rates = np.ones(total)                  # gaps stand, playing idle material at 1x
     head = np.zeros(total)                  # the heading each frame was given
     pivot = np.zeros((total, 2))            # the point each frame turns about
     steer = np.zeros(total, bool)           # frames whose heading follows the path
@@ -86,6 +94,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         trans[a:b], rot[a:b] = piece.trans, piece.rot
         head[a:b], pivot[a:b], steer[a:b] = piece.head, piece.pivot, piece.steer
         joins.update(a + j for j in piece.joins)
+        rates[a:b] = piece.rates if piece.rates is not None else np.nan
         filled[a:b] = True
         heading = float(piece.head[-1])
         tempo = max(tempo, piece.tempo)
@@ -118,8 +127,23 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
         out = lock_feet(out, height, blend=lock_blend, config=cfg)
+    if segs:
+        feet = db.roles.feet if db.roles is not None else foot_joints(skel)
+        out = keep_above_floor(out, _ground_line(segs, total), feet,
+                               max(int(round(FLOOR_SECONDS * doc.fps)), 1))
     marks = tuple(sorted(t for t in joins if 0 < t < total))
-    return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks), synth.warnings
+    return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates), synth.warnings
+
+
+def _ground_line(segs: list[Segment], total: int) -> Floats:
+    """(T,) the PCAL's ground height under the subject at each frame: along each
+    segment's knots, held before the first and between and after segments."""
+    frames = np.arange(total, dtype=np.float64)
+    knots = np.concatenate([s.knots for s in segs])
+    ys = np.concatenate([s.points[:, 1] for s in segs])
+    order = np.argsort(knots, kind="stable")
+    line: Floats = np.interp(frames, knots[order], ys[order])
+    return line
 
 
 def _gap_starts(filled: Bools) -> list[int]:
