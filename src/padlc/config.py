@@ -131,6 +131,10 @@ class RenderConfig:
     speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
     cover: float = 1.15                 # clips cover this many times the path's length
     max_rate: float = 2.0               # in-place actions play at most this much faster/slower
+    min_play_rate: float = 0.0          # > 0: a walk's clips never play slower than this
+                                        # (ramps keep a cadence, the foot lock shortens the
+                                        # steps); 0: the pure time warp.  Off by default: on
+                                        # the built-in walk it raises contact sliding
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis

@@ -270,8 +270,14 @@ class Synthesiser:
             t_walk = seg.start_frame + np.minimum(np.arange(n), walk_n - 1) * squeeze
             s = np.interp(t_walk, seg.knots, cum)
         src = self._join(clips)
-        scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
-        tau = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
+        tau = self._warp(src, s, walk_n, total)
+        floor = self.cfg.min_play_rate * self.db.fps / self.fps
+        while floor > 0 and tau[-1] >= len(src.rot) - 1 and used < budget:
+            # the rate floor plays more source than the travel: more clips
+            clips.append(self._pick(action, clips[-1], speed))
+            used += self.db.clips[clips[-1]].frames
+            src = self._join(clips)
+            tau = self._warp(src, s, walk_n, total)
         trans, rot, head_src, spath = self._sample(src, tau)
         # the path's point and smoothed heading at arc length s
         q = np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1]),
@@ -301,6 +307,23 @@ class Synthesiser:
         rates[walk_n:] = 1.0                 # standing: idle material at its own pace
         return Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
                      tempo, rates)
+
+    def _warp(self, src: _Source, s: Floats, walk_n: int, total: float) -> Floats:
+        """(n,) source frame per output frame: the source's travel follows the arc
+        length ``s (n,)`` (the time warp), but never plays slower than
+        ``min_play_rate`` of its own pace while walking (the first ``walk_n``
+        frames): where the path asks for less (starting, stopping), the steps
+        keep a natural cadence and the foot lock shortens them."""
+        scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
+        tau: Floats = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
+        floor = self.cfg.min_play_rate * self.db.fps / self.fps
+        if floor <= 0 or len(tau) < 2:
+            return tau
+        step = np.diff(tau)
+        m = min(walk_n, len(tau)) - 1
+        step[:m] = np.maximum(step[:m], floor)
+        out: Floats = np.concatenate([[tau[0]], tau[0] + np.cumsum(step)])
+        return out
 
     def _clip_length(self, i: int) -> float:
         c = self.db.clips[i]
