@@ -65,8 +65,8 @@ SCRIPTS = {
 
 def test_every_script_is_smoke_tested() -> None:
     scripts = {p.name for p in (ROOT / "bench").glob("*.py")}
-    # city_peer.py is the peer city.py runs, not a bench of its own
-    assert scripts - {"city_peer.py"} == set(SCRIPTS)
+    # city_peer.py is the peer city.py runs; the others have smoke tests of their own
+    assert scripts - {"city_peer.py", "clipdb.py", "scene_load.py"} == set(SCRIPTS)
 
 
 @pytest.mark.slow
@@ -88,3 +88,29 @@ def test_bench_script_runs_at_a_tiny_size(script: str, tmp_path: Path) -> None:
     assert lines[at[0] + 2].strip(), said                          # and a first row
     assert "Traceback" not in r.stderr, said
     assert isinstance(json.loads(out_json.read_text(encoding="utf-8")), dict)
+
+
+@pytest.mark.slow
+def test_scene_load_bench_runs_tiny(tmp_path: Path) -> None:
+    """bench/scene_load.py --tiny: the 1k-triangle scene once, padlc cold and warm and
+    trimesh's voxelisation, each in a fresh process; a warm run must not import trimesh."""
+    out_json = tmp_path / "results.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "scene_load.py"), "--tiny",
+           "--json", str(out_json)]
+    env = dict(os.environ, PADLC_CACHE=str(tmp_path / "cache"), TMPDIR=str(tmp_path))
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=TIMEOUT, check=False)
+    said = f"$ {' '.join(cmd)}\n{r.stdout}\n{r.stderr}"
+    assert r.returncode == 0, said
+    lines = r.stdout.splitlines()
+    at = [i for i, ln in enumerate(lines) if re.match(r"^triangles\s+cells\s+mode", ln)]
+    assert at, f"no table header in the output:\n{said}"
+    assert re.fullmatch(r"-{20,}", lines[at[0] + 1]), said
+    rows = lines[at[0] + 2:at[0] + 5]
+    assert [" ".join(ln.split()[2:4]) for ln in rows] == [
+        "padlc cold", "padlc warm", "trimesh voxels"], said
+    assert "PROBLEM" not in r.stdout and "Traceback" not in r.stderr, said
+    res = json.loads(out_json.read_text(encoding="utf-8"))
+    (row,) = res["rows"]
+    assert row["triangles"] > 900 and 0.0 < row["free"] < 1.0
+    assert not any(run["trimesh_imported"] for run in row["runs"]["padlc warm"])

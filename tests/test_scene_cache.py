@@ -42,7 +42,7 @@ def _same_objects(a, b) -> None:   # noqa: ANN001
 @pytest.mark.parametrize("name", ["village.glb", "courtyard.glb"])
 def test_warm_load_equals_cold_load(name: str, cache: Path) -> None:
     cold = load_scene(EXAMPLES / name)
-    assert len(list(cache.glob("*.npz"))) == 1
+    assert len(list(cache.glob("*.scene"))) == 1
     warm = load_scene(EXAMPLES / name)
     _same_objects(cold, warm)
 
@@ -61,7 +61,7 @@ def test_compile_output_is_the_same_cold_warm_and_uncached(tmp_path: Path, cache
         assert r.exit_code == 0, r.output
         outs.append((out.read_bytes(), r.output))
     assert outs[0] == outs[1] == outs[2]
-    assert len(list(cache.glob("*.npz"))) == 1
+    assert len(list(cache.glob("*.scene"))) == 1
 
 
 @pytest.mark.slow
@@ -80,7 +80,7 @@ def test_warm_compile_does_not_import_trimesh(tmp_path: Path, cache: Path) -> No
 
 def test_damaged_entry_is_rebuilt(cache: Path) -> None:
     cold = load_scene(EXAMPLES / "village.glb")
-    (entry,) = cache.glob("*.npz")
+    (entry,) = cache.glob("*.scene")
     entry.write_bytes(b"PK\x03\x04 not a zip at all")
     _same_objects(cold, load_scene(EXAMPLES / "village.glb"))
     _same_objects(cold, load_scene(EXAMPLES / "village.glb"))   # and stored again
@@ -93,7 +93,7 @@ def test_key_covers_content_name_and_options(tmp_path: Path, cache: Path) -> Non
     load_scene(scene, display="other name")
     z_up = Config(scene=SceneConfig(up="z"))
     turned = load_scene(scene, config=z_up)
-    assert len(list(cache.glob("*.npz"))) == 3
+    assert len(list(cache.glob("*.scene"))) == 3
     assert turned.objects != load_scene(scene).objects
     scene.write_bytes((EXAMPLES / "courtyard.glb").read_bytes())    # same name, new content
     assert load_scene(scene).names == load_scene(EXAMPLES / "courtyard.glb").names
@@ -121,7 +121,7 @@ def test_scene_error_is_not_cached(tmp_path: Path, cache: Path) -> None:
     for _ in range(2):
         with pytest.raises(SceneError):
             load_scene(bad)
-    assert not list(cache.glob("*.npz"))
+    assert not list(cache.glob("*.scene"))
 
 
 def test_gltf_key_covers_its_external_buffer(tmp_path: Path, cache: Path) -> None:

@@ -211,3 +211,91 @@ def test_truck_town_walks_over_its_hills(tmp_path: Path) -> None:
     # half a cell of tolerance more on a 0.5 m grid: the raster's own error
     assert_walks_on_surfaces(doc, scene_triangles(gltf), 1.75, 0.09 * 1.75 + 0.5 * 0.5,
                              0.3, 0.5)
+
+
+# several levels: a bridge and a balcony (padlc.scene.examples.levels) ---------------------
+
+def make_levels(folder: Path) -> Path:
+    from padlc.scene.examples import levels
+
+    path = folder / "levels.glb"
+    path.write_bytes(levels().export(file_type="glb"))
+    return path
+
+
+def walk_story(start: tuple[float, float, float], target: tuple[float, float, float]) -> str:
+    def point(p: tuple[float, float, float]) -> str:
+        return "(" + ", ".join(f"{v:g}" for v in p) + ")"
+
+    return ('scene "levels.glb".\ncharacter bob: human, height 1.75, width 0.4, arm 0.6.\n'
+            f"walk, bob, 0-600, {point(start)}, target: {point(target)}.\n")
+
+
+def assert_no_cliff_between_free_cells(plan: padlc.Plan, climb: float) -> None:
+    """The grid never lets the planner step between free neighbours on different levels."""
+    g = plan.grid
+    free = ~g.blocked
+    for a, b in (((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+                 ((slice(1, None), slice(None)), (slice(None, -1), slice(None)))):
+        both = free[a] & free[b]
+        assert np.all(np.abs(g.ground[a] - g.ground[b])[both] <= climb + 1e-6)
+
+
+LEVEL_CELL = 0.1
+CLIMB = max(0.09 * 1.75, LEVEL_CELL)          # a step, or a 45-degree slope over a cell
+
+
+@pytest.mark.parametrize("start, target, y", [
+    ((15, 0, 1), (15, 0, 11), 0.0),            # on the floor: under the bridge deck
+    ((11, 3, 6), (19, 3, 6), 3.0),             # on the deck: over the floor
+    ((15, 3, 19), (11, 3, 20), 3.0),           # on the balcony
+    ((15, 0, 12), (15, 0, 20), 0.0),           # on the floor: under the balcony
+])
+def test_the_level_is_the_one_under_the_start(tmp_path: Path, start: tuple, target: tuple,
+                                              y: float) -> None:
+    glb = make_levels(tmp_path)
+    plan = compile_text(tmp_path, walk_story(start, target), LEVEL_CELL)
+    doc = plan.document
+    assert reached(doc, (target[0], target[2]))
+    heights = [p.start[1] for p in doc.paths] + [doc.paths[-1].end[1]]
+    assert heights == pytest.approx([y] * len(heights), abs=1e-6)
+    g = plan.grid
+    middle = g.to_cell((start[0] + target[0]) / 2, (start[2] + target[2]) / 2)
+    assert not g.blocked[middle] and float(g.ground[middle]) == pytest.approx(y)
+    assert_no_cliff_between_free_cells(plan, CLIMB)
+    assert_walks_on_surfaces(doc, scene_triangles(glb), 1.75, 0.09 * 1.75, 0.3, LEVEL_CELL)
+
+
+def test_ramps_and_stairs_are_climbed(tmp_path: Path) -> None:
+    """From the floor up the bridge's west ramp onto the deck's first metres (the deck
+    over the floor is the floor's level where the floor walk reached it first), and
+    up the stairs to their top step."""
+    glb = make_levels(tmp_path)
+    tris = scene_triangles(glb)
+    plan = compile_text(tmp_path, walk_story((1, 0, 6), (8, 2, 6)), LEVEL_CELL)
+    doc = plan.document
+    assert reached(doc, (8.0, 6.0))
+    assert doc.paths[-1].end[1] == pytest.approx(2.0, abs=0.06)    # on the ramp, 2 m up
+    assert_no_cliff_between_free_cells(plan, CLIMB)
+    assert_walks_on_surfaces(doc, tris, 1.75, 0.09 * 1.75, 0.3, LEVEL_CELL)
+    plan = compile_text(tmp_path, walk_story((2, 0, 18), (9.85, 3, 18)), LEVEL_CELL)
+    doc = plan.document
+    assert reached(doc, (9.85, 18.0))
+    assert doc.paths[-1].end[1] == pytest.approx(3.0, abs=1e-6)
+    assert_no_cliff_between_free_cells(plan, CLIMB)
+    assert_walks_on_surfaces(doc, tris, 1.75, 0.09 * 1.75, 0.3, LEVEL_CELL)
+
+
+def test_a_deck_edge_is_not_a_way_down(tmp_path: Path) -> None:
+    """Walking on the deck, the floor beside it is on another level: the grid keeps
+    a one-cell wall between them (the later-reached side), so the path goes down
+    a ramp, not off the edge."""
+    make_levels(tmp_path)
+    plan = compile_text(tmp_path, walk_story((15, 3, 6), (15, 0, 10)), LEVEL_CELL)
+    g = plan.grid
+    assert_no_cliff_between_free_cells(plan, CLIMB)
+    doc = plan.document
+    assert reached(doc, (15.0, 10.0))
+    xs = [p.end[0] for p in doc.paths]
+    assert max(xs) > 20 or min(xs) < 10                 # down one of the ramps
+    assert g.blocked[g.to_cell(15.0, 8.05)] or g.blocked[g.to_cell(15.0, 7.95)]

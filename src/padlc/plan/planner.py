@@ -120,6 +120,7 @@ def _seeds(story: Story, scene: Scene) -> list[tuple[float, float, float]]:
                 names.add(p.object)
         if a.object:
             names.add(a.object)
+    names |= {target for alias, target in scene.aliases if alias in names}
     for o in scene.objects:
         if o.name not in names or o.kind != "obstacle":
             continue

@@ -37,20 +37,23 @@ def scene_records(scene: Scene) -> list[dict[str, Any]]:
                     "y": [round(o.y_min, 4) + 0.0, round(o.y_max, 4) + 0.0],
                     "front_degrees": round(_facing(o), 2) + 0.0,
                     "triangles": 0 if o.triangles is None else int(len(o.triangles)),
+                    "aliases": list(scene.aliases_of(o.name)),
                     "origin": o.origin})
     return out
 
 
 def describe_scene(scene: Scene) -> str:
-    """A table: name, kind, footprint, centre (x, z), size (x, y, z), front, triangles."""
+    """A table: name, kind, footprint, centre (x, z), size (x, y, z), front, triangles,
+    and the other names of each object when the scene has aliases."""
+    also = bool(scene.aliases)
     rows = [["name", "kind", "shape", "centre x, z", "size x, y, z", "y range", "front",
-             "triangles"]]
+             "triangles"] + (["also named"] if also else [])]
     for r in scene_records(scene):
         rows.append([r["name"], r["kind"], r["footprint"],
                      f"{r['center'][0]:g}, {r['center'][1]:g}",
                      ", ".join(f"{v:g}" for v in r["size"]),
                      f"{r['y'][0]:g} .. {r['y'][1]:g}", f"{r['front_degrees']:g} deg",
-                     str(r["triangles"])])
+                     str(r["triangles"])] + ([", ".join(r["aliases"])] if also else []))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     head = f"{scene.name}: {len(scene.objects)} objects"
     lines = ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip()

@@ -116,6 +116,39 @@ def courtyard() -> Any:
     return s
 
 
+def _wedge(x0: float, x1: float, z0: float, z1: float, y0: float, y1: float) -> Any:
+    """A solid ramp over x0..x1, z0..z1, its top rising from y0 at x0 to y1 at x1."""
+    tm = _tm()
+    pts = [[x, y, z] for z in (z0, z1) for x, y in ((x0, 0.0), (x1, 0.0), (x0, y0), (x1, y1))]
+    return tm.Trimesh(vertices=np.array(pts, np.float64)).convex_hull
+
+
+def _slab(x0: float, x1: float, z0: float, z1: float, y0: float, y1: float) -> Any:
+    m = _tm().creation.box(extents=[x1 - x0, y1 - y0, z1 - z0])
+    m.apply_translation([(x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2])
+    return m
+
+
+def levels() -> Any:
+    """Two levels over one floor, in metres for a 1.75 m character (not the paper's
+    units; for tests, not in ``examples/``): a floor 30 x 24; a bridge (one mesh:
+    a deck at 3 m over x 10-20, z 4-8, its underside at 2.8 m, and a solid ramp
+    at each end, 6 m long, 27 degrees); a balcony at 3 m over x 10-20, z 16-22
+    against a wall at z = 22, reached by 20 solid stairs (0.15 m risers, 0.3 m
+    treads) from x = 4 up to x = 10 over z 17-19."""
+    tm = _tm()
+    s = tm.Scene()
+    _node(s, "floor", _slab(0, 30, 0, 24, -0.2, 0), (0, 0, 0), kind="terrain")
+    bridge = tm.util.concatenate([_slab(10, 20, 4, 8, 2.8, 3.0), _wedge(4, 10, 4, 8, 0.0, 3.0),
+                                  _wedge(26, 20, 4, 8, 0.0, 3.0)])
+    _node(s, "bridge", bridge, (0, 0, 0))
+    _node(s, "balcony", _slab(10, 20, 16, 22, 2.8, 3.0), (0, 0, 0))
+    _node(s, "wall", _slab(0, 30, 22, 22.2, 0, 4), (0, 0, 0))
+    steps = [_slab(4 + 0.3 * i, 4.3 + 0.3 * i, 17, 19, 0, 0.15 * (i + 1)) for i in range(20)]
+    _node(s, "stairs", tm.util.concatenate(steps), (0, 0, 0))
+    return s
+
+
 EXAMPLES = {"village.glb": village, "courtyard.glb": courtyard}
 
 

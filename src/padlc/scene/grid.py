@@ -263,18 +263,17 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
                and any(o.kind == "obstacle" for _, o in meshes))
     if surface:
         tall = headroom if headroom is not None else 0.0
-        tris: list[Floats] = [np.asarray(o.triangles, np.float64) for _, o in meshes]
-        owners = [np.full(len(t), i, np.int16) for t, (i, _) in zip(tris, meshes, strict=True)]
+        parts: list[tuple[Floats, int]] = [(np.asarray(o.triangles, np.float64), i)
+                                           for i, o in meshes]
         if not terrain:             # nothing to stand on: a plane at the scene's foot
             y = min(o.y_min for _, o in meshes)
             X0, Z0, X1, Z1 = x0 - cell, z0 - cell, x0 + (w + 1) * cell, z0 + (h + 1) * cell
-            tris.append(np.array([[[X0, y, Z0], [X0, y, Z1], [X1, y, Z1]],
-                                  [[X0, y, Z0], [X1, y, Z1], [X1, y, Z0]]], np.float64))
-            owners.append(np.full(2, -1, np.int16))
+            parts.append((np.array([[[X0, y, Z0], [X0, y, Z1], [X1, y, Z1]],
+                                    [[X0, y, Z0], [X1, y, Z1], [X1, y, Z0]]], np.float64), -1))
         from .surface import walkable
         blocked, level, owner = walkable(
-            np.concatenate(tris), np.concatenate(owners), x0, z0, cell, shape,
-            config.scene.max_slope, config.scene.step_ratio * tall, tall, seeds)
+            parts, x0, z0, cell, shape, config.scene.max_slope,
+            config.scene.step_ratio * tall, tall, seeds)
         ground[...] = level
     elif terrain:
         covered = np.zeros(shape, bool)

@@ -1,23 +1,13 @@
 """Loading scenes: a TOML scene description or any mesh file trimesh reads.
 
-Which mesh objects are terrain (walkable ground) is decided, in this order, by:
-
-1. glTF extras on the node or its mesh: ``"padlc_kind": "terrain"`` or ``"obstacle"``;
-2. the object's name matching one of ``SceneConfig.terrain_patterns``
-   (shell patterns, default ``ground*``, ``terrain*``, ``floor*``);
-3. shape: an object that is flat (vertical extent at most ``flat_ratio`` of its
-   smaller horizontal extent) and covers at least ``cover_ratio`` of the
-   scene's footprint is a ground plane;
-4. anything else is an obstacle.
-
-An object's front is its local +Z after its transform (glTF convention), unless
-extras give ``"padlc_front": "-z"`` (or ``+x``, ``-x``, ``+z``).
+A TOML description lists its objects (``[[object]]`` tables: a box, a
+cylinder or a mesh file, placed and turned).  A mesh file's objects are its
+named nodes (:mod:`padlc.scene.nodes`), their kinds and fronts as
+:mod:`padlc.scene.mesh` says.
 """
 
 from __future__ import annotations
 
-import fnmatch
-import hashlib
 import math
 import re
 from collections import Counter
@@ -33,12 +23,14 @@ from ..hints import did_you_mean
 from ..numbers import fmt_number
 from ..source import Source
 from .catalog import SCENE_SUFFIXES, read_toml
-from .model import Circle, Footprint, Kind, Rect, Scene, SceneObject, axes_from_yaw
+from .mesh import AXES as _AXES
+from .mesh import MAX_COORD, footprint_of, mesh_scene
+from .mesh import make_object as _object
+from .model import Circle, Footprint, Kind, Scene, SceneObject, axes_from_yaw
 
-#: Largest coordinate or size accepted (beyond it, geometry maths loses all precision).
-MAX_COORD = 1e7
+__all__ = ["MAX_COORD", "footprint_of", "load_scene", "object_names"]
+
 _RANGE = f"from -{fmt_number(MAX_COORD)} to {fmt_number(MAX_COORD)}"
-_AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
 
 
 def load_scene(path: str | Path, display: str | None = None, config: Config = DEFAULT) -> Scene:
@@ -56,64 +48,17 @@ def load_scene(path: str | Path, display: str | None = None, config: Config = DE
     if suffix not in SCENE_SUFFIXES:
         raise SceneError.in_file(display, None, f"unknown scene format '{path.suffix}' "
                                  f"(padlc reads {', '.join(SCENE_SUFFIXES)})")
+    aliases: tuple[tuple[str, str], ...] = ()
     if suffix == ".toml":
         objects = _from_toml(path, display, config)
     else:
-        objects = mesh_scene(path, display, config)[1] or []
+        read = mesh_scene(path, display, config)
+        objects, aliases = read.objects or [], read.aliases
     counts = Counter(o.name for o in objects)
     dup = sorted(n for n, k in counts.items() if k > 1)
     if dup:
         raise SceneError.in_file(display, None, f"object names must be unique: {', '.join(dup)}")
-    return Scene(display, tuple(objects))
-
-
-# footprints -------------------------------------------------------------------
-
-def footprint_of(points: np.ndarray, yaw: float) -> Footprint:
-    """The smaller-area footprint (Algorithm 1, step 1) of world points ``(n, 3)``.
-
-    The box is aligned with the object's own axes (``yaw``); the cylinder is
-    vertical, its circle the minimum bounding circle of the points' XZ.
-    """
-    import shapely
-
-    xz = points[:, [0, 2]]
-    front, left = axes_from_yaw(yaw)
-    u = xz @ np.array(left)
-    v = xz @ np.array(front)
-    cu, cv = (u.min() + u.max()) / 2, (v.min() + v.max()) / 2
-    center = cu * np.array(left) + cv * np.array(front)
-    rect = Rect((float(center[0]), float(center[1])),
-                (float(u.max() - u.min()) / 2, float(v.max() - v.min()) / 2), yaw)
-    hull = shapely.MultiPoint(xz).convex_hull
-    circ = shapely.minimum_bounding_circle(hull)
-    c = circ.centroid
-    radius = float(shapely.minimum_bounding_radius(hull))
-    circle = Circle((float(c.x), float(c.y)), radius)
-    return circle if circle.area < rect.area else rect
-
-
-def _yaw_of(T: np.ndarray) -> float:
-    """Yaw of a 4x4 transform: the heading of its local +Z projected on XZ."""
-    z = T[:3, 2]
-    if abs(z[0]) + abs(z[2]) < 1e-12:       # +Z points straight up/down: use +X
-        x = T[:3, 0]
-        return math.atan2(-x[2], x[0])
-    return math.atan2(z[0], z[2])
-
-
-def _object(name: str, kind: Kind, mesh: Any, yaw: float, origin: str) -> SceneObject:
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    if len(v) == 0:
-        raise SceneError.in_file(origin, None, f"object '{name}' has no vertices")
-    if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORD:
-        raise SceneError.in_file(origin, None, f"object '{name}' has coordinates that are not "
-                                 f"finite or beyond {MAX_COORD:g}")
-    fp = footprint_of(v, yaw)
-    front, left = axes_from_yaw(yaw)
-    tris = np.asarray(mesh.triangles, dtype=np.float64)       # terrain, and the surface model
-    return SceneObject(name, kind, fp, float(v[:, 1].min()), float(v[:, 1].max()),
-                       front, left, origin, tris)
+    return Scene(display, tuple(objects), aliases)
 
 
 # TOML scene descriptions -------------------------------------------------------
@@ -371,193 +316,11 @@ class _Spec:
         return str(v)
 
 
-# mesh files --------------------------------------------------------------------
-
-def _meta(scene: Any, node: str, geom: Any) -> dict[str, Any]:
-    """The extras of a node's mesh, overridden by those of the node itself.  trimesh
-    keeps a glTF node's extras on the edge from its parent (``edge_data``), not on
-    the node (``node_data``, which older versions used): both are read."""
-    meta: dict[str, Any] = {}
-    sources = [getattr(geom, "metadata", None) or {}]
-    forest = scene.graph.transforms
-    sources.append(forest.node_data.get(node, {}).get("metadata") or {})
-    parent = getattr(forest, "parents", {}).get(node)
-    if parent is not None:
-        sources.append(forest.edge_data.get((parent, node), {}).get("metadata") or {})
-    for source in sources:
-        meta.update(source)
-        extras = source.get("extras")
-        if isinstance(extras, dict):
-            meta.update(extras)
-    return meta
-
-
-def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
-               names_only: bool = False) -> tuple[tuple[str, ...], list[SceneObject] | None]:
-    """The node names (file order) and the objects of a mesh file, from the scene
-    cache when it has them (see ``scene/cache.py``).
-
-    With ``names_only`` (the checker, before planning), an error in turning the
-    nodes into objects is left for the planner to report: the names come back
-    with ``None``.
-    """
-    from . import cache
-
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise SceneError.in_file(display, None, f"cannot read scene: {exc.strerror or exc}") \
-            from None
-    blob = data + _gltf_buffers(path, data)
-    memo_key = (hashlib.blake2b(blob, digest_size=16).digest(), display, config.scene)
-    entry = cache.entry_path(blob, display, config)
-    if memo_key in _MEMO:           # the checker read it already (for its names)
-        nodes, objects = _MEMO[memo_key]
-        if entry is not None and not entry.is_file():
-            cache.store(entry, nodes, objects)
-        return nodes, objects
-    hit = cache.load(entry) if entry is not None and entry.is_file() else None
-    if hit is not None:
-        _remember(memo_key, hit)
-        return hit
-    scene = read_mesh_scene(path, display)
-    nodes = tuple(str(n) for n in scene.graph.nodes_geometry)
-    try:
-        objects = _objects_of(scene, display, config)
-    except SceneError:
-        if names_only:
-            return nodes, None
-        raise
-    if entry is not None:
-        cache.store(entry, nodes, objects)
-    _remember(memo_key, (nodes, objects))
-    return nodes, objects
-
-
-# The last mesh scene read, in this process: the checker (names) and the planner
-# (objects) read the same file one after the other, and without the disk cache
-# (PADLC_NO_CACHE, a read-only cache folder) it was loaded twice.
-_MEMO: dict[tuple[bytes, str, Any], tuple[tuple[str, ...], list[SceneObject]]] = {}
-
-
-def _remember(key: tuple[bytes, str, Any],
-              value: tuple[tuple[str, ...], list[SceneObject] | None]) -> None:
-    if value[1] is None:
-        return
-    _MEMO.clear()
-    _MEMO[key] = (value[0], value[1])
-
-
-def _gltf_buffers(path: Path, data: bytes) -> bytes:
-    """The bytes of the external buffers a ``.gltf`` file names, for the cache key
-    (its geometry lives there, not in the JSON).  Unreadable ones add nothing:
-    trimesh then reports the problem."""
-    if path.suffix.lower() != ".gltf":
-        return b""
-    import json
-    from urllib.parse import unquote
-
-    try:
-        doc = json.loads(data)
-        uris = [b.get("uri", "") for b in doc.get("buffers", []) if isinstance(b, dict)]
-    except (ValueError, AttributeError, TypeError):
-        return b""
-    out = []
-    for uri in uris:
-        if isinstance(uri, str) and uri and not uri.startswith("data:"):
-            try:
-                out.append((path.parent / unquote(uri)).read_bytes())
-            except OSError:
-                pass
-    return b"".join(out)
-
-
-def read_mesh_scene(path: Path, display: str) -> Any:
-    """The ``trimesh.Scene`` of a mesh file (OBJ split into its objects)."""
-    import trimesh
-
-    kwargs: dict[str, Any] = {"split_objects": True} if path.suffix.lower() == ".obj" else {}
-    try:
-        return trimesh.load(str(path), force="scene", **kwargs)
-    except Exception as exc:  # trimesh raises many kinds of exception on bad files
-        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
-
-
-class _Placed:
-    """A mesh's vertices in the scene's frame, ``(n, 3)``, and its faces ``(m, 3)``."""
-
-    __slots__ = ("faces", "vertices")
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        self.vertices = vertices
-        self.faces = faces
-
-    @property
-    def triangles(self) -> np.ndarray:
-        """``(m, 3, 3)`` the corners of each face."""
-        out: np.ndarray = self.vertices[self.faces]
-        return out
-
-
-def _objects_of(scene: Any, display: str, config: Config) -> list[SceneObject]:
-    import trimesh
-
-    opts = config.scene
-    up = np.eye(4)
-    if opts.up == "z":      # Z-up source: (x, y, z) -> (x, z, -y)
-        up = trimesh.transformations.rotation_matrix(  # type: ignore[no-untyped-call]
-            -math.pi / 2, [1, 0, 0])
-    items = []
-    for node in scene.graph.nodes_geometry:
-        T, gname = scene.graph[node]
-        geom = scene.geometry[gname]
-        if not hasattr(geom, "triangles") or len(geom.vertices) == 0:
-            continue
-        W = up @ T
-        # only the placed vertices are needed: copying the whole mesh (caches,
-        # normals, visuals) to transform it cost 3 s on a 10,000-object city
-        mesh = _Placed(trimesh.transform_points(np.asarray(geom.vertices, np.float64), W),
-                       np.asarray(geom.faces))
-        meta = _meta(scene, node, geom)
-        items.append((str(node), mesh, _yaw_of(W), meta))
-    if not items:
-        raise SceneError.in_file(display, None, "the scene has no objects with geometry")
-    # scene footprint, for the "flat and wide" ground rule
-    allv = np.concatenate([m.vertices for _, m, _, _ in items])
-    span = np.ptp(allv[:, [0, 2]], axis=0)
-    scene_area = max(float(span[0] * span[1]), 1e-12)
-    out = []
-    items.sort(key=lambda it: it[0])    # by name: independent of the file's node order
-    for name, mesh, yaw, meta in items:
-        kind = _kind_of(name, mesh, meta, scene_area, config)
-        front = meta.get("padlc_front", "+z")
-        if front not in _AXES:
-            raise SceneError.in_file(display, None, f"object '{name}': padlc_front must be "
-                                     f"one of {', '.join(_AXES)}")
-        obj = _object(name, kind, mesh, yaw, f"{display} node '{name}'")
-        if front != "+z":
-            f, left = axes_from_yaw(yaw + _AXES[front])
-            obj = SceneObject(obj.name, obj.kind, obj.footprint, obj.y_min, obj.y_max, f,
-                              left, obj.origin, obj.triangles)
-        out.append(obj)
-    return out
-
-
-def _kind_of(name: str, mesh: Any, meta: dict[str, Any], scene_area: float,
-             config: Config) -> Kind:
-    k = meta.get("padlc_kind")
-    if k in ("terrain", "obstacle"):
-        return k  # type: ignore[no-any-return]
-    if any(fnmatch.fnmatchcase(name.lower(), p.lower()) for p in config.scene.terrain_patterns):
-        return "terrain"
-    ext = np.ptp(np.asarray(mesh.vertices), axis=0)
-    flat = ext[1] <= config.scene.flat_ratio * max(min(ext[0], ext[2]), 1e-12)
-    wide = ext[0] * ext[2] >= config.scene.cover_ratio * scene_area
-    return "terrain" if flat and wide else "obstacle"
-
-
 def object_names(path: Path, display: str | None = None) -> tuple[str, ...]:
-    """The object names of the scene at ``path``, in file order.
+    """The names a story may use for the objects of the scene at ``path``: for a TOML
+    description its objects in file order; for a mesh file its objects in name
+    order, then the aliases (inner node names of wrapper nodes, see
+    :mod:`padlc.scene.nodes`).
 
     Raises :class:`SceneError` naming the file when it cannot be read.
     """
@@ -572,4 +335,4 @@ def object_names(path: Path, display: str | None = None) -> tuple[str, ...]:
 
 
 def _mesh_names(path: Path, display: str) -> tuple[str, ...]:
-    return mesh_scene(path, display, names_only=True)[0]
+    return mesh_scene(path, display, names_only=True).names

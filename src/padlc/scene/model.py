@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -100,12 +100,23 @@ class SceneObject:
 class Scene:
     name: str                            # the file name as given
     objects: tuple[SceneObject, ...]
+    # (alias, object name): other node names of a mesh file's objects (the mesh
+    # node inside a named wrapper node, see padlc.scene.nodes); they resolve too
+    aliases: tuple[tuple[str, str], ...] = ()
 
     def object(self, name: str) -> SceneObject:
+        """The object called ``name``, or that ``name`` is an alias of."""
         for o in self.objects:
             if o.name == name:
                 return o
+        for alias, target in self.aliases:
+            if alias == name:
+                return self.object(target)
         raise KeyError(name)
+
+    def aliases_of(self, name: str) -> tuple[str, ...]:
+        """The aliases of object ``name``, in name order."""
+        return tuple(a for a, t in self.aliases if t == name)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -127,3 +138,13 @@ class Scene:
         a = np.array(boxes)
         return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()),
                 float(a[:, 3].max()))
+
+
+class MeshScene(NamedTuple):
+    """What a mesh file gives: ``names`` (the object names, then the aliases: every
+    name a story may use), ``objects`` (None: the nodes could not be made into
+    objects, for the planner to report) and ``aliases`` ((alias, object name) pairs)."""
+
+    names: tuple[str, ...]
+    objects: list[SceneObject] | None
+    aliases: tuple[tuple[str, str], ...]

@@ -13,7 +13,8 @@ For each cell, from every triangle of the scene's meshes:
   the cell's centre (a table top above the floor, a low ceiling) and every steep
   triangle (walls, the sides of furniture) whose footprint on the ground touches
   the cell, with that triangle's whole height range (conservative for a sloping
-  wall);
+  wall); a span with another surface less than a step above it is *covered*
+  (the floor inside the foot of a ramp, under a rug): the one on top is stood on;
 - the **level** of each cell is found by walking: from the story's own places
   (``seeds``: its absolute positions, the bases of the objects it names) to each
   neighbour's standable span within reach of the current one: a step, or what a
@@ -24,9 +25,33 @@ For each cell, from every triangle of the scene's meshes:
 
 So a room's shell (floor, walls and ceiling in one mesh) is walkable inside and
 its doors are openings; a lamp or a shelf above head height does not block, a
-table does; on a balcony or a bridge deck the level is the one connected to the
-story's places (the ground under a bridge when the story walks on the ground).
-A ramp or stairs are walked where each cell's rise is at most ``step``.
+table does.
+
+**Several levels.**  The grid has one level per cell, so where levels overlap
+(a balcony over a floor, a bridge deck over a road) a cell gets the level the
+walk reaches first, and the walk starts from the seeds *in turn*: the first
+seed's walk goes everywhere it can before the second starts.  The planner
+passes the story's absolute places in statement order (each start before its
+target), then the bases of the objects it names, so the level under the first
+statement's start point wins: a story that starts on the deck walks over the
+road, one that starts on the road walks under the deck (where the deck's
+underside leaves headroom).  Within one walk, overlapping levels split where the walk reaches
+them first, and a level is kept apart from the one beside it: two free
+neighbouring cells never differ by more than the reach (``_seams`` blocks the
+later-reached cell of such a pair, a one-cell wall; without it the planner
+would step off a deck's edge onto the road below).  A later statement that
+starts on another level over the same cells starts on the first one's level
+there.
+
+**Stairs and ramps** are walked like any floor: a ramp where its faces are
+within ``max_slope`` (it rises at most ``cell x tan(max_slope)`` a cell), stairs
+where every riser is at most ``step`` (``step_ratio`` of the tallest
+character's height, 0.09: about a third of the knee height; a riser is a steep
+face, and one no higher than a step leaves the body above it free).  Higher
+risers are walls.  Stairs or a ramp up to a balcony over a floor lead onto the
+balcony only where the floor below is not reached first: from a start on the
+floor, the balcony's cells over the floor are floor, and the stairs end at a
+one-cell wall.
 
 Written by hand in numba: trimesh's ray queries need rtree/embree and cast one
 ray per cell and per level, and no library builds per-cell walkable spans from a
@@ -54,10 +79,11 @@ def _window(a, b, c, origin, cell, n):  # pragma: no cover
 
 @numba.njit(cache=True, nogil=True)
 def _scan(tris, x0, z0, cell, h, w, cos_slope, fill, hit_start, hit_y, hit_up, hit_owner,
-          wall_start, wall_lo, wall_hi, wall_owner, owner_of, hit_count, wall_count
+          wall_start, wall_lo, wall_hi, wall_owner, owner, hit_count, wall_count
           ):  # pragma: no cover
     """Count (``fill`` False) or record (True) every triangle's hits over cell centres
-    (height, upward or not) and every steep triangle's cells (its height range).
+    (height, upward or not) and every steep triangle's cells (its height range), for
+    the triangles of one object (index ``owner``).
 
     Counts go to ``hit_count``/``wall_count`` (H*W,); records to the CSR arrays
     ``hit_*``/``wall_*`` from ``hit_start``/``wall_start`` (running cursors)."""
@@ -99,7 +125,7 @@ def _scan(tris, x0, z0, cell, h, w, cos_slope, fill, hit_start, hit_y, hit_up, h
                         j = wall_start[idx]
                         wall_lo[j] = ylo
                         wall_hi[j] = yhi
-                        wall_owner[j] = owner_of[i]
+                        wall_owner[j] = owner
                         wall_start[idx] = j + 1
                     else:
                         wall_count[idx] += 1
@@ -121,7 +147,7 @@ def _scan(tris, x0, z0, cell, h, w, cos_slope, fill, hit_start, hit_y, hit_up, h
                     j = hit_start[idx]
                     hit_y[j] = l1 * ya + l2 * yb + l3 * yc
                     hit_up[j] = up
-                    hit_owner[j] = owner_of[i]
+                    hit_owner[j] = owner
                     hit_start[idx] = j + 1
                 else:
                     hit_count[idx] += 1
@@ -144,13 +170,27 @@ def _standable(idx, y, step, headroom, hs, he, hit_y, ws, we, wall_lo, wall_hi):
 @numba.njit(cache=True, nogil=True)
 def _best_span(idx, target, reach, step, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
                wall_hi):  # pragma: no cover
-    """The standable span of cell ``idx`` nearest ``target`` within ``reach`` (nan: none)."""
+    """The standable span of cell ``idx`` nearest ``target`` within ``reach`` (nan: none).
+
+    A span with another surface less than a step above it is covered (the floor
+    under the foot of a ramp, under a rug): the surface on top is the one stood on,
+    so a walk from the floor meets the ramp's own rising span, not the floor
+    inside it, and climbs."""
     best = np.nan
     gap = reach + 1e-9
     for j in range(hs[idx], he[idx]):
         if not hit_up[j]:
             continue
-        d = abs(hit_y[j] - target)
+        y = hit_y[j]
+        eps = 1e-5 * max(1.0, abs(y))
+        covered = False
+        for m in range(hs[idx], he[idx]):
+            if y + eps < hit_y[m] <= y + step:
+                covered = True
+                break
+        if covered:
+            continue
+        d = abs(y - target)
         if d <= gap:
             ok, _, _ = _standable(idx, hit_y[j], step, headroom, hs, he, hit_y, ws, we,
                                   wall_lo, wall_hi)
@@ -162,10 +202,11 @@ def _best_span(idx, target, reach, step, headroom, hs, he, hit_y, hit_up, ws, we
 
 @numba.njit(cache=True, nogil=True)
 def _flood(h, w, seeds, seed_y, step, climb, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
-           wall_hi, level):  # pragma: no cover
-    """Walk from the seed cells to every neighbour span within ``climb`` of the
-    current one; ``level`` (H*W,) gets each reached cell's span height (nan: not
-    reached)."""
+           wall_hi, level, rank):  # pragma: no cover
+    """Walk from each seed cell in turn, to the end, before the next one starts, to
+    every neighbour span within ``climb`` of the current one; ``level`` (H*W,) gets
+    each reached cell's span height (nan: not reached) and ``rank`` (H*W,) the order
+    in which the cells were reached (-1: not reached)."""
     queue = np.empty(h * w, np.int64)
     head = 0
     tail = 0
@@ -186,39 +227,64 @@ def _flood(h, w, seeds, seed_y, step, climb, headroom, hs, he, hit_y, hit_up, ws
             if not near:
                 y = _best_span(idx, seed_y[k], np.inf, step, headroom, hs, he, hit_y, hit_up,
                                ws, we, wall_lo, wall_hi)
-        if not np.isnan(y):
-            level[idx] = y
-            queue[tail] = idx
-            tail += 1
-    while head < tail:
-        idx = queue[head]
-        head += 1
-        r = idx // w
-        c = idx - r * w
-        y = level[idx]
-        for k in range(4):
-            rr = r + (0, 1, 0, -1)[k]
-            cc = c + (1, 0, -1, 0)[k]
-            if rr < 0 or rr >= h or cc < 0 or cc >= w:
-                continue
-            nb = rr * w + cc
-            if not np.isnan(level[nb]):
-                continue
-            yn = _best_span(nb, y, climb, step, headroom, hs, he, hit_y, hit_up, ws, we,
-                            wall_lo, wall_hi)
-            if not np.isnan(yn):
-                level[nb] = yn
-                queue[tail] = nb
-                tail += 1
+        if np.isnan(y):
+            continue
+        level[idx] = y
+        rank[idx] = tail
+        queue[tail] = idx
+        tail += 1
+        while head < tail:
+            idx = queue[head]
+            head += 1
+            r = idx // w
+            c = idx - r * w
+            y = level[idx]
+            for d in range(4):
+                rr = r + (0, 1, 0, -1)[d]
+                cc = c + (1, 0, -1, 0)[d]
+                if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                    continue
+                nb = rr * w + cc
+                if not np.isnan(level[nb]):
+                    continue
+                yn = _best_span(nb, y, climb, step, headroom, hs, he, hit_y, hit_up, ws, we,
+                                wall_lo, wall_hi)
+                if not np.isnan(yn):
+                    level[nb] = yn
+                    rank[nb] = tail
+                    queue[tail] = nb
+                    tail += 1
 
 
-def walkable(tris: np.ndarray, owner_of: np.ndarray, x0: float, z0: float, cell: float,
+def _seams(level: np.ndarray, rank: np.ndarray, climb: float) -> Mask:
+    """``(H, W) bool``: the cells to block so that no two free 4-neighbours differ by
+    more than ``climb`` in level: of each such pair (a deck cell beside a ground
+    cell the walk reached another way, the top and foot of a cliff), the one
+    reached later.  The planner moves between any free neighbours, so without
+    this it would step off a bridge deck onto the road below."""
+    out = np.zeros(level.shape, bool)
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        ta, tb = tuple(a), tuple(b)
+        with np.errstate(invalid="ignore"):
+            jump = np.abs(level[tb] - level[ta]) > climb + 1e-9      # nan: False
+        later = rank[tb] > rank[ta]
+        out[tb] |= jump & later
+        out[ta] |= jump & ~later
+    return out
+
+
+def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell: float,
              shape: tuple[int, int], max_slope: float, step: float, headroom: float,
              seeds: Sequence[tuple[float, float, float]]
              ) -> tuple[Mask, CellValues, np.ndarray]:
-    """The walkable-surface model of ``tris (n, 3, 3)`` (world, +Y up) on the grid.
+    """The walkable-surface model of the triangles on the grid.
 
-    ``owner_of (n,) int16``: each triangle's object index; ``seeds``: world points
+    ``parts``: each object's ``triangles (n, 3, 3) float64`` (world, +Y up) with
+    its index (-1: none), scanned one by one (concatenating them into one array
+    cost more than the scan: a fresh 72 MB for 1M triangles); ``seeds``: world points
     ``(x, y, z)`` the walk starts from (each takes its cell's standable span
     nearest its height).  Returns ``blocked (H, W) bool``, ``ground (H, W)
     float64`` (each walkable cell's level; 0 where blocked) and ``owner (H, W)
@@ -227,15 +293,15 @@ def walkable(tris: np.ndarray, owner_of: np.ndarray, x0: float, z0: float, cell:
     """
     h, w = shape
     n = h * w
-    tris = np.ascontiguousarray(tris, np.float64).reshape(-1, 3, 3)
-    owner_of = np.ascontiguousarray(owner_of, np.int16)
+    parts = [(np.ascontiguousarray(t, np.float64).reshape(-1, 3, 3), int(o)) for t, o in parts]
     cos_slope = math.cos(math.radians(max_slope))
     hit_count = np.zeros(n, np.int64)
     wall_count = np.zeros(n, np.int64)
     e64, ef, eb, e16 = (np.zeros(0, np.int64), np.zeros(0, np.float64), np.zeros(0, np.bool_),
                         np.zeros(0, np.int16))
-    _scan(tris, x0, z0, cell, h, w, cos_slope, False, e64, ef, eb, e16, e64, ef, ef, e16,
-          owner_of, hit_count, wall_count)
+    for tris, index in parts:
+        _scan(tris, x0, z0, cell, h, w, cos_slope, False, e64, ef, eb, e16, e64, ef, ef, e16,
+              index, hit_count, wall_count)
     hs = np.zeros(n + 1, np.int64)
     np.cumsum(hit_count, out=hs[1:])
     ws = np.zeros(n + 1, np.int64)
@@ -247,8 +313,9 @@ def walkable(tris: np.ndarray, owner_of: np.ndarray, x0: float, z0: float, cell:
     wall_hi = np.empty(ws[-1], np.float64)
     wall_owner = np.empty(ws[-1], np.int16)
     hcur, wcur = hs[:-1].copy(), ws[:-1].copy()
-    _scan(tris, x0, z0, cell, h, w, cos_slope, True, hcur, hit_y, hit_up, hit_owner, wcur,
-          wall_lo, wall_hi, wall_owner, owner_of, hit_count, wall_count)
+    for tris, index in parts:
+        _scan(tris, x0, z0, cell, h, w, cos_slope, True, hcur, hit_y, hit_up, hit_owner, wcur,
+              wall_lo, wall_hi, wall_owner, index, hit_count, wall_count)
     he, we = hs[1:], ws[1:]
     seed_cells, seed_y = [], []
     for sx, sy, sz in seeds:
@@ -257,12 +324,16 @@ def walkable(tris: np.ndarray, owner_of: np.ndarray, x0: float, z0: float, cell:
             seed_cells.append(r * w + c)
             seed_y.append(sy)
     level = np.full(n, np.nan)
+    rank = np.full(n, -1, np.int64)
     # A walkable slope rises up to cell x tan(max_slope) from one cell centre to the
     # next; a rise that is a wall (a kerb higher than a step) is blocked by its
     # steep faces already, so neighbours connect within the larger of the two.
     climb = max(float(step), cell * math.tan(math.radians(min(max_slope, 89.0))))
     _flood(h, w, np.array(seed_cells, np.int64), np.array(seed_y, np.float64), float(step),
-           climb, float(headroom), hs, he, hit_y, hit_up, ws, we, wall_lo, wall_hi, level)
+           climb, float(headroom), hs, he, hit_y, hit_up, ws, we, wall_lo, wall_hi, level,
+           rank)
+    seam = _seams(level.reshape(shape), rank.reshape(shape), climb).ravel()
+    level[seam] = np.nan
     reached = ~np.isnan(level)
     blocked = ~reached.reshape(shape)
     ground = np.where(reached, level, 0.0).reshape(shape)
