@@ -91,6 +91,32 @@ def test_bench_script_runs_at_a_tiny_size(script: str, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not (ROOT.parent / "shared" / "mocap" / "cmu").is_dir(),
+                    reason="bench/clipdb.py builds its databases from the shared CMU clips")
+def test_clipdb_bench_runs_tiny(tmp_path: Path) -> None:
+    """bench/clipdb.py --tiny: 20 clips of one skeleton and of 4 performers, both loaded
+    (a refused mixed database would be a REFUSED row of the table, not a crash)."""
+    out_json = tmp_path / "results.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "clipdb.py"), "--tiny", "--json", str(out_json)]
+    env = dict(os.environ, PADLC_CACHE=str(tmp_path / "cache"), TMPDIR=str(tmp_path))
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=TIMEOUT, check=False)
+    said = f"$ {' '.join(cmd)}\n{r.stdout}\n{r.stderr}"
+    assert r.returncode == 0, said
+    lines = r.stdout.splitlines()
+    at = [i for i, ln in enumerate(lines) if re.match(r"^mode\s+clips\s+performers", ln)]
+    assert at, f"no table header in the output:\n{said}"
+    assert re.fullmatch(r"-{20,}", lines[at[0] + 1]), said
+    rows = lines[at[0] + 2:at[0] + 6]
+    assert [ln.split()[0] for ln in rows] == ["single", "single", "mixed", "mixed"], said
+    assert all(" ok, 20 clips" in ln for ln in rows), said     # mixed performers load
+    assert "ok, 20 clips" in rows[0] and "PROBLEM" not in r.stdout, said
+    assert "Traceback" not in r.stderr, said
+    res = json.loads(out_json.read_text(encoding="utf-8"))
+    assert set(res["modes"]) == {"single", "mixed"} and res["n"] == 20
+
+
+@pytest.mark.slow
 def test_scene_load_bench_runs_tiny(tmp_path: Path) -> None:
     """bench/scene_load.py --tiny: the 1k-triangle scene once, padlc cold and warm and
     trimesh's voxelisation, each in a fresh process; a warm run must not import trimesh."""

@@ -1,0 +1,108 @@
+"""Natural timing (padlc.plan.timing.natural_timing and the planner's use of it):
+ramps from rest and to a stop, cruise speeds inside the natural range, an early
+arrival that waits standing instead of a slow-motion walk.  Measured on the
+PCAL the planner writes, position at every frame (tests/indep.plan_positions),
+not on the timing function's own numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import indep
+from padlc import pipeline
+from padlc.config import DEFAULT
+from padlc.plan.timing import natural_seconds, natural_timing
+
+FPS = 30.0
+H = 30.0
+
+
+def _speeds(doc: object, subject: str, a: int, b: int) -> np.ndarray:
+    """(n,) horizontal speed, units/s, frame to frame over frames a..b of the PCAL."""
+    p = indep.plan_positions(doc, subject, np.arange(a, b + 1, dtype=float))
+    return np.linalg.norm(np.diff(p[:, [0, 2]], axis=0), axis=1) * FPS
+
+
+def _story(tmp_path: Path, body: str) -> object:
+    scene = Path(__file__).resolve().parents[1] / "examples" / "square.toml"
+    story = tmp_path / "s.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
+                     f"arm 10.\n{body}\n", encoding="utf-8")
+    out = tmp_path / "s.pcal"
+    pipeline.write_plan(pipeline.compile_story(pipeline.read_story(story)), out)
+    return pipeline.read_plan(str(out)).document
+
+
+def test_a_long_window_arrives_early_and_waits_standing(tmp_path: Path) -> None:
+    doc = _story(tmp_path, "walk, alice, 0-299, (60, 0, 32), target: (90, 0, 40).")
+    paths = [p for p in doc.paths]                       # type: ignore[attr-defined]
+    assert paths[-1].action == "stand" and paths[-1].start == paths[-1].end
+    assert paths[-1].end_frame == 299
+    arrive = paths[-1].start_frame
+    v = _speeds(doc, "alice", 0, arrive)
+    cruise = np.median(v[v > 0.5 * v.max()])
+    lo = DEFAULT.plan.walk_speed_min * H
+    assert cruise >= lo * 0.98, "walks at no less than the slowest natural pace"
+    assert v[:3].max() < 0.5 * cruise and v[-3:].max() < 0.6 * cruise   # eases in and out
+
+
+def test_a_window_that_fits_walks_the_whole_window(tmp_path: Path) -> None:
+    doc = _story(tmp_path, "walk, alice, 0-90, (60, 0, 32), target: (120, 0, 46).")
+    paths = list(doc.paths)                              # type: ignore[attr-defined]
+    assert all(p.action == "walk" for p in paths)
+    assert paths[-1].end_frame == 90
+    v = _speeds(doc, "alice", 0, 90)
+    assert v.max() <= DEFAULT.plan.walk_speed_max * H * 1.15
+
+
+def test_continuing_statements_do_not_stop_between(tmp_path: Path) -> None:
+    doc = _story(tmp_path, "walk, alice, 0-100, (60, 0, 32), target: (120, 0, 46).\n"
+                 "walk, alice, 101-200, here, target: (130, 0, 120).")
+    v = _speeds(doc, "alice", 80, 120)
+    # PCAL: at frame 100 at the first path's end, at 101 at the next one's start (the
+    # same point): one still step at the join, by the format; no ramp down and up
+    assert (v < 0.4 * np.median(v)).sum() <= 1, "no stop at the join"
+
+
+def test_even_timing_is_the_papers(tmp_path: Path) -> None:
+    cfg = dataclasses.replace(DEFAULT, plan=dataclasses.replace(DEFAULT.plan, timing="even"))
+    scene = Path(__file__).resolve().parents[1] / "examples" / "square.toml"
+    story = tmp_path / "s.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
+                     "arm 10.\nwalk, alice, 0-299, (60, 0, 32), target: (90, 0, 40).\n",
+                     encoding="utf-8")
+    doc = pipeline.compile_story(pipeline.read_story(story, cfg), cfg).document
+    assert all(p.action == "walk" for p in doc.paths)
+    assert dict(doc.options)["timing"] == "even"
+
+
+@settings(max_examples=200, deadline=None)
+@given(length=st.floats(1.0, 400.0), frames=st.integers(2, 900),
+       ease_in=st.booleans(), ease_out=st.booleans(), corners=st.integers(0, 4),
+       seed=st.integers(0, 1000))
+def test_timing_properties(length: float, frames: int, ease_in: bool, ease_out: bool,
+                           corners: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(np.concatenate([[[0.0, 0.0]], rng.normal(size=(corners + 1, 2))]), axis=0)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    pts = pts / max(seg.sum(), 1e-9) * length
+    lo, hi, acc = 0.6 * H, 1.4 * H, 1.2 * H
+    t = natural_timing(pts, 0, frames, FPS, (lo, hi), acc, ease_in, ease_out, 3)
+    if t is None:                      # the corners do not fit the frames: even spread
+        return
+    assert np.all(np.diff(t.frames) > 0)
+    assert t.frames[0] == 0 and t.arrive == t.frames[-1] <= frames
+    np.testing.assert_allclose(t.knots[0], pts[0], atol=1e-9)
+    np.testing.assert_allclose(t.knots[-1], pts[-1], atol=1e-9)
+    # every corner of the polyline is a knot (PCAL paths are straight)
+    for c in pts[1:-1]:
+        assert np.min(np.linalg.norm(t.knots - c, axis=1)) < 1e-6
+    if t.arrive < frames:              # waits only when the slowest pace is early
+        need = natural_seconds(length, lo, acc, int(ease_in) + 1)
+        assert need * FPS <= frames + 1.5
+        assert t.eased_out
