@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import shutil
 import warnings
 from collections.abc import Iterator
@@ -554,6 +555,8 @@ def test_a_damaged_cache_file_is_rebuilt_silently(tmp_path: Path, _cache: Path,
     data = stored[0].read_bytes()
     stored[0].write_bytes({"garbage": b"this is not a cache entry\n" * 10,
                            "truncated": data[: len(data) // 2], "empty": b""}[damage])
+    for whole in (_cache / "padlc" / "databases").glob("*.db"):
+        whole.unlink()                       # the per-clip entries are what is tested here
     # a file handle leaked by a failed np.load is collected here, not at some
     # later test's expense (filterwarnings=error turns it into an error there)
     with warnings.catch_warnings(record=True) as caught:
@@ -573,6 +576,41 @@ def test_a_damaged_cache_file_is_rebuilt_silently(tmp_path: Path, _cache: Path,
     with np.load(stored[0], allow_pickle=False) as z:       # the entry was written anew
         assert np.array_equal(z["pos"], again.clips[0].pos) or \
             np.array_equal(z["pos"], again.clips[1].pos)
+
+
+@needs_cmu
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "empty", "bad json"])
+def test_a_damaged_database_entry_is_rebuilt_silently(tmp_path: Path, _cache: Path,
+                                                      damage: str) -> None:
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])
+    fresh = load_database(root, cache=False)
+    load_database(root)
+    (whole,) = (_cache / "padlc" / "databases").glob("*.db")
+    data = whole.read_bytes()
+    whole.write_bytes({"garbage": b"not a database\n" * 10, "truncated": data[: len(data) // 2],
+                       "empty": b"", "bad json": data[:16] + b"{" + data[17:]}[damage])
+    again = load_database(root)
+    assert again.warnings == ()
+    _same(fresh, again)
+    assert whole.read_bytes() == data        # written anew, the same bytes
+
+
+@needs_cmu
+def test_a_touched_clip_misses_the_database_entry(tmp_path: Path, _cache: Path) -> None:
+    """The database entry is keyed by the files' sizes and times: a clip replaced
+    with other content (same name) is read again."""
+    root = _copy(tmp_path / "db", ["walk/02_01", "run/09_02"])
+    first = load_database(root)
+    clip = root / "walk" / "02_01.bvh"
+    text = clip.read_text(encoding="utf-8")
+    clip.write_text(text.replace("Frames:", "Frames:", 1), encoding="utf-8")
+    os.utime(clip, ns=(clip.stat().st_atime_ns, clip.stat().st_mtime_ns + 10 ** 9))
+    again = load_database(root)
+    _same(first, again)                      # same content: the same clips
+    shutil.copy(CMU / "walk" / "07_01.bvh", clip)
+    other = load_database(root)
+    assert other.clips[1].frames != first.clips[1].frames or \
+        not np.array_equal(other.clips[1].pos, first.clips[1].pos)
 
 
 # the motion graph ---------------------------------------------------------------------

@@ -33,6 +33,7 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -41,7 +42,8 @@ from ..errors import BvhError, Diagnostic, MotionError, warning
 from ..fileio import cache_dir, store_cache
 from .bvh import parse_bvh
 from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writes one
-from .clipindex import Entry, read_index
+from . import dbcache
+from .clipindex import Entry, Index, read_index
 from .retarget import (
     Canonical,
     canonical,
@@ -381,6 +383,21 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
     index = read_index(root)
     up = up if up is not None else index.up
     entries = list(index.entries)
+    whole = dbcache.entry_path(dbcache.database_key(
+        root, root / INDEX_NAME, entries, (up, index.roles, index.reference, min_frames),
+        CACHE_VERSION)) if cache else None
+    if whole is not None and whole.is_file():
+        hit = dbcache.load(whole, str(folder), ClipDatabase, Clip, ClipInfo.from_json)
+        if hit is not None:
+            return cast(ClipDatabase, hit)
+    db = _load(root, folder, index, entries, up, min_frames, cache)
+    if whole is not None:
+        dbcache.store(whole, db)
+    return db
+
+
+def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up: str | None,
+          min_frames: int, cache: bool) -> ClipDatabase:
     if index.reference is not None:                     # the reference is loaded first
         entries.sort(key=lambda e: e.path != index.reference)
     folder_cache = cache_dir() if cache else None
