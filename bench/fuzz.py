@@ -51,10 +51,18 @@ If ``atheris`` is importable, ``--atheris-seconds S`` (default 60 when it is)
 also runs a coverage-guided libFuzzer session on the same seeds in a
 subprocess; its findings go to the same folder.
 
+``--attacks [FAMILY]`` runs the attack families of issue 16 instead
+(:mod:`fuzz_attacks`: special files, huge and endless inputs, caps at their
+limits, hostile names, hostile schedulers), each a whole ``padlc`` run in a
+subprocess under ``--attack-timeout`` (default 60 s) and ``--memory-limit``, and
+reports per family: inputs, tracebacks, hangs, peak memory, partial files and
+silent wrong results.
+
 Run from the repository root in the project's virtualenv::
 
     python bench/fuzz.py [--examples N] [--seconds S] [--seed S] [--findings DIR]
                          [--timeout S] [--memory-limit MIB] [--json FILE]
+    python bench/fuzz.py --attacks [FAMILY] [--attack-timeout S] [--memory-limit MIB]
 """
 
 from __future__ import annotations
@@ -972,7 +980,25 @@ def main(argv: list[str] | None = None) -> int:
                     help="libFuzzer time if atheris is importable (default 60 then; 0: off)")
     ap.add_argument("--json", metavar="FILE", type=Path, help="also write the results as JSON")
     ap.add_argument("--atheris-worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--attacks", nargs="?", const="all", default=None, metavar="FAMILY",
+                    help="run the attack families of whole padlc runs instead (all, or one "
+                         "of: special-files, huge-endless, caps, hostile-names, "
+                         "hostile-schedulers)")
+    ap.add_argument("--attack-timeout", type=float, default=60.0, metavar="S",
+                    help="time limit of one attack's padlc run (default 60)")
     args = ap.parse_args(argv)
+    if args.attacks is not None:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import fuzz_attacks
+
+        if args.attacks != "all" and args.attacks not in fuzz_attacks.FAMILIES:
+            ap.error(f"--attacks: unknown family {args.attacks!r}")
+        stats = fuzz_attacks.main(args.attack_timeout, args.memory_limit,
+                                  None if args.attacks == "all" else args.attacks)
+        if args.json is not None:
+            args.json.write_text(json.dumps({k: vars(v) for k, v in stats.items()}, indent=2)
+                                 + "\n", encoding="utf-8")
+        return 1 if fuzz_attacks.failed(stats) else 0
     if args.atheris_seconds is None:
         args.atheris_seconds = 60.0 if atheris_available() else 0.0
     if args.atheris_worker:

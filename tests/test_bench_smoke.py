@@ -65,8 +65,10 @@ SCRIPTS = {
 
 def test_every_script_is_smoke_tested() -> None:
     scripts = {p.name for p in (ROOT / "bench").glob("*.py")}
-    # city_peer.py is the peer city.py runs; the others have smoke tests of their own
-    assert scripts - {"city_peer.py", "clipdb.py", "scene_load.py"} == set(SCRIPTS)
+    # city_peer.py is the peer city.py runs, fuzz_attacks.py the attack families fuzz.py
+    # runs; the others have smoke tests of their own
+    assert scripts - {"city_peer.py", "fuzz_attacks.py", "clipdb.py",
+                      "scene_load.py"} == set(SCRIPTS)
 
 
 @pytest.mark.slow

@@ -303,9 +303,9 @@ def test_round_trip_two_rotation_channels() -> None:
 
 
 def test_round_trip_small_frame_time() -> None:
-    # the smallest frame time padlc accepts (a million fps) survives writing
-    _assert_round_trip(parse_bvh(TINY.replace("0.0333333", "0.000001")))
-    err = _bvh_error(TINY.replace("0.0333333", "0.000000001"))
+    # the smallest frame time padlc accepts (1000 fps, the one fps range) survives writing
+    _assert_round_trip(parse_bvh(TINY.replace("0.0333333", "0.001")))
+    err = _bvh_error(TINY.replace("0.0333333", "0.0009"))
     _assert_at(err, 18, "Frame Time")
 
 

@@ -128,12 +128,16 @@ _STYLES = st.sampled_from(["repr", "fmt", "exp", "EXP", "fixed", "plus", "zeros"
 FINITE = st.floats(allow_nan=False, allow_infinity=False)
 COORDS = st.one_of(FINITE, st.sampled_from([0.0, -0.0, 5e-324, -1e-310, 1e308, -1e16, 0.1]),
                    st.integers(-1000, 1000).map(float))
+# positions: coordinates of magnitude up to 1e7, the scenes' range (README, Limits)
+PLACE_COORDS = st.one_of(st.floats(min_value=-1e7, max_value=1e7),
+                         st.sampled_from([0.0, -0.0, 5e-324, -1e-310, 1e7, -1e7, 0.1]),
+                         st.integers(-1000, 1000).map(float))
 POSITIVE = st.one_of(st.floats(min_value=0, max_value=1e300, exclude_min=True),
                      st.integers(1, 100).map(float))
 # body sizes: padlc accepts heights and widths from 1e-3 to 1e6, arms from 0
 SIZE = st.one_of(st.floats(min_value=1e-3, max_value=1e6), st.integers(1, 100).map(float))
 ARM = st.just(0.0) | SIZE
-FPS = st.one_of(st.integers(1, 1000).map(float), st.floats(0, 1000, exclude_min=True))
+FPS = st.one_of(st.integers(1, 1000).map(float), st.floats(0.001, 1000))
 REPEAT = st.integers(1, 1000).map(float)
 UNIT = st.floats(0, 1)
 KIND = st.sampled_from(KINDS)
@@ -220,8 +224,9 @@ def join_tokens(draw: st.DrawFn, tokens: list[str]) -> str:
     return "".join(out)
 
 
-def _vector(draw: st.DrawFn, n: int = 3) -> tuple[list[str], tuple[float, ...]]:
-    parts = [number_text(draw, COORDS) for _ in range(n)]
+def _vector(draw: st.DrawFn, n: int = 3, coords: st.SearchStrategy[float] = PLACE_COORDS
+            ) -> tuple[list[str], tuple[float, ...]]:
+    parts = [number_text(draw, coords) for _ in range(n)]
     toks = ["("]
     for i, (t, _) in enumerate(parts):
         toks += ([","] if i else []) + [t]
@@ -273,7 +278,7 @@ def _extra_value(draw: st.DrawFn) -> tuple[list[str], object]:
         w = draw(IDENTIFIERS)
         return [w], w
     if kind == "vector":
-        return _vector(draw, draw(VEC_LEN))
+        return _vector(draw, draw(VEC_LEN), COORDS)
     return _relative(draw)
 
 

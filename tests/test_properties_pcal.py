@@ -69,12 +69,16 @@ SPECIAL_FLOATS = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1e-310, 1
 FLOATS = st.one_of(st.floats(allow_nan=False, allow_infinity=False),
                    st.sampled_from(SPECIAL_FLOATS),
                    st.integers(-10**6, 10**6).map(float))
-POSITIVE = st.one_of(st.floats(min_value=0, allow_infinity=False, exclude_min=True),
-                     st.sampled_from([5e-324, 1e-7, 0.5, 1.0, 30.0, 1e16, 1.7976931348623157e308]))
+# body sizes, coordinates and fps within the limits the reader enforces (README, Limits)
+POSITIVE = st.one_of(st.floats(min_value=pcal.MIN_SIZE, max_value=pcal.MAX_SIZE),
+                     st.sampled_from([1e-3, 0.5, 1.0, 30.0, 123456.789, 1e6]))
 NON_NEGATIVE = st.just(0.0) | st.just(-0.0) | POSITIVE
-FPS = st.one_of(st.floats(min_value=0, max_value=1000, exclude_min=True),
-                st.sampled_from([30.0, 24.0, 1000.0, 5e-324, 29.97]))
-VEC = st.tuples(FLOATS, FLOATS, FLOATS)
+FPS = st.one_of(st.floats(min_value=pcal.MIN_FPS, max_value=1000),
+                st.sampled_from([30.0, 24.0, 1000.0, 1e-3, 29.97]))
+COORD = st.one_of(st.floats(min_value=-pcal.MAX_COORD, max_value=pcal.MAX_COORD),
+                  st.sampled_from([0.0, -0.0, 5e-324, 1e-310, 1e-7, -2.5, 1e7, -1e7,
+                                   9999999.999999998, 123456.125]))
+VEC = st.tuples(COORD, COORD, COORD)
 # Arbitrary text: quotes, backslashes, newlines, tabs, NUL, odd line separators.
 TEXT = st.one_of(st.text(),
                  st.text(st.sampled_from('"\\\n\t\r\x00 #.,:()a1é房\u2028\x85')),

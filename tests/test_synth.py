@@ -19,7 +19,7 @@ import pytest
 from padlc.model import Body
 from padlc.motion import contacts, stats, steps
 from padlc.motion.bvh import dumps_bvh
-from padlc.motion.database import ClipDatabase, facing, load_database, standing_pose
+from padlc.motion.database import ClipDatabase, facing, load_database
 from padlc.motion.graph import MotionGraph, build_graph
 from padlc.motion.segments import segments_of
 from padlc.motion.skeleton import Motion

@@ -20,9 +20,10 @@ import click
 from . import pcal as pcal_format
 from .config import DEFAULT, Config
 from .errors import Diagnostic, PadlcError
-from .fileio import check_writable, make_folder, write_text
+from .fileio import check_distinct, check_writable, input_files, make_folder, write_text
 from .padl import read_story
 from .padl.describe import describe
+from .pcal import options as pcal_options
 from .version import padlc_version
 
 if TYPE_CHECKING:
@@ -53,6 +54,20 @@ class DefaultGroup(click.Group):
                                             any(_looks_like_story(a) for a in args)):
                 args = [self.default_command, *args]
         return super().parse_args(ctx, args)
+
+
+class FiniteRange(click.FloatRange):
+    """A ``FloatRange`` that refuses ``nan`` and ``inf`` (click's lets NaN through:
+    every comparison with it is false)."""
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        import math
+
+        rv = super().convert(value, param, ctx)
+        if isinstance(rv, float) and not math.isfinite(rv):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return rv
 
 
 def _print_warnings(diags: Sequence[Diagnostic], quiet: bool) -> None:
@@ -110,7 +125,8 @@ quiet_opt = click.option("-q", "--quiet", is_flag=True, help="Do not print warni
 
 def scene_options(fn: F) -> F:
     """Options that change how the scene is read and rasterised."""
-    fn = click.option("--cell", type=click.FloatRange(min=0, min_open=True), default=None,
+    fn = click.option("--cell", type=FiniteRange(min=pcal_options.MIN_CELL,
+                                                 max=pcal_options.MAX_CELL), default=None,
                       help="Grid cell size in scene units (default 1, as in the paper).")(fn)
     fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
                       help="Up axis of mesh scenes (glTF is y; default y).")(fn)
@@ -162,7 +178,7 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @click.option("--candidates", "-n", type=click.IntRange(min=1, max=64), default=None,
               help="Candidate paths per statement (multi-path A*; default 3).")
 @click.option("--octile", is_flag=True, help="8-connected search with diagonal moves.")
-@click.option("--max-detour", type=click.FloatRange(min=0), default=None, metavar="X",
+@click.option("--max-detour", type=FiniteRange(min=0), default=None, metavar="X",
               help="Choose only among goal-reaching candidates at most X times as long as "
               "the shortest (default 1.5; 0: the paper's rule, all of them).")
 @click.option("--correction", type=click.Choice(["clearance", "paper"]), default=None,
@@ -185,10 +201,16 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     check_writable(output)
     if plot is not None:
         check_writable(plot)
+    outputs = [("output", output), ("map", plot)]
+    check_distinct(outputs, input_files(story))
     from . import pipeline
+    from .batch.jobs import scene_inputs
 
     config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints)
     checked = pipeline.read_story(story, config)
+    scene_files = scene_inputs(checked.scene)                  # the scene and what it names
+    check_distinct(outputs, [("story", story), *(("scene" if k == 0 else "scene's file", f)
+                                                 for k, f in enumerate(scene_files))])
     _print_warnings(checked.warnings, quiet)
     plan = pipeline.compile_story(checked, config, seed)
     _print_warnings(plan.warnings[len(checked.warnings):], quiet)
@@ -256,6 +278,9 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         check_writable(p)
     if report is not None:
         check_writable(report)
+    check_distinct([*((f"BVH of '{n}'", p) for n, p in paths.items()), ("report", report)],
+                   [("PCAL file", pcal_file), ("story", planned.story_path),
+                    *_database_files(db_folder)])
     config = replace(planned.config, render=replace(planned.config.render, window=window,
                                                     cost=cost, clip_up=clip_up))
     bar = None
@@ -315,7 +340,13 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     if subject is not None and len(bvh_files) > 1:
         raise click.UsageError("--subject names the subject of a single BVH file; with "
                                "several, name each file after its subject (NAME.bvh)")
+    if json_out is not None:
+        check_writable(json_out)
+        check_distinct([("report", json_out)], [*input_files(*bvh_files, pcal_file, story),
+                                                *_database_files(db_folder)])
     planned = pipeline.read_plan(pcal_file, story=story)
+    if json_out is not None:
+        check_distinct([("report", json_out)], [("story", planned.story_path)])
     _print_warnings(planned.warnings, quiet)
     doc = planned.document
     files = [(subject or _subject_from_name(doc, f), f) for f in bvh_files]
@@ -324,6 +355,17 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     click.echo(format_report(reps), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps))
+
+
+def _database_files(folder: str | None) -> list[tuple[str, str | Path | None]]:
+    """The files of a clip database, as inputs for :func:`check_distinct`."""
+    if folder is None or not Path(folder).is_dir():
+        return []
+    try:
+        return [("clip", p) for p in sorted(Path(folder).rglob("*"))
+                if p.suffix.lower() in (".bvh", ".toml")]
+    except OSError:
+        return []
 
 
 def _not_a_story(path: str, command: str) -> None:
@@ -356,8 +398,8 @@ def _subject_from_name(doc: pcal_format.Document, file: str, has_option: bool = 
               help="Draw the story's scene (default: the story named in the PCAL file).")
 @click.option("--view", type=click.Choice(["top", "side", "perspective"]),
               default="perspective", show_default=True)
-@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Frame rate of the animation (default: real time).")
+@click.option("--fps", type=FiniteRange(min=pcal_format.MIN_FPS, max=DEFAULT.limits.max_fps),
+              default=None, help="Frame rate of the animation (default: real time).")
 @click.option("--frames", "max_frames", type=click.IntRange(min=1), default=300,
               show_default=True, help="At most this many frames (evenly spaced).")
 @quiet_opt
@@ -372,9 +414,12 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
     if Path(output).suffix.lower() not in FORMATS:
         raise click.BadParameter(f"write {', '.join(FORMATS)}", param_hint="-o")
     check_writable(output)
+    check_distinct([("output", output)], input_files(*bvh_files, pcal_file, story))
     from . import pipeline
 
     planned = pipeline.read_plan(pcal_file, story=story) if pcal_file else None
+    if planned is not None:
+        check_distinct([("output", output)], [("story", planned.story_path)])
     doc = planned.document if planned is not None else None
     motions = []
     for f in bvh_files:
@@ -410,10 +455,14 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
               show_default=True, help="Planner seed, the same for every story.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786).")
+@click.option("--timeout", type=FiniteRange(min=0), default=None, metavar="S",
+              help="Seconds one story may take (default 3600); a story stopped at it is "
+              "reported failed, timed out (0: no limit; not on a Dask cluster).")
 @quiet_opt
 @user_errors
 def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder: str | None,
-              workers: int | None, seed: int, scheduler: str | None, quiet: bool) -> None:
+              workers: int | None, seed: int, scheduler: str | None, timeout: float | None,
+              quiet: bool) -> None:
     """Compile (and render) many stories; a failing story does not stop the others.
 
     STORIES are .padl files or folders searched for them.  Reruns skip stories
@@ -426,6 +475,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
 
     if db_folder is not None and not do_render:
         raise click.UsageError("--bvh-db is for rendering: add --render")
+    timeout = batch.TIMEOUT if timeout is None else timeout
     files: list[str] = []
     for s in stories:
         p = Path(s)
@@ -444,10 +494,10 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
         if scheduler is not None:
             results = batch.run_dask(jobs, scheduler, progress)
         elif workers == 0:
-            results = batch.run_serial(jobs, progress)
+            results = batch.run_serial(jobs, progress, timeout=timeout)
         else:
             n = workers or os.cpu_count() or 1
-            results = batch.run_pool(jobs, min(n, len(jobs)), progress)
+            results = batch.run_pool(jobs, min(n, len(jobs)), progress, timeout=timeout)
     except batch.BatchInterrupted as exc:       # its summary.json is written
         stop = exc
     finally:
@@ -558,6 +608,7 @@ def pcal_cmd(file: str, output: str | None, fmt: str, quiet: bool) -> None:
     """Read and validate a PCAL file (text or JSON); summarise or convert it."""
     if output is not None:
         check_writable(output)
+        check_distinct([("output", output)], input_files(file))
     doc = pcal_format.read(file)
     if output is not None:
         write_text(output, pcal_format.dumps(doc, fmt))  # type: ignore[arg-type]

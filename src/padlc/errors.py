@@ -49,9 +49,15 @@ class Diagnostic:
         return self.file or ""
 
     def render(self) -> str:
-        loc = self.location
-        head = f"{loc}: {self.severity}: {self.message}" if loc else \
-            f"{self.severity}: {self.message}"
+        """The message as the CLI prints it.  Control and bidirectional-override
+        characters from the input (a lone CR, an ANSI escape, U+202E) are shown
+        escaped (``\\x1b``, ``\\u202e``), in the source line, the file name, the
+        message and the hint alike, so that a story cannot garble or spoof the
+        terminal; the caret follows the escaped line."""
+        loc = escape_display(self.location)
+        message = escape_display(self.message, keep_newlines=True)
+        head = f"{loc}: {self.severity}: {message}" if loc else \
+            f"{self.severity}: {message}"
         out = [head]
         gutter = 0
         if self.span is not None and self.span.source is not None:
@@ -59,12 +65,41 @@ class Diagnostic:
             if text:
                 number = str(self.span.line)
                 gutter = len(number)
-                out.append(f" {number} | {text}")
+                out.append(f" {number} | {escape_display(text)}")
                 out.append(f" {' ' * gutter} | {_caret(text, self.span)}")
         if self.hint:
-            out.append(f" {' ' * gutter} = hint: {self.hint}" if gutter
-                       else f"  hint: {self.hint}")
+            hint = escape_display(self.hint, keep_newlines=True)
+            out.append(f" {' ' * gutter} = hint: {hint}" if gutter
+                       else f"  hint: {hint}")
         return "\n".join(out)
+
+
+#: Characters that reorder or hide text in a terminal (Unicode bidirectional
+#: controls) besides the C0/C1 controls: shown escaped in messages.
+_BIDI = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e"
+                  "\u2066\u2067\u2068\u2069")
+
+
+def _escaped(ch: str) -> str | None:
+    """The escape a character is displayed as, or None to show it as is."""
+    if ch == "\t":
+        return None
+    if ch in "\r\n":
+        return "\\r" if ch == "\r" else "\\n"
+    o = ord(ch)
+    if o < 0x20 or 0x7f <= o <= 0x9f or ch in _BIDI or ch in "\u2028\u2029" \
+            or 0xd800 <= o <= 0xdfff:
+        return f"\\x{o:02x}" if o <= 0xff else f"\\u{o:04x}"
+    return None
+
+
+def escape_display(text: str, keep_newlines: bool = False) -> str:
+    """``text`` with control and bidi characters escaped for a terminal (tabs kept;
+    ``keep_newlines``: line feeds too, for multi-line messages)."""
+    if text.isprintable():                  # the common case, fast (bidi controls are not)
+        return text
+    return "".join(ch if (keep_newlines and ch == "\n") or (e := _escaped(ch)) is None
+                   else e for ch in text)
 
 
 def _display_width(ch: str) -> int:
@@ -84,10 +119,16 @@ def _caret(text: str, span: Span) -> str:
     start = max(span.col - 1, 0)
     end = span.end_col - 1 if span.end_line == span.line else len(text)
     end = max(end, start + 1)
-    pad = "".join("\t" if c == "\t" else " " * _display_width(c) for c in text[:start])
+    pad = "".join("\t" if c == "\t" else " " * _shown_width(c) for c in text[:start])
     marked = text[start:end]
-    width = sum(_display_width(c) for c in marked) if marked else 1
+    width = sum(_shown_width(c) for c in marked) if marked else 1
     return pad + "^" * max(width, 1)
+
+
+def _shown_width(ch: str) -> int:
+    """Columns ``ch`` takes once displayed (escaped, if it is a control character)."""
+    e = _escaped(ch)
+    return len(e) if e is not None else _display_width(ch)
 
 
 def error(message: str, span: Span | None = None, hint: str | None = None) -> Diagnostic:

@@ -1,14 +1,19 @@
 """A batch's jobs: one per story, its output folder, its stamp, and running it.
 
-A job's outputs go to ``OUT_DIR/<name>/`` (``name`` is the story's file stem;
-two stories with one stem in different folders get ``<stem>-<8 hex digits>``,
-the start of a hash of the story's resolved path) together with a stamp file
-(:data:`STAMP`) holding a hash of everything the outputs depend on
-(:func:`job_key`): the story's bytes, its scene file's bytes, the clip
-database's files (names, sizes, times), the options and padlc's version.  A
-rerun skips jobs whose stamp matches and whose outputs all exist
+A job's outputs go to ``OUT_DIR/<name>/`` (:func:`folder_name`: the story's file
+stem as a plain name, no separators, no leading dot, never a reserved name;
+two stories whose names are equal without regard to case get
+``<name>-<8 hex digits>``, the start of a hash of the story's resolved path)
+together with a stamp file (:data:`STAMP`) holding what the outputs depend on:
+the files the compile read, each with its sha256 (the story first, then its
+scene and the files the scene names: :func:`scene_inputs`; nothing is taken
+from the story's text, so a comment can neither hide the real scene nor name a
+file to read), and the options' hash (:func:`job_key`: render, the clip
+database's files by name, size and time, the seed, padlc's version).  A rerun
+skips jobs whose stamp matches and whose outputs all exist
 (:func:`up_to_date`), and redoes the rest.  The stamp is written last, so a job
-stopped before it ends is redone.
+stopped before it ends is redone; outputs of an earlier run that this one did
+not write (BVH files after ``--render`` is turned off) are removed.
 """
 
 from __future__ import annotations
@@ -16,17 +21,23 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 import time
 import traceback
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from glob import escape as glob_escape
 from pathlib import Path
 from typing import Any
 
 from ..version import padlc_version
 
 STAMP = ".padlc-stamp"
+SUMMARY = "summary.json"
+#: Names a story's folder never takes (compared without case: macOS and Windows
+#: file systems fold it): the summary, and Windows' device names.
+RESERVED = frozenset({SUMMARY, "con", "prn", "aux", "nul", *(f"com{i}" for i in range(10)),
+                      *(f"lpt{i}" for i in range(10))})
+MAX_NAME = 120          # characters of a story folder's name (a hash may follow)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,27 +74,28 @@ class JobResult:
         return d
 
 
-def _file_digest(h: Any, path: Path) -> None:
+#: Bytes a file hashed for a stamp may have (a story or a scene file; the compile
+#: refuses larger stories before this).
+HASH_CAP = 1 << 30
+
+
+def _file_hash(path: str | Path) -> str | None:
+    """The sha256 of a regular file (at most :data:`HASH_CAP` bytes), None if it
+    cannot be read: a FIFO or a device is never opened for a stamp."""
+    from ..errors import InputError
+    from ..fileio import read_capped
+
     try:
-        h.update(path.read_bytes())
-    except OSError:
-        h.update(b"<missing>")
+        return hashlib.sha256(read_capped(path, HASH_CAP)).hexdigest()
+    except InputError:
+        return None
 
 
 def job_key(job: Job) -> str:
-    """The hash of everything the job's outputs depend on."""
+    """The hash of the options the job's outputs depend on (its inputs' bytes are in
+    the stamp apart, :func:`read_inputs`): render, database, seed, padlc's version."""
     h = hashlib.sha256()
     h.update(repr((job.render, job.bvh_db, job.seed, padlc_version())).encode())
-    story = Path(job.story)
-    _file_digest(h, story)
-    try:
-        text = story.read_text(encoding="utf-8", errors="replace")
-    except OSError:
-        text = ""
-    m = re.search(r'\bscene\s+"([^"]*)"', text)
-    if m:
-        scene = Path(m.group(1))
-        _file_digest(h, scene if scene.is_absolute() else story.parent / scene)
     if job.render and job.bvh_db:
         for p in sorted(Path(job.bvh_db).rglob("*")):
             if p.is_file():
@@ -92,35 +104,127 @@ def job_key(job: Job) -> str:
     return h.hexdigest()
 
 
-def up_to_date(job: Job) -> tuple[str, ...] | None:
-    """The job's outputs if its stamp matches and they all exist, else None."""
-    stamp = job.folder / STAMP
+def scene_inputs(scene_path: Path | None, scene: Any = None) -> list[str]:
+    """The files a compile read for its scene: the scene file, then what it names.
+
+    The scene loader's own list (``Scene.sources``) when it has one; else the
+    ``file =`` meshes of a TOML scene and the external buffers of a ``.gltf``, the
+    ones inside the scene's folder (the rule the loader resolves them by)."""
+    if scene_path is None:
+        return []
+    sources = getattr(scene, "sources", None)
+    if sources:
+        return [os.path.abspath(p) for p in sources]
+    out = [os.path.abspath(scene_path)]
+    base = Path(os.path.abspath(scene_path)).parent
+    names: list[str] = []
     try:
-        data = json.loads(stamp.read_text(encoding="utf-8"))
+        from ..fileio import read_capped
+        data = read_capped(scene_path, HASH_CAP)
+        suffix = scene_path.suffix.lower()
+        if suffix == ".toml":
+            import tomllib
+            doc = tomllib.loads(data.decode("utf-8"))
+            objs = doc.get("object", [])
+            names = [o["file"] for o in objs if isinstance(o, dict)
+                     and isinstance(o.get("file"), str)] if isinstance(objs, list) else []
+        elif suffix == ".gltf":
+            from urllib.parse import unquote
+            doc = json.loads(data)
+            bufs = doc.get("buffers", []) if isinstance(doc, dict) else []
+            names = [unquote(b["uri"]) for b in bufs if isinstance(b, dict)
+                     and isinstance(b.get("uri"), str) and b["uri"]
+                     and not b["uri"].startswith("data:")] if isinstance(bufs, list) else []
+    except Exception:           # the compile read it: a stamp never fails for it
+        return out
+    for n in names:
+        if "://" in n:
+            continue
+        p = os.path.normpath(base / n)
+        if os.path.commonpath([p, str(base)]) == str(base):     # no escape above the folder
+            out.append(p)
+    return out
+
+
+def read_inputs(paths: Sequence[str | Path]) -> list[list[str | None]]:
+    """``[[path, sha256], ...]`` of the files a compile read, for its stamp."""
+    return [[os.path.abspath(p), _file_hash(p)] for p in paths]
+
+
+def _stamp(job: Job) -> dict[str, Any] | None:
+    try:
+        data = json.loads((job.folder / STAMP).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if data.get("key") != job_key(job):
+    return data if isinstance(data, dict) else None
+
+
+def up_to_date(job: Job) -> tuple[str, ...] | None:
+    """The job's outputs if its stamp matches and they all exist, else None.
+
+    The stamp holds what the compile read (the story first, then its scene's
+    files) with their hashes: the job is up to date when each still hashes the
+    same.  Nothing is taken from the story's text (a comment cannot name or hide
+    a file)."""
+    data = _stamp(job)
+    if data is None or data.get("key") != job_key(job):
+        return None
+    inputs = data.get("inputs")
+    if not isinstance(inputs, list) or not inputs or not all(
+            isinstance(e, list) and len(e) == 2 and isinstance(e[0], str) for e in inputs):
+        return None
+    if inputs[0][0] != os.path.abspath(job.story):
+        return None
+    if any(e[1] is None or _file_hash(e[0]) != e[1] for e in inputs):
         return None
     # the stamp names outputs relative to the job's folder: a rerun from another
     # working directory still recognises them
-    outs = tuple(str(job.folder / o) for o in data.get("outputs", ()))
+    outs = _outputs_of(job, data)
     return outs if outs and all(Path(o).is_file() for o in outs) else None
+
+
+def _outputs_of(job: Job, data: dict[str, Any]) -> tuple[str, ...]:
+    """The outputs a stamp lists, those inside the job's folder only."""
+    rel = data.get("outputs", ())
+    if not isinstance(rel, list):
+        return ()
+    return tuple(str(job.folder / o) for o in rel if isinstance(o, str) and o
+                 and not os.path.isabs(o) and ".." not in Path(o).parts)
 
 
 def stamp_field(job: Job, key: str) -> tuple[Any, ...]:
     """What the job's stamp holds under ``key`` (its quality reports, its
     warnings); empty without a readable stamp."""
-    try:
-        return tuple(json.loads((job.folder / STAMP).read_text(encoding="utf-8"))
-                     .get(key, ()))
-    except (OSError, ValueError, AttributeError):
-        return ()
+    data = _stamp(job)
+    value = data.get(key, ()) if data is not None else ()
+    return tuple(value) if isinstance(value, list) else ()
 
 
 def skipped(job: Job, outputs: tuple[str, ...]) -> JobResult:
     """The result of a job found up to date: what its stamp recorded."""
     return JobResult(job.story, job.name, "skipped", outputs,
                      quality=stamp_field(job, "quality"), warnings=stamp_field(job, "warnings"))
+
+
+def _remove_stale(job: Job, old: tuple[str, ...], outputs: Sequence[str]) -> None:
+    """Remove what an earlier run wrote in the job's folder and this one did not
+    (BVH files left from a ``--render`` since turned off): the outputs the old
+    stamp lists, and any BVH file in the folder (the job's folder is padlc's)."""
+    keep = {os.path.abspath(o) for o in outputs}
+    stale = set(old)
+    try:
+        bvhs = [f for f in job.folder.glob("*.bvh") if os.path.abspath(f) not in keep]
+        stale.update(str(f) for f in bvhs)
+        for f in bvhs:                  # a BVH's sidecar files: <name>.bvh.<...>
+            stale.update(str(g) for g in job.folder.glob(glob_escape(f.name) + ".*"))
+    except OSError:
+        pass
+    for name in stale:
+        if os.path.abspath(name) not in keep and Path(name).parent == job.folder:
+            try:
+                os.unlink(name)
+            except OSError:
+                pass
 
 
 def run_job(job: Job) -> JobResult:
@@ -132,6 +236,8 @@ def run_job(job: Job) -> JobResult:
     if done is not None:
         return skipped(job, done)
     seconds: dict[str, float] = {}
+    old = _stamp(job)
+    old_outputs = _outputs_of(job, old) if old is not None else ()
     try:
         job.folder.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
@@ -140,6 +246,7 @@ def run_job(job: Job) -> JobResult:
 
         story = pipeline.read_story(job.story)
         plan = pipeline.compile_story(story, seed=job.seed)
+        inputs = read_inputs([job.story, *scene_inputs(story.scene, plan.scene)])
         warns = [d.render() for d in plan.warnings]
         pcal_path = job.folder / f"{job.name}.pcal"
         pipeline.write_plan(plan, pcal_path)
@@ -155,11 +262,12 @@ def run_job(job: Job) -> JobResult:
             quality = [r.to_dict() for r in pipeline.measure_rendering(rendering, plan.grid,
                                                                        plan.config)]
             seconds["render"] = time.perf_counter() - t1
+        _remove_stale(job, old_outputs, outputs)
         # the stamp comes last: a job killed before this point is redone
         rel = [os.path.relpath(o, job.folder) for o in outputs]
-        write_text(job.folder / STAMP, json.dumps({"key": job_key(job), "outputs": rel,
-                                                   "quality": quality, "warnings": warns},
-                                                  allow_nan=False))
+        write_text(job.folder / STAMP, json.dumps({"key": job_key(job), "inputs": inputs,
+                                                   "outputs": rel, "quality": quality,
+                                                   "warnings": warns}, allow_nan=False))
         return JobResult(job.story, job.name, "ok", tuple(outputs), None, seconds, tuple(quality),
                          warnings=tuple(warns))
     except PadlcError as exc:
@@ -191,20 +299,38 @@ def check_database(folder: str) -> None:
                                  "walk/, run/, ...")
 
 
+def folder_name(stem: str) -> str:
+    """A story's output folder name from its file stem: always one plain name inside
+    OUT_DIR.  No separators or control characters, no leading dot (so never
+    ``.``, ``..`` or the stamp), never a reserved name (``summary.json``, ``CON``)."""
+    name = "".join("_" if c in "/\\:" or not c.isprintable() else c for c in stem).strip()
+    name = name[:MAX_NAME]
+    if name.startswith("."):
+        name = "_" + name.lstrip(".")
+    if not name.strip("._ "):
+        name = "story" + name
+    if name.lower() in RESERVED or name.lower().split(".")[0] in RESERVED:
+        name += "_"
+    return name
+
+
 def make_jobs(stories: Sequence[str], out_dir: str, render: bool, bvh_db: str | None,
               seed: int) -> list[Job]:
-    """One job per story; the clip database is checked here, once."""
+    """One job per story; the clip database is checked here, once.  Folder names
+    are unique without regard to case: two stories of one name (in different
+    folders, or differing in case only) get ``<name>-<8 hex digits>``, the start
+    of a hash of the story's resolved path."""
     if bvh_db is not None:
         check_database(bvh_db)
     unique: dict[Path, str] = {}
     for s in stories:                   # a story given twice is one job
         unique.setdefault(Path(s).resolve(), s)
     stories = list(unique.values())
-    stems = [Path(s).stem for s in stories]
+    names = [folder_name(Path(s).stem) for s in stories]
+    folded = [n.casefold() for n in names]
     jobs = []
-    for s, stem in zip(stories, stems, strict=True):
-        name = stem
-        if stems.count(stem) > 1:       # same file name in two folders: keep both
-            name = f"{stem}-{hashlib.sha256(str(Path(s).resolve()).encode()).hexdigest()[:8]}"
+    for s, name, key in zip(stories, names, folded, strict=True):
+        if folded.count(key) > 1:       # same name twice: keep both
+            name = f"{name}-{hashlib.sha256(str(Path(s).resolve()).encode()).hexdigest()[:8]}"
         jobs.append(Job(s, name, out_dir, render, bvh_db, seed))
     return jobs

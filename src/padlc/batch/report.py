@@ -18,9 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..version import padlc_version
-from .jobs import JobResult
-
-SUMMARY = "summary.json"
+from .jobs import SUMMARY, JobResult
 
 
 class Progress:

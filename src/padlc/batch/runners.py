@@ -8,24 +8,72 @@ it had in flight: those are retried once, each alone, then reported, and the
 rest go on on a fresh pool.  The same seeds give the same outputs whichever
 runner runs them.  On SIGINT or SIGTERM a runner winds down and raises
 :class:`padlc.batch.signals.BatchInterrupted`.
+
+A Dask scheduler is probed before Dask's client connects (:func:`probe_scheduler`):
+each step of the handshake is bounded by :data:`HANDSHAKE_TIMEOUT`, so a closed
+port fails at once and a server that is silent, or speaks another protocol,
+fails within seconds instead of hanging or allocating exabytes.
 """
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 from typing import Any
 
+from ..errors import PadlcError
 from .jobs import Job, JobResult, run_job, skipped, up_to_date
-from .signals import Abort, Stop, grace_period, stopped, terminate, worker_init
+from .signals import Abort, Stop, forget_job, grace_period, stopped, terminate, worker_init
 
 Report = Callable[[JobResult], None]
 
+#: Seconds one story may take by default (``padlc batch --timeout``): a story whose
+#: planning would take hours is stopped and reported, not left to stall the batch.
+TIMEOUT = 3600.0
 
-def run_serial(jobs: Sequence[Job], report: Report) -> list[JobResult]:
-    """Every job in this process, one after the other."""
+
+def timed_out(job: Job, seconds: float) -> JobResult:
+    """The result of a story stopped at the batch's time limit."""
+    return JobResult(job.story, job.name, "failed", (),
+                     f"{job.story}: error: timed out after {seconds:g} s\n"
+                     "  hint: a longer --timeout lets it finish; --timeout 0 sets no limit",
+                     seconds={"timeout": seconds})
+
+
+class _Timeout(BaseException):
+    """Raised in the story a serial batch is running when its time is up."""
+
+
+@contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`_Timeout` in this (main) thread after ``seconds`` (SIGALRM);
+    nothing where there is no SIGALRM or off the main thread."""
+    if not seconds or not hasattr(signal, "setitimer") or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def ring(signum: int, frame: Any) -> None:
+        raise _Timeout
+
+    old = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def run_serial(jobs: Sequence[Job], report: Report, timeout: float | None = None
+               ) -> list[JobResult]:
+    """Every job in this process, one after the other; ``timeout``: seconds a job
+    may take (None or 0: no limit)."""
     results: dict[int, JobResult] = {}
     started: dict[int, int] = {}
     with Stop() as stop:
@@ -35,9 +83,13 @@ def run_serial(jobs: Sequence[Job], report: Report) -> list[JobResult]:
             started[i] = 1
             try:
                 stop.raising = True
-                r = run_job(j)
+                with _time_limit(timeout):
+                    r = run_job(j)
             except Abort:
                 break
+            except _Timeout:
+                forget_job(j)
+                r = timed_out(j, timeout or 0.0)
             finally:
                 stop.raising = False
             results[i] = r
@@ -49,7 +101,8 @@ def run_serial(jobs: Sequence[Job], report: Report) -> list[JobResult]:
 
 def _on_pool(jobs: Sequence[Job], todo: deque[tuple[int, int]], width: int, stop: Stop,
              grace: float, finish: Callable[[int, JobResult, int], None],
-             started: dict[int, int]) -> list[tuple[int, int]]:
+             started: dict[int, int], timeout: float | None = None
+             ) -> list[tuple[int, int]]:
     """Run the (job index, attempt) pairs of ``todo`` on a fresh pool of ``width``
     workers, never more at once than there are workers: nothing waits in the
     pool's own queue, so a stop has nothing there to cancel and a lost worker
@@ -58,11 +111,14 @@ def _on_pool(jobs: Sequence[Job], todo: deque[tuple[int, int]], width: int, stop
     Returns when ``todo`` is done or the batch is stopped (an empty list), or
     when a worker died: then with the jobs that were in flight, lost with the
     pool.  Once stopped, the jobs in flight get ``grace`` seconds to finish;
-    then their workers are terminated."""
+    then their workers are terminated.  A job running longer than ``timeout``
+    seconds is reported timed out and the pool is terminated (a worker cannot be
+    stopped alone): the other jobs in flight are returned as lost, to be run again."""
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     inflight: dict[Future[JobResult], tuple[int, int]] = {}
+    began: dict[Future[JobResult], float] = {}
     lost: list[tuple[int, int]] = []
 
     def collect(timeout: float) -> None:
@@ -89,11 +145,23 @@ def _on_pool(jobs: Sequence[Job], todo: deque[tuple[int, int]], width: int, stop
                     broken = True
                     break
                 inflight[fut] = (i, attempt)
+                began[fut] = time.monotonic()
                 started[i] = attempt
             if not inflight:
                 break                           # all done, or the pool is gone
             collect(0.1)                        # short: a signal is seen soon
             broken = broken or bool(lost)
+            now = time.monotonic()
+            late = [f for f in inflight if timeout and now - began[f] > timeout]
+            if late:
+                ended = [inflight.pop(f) for f in late]
+                terminate(pool)                 # then its partial files can go
+                for i, attempt in ended:
+                    forget_job(jobs[i])
+                    finish(i, timed_out(jobs[i], timeout or 0.0), attempt)
+                lost.extend(inflight.values())  # the others' workers went with the pool
+                inflight.clear()
+                return lost
         if stop:
             deadline = time.monotonic() + grace
             while inflight and not stop.hurry and (left := deadline - time.monotonic()) > 0:
@@ -107,12 +175,14 @@ def _on_pool(jobs: Sequence[Job], todo: deque[tuple[int, int]], width: int, stop
 
 
 def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1,
-             grace: float | None = None) -> list[JobResult]:
+             grace: float | None = None, timeout: float | None = None) -> list[JobResult]:
     """A local process pool.  When a worker dies the pool breaks and the jobs in
     flight on it are lost with it: each is run again alone, in a fresh one-worker
     pool, so that only a job that really kills its worker uses up its
     ``retries`` and is reported.  The other jobs go on, at their first attempt,
-    on a fresh pool of ``workers``.  ``grace``: see :func:`grace_period`."""
+    on a fresh pool of ``workers``.  ``grace``: see :func:`grace_period`.
+    ``timeout``: seconds a job may take (None or 0: no limit); a job past it is
+    reported timed out, and the jobs in flight beside it are lost as above."""
     grace = grace_period() if grace is None else grace
     results: dict[int, JobResult] = {}
     started: dict[int, int] = {}
@@ -125,7 +195,7 @@ def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1
     with Stop() as stop:
         todo = deque((i, 1) for i in range(len(jobs)))
         while todo and not stop:
-            lost = _on_pool(jobs, todo, workers, stop, grace, finish, started)
+            lost = _on_pool(jobs, todo, workers, stop, grace, finish, started, timeout)
             for i, attempt in lost:
                 while not stop:
                     if attempt > retries:
@@ -136,24 +206,98 @@ def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1
                         break
                     attempt += 1
                     if not _on_pool(jobs, deque([(i, attempt)]), 1, stop, grace, finish,
-                                    started):
+                                    started, timeout):
                         break
         if stop.signum is not None:
             stopped(jobs, results, started, stop.signum)
     return [results[i] for i in range(len(jobs))]
 
 
+#: Seconds to connect to a Dask scheduler and to get its first message (a loaded
+#: machine can be slow to answer; a closed port fails at once whatever this is).
+HANDSHAKE_TIMEOUT = 10.0
+#: A Dask handshake message is small: a first frame length above this is not Dask.
+_MAX_HANDSHAKE = 1 << 20
+
+
+def _invalid_address(address: str, why: object) -> PadlcError:
+    from ..errors import Diagnostic, InputError
+
+    return InputError(Diagnostic("error", f"invalid Dask scheduler address '{address}': "
+                                 f"{why}", hint="give the scheduler as tcp://HOST:PORT, "
+                                 "e.g. tcp://10.0.0.5:8786"))
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Check, within ``timeout`` seconds for each step, that a Dask scheduler is
+    listening at ``address`` before Dask's own client is let near it: a closed
+    port fails at once, a server that accepts and stays silent fails after
+    ``timeout``, and one that answers but not as Dask (an HTTP or SSH server)
+    fails by what it sent, instead of Dask reading its first bytes as a frame
+    length ("Unable to allocate 3.07 EiB").  A Dask scheduler speaks first on a
+    new connection: an 8-byte little-endian length, then its handshake."""
+    import socket
+    import struct
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    from ..errors import BatchError
+
+    timeout = HANDSHAKE_TIMEOUT if timeout is None else timeout
+    try:
+        scheme, loc = parse_address(address)
+        get_backend(scheme)
+        if scheme not in ("tcp", "tls"):
+            return                      # inproc, ws, ...: Dask's client alone
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError) as exc:
+        raise _invalid_address(address, exc) from None
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except TimeoutError:
+        raise BatchError(f"cannot reach the Dask scheduler at {address}: no answer within "
+                         f"{timeout:g} s") from None
+    except OSError as exc:
+        raise BatchError(f"cannot reach the Dask scheduler at {address}: "
+                         f"{exc.strerror or exc}") from None
+    with sock:
+        if scheme == "tls":
+            return                      # the TLS handshake comes first: Dask's to do
+        sock.settimeout(timeout)
+        head = b""
+        try:
+            while len(head) < 8:
+                chunk = sock.recv(8 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+        except TimeoutError:
+            raise BatchError(f"no Dask scheduler at {address}: it accepted the connection "
+                             f"but sent nothing within {timeout:g} s") from None
+        except OSError as exc:
+            raise BatchError(f"cannot reach the Dask scheduler at {address}: "
+                             f"{exc.strerror or exc}") from None
+    if len(head) < 8:
+        raise BatchError(f"no Dask scheduler at {address}: it closed the connection")
+    (size,) = struct.unpack("<Q", head)
+    if not 0 < size <= _MAX_HANDSHAKE:
+        shown = head.decode("ascii", "replace")
+        said = f" ('{shown}...')" if shown.isprintable() else ""
+        raise BatchError(f"no Dask scheduler at {address}: it answered in another "
+                         f"protocol{said}")
+
+
 def _dask_client(address: str) -> Any:
     from distributed import Client
 
-    from ..errors import BatchError, Diagnostic, InputError
+    from ..errors import BatchError
 
+    probe_scheduler(address)
     try:
-        return Client(address, timeout="20s")
+        return Client(address, timeout=f"{2 * HANDSHAKE_TIMEOUT:g}s")
     except ValueError as exc:           # no port, an unknown scheme: not an address
-        raise InputError(Diagnostic("error", f"invalid Dask scheduler address '{address}': "
-                                    f"{exc}", hint="give the scheduler as tcp://HOST:PORT, "
-                                    "e.g. tcp://10.0.0.5:8786")) from None
+        raise _invalid_address(address, exc) from None
     except (OSError, TimeoutError) as exc:
         raise BatchError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 

@@ -92,7 +92,7 @@ class Stop:
             raise Abort
 
 
-def _forget(job: Job) -> None:
+def forget_job(job: Job) -> None:
     """Remove what an interrupted job may have left: its stamp, so that a rerun
     does it again, and the temporary file of an output its worker was writing
     when it was terminated.  Complete outputs stay (they were renamed whole)."""
@@ -118,7 +118,7 @@ def stopped(jobs: Sequence[Job], results: dict[int, JobResult], started: dict[in
         r = results.get(i)
         if r is None:
             if forget and i in started:
-                _forget(j)
+                forget_job(j)
             r = JobResult(j.story, j.name, "interrupted", attempts=started.get(i, 0))
         out.append(r)
     if jobs:

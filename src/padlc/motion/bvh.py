@@ -17,11 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..arrays import Floats, Quats
+from ..config import DEFAULT
 from ..errors import BvhError
+from ..pcal.model import MIN_FPS
 from .skeleton import POS_CHANNELS, ROT_CHANNELS, Motion, Skeleton, euler_to_quat, quat_to_euler
 
 MAX_JOINTS = 1024
 MAX_FRAMES = 2_000_000
+MAX_BVH_BYTES = 1 << 30          # a BVH file is read only up to this size (1 GiB)
+MAX_FPS = DEFAULT.limits.max_fps  # the one fps range of stories, PCAL and BVH
 _CHANNELS = set(POS_CHANNELS + ROT_CHANNELS)
 
 
@@ -175,8 +179,9 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
         frame_time = float(m.group(1))
     except ValueError:
         raise _fail(name, ln.number, "Frame Time is not a number") from None
-    if not (np.isfinite(frame_time) and 1e-6 <= frame_time <= 1e3):
-        raise _fail(name, ln.number, "Frame Time must be from 0.000001 to 1000 seconds")
+    if not (np.isfinite(frame_time) and 1.0 / MAX_FPS <= frame_time <= 1.0 / MIN_FPS):
+        raise _fail(name, ln.number, f"Frame Time must be from {1.0 / MAX_FPS:g} to "
+                    f"{1.0 / MIN_FPS:g} seconds (one fps range: {MIN_FPS:g} to {MAX_FPS:g})")
     width = sum(len(c) for c in channels)
     data_start = i
     rows = [k for k in range(data_start, n) if lines[k].strip()]
@@ -238,7 +243,7 @@ def _to_motion(skel: Skeleton, data: Floats, fps: float) -> Motion:
 
 def read_bvh(path: str, max_frames: int = MAX_FRAMES) -> Motion:
     from ..fileio import read_source
-    src = read_source(path)
+    src = read_source(path, cap=MAX_BVH_BYTES, what="BVH file")
     return parse_bvh(src.text, src.name, max_frames)
 
 

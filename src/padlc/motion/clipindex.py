@@ -30,10 +30,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import MotionError, toml_error
+from ..fileio import read_capped, resolve_reference
 from .retarget import AXES
 from .roles import ROLE_NAMES
 
 INDEX_NAME = "clips.toml"               # a database folder's optional clip index
+INDEX_CAP = 16 << 20                    # bytes of an index read at most
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +79,7 @@ def read_index(folder: Path) -> Index:
         return Index(_folder_entries(folder))
     shown = str(index)
     try:
-        text = index.read_text(encoding="utf-8")
+        text = read_capped(index, INDEX_CAP, "clip index").decode("utf-8")
         data = tomllib.loads(text)
     except (OSError, UnicodeDecodeError) as exc:
         raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
@@ -144,5 +146,6 @@ def _clip_entries(folder: Path, shown: str, text: str, table: object) -> tuple[E
             raise MotionError.in_file(shown, line, f"clip {k}: name must be a string")
         name = name or f"{c['action']}/{Path(c['file']).stem}" + (
             f"@{rng[0]}-{rng[1]}" if rng else "")
-        out.append(Entry(folder / c["file"], c["action"], str(name), rng))
+        path = resolve_reference(folder, c["file"], shown, "clip")  # no escape above folder
+        out.append(Entry(Path(path), c["action"], str(name), rng))
     return tuple(out)

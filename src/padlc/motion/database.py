@@ -38,11 +38,11 @@ from typing import cast
 import numpy as np
 
 from ..arrays import Floats, Ints, Points3, Positions, Quats
-from ..errors import BvhError, Diagnostic, MotionError, warning
-from ..fileio import cache_dir, store_cache
-from .bvh import parse_bvh
-from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writes one
+from ..errors import BvhError, Diagnostic, InputError, MotionError, warning
+from ..fileio import cache_dir, read_capped, store_cache
 from . import dbcache
+from .bvh import MAX_BVH_BYTES, parse_bvh
+from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writes one
 from .clipindex import Entry, Index, read_index
 from .retarget import (
     Canonical,
@@ -410,7 +410,7 @@ def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up
     for entry in entries:
         shown = str(entry.path)
         try:
-            data = entry.path.read_bytes()
+            data = read_capped(entry.path, MAX_BVH_BYTES, "clip")
             key = _cache_key(data, entry, up, index.roles, ref_digest)
             path = folder_cache / "clips" / f"{key}.npz" if folder_cache is not None else None
             got = _read_cache(path) if path is not None and path.is_file() else None
@@ -434,6 +434,12 @@ def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up
             d = exc.diagnostics[0]
             warns.append(Diagnostic("warning", f"skipped a bad clip: {d.message}", None,
                                     d.hint, d.file or shown, d.line))
+            skipped.append((shown, d.message))
+            continue
+        except InputError as exc:            # missing, a FIFO, a device, too large, ...
+            d = exc.diagnostics[0]
+            warns.append(Diagnostic("warning", f"skipped a clip: {d.message}", None, d.hint,
+                                    d.file or shown, d.line))
             skipped.append((shown, d.message))
             continue
         except (UnicodeDecodeError, OSError) as exc:

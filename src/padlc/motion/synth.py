@@ -34,17 +34,17 @@ import numpy as np
 from ..arrays import Bools, Floats, Points2, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from ..errors import Diagnostic, warning
-
-FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 from ..pcal import Document
+from .contacts import foot_joints
 from .database import ClipDatabase
+from .floor import keep_above_floor
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import Synthesiser, blend_seam
-from .contacts import foot_joints
-from .floor import keep_above_floor
 from .segments import Segment, cuts, segments_of
-from .skeleton import Motion, qmul, qyaw
+from .skeleton import Motion
+
+FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -21,7 +21,7 @@ from .story import Story
 def read_story(path: str | Path, config: Config = DEFAULT,
                objects: ObjectLoader | None = None) -> Story:
     """Read, parse and check the story file at ``path``."""
-    source = read_source(path)
+    source = read_source(path, cap=config.limits.max_input_bytes, what="story")
     return check_source(source, config, objects)
 
 
@@ -36,7 +36,7 @@ def check_source(source: Source, config: Config = DEFAULT,
     was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return check(parse(source), config, objects)
+        return check(parse(source, config.limits.max_statements), config, objects)
     finally:
         if was_enabled:
             gc.enable()

@@ -15,7 +15,11 @@ included.  Rules decided here (documented in the README):
 
 from __future__ import annotations
 
+import errno
 import math
+import os
+import stat
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,6 +28,7 @@ from ..errors import Diagnostic, PadlcError, PadlCheckError, error, warning
 from ..hints import did_you_mean
 from ..model import DISTANCE_WORDS, KINDS, RELATION_WORDS, Body, Relation
 from ..numbers import fmt_number
+from ..pcal.model import MAX_COORD, MAX_SIZE, MIN_SIZE, fps_problem
 from ..source import Span
 from . import syntax as s
 from .story import (
@@ -41,7 +46,6 @@ from .story import (
 #: Parameters padlc interprets; any other key is kept (for later stages) and warned about.
 KNOWN_KEYS = ("target", "object", "repeat", "transparency", "scale", "colour", "color")
 BODY_ATTRS = ("height", "width", "arm")
-MIN_SIZE, MAX_SIZE = 1e-3, 1e6         # body sizes, scene units
 DECLARATIONS = ("scene", "fps", "character")
 
 NAMED_COLOURS = {
@@ -111,17 +115,25 @@ class _Checker:
         path = Path(name) if Path(name).is_absolute() else base / name
         self.scene = path
         try:
-            exists, is_file = path.exists(), path.is_file()
-        except (OSError, ValueError) as exc:    # a name too long, a NUL byte, ...
+            mode: int | None = os.stat(path).st_mode
+        except FileNotFoundError:
+            mode = None
+        except (OSError, ValueError) as exc:    # a name too long, a NUL byte, a link loop
             shown = name if len(name) <= 60 else name[:57] + "..."
-            self.err(item.value.span, f"cannot use '{shown}' as a scene file name",
-                     getattr(exc, "strerror", None) or str(exc))
+            loop = isinstance(exc, OSError) and exc.errno == errno.ELOOP
+            self.err(item.value.span, f"scene '{shown}' is a symbolic link loop" if loop
+                     else f"cannot use '{shown}' as a scene file name",
+                     None if loop else getattr(exc, "strerror", None) or str(exc))
             return
-        if not exists:
+        if mode is None:
             self.err(item.value.span, f"scene file '{name}' not found", f"looked for {path}")
             return
-        if not is_file:
-            self.err(item.value.span, f"scene '{name}' is not a file")
+        if not stat.S_ISREG(mode):
+            what = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)"
+                    if stat.S_ISFIFO(mode) else "a device"
+                    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a regular file")
+            self.err(item.value.span, f"scene '{name}' is not a file" +
+                     (f": it is {what}" if what != "not a regular file" else ""))
             return
         if self.load_objects is None:
             return
@@ -140,9 +152,9 @@ class _Checker:
             return
         self.fps_span = item.span
         v = item.value.value
-        if not (0 < v <= self.config.limits.max_fps) or not math.isfinite(v):
-            self.err(item.value.span, f"fps must be above 0 and at most "
-                     f"{fmt_number(self.config.limits.max_fps)}, not {item.value.text}")
+        why = fps_problem(v, self.config.limits.max_fps)
+        if why is not None:
+            self.err(item.value.span, f"{why}, not {item.value.text}")
             return
         self.fps = v
 
@@ -218,6 +230,10 @@ class _Checker:
                 return None
             if not all(math.isfinite(v) for v in vals):
                 self.err(p.span, "coordinates must be finite numbers")
+                return None
+            if not all(abs(v) <= MAX_COORD for v in vals):
+                self.err(p.span, f"coordinates must be from -{fmt_number(MAX_COORD)} to "
+                         f"{fmt_number(MAX_COORD)}", "scenes are read within the same range")
                 return None
             return Absolute((vals[0], vals[1], vals[2]), p.span)
         if isinstance(p, s.Word):
@@ -371,13 +387,24 @@ class _Checker:
         return None
 
     def extra_value(self, v: s.Value) -> ExtraValue | None:
+        """A parameter padlc does not interpret, kept for the PCAL file: numbers
+        must be finite (PCAL holds no others)."""
         if isinstance(v, s.Number):
+            if not math.isfinite(v.value):
+                self.err(v.span, f"{v.text} is beyond the largest number "
+                         f"(about {sys.float_info.max:.3g})")
+                return None
             return v.value
         if isinstance(v, s.String):
             return v.value
         if isinstance(v, s.Word):
             return v.name.text
         if isinstance(v, s.Vector):
+            bad = [n for n in v.values if not math.isfinite(n.value)]
+            if bad:
+                self.err(bad[0].span, f"{bad[0].text} is beyond the largest number "
+                         f"(about {sys.float_info.max:.3g})")
+                return None
             return tuple(n.value for n in v.values)
         return self.position(v, "value")
 

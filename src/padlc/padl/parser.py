@@ -14,7 +14,7 @@ from typing import Any
 from lark import Token, Transformer, v_args
 from lark.exceptions import UnexpectedInput
 
-from ..errors import PadlSyntaxError
+from ..errors import PadlCheckError, PadlSyntaxError
 from ..grammar import lalr
 from ..hints import describe_syntax_error
 from ..source import Source, Span, unquote
@@ -23,11 +23,23 @@ from . import syntax as s
 #: How terminals are named in "expected ..." messages.
 
 
+class _TooManyStatements(Exception):
+    """Raised by the builder at the first statement beyond the limit: the cap holds
+    while parsing, before a huge story's nodes fill the memory."""
+
+    def __init__(self, span: Span) -> None:
+        super().__init__("too many statements")
+        self.span = span
+
+
 @v_args(inline=True)
 class _Builder(Transformer):  # type: ignore[type-arg]
-    """Tokens -> syntax nodes.  ``source`` is set for the duration of one parse."""
+    """Tokens -> syntax nodes.  ``source``, ``limit`` (most statements; None: no
+    limit) and ``count`` are set for the duration of one parse."""
 
     source: Source | None = None
+    limit: int | None = None
+    count: int = 0
 
     def _span(self, t: Token) -> Span:
         return Span(self.source, t.line, t.column, t.end_line, t.end_column)  # type: ignore[arg-type]
@@ -66,6 +78,9 @@ class _Builder(Transformer):  # type: ignore[type-arg]
     def statement(self, action: Token, subjects: s.Subjects, time: s.Time,
                   place: s.Place, *params: s.Param) -> s.Statement:
         a = self._name(action)
+        self.count += 1
+        if self.limit is not None and self.count > self.limit:
+            raise _TooManyStatements(a.span)
         end = params[-1].span if params else place.span
         return s.Statement(a, subjects, time, place, params, a.span.to(end))
 
@@ -126,17 +141,24 @@ def _parser() -> Any:
     return lalr("padl.lark", transformer=_builder)
 
 
-def parse(source: Source) -> s.Story:
-    """Parse a whole story.  Raises :class:`PadlSyntaxError` at the first syntax error."""
+def parse(source: Source, max_statements: int | None = None) -> s.Story:
+    """Parse a whole story.  Raises :class:`PadlSyntaxError` at the first syntax
+    error, and :class:`PadlCheckError` at statement ``max_statements + 1`` (counted
+    while parsing: the lexer and parser stream, so a story far beyond the cap
+    costs no more memory than the cap)."""
     parser = _parser()
     with _lock:
-        _builder.source = source
+        _builder.source, _builder.limit, _builder.count = source, max_statements, 0
         try:
             items = parser.parse(source.text)
         except UnexpectedInput as exc:
             raise PadlSyntaxError(describe_syntax_error(source, exc)) from None
+        except _TooManyStatements as exc:
+            raise PadlCheckError.at(exc.span, "the story has more statements than the limit "
+                                    f"of {max_statements}", "split it into several stories"
+                                    ) from None
         finally:
-            _builder.source = None
+            _builder.source, _builder.limit, _builder.count = None, None, 0
     return s.Story(source, items)
 
 

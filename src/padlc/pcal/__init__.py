@@ -39,7 +39,11 @@ from ..fileio import read_source
 from ..source import Source
 from .jsonform import from_json, to_json
 from .model import (
+    MAX_COORD,
     MAX_INT,
+    MAX_SIZE,
+    MIN_FPS,
+    MIN_SIZE,
     VERSION,
     Document,
     Format,
@@ -52,7 +56,7 @@ from .model import (
 from .options import apply_options, options_of
 from .text import dumps_text, loads_text
 
-__all__ = ["MAX_INT", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
+__all__ = ["MAX_COORD", "MAX_INT", "MAX_SIZE", "MIN_FPS", "MIN_SIZE", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
            "apply_options", "dumps", "fmt_number", "loads", "options_of", "read", "to_json",
            "validate"]
 
@@ -91,5 +95,6 @@ def loads(text: str, name: str = "<pcal>", config: Config = DEFAULT) -> Document
 
 
 def read(path: str, config: Config = DEFAULT) -> Document:
-    src = read_source(path)
+    """Read the PCAL file at ``path`` (a regular file of at most the input limit)."""
+    src = read_source(path, cap=config.limits.max_input_bytes, what="PCAL file")
     return loads(src.text, src.name, config)

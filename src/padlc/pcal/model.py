@@ -14,13 +14,21 @@ from ..errors import Diagnostic, error
 from ..model import KINDS, Body, ParamValue, Vec3
 from ..numbers import fmt_number as _core_fmt
 
-__all__ = ["MAX_INT", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
-           "fmt_number", "fmt_value", "validate"]
+__all__ = ["MAX_COORD", "MAX_INT", "MAX_SIZE", "MIN_FPS", "MIN_SIZE", "VERSION", "Document",
+           "Format", "ParamValue", "Path", "Subject", "fmt_number", "fmt_value", "fps_problem",
+           "size_problem", "validate", "value_problem"]
 from ..source import Span, quote
 from .options import problem as option_problem
 
 VERSION = 1
 MAX_INT = 10 ** 15          # ids and seeds: exact as doubles, so the JSON form is safe too
+#: One fps range for stories, PCAL files and the BVH files rendered from them: a
+#: BVH frame time of 1/fps must be one its reader accepts (at most 1,000 s).
+MIN_FPS = 1e-3
+#: Coordinates, scene units: the magnitude scenes are read with (``scene.load``).
+MAX_COORD = 1e7
+#: Body sizes, scene units: height and width from MIN_SIZE, all at most MAX_SIZE.
+MIN_SIZE, MAX_SIZE = 1e-3, 1e6
 Format = Literal["pcal", "json"]
 _IDENT = re.compile(r"[^\W\d]\w*\Z")
 
@@ -108,6 +116,29 @@ def fmt_value(v: ParamValue) -> str:
 
 # validation (shared by reader and writer) -------------------------------------
 
+def fps_problem(fps: float, max_fps: float) -> str | None:
+    """Why ``fps`` is out of the one range of stories, PCAL and BVH files (None: fine)."""
+    if math.isfinite(fps) and MIN_FPS <= fps <= max_fps:
+        return None
+    return f"fps must be from {fmt_number(MIN_FPS)} to {fmt_number(max_fps)}"
+
+
+def size_problem(key: str, v: float) -> str | None:
+    """Why a body size (``height``, ``width`` or ``arm``) is out of range."""
+    low = 0.0 if key == "arm" else MIN_SIZE
+    if math.isfinite(v) and low <= v <= MAX_SIZE:
+        return None
+    return f"{key} must be from {fmt_number(low)} to {fmt_number(MAX_SIZE)}"
+
+
+def value_problem(v: ParamValue) -> str | None:
+    """Why a parameter value cannot be held (a number beyond a double, a huge vector)."""
+    nums = v if isinstance(v, tuple) else (v,) if isinstance(v, float | int) else ()
+    if not all(math.isfinite(c) for c in nums):
+        return "must be a finite number" if not isinstance(v, tuple) else \
+            "must have finite coordinates"
+    return None
+
 def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
     """Every inconsistency of ``doc``, as diagnostics at the entries' spans."""
     out: list[Diagnostic] = []
@@ -115,9 +146,9 @@ def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
     if doc.version != VERSION:
         out.append(error(f"unsupported PCAL version {doc.version} (padlc reads version "
                          f"{VERSION})"))
-    if not (math.isfinite(doc.fps) and 0 < doc.fps <= lim.max_fps):
-        out.append(error(f"fps must be above 0 and at most {fmt_number(lim.max_fps)}, "
-                         f"not {doc.fps!r}"))
+    why = fps_problem(doc.fps, lim.max_fps)
+    if why is not None:
+        out.append(error(f"{why}, not {doc.fps!r}"))
     if doc.seed is not None and not 0 <= doc.seed <= MAX_INT:
         out.append(error(f"seed must be from 0 to {MAX_INT}, not {doc.seed}"))
     for key, value in doc.options:
@@ -142,8 +173,9 @@ def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
                              f"the kinds are: {', '.join(KINDS)}"))
         for k in ("height", "width", "arm"):
             v = getattr(s.body, k)
-            if not math.isfinite(v) or v < 0 or (v == 0 and k != "arm"):
-                out.append(error(f"{k} of '{s.name}' must be above 0, not {v!r}", s.span))
+            why = size_problem(k, v)
+            if why is not None:
+                out.append(error(f"{why} ({k} of '{s.name}' is {v!r})", s.span))
         ids.setdefault(s.id, s)
         names.setdefault(s.name, s)
     if len(doc.subjects) > lim.max_subjects:
@@ -156,6 +188,9 @@ def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
                              "declare it first: subject 1 alice: human, height 30."))
         if not all(math.isfinite(c) for c in p.start + p.end):
             out.append(error("coordinates must be finite numbers", p.span))
+        elif not all(abs(c) <= MAX_COORD for c in p.start + p.end):
+            out.append(error(f"coordinates must be from -{fmt_number(MAX_COORD)} to "
+                             f"{fmt_number(MAX_COORD)}", p.span))
         if p.start_frame < 0 or p.end_frame < 0:
             out.append(error("frames must be 0 or more", p.span))
         elif p.end_frame < p.start_frame:
@@ -166,6 +201,10 @@ def validate(doc: Document, config: Config = DEFAULT) -> list[Diagnostic]:
                              p.span))
         if not _IDENT.match(p.action):
             out.append(error(f"action {p.action!r} is not a name", p.span))
+        for k, v in p.params:
+            why = value_problem(v)
+            if why is not None:
+                out.append(error(f"parameter '{k}' {why}", p.span))
         keys = [k for k, _ in p.params]
         for k in sorted({k for k in keys if keys.count(k) > 1}):
             out.append(error(f"parameter '{k}' is given twice", p.span))

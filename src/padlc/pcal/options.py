@@ -63,6 +63,12 @@ def options_of(config: Config) -> Options:
     return tuple(out)
 
 
+#: The range of the grid cell size (scene units): one for ``--cell`` and for PCAL's
+#: ``options cell:``.  Beyond the coordinate range a cell means nothing; below the
+#: low end every scene exceeds the grid's cell limit anyway.
+MIN_CELL, MAX_CELL = 1e-6, 1e7
+
+
 def problem(key: str, value: ParamValue) -> str | None:
     """Why ``key: value`` is not a valid option (None if it is)."""
     if key not in _FIELDS:
@@ -80,6 +86,8 @@ def problem(key: str, value: ParamValue) -> str | None:
         return f"option '{key}' takes a whole number, not {value:g}"
     if key == "cell" and value <= 0:
         return "option 'cell' must be above 0"
+    if key == "cell" and not MIN_CELL <= value <= MAX_CELL:
+        return f"option 'cell' must be from {MIN_CELL:g} to {MAX_CELL:g}"
     if key == "connectivity" and value not in (4, 8):
         return "option 'connectivity' is 4 or 8"
     if key == "candidates" and not 1 <= value <= 64:

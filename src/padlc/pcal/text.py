@@ -4,9 +4,10 @@ itself is described in :mod:`padlc.pcal`; grammar: ``grammars/pcal.lark``)."""
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
-from lark import Token, Tree
+from lark import Token, Transformer, Tree
 from lark.exceptions import UnexpectedInput
 
 from ..config import DEFAULT, Config
@@ -16,7 +17,17 @@ from ..hints import describe_syntax_error, did_you_mean
 from ..model import Body, Vec3
 from ..source import Source, Span, quote, unquote
 from ..version import padlc_version
-from .model import MAX_INT, VERSION, Document, ParamValue, Path, Subject, fmt_number, fmt_value
+from .model import (
+    MAX_INT,
+    VERSION,
+    Document,
+    ParamValue,
+    Path,
+    Subject,
+    fmt_number,
+    fmt_value,
+    fps_problem,
+)
 from .options import KEYS as OPTION_KEYS
 from .options import problem as option_problem
 
@@ -50,6 +61,40 @@ def loads_text(source: Source, config: Config = DEFAULT) -> tuple[Document, list
     return _Reader(source, config).read()
 
 
+class _Entries(Transformer):  # type: ignore[type-arg]
+    """The parser's callbacks: each entry is read as soon as it is parsed (``reader``
+    is set for the duration of one parse), so no tree of the whole file is built and
+    memory grows with the document, not with lark's nodes."""
+
+    reader: _Reader | None = None
+
+    def _read(self, data: str, children: list[Any]) -> None:
+        assert self.reader is not None
+        self.reader.entry(Tree(data, children))
+
+    def header_number(self, children: list[Any]) -> None:
+        self._read("header_number", children)
+
+    def header_string(self, children: list[Any]) -> None:
+        self._read("header_string", children)
+
+    def options(self, children: list[Any]) -> None:
+        self._read("options", children)
+
+    def subject(self, children: list[Any]) -> None:
+        self._read("subject", children)
+
+    def path(self, children: list[Any]) -> None:
+        self._read("path", children)
+
+    def start(self, children: list[Any]) -> None:
+        return None
+
+
+_entries = _Entries()
+_lock = threading.Lock()
+
+
 class _Reader:
     HEADERS = ("pcal", "fps", "story", "seed", "options")
 
@@ -57,6 +102,11 @@ class _Reader:
         self.source = source
         self.config = config
         self.diags: list[Diagnostic] = []
+        self.headers: dict[str, Any] = {}
+        self.subjects: list[Subject] = []
+        self.paths: list[Path] = []
+        self.seen_entry = False
+        self.max_paths = config.limits.max_statements * 100
 
     def span(self, t: Token) -> Span:
         return Span(self.source, t.line, t.column, t.end_line, t.end_column)  # type: ignore[arg-type]
@@ -72,41 +122,50 @@ class _Reader:
         return int(v)
 
     def read(self) -> tuple[Document, list[Diagnostic]]:
-        try:
-            tree = lalr("pcal.lark").parse(self.source.text)
-        except UnexpectedInput as exc:
-            raise PcalError(describe_syntax_error(self.source, exc, padl=False)) from None
-        headers: dict[str, Any] = {}
-        subjects: list[Subject] = []
-        paths: list[Path] = []
-        seen_entry = False
-        for entry in tree.children:
-            assert isinstance(entry, Tree)
-            kw: Token = entry.children[0]  # type: ignore[assignment]
-            if entry.data in ("header_number", "header_string"):
-                self.header(entry, kw, headers, seen_entry)
-            elif entry.data == "options":
-                self.options(entry, kw, headers)
-            elif entry.data == "subject":
-                self.expect(kw, "subject")
-                subjects.append(self.subject(entry))
-            else:
-                self.expect(kw, "path")
-                paths.append(self.path(entry))
-            if "pcal" not in headers and not self.diags:
-                self.fail(kw, "a PCAL file starts with its version: pcal 1.")
-            seen_entry = True
-        if not tree.children:
+        parser = lalr("pcal.lark", transformer=_entries)
+        with _lock:
+            _entries.reader = self
+            try:
+                parser.parse(self.source.text)
+            except UnexpectedInput as exc:
+                raise PcalError(describe_syntax_error(self.source, exc, padl=False)) from None
+            finally:
+                _entries.reader = None
+        headers = self.headers
+        if not self.seen_entry:
             self.diags.append(Diagnostic("error", "empty PCAL file", None,
                                          "a PCAL file starts with its version: pcal 1.",
                                          self.source.name))
-        if "fps" not in headers and tree.children and not self.diags:
+        if "fps" not in headers and self.seen_entry and not self.diags:
             self.diags.append(Diagnostic("error", "missing 'fps' entry", None, "add: fps 30.",
                                          self.source.name))
-        doc = Document(headers.get("fps", self.config.fps), tuple(subjects), tuple(paths),
-                       headers.get("story"), headers.get("seed"), headers.get("pcal", VERSION),
-                       headers.get("options", ()))
+        doc = Document(headers.get("fps", self.config.fps), tuple(self.subjects),
+                       tuple(self.paths), headers.get("story"), headers.get("seed"),
+                       headers.get("pcal", VERSION), headers.get("options", ()))
         return doc, self.diags
+
+    def entry(self, entry: Tree[Any]) -> None:
+        """One entry, in file order (called by the parser as it is parsed)."""
+        kw: Token = entry.children[0]  # type: ignore[assignment]
+        if entry.data in ("header_number", "header_string"):
+            self.header(entry, kw, self.headers, self.seen_entry)
+        elif entry.data == "options":
+            self.options(entry, kw, self.headers)
+        elif entry.data == "subject":
+            self.expect(kw, "subject")
+            if len(self.subjects) >= self.config.limits.max_subjects:
+                raise PcalError.at(self.span(kw), "more subjects than the limit of "
+                                   f"{self.config.limits.max_subjects}")
+            self.subjects.append(self.subject(entry))
+        else:
+            self.expect(kw, "path")
+            if len(self.paths) >= self.max_paths:
+                raise PcalError.at(self.span(kw), f"more paths than the limit of "
+                                   f"{self.max_paths}")
+            self.paths.append(self.path(entry))
+        if "pcal" not in self.headers and not self.diags:
+            self.fail(kw, "a PCAL file starts with its version: pcal 1.")
+        self.seen_entry = True
 
     def expect(self, kw: Token, word: str) -> None:
         if str(kw) != word:
@@ -138,9 +197,9 @@ class _Reader:
             headers[key] = unquote(str(value))
         elif key == "fps":
             fps = float(value)
-            if not (0 < fps <= self.config.limits.max_fps):
-                self.fail(value, f"fps must be above 0 and at most "
-                          f"{fmt_number(self.config.limits.max_fps)}, not {value}")
+            why = fps_problem(fps, self.config.limits.max_fps)
+            if why is not None:
+                self.fail(value, f"{why}, not {value}")
                 fps = self.config.fps
             headers[key] = fps
         else:

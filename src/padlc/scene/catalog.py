@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import SceneError, toml_error
+from ..fileio import read_capped
 
 SCENE_SUFFIXES = (".toml", ".glb", ".gltf", ".obj", ".ply", ".stl")
 
@@ -20,8 +21,8 @@ SCENE_SUFFIXES = (".toml", ".glb", ".gltf", ".obj", ".ply", ".stl")
 def read_toml(path: Path, display: str) -> tuple[str, dict[str, Any]]:
     """The text of the TOML file at ``path`` and its tables; errors name the file (and line)."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_capped(path, 16 << 20, "scene", display).decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise SceneError.in_file(display, None, f"cannot read scene file: {exc}") from None
     try:
         return text, tomllib.loads(text)

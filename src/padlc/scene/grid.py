@@ -6,7 +6,7 @@ Glossary:
   x in [x0 + c*cell, x0 + (c+1)*cell), z in [z0 + r*cell, z0 + (r+1)*cell).
 - ``blocked: (H, W) bool``: True where no character may stand (an obstacle, or
   off the terrain when the scene has terrain).
-- ``owner: (H, W) int16``: index of the obstacle that blocks the cell, -1 none
+- ``owner: (H, W) int32``: index of the obstacle that blocks the cell, -1 none
   (-2: off the terrain).
 - ``ground: (H, W) float64``: ground height y at the cell centre.
 - ``clearance: (H, W) float32``: distance, in world units, from the cell centre
@@ -41,7 +41,7 @@ class Grid:
     z0: float
     cell: float
     blocked: Mask                   # (H, W) bool
-    owner: npt.NDArray[np.int16]    # (H, W) int16
+    owner: npt.NDArray[np.int32]    # (H, W) int32
     ground: CellValues              # (H, W) float64
     clearance: CellValues           # (H, W) float32
 
@@ -254,7 +254,7 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
                                 + _largest(scene), "use a larger cell size (--cell)")
     shape = (h, w)
     blocked = np.zeros(shape, bool)
-    owner = np.full(shape, -1, np.int16)
+    owner = np.full(shape, -1, np.int32)
     ground = np.zeros(shape, np.float64)
     meshes = [(i, o) for i, o in enumerate(scene.objects) if o.triangles is not None]
     # the surface model is for mesh obstacles; a scene of described boxes and

@@ -9,7 +9,9 @@ named nodes (:mod:`padlc.scene.nodes`), their kinds and fronts as
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -19,6 +21,7 @@ import numpy as np
 
 from ..config import DEFAULT, Config
 from ..errors import SceneError
+from ..fileio import resolve_reference
 from ..hints import did_you_mean
 from ..numbers import fmt_number
 from ..source import Source
@@ -38,12 +41,13 @@ def load_scene(path: str | Path, display: str | None = None, config: Config = DE
     path = Path(path)
     display = display or str(path)
     try:
-        found = path.is_file()
+        found = path.exists()
     except (OSError, ValueError) as exc:
         raise SceneError.in_file(display, None, f"cannot use this scene file name: {exc}") \
             from None
-    if not found:
+    if not found and not path.is_symlink():
         raise SceneError.in_file(display, None, "no such scene file")
+    # a FIFO, a device, a folder or a link loop: the capped reader says which
     suffix = path.suffix.lower()
     if suffix not in SCENE_SUFFIXES:
         raise SceneError.in_file(display, None, f"unknown scene format '{path.suffix}' "
@@ -221,7 +225,15 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             -math.pi / 2, [1, 0, 0]))
             mesh.apply_translation([0, h / 2, 0])
         else:
-            file = path.parent / spec.string("file")
+            file = resolve_reference(path.parent, spec.string("file"), display, "mesh file")
+            try:
+                regular = stat.S_ISREG(os.stat(file).st_mode)   # a FIFO would hang trimesh
+            except OSError as exc:
+                raise SceneError.in_file(display, line, f"object '{name}': cannot load mesh "
+                                         f"'{file}': {exc.strerror or exc}") from None
+            if not regular:
+                raise SceneError.in_file(display, line, f"object '{name}': mesh '{file}' is "
+                                         "not a regular file")
             try:
                 mesh = trimesh.load(str(file), force="mesh")
             except Exception as exc:

@@ -30,12 +30,16 @@ import numpy as np
 
 from ..config import DEFAULT, Config
 from ..errors import SceneError
+from ..fileio import read_capped, resolve_reference
 from .model import Circle, Footprint, Kind, MeshScene, Rect, SceneObject, axes_from_yaw
 from .nodes import NamedObject, named_objects, unnamed_nodes
 
 #: Largest coordinate or size accepted (beyond it, geometry maths loses all precision).
 MAX_COORD = 1e7
 AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
+
+
+MAX_SCENE_BYTES = 1 << 30        # a scene file (and each glTF buffer) is read up to 1 GiB
 
 
 # footprints -------------------------------------------------------------------
@@ -117,11 +121,7 @@ def mesh_scene(path: Path, display: str, config: Config = DEFAULT,
     """
     from . import cache
 
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise SceneError.in_file(display, None, f"cannot read scene: {exc.strerror or exc}") \
-            from None
+    data = read_capped(path, MAX_SCENE_BYTES, "scene", display)
     # one hash of the bytes, for both keys; sha256 has CPU instructions on x86 and
     # ARM: 15 ms for 18 MB here, blake2b 40 ms
     h = hashlib.sha256(data)
@@ -175,7 +175,6 @@ def _gltf_buffers(path: Path, data: bytes) -> bytes:
     if path.suffix.lower() != ".gltf":
         return b""
     import json
-    from urllib.parse import unquote
 
     try:
         doc = json.loads(data)
@@ -185,10 +184,9 @@ def _gltf_buffers(path: Path, data: bytes) -> bytes:
     out = []
     for uri in uris:
         if isinstance(uri, str) and uri and not uri.startswith("data:"):
-            try:
-                out.append((path.parent / unquote(uri)).read_bytes())
-            except OSError:
-                pass
+            # glTF URIs are relative to the file; never above its folder, never a URL
+            ref = resolve_reference(path.parent, uri, str(path), "glTF buffer", uri=True)
+            out.append(read_capped(ref, MAX_SCENE_BYTES, "glTF buffer"))
     return b"".join(out)
 
 

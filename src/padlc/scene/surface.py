@@ -288,7 +288,7 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
     ``(x, y, z)`` the walk starts from (each takes its cell's standable span
     nearest its height).  Returns ``blocked (H, W) bool``, ``ground (H, W)
     float64`` (each walkable cell's level; 0 where blocked) and ``owner (H, W)
-    int16`` (the object whose geometry is nearest above a blocked cell's floor,
+    int32`` (the object whose geometry is nearest above a blocked cell's floor,
     -1 none known, -2 no walkable surface at all).
     """
     h, w = shape
@@ -298,7 +298,7 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
     hit_count = np.zeros(n, np.int64)
     wall_count = np.zeros(n, np.int64)
     e64, ef, eb, e16 = (np.zeros(0, np.int64), np.zeros(0, np.float64), np.zeros(0, np.bool_),
-                        np.zeros(0, np.int16))
+                        np.zeros(0, np.int32))
     for tris, index in parts:
         _scan(tris, x0, z0, cell, h, w, cos_slope, False, e64, ef, eb, e16, e64, ef, ef, e16,
               index, hit_count, wall_count)
@@ -308,10 +308,10 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
     np.cumsum(wall_count, out=ws[1:])
     hit_y = np.empty(hs[-1], np.float64)
     hit_up = np.empty(hs[-1], np.bool_)
-    hit_owner = np.empty(hs[-1], np.int16)
+    hit_owner = np.empty(hs[-1], np.int32)
     wall_lo = np.empty(ws[-1], np.float64)
     wall_hi = np.empty(ws[-1], np.float64)
-    wall_owner = np.empty(ws[-1], np.int16)
+    wall_owner = np.empty(ws[-1], np.int32)
     hcur, wcur = hs[:-1].copy(), ws[:-1].copy()
     for tris, index in parts:
         _scan(tris, x0, z0, cell, h, w, cos_slope, True, hcur, hit_y, hit_up, hit_owner, wcur,
@@ -337,7 +337,7 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
     reached = ~np.isnan(level)
     blocked = ~reached.reshape(shape)
     ground = np.where(reached, level, 0.0).reshape(shape)
-    owner = np.full(n, -1, np.int16)
+    owner = np.full(n, -1, np.int32)
     owner[hit_count + wall_count == 0] = -2
     # name a blocked cell's blocker: the wall there, else the highest hit
     has_wall = wall_count > 0
