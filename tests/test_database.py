@@ -480,8 +480,8 @@ def test_describe_database(synth_folder: Path) -> None:
                                 "source"]
     walk = next(ln for ln in lines if ln.split()[:1] == ["walk"])
     cells = walk.split()
-    assert cells[:3] == ["walk", "walk/walk", "64"]
-    assert cells[3] == "2.13"                          # 64 frames at 30 fps
+    assert cells[:3] == ["walk", "walk/walk", "67"]
+    assert cells[3] == "2.23"                          # 67 frames at 30 fps
     assert float(cells[4]) == pytest.approx(db.clips[0].speed, abs=0.005)
     assert float(cells[5]) == pytest.approx(0.8, abs=0.02)   # 0.8 at the rest height
     assert cells[6] == str(synth_folder / "walk" / "walk.bvh")

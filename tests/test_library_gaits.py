@@ -1,31 +1,44 @@
 """The built-in clip library moves like a body: no joint under the floor, the
 pelvis of the gaits near its standing height, no joint leaping between frames,
-feet planted while they carry the body, gaits that go forward and loop.
+feet planted while they carry the body, gaits that go forward and loop; and its
+walk and run measure like the shared CMU walks and runs (stance knee bend,
+flight, cadence, speed, toe clearance, foot skating), measured the same way on
+both by an independent reader (``tests/indep.py``) on the BVH files that
+``padlc clips synth`` writes.
 
 Every clip is made by the library itself (``library_motions``: the clips
 ``padlc clips synth`` writes and ``padlc render`` uses without ``--bvh-db``),
-30 units tall at 60 fps.  The standing pelvis height is the idle clip's.
+30 units tall at 60 fps.  The standing pelvis height is the idle clip's, the
+body's height the idle clip's standing height (head top to soles).
 """
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.ndimage import minimum_filter1d
 
 from padlc.motion import contacts, library
 from padlc.motion.bvh import read_bvh
 from padlc.motion.skeleton import Motion
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import indep  # noqa: E402
+
 HEIGHT = 30.0
 FPS = 60.0
 GAITS = {"walk": library.WALK, "run": library.RUN}
 GROUND = 0.002 * HEIGHT              # a toe this low is on the ground
-WALK_SEAM = pytest.param("walk", marks=pytest.mark.xfail(
-    strict=True, reason="known: the built-in walk's last frame does not flow into its first "
-    "(a 2.5-unit step at the loop seam); a rewrite that closed it raised rendered foot "
-    "skating past the render issue's bar"))
+CMU = Path("/work/shared/mocap/cmu")
+#: The reference clips: the shared CMU walks and runs, but not 08_07 ("walk,
+#: exaggerated stride", whose floor sinks by 6% of height).
+REFERENCE = {"walk": [p for p in sorted((CMU / "walk").glob("*.bvh")) if p.stem != "08_07"],
+             "run": sorted((CMU / "run").glob("*.bvh"))}
+needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason="the shared mocap set is not here")
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +61,125 @@ def _speed(m: Motion) -> float:
     return float((z[-1] - z[0]) / ((m.frames - 1) / m.fps))
 
 
+# gait measures, as an independent reader takes them (the same on CMU and on ours) -------
+
+LEGS = {"cmu": ("{s}Thigh", "{s}Shin", "{s}Foot", ("l", "r")),
+        "padlc": ("{s}UpLeg", "{s}Leg", "{s}Foot", ("Left", "Right"))}
+
+
+def _side_points(take: indep.Take, side: str) -> np.ndarray:
+    names = take.names + [take.names[j] for j in take.end_parents]
+    want = side[0].lower()
+    return np.array([i for i in indep.foot_points(take) if indep.side(names[i]) == want])
+
+
+def gait_measures(take: indep.Take, height: float, near: float = 0.02) -> dict[str, float]:
+    """Stance knee bend, flight and double support of a gait take.
+
+    A foot is down where one of its points (:func:`indep.foot_points` of its side)
+    is within ``near`` x height of that point's lowest over the surrounding 1.5 s
+    (CMU floors drift a little); its stance frames are those where a point that is
+    down also moves slower than half the body's speed (at least 0.3 heights/s).
+    The knee bend is the angle between the thigh (hip joint to knee) and the shin
+    (knee to ankle) in degrees; ``knee_p5``, ``knee_median``, ``knee_p95`` are over
+    the stance frames of both legs.  ``flight``: share of frames with neither foot
+    down; ``double``: both down."""
+    hip, knee, ankle, sides = LEGS["cmu" if "hip" in take.names else "padlc"]
+    points = take.points()
+    root = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
+    speed = float(np.linalg.norm(root[-1] - root[0]) / ((take.frames - 1) / take.fps) / height)
+    window = int(round(1.5 * take.fps)) | 1
+    downs, bends = [], []
+    for s in sides:
+        pts = _side_points(take, s)
+        h = indep.heights(take, points[:, pts]) / height
+        down = h - minimum_filter1d(h, window, axis=0, mode="nearest") < near        # (F, k)
+        v = np.linalg.norm(np.gradient(indep.horizontal(take, points[:, pts]), axis=0),
+                           axis=2) * take.fps / height
+        slow = np.where(down, v, np.inf).min(axis=1) < max(0.3, 0.5 * speed)
+        a, b, c = (take.positions[:, take.index(n.format(s=s))] for n in (hip, knee, ankle))
+        thigh, shin = b - a, c - b
+        cos = np.sum(thigh * shin, 1) / np.linalg.norm(thigh, axis=1) / np.linalg.norm(shin, axis=1)
+        bend = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        downs.append(down.any(axis=1))
+        bends.append(bend[downs[-1] & slow])
+    down = np.array(downs)
+    k = np.concatenate(bends)
+    return {"knee_p5": float(np.percentile(k, 5)), "knee_median": float(np.median(k)),
+            "knee_p95": float(np.percentile(k, 95)), "flight": float((~down.any(axis=0)).mean()),
+            "double": float(down.all(axis=0).mean()), "speed": speed}
+
+
+def pelvis_motion(take: indep.Take, height: float) -> dict[str, float]:
+    """How much the hips bob (up and down) and sway (sideways), as fractions of
+    ``height``: the 2nd to 98th percentile range of the hips' height less its
+    linear trend (CMU floors drift), and of their offset across the line from the
+    first to the last frame less its quadratic trend (CMU walks curve a little)."""
+    root = take.positions[:, indep.root_joint(take)]
+    x = np.arange(take.frames, dtype=float)
+    y = indep.heights(take, root) / height
+    ground = indep.horizontal(take, root) / height
+    way = ground[-1] - ground[0]
+    across = (ground - ground[0]) @ (np.array([-way[1], way[0]]) / np.linalg.norm(way))
+
+    def spread(v: np.ndarray, degree: int) -> float:
+        v = v - np.polyval(np.polyfit(x, v, degree), x)
+        return float(np.percentile(v, 98) - np.percentile(v, 2))
+
+    return {"bob": spread(y, 1), "sway": spread(across, 2)}
+
+
+def looped(take: indep.Take, per_cycle: int, cycles: int = 8) -> indep.Take:
+    """The take's first cycle (``per_cycle`` frames) played ``cycles`` times, from a
+    quarter cycle in (so no strike falls on the first frame): for counting strikes
+    per second without the edge effects of a two-cycle clip.  Heights only: the
+    ground-plane travel is not carried on."""
+    idx = (np.arange(cycles * per_cycle) + per_cycle // 4) % per_cycle
+    return indep.Take(take.path, take.names, take.parents, take.fps, take.offsets,
+                      take.channels, take.motion[idx], take.positions[idx],
+                      take.rotations[idx], take.end_parents, take.end_offsets,
+                      take.end_positions[idx])
+
+
+def per_cycle(gait: library.Gait) -> int:
+    return int(round(2.0 / gait.cadence * FPS))
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory) -> dict[str, indep.Take]:
+    """The library as ``padlc clips synth`` writes it, read back by the independent reader."""
+    folder = tmp_path_factory.mktemp("library")
+    library.write_library(folder, HEIGHT, FPS)
+    return {name: indep.load(folder / name / f"{name}.bvh") for name in library.CLIPS}
+
+
+@pytest.fixture(scope="module")
+def body(written: dict[str, indep.Take]) -> float:
+    return indep.standing_height(written["idle"])
+
+
+@pytest.fixture(scope="module")
+def reference() -> Iterator[dict[str, dict[str, list[float]]]]:
+    """Per kind (walk, run), each measure over the CMU reference clips (T-pose
+    lead-in cut off), each clip measured at its own standing height."""
+    out: dict[str, dict[str, list[float]]] = {}
+    for kind, paths in REFERENCE.items():
+        rows = []
+        for path in paths:
+            take = indep.load(path).cut(5)
+            h = indep.standing_height(take)
+            row = gait_measures(take, h) | pelvis_motion(take, h)
+            row["skating"] = indep.skating_ratio(take, h)["ratio"]
+            row["cadence"] = indep.cadence(take, h)
+            rows.append(row)
+        out[kind] = {k: [r[k] for r in rows] for k in rows[0]}
+    yield out
+
+
+def within(value: float, values: list[float]) -> bool:
+    return min(values) <= value <= max(values)
+
+
 def test_the_library_has_the_clips_under_test(motions: dict[str, Motion]) -> None:
     assert set(motions) == set(library.CLIPS)
     assert {"walk", "run", "idle", "jump", "turn_left", "turn_right"} <= set(motions)
@@ -67,31 +199,39 @@ def test_no_joint_goes_below_the_ground(motions: dict[str, Motion], name: str) -
     assert pos[:, knees, 1].min() >= 0.15 * HEIGHT, (name, pos[:, knees, 1].min())
 
 
+@pytest.mark.parametrize("name", sorted(library.CLIPS))
+def test_no_foot_point_goes_through_the_floor(written: dict[str, indep.Take], body: float,
+                                              name: str) -> None:
+    """Toe tips (End Sites) included, read back from the written file; the gaits'
+    soles are exactly on the floor when planted (the issue's bar is 1% below)."""
+    take = written[name]
+    h = indep.heights(take, take.points()[:, indep.foot_points(take)]) / body
+    assert h.min() >= -0.001, (name, h.min())
+    if name in GAITS:
+        assert h.min() <= 0.001, (name, h.min())
+
+
 @pytest.mark.parametrize("name", sorted(GAITS))
 def test_gait_pelvis_stays_near_its_standing_height(motions: dict[str, Motion],
                                                     standing_pelvis: float, name: str) -> None:
     y = motions[name].positions()[:, 0, 1] / standing_pelvis      # (F,)
-    # (a run with footprints out of reach sank to 0.24-0.31; both gaits now stay
-    # at 0.82-0.87: knees a little bent, as the legs' two-bone IK wants them)
-    assert 0.80 <= y.min(), (name, y.min(), y.max())
-    assert y.max() <= 1.02, (name, y.min(), y.max())
-    # the body bounces a little: it is driven, not pinned at one height
-    assert 0.01 < y.max() - y.min() < 0.12, (name, y.min(), y.max())
+    # (the CMU walks' pelvis ranges over 0.90-1.05 of its T-pose height, the runs'
+    # over 0.85-1.05, up in flight; the built-in walk rides at 0.92-0.96, the run
+    # at 0.89-1.02; how much they bob is compared with the CMU clips' below)
+    assert 0.85 <= y.min(), (name, y.min(), y.max())
+    assert y.max() <= (1.05 if GAITS[name].flight else 1.0), (name, y.min(), y.max())
 
 
 @pytest.mark.parametrize("name", sorted(GAITS))
 def test_gait_footprints_are_within_reach_of_its_pelvis(name: str) -> None:
-    """The cause of a sinking pelvis: footprints the legs cannot reach from the
-    gait's own pelvis height, which ``_reachable`` then lowers the pelvis for."""
+    """The pelvis rides its legs, so ``_reachable`` has nothing left to lower."""
     skel = library.build_skeleton(HEIGHT)
     pose = library.gait_clip(GAITS[name], HEIGHT, FPS)
     asked = pose.root[:, 1].copy()                          # (F,)
     library._reachable(skel, pose)
     drop = asked - pose.root[:, 1]
     assert drop.min() >= -1e-9
-    # the drive asks for a near-straight leg and lets ``_reachable`` bend it by
-    # about 0.1 heights; the broken run needed far more than that
-    assert drop.max() <= 0.12 * HEIGHT, (name, drop.max() / HEIGHT)
+    assert drop.max() <= 0.002 * HEIGHT, (name, drop.max() / HEIGHT)
 
 
 def test_synth_writes_a_run_standing_on_its_legs(tmp_path: Path, standing_pelvis: float
@@ -110,7 +250,7 @@ def test_synth_writes_a_run_standing_on_its_legs(tmp_path: Path, standing_pelvis
 
 # continuity ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name", [n if n != "walk" else WALK_SEAM for n in sorted(library.CLIPS)])
+@pytest.mark.parametrize("name", sorted(library.CLIPS))
 def test_no_joint_leaps_in_one_frame(motions: dict[str, Motion], name: str) -> None:
     m = motions[name]
     pos = m.positions()
@@ -123,15 +263,20 @@ def test_no_joint_leaps_in_one_frame(motions: dict[str, Motion], name: str) -> N
         assert step.max() <= bound, (name, step.max(), bound)
 
 
-@pytest.mark.parametrize("name", ["run", WALK_SEAM])
+@pytest.mark.parametrize("name", sorted(GAITS))
 def test_gait_loops_back_to_its_first_pose(motions: dict[str, Motion], name: str) -> None:
+    """The last frame is the first one whole number of cycles on: the same pose
+    about the root, the root the clip's travel further on."""
     m = motions[name]
     pos = m.positions()
     rel = pos - pos[:, :1]                                  # (F, J, 3) about the root
-    median = float(np.median(np.linalg.norm(np.diff(rel, axis=0), axis=-1).max(axis=1)))
-    seam = float(np.linalg.norm(rel[-1] - rel[0], axis=-1).max())
-    assert seam <= 2 * median, (name, seam, median)
-    assert abs(pos[-1, 0, 1] - pos[0, 0, 1]) <= 0.015 * HEIGHT     # run: 0.011 heights
+    assert np.abs(rel[-1] - rel[0]).max() <= 1e-6 * HEIGHT, name
+    assert abs(pos[-1, 0, 1] - pos[0, 0, 1]) <= 1e-6 * HEIGHT
+    assert abs(pos[-1, 0, 0] - pos[0, 0, 0]) <= 1e-6 * HEIGHT
+    # and it flows on: the step into the seam is like the steps around it
+    step = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max(axis=1)       # (F-1,)
+    seam = np.linalg.norm(rel[1] - rel[-1], axis=-1).max()     # frame -1 -> (repeat of 0) -> 1
+    assert seam <= 2.5 * max(step[0], step[-1]), (name, seam, step[0], step[-1])
 
 
 # travel -------------------------------------------------------------------------------
@@ -153,18 +298,25 @@ def test_run_is_faster_than_walk_and_both_go_steadily_forward(motions: dict[str,
 
 @pytest.mark.parametrize("name", sorted(GAITS))
 def test_gait_feet_are_planted_in_stance(motions: dict[str, Motion], name: str) -> None:
+    """By construction: from foot-flat to toe-off the toe joint does not move, from
+    foot-flat to heel-off the ankle does not either (the roll turns about them)."""
     m = motions[name]
     g = GAITS[name]
     pos = m.positions()
-    for side in ("Left", "Right"):
-        toe = pos[:, _joint(m, f"{side}ToeBase")]                      # (F, 3)
+    n = per_cycle(g)
+    for side, off in (("Left", 0.0), ("Right", 0.5)):
+        cyc = np.arange(m.frames) / n + off
+        step, s = np.floor(cyc), (cyc % 1.0) / g.stance        # footprint, stance share
+        for joint, lo, hi in (("ToeBase", g.flat, 1.0), ("Foot", g.flat, g.heel_off)):
+            p = pos[:, _joint(m, f"{side}{joint}")]
+            for k in np.unique(step):
+                held = (step == k) & (s >= lo + 1e-9) & (s <= hi - 1e-9)
+                if held.sum() > 1:
+                    spread = np.ptp(p[held], axis=0).max()
+                    assert spread < 1e-6 * HEIGHT, (name, side, joint, k, spread)
+        toe = pos[:, _joint(m, f"{side}ToeBase")]
         down = toe[:, 1] < GROUND
-        # on the ground for about its stance share of the cycle
-        assert abs(down.mean() - g.stance) < 0.06, (name, side, down.mean())
-        # and still there: no sliding between consecutive grounded frames
-        both = down[1:] & down[:-1]
-        slide = np.linalg.norm(np.diff(toe[:, [0, 2]], axis=0), axis=1)[both]
-        assert slide.max() < 1e-3 * HEIGHT, (name, side, slide.max())
+        assert abs(down.mean() - g.stance * (1 - g.flat)) < 0.05, (name, side, down.mean())
     skate = contacts.skate(pos, contacts.foot_joints(m.skeleton), m.fps, HEIGHT)
     assert skate < 0.05 * HEIGHT, (name, skate)
 
@@ -177,7 +329,104 @@ def test_run_has_flight_walk_has_double_support(motions: dict[str, Motion]) -> N
 
     run = grounded(motions["run"])
     walk = grounded(motions["walk"])
-    assert (~run.any(axis=1)).mean() > 0.2          # both feet in the air
+    assert (~run.any(axis=1)).mean() > 0.3          # both feet in the air
     assert not run.all(axis=1).any()                # never both down
     assert walk.any(axis=1).all()                   # always a foot down
-    assert walk.all(axis=1).mean() > 0.1            # double support
+    assert walk.all(axis=1).mean() > 0.05           # double support
+
+
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_toes_clear_the_floor_in_swing(written: dict[str, indep.Take], body: float,
+                                       name: str) -> None:
+    """Off the ground (toe-off to the toes' landing after the heel's), the toe joints
+    rise well clear of the floor (the old walk's never rose above 2.3% of height, so
+    the standard skating ratio, which counts a foot point below 5% as in contact,
+    counted every swing as skating), and for half that time or more the whole foot
+    is above that 5%."""
+    take = written[name]
+    h = indep.heights(take, take.points()) / body
+    for side in ("Left", "Right"):
+        toe = h[:, take.index(f"{side}ToeBase")]
+        foot = h[:, _side_points(take, side)].min(axis=1)
+        swing = toe > GROUND / HEIGHT
+        edges = np.diff(np.concatenate([[0], swing.astype(int), [0]]))
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            if a == 0 or b == take.frames:
+                continue                                # a swing cut by the clip's ends
+            # (walk: up to 0.12 of height, above 5% for 55% of the time the toes are up;
+            # run: 0.25 and 81%)
+            assert toe[a:b].max() >= 0.08, (name, side, a, toe[a:b].max())
+            assert (toe[a:b] > 0.05).mean() >= 0.5, (name, side, a)
+            assert (foot[a:b] > 0.05).mean() >= 0.5, (name, side, a)
+
+
+# against the CMU walks and runs -------------------------------------------------------
+
+@needs_cmu
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_stance_knee_within_the_mocap_range(written: dict[str, indep.Take], body: float,
+                                            reference: dict[str, dict[str, list[float]]],
+                                            name: str) -> None:
+    """The stance knee bend's 5th percentile, median and 95th percentile each lie
+    within the range of the CMU clips' (the old walk's median was 59 degrees, a
+    crouch, against 30-42 in the walks)."""
+    ours = gait_measures(written[name], body)
+    for key in ("knee_p5", "knee_median", "knee_p95"):
+        ref = reference[name][key]
+        assert within(ours[key], ref), (name, key, ours[key], min(ref), max(ref))
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_pelvis_bobs_and_sways_like_the_mocap(written: dict[str, indep.Take], body: float,
+                                              reference: dict[str, dict[str, list[float]]],
+                                              name: str) -> None:
+    """(The CMU walks bob 0.016-0.036 of height and sway 0.032-0.068, the runs 0.061-0.083
+    and 0.022-0.028; the old built-in walk bobbed 0.010 and swayed 0.024.)"""
+    ours = pelvis_motion(written[name], body)
+    for key in ("bob", "sway"):
+        ref = reference[name][key]
+        assert within(ours[key], ref), (name, key, ours[key], min(ref), max(ref))
+
+
+@needs_cmu
+def test_run_flies_like_the_mocap_runs(written: dict[str, indep.Take], body: float,
+                                       reference: dict[str, dict[str, list[float]]]) -> None:
+    run = gait_measures(written["run"], body)
+    assert run["double"] == 0.0
+    assert within(run["flight"], reference["run"]["flight"]), (run, reference["run"]["flight"])
+    assert run["flight"] >= 0.25
+    walk = gait_measures(written["walk"], body)
+    assert walk["flight"] == 0.0 and walk["double"] > 0.2
+    # with a fixed floor: every point of both feet above 1% of height, 40% of the time
+    take = written["run"]
+    h = indep.heights(take, take.points()[:, indep.foot_points(take)]) / body
+    assert (h.min(axis=1) > 0.01).mean() >= 0.35
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_gait_skates_no_more_than_the_mocap(written: dict[str, indep.Take], body: float,
+                                            reference: dict[str, dict[str, list[float]]],
+                                            name: str) -> None:
+    """The standard foot skating ratio of the clip itself is at most the CMU clips'
+    median (walks 0.16, runs 0.27)."""
+    ours = indep.skating_ratio(written[name], body)
+    ref = float(np.median(reference[name]["skating"]))
+    assert ours["contact_steps"] > 20
+    assert ours["ratio"] <= ref, (name, ours, ref)
+
+
+@needs_cmu
+@pytest.mark.parametrize("name, band", [("walk", (1.5, 2.0)), ("run", (2.5, 2.9))])
+def test_cadence_and_speed_in_the_mocap_range(written: dict[str, indep.Take], body: float,
+                                              reference: dict[str, dict[str, list[float]]],
+                                              name: str, band: tuple[float, float]) -> None:
+    """Foot strikes per second (``indep.cadence``, on the clip looped) and speed in
+    heights per second, within the CMU clips' range and the usual band."""
+    take = written[name]
+    cadence = indep.cadence(looped(take, per_cycle(GAITS[name])), body)
+    assert band[0] <= cadence <= band[1], (name, cadence)
+    assert within(cadence, reference[name]["cadence"]), (name, cadence)
+    speed = gait_measures(take, body)["speed"]
+    assert within(speed, reference[name]["speed"]), (name, speed)

@@ -108,6 +108,8 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         target = wp[:, a].copy()
         yaw = np.zeros(motion.frames)
         weight = np.zeros(motion.frames)
+        con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
+        toes = [f for f in feet if f != a and _below(skel, f, a)]
         for r0, r1 in _runs(con_a):
             if r1 - r0 + 1 < min_run:
                 continue
@@ -116,9 +118,16 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
                 else np.zeros(1)
             m = r0 + int(np.argmin(speed))
-            pin = wp[m, a].copy()
-            pin[1] = wp[r0:r1 + 1, a, 1].min()
             pin_yaw = float(foot_heading[m])
+            # the point that bears the contact: the ankle while it is down, else the
+            # lowest toe (a foot rolling heel to toe turns about its toes; pinning
+            # the ankle there would drag the toes); hold that point, not the ankle
+            drift = np.zeros((r1 - r0 + 1, 3))
+            for i in range(r0 + 1, r1 + 1):
+                c = a if con_self[i] or not toes else min(toes, key=lambda t: wp[i, t, 1])
+                drift[i - r0] = drift[i - r0 - 1] + wp[i, c] - wp[i - 1, c]
+            drift -= drift[m - r0]
+            pinned = wp[r0:r1 + 1, a] - drift
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for i in range(lo, hi + 1):
                 w = 1.0
@@ -129,7 +138,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 w = w * w * (3 - 2 * w)          # ease in and out: no speed step
                 if w > weight[i]:
                     weight[i] = w
-                    target[i] = wp[i, a] * (1 - w) + pin * w
+                    target[i] = wp[i, a] * (1 - w) + pinned[min(max(i, r0), r1) - r0] * w
                     yaw[i] = _wrap(pin_yaw - foot_heading[i]) * w
         idx = np.nonzero(weight > 0)[0]
         if len(idx) == 0:

@@ -9,13 +9,18 @@ files laid out as a database (``walk/walk.bvh``, ...), with a ``clips.toml``
 index that lists them and carries the library's aliases (``stroll`` plays
 ``walk``), so that the written folder renders as the built-in library does.
 
-Gaits are built foot-first: each foot is planted at a fixed world point for
-its stance phase and swings to its next footprint along a raised arc; the legs
-are solved by two-bone IK from the hips to those targets, so the contact foot
-cannot skate by construction.  The pelvis bobs twice and sways once per
-cycle, the arms swing against the legs, the spine counter-rotates.  Cycles
-span whole periods, so their last frame flows into their first and the motion
-graph finds clean loops.
+Gaits are built foot-first (:class:`Gait`): each foot strikes with its heel,
+rolls onto the sole and over the toe joint, each turn about a point that stays
+put (heel, ankle, toe joint), and swings to its next footprint clear of the
+floor; the legs are solved by two-bone IK from the hips to those targets, so the
+contact foot cannot skate by construction.  The pelvis rides the legs: as high
+as the stance knee's bend allows (a walk vaults over its leg, a run sinks into
+it and flies between steps on a thrown body's arc), and sways once per cycle;
+the arms swing against the legs, the spine counter-rotates.  The speeds,
+cadences, stance knee bends and flight are the shared CMU walks' and runs' (see
+tests/test_library_gaits.py).  A cycle spans a whole number of frames and a clip
+whole cycles, so its last frame is its first one cycle on and the motion graph
+finds clean loops.
 
 Glossary: ``H`` body height; ``t (F,)`` seconds; world points ``(F, 3)``;
 rotation matrices ``(F, 3, 3)``; quaternions (w, x, y, z).
@@ -32,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..arrays import Floats, Matrices, Points3, Quats
+from ..arrays import Bools, Floats, Matrices, Points3, Quats
 from .database import INDEX_NAME, Clip, ClipDatabase, normalise
 from .roles import find_roles
 from .skeleton import Motion, Skeleton
@@ -51,6 +56,8 @@ class Proportions:
     shin: float = 0.235
     ankle: float = 0.03          # ankle above the sole
     foot: float = 0.11           # ankle to toe joint, forward
+    heel: float = 0.035          # ankle to the back of the heel, backward (no joint)
+    toes: float = 0.04           # toe joint to the toe tip (the End Site), forward
     spine: float = 0.10
     chest: float = 0.14
     neck: float = 0.06
@@ -93,7 +100,7 @@ def build_skeleton(height: float = 30.0, p: Proportions | None = None) -> Skelet
         up = add(f"{side}UpLeg", hips, (sx * p.hip_width, -hip_drop, 0.0))
         leg = add(f"{side}Leg", up, (0.0, -p.thigh, 0.0))
         foot = add(f"{side}Foot", leg, (0.0, -p.shin, 0.0))
-        add(f"{side}ToeBase", foot, (0.0, -p.ankle, p.foot), end=(0.0, 0.0, 0.04))
+        add(f"{side}ToeBase", foot, (0.0, -p.ankle, p.foot), end=(0.0, 0.0, p.toes))
     names = tuple(j[0] for j in joints)
     return Skeleton(names, np.array([j[1] for j in joints], np.int64),
                     np.array([j[2] for j in joints], np.float64),
@@ -156,31 +163,45 @@ class _Pose:
     feet: dict[str, Points3]         # side -> (F, 3) ankle targets
     foot_pitch: dict[str, Floats]    # side -> (F,) toe down angle
     foot_yaw: dict[str, Floats]      # side -> (F,) heading of each foot
+    toe: dict[str, Floats]           # side -> (F,) toe joint bend, down positive
     arm_swing: dict[str, Floats]     # side -> (F,) shoulder forward angle
     arm_down: dict[str, Floats]      # side -> (F,) angle from T-pose down
     elbow: dict[str, Floats]         # side -> (F,) elbow bend
     spine_twist: Floats         # (F,) yaw of the chest against the pelvis
     spine_bend: Floats          # (F,) forward bend of the chest
     head_nod: Floats            # (F,)
+    cyclic: bool = False        # the last frame is the first one period later
 
 
 def _reachable(skel: Skeleton, pose: _Pose) -> None:
     """Lower the pelvis where a foot target is out of the legs' reach (knees at
-    most 99% straight), smoothly: the feet then land exactly on their targets,
-    and the pelvis dips at double support as a walker's does."""
+    most 99% straight), smoothly: the feet then land exactly on their targets.
+
+    A cyclic clip (a gait, whose pelvis rides its legs already) has only its
+    deficit smoothed, wrapping round the loop, so a pelvis within reach is left as
+    driven; the other clips are smoothed whole (a short moving minimum, then a
+    moving average), which also rounds their pelvis's corners."""
     ix = {n: k for k, n in enumerate(skel.names)}
     y = pose.root[:, 1].copy()
     for side in ("Left", "Right"):
         up, leg, foot = ix[f"{side}UpLeg"], ix[f"{side}Leg"], ix[f"{side}Foot"]
-        reach = 0.99 * (np.linalg.norm(skel.offsets[leg]) + np.linalg.norm(skel.offsets[foot]))
+        reach = (0.995 if pose.cyclic else 0.99) * (np.linalg.norm(skel.offsets[leg])
+                                                    + np.linalg.norm(skel.offsets[foot]))
         off = skel.offsets[up]
         hip_xz = pose.root[:, [0, 2]] + np.stack(
             [off[0] * np.cos(pose.yaw), -off[0] * np.sin(pose.yaw)], 1)
         horiz = np.linalg.norm(pose.feet[side][:, [0, 2]] - hip_xz, axis=1)
         vert = np.sqrt(np.maximum(reach ** 2 - horiz ** 2, 0.0))
         y = np.minimum(y, pose.feet[side][:, 1] + vert - off[1])
-    # smooth the dips (a short moving minimum then average keeps them reachable)
     k = 5
+    if pose.cyclic:
+        deficit = (pose.root[:, 1] - y)[:-1]            # the last frame repeats the first
+        hi = np.max(np.lib.stride_tricks.sliding_window_view(
+            np.pad(deficit, k, mode="wrap"), 2 * k + 1), axis=1)
+        smooth = np.mean(np.lib.stride_tricks.sliding_window_view(
+            np.pad(hi, k, mode="wrap"), 2 * k + 1), axis=1)
+        pose.root[:, 1] -= np.maximum(np.append(smooth, smooth[:1]), pose.root[:, 1] - y)
+        return
     pad = np.concatenate([np.repeat(y[:1], k), y, np.repeat(y[-1:], k)])
     lo = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * k + 1), axis=1)
     pad = np.concatenate([np.repeat(lo[:1], k), lo, np.repeat(lo[-1:], k)])
@@ -243,25 +264,61 @@ def _leg(skel: Skeleton, pose: _Pose, side: str, hips_w: Matrices, rot: Quats,
     rot[:, up] = _quat(np.transpose(hips_w, (0, 2, 1)) @ thigh_w)
     rot[:, leg] = _quat(np.transpose(thigh_w, (0, 2, 1)) @ shin_w)
     rot[:, foot] = _quat(np.transpose(shin_w, (0, 2, 1)) @ foot_w)
+    rot[:, ix[f"{side}ToeBase"]] = _quat(_rx(pose.toe[side]))
 
 
 # clips ---------------------------------------------------------------------------
 
 @dataclass(frozen=True, slots=True)
 class Gait:
+    """A straight, cyclic gait.  Lengths are heights, times seconds, angles radians.
+
+    A foot's cycle starts at its heel strike: it turns about the heel onto the flat
+    sole (the first ``flat`` of the stance), stays flat until ``heel_off`` of the
+    stance, then turns about the toe joint (the toes flat on the ground) until
+    toe-off, and swings to its next footprint.  The pelvis rides the legs: as high
+    as the stance knee's bend ``knee`` allows (see :func:`_ride`).
+    """
+
     speed: float                # heights per second
-    cadence: float              # steps per second
-    stance: float               # share of a cycle a foot is on the ground
-    lift: float                 # swing height, heights
-    bob: float                  # pelvis bob, heights
-    lean: float                 # forward lean, radians
-    arm: float                  # arm swing amplitude, radians
-    elbow: float                # mean elbow bend, radians
-    flight: bool = False        # a run: both feet leave the ground
+    cadence: float              # foot strikes (steps) per second
+    stance: float               # share of a cycle a foot is on the ground (duty factor)
+    knee: tuple[tuple[float, float], ...]    # (share of the stance, knee bend in degrees)
+    lift: float = 0.05          # swing clearance added a little before mid-swing, heights
+    land: float = 0.0           # downward speed of the foot at touchdown, heights/s
+    over: float = 0.08          # how far the hips pass the flat foot's ankle at mid-stance
+    heel: float = 0.30          # toe-up pitch of the foot at heel strike
+    flat: float = 0.12          # share of the stance turning from the heel onto the sole
+    heel_off: float = 0.50      # share of the stance after which the heel rises
+    toe: float = 1.15           # heel-up pitch of the foot at toe-off
+    sway: float = 0.018         # pelvis side sway, heights
+    roll: float = 0.03          # pelvis side tilt
+    lean: float = 0.04          # forward lean
+    arm: float = 0.35           # arm swing amplitude
+    elbow: float = 0.25         # mean elbow bend
+    flight: bool = False        # a run: both feet leave the ground between steps
 
 
-WALK = Gait(0.8, 1.9, 0.62, 0.06, 0.012, 0.04, 0.35, 0.25)
-RUN = Gait(2.2, 2.9, 0.34, 0.12, 0.025, 0.16, 0.8, 1.35, True)
+#: A walk at the pace and knee of the shared CMU walks (as tests/test_library_gaits.py
+#: measures them with an independent reader: 0.59-1.08 heights/s, 1.5-2.6 strikes/s,
+#: stance knee bend 11-21 / 30-42 / 40-53 degrees at the 5th / 50th / 95th percentile).
+WALK = Gait(speed=0.8, cadence=1.8, stance=0.62,
+            knee=((0.0, 8.0), (0.15, 38.0), (0.45, 34.0), (0.75, 5.0), (1.0, 44.0)))
+#: A run at the pace and knee of the shared CMU runs (1.7-2.4 heights/s, 2.5-3.5
+#: strikes/s, both feet off the ground 27-45% of the time, stance knee 24-36 / 46-52 /
+#: 52-60 degrees).
+RUN = Gait(speed=2.2, cadence=2.7, stance=0.28,
+           knee=((0.0, 30.0), (0.25, 56.0), (0.65, 56.0), (1.0, 34.0)),
+           lift=0.10, land=1.0, over=0.05, heel=0.12, flat=0.15, heel_off=0.40, toe=1.0,
+           sway=0.012, roll=0.012, lean=0.16, arm=0.8, elbow=1.35, flight=True)
+
+#: Gravity in heights per second squared (9.81 m/s^2 for a body 1.75 m tall).
+GRAVITY = 5.6
+#: The least knee bend (degrees) of a swinging leg as the pelvis rides: about
+#: the 99.5% of the leg's length that :func:`_reachable` allows a gait.
+SWING_KNEE = 2 * math.degrees(math.acos(0.995))
+#: Share of the swing at which the foot is level again after toe-off.
+SWING_LEVEL = 0.4
 
 
 def _still(n: int, value: float = 0.0) -> Floats:
@@ -274,52 +331,174 @@ def _base(n: int, H: float, p: Proportions) -> _Pose:
     return _Pose(root=np.tile([0.0, p.hip * H * 0.995, 0.0], (n, 1)), yaw=_still(n),
                  pitch=_still(n), roll=_still(n), feet=feet,
                  foot_pitch={s: _still(n) for s in feet}, foot_yaw={s: _still(n) for s in feet},
+                 toe={s: _still(n) for s in feet},
                  arm_swing={s: _still(n, 0.05) for s in feet},
                  arm_down={s: _still(n, math.radians(78)) for s in feet},
                  elbow={s: _still(n, 0.15) for s in feet}, spine_twist=_still(n),
                  spine_bend=_still(n), head_nod=_still(n))
 
 
+def _stance_foot(g: Gait, H: float, p: Proportions, s: Floats
+                 ) -> tuple[Floats, Floats, Floats, Floats]:
+    """The planted foot at stance progress ``s (F,)`` in [0, 1]: (ankle height, ankle
+    z from where it stands flat, foot pitch, toe bend), each ``(F,)``.
+
+    Heel strike to flat: the foot turns about its heel, which stays put; flat: the
+    ankle stays put; heel off to toe-off: it turns about the toe joint, which stays
+    put, the toes flat on the ground.  No point of the sole slides."""
+    a, f, hl = p.ankle * H, p.foot * H, p.heel * H
+    w_heel = np.clip(s / g.flat, 0.0, 1.0)
+    w_toe = np.clip((s - g.heel_off) / (1.0 - g.heel_off), 0.0, 1.0)
+    pitch = -g.heel * (1.0 - _smoothstep(w_heel)) + g.toe * w_toe ** 2
+    c, sn = np.cos(pitch), np.sin(pitch)
+    on_heel = pitch < 0
+    # about the heel (-hl, 0 from the flat ankle's foot) or the toe joint (+f, 0)
+    y = np.where(on_heel, a * c - hl * sn, a * c + f * sn)
+    z = np.where(on_heel, a * sn + hl * c - hl, a * sn - f * c + f)
+    return y, z, pitch, np.where(on_heel, 0.0, -pitch)
+
+
+def _hermite(u: Floats, x0: float, x1: float, m0: float, m1: float) -> Floats:
+    """A cubic Hermite curve at ``u (F,)``: values x0, x1 and slopes m0, m1 (per unit u)."""
+    u2, u3 = u * u, u * u * u
+    out: Floats = ((2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0
+                   + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1)
+    return out
+
+
+def _foot_points(p: Proportions, H: float, y: Floats, pitch: Floats, toe: Floats) -> Floats:
+    """``(F, 4)`` heights of the heel, ankle, toe joint and toe tip of a foot whose
+    ankle is at height ``y``, pitched by ``pitch``, toes bent by ``toe``."""
+    a, f, hl = p.ankle * H, p.foot * H, p.heel * H
+    toe_y = y - a * np.cos(pitch) - f * np.sin(pitch)
+    return np.stack([y - a * np.cos(pitch) + hl * np.sin(pitch), y, toe_y,
+                     toe_y - p.toes * H * np.sin(pitch + toe)], axis=1)
+
+
+def _swing(g: Gait, H: float, p: Proportions, u: Floats, period: float
+           ) -> tuple[Floats, Floats, Floats, Floats]:
+    """The swinging foot at swing progress ``u (F,)``, from toe-off to the next heel
+    strike one stride on: (ankle height, ankle z from the last flat footprint, pitch,
+    toe bend).  Each leaves and arrives with the stance's own velocity (C1), the
+    foot comes level at ``SWING_LEVEL`` and turns toe-up for the heel strike; it
+    rises ``lift`` above that path, never through the floor."""
+    eps = 1e-5
+    at = [np.array([x]) for x in (1.0, 1.0 - eps, 0.0, eps)]
+    off, before, on, after = (np.array([float(v[0]) for v in _stance_foot(g, H, p, s)])
+                              for s in at)
+    scale = (1 - g.stance) / g.stance / eps         # per swing u, from per stance share
+    d_off, d_on = (off - before) * scale, (after - on) * scale
+    d_on[0] -= g.land * H * (1 - g.stance) * period           # coming down at touchdown
+    stride = g.speed * H * period
+    y = _hermite(u, off[0], on[0], d_off[0], d_on[0])
+    z = _hermite(u, off[1], on[1] + stride, d_off[1], d_on[1])
+    um, mid_slope = SWING_LEVEL, -0.8 * (g.toe + g.heel)
+    first, later = u < um, np.clip((u - um) / (1 - um), 0.0, 1.0)
+    pitch = np.where(first, _hermite(u / um, off[2], 0.0, d_off[2] * um, mid_slope * um),
+                     _hermite(later, 0.0, on[2], mid_slope * (1 - um), d_on[2] * (1 - um)))
+    toe = np.where(first, _hermite(u / um, off[3], 0.0, d_off[3] * um, 0.0), 0.0)
+    y = y + g.lift * H * np.sin(math.pi * u ** 0.8) ** 2
+    y = y + np.maximum(-_foot_points(p, H, y, pitch, toe).min(axis=1), 0.0)
+    return y, z, pitch, toe
+
+
+def _foot_track(g: Gait, H: float, p: Proportions, t: Floats, period: float, off: float
+                ) -> tuple[Floats, Floats, Floats, Floats]:
+    """One foot over the clip: (ankle height, ankle z, pitch, toe bend), each ``(F,)``.
+    ``off`` is the foot's phase lead (0 left, 0.5 right); its heel strikes at phase 0."""
+    cyc = t / period + off
+    k = np.floor(cyc)                               # footprint index
+    ph = cyc - k
+    # the flat foot's ankle: behind the hips by ``over`` at the middle of the stance
+    z_flat = g.speed * H * (k - off + g.stance / 2) * period - g.over * H
+    stance = _stance_foot(g, H, p, np.minimum(ph / g.stance, 1.0))
+    swing = _swing(g, H, p, np.clip((ph - g.stance) / (1 - g.stance), 0.0, 1.0), period)
+    y, z, pitch, toe = (np.where(ph < g.stance, a, b) for a, b in zip(stance, swing,
+                                                                      strict=True))
+    return y, z + z_flat, pitch, toe
+
+
 def gait_clip(g: Gait, H: float, fps: float, cycles: int = 2,
               p: Proportions | None = None) -> _Pose:
-    """A straight gait along +Z: feet planted at footprints, swinging between them."""
+    """A straight gait along +Z: feet planted at footprints, rolling heel to toe,
+    swinging between them, the pelvis riding the legs.  A cycle spans a whole
+    number of frames (the cadence is rounded to it), so the last frame is the
+    first one whole number of cycles on."""
     p = p or Proportions()
-    period = 2.0 / g.cadence                    # one cycle = two steps
-    n = int(round(cycles * period * fps))
-    t = np.arange(n + 1) / fps                  # the last frame equals the first, shifted
-    v = g.speed * H
-    stride = v * period
+    per_cycle = max(int(round(2.0 / g.cadence * fps)), 2)
+    period = per_cycle / fps                    # one cycle = two steps
+    n = cycles * per_cycle
+    t = np.arange(n + 1) / fps
     pose = _base(n + 1, H, p)
+    pose.cyclic = True
+    # phase 0 = left heel strike; the middle of each stance is at ``mid`` and ``mid + 1/2``
     phase = (t / period) % 1.0
-    pose.root[:, 2] = v * t
-    hip_h = p.hip * H * (0.985 if not g.flight else 0.97)
-    pose.root[:, 1] = hip_h + g.bob * H * np.cos(4 * math.pi * phase)
-    pose.root[:, 0] = 0.012 * H * np.sin(2 * math.pi * phase) * (0.4 if g.flight else 1.0)
+    mid = g.stance / 2
+    over_left = np.sin(2 * math.pi * (phase - mid + 0.25))     # +1 over the left foot
+    pose.root[:, 0] = g.sway * H * over_left
+    pose.root[:, 2] = g.speed * H * t
     pose.pitch[:] = g.lean
-    pose.roll[:] = 0.03 * np.sin(2 * math.pi * phase)
+    pose.roll[:] = g.roll * over_left
     for side, sx, off in (("Left", 1.0, 0.0), ("Right", -1.0, 0.5)):
-        ph = (t / period + off) % 1.0
-        k = np.floor(t / period + off)          # footprint index
-        # stance: planted at footprint k (centred under the hip at mid-stance)
-        mid = (k + g.stance / 2 - off) * period
-        z_plant = v * mid
-        in_stance = ph < g.stance
-        u = (ph - g.stance) / (1 - g.stance)     # swing progress 0..1
-        # the foot rises before it travels and lands before it stops travelling
-        # down: near the ground it moves vertically, as at toe-off and heel strike
-        hold = 0.0 if g.flight else 0.18        # a runner's foot leaves at once
-        z_swing = v * ((k + g.stance / 2 - off) * period) + stride * _smoothstep(
-            (u - hold) / (1 - 2 * hold))
-        z = np.where(in_stance, z_plant, z_swing)
-        y = p.ankle * H + np.where(in_stance, 0.0, g.lift * H * np.sin(math.pi * np.clip(u, 0, 1)))
+        y, z, pitch, toe = _foot_track(g, H, p, t, period, off)
         pose.feet[side] = np.stack([np.full_like(t, sx * p.hip_width * H * 0.9), y, z], 1)
-        # toe-off and heel strike: a little pitch around the ends of the stance
-        pose.foot_pitch[side] = np.where(in_stance, 0.0, 0.35 * np.sin(math.pi * np.clip(u, 0, 1)))
-        swing = -np.cos(2 * math.pi * (ph - g.stance / 2))   # opposite arm forward
+        pose.foot_pitch[side] = pitch
+        pose.toe[side] = toe
+        ph = (t / period + off) % 1.0
+        swing = -np.cos(2 * math.pi * (ph - mid))    # the opposite arm forward
         pose.arm_swing[("Right" if side == "Left" else "Left")] = g.arm * swing * 0.5 + 0.05
         pose.elbow[side] = np.full_like(t, g.elbow) + 0.15 * (1 + swing) * (g.elbow > 1)
-    pose.spine_twist[:] = 0.12 * np.sin(2 * math.pi * phase) * (g.arm / 0.35) * 0.5
+    pose.spine_twist[:] = 0.06 * over_left * (g.arm / 0.35)
+    pose.root[:, 1] = _ride(g, pose, H, p, t / period, period, 2 * cycles)
     return pose
+
+
+def _ride(g: Gait, pose: _Pose, H: float, p: Proportions, cycle: Floats, period: float,
+          steps: int, harmonics: int = 5) -> Floats:
+    """``(F,)`` pelvis heights of a body riding its legs: per frame, the highest at
+    which each stance leg's knee is bent as ``g.knee`` asks and a swinging leg is at
+    most 99% straight, in flight no higher than a thrown body's arc; smoothed to the first ``harmonics`` harmonics of the step
+    rate (``steps`` steps in the clip, whose last frame repeats the first), then
+    lowered until no frame asks for more than that.  ``cycle (F,)``: time in cycles.
+    A walk so vaults over its stance leg; a run sinks into it and flies between."""
+    l1, l2 = p.thigh * H, p.shin * H
+    below = (p.hip - p.thigh - p.shin - p.ankle) * H       # hip joints below the pelvis
+    shares, bends = np.array(g.knee).T
+    y = np.full(len(pose.root), np.inf)
+    airborne = np.ones(len(pose.root), bool)
+    for side, sx, off in (("Left", 1.0, 0.0), ("Right", -1.0, 0.5)):
+        ph = (cycle + off) % 1.0
+        airborne &= ph >= g.stance
+        knee = np.where(ph < g.stance, np.radians(np.interp(ph / g.stance, shares, bends)),
+                        np.radians(max(bends[0], SWING_KNEE)))
+        reach = np.sqrt(l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * np.cos(knee))
+        hip = pose.root[:, [0, 2]] + [sx * p.hip_width * H, 0.0]
+        horiz = np.linalg.norm(pose.feet[side][:, [0, 2]] - hip, axis=1)
+        y = np.minimum(y, pose.feet[side][:, 1] + below
+                       + np.sqrt(np.maximum(reach ** 2 - horiz ** 2, 0.0)))
+    y = np.minimum(y, _ballistic(y, airborne, cycle * period, GRAVITY * H))
+    spectrum = np.fft.rfft(y[:-1])
+    keep = np.zeros_like(spectrum)
+    keep[:harmonics * steps + 1:steps] = spectrum[:harmonics * steps + 1:steps]
+    smooth = np.fft.irfft(keep, len(y) - 1)
+    smooth = np.append(smooth, smooth[:1])
+    out: Floats = smooth - max(float(np.max(smooth - y)), 0.0)
+    return out
+
+
+def _ballistic(y: Floats, airborne: Bools, t: Floats, gravity: float) -> Floats:
+    """``(F,)``: over each run of ``airborne`` frames, the arc of a body thrown from
+    ``y`` at the frame before to ``y`` at the frame after (``t (F,)`` seconds,
+    ``gravity`` in units/s^2); ``inf`` elsewhere."""
+    out = np.full_like(y, np.inf)
+    edges = np.diff(np.concatenate([[0], airborne.astype(np.int64), [0]]))
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if a == 0 or b == len(y):
+            continue                                # clips start and end on the ground
+        t0, t1 = t[a - 1], t[b]
+        w = (t[a:b] - t0) / (t1 - t0)
+        out[a:b] = y[a - 1] + (y[b] - y[a - 1]) * w + 0.5 * gravity * (t[a:b] - t0) * (t1 - t[a:b])
+    return out
 
 
 def idle_clip(H: float, fps: float, seconds: float = 4.0, p: Proportions | None = None) -> _Pose:
