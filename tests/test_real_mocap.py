@@ -198,3 +198,35 @@ def test_other_rigs_render_upright_at_height(name: str, plan: Path, tmp_path: Pa
         height = doc.subject(subject).body.height
         assert indep.up_axis(take) == "y"
         assert abs(indep.standing_height(take) / height - 1) <= 0.03
+
+
+@pytest.mark.parametrize("kind", ["performers", "z_up", "static_root"])
+def test_report_agrees_with_the_independent_measure(kind: str, plan: Path,
+                                                    tmp_path: Path) -> None:
+    """The quality report's position error, floor and frozen frames against the same
+    figures measured by tests/indep.py on the written BVH (a second reader, its own
+    forward kinematics and its own reading of the PCAL's timing): within 10%, or
+    0.5% of height where the figure is near 0.
+
+    The skating ratios are not compared: the report counts ankle and toe joints with
+    hysteresis, indep.py also the toe tips' End Sites without it, and they differ 2-3x
+    on these renders (issue 13)."""
+    db = BUILDERS[kind](tmp_path / "db")
+    planned = pipeline.read_plan(str(plan))
+    rendering = pipeline.render_document(planned.document, planned.config, str(db),
+                                         cache=False)
+    reports = {r.subject: r for r in pipeline.measure_rendering(rendering)}
+    for name, motion in rendering.motions:
+        bvh = tmp_path / f"{name}.bvh"
+        write_bvh(str(bvh), motion)
+        take = indep.load(bvh)
+        rep = reports[name]
+        h = planned.document.subject(name).body.height
+        dev = indep.root_deviation(take, planned.document, name)
+        assert rep.error_mean == pytest.approx(float(dev["mean"]), rel=0.1, abs=0.005 * h)  # type: ignore[arg-type]
+        floor = indep.floor_height(take, h)
+        assert rep.floor_min == pytest.approx(floor["lowest_min"] * h, abs=0.005 * h)
+        # frozen: "no joint moves 1e-4 of height for 0.1 s" against "identical poses":
+        # the run ends may differ by a frame each
+        assert rep.frozen_frames == pytest.approx(indep.frozen_frames(take)["frozen"],
+                                                  rel=0.05, abs=3)

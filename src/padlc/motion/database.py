@@ -265,9 +265,24 @@ class _Loaded:
     info: ClipInfo
 
 
+#: The modules whose code decides what a loaded clip holds: their text is part of
+#: every cache key, so a padlc that loads clips differently never reads an old entry.
+_SOURCES = ("database.py", "retarget.py", "roles.py", "clipindex.py", "bvh.py", "skeleton.py",
+            "dbcache.py")
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for name in _SOURCES:
+        h.update((here / name).read_bytes())
+    return h.hexdigest()
+
+
 def _cache_key(data: bytes, entry: Entry, up: str | None, roles: tuple[tuple[str, str], ...],
                reference: str) -> str:
-    return hashlib.sha256(data + repr((CACHE_VERSION, entry.frames, up, roles,
+    return hashlib.sha256(data + repr((CACHE_VERSION, code_digest(), entry.frames, up, roles,
                                        reference)).encode()).hexdigest()
 
 
@@ -384,8 +399,8 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
     up = up if up is not None else index.up
     entries = list(index.entries)
     whole = dbcache.entry_path(dbcache.database_key(
-        root, root / INDEX_NAME, entries, (up, index.roles, index.reference, min_frames),
-        CACHE_VERSION)) if cache else None
+        root, root / INDEX_NAME, entries, (up, index.roles, index.reference, min_frames,
+                                           code_digest()), CACHE_VERSION)) if cache else None
     if whole is not None and whole.is_file():
         hit = dbcache.load(whole, str(folder), ClipDatabase, Clip, ClipInfo.from_json)
         if hit is not None:
