@@ -49,22 +49,31 @@ class _Timeout(BaseException):
     """Raised in the story a serial batch is running when its time is up."""
 
 
+class _Limit:
+    fired = False
+
+
 @contextmanager
-def _time_limit(seconds: float | None) -> Iterator[None]:
+def _time_limit(seconds: float | None) -> Iterator[_Limit]:
     """Raise :class:`_Timeout` in this (main) thread after ``seconds`` (SIGALRM);
-    nothing where there is no SIGALRM or off the main thread."""
+    nothing where there is no SIGALRM or off the main thread.  The yielded object's
+    ``fired`` says whether the time ran out: an exception raised from the signal
+    handler inside compiled code (numba's dispatcher) comes back as a SystemError,
+    which the job reports as an internal error; ``fired`` still tells."""
+    limit = _Limit()
     if not seconds or not hasattr(signal, "setitimer") or \
             threading.current_thread() is not threading.main_thread():
-        yield
+        yield limit
         return
 
     def ring(signum: int, frame: Any) -> None:
+        limit.fired = True
         raise _Timeout
 
     old = signal.signal(signal.SIGALRM, ring)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
-        yield
+        yield limit
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
@@ -83,8 +92,10 @@ def run_serial(jobs: Sequence[Job], report: Report, timeout: float | None = None
             started[i] = 1
             try:
                 stop.raising = True
-                with _time_limit(timeout):
+                with _time_limit(timeout) as limit:
                     r = run_job(j)
+                if limit.fired:             # caught inside the job as another error
+                    raise _Timeout
             except Abort:
                 break
             except _Timeout:
