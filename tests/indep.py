@@ -308,7 +308,8 @@ def resample(take: Take, points: np.ndarray, fps: float = 30.0) -> np.ndarray:
     from scipy.interpolate import interp1d
 
     t = np.arange(points.shape[0]) / take.fps
-    return interp1d(t, points, axis=0)(np.arange(0.0, t[-1] + 1e-9, 1.0 / fps))
+    return interp1d(t, points, axis=0)(np.minimum(np.arange(0.0, t[-1] + 1e-9, 1.0 / fps),
+                                                   t[-1]))
 
 
 def skating_ratio(take: Take, height: float, floor: float = 0.0, contact: float = 0.05,

@@ -67,12 +67,12 @@ def _source_skate(db, height: float, fps: float, action: str) -> float:
 #: Contact feet of the built-in library's renders slide no faster than this (heights/s,
 #: mean over contact frames, :func:`padlc.motion.contacts.skate`): about the bar the
 #: renders met before the library's walk and run were rebuilt (1.5x their clips' own
-#: then, 0.02-0.04); the courtyard's cat, a human run played at 1.76x outside the 0.8-1.25
-#: band, reaches 0.048.  The
+#: then, 0.02-0.04), for statements whose clips play within the 0.8-1.25 band of issue
+#: 13 (the courtyard's cat, a human run played at 1.76x, slides about 0.05).  The
 #: rebuilt clips hardly slide at all (0.09-0.11 standard skating ratio), so "1.5x the
 #: clips" would now ask what the synthesiser cannot yet do (issue 13: the standard
 #: ratio of the renders is reported against the sources', not yet met).
-BUILTIN_SKATE = 0.05
+BUILTIN_SKATE = 0.04
 
 
 @pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
@@ -81,12 +81,15 @@ def test_builtin_library_foot_skating(story_path: Path, builtin: tuple) -> None:
     plan = plan_story(read_story(story_path))
     doc = plan.document
     results, _ = render(doc, db, graph)
+    checked = 0
     for name, motion in results:
         h = doc.subject(name).body.height
         rep = stats.measure(motion, doc, name, plan.grid)
         for seg in rep.segments:
-            if seg.moving:
+            if seg.moving and seg.rate_max <= 1.25:
                 assert seg.foot_skate <= BUILTIN_SKATE * h, (name, seg)
+                checked += 1
+    assert checked >= 2                  # the rates are known: most statements count
 
 
 @pytest.mark.slow

@@ -106,3 +106,59 @@ def test_timing_properties(length: float, frames: int, ease_in: bool, ease_out: 
         need = natural_seconds(length, lo, acc, int(ease_in) + 1)
         assert need * FPS <= frames + 1.5
         assert t.eased_out
+
+
+def test_corners_are_rounded_and_walked_smoothly(tmp_path: Path) -> None:
+    """A walk round obstacles: with rounded corners the rendered root's acceleration
+    (tests/indep.py on the written BVH) is well below that of the sharp polyline,
+    and every point of the rounded path keeps to where the MIN pose fits.
+
+    (Measured on the render: read literally, PCAL holds each path's end for one frame
+    before the next path starts, so more knots read as more stalls; the renderer
+    reaches each knot on the next path's start frame.)"""
+    from padlc.motion.bvh import write_bvh
+
+    body = "walk, alice, 0-200, (40, 0, 20), target: (40, 0, 160)."
+
+    def plan(radius: float) -> tuple[object, object, float]:
+        cfg = dataclasses.replace(DEFAULT, plan=dataclasses.replace(DEFAULT.plan,
+                                                                    corner_radius=radius))
+        scene = Path(__file__).resolve().parents[1] / "examples" / "square.toml"
+        story = tmp_path / f"s{radius}.padl"
+        story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, '
+                         f"width 4, arm 10.\n{body}\n", encoding="utf-8")
+        p = pipeline.compile_story(pipeline.read_story(story, cfg), cfg)
+        (_, motion), = pipeline.render_document(p.document, cfg).motions
+        out = tmp_path / f"r{radius}.bvh"
+        write_bvh(str(out), motion)
+        take = indep.load(out)
+        xz = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
+        # the body's horizontal acceleration over 0.1 s spans (the hips' own sway and
+        # bob, frame to frame, would drown the corners)
+        v = (xz[3:] - xz[:-3]) * FPS / 3
+        a = np.linalg.norm(v[3:] - v[:-3], axis=1) * FPS / 3 / H
+        return p.document, p.grid, float(np.percentile(a, 99))
+
+    sharp, _, acc_sharp = plan(0.0)
+    round_, grid, acc_round = plan(0.35)
+    assert len(round_.paths) > len(sharp.paths)          # type: ignore[attr-defined]
+    assert acc_round < 0.6 * acc_sharp, (acc_round, acc_sharp)
+    need = 1.5 * 4 / 2                                   # MIN pose = 1.5 x width
+    for p in round_.paths:                               # type: ignore[attr-defined]
+        r, c = grid.to_cell(p.end[0], p.end[2])          # type: ignore[attr-defined]
+        assert grid.clearance[r, c] >= need              # type: ignore[attr-defined]
+
+
+def test_fillet_geometry() -> None:
+    from padlc.plan.corners import fillet
+
+    poly = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    out = fillet(poly, 2.0, lambda pts: np.ones(len(pts), bool))
+    arc = out[1:-1]
+    centre = np.array([8.0, 2.0])                        # tangent to both runs, radius 2
+    np.testing.assert_allclose(np.linalg.norm(arc - centre, axis=1), 2.0, atol=1e-9)
+    np.testing.assert_allclose(arc[0], [8.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(arc[-1], [10.0, 2.0], atol=1e-9)
+    # where the arc would not fit, the corner stays sharp
+    kept = fillet(poly, 2.0, lambda pts: np.zeros(len(pts), bool))
+    np.testing.assert_array_equal(kept, poly)

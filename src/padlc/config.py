@@ -100,10 +100,10 @@ class PlanConfig:
     run_speed: float = 2.2
     max_speed_factor: float = 2.5   # warn when a path needs more than factor x speed
     # Natural timing (plan/timing.py) of walks and runs: "natural" ramps up from
-    # rest and down to a stop at `accel` (runs: `run_accel`) heights/s², in
-    # `ease_steps` runs each, and
-    # cruises within the action's natural range (heights/s); a window longer than
-    # the slowest pace needs arrives early and waits (a stationary "stand" path).
+    # rest and down to a stop at `accel` (runs: `run_accel`) heights/s² and
+    # cruises within the action's natural range (heights/s), with a PCAL knot
+    # `ease_steps` times a second where the speed changes; a window longer than the
+    # slowest pace needs arrives early and waits (a stationary "stand" path).
     # "even": the paper's constant speed over the whole window.
     timing: str = "natural"
     walk_speed_min: float = 0.6
@@ -112,7 +112,13 @@ class PlanConfig:
     run_speed_max: float = 3.2
     accel: float = 1.2
     run_accel: float = 4.0
-    ease_steps: int = 3
+    ease_steps: int = 3             # knots per second where the speed changes
+    # corners are rounded into arcs of this radius (heights; smaller where runs are
+    # short or the arc would leave the MIN pose's room; 0: sharp corners), walked no
+    # faster than a lateral acceleration of turn_accel (runs: run_turn_accel) heights/s²
+    corner_radius: float = 0.35
+    turn_accel: float = 1.0
+    run_turn_accel: float = 3.0
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)

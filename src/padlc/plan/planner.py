@@ -15,12 +15,13 @@ are spread across the direction of travel, one MAX pose apart.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .. import pcal
-from ..arrays import CellCosts, Cells, Floats, Points2
+from ..arrays import Bools, CellCosts, Cells, Floats, Points2
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PlanError, error, warning
 from ..model import Body
@@ -28,6 +29,7 @@ from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
 from ..scene.grid import Grid, auto_margin, build_grid
 from ..scene.load import load_scene
 from ..scene.model import Scene
+from .corners import fillet
 from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells, straighten
 from .resolve import Resolver
 from .search import Searcher, multi_path
@@ -576,10 +578,17 @@ class _Planner:
             pt = self._point3(poly[0])
             return [pcal.Path(sid, pt, pt, sp.start_frame, sp.end_frame, a.action, params)], False
         body = self.story.character(sp.subject).body
-        tol = self.config.plan.drape_tolerance * body.height
+        pc = self.config.plan
+        pace = (pc.run_speed_max if a.action in RUNS else pc.walk_speed_max) * body.height
+        seconds = max(sp.end_frame - sp.start_frame, 1) / self.story.fps
+        need = float(np.hypot(*np.diff(poly, axis=0).T).sum()) / seconds
+        if pc.timing == "natural" and pc.corner_radius > 0 and need <= pace:
+            # (a statement already faster than the fastest pace cannot slow at corners)
+            poly = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
+                          self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps)
+        tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
         timing = None
-        pc = self.config.plan
         if pc.timing == "natural":
             lo, hi = ((pc.run_speed_min, pc.run_speed_max) if a.action in RUNS else
                       (pc.walk_speed_min, pc.walk_speed_max))
@@ -588,7 +597,9 @@ class _Planner:
                                         (lo * body.height, hi * body.height),
                                         (pc.run_accel if a.action in RUNS else pc.accel)
                                         * body.height, not moving_in, not goes_on,
-                                        pc.ease_steps)
+                                        pc.ease_steps,
+                                        (pc.run_turn_accel if a.action in RUNS else
+                                         pc.turn_accel) * body.height)
                 if timing is not None:
                     break
         if timing is not None:
@@ -615,6 +626,23 @@ class _Planner:
         pts = [self._point3(p) for p in poly]
         return [pcal.Path(sid, pts[k], pts[k + 1], f0, f1, a.action, params)
                 for k, (f0, f1) in enumerate(frames)], goes_on
+
+    def _fits_min(self, body: Body, scale: float) -> Callable[[Points2], Bools]:
+        """Whether points (n, 2) hold the statement's MIN pose (a rounded corner
+        must: it cuts the inside of the turn)."""
+        g = self.grid
+        need = poses_of(body, self.config, scale).min / 2 + g.cell / 2
+        h, w = g.shape
+
+        def fits(pts: Points2) -> Bools:
+            cols = np.floor((pts[:, 0] - g.x0) / g.cell).astype(np.int64)
+            rows = np.floor((pts[:, 1] - g.z0) / g.cell).astype(np.int64)
+            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            ok = np.zeros(len(pts), bool)
+            ok[inside] = g.clearance[rows[inside], cols[inside]] >= need
+            return ok
+
+        return fits
 
     def _point3(self, xz: Floats) -> tuple[float, float, float]:
         x, z = float(xz[0]), float(xz[1])

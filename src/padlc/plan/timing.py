@@ -14,7 +14,11 @@ speeds.  A statement that starts from rest ramps up, one that stops ramps down
 is what the window needs, but never below the slowest natural pace: a window
 longer than the path needs at that pace arrives early and waits, as an
 explicit stationary PCAL path, instead of playing the walk in slow motion.
-Corners are not slowed down (a known limit).
+Corners (rounded into arcs by :mod:`padlc.plan.corners`) are walked no faster
+than a lateral acceleration allows -- relaxed where that would push the rest of
+the walk past the fastest natural pace.  The profile is the usual one for a
+path under speed and acceleration limits: a forward and a backward pass over
+the speed limits, in squared speeds (a running minimum, vectorised).
 """
 
 from __future__ import annotations
@@ -59,39 +63,6 @@ def spread_frames(polyline: Points2, start: int, end: int) -> list[tuple[int, in
 
 # natural timing ----------------------------------------------------------------------
 
-def _profile_speed(length: float, seconds: float, accel: float, ramps: int) -> tuple[float, float]:
-    """(cruise speed, acceleration) of a trapezoid profile that covers ``length``
-    in ``seconds`` with ``ramps`` (0, 1 or 2) ramps at ``accel``; when the ramps
-    cannot fit, the acceleration is raised until they do (a triangle)."""
-    if ramps == 0 or length <= 0:
-        return length / seconds, accel
-    disc = seconds * seconds - 2.0 * ramps * length / accel
-    if disc < 0:                                    # too short for these ramps: a triangle
-        accel = 2.0 * ramps * length / (seconds * seconds)
-        disc = 0.0
-    return (seconds - math.sqrt(disc)) * accel / ramps, accel
-
-
-def _time_at(s: Floats, length: float, v: float, accel: float, ease_in: bool,
-             ease_out: bool) -> Floats:
-    """Seconds at which arc lengths ``s (n,)`` are reached by the profile."""
-    d_in = v * v / (2 * accel) if ease_in else 0.0
-    d_out = v * v / (2 * accel) if ease_out else 0.0
-    t_in = v / accel if ease_in else 0.0
-    s = np.clip(np.asarray(s, np.float64), 0.0, length)
-    out = np.empty_like(s)
-    a = s < d_in
-    out[a] = np.sqrt(2 * s[a] / accel)
-    c = (s >= d_in) & (s <= length - d_out)
-    out[c] = t_in + (s[c] - d_in) / v
-    d = s > length - d_out
-    t_out_start = t_in + max(length - d_in - d_out, 0.0) / v
-    rem = length - s[d]                                 # distance left to stop
-    t_stop = t_out_start + v / accel
-    out[d] = t_stop - np.sqrt(np.maximum(2 * rem / accel, 0.0))
-    return out
-
-
 def natural_seconds(length: float, v: float, accel: float, ramps: int) -> float:
     """Seconds a trapezoid profile at cruise ``v`` with ``ramps`` ramps takes over
     ``length`` (a triangle where the ramps do not fit)."""
@@ -117,18 +88,62 @@ class Timing:
     eased_out: bool              # it stops at the end (False: it goes on moving)
 
 
+def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float) -> tuple[Floats, Floats]:
+    """(arc lengths, speed limits) at the polyline's interior vertices: a vertex
+    turning by ``d`` between chords of length ``c`` lies on a circle of radius about
+    ``c / (2 sin(d / 2))``, walked at most at ``sqrt(turn_accel * radius)``."""
+    if len(polyline) < 3 or turn_accel <= 0:
+        return np.zeros(0), np.zeros(0)
+    d = np.diff(polyline, axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi)             # (k - 2,)
+    chord = np.minimum(seg[:-1], seg[1:])
+    radius = np.where(turn > 1e-6, chord / (2 * np.sin(np.maximum(turn, 1e-6) / 2)), np.inf)
+    return cum[1:-1], np.sqrt(turn_accel * radius)
+
+
+def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: bool,
+             at: Floats, limit: Floats, n: int = 600) -> tuple[Floats, Floats]:
+    """(s (n,), t (n,)): arc length against time of a walk that cruises at ``v``,
+    starts and stops at rest where ``ease_in``/``ease_out`` (ramps of ``accel``),
+    and keeps below ``limit`` at arc lengths ``at`` (a forward and a backward pass
+    over the speed limits, the usual way of timing a path under an acceleration
+    bound)."""
+    s = np.linspace(0.0, length, n)
+    vmax = np.full(n, v)
+    if len(at):
+        idx = np.clip(np.searchsorted(s, at), 0, n - 1)
+        np.minimum.at(vmax, idx, limit)
+    ds = length / (n - 1)
+    c = 2 * accel * ds                  # in squared speeds w = v², a pass is
+    w = vmax ** 2                       # w[i] = min(W[i], w[i-1] + c): a running minimum
+    if ease_in:
+        w[0] = 0.0
+    k = np.arange(n) * c
+    w = np.minimum.accumulate(w - k) + k
+    if ease_out:
+        w[-1] = 0.0
+    w = (np.minimum.accumulate((w + k)[::-1]) - k[::-1])[::-1]
+    vel = np.sqrt(np.maximum(w, 0.0))
+    mean = np.maximum((vel[1:] + vel[:-1]) / 2, 1e-9)
+    t = np.concatenate([[0.0], np.cumsum(ds / mean)])
+    return s, t
+
+
 def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    speeds: tuple[float, float], accel: float, ease_in: bool, ease_out: bool,
-                   steps: int) -> Timing | None:
+                   steps: int, turn_accel: float = 0.0) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
-    rest, a cruise speed inside ``speeds`` (units/s: slowest, fastest natural
-    pace) where the window allows -- a window too long for the slowest pace
-    arrives early and waits (``arrive < end``), one too short goes faster than the
-    fastest (the planner warns) -- and each ramp cut into ``steps`` runs so that
-    PCAL's piecewise-constant speed follows it.  None when the frames cannot hold
-    the polyline's corners with the ramp steps (the caller falls back to an even
-    speed)."""
+    rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
+    lateral acceleration of ``turn_accel`` allows (0: no limit), a cruise speed
+    inside ``speeds`` (units/s: slowest, fastest natural pace) where the window
+    allows -- a window too long for the slowest pace arrives early and waits
+    (``arrive < end``), one too short goes faster than the fastest (the planner
+    warns) -- and knots ``steps`` times per second of changing speed so that
+    PCAL's piecewise-constant speed follows the profile.  None when the frames
+    cannot hold the polyline's vertices (the caller falls back to an even speed)."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     length = float(cum[-1])
@@ -136,46 +151,75 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     if length <= 0 or seconds <= 0:
         return None
     v_min, v_max = speeds
-    ramps = int(ease_in) + int(ease_out)
-    v, a = _profile_speed(length, seconds, accel, ramps)
-    if v < v_min:                                       # slow: walk at the slowest pace, wait
-        if not ease_out:
-            ease_out, ramps = True, ramps + 1
-            v, a = _profile_speed(length, seconds, accel, ramps)
-        if v < v_min:
-            v, a = v_min, accel
-            if ramps * v * v / (2 * a) > length:        # too short to reach it: a triangle
-                v = math.sqrt(2 * a * length / ramps)
-    t_in = v / a if ease_in else 0.0
-    d_ramp = v * v / (2 * a)
-    ramp_s: list[float] = []
-    if ease_in:
-        ramp_s += [0.5 * a * (t_in * k / steps) ** 2 for k in range(1, steps)] + [d_ramp]
-    if ease_out:
-        ramp_s += [length - d_ramp] + [length - 0.5 * a * (v / a * k / steps) ** 2
-                                       for k in range(steps - 1, 0, -1)]
-    ramp_s = [s for s in ramp_s if 0 < s < length]
-    times = _time_at(cum, length, v, a, ease_in, ease_out)
-    move = float(times[-1])
-    if move > seconds + 1e-9:                           # (round-off) never past the window
-        times *= seconds / move
+    # corners slow the walk, but never so much that the rest of it must go faster
+    # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off)
+    at, limit = _corner_limits(polyline, cum, turn_accel)
+    for relax in (1.0, 2.0, 4.0, 0.0):
+        if relax == 0.0:
+            at, limit = np.zeros(0), np.zeros(0)
+            break
+        lim = limit * math.sqrt(relax)
+        if float(_profile(length, v_max, accel, ease_in, ease_out, at, lim)[1][-1]) <= seconds:
+            limit = lim
+            break
+
+    def duration(v: float, e_out: bool) -> float:
+        return float(_profile(length, v, accel, ease_in, e_out, at, limit)[1][-1])
+
+    if duration(v_min, ease_out) >= seconds:
+        # the slowest pace is not early: the cruise speed that fills the window
+        lo, hi = v_min, max(v_max, v_min)
+        while duration(hi, ease_out) > seconds and hi < 1e3 * max(v_max, 1e-9):
+            lo, hi = hi, hi * 2
+        for _ in range(40):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if duration(mid, ease_out) > seconds else (lo, mid)
+        v = hi
+    else:                           # early at the slowest pace: walk it, stop, wait
+        v, ease_out = v_min, True
+    s_prof, t_prof = _profile(length, v, accel, ease_in, ease_out, at, limit)
+    move = float(t_prof[-1])
+    if move > seconds:              # (a bound the bisection could not meet: squeeze)
+        t_prof = t_prof * (seconds / move)
         move = seconds
-    corner_frames = start + np.round(times * fps).astype(np.int64)
-    corner_frames[-1] = start + int(math.ceil(move * fps - 1e-9))
-    if np.any(np.diff(corner_frames) <= 0):
+
+    def time_at(q: Floats) -> Floats:
+        out: Floats = np.interp(q, s_prof, t_prof)
+        return out
+
+    vertex_f = start + np.round(time_at(cum) * fps).astype(np.int64)
+    vertex_f[-1] = start + int(math.ceil(move * fps - 1e-9))
+    # vertices closer than a frame (short runs, the chords of a small arc) are
+    # pushed a frame apart, forwards and then back from the end
+    for i in range(1, len(vertex_f)):
+        vertex_f[i] = max(vertex_f[i], vertex_f[i - 1] + 1)
+    if vertex_f[-1] > end:
+        vertex_f[-1] = end
+        for i in range(len(vertex_f) - 2, -1, -1):
+            vertex_f[i] = min(vertex_f[i], vertex_f[i + 1] - 1)
+    if vertex_f[0] != start or np.any(np.diff(vertex_f) <= 0):
         return None
-    # ramp steps between corners, where a frame is free for them
-    extra_s = np.array(sorted(set(ramp_s)), np.float64)
-    extra_f = start + np.round(_time_at(extra_s, length, v, a, ease_in, ease_out) * fps
-                               ).astype(np.int64)
-    taken = set(corner_frames.tolist())
-    keep = []
-    for s_, f_ in zip(extra_s, extra_f, strict=True):
-        if f_ not in taken and start < f_ < corner_frames[-1]:
-            taken.add(int(f_))
-            keep.append((float(s_), int(f_)))
-    all_s = np.concatenate([cum, [s for s, _ in keep]])
-    all_f = np.concatenate([corner_frames, [f for _, f in keep]]).astype(np.int64)
+    # extra knots where the speed changes: every 1/steps s of the profile whose
+    # speed differs from its neighbours' by more than 2%
+    # (at whole frames, so that rounding does not bend the speed between knots;
+    # none within 2 frames of a vertex knot, whose frame is rounded)
+    dt = 1.0 / max(float(steps), 1.0)
+    grid_f = np.unique(np.round(np.arange(dt, move, dt) * fps).astype(np.int64))
+    grid_t = grid_f / fps
+    grid_s = np.interp(grid_t, t_prof, s_prof)
+    speed = np.gradient(grid_s, grid_t) if len(grid_t) > 2 else np.zeros(len(grid_t))
+    near = np.zeros(int(vertex_f[-1] - start) + 3, bool)
+    for f in vertex_f - start:
+        near[max(int(f) - 2, 0):int(f) + 3] = True
+    keep: list[tuple[float, int]] = []
+    for k, (q, fq) in enumerate(zip(grid_s, grid_f, strict=True)):
+        neigh = speed[max(k - 1, 0):k + 2]
+        if len(neigh) and float(np.ptp(neigh)) <= 0.02 * max(float(neigh.max()), 1e-9):
+            continue
+        if 0 < fq < vertex_f[-1] - start and not near[int(fq)]:
+            keep.append((float(q), start + int(fq)))
+    all_s = np.concatenate([cum, [q for q, _ in keep]])
+    all_f = np.concatenate([vertex_f, [f for _, f in keep]]).astype(np.int64)
     order = np.argsort(all_f, kind="stable")
     all_s, all_f = all_s[order], all_f[order]
     pts = np.stack([np.interp(all_s, cum, polyline[:, 0]),
