@@ -3,7 +3,7 @@ imports itself back through others (in-function imports included: hiding a
 circle inside a function is still a circle).
 
 Layers, lowest first: the core (source, errors, model, numbers, version, config,
-grammar, fileio, hints, pcal), scene, padl, plan, motion, draw, pipeline, batch,
+grammar, fileio, hints, pcal), scene, padl, plan, motion, draw, export, pipeline, batch,
 cli.  A module may import its own layer and the ones below.  ``TYPE_CHECKING`` imports count
 for the layer rule (a type from above is a dependency on it) but not for
 circles (they never run).
@@ -26,6 +26,7 @@ LAYERS = [
     {"plan"},
     {"motion"},
     {"draw"},
+    {"export"},
     {"pipeline"},
     {"batch"},
     {"cli", "__main__"},

@@ -26,8 +26,12 @@ from .padl.describe import describe
 from .pcal import options as pcal_options
 from .version import padlc_version
 
+GLTF_SUFFIXES = (".glb", ".gltf")                  # padlc.export.GLTF_SUFFIXES
+
 if TYPE_CHECKING:
-    pass
+    from .padl.story import Story
+    from .pipeline import Planned
+    from .scene.model import Scene
 
 F = TypeVar("F", bound=Callable[..., Any])
 _STORY_SUFFIXES = (".padl",)
@@ -273,13 +277,18 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     doc = planned.document
     if output is not None and output.endswith(("/", os.sep)):
         make_folder(output)                                     # "-o renders/" makes it
-    paths = output_paths(doc, output, pcal_file)
-    for p in paths.values():
+    gltf = output is not None and output.lower().endswith(GLTF_SUFFIXES)   # one shot file
+    paths = {} if gltf else output_paths(doc, output, pcal_file)
+    outs: list[tuple[str, str | Path]] = [("glTF file", output)] if output and gltf else \
+        [(f"BVH of '{n}'", p) for n, p in paths.items()]
+    for _, p in outs:
         check_writable(p)
     if report is not None:
         check_writable(report)
-    check_distinct([*((f"BVH of '{n}'", p) for n, p in paths.items()), ("report", report)],
+    shot = _shot_scene(planned, quiet or report is not None) if gltf else (None, None)
+    check_distinct([*outs, ("report", report)],
                    [("PCAL file", pcal_file), ("story", planned.story_path),
+                    ("scene", shot[0].scene if shot[0] is not None else None),
                     *_database_files(db_folder)])
     config = replace(planned.config, render=replace(planned.config.render, window=window,
                                                     cost=cost, clip_up=clip_up))
@@ -302,7 +311,14 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         if bar is not None:
             bar.close()
     _print_warnings(rendering.warnings, quiet)
-    for p in pipeline.write_rendering(rendering, paths, config, db_folder):
+    written: Sequence[str | Path]
+    if output is not None and gltf:
+        from .export import write_gltf
+        write_gltf(output, rendering.document, rendering.motions, shot[1], shot[0], pcal_file)
+        written = [output]
+    else:
+        written = pipeline.write_rendering(rendering, paths, config, db_folder)
+    for p in written:
         if not quiet:
             click.echo(f"wrote {p}", err=True)
     if report is not None:
@@ -355,6 +371,18 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     click.echo(format_report(reps), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps))
+
+
+def _shot_scene(planned: Planned, quiet: bool) -> tuple[Story | None, Scene | None]:
+    """``render -o OUT.glb|.gltf``: the story and the scene that go into the file
+    (read before any work: the scene file is an input the output must not replace)."""
+    from .plan.planner import load_story_scene
+
+    if planned.story_path is None:
+        _print_warnings(planned.warnings, quiet)
+        return None, None
+    story = read_story(planned.story_path, planned.config)
+    return story, load_story_scene(story, planned.config)
 
 
 def _database_files(folder: str | None) -> list[tuple[str, str | Path | None]]:

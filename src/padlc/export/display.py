@@ -1,0 +1,90 @@
+"""Display options and provenance of one subject, from its PCAL paths.
+
+PADL's display options (``colour``, ``transparency``, ``scale``) are statement
+parameters; the planner copies them, with the statement's number
+(``statement``), onto every PCAL path the statement made.  A glTF material is
+one colour for the whole animation, so the character's material takes the
+first value each option is given in time order (the subject's palette colour
+and opaque when none is); every statement's own values are kept in the
+provenance (:func:`statements`), so a change of colour mid-shot is recorded,
+not lost.
+
+Colours: PADL's ``#rrggbb`` is sRGB; glTF's ``baseColorFactor`` is linear, so
+the channels are converted (the sRGB transfer function), and the alpha is
+``1 - transparency``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..padl.story import Story
+from ..pcal import Document, Path
+
+
+@dataclass(frozen=True, slots=True)
+class Display:
+    """A character's material: ``rgba`` linear, in [0, 1]; ``colour`` as given."""
+
+    colour: str
+    rgba: tuple[float, float, float, float]
+    scale: float | None
+
+    @property
+    def transparent(self) -> bool:
+        return self.rgba[3] < 1.0
+
+
+def srgb_to_linear(c: float) -> float:
+    """One sRGB channel in [0, 1] as linear light."""
+    return c / 12.92 if c <= 0.04045 else float(((c + 0.055) / 1.055) ** 2.4)
+
+
+def hex_rgb(colour: str) -> tuple[float, float, float]:
+    """``#rrggbb`` -> sRGB channels in [0, 1]."""
+    h = colour.lstrip("#")
+    return (int(h[0:2], 16) / 255, int(h[2:4], 16) / 255, int(h[4:6], 16) / 255)
+
+
+def _first(paths: tuple[Path, ...], key: str) -> Any:
+    return next((p.param(key) for p in paths if p.param(key) is not None), None)
+
+
+def display_of(paths: tuple[Path, ...], default_colour: str) -> Display:
+    """The material of a subject whose PCAL paths are ``paths`` (time order)."""
+    colour = _first(paths, "colour")
+    colour = colour if isinstance(colour, str) else default_colour
+    transparency = _first(paths, "transparency")
+    alpha = 1.0 - float(transparency) if isinstance(transparency, int | float) else 1.0
+    scale = _first(paths, "scale")
+    r, g, b = (srgb_to_linear(c) for c in hex_rgb(colour))
+    return Display(colour, (r, g, b, min(max(alpha, 0.0), 1.0)),
+                   float(scale) if isinstance(scale, int | float) else None)
+
+
+def statements(doc: Document, subject: int, story: Story | None) -> list[dict[str, Any]]:
+    """Per statement of ``subject`` (time order): its number, action, frame range,
+    line in the story (when known) and PCAL file, and display options.
+    Consecutive paths of one statement are merged into one record."""
+    lines = {a.index: (a.span.source.name if a.span.source is not None else None, a.line)
+             for a in story.actions} if story is not None else {}
+    out: list[dict[str, Any]] = []
+    for p in doc.paths_of(subject):
+        num = p.param("statement")
+        n = int(num) if isinstance(num, int | float) else None
+        if out and out[-1]["statement"] == n and n is not None:
+            out[-1]["frames"][1] = p.end_frame
+            continue
+        rec: dict[str, Any] = {"statement": n, "action": p.action,
+                               "frames": [p.start_frame, p.end_frame]}
+        if n in lines:
+            rec["file"], rec["line"] = lines[n]
+        if p.span is not None:
+            rec["pcal_line"] = p.span.line
+        for key in ("colour", "transparency", "scale", "repeat"):
+            v = p.param(key)
+            if v is not None:
+                rec[key] = v
+        out.append(rec)
+    return out

@@ -1,0 +1,276 @@
+"""One glTF 2.0 file of a rendered shot: the scene's meshes and every subject as a
+skinned, animated character (written with pygltflib).
+
+Glossary (the PCAL's units, +Y up -- glTF's own axes, so nothing is turned):
+
+- ``trans: (F, J, 3)``, ``rot: (F, J, 4)`` (w, x, y, z): a subject's motion
+  (:mod:`padlc.motion.skeleton`); glTF quaternions are (x, y, z, w).
+- ``times: (F,) float32`` seconds of frame k, ``k / fps``.
+
+Layout of the file::
+
+    scene "shot"
+      node "scene"            the scene's objects, one mesh node each (extras: origin, kind)
+      node "<subject>"        extras: provenance (statements, frame ranges, clip joins)
+        node "<subject>:<joint>" ...   the BVH hierarchy: rest offsets as translations
+      node "<subject>:body"   the capsule body (:mod:`padlc.export.body`), skinned to them
+
+Each joint node's rest TRS is the BVH rest pose (offset, no rotation), and the
+inverse bind matrices are the inverses of those rest transforms, so the body is
+bound in the rest pose.  The animation (one per file, "shot") has a rotation
+channel for every joint and a translation channel for the root (and for any
+other joint whose translation moves), sampled at every frame, LINEAR.  A
+joint's world position in glTF is then exactly padlc's forward kinematics
+(:func:`padlc.motion.skeleton.world_transforms`), up to float32.
+"""
+
+from __future__ import annotations
+
+import base64
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pygltflib as gl
+
+from ..draw.style import subject_colour
+from ..fileio import write_bytes, write_text
+from ..motion.skeleton import Motion
+from ..padl.story import Story
+from ..pcal import Document
+from ..scene.model import Scene
+from .body import body_mesh, rest_positions
+from .display import Display, display_of, statements
+from .shapes import object_mesh
+
+FLOAT, UINT16, UINT32 = 5126, 5123, 5125
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+#: The materials of the scene's objects: obstacles grey, terrain a muted green (linear).
+OBSTACLE_RGBA = (0.45, 0.45, 0.45, 1.0)
+TERRAIN_RGBA = (0.25, 0.33, 0.2, 1.0)
+GLTF_SUFFIXES = (".glb", ".gltf")
+FLOAT32_EPS = float(np.finfo(np.float32).eps)
+
+
+class _Blob:
+    """The one binary buffer: arrays appended 4-byte aligned, one bufferView and
+    one accessor each."""
+
+    def __init__(self, g: Any) -> None:
+        self.g = g
+        self.parts: list[bytes] = []
+        self.size = 0
+
+    def add(self, arr: npt.NDArray[Any], kind: str, target: int | None = None,
+            bounds: bool = False) -> int:
+        arr = np.ascontiguousarray(arr)
+        comp = {np.dtype(np.float32): FLOAT, np.dtype(np.uint16): UINT16,
+                np.dtype(np.uint32): UINT32}[arr.dtype]
+        data = arr.tobytes()
+        pad = -self.size % 4
+        self.parts.append(b"\0" * pad + data)
+        self.size += pad
+        self.g.bufferViews.append(gl.BufferView(buffer=0, byteOffset=self.size,
+                                                byteLength=len(data), target=target))
+        self.size += len(data)
+        flat = arr.reshape(len(arr), -1)
+        acc = gl.Accessor(bufferView=len(self.g.bufferViews) - 1, componentType=comp,
+                          count=len(arr), type=kind)
+        if bounds:
+            acc.min = [float(x) for x in flat.min(axis=0)]
+            acc.max = [float(x) for x in flat.max(axis=0)]
+        self.g.accessors.append(acc)
+        return len(self.g.accessors) - 1
+
+    def data(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def _material(g: Any, name: str, rgba: tuple[float, float, float, float]) -> int:
+    g.materials.append(gl.Material(
+        name=name, alphaMode=gl.BLEND if rgba[3] < 1.0 else gl.OPAQUE, doubleSided=False,
+        pbrMetallicRoughness=gl.PbrMetallicRoughness(baseColorFactor=list(rgba),
+                                                     metallicFactor=0.0,
+                                                     roughnessFactor=0.8)))
+    return len(g.materials) - 1
+
+
+def _node(g: Any, **kw: Any) -> int:
+    g.nodes.append(gl.Node(**kw))
+    return len(g.nodes) - 1
+
+
+def _add_scene(g: Any, blob: _Blob, scene: Scene) -> int | None:
+    """A node holding one mesh node per object of ``scene`` (None: nothing to draw)."""
+    mats: dict[str, int | None] = {"obstacle": None, "terrain": None}
+    children = []
+    for obj in scene.objects:
+        mesh = object_mesh(obj)
+        if mesh is None:
+            continue
+        if mats[obj.kind] is None:
+            mats[obj.kind] = _material(g, f"scene {obj.kind}", TERRAIN_RGBA
+                                       if obj.kind == "terrain" else OBSTACLE_RGBA)
+        verts, faces = mesh
+        pos = blob.add(verts, gl.VEC3, ARRAY_BUFFER, bounds=True)
+        idx = blob.add(faces.reshape(-1), gl.SCALAR, ELEMENT_ARRAY_BUFFER)
+        g.meshes.append(gl.Mesh(name=obj.name, primitives=[gl.Primitive(
+            attributes=gl.Attributes(POSITION=pos), indices=idx, material=mats[obj.kind])]))
+        children.append(_node(g, name=obj.name, mesh=len(g.meshes) - 1,
+                              extras={"padlc": {"origin": obj.origin, "kind": obj.kind}}))
+    if not children:
+        return None
+    return _node(g, name="scene", children=children, extras={"padlc": {"scene": scene.name}})
+
+
+def _xyzw(q: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
+    """``(F, 4)`` (w, x, y, z) -> (x, y, z, w) float32, signs made continuous
+    (each key on the near side of the one before: LINEAR slerps the short way)."""
+    q = q.copy()
+    flip = np.sum(q[1:] * q[:-1], axis=1) < 0
+    sign = np.concatenate([[1.0], np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)])
+    q *= sign[:, None]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q[:, [1, 2, 3, 0]].astype(np.float32)
+
+
+def _add_joints(g: Any, blob: _Blob, name: str, motion: Motion) -> int:
+    """A node per joint (the BVH hierarchy in its rest pose) and the skin over
+    them; the index of the root joint's node (the others follow in BVH order)."""
+    skel = motion.skeleton
+    first = len(g.nodes)
+    kids: dict[int, list[int]] = {j: [] for j in range(skel.size)}
+    for j in range(1, skel.size):
+        kids[int(skel.parents[j])].append(first + j)
+    for j in range(skel.size):
+        _node(g, name=f"{name}:{skel.names[j]}",
+              translation=[float(x) for x in skel.offsets[j]], rotation=[0.0, 0.0, 0.0, 1.0],
+              children=kids[j] or None, extras={"bvh_joint": skel.names[j]})
+    ibm = np.tile(np.eye(4, dtype=np.float64), (skel.size, 1, 1))
+    ibm[:, :3, 3] = -rest_positions(skel)             # rest rotations are the identity
+    # glTF matrices are column-major: the transpose's rows are the columns
+    ibm_acc = blob.add(np.transpose(ibm, (0, 2, 1)).astype(np.float32).reshape(-1, 16),
+                       gl.MAT4)
+    g.skins.append(gl.Skin(name=f"{name}:skin", inverseBindMatrices=ibm_acc,
+                           joints=list(range(first, first + skel.size)), skeleton=first))
+    return first
+
+
+def _add_body(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
+              look: Display) -> int:
+    """The capsule body bound to the last skin, in the character's material; its node
+    (a root of the scene, as the spec advises for a skinned mesh: the joints alone
+    place it)."""
+    body = body_mesh(motion.skeleton, height)
+    attrs = gl.Attributes(POSITION=blob.add(body.vertices, gl.VEC3, ARRAY_BUFFER, bounds=True),
+                          JOINTS_0=blob.add(body.joints, gl.VEC4, ARRAY_BUFFER),
+                          WEIGHTS_0=blob.add(body.weights, gl.VEC4, ARRAY_BUFFER))
+    mat = _material(g, f"{name}:material", look.rgba)
+    g.meshes.append(gl.Mesh(name=f"{name}:body", primitives=[gl.Primitive(
+        attributes=attrs, indices=blob.add(body.faces.reshape(-1), gl.SCALAR,
+                                           ELEMENT_ARRAY_BUFFER), material=mat)]))
+    return _node(g, name=f"{name}:body", mesh=len(g.meshes) - 1, skin=len(g.skins) - 1)
+
+
+def _add_channels(blob: _Blob, motion: Motion, height: float, first: int, times: int,
+                  channels: list[Any], samplers: list[Any]) -> None:
+    """A rotation channel per joint and a translation channel for the root (and any
+    joint whose translation leaves its rest offset), keyed at ``times``."""
+    skel = motion.skeleton
+
+    def channel(values: npt.NDArray[np.float32], kind: str, node: int, path: str) -> None:
+        samplers.append(gl.AnimationSampler(input=times, output=blob.add(values, kind),
+                                            interpolation=gl.ANIM_LINEAR))
+        channels.append(gl.AnimationChannel(
+            sampler=len(samplers) - 1, target=gl.AnimationChannelTarget(node=node, path=path)))
+
+    # below float32's resolution at the figure's size, a translation is its rest offset
+    still = FLOAT32_EPS * max(height, float(np.abs(skel.offsets).max(initial=0.0)))
+    for j in range(skel.size):
+        if j == 0 or float(np.abs(motion.trans[:, j] - skel.offsets[j]).max()) > still:
+            channel(motion.trans[:, j].astype(np.float32), gl.VEC3, first + j, gl.TRANSLATION)
+        channel(_xyzw(motion.rot[:, j]), gl.VEC4, first + j, gl.ROTATION)
+
+
+def _add_character(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
+                   look: Display, extras: dict[str, Any], times: int | None,
+                   channels: list[Any], samplers: list[Any]) -> tuple[int, int]:
+    """The joints, body, skin and animation channels of one subject (``times``:
+    the keys' accessor, None for a motion without frames: the rest pose); its node
+    and its body's node."""
+    first = _add_joints(g, blob, name, motion)
+    body = _add_body(g, blob, name, motion, height, look)
+    if times is not None:
+        _add_channels(blob, motion, height, first, times, channels, samplers)
+    return _node(g, name=name, children=[first], extras={"padlc": extras}), body
+
+
+def build_gltf(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scene | None = None,
+               story: Story | None = None, source: str | None = None) -> tuple[Any, bytes]:
+    """The glTF document (a ``pygltflib.GLTF2``) and its binary buffer for ``motions``
+    (one per subject of ``doc``), with ``scene``'s meshes when given; ``story``
+    gives the statements' lines, ``source`` names the PCAL file in the provenance."""
+    g = gl.GLTF2(asset=gl.Asset(version="2.0", generator="padlc"))
+    blob = _Blob(g)
+    roots: list[int] = []
+    if scene is not None:
+        node = _add_scene(g, blob, scene)
+        if node is not None:
+            roots.append(node)
+    channels: list[Any] = []
+    samplers: list[Any] = []
+    inputs: dict[tuple[int, float], int] = {}
+    names = [s.name for s in doc.subjects]
+    for k, (name, motion) in enumerate(motions):
+        subj = doc.subject(name)
+        key = (motion.frames, float(motion.fps))
+        if key not in inputs and motion.frames > 0:
+            t = (np.arange(motion.frames, dtype=np.float64) / motion.fps).astype(np.float32)
+            inputs[key] = blob.add(t, gl.SCALAR, bounds=True)
+        paths = doc.paths_of(subj.id)
+        look = display_of(paths, subject_colour(names.index(name) if name in names else k))
+        joins = getattr(motion, "joins", None)
+        extras = {"subject": name, "id": subj.id, "fps": float(motion.fps),
+                  "frames": [0, motion.frames - 1], "pcal": source,
+                  "story": story.source.name if story is not None else None,
+                  "colour": look.colour, "scale": look.scale,
+                  "material": "the first colour and transparency of the subject's statements",
+                  "statements": statements(doc, subj.id, story),
+                  "joins": None if joins is None else [int(j) for j in joins]}
+        roots.extend(_add_character(g, blob, name, motion, subj.body.height, look, extras,
+                                    inputs.get(key), channels, samplers))
+    if channels:
+        g.animations.append(gl.Animation(name="shot", channels=channels, samplers=samplers))
+    g.scenes.append(gl.Scene(name="shot", nodes=roots))
+    g.scene = 0
+    data = blob.data()
+    g.buffers.append(gl.Buffer(byteLength=len(data)))
+    return g, data
+
+
+def gltf_bytes(g: Any, data: bytes, binary: bool) -> bytes:
+    """The file's bytes: GLB (``binary``), else glTF JSON with the buffer embedded
+    as a base64 data URI."""
+    if binary:
+        g.set_binary_blob(data)
+        return b"".join(g.save_to_bytes())
+    g.buffers[0].uri = "data:application/octet-stream;base64," + \
+        base64.b64encode(data).decode("ascii")
+    return str(g.gltf_to_json()).encode("utf-8") + b"\n"
+
+
+def write_gltf(path: str | Path, doc: Document, motions: Sequence[tuple[str, Motion]],
+               scene: Scene | None = None, story: Story | None = None,
+               source: str | None = None) -> int:
+    """Write the shot to ``path`` (``.glb``: binary; ``.gltf``: JSON with the buffer
+    embedded), atomically; returns the bytes written."""
+    g, data = build_gltf(doc, motions, scene, story, source)
+    binary = str(path).lower().endswith(".glb")
+    out = gltf_bytes(g, data, binary)
+    if binary:
+        write_bytes(path, out)
+    else:
+        write_text(path, out.decode("utf-8"))
+    return len(out)
