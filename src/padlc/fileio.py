@@ -10,7 +10,8 @@ Writes (:func:`write_bytes`, :func:`write_text`), the rules for every output:
 
 - A regular file (or a new one) is written to a temporary file in the target's
   own folder, ``.<name>.<random>.tmp``, and renamed over the target only when
-  complete (``os.replace`` is atomic on POSIX and Windows): an interrupted or
+  complete (``os.replace`` is atomic on POSIX; the rename happens while the
+  temporary file is still open and locked, which Windows refuses): an interrupted or
   failed run leaves the old file, or none.  Temporary files of that pattern
   left by a killed run (no live writer holds their lock) are removed the next
   time that output is written.
@@ -432,13 +433,27 @@ def cache_dir() -> Path | None:
 
 
 def store_cache(path: Path, data: bytes) -> None:
-    """Write a cache entry atomically; a cache that cannot be written is not an error
-    (a read-only home runs without it)."""
+    """Write a cache entry atomically (a temporary file renamed into place); a
+    cache that cannot be written is not an error (a read-only home runs without
+    it).  Not the output writer: no probe, no scan of the folder for stale
+    temporary files, no fsync -- a lost entry is rebuilt, and a cold load writes
+    one entry per clip into a folder of thousands."""
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes(path, data)
-    except (OSError, InputError):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+        tmp = None
+    except OSError:
         pass
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def make_folder(path: str | Path, what: str = "make the folder") -> None:

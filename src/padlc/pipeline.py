@@ -306,6 +306,7 @@ def measure_rendering(rendering: Rendering, grid: Grid | None = None,
         subj = doc.subject(name)
         out.append(measure(_as_written(m), doc, name, grid,
                            sources=sources_of(db, doc.paths_of(subj.id)),
+                           source_height=db.height,
                            config=config.measure, source_cache=cache))
     return tuple(out)
 
@@ -326,7 +327,8 @@ def measure_motions(motions: Sequence[tuple[str, Motion]], doc: pcal.Document,
         subj = doc.subject(name)
         src = sources_of(database, doc.paths_of(subj.id)) if database is not None else None
         out.append(measure(m, doc, name, grid, reference=reference, sources=src,
-                           config=config.measure, source_cache=cache))
+                           config=config.measure, source_cache=cache,
+                           source_height=database.height if database is not None else None))
     return tuple(out)
 
 

@@ -16,6 +16,8 @@ the channels are converted (the sRGB transfer function), and the alpha is
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +49,9 @@ def hex_rgb(colour: str) -> tuple[float, float, float]:
     return (int(h[0:2], 16) / 255, int(h[2:4], 16) / 255, int(h[4:6], 16) / 255)
 
 
+_HEX = re.compile(r"#[0-9a-fA-F]{6}")
+
+
 def _first(paths: tuple[Path, ...], key: str) -> Any:
     return next((p.param(key) for p in paths if p.param(key) is not None), None)
 
@@ -54,7 +59,8 @@ def _first(paths: tuple[Path, ...], key: str) -> Any:
 def display_of(paths: tuple[Path, ...], default_colour: str) -> Display:
     """The material of a subject whose PCAL paths are ``paths`` (time order)."""
     colour = _first(paths, "colour")
-    colour = colour if isinstance(colour, str) else default_colour
+    # a hand-written PCAL may carry any string: only #rrggbb is a colour here
+    colour = colour if isinstance(colour, str) and _HEX.fullmatch(colour) else default_colour
     transparency = _first(paths, "transparency")
     alpha = 1.0 - float(transparency) if isinstance(transparency, int | float) else 1.0
     scale = _first(paths, "scale")

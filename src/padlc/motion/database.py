@@ -76,22 +76,23 @@ class ClipInfo:
     scale: float                 # root translation scale of the retargeting (1: none)
     height: float                # standing height on the database's skeleton
     speed: float                 # mean horizontal root speed, units/s
+    retargeted: bool = False     # put on the reference's bone lengths
 
     def to_json(self) -> str:
         return json.dumps([self.up, self.up_forced, self.root, list(self.dropped),
                            [list(r) for r in self.roles], [list(h) for h in self.how],
                            self.source_height, self.units, self.scale, self.height,
-                           self.speed])
+                           self.speed, self.retargeted])
 
     @staticmethod
     def from_json(text: str) -> ClipInfo:
         v = json.loads(text)
-        if not (isinstance(v, list) and len(v) == 11):
+        if not (isinstance(v, list) and len(v) == 12):
             raise ValueError("bad clip info")
         return ClipInfo(str(v[0]), bool(v[1]), str(v[2]), tuple(str(d) for d in v[3]),
                         tuple((str(a), str(b)) for a, b in v[4]),
                         tuple((str(a), str(b)) for a, b in v[5]), float(v[6]), str(v[7]),
-                        float(v[8]), float(v[9]), float(v[10]))
+                        float(v[8]), float(v[9]), float(v[10]), bool(v[11]))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -304,9 +305,7 @@ def _read_cache(path: Path) -> _Loaded | None:
                               else (float(e[0]), float(e[1]), float(e[2]))
                               for e in z["ends"]))
         info = ClipInfo.from_json(str(z["info"]))
-        trans = np.broadcast_to(skel.offsets, z["rot"].shape[:2] + (3,)).copy()
-        trans[:, 0] = z["root"]
-        return _Loaded(Motion(skel, float(z["fps"]), trans, z["rot"]), z["pos"], info)
+        return _Loaded(Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"], info)
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile):
         return None                      # a damaged cache entry: rebuild it
 
@@ -320,7 +319,7 @@ def _store(path: Path, got: _Loaded) -> None:
     buf = io.BytesIO()
     np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
              channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
-             fps=np.float64(m.fps), root=m.trans[:, 0], rot=m.rot, pos=got.pos,
+             fps=np.float64(m.fps), trans=m.trans, rot=m.rot, pos=got.pos,
              info=np.array(got.info.to_json()))
     store_cache(path, buf.getvalue())
 
@@ -355,7 +354,7 @@ def _canonical(data: bytes, entry: Entry, up: str | None,
 def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Loaded:
     """Retarget a canonical clip onto ``ref`` (None: it is the reference),
     measure its floor and height, and normalise it."""
-    m, roles, scale = c.motion, c.roles, 1.0
+    m, roles, scale, retargeted = c.motion, c.roles, 1.0, False
     src_floor, src_height = floor_and_height(m, roles)
     if ref is not None:
         if topology_key(m.skeleton) != topology_key(ref.motion.skeleton):
@@ -366,15 +365,15 @@ def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Load
                 "differ: clips of other performers are retargeted)")
         if not same_bones(ref.motion.skeleton, m.skeleton):
             m, scale = retarget(m, roles, ref.motion.skeleton, ref.roles)
-            roles = ref.roles
+            roles, retargeted = ref.roles, True
         else:
             m = Motion(ref.motion.skeleton, m.fps, m.trans, m.rot)
-    floor, height = floor_and_height(m, roles) if scale != 1.0 else (src_floor, src_height)
+    floor, height = floor_and_height(m, roles) if retargeted else (src_floor, src_height)
     out, pos = normalise(m, floor)
     info = ClipInfo(c.up, c.up_forced, c.motion.skeleton.names[0], c.dropped,
                     tuple(sorted(roles.as_names(out.skeleton).items())), roles.how,
                     src_height, units_guess(src_height), scale, height,
-                    _speed(out))
+                    _speed(out), retargeted)
     return _Loaded(out, pos, info)
 
 
@@ -526,7 +525,7 @@ def _load_notes(clips: tuple[Clip, ...]) -> list[Diagnostic]:
         out.append(warning(f"{len(rerooted)} clips move '{rerooted[0].root}', not their root "
                            f"joint: re-rooted there; joints dropped from the output: "
                            f"{', '.join(rerooted[0].dropped)}"))
-    scaled = [i for _, i in infos if i.scale != 1.0]
+    scaled = [i for _, i in infos if i.retargeted]
     if scaled:
         factors = sorted({round(i.scale, 3) for i in scaled})
         out.append(warning(f"{len(scaled)} of {len(clips)} clips are of other performers: "

@@ -7,7 +7,9 @@ head, shoulders, arms, forearms, hands, thighs, shins, feet, toes; Y up, facing
 turning in place.  ``padlc clips synth OUT_DIR`` writes the same library as BVH
 files laid out as a database (``walk/walk.bvh``, ...), with a ``clips.toml``
 index that lists them and carries the library's aliases (``stroll`` plays
-``walk``), so that the written folder renders as the built-in library does.
+``walk``), so that the written folder renders with the same clips (a database
+read from files measures its standing height from the idle clip, 0.5% under the
+built-in library's rest-pose height, so the figures differ by that much).
 
 Gaits are built foot-first (:class:`Gait`): each foot strikes with its heel,
 rolls onto the sole and over the toe joint, each turn about a point that stays

@@ -396,15 +396,16 @@ def clip_speed(root: Positions, fps: float, window: float = 1.0) -> float:
 
 #: Source clip measures already taken: ``(id(clip), body) -> (track, speed)``; the
 #: caller keeps the clips alive while it keeps the cache.
-SourceCache = dict[tuple[int, float], tuple[Track, float]]
+SourceCache = dict[tuple[int, float, float | None], tuple[Track, float]]
 
 
-def _source_track(clip: Motion, feet: Sequence[int], body: float, config: MeasureConfig
-                  ) -> tuple[Track, float]:
-    """The :class:`Track` of a source clip scaled to ``body`` (its standing
-    height, End Sites included, as the renderer scales), standing on its own
-    lowest foot point, and its travel speed (units/s)."""
-    h = standing_height(clip.skeleton)
+def _source_track(clip: Motion, feet: Sequence[int], body: float, config: MeasureConfig,
+                  clip_height: float | None = None) -> tuple[Track, float]:
+    """The :class:`Track` of a source clip scaled to ``body`` (from ``clip_height``,
+    the database's measured standing height, as the renderer scales; without it the
+    rest pose's), standing on its own lowest foot point, and its travel speed
+    (units/s)."""
+    h = clip_height if clip_height else standing_height(clip.skeleton)
     scale = body / h if h > 0 else 1.0
     m = Motion(clip.skeleton.scaled(scale), clip.fps, clip.trans * scale, clip.rot)
     pos = m.positions()
@@ -414,8 +415,8 @@ def _source_track(clip: Motion, feet: Sequence[int], body: float, config: Measur
 
 
 def source_figures(clips: Sequence[tuple[str, Motion]], feet: Sequence[int], body: float,
-                   config: MeasureConfig = DEFAULT.measure, cache: SourceCache | None = None
-                   ) -> SourceFigures:
+                   config: MeasureConfig = DEFAULT.measure, cache: SourceCache | None = None,
+                   clip_height: float | None = None) -> SourceFigures:
     """:class:`SourceFigures` of ``clips`` (``(action, motion)`` pairs; ``feet``
     the foot joints of their skeleton, ``body`` the character's height);
     ``cache`` keeps each clip's measures for the next call."""
@@ -425,10 +426,10 @@ def source_figures(clips: Sequence[tuple[str, Motion]], feet: Sequence[int], bod
     accel: list[Floats] = [np.zeros(0)]
     cadence: list[tuple[str, float, float]] = []
     for action, clip in clips:
-        key = (id(clip), float(body))
+        key = (id(clip), float(body), clip_height)
         got = cache.get(key) if cache is not None else None
         if got is None:
-            got = _source_track(clip, feet, body, config)
+            got = _source_track(clip, feet, body, config, clip_height)
             if cache is not None:
                 cache[key] = got
         t, speed = got

@@ -320,8 +320,8 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
             arrive_tol: float | None = None, joins: Sequence[int] | None = None,
             config: MeasureConfig = DEFAULT.measure,
             sources: Mapping[str, Sequence[Motion]] | None = None,
-            rates: Floats | None = None, source_cache: SourceCache | None = None
-            ) -> QualityReport:
+            rates: Floats | None = None, source_cache: SourceCache | None = None,
+            source_height: float | None = None) -> QualityReport:
     """Compare ``motion`` (one subject's rendered animation, in scene units, frame
     ``f`` of the BVH = frame ``f`` of ``doc``) with the subject's PCAL paths.
 
@@ -430,7 +430,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     if reference is None and sources:
         reference = _union(sources.values())
     if reference:
-        ref_steps, ref_jumps = clip_measures(reference, height, fps)
+        ref_steps, ref_jumps = clip_measures(reference, height, fps, source_height)
         if ref_steps.size:
             p99 = float(np.percentile(ref_steps, config.clip_step_percentile))
         if ref_jumps.size:
@@ -438,7 +438,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     top = int(np.argmax(jumps)) if jumps.size else -1
     honest = _Honest(motion, subj, segs, story_cuts(segs), feet, pos, root, config,
                      _sources(sources, reference, segs), rates,
-                     {} if source_cache is None else source_cache)
+                     {} if source_cache is None else source_cache, source_height)
     segments = [replace(st, **honest.segment(seg)) for st, seg in zip(segments, segs,
                                                                        strict=True)]
     return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
@@ -484,7 +484,8 @@ class _Honest:
     def __init__(self, motion: Motion, subj: Subject, segs: Sequence[Segment],
                  cut_frames: Sequence[int], feet: Sequence[int], pos: Floats, root: Floats,
                  config: MeasureConfig, sources: Mapping[str, Sequence[Motion]] | None,
-                 rates: Floats | None, cache: SourceCache) -> None:
+                 rates: Floats | None, cache: SourceCache,
+                 source_height: float | None = None) -> None:
         n = motion.frames
         self.n, self.fps, self.h, self.cfg = n, motion.fps, float(subj.body.height), config
         plan, self.covered = plan_track((p for s in segs for p in s.paths), n)
@@ -512,13 +513,13 @@ class _Honest:
                     labelled.setdefault(id(m), (action, m))
             if labelled:
                 self.overall_sources = source_figures(list(labelled.values()), feet, self.h,
-                                                      config, cache)
+                                                      config, cache, source_height)
             done: dict[tuple[int, ...], SourceFigures] = {}
             for action, clips in sources.items():
                 key = tuple(id(m) for m in clips)
                 if clips and key not in done:
                     done[key] = source_figures([(action, m) for m in clips], feet, self.h,
-                                               config, cache)
+                                               config, cache, source_height)
                 if clips:
                     fig = done[key]
                     # the cadence table under this action's name (one set of clips may

@@ -81,12 +81,14 @@ def clip_jumps(reference: Sequence[Motion], height: float, fps: float) -> Floats
     return clip_measures(reference, height, fps)[1]
 
 
-def clip_measures(reference: Sequence[Motion], height: float, fps: float
-                   ) -> tuple[Floats, Floats]:
-    """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip)."""
+def clip_measures(reference: Sequence[Motion], height: float, fps: float,
+                  clip_height: float | None = None) -> tuple[Floats, Floats]:
+    """:func:`clip_steps` and :func:`clip_jumps` (one forward kinematics per clip);
+    ``clip_height``: the database's measured standing height, the renderer's
+    scaling reference (without it, the rest pose's)."""
     steps, jumps = [np.zeros(0)], [np.zeros(0)]
     for clip in reference:
-        h = standing_height(clip.skeleton)   # the renderer's scaling reference
+        h = clip_height if clip_height else standing_height(clip.skeleton)
         scale = height / h if h > 0 else 1.0
         pos = resample(clip.positions() * scale, clip.fps, fps)
         steps.append(frame_steps(pos))

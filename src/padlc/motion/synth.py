@@ -102,11 +102,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     if not segs and total:
         # a subject with no paths at all: it stands at the origin the whole time
         synth.warnings.append(warning(f"'{subj.name}' has no paths; it stands at the origin"))
-        st, sr = synth.stand
-        trans[:] = st[None]
-        trans[:, 0, 0] = 0.0
-        trans[:, 0, 2] = 0.0
-        rot[:] = sr[None]
+        t, r, _ = synth.idle_frames(total, np.zeros(3), synth.stand_heading())
+        trans[:], rot[:] = t, r
         filled[:] = True
     # frames without a statement: stand where the subject is
     gaps = _gap_starts(filled)

@@ -499,7 +499,7 @@ class _Planner:
 
     def _nominal_speed(self, a: Action, body: Body) -> float:
         pc = self.config.plan
-        return (pc.run_speed if a.action == "run" else pc.walk_speed) * body.height
+        return (pc.run_speed if a.action in RUNS else pc.walk_speed) * body.height
 
     def _natural_end(self, a: Action, body: Body, chosen: Candidate | None) -> int:
         length = chosen.length if chosen else 0.0

@@ -7,9 +7,10 @@ point at the run's end frame; consecutive runs take consecutive frames.
 runs' lengths (largest remainder, at least one frame each), so the speed is
 even along the whole statement, whatever it is.
 
-:func:`natural_timing` is padlc's default for walks and runs: people start
-and stop with a bounded acceleration and walk within a natural range of
-speeds.  A statement that starts from rest ramps up, one that stops ramps down
+:func:`natural_timing` is padlc's default for every moving statement (runs and
+jogs with the run's speeds and accelerations, every other action with the
+walk's): people start and stop with a bounded acceleration and walk within a
+natural range of speeds.  A statement that starts from rest ramps up, one that stops ramps down
 (each ramp written as a few runs of rising or falling speed), the cruise speed
 is what the window needs, but never below the slowest natural pace: a window
 longer than the path needs at that pace arrives early and waits, as an
