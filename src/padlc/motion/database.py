@@ -55,7 +55,7 @@ from .retarget import (
     units_guess,
 )
 from .roles import Roles
-from .skeleton import Motion, Skeleton, qmul, qrot, qyaw
+from .skeleton import Motion, Skeleton, forward_kinematics, qmul, qrot, qyaw
 
 CACHE_VERSION = 2        # 2: clips canonical (+Y up, re-rooted), retargeted, floor from contacts
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
@@ -240,8 +240,8 @@ def _blend_in_frames(pos: Positions) -> int:
 def normalise(m: Motion, floor: float | None = None) -> tuple[Motion, Positions]:
     """Root to the origin facing +Z at frame 0, ``floor`` (default: the clip's
     lowest point) at height 0."""
-    pos = m.positions()
-    head = facing(m.skeleton, pos[:1], m.rot[:1])[0]
+    pos = forward_kinematics(m.skeleton, m.trans[:1], m.rot[:1])    # frame 0's facing
+    head = facing(m.skeleton, pos, m.rot[:1])[0]
     turn = qyaw(-head)
     trans = m.trans.copy()
     rot = m.rot.copy()

@@ -38,7 +38,15 @@ import numpy as np
 
 from ..arrays import Floats, Positions, Quats
 from .roles import Roles, find_roles, leg_length, side_of
-from .skeleton import POS_CHANNELS, Motion, Skeleton, qmul, qrot, world_transforms
+from .skeleton import (
+    POS_CHANNELS,
+    Motion,
+    Skeleton,
+    forward_kinematics,
+    qmul,
+    qrot,
+    world_transforms,
+)
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
         "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
@@ -108,10 +116,11 @@ def canonical(m: Motion, up: str | None = None,
               overrides: Mapping[str, str] | None = None) -> Canonical:
     """The clip +Y up, re-rooted at its root of motion, with its roles found."""
     skel = m.skeleton
-    pos = m.positions()
-    mid = pos[len(pos) // 2]
+    half = m.frames // 2
+    mid = forward_kinematics(skel, m.trans[half:half + 1], m.rot[half:half + 1])[0]
     roles = find_roles(skel, mid, overrides)
-    found = detect_up(skel, pos, roles)
+    step = max(m.frames // 64, 1)               # the up axis: a median over 64 frames
+    found = detect_up(skel, forward_kinematics(skel, m.trans[::step], m.rot[::step]), roles)
     axis = up if up is not None else found
     trans, rot = m.trans.copy(), m.rot.copy()
     if axis != "y":
@@ -137,7 +146,7 @@ def canonical(m: Motion, up: str | None = None,
     if root != 0:
         m, dropped = _reroot(m, root, wq, wp)
         skel = m.skeleton
-    pose = m.positions()[len(m.rot) // 2]
+    pose = forward_kinematics(skel, m.trans[half:half + 1], m.rot[half:half + 1])[0]
     roles = find_roles(skel, pose, {k: v for k, v in (overrides or {}).items()
                                     if k != "root" and v in skel.names})
     roles = Roles(0, roles.hips, roles.head, roles.left, roles.right, roles.how)
