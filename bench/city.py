@@ -24,8 +24,8 @@ Per city, two whole processes are timed from outside, in turn, for
 * ``padlc``: ``padlc city.padl -o out.pcal``, the console script of this
   virtualenv, *cold* (``PADLC_CACHE`` a new empty folder for every run, so
   the scene is read with trimesh) and *warm* (``PADLC_CACHE`` a folder a
-  first run has filled: the scene comes from padlc's scene cache); numba's
-  compiled search is on disk in both (it is compiled once per installation);
+  first run has filled: the scene and the grid come from padlc's caches);
+  numba's compiled kernels are on disk in both (compiled once per installation);
 * ``peer``: ``python bench/city_peer.py city.glb X0 Z0 X1 Z1 out.txt``, about
   30 lines of trimesh + shapely + scipy + pyastar2d: footprints as convex
   hulls rasterised with ``shapely.contains_xy``, dilated by the MIN pose

@@ -512,3 +512,46 @@ def test_off_terrain_is_an_error() -> None:
     assert "off the scene's ground" in d.message
     assert d.hint is not None
     assert "nearest place" in d.hint
+
+
+# the compiled distance transform and the grid cache ---------------------------------------
+
+def test_distance_transform_equals_scipys_bit_for_bit() -> None:
+    from scipy.ndimage import distance_transform_edt
+
+    from padlc.scene.distance import distance_to_blocked
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        h, w = int(rng.integers(3, 60)), int(rng.integers(3, 60))
+        free = rng.random((h, w)) > rng.uniform(0.02, 0.6)
+        free[0, :] = free[-1, :] = False            # padlc pads with a blocked border
+        got = distance_to_blocked(free)
+        np.testing.assert_array_equal(got, distance_transform_edt(free))
+
+
+def test_a_large_grid_is_cached_and_read_back_equal(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Grids of 256x256 cells or more are kept in the cache; a second build reads the
+    entry and gives equal arrays; a damaged entry is rebuilt."""
+    from padlc.config import DEFAULT
+    from padlc.scene.grid import build_grid
+    from padlc.scene.model import Rect, Scene, SceneObject
+
+    monkeypatch.setenv("PADLC_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("PADLC_NO_CACHE", raising=False)
+    objects = [SceneObject(f"b{i}", "obstacle", Rect((40.0 * i, 30.0), (5.0, 5.0), 0.0), 0.0,
+                           10.0, (0.0, 1.0), (1.0, 0.0), "toml") for i in range(8)]
+    objects.append(SceneObject("ground", "terrain", Rect((150.0, 150.0), (160.0, 160.0), 0.0),
+                               0.0, 0.0, (0.0, 1.0), (1.0, 0.0), "toml"))
+    scene = Scene("s.toml", tuple(objects))
+    first = build_grid(scene, DEFAULT)
+    entries = list((tmp_path / "cache").rglob("*"))
+    again = build_grid(scene, DEFAULT)
+    for name in ("blocked", "owner", "ground", "clearance"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
+    files = [p for p in entries if p.is_file()]
+    assert first.shape[0] >= 256 and first.shape[1] >= 256     # large enough to be kept
+    assert files, "a large grid is cached"
+    files[0].write_bytes(files[0].read_bytes()[:100])           # damaged: rebuilt
+    third = build_grid(scene, DEFAULT)
+    np.testing.assert_array_equal(first.clearance, third.clearance)

@@ -435,15 +435,17 @@ def cache_dir() -> Path | None:
 def store_cache(path: Path, data: bytes) -> None:
     """Write a cache entry atomically (a temporary file renamed into place); a
     cache that cannot be written is not an error (a read-only home runs without
-    it).  Not the output writer: no probe, no scan of the folder for stale
-    temporary files, no fsync -- a lost entry is rebuilt, and a cold load writes
-    one entry per clip into a folder of thousands."""
+    it).  Not the output writer: no probe and no scan of the folder for stale
+    temporary files -- a cold load writes one entry per clip into a folder of
+    thousands."""
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+            f.flush()
+            os.fsync(f.fileno())        # a crash leaves no entry with a zeroed body
         os.replace(tmp, path)
         tmp = None
     except OSError:

@@ -215,9 +215,28 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
     ``focus`` (x_min, z_min, x_max, z_max): the part of the scene the story uses.
     A scene more than ``config.plan.focus_ratio`` times that region's area (a 2 km
     ground plane under a small town) gets a grid over the region only, padded by
-    ``focus_pad`` times its larger side (and the ``margin``)."""
-    from scipy import ndimage
+    ``focus_pad`` times its larger side (and the ``margin``).
 
+    A large grid is kept in padlc's cache (:mod:`padlc.scene.gridcache`), keyed by
+    all of the above: the same story on the same scene builds it once."""
+    from . import gridcache
+
+    entry = gridcache.entry_path(scene, config, extra_points, margin, seeds, headroom, focus)
+    hit = gridcache.load(entry) if entry is not None and entry.is_file() else None
+    if hit is not None:
+        x0, z0, cell, (blocked, owner, ground, clearance) = hit
+        return Grid(x0, z0, cell, blocked, owner, ground, clearance)
+    grid = _build_grid(scene, config, extra_points, margin, seeds, headroom, focus)
+    if entry is not None:
+        gridcache.store(entry, (grid.x0, grid.z0, grid.cell,
+                                (grid.blocked, grid.owner, grid.ground, grid.clearance)))
+    return grid
+
+
+def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
+                margin: float | None, seeds: Sequence[tuple[float, float, float]],
+                headroom: float | None, focus: tuple[float, float, float, float] | None
+                ) -> Grid:
     pc = config.plan
     cell = pc.cell
     terrain = [o for o in scene.objects if o.kind == "terrain"]
@@ -294,7 +313,9 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
             blocked[r0:r1, c0:c1] |= mask
             owner[r0:r1, c0:c1][mask] = i
     # Distances to the nearest blocked cell; the outside of the grid is blocked.
+    from .distance import distance_to_blocked
+
     padded = np.pad(~blocked, 1, constant_values=False)
-    dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+    dist = distance_to_blocked(padded)[1:-1, 1:-1]
     clearance = (dist * cell).astype(np.float32)
     return Grid(x0, z0, cell, blocked, owner, ground, clearance)
