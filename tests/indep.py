@@ -398,7 +398,8 @@ def plan_positions(doc: object, subject: int | str, frames: np.ndarray) -> np.nd
     """(N, 3) PCAL position of ``subject`` at (fractional) PCAL ``frames`` (N,).
 
     PCAL: at a path's start frame the subject is at its start, at its end frame at its end,
-    at constant speed in between (a one-frame path: at its end).  Before the first path it is
+    at constant speed in between (a one-frame path: at its end); a run of one statement that
+    the next run continues on the next frame reaches its end as that run starts.  Before the first path it is
     at the first start, after a path (until the next starts) at that path's end."""
     sid = doc.subject(subject).id
     paths = sorted((p for p in doc.paths if p.subject == sid), key=lambda p: p.start_frame)
@@ -406,10 +407,17 @@ def plan_positions(doc: object, subject: int | str, frames: np.ndarray) -> np.nd
         raise ValueError(f"subject {subject} has no paths")
     f = np.asarray(frames, dtype=float)[:, None]
     out = np.tile(np.array(paths[0].start, dtype=float), (len(f), 1))
-    for p in paths:
+    for k, p in enumerate(paths):
         a, b = np.array(p.start, dtype=float), np.array(p.end, dtype=float)
-        w = np.clip((f - p.start_frame) / max(p.end_frame - p.start_frame, 1), 0.0, 1.0)
-        w = np.where(f >= p.end_frame, 1.0, w)
+        nxt = paths[k + 1] if k + 1 < len(paths) else None
+        # a run of one statement that the next run continues on the next frame is
+        # walked through: its end is reached as the next one starts
+        through = (nxt is not None and nxt.start_frame == p.end_frame + 1
+                   and tuple(nxt.start) == tuple(p.end) and nxt.action == p.action
+                   and dict(nxt.params).get("statement") == dict(p.params).get("statement"))
+        end = p.end_frame + 1 if through else p.end_frame
+        w = np.clip((f - p.start_frame) / max(end - p.start_frame, 1), 0.0, 1.0)
+        w = np.where(f >= end, 1.0, w)
         out = np.where(f >= p.start_frame, a + (b - a) * w, out)
     return out
 

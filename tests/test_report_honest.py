@@ -66,14 +66,25 @@ def test_plan_track_is_the_pcal_timing() -> None:
     d = _doc(((0, 0), (10, 0), 0, 10, "walk", 1), ((10, 0), (10, 10), 11, 20, "walk", 1),
              ((20, 20), (20, 20), 30, 39, "wave", 2))
     pos, covered = measures.plan_track(d.paths, 45)
-    assert pos[5].tolist() == [5.0, 0.0, 0.0]
-    assert pos[10].tolist() == [10.0, 0.0, 0.0]          # at its end at its end frame
+    # the first run is walked through: the second (same statement, next frame, from
+    # its end) continues it, so its end is reached at frame 11, where that one starts
+    assert pos[5].tolist() == pytest.approx([50 / 11, 0.0, 0.0])
+    assert pos[10].tolist() == pytest.approx([100 / 11, 0.0, 0.0])
     assert pos[11].tolist() == [10.0, 0.0, 0.0]          # the next at its start
     assert pos[15].tolist() == pytest.approx([10.0, 0.0, 40 / 9])
     assert pos[20].tolist() == [10.0, 0.0, 10.0]
     assert pos[25].tolist() == [10.0, 0.0, 10.0]         # a gap holds the last position
     assert pos[42].tolist() == [20.0, 0.0, 20.0]
     assert covered.tolist() == [True] * 21 + [False] * 9 + [True] * 10 + [False] * 5
+
+
+def test_plan_track_stops_at_the_end_of_a_statement() -> None:
+    """Another statement (or action) next is not walked through: the end is reached
+    at the end frame, as the renderer's segments reach it."""
+    d = _doc(((0, 0), (10, 0), 0, 10, "walk", 1), ((10, 0), (10, 10), 11, 20, "walk", 2))
+    pos, _ = measures.plan_track(d.paths, 21)
+    assert pos[10].tolist() == [10.0, 0.0, 0.0]
+    assert pos[5].tolist() == [5.0, 0.0, 0.0]
 
 
 def test_position_error_counts_timing_not_only_the_line() -> None:
