@@ -385,3 +385,24 @@ def test_scene_of_a_missing_file_is_an_error(tmp_path: Path) -> None:
     assert code == 1
     assert "none.glb" in out
     assert "Traceback" not in out
+
+
+def test_timing_option_is_recorded_and_chooses_the_timing(tmp_path: Path) -> None:
+    """--timing even is the paper's constant speed (no ramps, no wait), recorded in
+    the PCAL's options; the default, natural, waits standing after an early arrival."""
+    story = tmp_path / "s.padl"
+    story.write_text(f'scene "{ROOT / "examples" / "square.toml"}".\nfps 30.\n'
+                     "character alice: human, height 30, width 4, arm 10.\n"
+                     "walk, alice, 0-299, (60, 0, 32), target: (90, 0, 40).\n", encoding="utf-8")
+    runner = CliRunner()
+    for timing, out in (("even", tmp_path / "even.pcal"), (None, tmp_path / "natural.pcal")):
+        args = [str(story), "-o", str(out), "-q"] + (["--timing", timing] if timing else [])
+        r = runner.invoke(cli, args, catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+    even, natural = pcal.read(str(tmp_path / "even.pcal")), pcal.read(str(tmp_path / "natural.pcal"))
+    assert dict(even.options)["timing"] == "even"
+    assert "timing" not in dict(natural.options)          # the default is not written
+    assert {p.action for p in even.paths} == {"walk"}
+    assert natural.paths[-1].action == "stand" and natural.paths[-1].end_frame == 299
+    r = runner.invoke(cli, [str(story), "-o", str(tmp_path / "x.pcal"), "--timing", "slow"])
+    assert r.exit_code == 2

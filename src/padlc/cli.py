@@ -147,9 +147,11 @@ def scene_options(fn: F) -> F:
 def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
             candidates: int | None = None, octile: bool = False,
             max_detour: float | None = None, correction: str | None = None,
-            footprints: str | None = None) -> Config:
+            footprints: str | None = None, timing: str | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
+    if timing is not None:
+        plan = replace(plan, timing=timing)
     if cell is not None:
         plan = replace(plan, cell=cell)
     if candidates is not None:
@@ -189,6 +191,10 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
               help="Path correction: 'clearance' (default: a search that keeps its distance "
               "from walls, the rotation pose needed only where the path turns) or 'paper' "
               "(Algorithm 3 literally, over a shortest path).")
+@click.option("--timing", type=click.Choice(["natural", "even"]), default=None,
+              help="Timing along the paths: 'natural' (default: ramps from rest and to a "
+              "stop, natural speeds, rounded corners, an early arrival waits) or 'even' (the "
+              "paper's constant speed over the whole window).")
 @click.option("--explain", is_flag=True, help="Print the candidate table of each statement.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
               help="Draw the grid, candidates and chosen paths to MAP (.png or .svg).")
@@ -196,9 +202,10 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @quiet_opt
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
-                octile: bool, max_detour: float | None, correction: str | None, explain: bool,
-                plot: str | None, cell: float | None, up: str | None, footprints: str | None,
-                terrain: tuple[str, ...], quiet: bool) -> None:
+                octile: bool, max_detour: float | None, correction: str | None,
+                timing: str | None, explain: bool, plot: str | None, cell: float | None,
+                up: str | None, footprints: str | None, terrain: tuple[str, ...],
+                quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
     if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
         raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
@@ -210,7 +217,8 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     from . import pipeline
     from .batch.jobs import scene_inputs
 
-    config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints)
+    config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints,
+                     timing)
     checked = pipeline.read_story(story, config)
     scene_files = scene_inputs(checked.scene)                  # the scene and what it names
     check_distinct(outputs, [("story", story), *(("scene" if k == 0 else "scene's file", f)
