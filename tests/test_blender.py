@@ -10,13 +10,13 @@ of the checkout (the README's test command makes it), or the Python named by
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from blender_env import bpy_python
 from padlc.motion.bvh import dumps_bvh, parse_bvh
 from padlc.motion.graph import build_graph
 from padlc.motion.render import render
@@ -29,23 +29,11 @@ CMU = ROOT.parent / "shared" / "mocap" / "cmu"
 pytestmark = pytest.mark.slow               # each test starts Blender in a subprocess
 
 
-def _bpy_python() -> str:
-    env = os.environ.get("PADLC_BPY_PYTHON")
-    cands = [Path(env)] if env else [ROOT / ".venv-bpy" / "bin" / "python"]
-    for c in cands:
-        if c.is_file():
-            return str(c)
-    msg = ("Blender's bpy is not available: make .venv-bpy with "
-           "'python3 -m venv .venv-bpy && .venv-bpy/bin/pip install bpy==5.0.1 \"numpy<2\"' "
-           "or set PADLC_BPY_PYTHON")
-    if os.environ.get("PADLC_REQUIRE_BLENDER") == "1":
-        pytest.fail(msg)
-    pytest.skip(msg)
 
 
 def _blender_positions(bvh: Path, frames: list[int], tmp: Path) -> dict:
     out = tmp / "blender.json"
-    r = subprocess.run([_bpy_python(), str(SCRIPT), str(bvh), json.dumps(frames), str(out)],
+    r = subprocess.run([bpy_python(), str(SCRIPT), str(bvh), json.dumps(frames), str(out)],
                        capture_output=True, text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     return json.loads(out.read_text(encoding="utf-8"))

@@ -22,6 +22,7 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 
+from blender_env import bpy_python
 from padlc import pipeline
 from padlc.cli import cli
 from padlc.export import write_gltf
@@ -378,18 +379,6 @@ def test_khronos_validator_finds_no_errors_nor_warnings(shot: dict[str, Any],
 
 # Blender as the client (the rule of tests/test_blender.py) -----------------------------
 
-def _bpy_python() -> str:
-    env = os.environ.get("PADLC_BPY_PYTHON")
-    cands = [Path(env)] if env else [ROOT / ".venv-bpy" / "bin" / "python"]
-    for c in cands:
-        if c.is_file():
-            return str(c)
-    msg = ("Blender's bpy is not available: make .venv-bpy with "
-           "'python3 -m venv .venv-bpy && .venv-bpy/bin/pip install bpy==5.0.1 \"numpy<2\"' "
-           "or set PADLC_BPY_PYTHON")
-    if os.environ.get("PADLC_REQUIRE_BLENDER") == "1":
-        pytest.fail(msg)
-    pytest.skip(msg)
 
 
 @pytest.mark.slow
@@ -397,7 +386,7 @@ def test_blender_imports_the_glb(shot: dict[str, Any]) -> None:
     doc = shot["doc"]
     frames = sorted({0, 1, doc.frame_count // 3, doc.frame_count // 2, doc.frame_count - 1})
     out = shot["tmp"] / "blender.json"
-    r = subprocess.run([_bpy_python(), str(BLENDER_SCRIPT), str(shot["files"][".glb"]),
+    r = subprocess.run([bpy_python(), str(BLENDER_SCRIPT), str(shot["files"][".glb"]),
                         repr(doc.fps), json.dumps(frames), str(out)],
                        capture_output=True, text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
