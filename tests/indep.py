@@ -444,3 +444,21 @@ def root_deviation(take: Take, plan: object, subject: int | str) -> dict[str, ob
         raise ValueError(f"the BVH is {bvh_up} up, the PCAL {pcal_up} up")
     d = np.linalg.norm(horizontal(take, take.positions[:, root_joint(take)]) - ground, axis=1)
     return {"distances": d, "mean": float(d.mean()), "max": float(d.max())}
+
+
+def closest_approach(doc: object, radius: dict[str, float]) -> dict[str, object]:
+    """Every frame of every pair of subjects of a PCAL document (:func:`plan_positions`):
+    the smallest ``distance - (r_a + r_b)`` in the ground plane (x, z), where and between
+    whom.  ``radius``: each subject's body radius by name.  ``gap`` < 0 is an overlap."""
+    frames = np.arange(doc.frame_count, dtype=float)
+    names = [s.name for s in doc.subjects if any(p.subject == s.id for p in doc.paths)]
+    pos = {n: plan_positions(doc, n, frames)[:, [0, 2]] for n in names}
+    best: dict[str, object] = {"gap": math.inf, "pair": None, "frame": None, "overlaps": 0}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            d = np.hypot(*(pos[a] - pos[b]).T) - radius[a] - radius[b]
+            k = int(np.argmin(d))
+            best["overlaps"] = int(best["overlaps"]) + int(np.sum(d < -1e-6))
+            if d[k] < best["gap"]:
+                best.update(gap=float(d[k]), pair=(a, b), frame=k)
+    return best

@@ -46,6 +46,10 @@ def _city(tmp: Path) -> list[str]:
     return ["--tiny"]
 
 
+def _export(tmp: Path) -> list[str]:
+    return ["--tiny"]
+
+
 def _fuzz(tmp: Path) -> list[str]:
     return ["--examples", "30", "--seconds", "0", "--minimise-calls", "0",
             "--atheris-seconds", "0", "--findings", str(tmp / "findings"),
@@ -60,6 +64,7 @@ SCRIPTS = {
     "batch.py": (_batch, r"^mode\s+seconds\s+stories/min"),
     "fuzz.py": (_fuzz, r"^reader\s+inputs\s+ok"),
     "city.py": (_city, r"^\s*size\s+objects\s+cover"),
+    "export.py": (_export, r"^format\s+median ms\s+min ms"),
 }
 
 

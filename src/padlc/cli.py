@@ -27,6 +27,7 @@ from .pcal import options as pcal_options
 from .version import padlc_version
 
 GLTF_SUFFIXES = (".glb", ".gltf")                  # padlc.export.GLTF_SUFFIXES
+USD_SUFFIXES = (".usda", ".usdc", ".usd")           # padlc.export.USD_SUFFIXES
 
 if TYPE_CHECKING:
     from .padl.story import Story
@@ -147,9 +148,12 @@ def scene_options(fn: F) -> F:
 def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
             candidates: int | None = None, octile: bool = False,
             max_detour: float | None = None, correction: str | None = None,
-            footprints: str | None = None, timing: str | None = None) -> Config:
+            footprints: str | None = None, timing: str | None = None,
+            crowd: str | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
+    if crowd is not None:
+        plan = replace(plan, crowd=crowd)
     if timing is not None:
         plan = replace(plan, timing=timing)
     if cell is not None:
@@ -195,20 +199,39 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
               help="Timing along the paths: 'natural' (default: ramps from rest and to a "
               "stop, natural speeds, rounded corners, an early arrival waits) or 'even' (the "
               "paper's constant speed over the whole window).")
-@click.option("--explain", is_flag=True, help="Print the candidate table of each statement.")
+@click.option("--crowd", type=click.Choice(["spacetime", "off"]), default=None,
+              help="Subjects and each other: 'spacetime' (default: every subject keeps clear "
+              "of every other at every frame, by waiting, changing speed or a detour inside "
+              "its statement's frames) or 'off' (each subject planned alone, as the paper).")
+@click.option("--explain", is_flag=True, help="Print the candidate table of each statement "
+              "and the conflicts between subjects and how each was resolved.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
-              help="Draw the grid, candidates and chosen paths to MAP (.png or .svg).")
+              help="Draw the plan to MAP (.png or .svg): see --plot-view.")
+@click.option("--plot-view", type=click.Choice(["map", "spacetime"]), default="map",
+              show_default=True,
+              help="What --plot draws: 'map' (the grid, candidates and chosen paths) or "
+              "'spacetime' (paths coloured by frame, waits, the closest approach, and distance "
+              "along each path against frame).")
+@click.option("--plot-subject", "plot_subjects", multiple=True, metavar="NAME",
+              help="With --plot-view spacetime: draw only this subject (repeat for more; "
+              "default: every subject).")
 @scene_options
 @quiet_opt
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
                 octile: bool, max_detour: float | None, correction: str | None,
-                timing: str | None, explain: bool, plot: str | None, cell: float | None,
+                timing: str | None, crowd: str | None, explain: bool, plot: str | None,
+                plot_view: str, plot_subjects: tuple[str, ...], cell: float | None,
                 up: str | None, footprints: str | None, terrain: tuple[str, ...],
                 quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
     if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
         raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
+    if plot is None and (plot_view != "map" or plot_subjects):
+        raise click.UsageError("--plot-view and --plot-subject need --plot FILE")
+    if plot_subjects and plot_view != "spacetime":
+        raise click.BadParameter("--plot-subject is for --plot-view spacetime",
+                                 param_hint="--plot-subject")
     check_writable(output)
     if plot is not None:
         check_writable(plot)
@@ -218,8 +241,9 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     from .batch.jobs import scene_inputs
 
     config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints,
-                     timing)
+                     timing, crowd)
     checked = pipeline.read_story(story, config)
+    _check_plot_subjects(plot_subjects, checked)
     scene_files = scene_inputs(checked.scene)                  # the scene and what it names
     check_distinct(outputs, [("story", story), *(("scene" if k == 0 else "scene's file", f)
                                                  for k, f in enumerate(scene_files))])
@@ -230,9 +254,26 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     if explain:
         from .plan.report import explain as explain_text
         click.echo(explain_text(plan), nl=False, err=output == "-")
-    if plot is not None:
+    if plot is not None and plot_view == "spacetime":
+        from .draw.spacetime import plot_spacetime
+        plot_spacetime(plan, plot, subjects=plot_subjects or None)
+    elif plot is not None:
         from .draw.map import plot_plan
         plot_plan(plan, plot)
+
+
+def _check_plot_subjects(names: Sequence[str], story: Story) -> None:
+    """Every --plot-subject is a character of the story (before any planning)."""
+    from .hints import did_you_mean
+
+    known = [c.name for c in story.characters]
+    for n in names:
+        if n not in known:
+            hint = did_you_mean(n, known)
+            raise click.BadParameter(f"the story has no character '{n}' (characters: "
+                                     f"{', '.join(known) or 'none'})"
+                                     + (f"; {hint}" if hint else ""),
+                                     param_hint="--plot-subject")
 
 
 @cli.command("check")
@@ -261,7 +302,9 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
               "clips.toml index.  Default: the built-in library.")
 @click.option("-o", "--output", metavar="OUT", default=None,
               help="OUT.bvh for one subject; several subjects get OUT_<subject>.bvh, or "
-              "<subject>.bvh inside OUT if it is a folder (or ends with '/').")
+              "<subject>.bvh inside OUT if it is a folder (or ends with '/').  OUT.glb or "
+              "OUT.gltf (glTF), OUT.usda, OUT.usdc or OUT.usd (USD): one file of the whole "
+              "shot, the scene and every subject.")
 @click.option("--report", metavar="REPORT.json", default=None,
               help="Also write the quality report of each subject as JSON.")
 @click.option("--cost", type=click.Choice(["paper", "kovar"]), default="paper",
@@ -286,14 +329,19 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     if output is not None and output.endswith(("/", os.sep)):
         make_folder(output)                                     # "-o renders/" makes it
     gltf = output is not None and output.lower().endswith(GLTF_SUFFIXES)   # one shot file
-    paths = {} if gltf else output_paths(doc, output, pcal_file)
-    outs: list[tuple[str, str | Path]] = [("glTF file", output)] if output and gltf else \
+    usd = output is not None and output.lower().endswith(USD_SUFFIXES)     # one shot file
+    paths = {} if gltf or usd else output_paths(doc, output, pcal_file)
+    outs: list[tuple[str, str | Path]] = \
+        [("glTF file" if gltf else "USD file", output)] if output and (gltf or usd) else \
         [(f"BVH of '{n}'", p) for n, p in paths.items()]
     for _, p in outs:
         check_writable(p)
     if report is not None:
         check_writable(report)
-    shot = _shot_scene(planned, quiet or report is not None) if gltf else (None, None)
+    if output is not None and usd:
+        from .export.usd import require_usd
+        require_usd(output)                         # usd-core installed, before any work
+    shot = _shot_scene(planned, quiet or report is not None) if gltf or usd else (None, None)
     check_distinct([*outs, ("report", report)],
                    [("PCAL file", pcal_file), ("story", planned.story_path),
                     ("scene", shot[0].scene if shot[0] is not None else None),
@@ -324,6 +372,10 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         from .export import write_gltf
         write_gltf(output, rendering.document, rendering.motions, shot[1], shot[0], pcal_file)
         written = [output]
+    elif output is not None and usd:
+        from .export import write_usd
+        write_usd(output, rendering.document, rendering.motions, shot[1], shot[0], pcal_file)
+        written = [output]
     else:
         written = pipeline.write_rendering(rendering, paths, config, db_folder)
     for p in written:
@@ -333,8 +385,10 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         from .motion.report_table import format_report
         _print_warnings(planned.warnings, quiet)
         reps = pipeline.measure_rendering(rendering, planned.grid(), config)
-        write_text(report, report_json(reps))
-        click.echo(format_report(reps), nl=False, err=True)
+        from .plan.proximity import approaches, format_approaches
+        near = approaches(planned.document, planned.config)
+        write_text(report, report_json(reps, near))
+        click.echo(format_report(reps) + format_approaches(near), nl=False, err=True)
 
 
 @cli.command("stats")
@@ -377,13 +431,17 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     reps, warns = pipeline.measure_files(files, planned, db_folder)     # reads the sidecars
     _print_warnings(warns, quiet)
     click.echo(format_report(reps), nl=False)
+    from .plan.proximity import approaches, format_approaches
+    near = approaches(doc, planned.config)
+    click.echo(format_approaches(near), nl=False)
     if json_out is not None:
-        write_text(json_out, report_json(reps))
+        write_text(json_out, report_json(reps, near))
 
 
 def _shot_scene(planned: Planned, quiet: bool) -> tuple[Story | None, Scene | None]:
-    """``render -o OUT.glb|.gltf``: the story and the scene that go into the file
-    (read before any work: the scene file is an input the output must not replace)."""
+    """``render -o OUT.glb|.gltf|.usda|.usdc|.usd``: the story and the scene that go into
+    the file (read before any work: the scene file is an input the output must not
+    replace)."""
     from .plan.planner import load_story_scene
 
     if planned.story_path is None:

@@ -123,6 +123,19 @@ class PlanConfig:
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)
     drape_tolerance: float = 0.02
+    # Space-time planning (plan/crowd.py): "spacetime" makes every subject keep clear
+    # of every other at every frame (bodies are discs of the MIN pose; a later
+    # statement re-times, waits, detours or swaps with an earlier one); "off" plans
+    # each subject alone, as the paper.  crowd_margin: heights of room added to the
+    # sum of the radii while planning.  The re-timing's costs: crowd_stop_cost per
+    # wait, crowd_slow_cost per tenth of a second below the slowest natural pace,
+    # crowd_delay_cost per height behind (or ahead of) the first timing per tenth
+    # of a second.
+    crowd: str = "spacetime"
+    crowd_margin: float = 0.0
+    crowd_stop_cost: float = 0.5
+    crowd_slow_cost: float = 0.05
+    crowd_delay_cost: float = 0.02
 
 
 @dataclass(frozen=True, slots=True)

@@ -46,6 +46,7 @@ from .style import (
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from ..plan.planner import Plan, StatementPlan
     from ..plan.select import Candidate
@@ -192,14 +193,29 @@ def _select(plan: Plan, statement: int | None) -> list[StatementPlan]:
     return shown
 
 
-def _format(path: str | Path) -> str:
+def _format(path: str | Path, what: str = "the map") -> str:
+    """The format of a picture file by its suffix (``FORMATS``), else ValueError."""
     suffix = Path(path).suffix.lower()
     fmt = FORMATS.get(suffix)
     if fmt is None:
         got = f"'{suffix}'" if suffix else "no suffix"
-        raise ValueError(f"cannot draw the map as '{path}' ({got}): the file name must end "
+        raise ValueError(f"cannot draw {what} as '{path}' ({got}): the file name must end "
                          "in .png or .svg")
     return fmt
+
+
+def figure_bytes(fig: Figure, fmt: str, style: Mapping[str, Any] = STYLE) -> bytes:
+    """``fig`` as PNG or SVG bytes, without a date or software stamp, cropped to its
+    drawing: the same figure gives the same bytes.  Call it inside
+    :func:`~padlc.draw.style.drawing` with ``svg.hashsalt`` set (:data:`HASHSALT`)."""
+    buf = io.BytesIO()
+    if fmt == "png":
+        fig.savefig(buf, format="png", dpi=style["dpi"], metadata={"Software": None},
+                    bbox_inches="tight", pad_inches=0.1)
+    else:
+        fig.savefig(buf, format="svg", metadata={"Date": None},
+                    bbox_inches="tight", pad_inches=0.1)
+    return buf.getvalue()
 
 
 def render_plan(plan: Plan, fmt: str, statement: int | None = None,
@@ -226,14 +242,7 @@ def render_plan(plan: Plan, fmt: str, statement: int | None = None,
             _tag_starts(ax, shown, plan.grid, colours, style)
         _legend(ax, plan, shown, colours, style)
         ax.set_title(title, fontsize=style["title_size"])
-        buf = io.BytesIO()
-        if fmt == "png":
-            fig.savefig(buf, format="png", dpi=style["dpi"], metadata={"Software": None},
-                        bbox_inches="tight", pad_inches=0.1)
-        else:
-            fig.savefig(buf, format="svg", metadata={"Date": None},
-                        bbox_inches="tight", pad_inches=0.1)
-    return buf.getvalue()
+        return figure_bytes(fig, fmt, style)
 
 
 def plot_plan(plan: Plan, path: str | Path, statement: int | None = None) -> None:

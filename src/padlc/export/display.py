@@ -17,7 +17,6 @@ the channels are converted (the sRGB transfer function), and the alpha is
 from __future__ import annotations
 
 import re
-
 from dataclasses import dataclass
 from typing import Any
 

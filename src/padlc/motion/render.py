@@ -18,6 +18,7 @@ from .skeleton import Motion
 from .synth import render_subject
 
 if TYPE_CHECKING:
+    from ..plan.proximity import Approach
     from .stats import QualityReport
 
 
@@ -93,6 +94,12 @@ def write_outputs(results: list[tuple[str, Motion]], paths: dict[str, Path]) -> 
     return written
 
 
-def report_json(reports: Sequence[QualityReport]) -> str:
-    return json.dumps({"subjects": [r.to_dict() for r in reports]},
-                      indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+def report_json(reports: Sequence[QualityReport], near: Sequence[Approach] = ()) -> str:
+    """The report as JSON; ``near``: the subjects' closest approaches (``padlc stats``)."""
+    data: dict[str, object] = {"subjects": [r.to_dict() for r in reports]}
+    if near:
+        data["closest"] = [{"subject": a.subject, "statement": a.statement,
+                            "frames": list(a.frames), "nearest": a.other, "frame": a.frame,
+                            "distance": round(a.distance, 6), "need": round(a.need, 6),
+                            "clear": a.clear} for a in near]
+    return json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n"

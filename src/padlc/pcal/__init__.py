@@ -55,9 +55,10 @@ from .model import (
 )
 from .options import apply_options, options_of
 from .text import dumps_text, loads_text
+from .track import positions as track_positions
 
 __all__ = ["MAX_COORD", "MAX_INT", "MAX_SIZE", "MIN_FPS", "MIN_SIZE", "VERSION", "Document", "Format", "ParamValue", "Path", "Subject",
-           "apply_options", "dumps", "fmt_number", "loads", "options_of", "read", "to_json",
+           "apply_options", "dumps", "track_positions", "fmt_number", "loads", "options_of", "read", "to_json",
            "validate"]
 
 

@@ -34,7 +34,8 @@ ALWAYS = ("cell", "up", "terrain", "footprints", "connectivity", "candidates", "
 _WORDS: dict[str, tuple[str, ...]] = {"up": ("y", "z"), "correction": ("clearance", "paper"),
                                       "footprints": ("surface", "hull"),
                                       "simplify": ("true", "false"),
-                                      "timing": ("natural", "even")}
+                                      "timing": ("natural", "even"),
+                                      "crowd": ("spacetime", "off")}
 KEYS: tuple[str, ...] = ALWAYS + tuple(k for k in _FIELDS if k not in ALWAYS)
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import pcal
-from ..arrays import Bools, CellCosts, Cells, Floats, Points2
+from ..arrays import Bools, CellCosts, Cells, Floats, Mask, Points2
 from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PlanError, error, warning
 from ..model import Body
@@ -29,6 +29,7 @@ from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
 from ..scene.grid import Grid, auto_margin, build_grid
 from ..scene.load import load_scene
 from ..scene.model import Scene
+from . import crowd
 from .corners import fillet
 from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells, straighten
 from .resolve import Resolver
@@ -70,6 +71,10 @@ class Plan:
     document: pcal.Document
     warnings: tuple[Diagnostic, ...] = field(default=())
     config: Config = DEFAULT
+    #: what the space-time stage did: each conflict between two subjects' first
+    #: plans and how it was resolved (or not), and each pair's closest approach
+    conflicts: tuple[crowd.Conflict, ...] = ()
+    closest: dict[tuple[str, str], float] = field(default_factory=dict)
 
 
 def load_story_scene(story: Story, config: Config) -> Scene:
@@ -153,6 +158,8 @@ class _Planner:
         self.exact: dict[tuple[int, int], tuple[float, float]] = {}
         self._costs: dict[Poses, CellCosts] = {}
         self.formations: dict[tuple[int, str], list[tuple[int, int]]] = {}
+        self.conflicts: tuple[crowd.Conflict, ...] = ()
+        self.closest: dict[tuple[str, str], float] = {}
 
     def cost(self, poses: Poses) -> CellCosts | None:
         """The clearance-aware search's cell costs for ``poses`` (None: the paper's
@@ -351,9 +358,13 @@ class _Planner:
         return poly
 
     def route(self, a: Action, name: str, start: tuple[int, int], goal: tuple[int, int],
-              poses: Poses) -> tuple[Candidate | None, list[Candidate]]:
+              poses: Poses, free: Mask | None = None
+              ) -> tuple[Candidate | None, list[Candidate]]:
+        """The chosen candidate and all of them, over the cells of ``free`` (default:
+        where the MIN pose fits)."""
         g = self.grid
-        free = self.resolver.fits(poses.min)
+        custom = free is not None
+        free = self.resolver.fits(poses.min) if free is None else free
         spread = int(round(self.config.plan.spread * poses.max / 2 / g.cell))
         cost = self.cost(poses)
         paths = multi_path(free, start, goal, self.n, self.config.plan.connectivity,
@@ -404,14 +415,17 @@ class _Planner:
         when every cheaper route had to turn where it could not: a path that can
         turn anywhere reaches the goal whenever the roomy cells connect."""
         g = self.grid
-        fit_rot = self.resolver.fits(poses.rot)
+        # (a detour plans on a grid of its own: its clearance counts other bodies)
+        fits = self.resolver.fits if self.grid is self.resolver.grid else self.grid.fits
+        fit_rot = fits(poses.rot)
         near = np.zeros(g.shape, bool)
         k = int(math.ceil(poses.rot / g.cell)) + 1
+        h, w = g.shape
         for r, c in (start, goal):
-            rr, cc = np.ogrid[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1]
-            near[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1] = \
-                (rr - r) ** 2 + (cc - c) ** 2 <= k * k
-        roomy = fit_rot | (near & self.resolver.fits(poses.min))
+            r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, h), max(c - k, 0), min(c + k + 1, w)
+            rr, cc = np.ogrid[r0:r1, c0:c1]
+            near[r0:r1, c0:c1] |= (rr - r) ** 2 + (cc - c) ** 2 <= k * k
+        roomy = fit_rot | (near & fits(poses.min))
         paths = multi_path(roomy, start, goal, self.n, self.config.plan.connectivity,
                            self.searcher, spread, self.cost(poses))
         return [self._candidate(after + i, p, goal, poses, True)
@@ -543,15 +557,16 @@ class _Planner:
             raise PlanError(sorted(self.diags, key=_pos))
         return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
                     tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)),
-                    self.config)
+                    self.config, self.conflicts, self.closest)
 
     def document(self) -> pcal.Document:
         names = [c.name for c in self.story.characters if self.story.timeline(c.name)]
         ids = {n: i for i, n in enumerate(names, 1)}
         subjects = tuple(pcal.Subject(ids[n], n, self.story.character(n).body) for n in names)
-        paths: list[pcal.Path] = []
         order = sorted(self.plans, key=lambda p: (ids[p.subject], p.start_frame))
         moving_in = False                   # the subject arrives at this plan still moving
+        got: list[tuple[pcal.Path, ...]] = []
+        flags: list[tuple[bool, bool]] = []
         for k, sp in enumerate(order):
             before = order[k - 1] if k else None
             after = order[k + 1] if k + 1 < len(order) else None
@@ -560,11 +575,110 @@ class _Planner:
                 moving_in = False
             goes_on = (after is not None and after.subject == sp.subject
                        and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1)
-            got, moving_in = self._paths(sp, ids[sp.subject], moving_in, goes_on)
-            paths.extend(got)
-        return pcal.Document(self.story.fps, subjects, tuple(paths),
+            flags.append((moving_in, goes_on))
+            paths, moving_in = self._paths(sp, ids[sp.subject], moving_in, goes_on)
+            got.append(tuple(paths))
+        if self.config.plan.crowd == "spacetime" and len(names) > 1:
+            got = self._crowd(order, got, flags, ids)
+        return pcal.Document(self.story.fps, subjects, tuple(p for ps in got for p in ps),
                              self.story.source.name, self.seed,
                              options=pcal.options_of(self.config))
+
+    # space-time -------------------------------------------------------------------
+    def _track(self, k: int, sp: StatementPlan, paths: tuple[pcal.Path, ...],
+               moving_in: bool) -> crowd.Track:
+        body = self.story.character(sp.subject).body
+        scale = sp.action.scale or 1.0
+        pc = self.config.plan
+        run = sp.action.action in RUNS
+        lo, hi = ((pc.run_speed_min, pc.run_speed_max) if run else
+                  (pc.walk_speed_min, pc.walk_speed_max))
+        frames = [f for p in paths for f in (p.start_frame, p.end_frame)] or [sp.start_frame]
+        return crowd.Track(k, sp.subject, sp.action.index,
+                           poses_of(body, self.config, scale).min / 2, body.height * scale,
+                           paths, min(frames), max(frames),
+                           (lo * body.height, hi * body.height),
+                           (pc.run_accel if run else pc.accel) * body.height, not moving_in)
+
+    def _crowd(self, order: list[StatementPlan], got: list[tuple[pcal.Path, ...]],
+               flags: list[tuple[bool, bool]], ids: dict[str, int]
+               ) -> list[tuple[pcal.Path, ...]]:
+        """Every subject keeps clear of every other (:mod:`padlc.plan.crowd`)."""
+        pc = self.config.plan
+        tracks = [self._track(k, sp, ps, flags[k][0])
+                  for k, (sp, ps) in enumerate(zip(order, got, strict=True)) if ps]
+        frames = max((t.end_frame for t in tracks), default=-1) + 1
+
+        def reroute(t: crowd.Track, discs: Floats
+                    ) -> tuple[Points2, tuple[pcal.Path, ...]] | None:
+            return self._reroute(order[t.key], ids[t.subject], flags[t.key], discs)
+
+        opts = crowd.Options(pc.crowd_margin, weights=crowd.Weights(
+            c_stop=pc.crowd_stop_cost, c_slow=pc.crowd_slow_cost, w_dev=pc.crowd_delay_cost))
+        res = crowd.solve(tracks, frames, self.story.fps, opts, reroute)
+        out = list(got)
+        for k, paths in res.paths.items():
+            out[k] = paths
+        for k, poly in res.routes.items():
+            old = order[k]
+            i = next(j for j, p in enumerate(self.plans) if p is old)
+            self.plans[i] = replace(old, polyline=poly)
+        self.conflicts = res.conflicts
+        self.closest = res.closest
+        for c in res.conflicts:
+            if c.how != "unsolved":
+                continue
+            sp = order[c.key] if c.key >= 0 else None
+            span = sp.action.span if sp is not None else None
+            self.diags.append(warning(
+                f"'{c.subject}' and '{c.other}' come within {c.closest:.1f} units of each "
+                f"other (their bodies need {c.need:.1f}) at frames {c.frames[0]}-{c.frames[1]} "
+                f"near ({c.place[0]:.1f}, {c.place[1]:.1f}): no wait, change of speed or "
+                "detour inside their frame windows keeps them apart", span,
+                "give one of them more frames, another route or another time"))
+        return out
+
+    def _reroute(self, sp: StatementPlan, sid: int, flags: tuple[bool, bool], discs: Floats
+                 ) -> tuple[Points2, tuple[pcal.Path, ...]] | None:
+        """``sp`` routed again with the discs ``(n, 3)`` (x, z, radius: the other
+        body's and this one's together) as obstacles: a detour around the bodies
+        in its way, corrected and timed as any route (on a grid whose clearance
+        counts the discs); None when no detour reaches the goal."""
+        if sp.goal is None or not len(discs):
+            return None
+        body = self.story.character(sp.subject).body
+        poses = poses_of(body, self.config, sp.action.scale or 1.0)
+        g = self.grid
+        clear = np.array(g.clearance, copy=True)
+        xs = g.x0 + (np.arange(g.shape[1]) + 0.5) * g.cell
+        zs = g.z0 + (np.arange(g.shape[0]) + 0.5) * g.cell
+        reach = poses.max + g.cell
+        for x, z, r in discs:
+            c0, c1 = np.searchsorted(xs, [x - r - reach, x + r + reach])
+            r0, r1 = np.searchsorted(zs, [z - r - reach, z + r + reach])
+            d = np.hypot(xs[None, c0:c1] - x, zs[r0:r1, None] - z)
+            # the disc as an obstacle of radius r - MIN/2, measured as cells are
+            np.minimum(clear[r0:r1, c0:c1], d - r + poses.min / 2 + g.cell / 2,
+                       out=clear[r0:r1, c0:c1])
+        for cell in (sp.start, sp.goal):        # never block where it starts and ends
+            clear[cell] = max(clear[cell], g.clearance[cell])
+        detour = replace(g, clearance=clear.astype(g.clearance.dtype))
+        saved = (self.grid, self._costs, len(self.diags))
+        self.grid, self._costs = detour, {}
+        try:
+            free = detour.fits(poses.min) & self.resolver.fits(poses.min)
+            free[sp.start] = free[sp.goal] = True
+            chosen, cands = self.route(sp.action, sp.subject, sp.start, sp.goal, poses, free)
+            if chosen is None or not chosen.reached:
+                return None
+            poly = self._ends(chosen.polyline, self.exact.get(sp.start),
+                              self.exact.get(sp.goal))
+            new = replace(sp, candidates=tuple(cands), chosen=chosen, polyline=poly)
+            paths, _ = self._paths(new, sid, *flags)
+        finally:
+            self.grid, self._costs = saved[0], saved[1]
+            del self.diags[saved[2]:]
+        return (poly, tuple(paths)) if paths else None
 
     def _paths(self, sp: StatementPlan, sid: int, moving_in: bool = False,
                goes_on: bool = False) -> tuple[list[pcal.Path], bool]:

@@ -106,6 +106,16 @@ def explain(plan: Plan) -> str:
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
         out += ["  " + "  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True)).rstrip()
                 for r in rows]
+    if plan.conflicts:
+        out.append("space-time: conflicts between the subjects' first plans, in priority order "
+                   "(story order, then subject name):")
+        out += [f"  {c.describe()}" for c in plan.conflicts]
+    elif len(plan.document.subjects) > 1 and plan.config.plan.crowd == "spacetime":
+        out.append("space-time: the subjects' first plans never come too close: nobody yields")
+    from .proximity import approaches, format_approaches
+    table = format_approaches(approaches(plan.document, plan.config))
+    if table:
+        out.append(table.rstrip("\n"))
     return "\n".join(out) + "\n"
 
 

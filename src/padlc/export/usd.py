@@ -1,0 +1,398 @@
+"""One USD stage of a rendered shot: the scene's meshes and every subject as a UsdSkel
+character (written with usd-core's ``pxr``).
+
+Glossary (the PCAL's units, +Y up -- the stage declares both, nothing is turned or
+scaled):
+
+- ``trans: (F, J, 3)``, ``rot: (F, J, 4)`` (w, x, y, z): a subject's motion
+  (:mod:`padlc.motion.skeleton`).  USD's ``quatf[]`` arrays are laid out
+  (x, y, z, w), as glTF's are, so the glTF writer's keys are reused.
+- time code k is frame k: ``timeCodesPerSecond = framesPerSecond = fps`` of the
+  PCAL, ``startTimeCode = 0``, ``endTimeCode = F - 1``.
+
+Layout of the stage::
+
+    /shot                                Xform, the default prim
+      scene/<object>                     a Mesh per object of the scene (customData padlc:
+                                         name, origin, kind)
+      materials/scene_obstacle|scene_terrain|<subject>_material
+                                         a Material with one UsdPreviewSurface each
+      characters/<subject>               SkelRoot (customData padlc: the statements, frames,
+                                         clip joins, display options)
+        <subject>_skeleton               Skeleton: joints = the BVH hierarchy as paths
+                                         ("Hips", "Hips/Spine", ...), jointNames = the BVH
+                                         names, rest and bind transforms
+        <subject>_animation              SkelAnimation: every joint's translation and rotation
+                                         at every frame, one constant scale
+        <subject>_body                   Mesh: the capsule body (:mod:`padlc.export.body`),
+                                         SkelBindingAPI with its joint indices and weights
+
+Prim names (and joint path elements) are the names made valid USD identifiers
+(ASCII: ``Tf.MakeValidIdentifier``, ``_`` before a leading digit, ``_2``, ``_3``...
+where two would collide); the
+names as written are kept in each prim's customData and in the skeleton's
+``jointNames``.  The subject's name leads its prims' names because importers name
+objects, armatures and materials after prims (Blender has one name space for them).
+
+Binding: ``bindTransforms`` are the joints' world matrices in the rest pose (rotation
+identity, translation :func:`padlc.export.body.rest_positions`), ``restTransforms``
+their local ones (the BVH offsets), ``geomBindTransform`` the identity: the body is
+bound in the rest pose, as in the glTF.  Between frames USD interpolates linearly
+(slerp for the rotations), so a joint's world position in UsdSkel is padlc's forward
+kinematics (:func:`padlc.motion.skeleton.world_transforms`) up to float32.
+
+Units: ``metersPerUnit = 1``: one scene unit is declared one metre, which is what the
+glTF export says of the same numbers (glTF's unit is the metre by specification,
+and :mod:`padlc.export.gltf` writes the scene's coordinates unchanged); a mesh scene
+read from glTF is in metres by the same rule.  padlc has no unit of its own (the
+paper's human is 30 units tall), so any other factor would be a guess; a pipeline
+that knows its scenes' unit sets the layer's ``metersPerUnit`` (or scales a reference
+to this layer) without touching a coordinate.
+
+Materials: a ``UsdPreviewSurface`` with ``diffuseColor`` linear (PADL's ``#rrggbb``
+is sRGB, converted as for glTF) and ``opacity = 1 - transparency``.  The default
+value is the glTF material's (each option's first value, :func:`display_of`).  Where
+a statement changes the colour or the transparency, both inputs are time-sampled: a
+statement without an option keeps the value before it, and each change is keyed at
+the last frame of the old value and the first frame of the new one, so every frame
+shows its statement's value (a viewer scrubbing between those two frames sees one
+frame's blend).
+
+Writing: the stage is built in memory; ``.usda`` is its text, ``.usdc`` and ``.usd``
+the binary crate format, which usd-core writes only into a file (a scratch file in a
+temporary folder, read back).  Either way the bytes go through
+:func:`padlc.fileio.write_bytes`: a temporary file beside the target renamed over
+it when complete, so a failed run leaves the old file, or none.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..draw.style import subject_colour
+from ..errors import InputError
+from ..fileio import write_bytes, write_text
+from ..motion.skeleton import Motion, Skeleton
+from ..padl.story import Story
+from ..pcal import Document
+from ..pcal import Path as PcalPath
+from ..scene.model import Scene
+from .body import body_mesh, rest_positions
+from .display import Display, display_of, statements
+from .gltf import OBSTACLE_RGBA, TERRAIN_RGBA, _xyzw
+from .shapes import object_mesh
+
+try:                                    # usd-core: only writing USD needs it
+    from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+except ImportError:                     # pragma: no cover - checked by require_usd()
+    Usd = None
+
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
+#: One scene unit is declared one metre (see the module docstring).
+METERS_PER_UNIT = 1.0
+#: The UsdPreviewSurface inputs that are not display options (as the glTF material's).
+ROUGHNESS, METALLIC = 0.8, 0.0
+ROOT = "/shot"
+
+RGBA = tuple[float, float, float, float]
+
+
+def require_usd(path: str | Path) -> None:
+    """Fail, as a user error naming ``path``, when usd-core is not installed."""
+    if Usd is None:
+        raise InputError.in_file(str(path), None, "writing USD needs the usd-core package, "
+                                 "which is not installed",
+                                 "pip install usd-core (or write .glb)")
+
+
+def _names(raw: Sequence[str]) -> list[str]:
+    """``raw`` as valid, distinct USD prim names, in order."""
+    out: list[str] = []
+    seen: set[str] = set()
+    for name in raw:
+        # ASCII identifiers (every USD reader takes them); a leading digit is kept
+        base = Tf.MakeValidIdentifier("_" + name if name[:1].isdigit() else name) or "_"
+        cand, k = base, 1
+        while cand in seen:
+            k += 1
+            cand = f"{base}_{k}"
+        seen.add(cand)
+        out.append(cand)
+    return out
+
+
+def _custom(prim: Any, data: dict[str, Any]) -> None:
+    """``data`` (None values left out) as the prim's customData ``padlc``."""
+    prim.SetCustomDataByKey("padlc", {k: v for k, v in data.items() if v is not None})
+
+
+# materials -------------------------------------------------------------------------------
+
+def _material(stage: Any, path: str, rgba: RGBA,
+              keys: Sequence[tuple[float, RGBA]] = ()) -> Any:
+    """A Material at ``path`` with a UsdPreviewSurface of colour and opacity ``rgba``
+    (linear), time-sampled at ``keys`` ((time code, rgba), see the module docstring)."""
+    mat = UsdShade.Material.Define(stage, path)
+    shader = UsdShade.Shader.Define(stage, f"{path}/surface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    colour = shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    opacity = shader.CreateInput("opacity", Sdf.ValueTypeNames.Float)
+    colour.Set(Gf.Vec3f(*rgba[:3]))
+    opacity.Set(float(rgba[3]))
+    # only an input whose value changes is time-sampled
+    vary_colour = len({v[:3] for _, v in keys}) > 1
+    vary_opacity = len({v[3] for _, v in keys}) > 1
+    for t, value in keys:
+        if vary_colour:
+            colour.Set(Gf.Vec3f(*value[:3]), t)
+        if vary_opacity:
+            opacity.Set(float(value[3]), t)
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(ROUGHNESS)
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(METALLIC)
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return mat
+
+
+def _statement_groups(paths: tuple[PcalPath, ...]) -> list[tuple[PcalPath, ...]]:
+    """The subject's paths grouped by statement (consecutive paths of one statement
+    together, as :func:`padlc.export.display.statements` merges them)."""
+    groups: list[list[PcalPath]] = []
+    for p in paths:
+        num = p.param("statement")
+        if groups and num is not None and groups[-1][0].param("statement") == num:
+            groups[-1].append(p)
+        else:
+            groups.append([p])
+    return [tuple(g) for g in groups]
+
+
+def material_keys(paths: tuple[PcalPath, ...], look: Display,
+                  per_frame: float = 1.0) -> list[tuple[float, RGBA]]:
+    """Time samples ``(time code, rgba)`` of the material of a subject whose PCAL paths
+    are ``paths`` and whose constant material is ``look``: none when no statement
+    changes it, else one at frame 0 and two at each change (the last frame of the old
+    value, the first of the new).  ``per_frame``: time codes per frame."""
+    changes: list[tuple[int, RGBA]] = [(0, look.rgba)]
+    colour, alpha = look.colour, look.rgba[3]
+    for group in _statement_groups(paths):
+        shown = display_of(group, colour)          # no colour given: the one before
+        colour = shown.colour
+        if any(isinstance(p.param("transparency"), int | float) for p in group):
+            alpha = shown.rgba[3]
+        rgba = (*shown.rgba[:3], alpha)
+        if rgba != changes[-1][1]:
+            start = group[0].start_frame
+            if start <= changes[-1][0]:            # a change at frame 0: the first value
+                changes[-1] = (changes[-1][0], rgba)
+            else:
+                changes.append((start, rgba))
+    if len(changes) == 1:
+        return []
+    keys: dict[int, RGBA] = {0: changes[0][1]}
+    for (_, before), (start, after) in zip(changes, changes[1:], strict=False):
+        keys[start - 1] = before
+        keys[start] = after
+    return [(f * per_frame, v) for f, v in sorted(keys.items())]
+
+
+# the scene -------------------------------------------------------------------------------
+
+def _mesh(stage: Any, path: str, verts: npt.NDArray[np.float32],
+          faces: npt.NDArray[np.uint32], material: Any) -> Any:
+    """A triangle Mesh (no subdivision: the triangles are the surface) bound to ``material``."""
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(verts, np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
+        np.ascontiguousarray(faces, np.int32).reshape(-1)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(
+        np.stack([verts.min(axis=0), verts.max(axis=0)]).astype(np.float32)))
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+    return mesh
+
+
+def _add_scene(stage: Any, scene: Scene) -> None:
+    """``/shot/scene`` with a Mesh per object of ``scene`` that has one."""
+    meshes = [(obj, m) for obj in scene.objects if (m := object_mesh(obj)) is not None]
+    if not meshes:
+        return
+    _custom(UsdGeom.Xform.Define(stage, f"{ROOT}/scene").GetPrim(), {"scene": scene.name})
+    mats: dict[str, Any] = {}
+    for (obj, (verts, faces)), name in zip(meshes, _names([o.name for o, _ in meshes]),
+                                           strict=True):
+        if obj.kind not in mats:
+            mats[obj.kind] = _material(stage, f"{ROOT}/materials/scene_{obj.kind}",
+                                       TERRAIN_RGBA if obj.kind == "terrain" else OBSTACLE_RGBA)
+        mesh = _mesh(stage, f"{ROOT}/scene/{name}", verts, faces, mats[obj.kind])
+        _custom(mesh.GetPrim(), {"name": obj.name, "origin": obj.origin, "kind": obj.kind})
+
+
+# characters ------------------------------------------------------------------------------
+
+def joint_paths(skel: Skeleton) -> list[str]:
+    """The UsdSkel joint tokens of ``skel``: each joint's path of valid names from the
+    root ("Hips", "Hips/Spine", ...), siblings made distinct."""
+    kids: dict[int, list[int]] = {j: [] for j in range(-1, skel.size)}
+    for j in range(skel.size):
+        kids[int(skel.parents[j])].append(j)
+    out = [""] * skel.size
+    for children in kids.values():
+        for j, name in zip(children, _names([skel.names[c] for c in children]), strict=True):
+            out[j] = name
+    for j in range(skel.size):            # parents come before children (BVH order)
+        p = int(skel.parents[j])
+        if p >= 0:
+            out[j] = f"{out[p]}/{out[j]}"
+    return out
+
+
+def _translations(m: npt.NDArray[np.float64]) -> Any:
+    """``(J, 3)`` translations as ``(J,)`` matrix4d (row vectors: translation in row 3)."""
+    mats = np.tile(np.eye(4), (len(m), 1, 1))
+    mats[:, 3, :3] = m
+    return Vt.Matrix4dArray.FromNumpy(mats)
+
+
+def _samples(layer: Any, path: Any, values: npt.NDArray[Any], array: Any,
+             times: npt.NDArray[np.float64]) -> None:
+    """One time sample per frame of ``values (F, J, k)`` on the attribute at ``path``
+    (the layer's own API: a hundred times fewer notices than ``UsdAttribute.Set``)."""
+    with Sdf.ChangeBlock():
+        for t, v in zip(times, values, strict=True):
+            layer.SetTimeSample(path, float(t), array.FromNumpy(v))
+
+
+def _add_animation(stage: Any, path: str, joints: Any, motion: Motion, tcps: float) -> None:
+    """The SkelAnimation of ``motion`` at ``path``: time code of frame k is k * tcps / fps."""
+    anim = UsdSkel.Animation.Define(stage, path)
+    anim.CreateJointsAttr(joints)
+    j = motion.skeleton.size
+    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((j, 3), np.float16)))
+    trans_attr = anim.CreateTranslationsAttr()
+    rot_attr = anim.CreateRotationsAttr()
+    times = np.arange(motion.frames, dtype=np.float64) * (tcps / motion.fps)
+    trans = np.ascontiguousarray(motion.trans, np.float32)
+    rot = np.ascontiguousarray(np.stack([_xyzw(motion.rot[:, k]) for k in range(j)], axis=1))
+    layer = stage.GetRootLayer()
+    _samples(layer, trans_attr.GetPath(), trans, Vt.Vec3fArray, times)
+    _samples(layer, rot_attr.GetPath(), rot, Vt.QuatfArray, times)
+
+
+def _add_character(stage: Any, path: str, name: str, motion: Motion, height: float,
+                   material: Any, data: dict[str, Any], tcps: float) -> None:
+    """The SkelRoot at ``path``: skeleton, animation (none for a motion without frames:
+    the rest pose) and the body bound to them."""
+    skel = motion.skeleton
+    root = UsdSkel.Root.Define(stage, path)
+    _custom(root.GetPrim(), data)
+    prefix = _names([name])[0]
+    skeleton = UsdSkel.Skeleton.Define(stage, f"{path}/{prefix}_skeleton")
+    joints = Vt.TokenArray(joint_paths(skel))
+    skeleton.CreateJointsAttr(joints)
+    skeleton.CreateJointNamesAttr(Vt.TokenArray(list(skel.names)))
+    skeleton.CreateBindTransformsAttr(_translations(rest_positions(skel)))
+    skeleton.CreateRestTransformsAttr(_translations(np.asarray(skel.offsets, np.float64)))
+    if motion.frames > 0:
+        anim_path = f"{path}/{prefix}_animation"
+        _add_animation(stage, anim_path, joints, motion, tcps)
+        UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
+            [Sdf.Path(anim_path)])
+    body = body_mesh(skel, height)
+    mesh = _mesh(stage, f"{path}/{prefix}_body", body.vertices, body.faces, material)
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    binding.CreateJointIndicesPrimvar(False, 4).Set(
+        Vt.IntArray.FromNumpy(body.joints.astype(np.int32).reshape(-1)))
+    binding.CreateJointWeightsPrimvar(False, 4).Set(
+        Vt.FloatArray.FromNumpy(np.ascontiguousarray(body.weights, np.float32).reshape(-1)))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+
+
+# the stage -------------------------------------------------------------------------------
+
+def build_usd(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scene | None = None,
+              story: Story | None = None, source: str | None = None) -> Any:
+    """The shot as an in-memory ``pxr.Usd.Stage``: ``motions`` (one per subject of
+    ``doc``), with ``scene``'s meshes when given; ``story`` gives the statements'
+    lines, ``source`` names the PCAL file in the layer's customLayerData.  Needs
+    usd-core (:func:`require_usd`)."""
+    stage = Usd.Stage.CreateInMemory()
+    fps = float(doc.fps)
+    last = max((m.frames for _, m in motions), default=doc.frame_count) - 1
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(0.0)
+    stage.SetEndTimeCode(float(max(last, 0)))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, METERS_PER_UNIT)
+    layer_data = {"pcal": source, "story": story.source.name if story is not None else None,
+                  "generator": "padlc"}
+    stage.GetRootLayer().customLayerData = {
+        "padlc": {k: v for k, v in layer_data.items() if v is not None}}
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, ROOT).GetPrim())
+    UsdGeom.Scope.Define(stage, f"{ROOT}/materials")
+    if scene is not None:
+        _add_scene(stage, scene)
+    names = [s.name for s in doc.subjects]
+    prims = _names([n for n, _ in motions])
+    if motions:
+        UsdGeom.Scope.Define(stage, f"{ROOT}/characters")
+    for k, ((name, motion), prim) in enumerate(zip(motions, prims, strict=True)):
+        subj = doc.subject(name)
+        paths = doc.paths_of(subj.id)
+        look = display_of(paths, subject_colour(names.index(name) if name in names else k))
+        keys = material_keys(paths, look, fps / motion.fps)
+        mat = _material(stage, f"{ROOT}/materials/{prim}_material", look.rgba, keys)
+        joins = getattr(motion, "joins", None)
+        data = {"subject": name, "id": subj.id, "fps": float(motion.fps),
+                "frames": Vt.IntArray([0, motion.frames - 1]), "colour": look.colour,
+                "scale": look.scale,
+                "material": "each statement's colour and transparency, time-sampled where "
+                            "they change" if keys else "the subject's one colour and "
+                            "transparency",
+                "statements": json.dumps(statements(doc, subj.id, story)),
+                "joins": None if joins is None else Vt.IntArray([int(j) for j in joins])}
+        _add_character(stage, f"{ROOT}/characters/{prim}", name, motion, subj.body.height,
+                       mat, data, fps)
+    return stage
+
+
+def usd_bytes(stage: Any, binary: bool) -> bytes:
+    """The stage's file: the crate format (``binary``), else USD text."""
+    layer = stage.GetRootLayer()
+    if not binary:
+        text: str = layer.ExportToString()
+        return text.encode("utf-8")
+    with tempfile.TemporaryDirectory(prefix="padlc-usd-") as scratch:
+        out = os.path.join(scratch, "shot.usdc")
+        if not layer.Export(out, args={"format": "usdc"}):
+            raise OSError(f"usd-core could not write {out}")
+        return Path(out).read_bytes()
+
+
+def write_usd(path: str | Path, doc: Document, motions: Sequence[tuple[str, Motion]],
+              scene: Scene | None = None, story: Story | None = None,
+              source: str | None = None) -> int:
+    """Write the shot to ``path`` (``.usda``: text; ``.usdc``, ``.usd``: binary),
+    atomically; returns the bytes written."""
+    require_usd(path)
+    stage = build_usd(doc, motions, scene, story, source)
+    binary = not str(path).lower().endswith(".usda")
+    try:
+        out = usd_bytes(stage, binary)
+    except OSError as exc:                  # the scratch folder full or not writable
+        raise InputError.in_file(str(path), None, f"cannot write: {exc}") from None
+    if binary:
+        write_bytes(path, out)
+    else:
+        write_text(path, out.decode("utf-8"))
+    return len(out)

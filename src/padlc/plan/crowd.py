@@ -1,0 +1,530 @@
+"""Space-time planning: every subject keeps clear of every other at every frame.
+
+Each statement of each subject is planned alone first (its route and its
+natural timing); this stage then makes the subjects keep out of each other's
+way, frame by frame, with the freedom each statement has inside its own frame
+window (which never changes):
+
+1. **Fixed bodies** are reserved first: stationary statements (a wave, an idle,
+   a stand) and the frames a subject is on no statement at all (before its first
+   statement, between two, after its last: PCAL holds it there, and so does the
+   render).  They cannot yield.
+2. **Moving statements** follow in priority order -- story order (the
+   statement's index), then subject name -- each against everything reserved
+   before it.  A statement that already keeps clear is reserved as planned.
+   Otherwise it yields, cheapest first:
+   - **re-timed** along its own route (:mod:`padlc.plan.retime`): slower,
+     faster within the action's natural range, or a wait (an explicit
+     stationary ``stand`` segment), with the action's acceleration;
+   - **detoured**: re-routed with the bodies in its way blocked on the grid
+     (``reroute``), then re-timed;
+   - **swapped**: where it is still boxed in by one earlier moving statement,
+     that one is re-planned against it instead (once per pair).
+3. What none of that solves is kept as the plan with the least overlap found,
+   and reported (a warning naming both subjects, the frames and the place).
+
+Bodies are discs of the MIN pose (:func:`padlc.plan.planner.poses_of`):
+two subjects touch when their centres are closer than the sum of the radii.
+The timing is planned with a margin of ``PlanConfig.crowd_margin`` heights
+and a sample on top (PCAL's straight paths between knots stay within it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import pcal
+from ..arrays import Floats, Points2
+from .retime import Weights, arc, knots, retime
+
+WAIT_ACTION = "stand"
+
+
+@dataclass(frozen=True, slots=True)
+class Track:
+    """One statement of one subject, as PCAL paths (or a stretch of frames a
+    subject holds its place on no statement: ``statement`` is -1)."""
+
+    key: int                                # the planner's statement number (-1: a hold)
+    subject: str
+    statement: int                          # the action's index in the story (-1: a hold)
+    radius: float                           # half the MIN pose
+    height: float
+    paths: tuple[pcal.Path, ...]
+    start_frame: int
+    end_frame: int
+    speeds: tuple[float, float] = (0.0, 0.0)   # natural pace, units/s
+    accel: float = 0.0                      # units/s²
+    ease_in: bool = True                    # starts from rest (else moving in)
+
+    @property
+    def moving(self) -> bool:
+        return any(p.start != p.end for p in self.paths)
+
+
+@dataclass(frozen=True, slots=True)
+class Conflict:
+    """Two subjects that came too close in the independent plans, and what was
+    done about it (``how``: "wait", "speed", "detour", "swap" or "unsolved")."""
+
+    subject: str
+    statement: int
+    other: str
+    other_statement: int
+    frames: tuple[int, int]                 # first and last frame of the overlap
+    place: tuple[float, float]              # where (x, z) it was deepest
+    need: float                             # the sum of the radii
+    closest: float                          # the closest approach afterwards
+    how: str
+    key: int = -1                           # the yielding statement's planner number
+
+    def describe(self) -> str:
+        a, b = self.frames
+        verb = {"wait": "waits", "speed": "changes speed", "detour": "takes a detour",
+                "swap": "goes first; the other re-plans", "unsolved": "cannot keep clear"}
+        return (f"'{self.subject}' (statement {self.statement}) {verb.get(self.how, self.how)} "
+                f"for '{self.other}' (statement {self.other_statement}) at frames {a}-{b} near "
+                f"({self.place[0]:.1f}, {self.place[1]:.1f}); closest approach "
+                f"{self.closest:.2f} units (they need {self.need:.2f})")
+
+
+@dataclass(frozen=True, slots=True)
+class Result:
+    paths: dict[int, tuple[pcal.Path, ...]]         # new paths by track key (changed only)
+    routes: dict[int, Points2]                      # new routes by track key (detours)
+    conflicts: tuple[Conflict, ...]
+    closest: dict[tuple[str, str], float] = field(default_factory=dict)
+
+
+#: reroute(track, discs (n, 3) x, z, radius) -> (route (k, 2), paths) or None
+Reroute = Callable[[Track, Floats], tuple[Points2, tuple[pcal.Path, ...]] | None]
+
+
+# per-frame positions ------------------------------------------------------------------
+
+def positions(paths: Sequence[pcal.Path], f0: int, f1: int) -> Points2:
+    """``(f1 - f0 + 1, 2)`` the (x, z) of a track at each frame, read as PCAL says
+    (:func:`padlc.pcal.track.positions`)."""
+    pos, _ = pcal.track_positions(paths, f1 + 1)
+    return np.ascontiguousarray(pos[f0:f1 + 1][:, [0, 2]])
+
+
+@dataclass(slots=True)
+class _Body:
+    track: Track
+    f0: int
+    xz: Points2                              # (F, 2) from f0
+    lo: Floats                               # (2,) bounding box
+    hi: Floats
+
+
+def _body(track: Track, paths: Sequence[pcal.Path]) -> _Body:
+    xz = positions(paths, track.start_frame, track.end_frame)
+    return _Body(track, track.start_frame, xz, xz.min(axis=0), xz.max(axis=0))
+
+
+class _Reserved:
+    """The bodies reserved so far, with their per-frame positions."""
+
+    def __init__(self) -> None:
+        self.bodies: list[_Body] = []
+
+    def add(self, b: _Body) -> None:
+        self.bodies.append(b)
+
+    def remove(self, key: int) -> _Body:
+        for k, b in enumerate(self.bodies):
+            if b.track.key == key and b.track.statement >= 0:
+                return self.bodies.pop(k)
+        raise KeyError(key)
+
+    def near(self, me: _Body, reach: float) -> list[_Body]:
+        """Bodies whose frames and bounding boxes come within ``reach`` of ``me``'s."""
+        f1 = me.f0 + len(me.xz) - 1
+        return [b for b in self.bodies
+                if b.track.subject != me.track.subject
+                and b.f0 <= f1 and b.f0 + len(b.xz) - 1 >= me.f0
+                and np.all(b.lo - reach <= me.hi) and np.all(me.lo - reach <= b.hi)]
+
+    def overlap(self, me: _Body, margin: float = 0.0) -> tuple[Floats, list[tuple[_Body, Floats]]]:
+        """``(F,)`` the deepest penetration at each of ``me``'s frames (units; <= 0:
+        clear), and the penetration by each body that touches it."""
+        F = len(me.xz)
+        worst = np.full(F, -np.inf)
+        hits: list[tuple[_Body, Floats]] = []
+        for b in self.near(me, me.track.radius + 2 * _max_radius(self.bodies) + margin):
+            a0, a1 = max(me.f0, b.f0), min(me.f0 + F, b.f0 + len(b.xz))
+            d = np.hypot(*(me.xz[a0 - me.f0:a1 - me.f0] - b.xz[a0 - b.f0:a1 - b.f0]).T)
+            pen = np.full(F, -np.inf)
+            pen[a0 - me.f0:a1 - me.f0] = me.track.radius + b.track.radius + margin - d
+            np.maximum(worst, pen, out=worst)
+            if np.any(pen > 0):
+                hits.append((b, pen))
+        return worst, hits
+
+    def pen_map(self, me: Track, samples: Points2, margin: float) -> Floats:
+        """``(F, S)`` penetration (units, 0 where clear) of ``me`` at each frame of
+        its window at each sample point of its route, by the reserved bodies."""
+        F = me.end_frame - me.start_frame + 1
+        out = np.zeros((F, len(samples)))
+        lo, hi = samples.min(axis=0), samples.max(axis=0)
+        probe = _Body(me, me.start_frame, samples[:1].repeat(F, 0), lo, hi)
+        reach = me.radius + _max_radius(self.bodies) + margin
+        frames, pts, need = [], [], []
+        for b in self.near(probe, reach):
+            a0, a1 = max(me.start_frame, b.f0), min(me.end_frame + 1, b.f0 + len(b.xz))
+            xz = b.xz[a0 - b.f0:a1 - b.f0]
+            keep = np.all((xz >= lo - reach) & (xz <= hi + reach), axis=1)
+            frames.append(np.arange(a0, a1)[keep] - me.start_frame)
+            pts.append(xz[keep])
+            need.append(np.full(int(keep.sum()), me.radius + b.track.radius + margin))
+        if not frames or sum(len(f) for f in frames) == 0:
+            return out
+        fr, P, nd = np.concatenate(frames), np.concatenate(pts), np.concatenate(need)
+        tree_s, tree_p = cKDTree(samples), cKDTree(P)
+        m = tree_s.sparse_distance_matrix(tree_p, float(nd.max()), output_type="ndarray")
+        if len(m) == 0:
+            return out
+        i, j, d = m["i"], m["j"], m["v"]
+        val = nd[j] - d
+        ok = val > 0
+        np.maximum.at(out, (fr[j[ok]], i[ok]), val[ok])
+        return out
+
+
+def _max_radius(bodies: Sequence[_Body]) -> float:
+    return max((b.track.radius for b in bodies), default=0.0)
+
+
+# the tracks ---------------------------------------------------------------------------
+
+def holds(tracks: Sequence[Track], frames: int) -> list[Track]:
+    """The stretches of frames (of ``0..frames-1``) each subject spends on no
+    statement, holding its place (as PCAL and the render do)."""
+    out: list[Track] = []
+    by: dict[str, list[Track]] = {}
+    for t in tracks:
+        by.setdefault(t.subject, []).append(t)
+    for name in sorted(by):
+        ts = sorted(by[name], key=lambda t: t.start_frame)
+        first = ts[0]
+        gaps: list[tuple[int, int, tuple[float, float, float]]] = []
+        if first.start_frame > 0:
+            gaps.append((0, first.start_frame - 1, first.paths[0].start))
+        for a, b in zip(ts[:-1], ts[1:], strict=True):
+            if b.start_frame > a.end_frame + 1:
+                gaps.append((a.end_frame + 1, b.start_frame - 1,
+                             max(a.paths, key=lambda p: p.end_frame).end))
+        last = ts[-1]
+        if last.end_frame < frames - 1:
+            gaps.append((last.end_frame + 1, frames - 1,
+                         max(last.paths, key=lambda p: p.end_frame).end))
+        for f0, f1, pt in gaps:
+            p = pcal.Path(first.paths[0].subject, pt, pt, f0, f1, WAIT_ACTION)
+            out.append(Track(-1, name, -1, first.radius, first.height, (p,), f0, f1))
+    return out
+
+
+def _route(track: Track, paths: Sequence[pcal.Path]) -> tuple[Points2, Floats]:
+    """The route (k, 2) of a moving track's paths (its knots, repeated points
+    dropped) and the heights (k,) along it."""
+    pts = [(p.start, p.end) for p in sorted(paths, key=lambda p: p.start_frame)
+           if p.start != p.end]
+    seq = [pts[0][0]] + [e for _, e in pts]
+    xyz = np.array(seq, np.float64)
+    keep = np.ones(len(xyz), bool)
+    keep[1:] = np.any(np.abs(np.diff(xyz[:, [0, 2]], axis=0)) > 0, axis=1)
+    xyz = xyz[keep]
+    return np.ascontiguousarray(xyz[:, [0, 2]]), xyz[:, 1]
+
+
+def _orig_s(route: Points2, xz: Points2) -> Floats:
+    """``(F,)`` arc length along ``route`` of each per-frame position (the
+    original timing), by projecting onto the nearest run in order."""
+    cum = arc(route)
+    out = np.zeros(len(xz))
+    seg = 0
+    for f, p in enumerate(xz):
+        while seg < len(route) - 2:
+            a, b = route[seg], route[seg + 1]
+            d = b - a
+            L2 = float(d @ d)
+            t = float((p - a) @ d) / L2 if L2 > 0 else 1.0
+            if t < 1.0 - 1e-9:
+                break
+            seg += 1
+        a, b = route[seg], route[seg + 1]
+        d = b - a
+        L2 = float(d @ d)
+        t = min(max(float((p - a) @ d) / L2, 0.0), 1.0) if L2 > 0 else 0.0
+        out[f] = cum[seg] + t * math.sqrt(L2)
+    return np.maximum.accumulate(out)
+
+
+def _paths_of(track: Track, route: Points2, heights: Floats, s: Floats) -> tuple[pcal.Path, ...]:
+    """PCAL paths that follow the timing ``s (F,)`` along ``route``: walks between
+    knots (walked through where they follow each other), waits as stationary
+    ``stand`` paths."""
+    cum = arc(route)
+    kn_s, kn_f = knots(route, s, track.start_frame)
+    ref = track.paths[0]
+    action = next(p.action for p in track.paths if p.start != p.end)
+    params = next(p.params for p in track.paths if p.start != p.end)
+
+    def point(q: float) -> tuple[float, float, float]:
+        x = float(np.interp(q, cum, route[:, 0]))
+        z = float(np.interp(q, cum, route[:, 1]))
+        y = float(np.interp(q, cum, heights))
+        return (round(x, 4) + 0.0, round(y, 4) + 0.0, round(z, 4) + 0.0)
+
+    out: list[pcal.Path] = []
+    n = len(kn_s)
+    k = 0
+    while k < n - 1:
+        if kn_s[k + 1] > kn_s[k]:
+            # a run of moving pieces up to the next wait (or the end)
+            j = k
+            while j < n - 1 and kn_s[j + 1] > kn_s[j]:
+                j += 1
+            for m in range(k, j):
+                last = m == j - 1
+                out.append(pcal.Path(ref.subject, point(kn_s[m]), point(kn_s[m + 1]),
+                                     int(kn_f[m]), int(kn_f[m + 1]) - (0 if last else 1),
+                                     action, params))
+            k = j
+        else:
+            j = k
+            while j < n - 1 and kn_s[j + 1] <= kn_s[j]:
+                j += 1
+            a, b = int(kn_f[k]) + 1, int(kn_f[j]) - (1 if j < n - 1 else 0)
+            if k == 0:
+                a = int(kn_f[k])
+            if b >= a:
+                pt = point(kn_s[k])
+                out.append(pcal.Path(ref.subject, pt, pt, a, b, WAIT_ACTION, params))
+            k = j
+    return tuple(out)
+
+
+# the stage ----------------------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class Options:
+    margin: float = 0.0          # heights added to the sum of the radii while planning
+    swaps: bool = True
+    detours: bool = True
+    weights: Weights = Weights()
+
+
+def solve(tracks: Sequence[Track], frames: int, fps: float, options: Options = Options(),
+          reroute: Reroute | None = None) -> Result:
+    """Make the ``tracks`` (every statement of every subject) keep clear of each
+    other over frames ``0..frames-1``; see the module docstring."""
+    st = _Solver(tracks, frames, fps, options, reroute)
+    return st.run()
+
+
+class _Solver:
+    def __init__(self, tracks: Sequence[Track], frames: int, fps: float, options: Options,
+                 reroute: Reroute | None) -> None:
+        self.tracks = list(tracks)
+        self.frames, self.fps, self.opt, self.reroute = frames, fps, options, reroute
+        self.res = _Reserved()
+        self.paths: dict[int, tuple[pcal.Path, ...]] = {}
+        self.routes: dict[int, Points2] = {}
+        self.conflicts: list[Conflict] = []
+        self.swapped: set[tuple[int, int]] = set()
+
+    def current(self, t: Track) -> tuple[pcal.Path, ...]:
+        return self.paths.get(t.key, t.paths)
+
+    def run(self) -> Result:
+        fixed = [t for t in self.tracks if not t.moving] + holds(self.tracks, self.frames)
+        moving = sorted((t for t in self.tracks if t.moving),
+                        key=lambda t: (t.statement, t.subject, t.start_frame))
+        for t in sorted(fixed, key=lambda t: (t.start_frame, t.subject)):
+            b = _body(t, t.paths)
+            for other, pen in self.res.overlap(b)[1]:
+                self._report(t, other, b, pen, "unsolved", self._closest_pair(b, other))
+            self.res.add(b)
+        for t in moving:
+            self.place(t)
+        closest = self._closest()
+        return Result(self.paths, self.routes, tuple(self.conflicts), closest)
+
+    # one moving statement ------------------------------------------------------------
+    def place(self, t: Track) -> None:
+        b = _body(t, t.paths)
+        _, hits = self.res.overlap(b)
+        if not hits:
+            self.res.add(b)
+            return
+        how, paths, route, pen = self.yield_to(t, t.paths, hits)
+        if pen > 0 and self.opt.swaps and self.swap(t, hits):
+            return
+        if paths is not t.paths:
+            self.paths[t.key] = paths
+        if route is not None:
+            self.routes[t.key] = route
+        nb = _body(t, paths)
+        _, left = self.res.overlap(nb)
+        if left:
+            for other, p in left:
+                self._report(t, other, nb, p, "unsolved", self._closest_pair(nb, other))
+        else:
+            for other, p in hits:
+                self._report(t, other, b, p, how, self._closest_pair(nb, other))
+        self.res.add(nb)
+
+    def yield_to(self, t: Track, paths: tuple[pcal.Path, ...],
+                 hits: list[tuple[_Body, Floats]]
+                 ) -> tuple[str, tuple[pcal.Path, ...], Points2 | None, float]:
+        """(how, paths, new route or None, penetration left) of the cheapest way
+        for ``t`` to keep clear of what is reserved."""
+        best: tuple[str, tuple[pcal.Path, ...], Points2 | None, float] = \
+            ("unsolved", paths, None, _total(hits))
+        got = self.retimed(t, paths)
+        if got is not None and got[1] < best[3]:
+            best = ("wait" if got[2] else "speed", got[0], None, got[1])
+        if best[3] > 0 and self.opt.detours and self.reroute is not None:
+            alt = self.reroute(t, self._discs(t, hits))
+            if alt is not None:
+                route, alt_paths = alt
+                _, ah = self.res.overlap(_body(t, alt_paths))
+                cand = (alt_paths, _total(ah))
+                if cand[1] > 0:
+                    rt = self.retimed(t, alt_paths)
+                    if rt is not None and rt[1] < cand[1]:
+                        cand = (rt[0], rt[1])
+                if cand[1] < best[3]:
+                    best = ("detour", cand[0], route, cand[1])
+        return best
+
+    def retimed(self, t: Track, paths: tuple[pcal.Path, ...]
+                ) -> tuple[tuple[pcal.Path, ...], float, int] | None:
+        """Re-time ``paths`` of ``t`` against the reservations: (paths, penetration
+        left (summed over frames, units), waits in the middle) or None."""
+        route, heights = _route(t, paths)
+        if len(route) < 2:
+            return None
+        xz = positions(paths, t.start_frame, t.end_frame)
+        s0 = _orig_s(route, xz)
+        length = float(arc(route)[-1])
+        step = max(t.speeds[1], length * self.fps / max(t.end_frame - t.start_frame, 1)) \
+            / self.fps
+        # planned with a margin: PCAL's straight chords between knots, its rounding
+        pad = self.opt.margin * t.height + 0.6 * step + 1e-3 * t.height
+
+        def pen_of(samples: Points2) -> Floats:
+            return self.res.pen_map(t, samples, pad)
+
+        ease = 0.0 if t.ease_in or len(xz) < 2 else float(np.hypot(*(xz[1] - xz[0])) * self.fps)
+        prof = retime(route, t.start_frame, t.end_frame, self.fps, pen_of, s0, t.speeds,
+                      t.accel, t.height, ease, self.opt.weights)
+        if prof is None:
+            return None
+        new = _paths_of(t, route, heights, prof.s)
+        _, hits = self.res.overlap(_body(t, new))
+        return new, _total(hits), prof.waits
+
+    def swap(self, t: Track, hits: list[tuple[_Body, Floats]]) -> bool:
+        """Where ``t`` stays boxed in by one earlier moving statement alone, plan that
+        one against ``t`` as first planned instead (once per pair); True when that
+        clears both."""
+        if len(hits) != 1 or hits[0][0].track.statement < 0 or not hits[0][0].track.moving:
+            return False
+        old, pen0 = hits[0]
+        o = old.track
+        pair = (min(t.key, o.key), max(t.key, o.key))
+        if pair in self.swapped:
+            return False
+        self.swapped.add(pair)
+        self.res.remove(o.key)
+        mine = _body(t, t.paths)
+        if self.res.overlap(mine)[1]:                 # boxed in by others too
+            self.res.add(old)
+            return False
+        self.res.add(mine)
+        _, oh = self.res.overlap(old)
+        how, opaths, oroute, pen = self.yield_to(o, self.current(o), oh)
+        if pen > 0:
+            self.res.remove(t.key)
+            self.res.add(old)
+            return False
+        self.paths.pop(t.key, None)
+        self.paths[o.key] = opaths
+        if oroute is not None:
+            self.routes[o.key] = oroute
+        nob = _body(o, opaths)
+        self.res.add(nob)
+        self._report(t, nob, _body(t, t.paths), pen0, "swap", self._closest_pair(mine, nob))
+        return True
+
+    # bookkeeping ---------------------------------------------------------------------
+    def _discs(self, t: Track, hits: list[tuple[_Body, Floats]]) -> Floats:
+        """``(n, 3)`` discs (x, z, radius) to block on the grid for a detour: each
+        body in the way where it was in the way, as a disc of both radii."""
+        out: list[tuple[float, float, float]] = []
+        margin = self.opt.margin * t.height
+        for b, pen in hits:
+            fr = np.nonzero(pen > 0)[0] + t.start_frame
+            fr = fr[(fr >= b.f0) & (fr < b.f0 + len(b.xz))]
+            pts = b.xz[fr - b.f0]
+            # one disc per body length of movement is enough
+            r = t.radius + b.track.radius + margin
+            last: Floats | None = None
+            for p in pts:
+                if last is None or math.dist(p, last) > r / 2:
+                    out.append((float(p[0]), float(p[1]), r))
+                    last = p
+        return np.array(out, np.float64).reshape(-1, 3)
+
+    def _closest_pair(self, a: _Body, b: _Body) -> float:
+        a0, a1 = max(a.f0, b.f0), min(a.f0 + len(a.xz), b.f0 + len(b.xz))
+        if a1 <= a0:
+            return math.inf
+        return float(np.hypot(*(a.xz[a0 - a.f0:a1 - a.f0] - b.xz[a0 - b.f0:a1 - b.f0]).T).min())
+
+    def _report(self, t: Track, other: _Body, at: _Body, pen: Floats, how: str,
+                after: float) -> None:
+        """Record a conflict of ``t`` with ``other``: its frames and deepest place
+        from ``pen (F,)`` over ``at``'s frames (the plan it was found in)."""
+        over = np.nonzero(pen > 0)[0]
+        if len(over) == 0:
+            return
+        k = int(over[np.argmax(pen[over])])
+        o = other.track
+        self.conflicts.append(Conflict(
+            t.subject, t.statement, o.subject, o.statement,
+            (int(over[0]) + at.f0, int(over[-1]) + at.f0),
+            (float(at.xz[k, 0]), float(at.xz[k, 1])), t.radius + o.radius, float(after), how,
+            t.key))
+
+    def _closest(self) -> dict[tuple[str, str], float]:
+        """The closest approach of every pair of subjects that come within four
+        body widths of each other (others are far apart: left out)."""
+        out: dict[tuple[str, str], float] = {}
+        bodies = self.res.bodies
+        reach = 8 * _max_radius(bodies)
+        for a in bodies:
+            for b in self.res.near(a, reach):
+                if a.track.subject >= b.track.subject:
+                    continue
+                d = self._closest_pair(a, b)
+                if math.isfinite(d):
+                    key = (a.track.subject, b.track.subject)
+                    out[key] = min(out.get(key, math.inf), d)
+        return dict(sorted(out.items()))
+
+
+def _total(hits: Sequence[tuple[_Body, Floats]]) -> float:
+    """Penetration summed over frames and bodies (units)."""
+    return sum(float(np.maximum(p, 0.0).sum()) for _, p in hits)
+
+
+__all__ = ["Conflict", "Options", "Result", "Track", "Weights", "holds", "positions", "solve"]
