@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -210,9 +211,22 @@ def test_random_crossing_stories_never_collide(tmp_path: Path, n: int, seed: int
     window = 40 * 30 * n // 2 + 300
     if not _waits_only_solution(starts, goals, 2 * R, 0.6 * 30 / 30, window):
         return                              # no proof of a solution: nothing to assert
+    # a random layout: boxes that keep every straight line 8 units clear (so the
+    # waits-only solution stands), the others dropped
+    lines = shapely.union_all([shapely.LineString([s, g]) for s, g in
+                               zip(starts, goals, strict=True)])
+    objs = []
+    for k in range(rng.randint(0, 12)):
+        o = box(f"b{k}", rng.uniform(20, size - 20), rng.uniform(20, size - 20),
+                rng.uniform(4, 30), rng.uniform(4, 30))
+        fp = shapely.box(o["x"] - o["sx"] / 2, o["z"] - o["sz"] / 2, o["x"] + o["sx"] / 2,
+                         o["z"] + o["sz"] / 2)
+        if fp.distance(lines) >= 8.0:
+            objs.append(o)
+    write_scene(tmp_path, (size, size), objs)
     names = [f"s{k}" for k in range(n)]
-    text = "fps 30.\n" + "".join(f"character {m}: human, height 30, width 4, arm 10.\n"
-                                 for m in names)
+    text = ('scene "scene.toml".\nfps 30.\n' +
+            "".join(f"character {m}: human, height 30, width 4, arm 10.\n" for m in names))
     for m, s, g in zip(names, starts, goals, strict=True):
         text += (f"walk, {m}, 0-{window}, ({s[0]:.2f}, 0, {s[1]:.2f}), "
                  f"target: ({g[0]:.2f}, 0, {g[1]:.2f}).\n")
@@ -244,3 +258,30 @@ def test_rendered_roots_keep_apart(tmp_path: Path) -> None:
         roots[name] = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
     d = np.hypot(*(roots["alice"] - roots["bob"]).T)
     assert d.min() >= 2 * R - 0.05 * 30, d.min()
+
+
+def test_a_group_goes_round_an_obstacle_together(tmp_path: Path) -> None:
+    """A wall across the group's way: the members follow the middle one's route round
+    the same end of it (beside it where there is room, else in single file, with a
+    warning), never splitting to either side, and never overlap."""
+    write_scene(tmp_path, (240, 240), [box("wall", 100, 120, 120, 10)])
+    text = ('scene "scene.toml".\nfps 30.\n' +
+            "".join(f"character {n}: human, height 30, width 4, arm 10.\n"
+                    for n in ("ann", "ben", "cat")) +
+            "walk, {ann, ben, cat}, 0-400, (100, 0, 60), target: (100, 0, 190).\n")
+    plan, doc = compile_text(tmp_path, text)
+    assert indep.closest_approach(doc, radii(doc))["gap"] >= 0.0
+    frames = np.arange(401.0)
+    ends = set()
+    for name in ("ann", "ben", "cat"):
+        pos = indep.plan_positions(doc, name, frames)
+        k = int(np.argmin(np.abs(pos[:, 2] - 120)))          # passing the wall's line
+        assert not 40 <= pos[k, 0] <= 160, (name, pos[k])
+        ends.add(pos[k, 0] > 160)
+    assert len(ends) == 1
+    with_off, doc_off = compile_text(tmp_path, text, "off.padl", crowd="off")
+    sides = set()
+    for name in ("ann", "ben", "cat"):
+        pos = indep.plan_positions(doc_off, name, frames)
+        sides.add(pos[int(np.argmin(np.abs(pos[:, 2] - 120))), 0] > 160)
+    assert len(sides) == 2                  # planned alone, the members split

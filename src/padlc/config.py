@@ -128,8 +128,8 @@ class PlanConfig:
     # statement re-times, waits, detours or swaps with an earlier one); "off" plans
     # each subject alone, as the paper.  crowd_margin: heights of room added to the
     # sum of the radii while planning.  The re-timing's costs: crowd_stop_cost per
-    # wait, crowd_slow_cost per tenth of a second below the slowest natural pace,
-    # crowd_delay_cost per height behind (or ahead of) the first timing per tenth
+    # wait, crowd_slow_cost per fifth of a second below the slowest natural pace,
+    # crowd_delay_cost per height behind (or ahead of) the first timing per fifth
     # of a second.
     crowd: str = "spacetime"
     crowd_margin: float = 0.0

@@ -76,7 +76,7 @@ class Conflict:
     statement: int
     other: str
     other_statement: int
-    frames: tuple[int, int]                 # first and last frame of the overlap
+    frames: tuple[int, int]                 # the overlap's frames around its deepest
     place: tuple[float, float]              # where (x, z) it was deepest
     need: float                             # the sum of the radii
     closest: float                          # the closest approach afterwards
@@ -424,13 +424,25 @@ class _Solver:
             return self.res.pen_map(t, samples, pad)
 
         ease = 0.0 if t.ease_in or len(xz) < 2 else float(np.hypot(*(xz[1] - xz[0])) * self.fps)
-        prof = retime(route, t.start_frame, t.end_frame, self.fps, pen_of, s0, t.speeds,
-                      t.accel, t.height, ease, self.opt.weights)
-        if prof is None:
-            return None
-        new = _paths_of(t, route, heights, prof.s)
-        _, hits = self.res.overlap(_body(t, new))
-        return new, _total(hits), prof.waits
+        # a window much longer than the walk: first a table up to a little after the
+        # first timing arrives, the whole window only when that does not keep clear
+        arrive = t.start_frame + int(np.searchsorted(s0, length - 1e-6 * max(length, 1.0)))
+        slack = max(3.0 * self.fps, 0.5 * (arrive - t.start_frame))
+        tries = [arrive + int(slack), t.end_frame] if arrive + slack < t.end_frame else \
+            [t.end_frame]
+        best: tuple[tuple[pcal.Path, ...], float, int] | None = None
+        for until in tries:
+            prof = retime(route, t.start_frame, t.end_frame, self.fps, pen_of, s0, t.speeds,
+                          t.accel, t.height, ease, self.opt.weights, until)
+            if prof is None:
+                continue
+            new = _paths_of(t, route, heights, prof.s)
+            _, hits = self.res.overlap(_body(t, new))
+            if best is None or _total(hits) < best[1]:
+                best = (new, _total(hits), prof.waits)
+            if best[1] <= 0:
+                break
+        return best
 
     def swap(self, t: Track, hits: list[tuple[_Body, Floats]]) -> bool:
         """Where ``t`` stays boxed in by one earlier moving statement alone, plan that
@@ -498,10 +510,15 @@ class _Solver:
         if len(over) == 0:
             return
         k = int(over[np.argmax(pen[over])])
+        # the run of overlapping frames around the deepest one
+        a = b = k
+        while a > 0 and pen[a - 1] > 0:
+            a -= 1
+        while b + 1 < len(pen) and pen[b + 1] > 0:
+            b += 1
         o = other.track
         self.conflicts.append(Conflict(
-            t.subject, t.statement, o.subject, o.statement,
-            (int(over[0]) + at.f0, int(over[-1]) + at.f0),
+            t.subject, t.statement, o.subject, o.statement, (a + at.f0, b + at.f0),
             (float(at.xz[k, 0]), float(at.xz[k, 1])), t.radius + o.radius, float(after), how,
             t.key))
 

@@ -363,7 +363,6 @@ class _Planner:
         """The chosen candidate and all of them, over the cells of ``free`` (default:
         where the MIN pose fits)."""
         g = self.grid
-        custom = free is not None
         free = self.resolver.fits(poses.min) if free is None else free
         spread = int(round(self.config.plan.spread * poses.max / 2 / g.cell))
         cost = self.cost(poses)
@@ -552,12 +551,52 @@ class _Planner:
             here: tuple[int, int] | None = None
             for a in self.story.timeline(ch.name):
                 here = self.statement(a, ch.name, here)
+        if self.config.plan.crowd == "spacetime":
+            self._formations()
         doc = self.document()
         if any(d.severity == "error" for d in self.diags):
             raise PlanError(sorted(self.diags, key=_pos))
         return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
                     tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)),
                     self.config, self.conflicts, self.closest)
+
+    def _formations(self) -> None:
+        """Group members follow their leader's route side by side
+        (:mod:`padlc.plan.formation`) where there is room."""
+        from .formation import follow
+
+        for a in self.story.actions:
+            n = len(a.subjects)
+            if n < 2 or a.target is None:
+                continue
+            sps = {sp.subject: (i, sp) for i, sp in enumerate(self.plans) if sp.action is a}
+            lead_name = a.subjects[(n - 1) // 2]
+            if lead_name not in sps:
+                continue
+            lead = sps[lead_name][1]
+            if lead.chosen is None or not lead.chosen.reached or len(lead.polyline) < 3:
+                continue
+            spacing = max(poses_of(self.story.character(m).body, self.config,
+                                   a.scale or 1.0).max for m in a.subjects)
+            lead_k = a.subjects.index(lead_name)
+            for name, (i, sp) in sps.items():
+                if name == lead_name or sp.chosen is None or not sp.chosen.reached:
+                    continue
+                poses = poses_of(self.story.character(name).body, self.config, a.scale or 1.0)
+                side = (a.subjects.index(name) - lead_k) * spacing
+                for offset in (side, 0.0):       # beside the leader, else behind it
+                    route = follow(lead.polyline, tuple(sp.polyline[0]), tuple(sp.polyline[-1]),
+                                   offset, self.grid, poses, self.config.plan.shift_steps)
+                    if route is not None:
+                        break
+                if route is None:
+                    continue
+                self.plans[i] = replace(sp, polyline=route)
+                if offset == 0.0:
+                    self.diags.append(warning(
+                        f"no room for the group side by side along its way: '{name}' follows "
+                        f"'{lead_name}' in single file", a.span,
+                        "give the group a more open way, or fewer members"))
 
     def document(self) -> pcal.Document:
         names = [c.name for c in self.story.characters if self.story.timeline(c.name)]

@@ -14,7 +14,8 @@ path within the statement's frame window, where a step costs
   bound, so that where no clear profile exists the one with the least overlap
   comes out: the best plan found),
 - ``c_stop`` per stop (a wait becomes an explicit stationary PCAL segment) and
-  ``c_slow`` per node cruising below the action's slowest natural pace,
+  ``c_slow`` per node (a fifth of a second) cruising below the action's slowest
+  natural pace,
 - ``w_dev`` per height of distance from the original (natural) timing.
 
 Written by hand in numba: no library solves this small, fixed-structure
@@ -64,14 +65,31 @@ def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: F
     at each frame offset and sample; ``nodes (T + 1,)``: frame offsets of the nodes."""
     F, S = pen.shape
     T = len(nodes) - 1
+    # per step, the samples any of its frames penetrates (lo > hi: none), so that a
+    # step clear of everybody costs no look-ups
+    lo = np.full(T, S, np.int64)
+    hi = np.full(T, -1, np.int64)
+    for t in range(T):
+        for f in range(nodes[t] + 1, nodes[t + 1] + 1):
+            for i in range(S):
+                if pen[f, i] > 0.0:
+                    lo[t] = min(lo[t], i)
+                    break
+            for i in range(S - 1, -1, -1):
+                if pen[f, i] > 0.0:
+                    hi[t] = max(hi[t], i)
+                    break
     cost = np.full((S, K + 1), _INF)
     cost[0, k0] = pen[0, 0] * c_hit
     back = np.zeros((T, S, K + 1), np.int8)
     new = np.empty((S, K + 1))
+    reach = 0                                   # the farthest sample reached so far
     for t in range(T):
         n = nodes[t + 1] - nodes[t]
         new[:, :] = _INF
-        for i in range(S):
+        top = min(reach, S - 1)
+        reach = reach + (K * n + dt // 2) // dt
+        for i in range(top + 1):
             for k in range(K + 1):
                 c0 = cost[i, k]
                 if c0 >= _INF:
@@ -89,10 +107,11 @@ def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: F
                     if j > S - 1:
                         continue
                     c = c0
-                    for m in range(1, n + 1):
-                        p = pen[nodes[t] + m, i + (disp * m + n // 2) // n]
-                        if p > 0.0:
-                            c += p * c_hit
+                    if j >= lo[t] and i <= hi[t]:
+                        for m in range(1, n + 1):
+                            p = pen[nodes[t] + m, i + (disp * m + n // 2) // n]
+                            if p > 0.0:
+                                c += p * c_hit
                     if 0 < kk < kmin:
                         c += c_slow
                     if kk == 0 and k > 0 and j < S - 1:
@@ -129,10 +148,10 @@ def arc(polyline: Points2) -> Floats:
 
 def grid_of(length: float, frames: int, fps: float, v_max: float, accel: float,
             height: float) -> tuple[int, int, float]:
-    """(dt frames, K levels, ds units): time steps of about a tenth of a second,
+    """(dt frames, K levels, ds units): time steps of about a fifth of a second,
     speed levels so that one level per step is about ``accel``, samples to match
     (and coarser on long walks, so that the table stays within 2e8 states)."""
-    dt = max(int(round(fps / 10.0)), 1)
+    dt = max(int(round(fps / 5.0)), 1)
     step_s = dt / fps
     K = int(min(max(math.ceil(v_max / max(accel * step_s, 1e-12)), 4), 16))
     ds = v_max * step_s / K
@@ -146,14 +165,19 @@ def grid_of(length: float, frames: int, fps: float, v_max: float, accel: float,
 
 def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
            s_orig: Floats, speeds: tuple[float, float], accel: float, height: float,
-           ease_in_speed: float, weights: Weights = Weights()) -> Profile | None:
+           ease_in_speed: float, weights: Weights = Weights(),
+           until: int | None = None) -> Profile | None:
     """The cheapest timing of a walk along ``polyline (k, 2)`` over frames
     ``f0..f1`` against the penetration ``pen_of(samples (S, 2)) -> (F, S)`` (in
     units, F = f1 - f0 + 1), starting at speed ``ease_in_speed`` (units/s) and
-    ending at the path's end; ``s_orig (F,)`` is the original timing.  None when
-    the path cannot be walked in the window at all."""
+    ending at the path's end; ``s_orig (F,)`` is the original timing.  ``until``:
+    arrive by this frame (and stand at the end after it; default ``f1``): a
+    shorter table where the window is much longer than the walk.  None when the
+    path cannot be walked in the window at all."""
     cum = arc(polyline)
     length = float(cum[-1])
+    total = f1 - f0 + 1
+    f1 = f1 if until is None else min(max(until, f0 + 1), f1)
     frames = f1 - f0 + 1
     if length <= 0 or frames < 2:
         return None
@@ -165,7 +189,7 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
     samples_s = np.arange(S) * ds
     samples = np.stack([np.interp(samples_s, cum, polyline[:, 0]),
                         np.interp(samples_s, cum, polyline[:, 1])], axis=1)
-    pen = pen_of(samples) / height
+    pen = pen_of(samples)[:frames] / height
     nodes = np.unique(np.concatenate([np.arange(0, frames, dt), [frames - 1]])).astype(np.int64)
     level = v_max / K                                   # units/s per level
     kmin = min(int(math.ceil(v_min / level - 1e-9)), K)
@@ -177,12 +201,12 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
     if len(idx) == 0:
         return None
     s_nodes = idx * ds
-    s = np.interp(np.arange(frames), nodes, s_nodes)
-    s[-1] = min(s[-1], length)
+    s = np.interp(np.arange(total), nodes, s_nodes)          # (standing after f1)
+    s[frames - 1:] = length
     moving = np.diff(idx) > 0
     waits = int(np.sum(moving[:-1] & ~moving[1:] & (idx[1:-1] < S - 1)))
-    hits = float(np.sum(pen[np.arange(frames), np.clip(np.round(s / ds).astype(np.int64),
-                                                        0, S - 1)]))
+    hits = float(np.sum(pen[np.arange(frames),
+                            np.clip(np.round(s[:frames] / ds).astype(np.int64), 0, S - 1)]))
     return Profile(s, hits * height, waits)
 
 
