@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -106,3 +107,39 @@ def test_a_distance_word_that_cannot_be_kept_is_warned(tmp_path: Path) -> None:
     assert len(lands) == 1
     assert lands[0].span.col == 17
     assert "not the 75.0 asked for" in lands[0].message
+
+
+def test_pose_masks_are_kept_within_a_byte_budget() -> None:
+    """Hundreds of different `scale:` values must not keep a full-grid mask each."""
+    import numpy as np
+
+    from padlc.plan.resolve import GridCache
+
+    cache: GridCache[float, np.ndarray] = GridCache(budget=10_000)
+    made = []
+    for k in range(400):
+        made.append(cache.get(float(k), lambda: np.zeros(3_000, bool)))
+    assert len(cache) == 3 and cache.get(399.0, lambda: np.ones(1, bool)) is made[-1]
+    # the newest is kept even when it alone is over the budget
+    big = cache.get(-1.0, lambda: np.zeros(50_000, bool))
+    assert len(cache) == 1 and cache.get(-1.0, lambda: np.ones(1, bool)) is big
+
+
+def test_a_long_planning_job_is_announced_before_the_work(tmp_path) -> None:
+    from padlc import pipeline
+    from padlc.config import DEFAULT
+    from padlc.plan.planner import _Planner, load_story_scene
+
+    (tmp_path / "scene.toml").write_text(
+        '[scene]\nversion = 1\n\n[[object]]\nname = "ground"\nshape = "box"\n'
+        'size = [1000, 1, 1000]\nposition = [500, -1, 500]\nkind = "terrain"\n', encoding="utf-8")
+    moves = "".join(f"walk, a, {k * 10}-{k * 10 + 9}, here, target: ({100 + k}, 0, 900).\n"
+                    for k in range(1, 40))
+    (tmp_path / "s.padl").write_text(
+        'scene "scene.toml".\nfps 30.\ncharacter a: human, height 30, width 4, arm 10.\n'
+        "walk, a, 0-9, (100, 0, 100), target: (900, 0, 900).\n" + moves, encoding="utf-8")
+    config = replace(DEFAULT, plan=replace(DEFAULT.plan, cell=0.25))
+    story = pipeline.read_story(tmp_path / "s.padl", config)
+    planner = _Planner(story, load_story_scene(story, config), config, 0, None)
+    [w] = [d for d in planner.diags if "planning may take" in d.message]
+    assert "40 moves x 3 candidates over a 4000 x 4000 grid" in w.message

@@ -21,6 +21,9 @@ class Limits:
     max_subjects: int = 10_000
     max_frame: int = 10_000_000
     max_fps: float = 1000.0
+    # per-pose grid masks and cost maps kept by the planner (least recently used
+    # dropped beyond this): statements with many different `scale:` values
+    mask_cache_bytes: int = 256 * 1024 * 1024
 
 
 def _default_bodies() -> tuple[Body, ...]:

@@ -36,7 +36,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .. import pcal
 from ..arrays import Floats, Points2
@@ -185,6 +184,8 @@ class _Reserved:
             need.append(np.full(int(keep.sum()), me.radius + b.track.radius + margin))
         if not frames or sum(len(f) for f in frames) == 0:
             return out
+        from scipy.spatial import cKDTree  # (0.4 s to import: only where bodies meet)
+
         fr, P, nd = np.concatenate(frames), np.concatenate(pts), np.concatenate(need)
         tree_s, tree_p = cKDTree(samples), cKDTree(P)
         m = tree_s.sparse_distance_matrix(tree_p, float(nd.max()), output_type="ndarray")

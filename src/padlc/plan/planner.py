@@ -32,13 +32,14 @@ from ..scene.model import Scene
 from . import crowd
 from .corners import fillet
 from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells, straighten
-from .resolve import Resolver
+from .resolve import GridCache, Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
 from .timing import FrameError, natural_seconds, natural_timing, spread_frames
 
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
 WAIT_ACTION = "stand"          # the action of the wait after an early arrival
+SECONDS_PER_CELL = 1e-7        # a search visiting every cell (bench/planner.py, 1024² grids)
 
 
 def poses_of(body: Body, config: Config, scale: float = 1.0) -> Poses:
@@ -156,10 +157,26 @@ class _Planner:
         self.diags: list[Diagnostic] = []
         self.plans: list[StatementPlan] = []
         self.exact: dict[tuple[int, int], tuple[float, float]] = {}
-        self._costs: dict[Poses, CellCosts] = {}
+        self._costs: GridCache[Poses, CellCosts] = GridCache(config.limits.mask_cache_bytes)
+        self._estimate()
         self.formations: dict[tuple[int, str], list[tuple[int, int]]] = {}
         self.conflicts: tuple[crowd.Conflict, ...] = ()
         self.closest: dict[tuple[str, str], float] = {}
+
+    def _estimate(self) -> None:
+        """Warn, before the work, when planning may take long: each moving statement
+        runs up to N searches that may visit every cell of the grid (about
+        ``SECONDS_PER_CELL`` each, measured on this project's benches; open ground
+        takes far less)."""
+        moves = sum(len(a.subjects) for a in self.story.actions if a.target is not None)
+        h, w = self.grid.shape
+        worst = moves * self.n * h * w * SECONDS_PER_CELL
+        if worst > 120.0:
+            self.diags.append(warning(
+                f"planning may take up to about {worst / 60:.0f} minutes: {moves} moves x "
+                f"{self.n} candidates over a {w} x {h} grid", None,
+                "use a larger cell size (--cell), fewer candidates (-n), or split the story; "
+                "`padlc batch --timeout S` bounds a story's time"))
 
     def cost(self, poses: Poses) -> CellCosts | None:
         """The clearance-aware search's cell costs for ``poses`` (None: the paper's
@@ -167,9 +184,8 @@ class _Planner:
         pc = self.config.plan
         if pc.correction == "paper":
             return None
-        if poses not in self._costs:
-            self._costs[poses] = cost_map(self.grid, poses, pc.cost_rot, pc.cost_min)
-        return self._costs[poses]
+        return self._costs.get(poses, lambda: cost_map(self.grid, poses, pc.cost_rot,
+                                                       pc.cost_min))
 
     # positions ------------------------------------------------------------
     def place(self, pos: Position, body: Body, poses: Poses, offset: tuple[float, float],
@@ -703,7 +719,7 @@ class _Planner:
             clear[cell] = max(clear[cell], g.clearance[cell])
         detour = replace(g, clearance=clear.astype(g.clearance.dtype))
         saved = (self.grid, self._costs, len(self.diags))
-        self.grid, self._costs = detour, {}
+        self.grid, self._costs = detour, GridCache(self.config.limits.mask_cache_bytes)
         try:
             free = detour.fits(poses.min) & self.resolver.fits(poses.min)
             free[sp.start] = free[sp.goal] = True

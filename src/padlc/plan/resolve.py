@@ -16,7 +16,10 @@ is outside the object.  Absolute coordinates snap to the cell containing
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -77,20 +80,49 @@ def _fmt(v: float) -> str:
     return f"{v:.1f}"
 
 
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V", bound=np.ndarray)
+
+
+class GridCache(Generic[K, V]):
+    """Full-grid arrays by key (a pose size, a set of poses), the least recently
+    used dropped once they hold more than ``budget`` bytes (the newest is always
+    kept): a story with hundreds of different ``scale:`` values would otherwise
+    keep a mask per value."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+        self._items: OrderedDict[K, V] = OrderedDict()
+        self._bytes = 0
+
+    def get(self, key: K, make: Callable[[], V]) -> V:
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = make()
+        self._items[key] = value
+        self._bytes += value.nbytes
+        while self._bytes > self.budget and len(self._items) > 1:
+            _, old = self._items.popitem(last=False)
+            self._bytes -= old.nbytes
+        return value
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
 class Resolver:
     """Resolves positions for one grid; caches the per-pose masks."""
 
     def __init__(self, grid: Grid, scene: Scene, config: Config) -> None:
         self.grid, self.scene, self.config = grid, scene, config
-        self._fits: dict[float, Mask] = {}
+        self._fits: GridCache[float, Mask] = GridCache(config.limits.mask_cache_bytes)
         h, w = grid.shape
         self._xs = grid.x0 + (np.arange(w) + 0.5) * grid.cell
         self._zs = grid.z0 + (np.arange(h) + 0.5) * grid.cell
 
     def fits(self, pose: float) -> Mask:
-        if pose not in self._fits:
-            self._fits[pose] = self.grid.fits(pose)
-        return self._fits[pose]
+        return self._fits.get(pose, lambda: self.grid.fits(pose))
 
     def point(self, cell: tuple[int, int]) -> tuple[float, float, float]:
         x, z = self.grid.to_world(*cell)
