@@ -81,6 +81,7 @@ class Conflict:
     closest: float                          # the closest approach afterwards
     how: str
     key: int = -1                           # the yielding statement's planner number
+    at: str = ""                            # "start" / "end": at a place that cannot move
 
     def describe(self) -> str:
         a, b = self.frames
@@ -128,27 +129,49 @@ def _body(track: Track, paths: Sequence[pcal.Path]) -> _Body:
 
 
 class _Reserved:
-    """The bodies reserved so far, with their per-frame positions."""
+    """The bodies reserved so far, with their per-frame positions (and, for the
+    queries, their frame spans and bounding boxes as arrays)."""
 
     def __init__(self) -> None:
         self.bodies: list[_Body] = []
+        self._index: tuple[Floats, Floats, list[str], float] | None = None
 
     def add(self, b: _Body) -> None:
         self.bodies.append(b)
+        self._index = None
 
     def remove(self, key: int) -> _Body:
         for k, b in enumerate(self.bodies):
             if b.track.key == key and b.track.statement >= 0:
+                self._index = None
                 return self.bodies.pop(k)
         raise KeyError(key)
 
+    def _arrays(self) -> tuple[Floats, Floats, list[str], float]:
+        """(spans (M, 2) first and last frame, boxes (M, 4) lo x, lo z, hi x, hi z,
+        subjects, the largest radius)."""
+        if self._index is None:
+            bs = self.bodies
+            spans = np.array([(b.f0, b.f0 + len(b.xz) - 1) for b in bs], np.float64)
+            boxes = np.array([(*b.lo, *b.hi) for b in bs], np.float64)
+            self._index = (spans.reshape(-1, 2), boxes.reshape(-1, 4),
+                           [b.track.subject for b in bs], _max_radius(bs))
+        return self._index
+
+    @property
+    def max_radius(self) -> float:
+        return self._arrays()[3]
+
     def near(self, me: _Body, reach: float) -> list[_Body]:
-        """Bodies whose frames and bounding boxes come within ``reach`` of ``me``'s."""
+        """Bodies of other subjects whose frames and bounding boxes come within
+        ``reach`` of ``me``'s."""
+        spans, boxes, subjects, _ = self._arrays()
         f1 = me.f0 + len(me.xz) - 1
-        return [b for b in self.bodies
-                if b.track.subject != me.track.subject
-                and b.f0 <= f1 and b.f0 + len(b.xz) - 1 >= me.f0
-                and np.all(b.lo - reach <= me.hi) and np.all(me.lo - reach <= b.hi)]
+        ok = ((spans[:, 0] <= f1) & (spans[:, 1] >= me.f0)
+              & (boxes[:, 0] - reach <= me.hi[0]) & (boxes[:, 1] - reach <= me.hi[1])
+              & (me.lo[0] - reach <= boxes[:, 2]) & (me.lo[1] - reach <= boxes[:, 3]))
+        return [self.bodies[k] for k in np.nonzero(ok)[0]
+                if subjects[k] != me.track.subject]
 
     def overlap(self, me: _Body, margin: float = 0.0) -> tuple[Floats, list[tuple[_Body, Floats]]]:
         """``(F,)`` the deepest penetration at each of ``me``'s frames (units; <= 0:
@@ -156,7 +179,7 @@ class _Reserved:
         F = len(me.xz)
         worst = np.full(F, -np.inf)
         hits: list[tuple[_Body, Floats]] = []
-        for b in self.near(me, me.track.radius + 2 * _max_radius(self.bodies) + margin):
+        for b in self.near(me, me.track.radius + 2 * self.max_radius + margin):
             a0, a1 = max(me.f0, b.f0), min(me.f0 + F, b.f0 + len(b.xz))
             d = np.hypot(*(me.xz[a0 - me.f0:a1 - me.f0] - b.xz[a0 - b.f0:a1 - b.f0]).T)
             pen = np.full(F, -np.inf)
@@ -173,7 +196,7 @@ class _Reserved:
         out = np.zeros((F, len(samples)))
         lo, hi = samples.min(axis=0), samples.max(axis=0)
         probe = _Body(me, me.start_frame, samples[:1].repeat(F, 0), lo, hi)
-        reach = me.radius + _max_radius(self.bodies) + margin
+        reach = me.radius + self.max_radius + margin
         frames, pts, need = [], [], []
         for b in self.near(probe, reach):
             a0, a1 = max(me.start_frame, b.f0), min(me.end_frame + 1, b.f0 + len(b.xz))
@@ -366,7 +389,7 @@ class _Solver:
             self.res.add(b)
             return
         how, paths, route, pen = self.yield_to(t, t.paths, hits)
-        if pen > 0 and self.opt.swaps and self.swap(t, hits):
+        if pen > 0 and self.opt.swaps and not _at_ends(hits, True) and self.swap(t, hits):
             return
         if paths is not t.paths:
             self.paths[t.key] = paths
@@ -392,7 +415,9 @@ class _Solver:
         got = self.retimed(t, paths)
         if got is not None and got[1] < best[3]:
             best = ("wait" if got[2] else "speed", got[0], None, got[1])
-        if best[3] > 0 and self.opt.detours and self.reroute is not None:
+        # (where another body stands on its start or its end, no route helps)
+        if best[3] > 0 and self.opt.detours and self.reroute is not None \
+                and not _at_ends(hits):
             alt = self.reroute(t, self._discs(t, hits))
             if alt is not None:
                 route, alt_paths = alt
@@ -518,17 +543,20 @@ class _Solver:
         while b + 1 < len(pen) and pen[b + 1] > 0:
             b += 1
         o = other.track
+        where = "start" if pen[0] > 0 else "end" if pen[-1] > 0 else ""
+        if where:
+            k = 0 if where == "start" else len(pen) - 1
         self.conflicts.append(Conflict(
             t.subject, t.statement, o.subject, o.statement, (a + at.f0, b + at.f0),
             (float(at.xz[k, 0]), float(at.xz[k, 1])), t.radius + o.radius, float(after), how,
-            t.key))
+            t.key, where))
 
     def _closest(self) -> dict[tuple[str, str], float]:
         """The closest approach of every pair of subjects that come within four
         body widths of each other (others are far apart: left out)."""
         out: dict[tuple[str, str], float] = {}
         bodies = self.res.bodies
-        reach = 8 * _max_radius(bodies)
+        reach = 8 * self.res.max_radius
         for a in bodies:
             for b in self.res.near(a, reach):
                 if a.track.subject >= b.track.subject:
@@ -538,6 +566,14 @@ class _Solver:
                     key = (a.track.subject, b.track.subject)
                     out[key] = min(out.get(key, math.inf), d)
         return dict(sorted(out.items()))
+
+
+def _at_ends(hits: Sequence[tuple[_Body, Floats]], fixed_only: bool = False) -> bool:
+    """Whether a body (``fixed_only``: one that cannot yield either) is in the way
+    at the first or the last frame, where the statement's place is fixed."""
+    return any((p[0] > 0 or p[-1] > 0) and not (fixed_only and b.track.moving
+                                                and b.track.statement >= 0)
+               for b, p in hits)
 
 
 def _total(hits: Sequence[tuple[_Body, Floats]]) -> float:

@@ -685,6 +685,16 @@ class _Planner:
                 continue
             sp = order[c.key] if c.key >= 0 else None
             span = sp.action.span if sp is not None else None
+            if c.at:
+                verb = "starts" if c.at == "start" else "ends"
+                self.diags.append(warning(
+                    f"'{c.subject}' {verb} {c.closest:.1f} units from '{c.other}' (their "
+                    f"bodies need {c.need:.1f}) at frame "
+                    f"{c.frames[0] if c.at == 'start' else c.frames[1]} near "
+                    f"({c.place[0]:.1f}, {c.place[1]:.1f}): they overlap there whatever the "
+                    "timing", span, f"move the place where '{c.subject}' {verb[:-1]}s, or "
+                    f"'{c.other}''s, apart by at least {c.need:.1f} units"))
+                continue
             self.diags.append(warning(
                 f"'{c.subject}' and '{c.other}' come within {c.closest:.1f} units of each "
                 f"other (their bodies need {c.need:.1f}) at frames {c.frames[0]}-{c.frames[1]} "
