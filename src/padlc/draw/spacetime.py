@@ -222,7 +222,10 @@ def _pairs(tracks: tuple[Track, ...], frames: int, fps: float) -> SpaceTime:
     ratios of the first :data:`MAX_PAIR_LINES` pairs kept for drawing."""
     n = len(tracks)
     xz = np.stack([t.xz for t in tracks]) if n else np.zeros((0, frames, 2))
-    cov = np.stack([t.covered for t in tracks]) if n else np.zeros((0, frames), bool)
+    # a subject is where PCAL holds it on frames no path covers (before its first
+    # statement, between two, after its last): the render shows it standing there
+    cov = (np.stack([np.full(frames, bool(t.covered.any())) for t in tracks]) if n
+           else np.zeros((0, frames), bool))
     radius = np.array([t.radius for t in tracks], np.float64)
     rows = max(1, 4_000_000 // max(frames, 1))
     kept: list[tuple[str, str, Floats]] = []
