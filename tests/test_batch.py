@@ -497,6 +497,9 @@ def _kill_trials(cmd: list[str], out: Path, reference: bytes, seconds: float, se
     rng = random.Random(seed)
     folder = out.parent
     tmp_name = re.compile(rf"^\.{re.escape(out.name)}\..+\.tmp$")
+    # beside a BVH: its sidecar and its provenance file (or their temporary files)
+    beside = (out.name + ".padlc.json", out.stem + ".provenance.json")
+    tmp_beside = re.compile(rf"^\.({'|'.join(re.escape(b) for b in beside)})\..+\.tmp$")
     stale = b"an older output, to be replaced whole or kept\n"
     seen = []
     for trial in range(3):
@@ -519,8 +522,8 @@ def _kill_trials(cmd: list[str], out: Path, reference: bytes, seconds: float, se
             code = proc.wait(30)
         names = sorted(os.listdir(folder))
         for n in names:
-            assert n in (out.name, out.name + ".padlc.json") or tmp_name.match(n), \
-                f"unexpected file {n}"      # the BVH, its sidecar, or a temporary file
+            assert n in (out.name, *beside) or tmp_name.match(n) or tmp_beside.match(n), \
+                f"unexpected file {n}"      # the BVH, its sidecar and provenance, or temporaries
         if out.exists():
             data = out.read_bytes()
             assert data == reference or (trial == 1 and data == stale), \

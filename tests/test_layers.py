@@ -27,7 +27,7 @@ LAYERS = [
     {"motion"},
     {"draw"},
     {"export"},
-    {"pipeline"},
+    {"pipeline", "why"},
     {"batch"},
     {"cli", "__main__"},
 ]

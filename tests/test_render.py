@@ -196,3 +196,19 @@ def test_output_opens_in_other_readers(tmp_path: Path, cmu: tuple) -> None:
             world_p[n] = world_p[pn] + world_r[pn].apply(off)
     got = np.array([world_p[n] for n in names])
     assert np.abs(got - ours[f]).max() < 1e-6 * 1000
+
+
+def test_a_render_too_large_for_bounded_memory_is_refused_before_the_work(tmp_path: Path) -> None:
+    """300,000 frames of the built-in 21-joint skeleton need about 2.6 GB for one
+    subject's synthesis: beyond the cap, refused at once with the frames that fit."""
+    doc = pcal.Document(30.0, (pcal.Subject(1, "a", pcal.model.Body("human", 30, 4, 10)),),
+                        (pcal.Path(1, (0, 0, 0), (0, 0, 0), 0, 299_999, "wave"),))
+    (tmp_path / "long.pcal").write_text(pcal.dumps(doc), encoding="utf-8")
+    r = CliRunner().invoke(cli, ["render", str(tmp_path / "long.pcal"), "-o",
+                                 str(tmp_path / "long.bvh")])
+    assert r.exit_code == 1, r.output
+    assert "joint-frames" in r.output and "at most 285,714 frames" in r.output
+    assert not (tmp_path / "long.bvh").exists()
+    from padlc.motion.render import check_size
+    check_size(pcal.Document(30.0, doc.subjects, (pcal.Path(1, (0, 0, 0), (0, 0, 0), 0, 1000,
+                                                            "wave"),)), 21)

@@ -120,6 +120,7 @@ def cli() -> None:
     padlc render OUT.pcal --bvh-db DIR   synthesise one BVH animation per subject
     padlc stats OUT.bvh --pcal OUT.pcal  measure an animation against its paths
     padlc preview OUT.bvh -o OUT.gif     a stick-figure picture of the animation
+    padlc why OUT.bvh FRAME          which statement, PCAL path and clip made a frame
     padlc pcal FILE.pcal             validate a PCAL file, convert it to JSON
     """
 
@@ -321,6 +322,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
                quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from . import pipeline
+    from .motion.provenance import goes_beside, provenance_path, statement_story
     from .motion.render import output_paths, report_json
 
     _not_a_story(pcal_file, "render")
@@ -333,7 +335,9 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     paths = {} if gltf or usd else output_paths(doc, output, pcal_file)
     outs: list[tuple[str, str | Path]] = \
         [("glTF file" if gltf else "USD file", output)] if output and (gltf or usd) else \
-        [(f"BVH of '{n}'", p) for n, p in paths.items()]
+        [*((f"BVH of '{n}'", p) for n, p in paths.items()),
+         *((f"provenance of '{n}'", provenance_path(p)) for n, p in paths.items()
+           if goes_beside(p))]
     for _, p in outs:
         check_writable(p)
     if report is not None:
@@ -377,7 +381,8 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
         write_usd(output, rendering.document, rendering.motions, shot[1], shot[0], pcal_file)
         written = [output]
     else:
-        written = pipeline.write_rendering(rendering, paths, config, db_folder)
+        story = statement_story(planned.story_path, planned.config)   # the statements' lines
+        written = pipeline.write_rendering(rendering, paths, config, db_folder, story)
     for p in written:
         if not quiet:
             click.echo(f"wrote {p}", err=True)
@@ -436,6 +441,35 @@ def stats_cmd(bvh_files: tuple[str, ...], pcal_file: str, subject: str | None,
     click.echo(format_approaches(near), nl=False)
     if json_out is not None:
         write_text(json_out, report_json(reps, near))
+
+
+def _frames(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
+    from .why import parse_frames
+
+    try:
+        return parse_frames(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), ctx, param) from None
+
+
+@cli.command("why")
+@click.argument("output", metavar="OUT", type=click.Path(dir_okay=False, path_type=str))
+@click.argument("frames", metavar="FRAME", callback=_frames)
+@click.option("--subject", default=None, metavar="NAME",
+              help="The subject to ask about (default: every subject in OUT).")
+@click.option("--json", "as_json", is_flag=True, help="Print the records as JSON.")
+@quiet_opt
+@user_errors
+def why_cmd(output: str, frames: tuple[int, int], subject: str | None, as_json: bool,
+            quiet: bool) -> None:
+    """Say which statement, PCAL path and clip frame made FRAME (or frames A-B) of OUT,
+    or what generated it (idle material, a blend, the foot lock).  OUT: a rendered BVH
+    (its OUT.provenance.json is read), a .glb/.gltf or a .usda/.usdc/.usd shot."""
+    from .why import why
+
+    text, warns = why(output, frames[0], frames[1], subject, as_json)
+    _print_warnings(warns, quiet)
+    click.echo(text, nl=False)
 
 
 def _shot_scene(planned: Planned, quiet: bool) -> tuple[Story | None, Scene | None]:

@@ -24,6 +24,12 @@ class Limits:
     # per-pose grid masks and cost maps kept by the planner (least recently used
     # dropped beyond this): statements with many different `scale:` values
     mask_cache_bytes: int = 256 * 1024 * 1024
+    # rendering: one subject's synthesis peaks at about 420 bytes per frame and
+    # joint (measured: 1.8 GB for 200,000 frames of a 21-joint skeleton), and every
+    # subject's motion is kept until written (56 bytes per frame and joint): these
+    # keep a render under about 4 GB
+    max_render_joint_frames: int = 6_000_000          # frames x joints, one subject
+    max_render_total_joint_frames: int = 24_000_000   # frames x joints x subjects
 
 
 def _default_bodies() -> tuple[Body, ...]:

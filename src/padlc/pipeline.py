@@ -185,19 +185,23 @@ def sidecar_path(bvh: str | Path) -> Path:
 
 
 def write_rendering(rendering: Rendering, paths: Mapping[str, Path], config: Config = DEFAULT,
-                    database: str | None = None) -> list[Path]:
-    """Write each subject's BVH to ``paths[name]`` and, beside it, its sidecar
-    (:func:`sidecar_path`; both atomically): the SHA-256 of the BVH text, the
+                    database: str | None = None, story: Story | None = None) -> list[Path]:
+    """Write each subject's BVH to ``paths[name]`` and, beside it, its provenance
+    (``OUT.provenance.json``, :mod:`padlc.motion.provenance`; ``story``: for the
+    statements' lines) and its sidecar
+    (:func:`sidecar_path`; all atomically): the SHA-256 of the BVH text, the
     synthesiser's clip joins and playback rates (None: unknown), and the clip
     database (``database``: its folder as given to render, None: the built-in
     library) with the transition window it was loaded with, so that ``padlc
     stats`` on the written file measures what ``render --report`` measured."""
     from .motion.bvh import dumps_bvh
+    from .motion.provenance import write_beside
 
     written = []
     for name, motion in rendering.motions:
         text = dumps_bvh(motion)
         write_text(paths[name], text)
+        write_beside(paths[name], motion, text, story)
         write_text(sidecar_path(paths[name]), _sidecar_json(name, motion, text, config, database))
         written.append(paths[name])
     return written

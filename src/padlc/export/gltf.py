@@ -11,7 +11,8 @@ Layout of the file::
 
     scene "shot"
       node "scene"            the scene's objects, one mesh node each (extras: origin, kind)
-      node "<subject>"        extras: provenance (statements, frame ranges, clip joins)
+      node "<subject>"        extras: statements, frame ranges, clip joins, and the
+                              source of every frame (padlc.motion.provenance)
         node "<subject>:<joint>" ...   the BVH hierarchy: rest offsets as translations
       node "<subject>:body"   the capsule body (:mod:`padlc.export.body`), skinned to them
 
@@ -37,6 +38,7 @@ import pygltflib as gl
 
 from ..draw.style import subject_colour
 from ..fileio import write_bytes, write_text
+from ..motion.provenance import embedded
 from ..motion.skeleton import Motion
 from ..padl.story import Story
 from ..pcal import Document
@@ -238,7 +240,8 @@ def build_gltf(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scen
                   "colour": look.colour, "scale": look.scale,
                   "material": "the first colour and transparency of the subject's statements",
                   "statements": statements(doc, subj.id, story),
-                  "joins": None if joins is None else [int(j) for j in joins]}
+                  "joins": None if joins is None else [int(j) for j in joins],
+                  "provenance": embedded(motion, story, source)}
         roots.extend(_add_character(g, blob, name, motion, subj.body.height, look, extras,
                                     inputs.get(key), channels, samplers))
     if channels:

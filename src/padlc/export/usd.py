@@ -18,6 +18,7 @@ Layout of the stage::
       materials/scene_obstacle|scene_terrain|<subject>_material
                                          a Material with one UsdPreviewSurface each
       characters/<subject>               SkelRoot (customData padlc: the statements, frames,
+                                         the source of every frame (provenance, JSON),
                                          clip joins, display options)
         <subject>_skeleton               Skeleton: joints = the BVH hierarchy as paths
                                          ("Hips", "Hips/Spine", ...), jointNames = the BVH
@@ -80,6 +81,7 @@ import numpy.typing as npt
 from ..draw.style import subject_colour
 from ..errors import InputError
 from ..fileio import write_bytes, write_text
+from ..motion.provenance import embedded
 from ..motion.skeleton import Motion, Skeleton
 from ..padl.story import Story
 from ..pcal import Document
@@ -360,7 +362,9 @@ def build_usd(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scene
                             "they change" if keys else "the subject's one colour and "
                             "transparency",
                 "statements": json.dumps(statements(doc, subj.id, story)),
-                "joins": None if joins is None else Vt.IntArray([int(j) for j in joins])}
+                "joins": None if joins is None else Vt.IntArray([int(j) for j in joins]),
+                "provenance": None if (prov := embedded(motion, story, source)) is None
+                else json.dumps(prov, ensure_ascii=False, allow_nan=False)}
         _add_character(stage, f"{ROOT}/characters/{prim}", name, motion, subj.body.height,
                        mat, data, fps)
     return stage

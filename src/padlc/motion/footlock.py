@@ -73,17 +73,21 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
 
 
 def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
-              passes: int = 2, config: RenderConfig = DEFAULT.render) -> Motion:
+              passes: int = 2, config: RenderConfig = DEFAULT.render,
+              weights: dict[int, Floats] | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
-    are found again after each pass: pinning can make neighbours count)."""
+    are found again after each pass: pinning can make neighbours count).
+    ``weights``, if given, gets per ankle joint whose leg is re-solved its
+    ``(F,)`` correction weights (0: the leg is the synthesiser's, 1: fully
+    pinned; the larger of the passes')."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     for _ in range(passes):
-        motion = _lock_once(motion, height, nb, min_run, config)
+        motion = _lock_once(motion, height, nb, min_run, config, weights)
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
-               config: RenderConfig) -> Motion:
+               config: RenderConfig, weights: dict[int, Floats] | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -143,6 +147,9 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         idx = np.nonzero(weight > 0)[0]
         if len(idx) == 0:
             continue
+        if weights is not None:
+            acc = weights.setdefault(a, np.zeros(motion.frames))
+            np.maximum(acc, weight, out=acc)
         cur = Motion(skel, motion.fps, motion.trans, rot)
         wq, wp2 = world(cur)
         _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx])

@@ -41,6 +41,8 @@ class Idle:
     rot: Quats              # (N, J, 4)
     head: Floats            # (N,) facing
     source: str             # "walk/02_01@120-300", "(a standing frame)"
+    clip: int = -1          # the database clip it is from (-1: a standing frame, held)
+    first: int = 0          # the clip's frame that is its frame 0
 
 
 @functools.lru_cache(maxsize=8)
@@ -49,9 +51,10 @@ def idle_of(db: ClipDatabase) -> Idle:
     for name in ("idle", "stand"):
         act = db.resolve(name)
         if act is not None:
-            c = db.clips[int(db.indices(act)[0])]
+            i = int(db.indices(act)[0])
+            c = db.clips[i]
             return Idle(c.motion.trans, c.motion.rot, facing(db.skeleton, c.pos, c.motion.rot),
-                        c.name)
+                        c.name, i)
     best: tuple[float, int, int, int] | None = None      # (score, clip, a, b)
     roles = db.roles
     typical = _typical(db)
@@ -73,7 +76,7 @@ def idle_of(db: ClipDatabase) -> Idle:
     c = db.clips[i]
     return Idle(c.motion.trans[a:b], c.motion.rot[a:b],
                 facing(db.skeleton, c.pos[a:b], c.motion.rot[a:b]),
-                f"{c.name}@{a}-{b - 1}")
+                f"{c.name}@{a}-{b - 1}", i, a)
 
 
 def _typical(db: ClipDatabase) -> Positions:
@@ -128,20 +131,26 @@ def _runs(mask: Bools, least: int) -> list[tuple[int, int]]:
     return out
 
 
+def idle_tau(m: int, n: int, rate: float) -> Floats:
+    """(n,) the frames of ``m`` frames of standing material that ``n`` frames play,
+    ``rate`` source frames a frame, ping-pong (see the module notes)."""
+    # a quarter-frame phase: a turn of the ping-pong never samples one pose twice
+    pos = (np.arange(n) + 0.25) * rate
+    if m <= 1:
+        return np.zeros(n)
+    period = 2 * (m - 1)
+    ph = pos % period
+    tau: Floats = np.where(ph <= m - 1, ph, period - ph)
+    return tau
+
+
 def idle_frames(idle: Idle, n: int, rate: float, scale: float, point: Floats,
                 heading: float) -> tuple[Positions, Quats, Floats]:
     """``n`` frames of ``idle`` played ping-pong, ``rate`` source frames a frame,
     scaled by ``scale``, standing at ``point (3,)`` facing ``heading``:
     (trans (n, J, 3), rot (n, J, 4), head (n,))."""
     m = len(idle.rot)
-    # a quarter-frame phase: a turn of the ping-pong never samples one pose twice
-    pos = (np.arange(n) + 0.25) * rate
-    if m > 1:
-        period = 2 * (m - 1)
-        ph = pos % period
-        tau = np.where(ph <= m - 1, ph, period - ph)
-    else:
-        tau = np.zeros(n)
+    tau = idle_tau(m, n, rate)
     a = np.floor(tau).astype(np.int64)
     b = np.minimum(a + 1, m - 1)
     f = (tau - a).astype(np.float64)

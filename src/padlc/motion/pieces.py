@@ -48,7 +48,8 @@ from ..errors import Diagnostic, MotionError, warning
 from .database import ClipDatabase, facing, standing_pose
 from .graph import MotionGraph
 from .heading import path_heading, smooth, turn_xz
-from .idle import idle_frames, idle_of
+from .idle import idle_frames, idle_of, idle_tau
+from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
 
@@ -72,6 +73,7 @@ class Piece:
     joins: list[int]            # frames of the piece (offsets) that start a new source
     tempo: float = 1.0          # how much faster than their own pace the clips play
     rates: Floats | None = None     # (n,) source seconds played per second; None: unknown
+    provenance: Track | None = None     # (n,) the source of each frame
 
 
 @dataclass(slots=True)
@@ -85,6 +87,7 @@ class _Source:
     dist: Floats                # (N,) arc length of `path`
     last_clip: int
     starts: tuple[int, ...] = ()    # source frames where clips 2, 3, ... begin
+    track: Track | None = None      # (N,) which clip and frame each source frame is
 
 
 class Synthesiser:
@@ -108,6 +111,14 @@ class Synthesiser:
         database's idle material (:mod:`padlc.motion.idle`), at its own pace."""
         return idle_frames(idle_of(self.db), n, self.db.fps / self.fps, self.scale, point,
                            heading)
+
+    def idle_track(self, n: int, why: int) -> Track:
+        """The source of :meth:`idle_frames`' ``n`` frames (``why``: why it stands)."""
+        idle = idle_of(self.db)
+        tau = idle_tau(len(idle.rot), n, self.db.fps / self.fps)
+        if idle.clip < 0:
+            return Track.of(HOLD, why, -1, np.full(n, np.nan))
+        return Track.of(IDLE, why, idle.clip, idle.first + tau)
 
     def stand_heading(self) -> float:
         """The heading of the standing pose (radians)."""
@@ -138,6 +149,10 @@ class Synthesiser:
             if action is None:
                 raise MotionError.in_file(db.folder, None, f"no clips to move '{who}' "
                                           f"along a '{seg.action}' path (nor walk clips)")
+            piece = self.moving(seg, action, prev, height, chain)
+            if piece.provenance is not None:     # walk clips in place of the action's
+                piece.provenance.why[piece.provenance.kind == CLIP] = MISSING
+            return piece
         return self.moving(seg, action, prev, height, chain)
 
     # clips ------------------------------------------------------------------
@@ -171,10 +186,12 @@ class Synthesiser:
         ts: list[Positions] = []
         rs: list[Quats] = []
         hs: list[Floats] = []
+        tracks: list[Track] = []
         nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
         for k, i in enumerate(clips):
             t, r, h = self._clip(i)
             t, r = t.copy(), r.copy()
+            tracks.append(Track.of(CLIP, 0, i, np.arange(len(t), dtype=np.float64)))
             if k == 0:
                 t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
             else:
@@ -198,6 +215,7 @@ class Synthesiser:
                     off = qslerp(ident, d, w[p])
                     r[p] = qmul(off, r[p])
                     t[p, 0, 1] += dy * w[p]
+                tracks[-1].junction(n, w, clips[k - 1], float(len(rs[-1]) - 1))
             ts.append(t)
             rs.append(r)
             hs.append(h)
@@ -210,7 +228,7 @@ class Synthesiser:
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         dist = np.concatenate([[0.0], np.cumsum(seg)])
         starts = tuple(int(v) for v in np.cumsum([len(x) for x in ts])[:-1])
-        return _Source(trans, rot, head, path, dist, clips[-1], starts)
+        return _Source(trans, rot, head, path, dist, clips[-1], starts, Track.concat(tracks))
 
     # sampling ----------------------------------------------------------------------
     @staticmethod
@@ -279,6 +297,7 @@ class Synthesiser:
             src = self._join(clips)
             tau = self._warp(src, s, walk_n, total)
         trans, rot, head_src, spath = self._sample(src, tau)
+        track = src.track.sample(tau) if src.track is not None else None
         # the path's point and smoothed heading at arc length s
         q = np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1]),
                       np.interp(s, cum, pts[:, 2])], -1)
@@ -295,8 +314,10 @@ class Synthesiser:
             it, ir, _ = self.idle_frames(n - walk_n, pts[-1], float(h_path[walk_n - 1]))
             out_t[walk_n:], out_r[walk_n:] = it, ir
             h_path[walk_n:] = h_path[walk_n - 1]
+            if track is not None:
+                track.put(walk_n, self.idle_track(n - walk_n, EARLY))
             blend_seam(out_t, out_r, walk_n, max(int(round(self.cfg.blend_seconds * self.fps)),
-                                                  1))
+                                                  1), track)
         # the output frames whose step crosses into a new clip of the joined source
         joins = [int(np.searchsorted(tau, j, side="left")) for j in src.starts]
         joins = [t for t in joins if 0 < t < walk_n]
@@ -306,7 +327,7 @@ class Synthesiser:
         rates = np.gradient(tau) * self.fps / self.db.fps if n > 1 else np.ones(n)
         rates[walk_n:] = 1.0                 # standing: idle material at its own pace
         return Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
-                     tempo, rates)
+                     tempo, rates, track)
 
     def _warp(self, src: _Source, s: Floats, walk_n: int, total: float) -> Floats:
         """(n,) source frame per output frame: the source's travel follows the arc
@@ -340,7 +361,9 @@ class Synthesiser:
         if action is None or action in (self.db.resolve("idle"), self.db.resolve("stand")):
             # standing: the idle material at its own pace, never a held frame
             trans, rot, head = self.idle_frames(n, point, heading)
-            return Piece(trans, rot, head, prev, pivot, False, [], 1.0, np.ones(n))
+            why = STATEMENT if action is not None or seg.action in ("stand", "idle") else MISSING
+            return Piece(trans, rot, head, prev, pivot, False, [], 1.0, np.ones(n),
+                         self.idle_track(n, why))
         i = self._pick(action, prev, None)
         t, r, h = self._clip(i)
         m = len(t)
@@ -358,9 +381,11 @@ class Synthesiser:
         trans = t[a] * (1 - f)[:, None, None] + t[b] * f[:, None, None]
         rot = qslerp(r[a], r[b], f[:, None])
         loops = np.nonzero(np.diff(np.floor(pos / max(m - 1, 1))) > 0)[0] + 1
+        track = Track.of(CLIP, 0, i, tau, np.floor(pos / max(m - 1, 1)).astype(np.int64) + 1,
+                         reps)
         nb = max(int(round(self.cfg.blend_seconds * self.fps)), 1)
         for t0 in loops:                     # blend each loop's seam
-            blend_seam(trans, rot, int(t0), nb)
+            blend_seam(trans, rot, int(t0), nb, track)
         # in place: remove the clip's travel (its linear drift), keep its sway
         xz0, xz1 = t[0, 0, [0, 2]], t[-1, 0, [0, 2]]
         drift = xz0 + (tau / max(m - 1, 1))[:, None] * (xz1 - xz0)
@@ -370,16 +395,20 @@ class Synthesiser:
         rot[:, 0] = qmul(qyaw(turn)[None], rot[:, 0])
         hh = np.interp(tau, np.arange(m), np.unwrap(h)) + turn
         return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate,
-                     np.full(n, rate))
+                     np.full(n, rate), track)
 
 
-def blend_seam(trans: Positions, rot: Quats, t0: int, n: int) -> None:
+def blend_seam(trans: Positions, rot: Quats, t0: int, n: int,
+               track: Track | None = None) -> None:
     """Decay the pose difference between frame ``t0 - 1`` and the new frames from
-    ``t0`` on, over ``n`` frames (in place)."""
+    ``t0`` on, over ``n`` frames (in place); ``track``: their sources, told of the
+    blend."""
     if t0 <= 0 or t0 >= len(rot):
         return
     n = min(n, len(rot) - t0)
     w = _ease(n)
+    if track is not None:
+        track.blended(t0, w)
     d = qmul(rot[t0 - 1], qconj(rot[t0]))
     ident = np.zeros_like(d)
     ident[:, 0] = 1.0

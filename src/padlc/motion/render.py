@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..config import RenderConfig
+from ..config import DEFAULT, Limits, RenderConfig
 from ..errors import Diagnostic, MotionError
 from ..pcal import Document
 from .bvh import MAX_FRAMES, dumps_bvh
@@ -65,6 +65,26 @@ def check_length(doc: Document, source: str | None = None) -> None:
                                  "render a shorter story, or split it")
 
 
+def check_size(doc: Document, joints: int, source: str | None = None,
+               limits: Limits = DEFAULT.limits) -> None:
+    """Refuse, before the synthesis, a render whose memory would not be bounded:
+    frames x joints for one subject, and for all subjects together (their motions
+    are kept until written); see :class:`padlc.config.Limits`."""
+    frames, n = doc.frame_count, len(doc.subjects)
+    one, total = frames * joints, frames * joints * n
+    for have, cap, what in ((one, limits.max_render_joint_frames, "one subject"),
+                            (total, limits.max_render_total_joint_frames,
+                             f"its {n} subjects")):
+        if have > cap:
+            most = cap // max(joints * (1 if what == "one subject" else n), 1)
+            raise MotionError.in_file(
+                source or doc.story or "PCAL", None,
+                f"the animation has {frames:,} frames of a {joints}-joint skeleton for "
+                f"{what} ({have:,} joint-frames); padlc renders at most {cap:,} (about 4 GB "
+                "of memory)", f"render at most {most:,} frames at a time (split the story), "
+                "or fewer subjects at once")
+
+
 def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
            config: RenderConfig | None = None, source: str | None = None,
            progress: Callable[[str], None] | None = None
@@ -74,6 +94,7 @@ def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
     if not doc.subjects:
         raise MotionError("the PCAL document has no subjects to render")
     check_length(doc, source)
+    check_size(doc, db.skeleton.size, source)
     out: list[tuple[str, Motion]] = []
     warns: list[Diagnostic] = list(db.warnings) + list(graph.warnings)
     for s in doc.subjects:

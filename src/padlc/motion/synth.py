@@ -12,7 +12,9 @@ meet, the difference between the last pose and the new one is decayed over
 on the root height), never a pop.  Last, the feet are pinned where they stand
 (:mod:`padlc.motion.footlock`) and the body is raised wherever a foot would go
 below the floor (:mod:`padlc.motion.floor`).  ``rates`` records, per frame, how
-fast the clips play (source seconds per second).
+fast the clips play (source seconds per second), and ``provenance`` which
+statement, PCAL path and clip frame made each frame, or what generated it
+(:mod:`padlc.motion.provenance`).
 
 Every frame where the output switches from one source to another (a clip
 join inside a statement, an in-place clip looping, an early arrival standing,
@@ -41,6 +43,7 @@ from .floor import keep_above_floor
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import Synthesiser, blend_seam
+from .provenance import GAP, HOLD, NO_PATHS, Provenance, Track, build
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
 
@@ -56,6 +59,7 @@ class SynthMotion(Motion):
 
     joins: tuple[int, ...] = ()
     rates: Floats | None = None     # (T,) source seconds played per second; None: unknown
+    provenance: Provenance | None = None    # the source of every frame; None: unknown
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
@@ -80,6 +84,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     pivot = np.zeros((total, 2))            # the point each frame turns about
     steer = np.zeros(total, bool)           # frames whose heading follows the path
     joins: set[int] = set()
+    track = Track.of(HOLD, GAP, -1, np.full(total, np.nan))     # every frame filled below
+    seg_of = np.full(total, -1, np.int64)               # (T,) the segment of each frame
     segs = segments_of(doc.paths_of(subj.id))
     links = chains(segs)
     heading = 0.0
@@ -87,7 +93,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     nb = max(int(round(cfg.blend_seconds * doc.fps)), 1)
     starts = []
     tempo = 1.0
-    for seg, chain in zip(segs, links, strict=True):
+    for k, (seg, chain) in enumerate(zip(segs, links, strict=True)):
         piece = synth.piece(seg, subj.name, prev, heading, height, chain)
         prev = piece.last_clip
         a, b = seg.start_frame, seg.end_frame + 1
@@ -96,6 +102,9 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         joins.update(a + j for j in piece.joins)
         rates[a:b] = piece.rates if piece.rates is not None else np.nan
         filled[a:b] = True
+        seg_of[a:b] = k
+        if piece.provenance is not None:
+            track.put(a, piece.provenance)
         heading = float(piece.head[-1])
         tempo = max(tempo, piece.tempo)
         starts.append(a)
@@ -104,18 +113,20 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         synth.warnings.append(warning(f"'{subj.name}' has no paths; it stands at the origin"))
         t, r, _ = synth.idle_frames(total, np.zeros(3), synth.stand_heading())
         trans[:], rot[:] = t, r
+        track.put(0, synth.idle_track(total, NO_PATHS))
         filled[:] = True
     # frames without a statement: stand where the subject is
     gaps = _gap_starts(filled)
-    _fill_gaps(synth, trans, rot, filled, segs, head, pivot)
+    _fill_gaps(synth, trans, rot, filled, segs, head, pivot, track)
     seams = sorted(set(starts) | set(gaps))
     if segs and cfg.max_turn_rate > 0:
         turn_smoothly(trans, rot, head, pivot, steer, seams, cuts(segs),
                       math.radians(cfg.max_turn_rate) / doc.fps, nb)
     for t0 in seams:
-        blend_seam(trans, rot, t0, nb)
+        blend_seam(trans, rot, t0, nb, track)
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
+    lock: dict[int, Floats] = {}            # ankle -> (T,) the foot lock's weights
     if cfg.lock_feet:
         from .footlock import lock_feet
         # A gait played faster than its clips swings its feet in fewer frames:
@@ -123,13 +134,15 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # into the swing and let the foot go in one frame (a pop).  The blend
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
-        out = lock_feet(out, height, blend=lock_blend, config=cfg)
+        out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock)
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,
                                max(int(round(FLOOR_SECONDS * doc.fps)), 1))
     marks = tuple(sorted(t for t in joins if 0 < t < total))
-    return SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates), synth.warnings
+    prov = build(subj.name, doc, db, segs, seg_of, track, lock)
+    return (SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates, prov),
+            synth.warnings)
 
 
 def _ground_line(segs: list[Segment], total: int) -> Floats:
@@ -148,11 +161,12 @@ def _gap_starts(filled: Bools) -> list[int]:
 
 
 def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
-               segs: list[Segment], head: Floats, pivot: Points2) -> None:
+               segs: list[Segment], head: Floats, pivot: Points2,
+               track: Track | None = None) -> None:
     """Frames without a statement stand where the subject is (the end of the
     segment before, else the start of the one after), facing the way it was
-    given there, playing the idle material; ``head`` and ``pivot`` are filled
-    in for them."""
+    given there, playing the idle material; ``head``, ``pivot`` and ``track``
+    are filled in for them."""
     total = len(filled)
     if filled.all() or not segs:
         return
@@ -172,6 +186,8 @@ def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
         t, r, hh = synth.idle_frames(j - i, np.array([x, ground, z]), heading)
         trans[i:j], rot[i:j] = t, r
         head[i:j] = hh
+        if track is not None:
+            track.put(i, synth.idle_track(j - i, GAP))
         pivot[i:j] = (x, z)
         i = j
 
