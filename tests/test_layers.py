@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "padlc"
 
 LAYERS = [
     {"source", "errors", "model", "numbers", "version", "arrays", "config", "grammar", "fileio", "hints",
-     "pcal"},
+     "pcal", "cachecheck"},
     {"scene"},
     {"padl"},
     {"plan"},

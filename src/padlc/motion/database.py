@@ -30,7 +30,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import cast
@@ -38,10 +37,12 @@ from typing import cast
 import numpy as np
 
 from ..arrays import Floats, Ints, Points3, Positions, Quats
+from ..cachecheck import BIG, LOAD_ERRORS, in_range, need, open_entry, read_npz
+from ..cachecheck import store as store_entry
 from ..errors import BvhError, Diagnostic, InputError, MotionError, warning
-from ..fileio import cache_dir, read_capped, store_cache
+from ..fileio import cache_dir, read_capped
 from . import dbcache
-from .bvh import MAX_BVH_BYTES, parse_bvh
+from .bvh import MAX_BVH_BYTES, MAX_JOINTS, parse_bvh
 from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writes one
 from .clipindex import Entry, Index, read_index
 from .retarget import (
@@ -294,34 +295,70 @@ def _skeleton_digest(skel: Skeleton) -> str:
     return h.hexdigest()
 
 
+#: The arrays of a clip's cache entry: dtype ("U": text) and number of dimensions.
+_ENTRY = {"version": ("<i8", 0), "key": ("U", 0), "names": ("U", 1), "parents": ("<i8", 1),
+          "offsets": ("<f8", 2), "channels": ("U", 1), "ends": ("<f8", 2), "fps": ("<f8", 0),
+          "trans": ("<f8", 3), "rot": ("<f8", 3), "pos": ("<f8", 3), "info": ("U", 0)}
+_UNIT = 1.0 + 1e-9          # a unit quaternion's components, rounded
+
+
 def _read_cache(path: Path) -> _Loaded | None:
+    """The clip of a cache entry, or None if it is not usable: an entry is data from
+    disk, so every array's dtype, shape and values are checked (:mod:`padlc.cachecheck`;
+    the zip's CRC-32 covers every byte), and the caller rebuilds a damaged one."""
     try:
-        with open(path, "rb") as fh:
-            z = dict(np.load(fh, allow_pickle=False))
-        skel = Skeleton(tuple(str(s) for s in z["names"]), z["parents"], z["offsets"],
-                        tuple(tuple(str(c) for c in row.split()) if row else ()
-                              for row in z["channels"]),
-                        tuple(None if not np.isfinite(e).all()
-                              else (float(e[0]), float(e[1]), float(e[2]))
-                              for e in z["ends"]))
-        info = ClipInfo.from_json(str(z["info"]))
-        return _Loaded(Motion(skel, float(z["fps"]), z["trans"], z["rot"]), z["pos"], info)
-    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile):
+        with open_entry(path) as fh:
+            z = read_npz(fh, _ENTRY)
+        need(int(z["version"]) == CACHE_VERSION and str(z["key"]) == path.stem)
+        names = tuple(str(s) for s in z["names"])
+        j = len(names)
+        need(1 <= j <= MAX_JOINTS and z["parents"].shape == (j,) and z["offsets"].shape == (j, 3)
+             and z["channels"].shape == (j,) and z["ends"].shape == (j, 3))
+        dbcache.check_parents(z["parents"].tolist())
+        channels = tuple(tuple(str(c).split()) for c in z["channels"])
+        need(all(dbcache.CHANNELS.issuperset(c) for c in channels))
+        ends = z["ends"]
+        unset = np.isnan(ends).all(axis=1)
+        in_range(ends[~unset], -BIG, BIG)
+        in_range(z["offsets"], -BIG, BIG)
+        lo, hi = dbcache.FPS_RANGE
+        fps = float(z["fps"])
+        need(lo <= fps <= hi)
+        trans, rot, pos = z["trans"], z["rot"], z["pos"]
+        f = len(trans)
+        need(1 <= f and trans.shape == (f, j, 3) and rot.shape == (f, j, 4)
+             and pos.shape == (f, j, 3))
+        in_range(trans, -BIG, BIG)
+        in_range(rot, -_UNIT, _UNIT)
+        in_range(pos, -BIG, BIG)
+        info = str(z["info"])
+        dbcache.check_info_json(json.loads(info))
+        skel = Skeleton(names, z["parents"], z["offsets"], channels,
+                        tuple(None if u else (float(e[0]), float(e[1]), float(e[2]))
+                              for u, e in zip(unset, ends, strict=True)))
+        got = _Loaded(Motion(skel, fps, trans, rot), pos, ClipInfo.from_json(info))
+        dbcache.check_info(got.info, names)
+        return got
+    except LOAD_ERRORS:
         return None                      # a damaged cache entry: rebuild it
 
 
 def _store(path: Path, got: _Loaded) -> None:
+    """Write a clip's cache entry (atomically, over a damaged one)."""
     import io
 
     m = got.motion
     s = m.skeleton
-    ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], np.float64)
+    ends = np.array([e if e is not None else (np.nan,) * 3 for e in s.end_sites], "<f8")
     buf = io.BytesIO()
-    np.savez(buf, names=np.array(s.names), parents=s.parents, offsets=s.offsets,
-             channels=np.array([" ".join(c) for c in s.channels]), ends=ends,
-             fps=np.float64(m.fps), trans=m.trans, rot=m.rot, pos=got.pos,
+    np.savez(buf, version=np.int64(CACHE_VERSION), key=np.array(path.stem),
+             names=np.array(s.names), parents=np.asarray(s.parents, "<i8"),
+             offsets=np.asarray(s.offsets, "<f8"),
+             channels=np.array([" ".join(c) for c in s.channels]), ends=ends.reshape(-1, 3),
+             fps=np.float64(m.fps), trans=np.asarray(m.trans, "<f8"),
+             rot=np.asarray(m.rot, "<f8"), pos=np.asarray(got.pos, "<f8"),
              info=np.array(got.info.to_json()))
-    store_cache(path, buf.getvalue())
+    store_entry(path, buf.getvalue())
 
 
 def _canonical(data: bytes, entry: Entry, up: str | None,

@@ -27,9 +27,9 @@ from ..numbers import fmt_number
 from ..source import Source
 from .catalog import SCENE_SUFFIXES, read_toml
 from .mesh import AXES as _AXES
-from .mesh import MAX_COORD, footprint_of, mesh_scene
+from .mesh import footprint_of, mesh_scene
 from .mesh import make_object as _object
-from .model import Circle, Footprint, Kind, Scene, SceneObject, axes_from_yaw
+from .model import MAX_COORD, Circle, Footprint, Kind, Scene, SceneObject, axes_from_yaw
 
 __all__ = ["MAX_COORD", "footprint_of", "load_scene", "object_names"]
 

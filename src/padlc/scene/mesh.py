@@ -31,11 +31,10 @@ import numpy as np
 from ..config import DEFAULT, Config
 from ..errors import SceneError
 from ..fileio import read_capped, resolve_reference
-from .model import Circle, Footprint, Kind, MeshScene, Rect, SceneObject, axes_from_yaw
+from .model import MAX_COORD, Circle, Footprint, Kind, MeshScene, Rect, SceneObject, axes_from_yaw
 from .nodes import NamedObject, named_objects, unnamed_nodes
 
 #: Largest coordinate or size accepted (beyond it, geometry maths loses all precision).
-MAX_COORD = 1e7
 AXES = {"+z": 0.0, "-z": math.pi, "+x": math.pi / 2, "-x": -math.pi / 2}
 
 

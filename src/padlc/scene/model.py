@@ -23,6 +23,9 @@ import numpy as np
 Kind = Literal["obstacle", "terrain"]
 
 
+#: Coordinates are read within +-MAX_COORD scene units (meshes, TOML scenes, caches).
+MAX_COORD = 1e7
+
 @dataclass(frozen=True, slots=True)
 class Rect:
     center: tuple[float, float]
