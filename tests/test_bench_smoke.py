@@ -65,6 +65,7 @@ SCRIPTS = {
     "fuzz.py": (_fuzz, r"^reader\s+inputs\s+ok"),
     "city.py": (_city, r"^\s*size\s+objects\s+cover"),
     "export.py": (_export, r"^format\s+median ms\s+min ms"),
+    "mapf.py": (lambda tmp: ["--tiny"], r"^map\s+agents\s+solver"),
 }
 
 
