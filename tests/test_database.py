@@ -472,17 +472,18 @@ def test_describe_database(synth_folder: Path) -> None:
     text = describe_database(db)
     lines = text.splitlines()
     assert lines[0] == f"clip database {synth_folder}"
-    assert lines[1].startswith("  8 clips, 8 actions, 30 fps, 21 joints, standing height ")
+    assert lines[1].startswith("  12 clips, 8 actions, 30 fps, 21 joints, standing height ")
     assert float(lines[1].rsplit(" ", 1)[1]) == pytest.approx(30, rel=0.01)   # measured
     assert lines[2] == "actions (8): idle, jump, run, sit, turn_left, turn_right, walk, wave"
-    assert lines[3] == "clips (8)"
+    assert lines[3] == "clips (12)"
     assert lines[4].split() == ["action", "clip", "frames", "seconds", "units/s", "heights/s",
                                 "source"]
-    walk = next(ln for ln in lines if ln.split()[:1] == ["walk"])
+    walk = next(ln for ln in lines if ln.split()[:2] == ["walk", "walk/walk"])
     cells = walk.split()
     assert cells[:3] == ["walk", "walk/walk", "67"]
     assert cells[3] == "2.23"                          # 67 frames at 30 fps
-    assert float(cells[4]) == pytest.approx(db.clips[0].speed, abs=0.005)
+    clip = next(c for c in db.clips if c.name == "walk/walk")
+    assert float(cells[4]) == pytest.approx(clip.speed, abs=0.005)
     assert float(cells[5]) == pytest.approx(0.8, abs=0.02)   # 0.8 at the rest height
     assert cells[6] == str(synth_folder / "walk" / "walk.bvh")
     assert "aliases (5)" in lines

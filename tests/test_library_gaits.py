@@ -1,10 +1,13 @@
 """The built-in clip library moves like a body: no joint under the floor, the
 pelvis of the gaits near its standing height, no joint leaping between frames,
 feet planted while they carry the body, gaits that go forward and loop; and its
-walk and run measure like the shared CMU walks and runs (stance knee bend,
-flight, cadence, speed, toe clearance, foot skating), measured the same way on
-both by an independent reader (``tests/indep.py``) on the BVH files that
-``padlc clips synth`` writes.
+gaits (three walks: stroll, walk, brisk; three runs: jog, run, fast) measure like
+the shared CMU walks and runs at similar speeds (stance knee bend, flight,
+double support, cadence, pelvis bob and sway, foot skating), measured the same
+way on both by an independent reader (``tests/indep.py``) on the BVH files that
+``padlc clips synth`` writes; and across each action's variants, cadence and
+step length grow with speed while the share of time on the ground falls, as in
+people.
 
 Every clip is made by the library itself (``library_motions``: the clips
 ``padlc clips synth`` writes and ``padlc render`` uses without ``--bvh-db``),
@@ -31,13 +34,21 @@ import indep  # noqa: E402
 
 HEIGHT = 30.0
 FPS = 60.0
-GAITS = {"walk": library.WALK, "run": library.RUN}
+GAITS = library.GAITS                 # stem -> Gait: walk, stroll, brisk, run, jog, fast
+KIND = {stem: library.CLIPS[stem][0] for stem in GAITS}        # stem -> walk | run
 GROUND = 0.002 * HEIGHT              # a toe this low is on the ground
 CMU = Path("/work/shared/mocap/cmu")
 #: The reference clips: the shared CMU walks and runs, but not 08_07 ("walk,
-#: exaggerated stride", whose floor sinks by 6% of height).
+#: exaggerated stride", whose floor sinks by 6% of height).  The walk and the run
+#: are compared with all of them (walk/ and run/); the other variants with the
+#: clips of their kind (walks: walk/ and walk_slow/) whose speed is within
+#: ``NEAR`` of theirs, or all the clips of their kind where fewer than 3 are (the
+#: jog: the CMU set has one run slower than 2.2 heights/s).
 REFERENCE = {"walk": [p for p in sorted((CMU / "walk").glob("*.bvh")) if p.stem != "08_07"],
              "run": sorted((CMU / "run").glob("*.bvh"))}
+POOL = {"walk": REFERENCE["walk"] + sorted((CMU / "walk_slow").glob("*.bvh")),
+        "run": REFERENCE["run"]}
+NEAR = 0.3
 needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason="the shared mocap set is not here")
 
 
@@ -150,7 +161,8 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> dict[str, indep.Take]:
     """The library as ``padlc clips synth`` writes it, read back by the independent reader."""
     folder = tmp_path_factory.mktemp("library")
     library.write_library(folder, HEIGHT, FPS)
-    return {name: indep.load(folder / name / f"{name}.bvh") for name in library.CLIPS}
+    return {name: indep.load(folder / action / f"{name}.bvh")
+            for name, (action, _) in library.CLIPS.items()}
 
 
 @pytest.fixture(scope="module")
@@ -158,21 +170,31 @@ def body(written: dict[str, indep.Take]) -> float:
     return indep.standing_height(written["idle"])
 
 
+def _measure_reference(path: Path) -> dict[str, float]:
+    take = indep.load(path).cut(5)
+    h = indep.standing_height(take)
+    row = gait_measures(take, h) | pelvis_motion(take, h)
+    row["skating"] = indep.skating_ratio(take, h)["ratio"]
+    row["cadence"] = indep.cadence(take, h)
+    return row
+
+
 @pytest.fixture(scope="module")
 def reference() -> Iterator[dict[str, dict[str, list[float]]]]:
-    """Per kind (walk, run), each measure over the CMU reference clips (T-pose
-    lead-in cut off), each clip measured at its own standing height."""
+    """Per gait (walk, stroll, ... by stem), each measure over its CMU reference
+    clips (T-pose lead-in cut off), each clip measured at its own standing height:
+    the walk's and the run's are REFERENCE's, the other variants' the clips of
+    their kind's POOL within NEAR of their speed (all of them where fewer than 3)."""
+    rows = {p: _measure_reference(p) for kind in POOL for p in POOL[kind]}
     out: dict[str, dict[str, list[float]]] = {}
-    for kind, paths in REFERENCE.items():
-        rows = []
-        for path in paths:
-            take = indep.load(path).cut(5)
-            h = indep.standing_height(take)
-            row = gait_measures(take, h) | pelvis_motion(take, h)
-            row["skating"] = indep.skating_ratio(take, h)["ratio"]
-            row["cadence"] = indep.cadence(take, h)
-            rows.append(row)
-        out[kind] = {k: [r[k] for r in rows] for k in rows[0]}
+    for stem, g in GAITS.items():
+        kind = KIND[stem]
+        if stem == kind:
+            paths = REFERENCE[kind]
+        else:
+            paths = [p for p in POOL[kind] if abs(rows[p]["speed"] / g.speed - 1) <= NEAR]
+            paths = paths if len(paths) >= 3 else POOL[kind]
+        out[stem] = {k: [rows[p][k] for p in paths] for k in rows[paths[0]]}
     yield out
 
 
@@ -183,6 +205,9 @@ def within(value: float, values: list[float]) -> bool:
 def test_the_library_has_the_clips_under_test(motions: dict[str, Motion]) -> None:
     assert set(motions) == set(library.CLIPS)
     assert {"walk", "run", "idle", "jump", "turn_left", "turn_right"} <= set(motions)
+    # three variants of each gait, named action/stem; the old names kept
+    assert {library.clip_name(s) for s in GAITS} == {
+        "walk/stroll", "walk/walk", "walk/brisk", "run/jog", "run/run", "run/fast"}
 
 
 # the ground ---------------------------------------------------------------------------
@@ -259,7 +284,11 @@ def test_no_joint_leaps_in_one_frame(motions: dict[str, Motion], name: str) -> N
     beyond = step - root_step[:, None]
     assert beyond.max() <= 0.1 * HEIGHT, (name, beyond.max() / HEIGHT)
     if name in GAITS:
-        bound = _speed(m) / m.fps + 0.05 * HEIGHT
+        # no faster than twice a swinging foot's mean speed (its stride, the body's
+        # travel per cycle, over the swing's share of the cycle): a smooth,
+        # minimum-jerk swing peaks at 1.875 times its mean (the gaits' toes at 1.6-1.75)
+        swing = _speed(m) / (1 - GAITS[name].stance)
+        bound = 2.0 * swing / m.fps
         assert step.max() <= bound, (name, step.max(), bound)
 
 
@@ -285,6 +314,9 @@ def test_run_is_faster_than_walk_and_both_go_steadily_forward(motions: dict[str,
                                                              ) -> None:
     speeds = {name: _speed(motions[name]) for name in GAITS}
     assert speeds["run"] > 1.5 * speeds["walk"] > 0, speeds
+    order = ["stroll", "walk", "brisk", "jog", "run", "fast"]
+    assert sorted(GAITS) == sorted(order)
+    assert all(speeds[a] < speeds[b] for a, b in zip(order, order[1:], strict=False)), speeds
     for name, g in GAITS.items():
         assert speeds[name] == pytest.approx(g.speed * HEIGHT, rel=0.02)
         dz = np.diff(motions[name].root[:, 2])
@@ -321,18 +353,19 @@ def test_gait_feet_are_planted_in_stance(motions: dict[str, Motion], name: str) 
     assert skate < 0.05 * HEIGHT, (name, skate)
 
 
-def test_run_has_flight_walk_has_double_support(motions: dict[str, Motion]) -> None:
-    def grounded(m: Motion) -> np.ndarray:
-        pos = m.positions()
-        toes = [_joint(m, "LeftToeBase"), _joint(m, "RightToeBase")]
-        return pos[:, toes, 1] < GROUND                                    # (F, 2)
-
-    run = grounded(motions["run"])
-    walk = grounded(motions["walk"])
-    assert (~run.any(axis=1)).mean() > 0.3          # both feet in the air
-    assert not run.all(axis=1).any()                # never both down
-    assert walk.any(axis=1).all()                   # always a foot down
-    assert walk.all(axis=1).mean() > 0.05           # double support
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_run_has_flight_walk_has_double_support(motions: dict[str, Motion], name: str
+                                                ) -> None:
+    m = motions[name]
+    pos = m.positions()
+    toes = [_joint(m, "LeftToeBase"), _joint(m, "RightToeBase")]
+    down = pos[:, toes, 1] < GROUND                                        # (F, 2)
+    if GAITS[name].flight:
+        assert (~down.any(axis=1)).mean() > 0.3, name       # both feet in the air
+        assert not down.all(axis=1).any(), name             # never both down
+    else:
+        assert down.any(axis=1).all(), name                 # always a foot down
+        assert down.all(axis=1).mean() > 0.05, name         # double support
 
 
 @pytest.mark.parametrize("name", sorted(GAITS))
@@ -390,18 +423,24 @@ def test_pelvis_bobs_and_sways_like_the_mocap(written: dict[str, indep.Take], bo
 
 
 @needs_cmu
+@pytest.mark.parametrize("name", sorted(GAITS))
 def test_run_flies_like_the_mocap_runs(written: dict[str, indep.Take], body: float,
-                                       reference: dict[str, dict[str, list[float]]]) -> None:
-    run = gait_measures(written["run"], body)
-    assert run["double"] == 0.0
-    assert within(run["flight"], reference["run"]["flight"]), (run, reference["run"]["flight"])
-    assert run["flight"] >= 0.25
-    walk = gait_measures(written["walk"], body)
-    assert walk["flight"] == 0.0 and walk["double"] > 0.2
+                                       reference: dict[str, dict[str, list[float]]],
+                                       name: str) -> None:
+    """A run's flight (both feet off the ground) within its CMU runs'; a walk never
+    flies and has both feet down a fifth of the time or more."""
+    ours = gait_measures(written[name], body)
+    if not GAITS[name].flight:
+        assert ours["flight"] == 0.0 and ours["double"] > 0.2, (name, ours)
+        return
+    assert ours["double"] == 0.0
+    ref = reference[name]["flight"]
+    assert within(ours["flight"], ref), (name, ours, ref)
+    assert ours["flight"] >= 0.25
     # with a fixed floor: every point of both feet above 1% of height, 40% of the time
-    take = written["run"]
+    take = written[name]
     h = indep.heights(take, take.points()[:, indep.foot_points(take)]) / body
-    assert (h.min(axis=1) > 0.01).mean() >= 0.35
+    assert (h.min(axis=1) > 0.01).mean() >= 0.35, name
 
 
 @needs_cmu
@@ -417,16 +456,46 @@ def test_gait_skates_no_more_than_the_mocap(written: dict[str, indep.Take], body
     assert ours["ratio"] <= ref, (name, ours, ref)
 
 
+#: The usual band of each gait's cadence (strikes per second) at its speed.
+CADENCE_BAND = {"stroll": (1.3, 1.8), "walk": (1.5, 2.0), "brisk": (1.9, 2.5),
+                "jog": (2.4, 2.9), "run": (2.5, 2.9), "fast": (2.8, 3.4)}
+
+
 @needs_cmu
-@pytest.mark.parametrize("name, band", [("walk", (1.5, 2.0)), ("run", (2.5, 2.9))])
+@pytest.mark.parametrize("name", sorted(GAITS))
 def test_cadence_and_speed_in_the_mocap_range(written: dict[str, indep.Take], body: float,
                                               reference: dict[str, dict[str, list[float]]],
-                                              name: str, band: tuple[float, float]) -> None:
-    """Foot strikes per second (``indep.cadence``, on the clip looped) and speed in
-    heights per second, within the CMU clips' range and the usual band."""
+                                              name: str) -> None:
+    """Foot strikes per second (``indep.cadence``, on the clip looped) within the
+    CMU clips' range and the usual band; the walk's and the run's speed within their
+    CMU clips' range, the other variants' within NEAR of a real clip's (the brisk
+    walk, jog and fast run reach beyond the CMU set's speeds: the planner's natural
+    ranges do)."""
     take = written[name]
+    band = CADENCE_BAND[name]
     cadence = indep.cadence(looped(take, per_cycle(GAITS[name])), body)
     assert band[0] <= cadence <= band[1], (name, cadence)
     assert within(cadence, reference[name]["cadence"]), (name, cadence)
     speed = gait_measures(take, body)["speed"]
-    assert within(speed, reference[name]["speed"]), (name, speed)
+    if name == KIND[name]:
+        assert within(speed, reference[name]["speed"]), (name, speed)
+    else:
+        near = min(abs(speed / r - 1) for r in reference[name]["speed"])
+        assert near <= NEAR, (name, speed, reference[name]["speed"])
+
+
+@pytest.mark.parametrize("kind", ["walk", "run"])
+def test_gait_changes_with_speed_as_people_do(written: dict[str, indep.Take], body: float,
+                                              kind: str) -> None:
+    """Across an action's variants, slowest to fastest (independent measures): the
+    cadence and the step length (speed / cadence) both grow, and the share of time
+    on the ground falls (walks: less double support; runs: more flight)."""
+    stems = sorted((s for s in GAITS if KIND[s] == kind), key=lambda s: GAITS[s].speed)
+    rows = []
+    for stem in stems:
+        m = gait_measures(written[stem], body)
+        cadence = indep.cadence(looped(written[stem], per_cycle(GAITS[stem])), body)
+        rows.append((cadence, m["speed"] / cadence, m["double"] - m["flight"]))
+    for (c0, l0, g0), (c1, l1, g1), a, b in zip(rows, rows[1:], stems, stems[1:], strict=False):
+        assert c1 > c0 and l1 > l0, (a, b, rows)
+        assert g1 < g0, (a, b, rows)

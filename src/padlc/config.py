@@ -156,7 +156,9 @@ class RenderConfig:
     blend_seconds: float = 0.3          # seam blending (Kovar: about 1/3 s)
     smooth_seconds: float = 1.0         # window of the source root's smoothed trajectory
     turn_radius: float = 0.35           # heading smoothing, in body heights of arc length
-    speed_weight: float = 2.0           # clip choice: cost + weight * relative speed mismatch
+    # clip choice: transition cost + speed_weight x |log(clip speed / statement speed)|
+    # (how far from 1x the clip would play: 1.25x and 0.8x count alike)
+    speed_weight: float = 8.0
     cover: float = 1.15                 # clips cover this many times the path's length
     max_rate: float = 2.0               # in-place actions play at most this much faster/slower
     min_play_rate: float = 0.0          # > 0: a walk's clips never play slower than this

@@ -4,8 +4,13 @@ No motion capture is needed to render: ``builtin_database()`` builds, in
 memory, a BVH skeleton for a human of a given height (hips, spine, chest, neck,
 head, shoulders, arms, forearms, hands, thighs, shins, feet, toes; Y up, facing
 +Z, left on +X) and cyclic clips for walk, run, idle, wave, jump, sit and
-turning in place.  ``padlc clips synth OUT_DIR`` writes the same library as BVH
-files laid out as a database (``walk/walk.bvh``, ...), with a ``clips.toml``
+turning in place.  Walk and run each come in three variants, so that every
+speed of the planner's natural ranges has a clip within about 0.8-1.25x of its
+own pace (:data:`GAITS`: ``walk/stroll`` 0.6, ``walk/walk`` 0.8, ``walk/brisk``
+1.15, ``run/jog`` 1.6, ``run/run`` 2.2, ``run/fast`` 2.9 heights/s); the
+synthesiser picks the one nearest a statement's speed.  ``padlc clips synth
+OUT_DIR`` writes the same library as BVH files laid out as a database
+(``walk/walk.bvh``, ``walk/stroll.bvh``, ...), with a ``clips.toml``
 index that lists them and carries the library's aliases (``stroll`` plays
 ``walk``), so that the written folder renders with the same clips (a database
 read from files measures its standing height from the idle clip, 0.5% under the
@@ -19,8 +24,8 @@ contact foot cannot skate by construction.  The pelvis rides the legs: as high
 as the stance knee's bend allows (a walk vaults over its leg, a run sinks into
 it and flies between steps on a thrown body's arc), and sways once per cycle;
 the arms swing against the legs, the spine counter-rotates.  The speeds,
-cadences, stance knee bends and flight are the shared CMU walks' and runs' (see
-tests/test_library_gaits.py).  A cycle spans a whole number of frames and a clip
+cadences, stance knee bends and flight are the shared CMU walks' and runs' at
+similar speeds (see tests/test_library_gaits.py).  A cycle spans a whole number of frames and a clip
 whole cycles, so its last frame is its first one cycle on and the motion graph
 finds clean loops.
 
@@ -301,11 +306,40 @@ class Gait:
     flight: bool = False        # a run: both feet leave the ground between steps
 
 
+#: The gaits of the library, slowest first, so that a clip plays within about
+#: 0.8-1.25x of its own pace at every speed of the planner's natural ranges (walks
+#: 0.6-1.4 heights/s, runs 1.4-3.2: :class:`padlc.config.PlanConfig`): a speed
+#: halfway between two variants plays the slower one at most 1.22x, the faster at
+#: 0.85x.  With speed, as people's gaits change: cadence and step length both grow,
+#: the share of a cycle a foot is on the ground falls (walks: double support shrinks;
+#: runs: flight grows), the stance knee bends more, the arms swing wider with more bent
+#: elbows and the body leans further forward; slow walks sway more from side to side.
+#: Each is checked against the shared CMU walks and runs at similar speeds by an
+#: independent reader (tests/test_library_gaits.py).
+#:
+#: A stroll, as the CMU walks and slow walks of 0.59-0.77 heights/s (1.35-2.0
+#: strikes/s, steps 0.36-0.46 heights, double support 40-63% of the time).
+STROLL = Gait(speed=0.6, cadence=1.55, stance=0.65,
+              knee=((0.0, 6.0), (0.15, 34.0), (0.45, 31.0), (0.75, 4.0), (1.0, 42.0)),
+              lift=0.045, over=0.07, heel=0.26, toe=1.05, sway=0.024, roll=0.03, lean=0.03,
+              arm=0.26, elbow=0.22)
 #: A walk at the pace and knee of the shared CMU walks (as tests/test_library_gaits.py
 #: measures them with an independent reader: 0.59-1.08 heights/s, 1.5-2.6 strikes/s,
 #: stance knee bend 11-21 / 30-42 / 40-53 degrees at the 5th / 50th / 95th percentile).
 WALK = Gait(speed=0.8, cadence=1.8, stance=0.62,
             knee=((0.0, 8.0), (0.15, 38.0), (0.45, 34.0), (0.75, 5.0), (1.0, 44.0)))
+#: A brisk walk, a little faster than the fastest CMU walks (1.02-1.08 heights/s,
+#: 2.0-2.6 strikes/s, steps 0.41-0.53 heights, double support 23-43%).
+BRISK = Gait(speed=1.15, cadence=2.25, stance=0.58,
+             knee=((0.0, 6.0), (0.15, 42.0), (0.45, 37.0), (0.75, 3.0), (1.0, 53.0)),
+             lift=0.055, heel=0.34, toe=1.25, sway=0.015, roll=0.028, lean=0.06, arm=0.45,
+             elbow=0.35)
+#: A jog, a little slower than the CMU "run/jog" (1.74 heights/s, 2.8 strikes/s,
+#: flight 38%): shorter flight and a less bent knee than the run.
+JOG = Gait(speed=1.6, cadence=2.6, stance=0.28,
+           knee=((0.0, 33.0), (0.25, 53.0), (0.65, 53.0), (1.0, 37.0)),
+           lift=0.08, land=0.8, over=0.05, heel=0.10, flat=0.15, heel_off=0.40, toe=0.95,
+           sway=0.011, roll=0.012, lean=0.12, arm=0.65, elbow=1.3, flight=True)
 #: A run at the pace and knee of the shared CMU runs (1.7-2.4 heights/s, 2.5-3.5
 #: strikes/s, both feet off the ground 27-45% of the time, stance knee 24-36 / 46-52 /
 #: 52-60 degrees).
@@ -313,6 +347,15 @@ RUN = Gait(speed=2.2, cadence=2.7, stance=0.28,
            knee=((0.0, 30.0), (0.25, 56.0), (0.65, 56.0), (1.0, 34.0)),
            lift=0.10, land=1.0, over=0.05, heel=0.12, flat=0.15, heel_off=0.40, toe=1.0,
            sway=0.012, roll=0.012, lean=0.16, arm=0.8, elbow=1.35, flight=True)
+#: A fast run, beyond the CMU runs' speeds: cadence and step length both grown on
+#: (3.1 strikes/s, steps 0.94 heights, the longest CMU run step's), less time on the
+#: ground (more flight), wider arms with more bent elbows, more lean; the stance knee
+#: about the CMU runs' (46-49 degrees in the median at 2.3 heights/s; it deepens only
+#: a little with speed).
+FAST = Gait(speed=2.9, cadence=3.1, stance=0.25,
+            knee=((0.0, 30.0), (0.25, 52.0), (0.65, 54.0), (1.0, 36.0)),
+            lift=0.13, land=1.2, over=0.04, heel=0.14, flat=0.15, heel_off=0.40, toe=1.05,
+            sway=0.011, roll=0.010, lean=0.20, arm=0.95, elbow=1.4, flight=True)
 
 #: Gravity in heights per second squared (9.81 m/s^2 for a body 1.75 m tall).
 GRAVITY = 5.6
@@ -604,16 +647,39 @@ def turn_clip(H: float, fps: float, angle: float, p: Proportions | None = None) 
 
 # the library ---------------------------------------------------------------------
 
-CLIPS: dict[str, Callable[[float, float], _Pose]] = {
-    "walk": lambda H, fps: gait_clip(WALK, H, fps),
-    "run": lambda H, fps: gait_clip(RUN, H, fps),
-    "idle": lambda H, fps: idle_clip(H, fps),
-    "wave": lambda H, fps: wave_clip(H, fps),
-    "jump": lambda H, fps: jump_clip(H, fps),
-    "sit": lambda H, fps: sit_clip(H, fps),
-    "turn_left": lambda H, fps: turn_clip(H, fps, math.pi / 2),
-    "turn_right": lambda H, fps: turn_clip(H, fps, -math.pi / 2),
+#: The gaits by clip, slowest first within each action.
+GAITS: dict[str, Gait] = {"walk": WALK, "stroll": STROLL, "brisk": BRISK,
+                          "run": RUN, "jog": JOG, "fast": FAST}
+
+
+def _gait(g: Gait) -> Callable[[float, float], _Pose]:
+    return lambda H, fps: gait_clip(g, H, fps)
+
+
+#: The library's clips: file stem -> (action, maker of its pose at height H and fps).
+#: Its clip in a database is named ``action/stem`` (``walk/stroll``) and written as
+#: ``action/stem.bvh``; several clips of one action are its variants, which the
+#: synthesiser chooses between by speed (:meth:`padlc.motion.pieces.Synthesiser._pick`).
+#: The walk comes first: a database finds its body's roles in its first clip.
+CLIPS: dict[str, tuple[str, Callable[[float, float], _Pose]]] = {
+    "walk": ("walk", _gait(WALK)),
+    "stroll": ("walk", _gait(STROLL)),
+    "brisk": ("walk", _gait(BRISK)),
+    "run": ("run", _gait(RUN)),
+    "jog": ("run", _gait(JOG)),
+    "fast": ("run", _gait(FAST)),
+    "idle": ("idle", lambda H, fps: idle_clip(H, fps)),
+    "wave": ("wave", lambda H, fps: wave_clip(H, fps)),
+    "jump": ("jump", lambda H, fps: jump_clip(H, fps)),
+    "sit": ("sit", lambda H, fps: sit_clip(H, fps)),
+    "turn_left": ("turn_left", lambda H, fps: turn_clip(H, fps, math.pi / 2)),
+    "turn_right": ("turn_right", lambda H, fps: turn_clip(H, fps, -math.pi / 2)),
 }
+
+
+def clip_name(stem: str) -> str:
+    """The database name of the library's clip ``stem``: ``action/stem``."""
+    return f"{CLIPS[stem][0]}/{stem}"
 
 
 #: Action names the library plays with another action's clips: (alias, action).
@@ -622,38 +688,40 @@ ALIASES = (("hop", "jump"), ("jog", "run"), ("stand", "idle"), ("stroll", "walk"
 
 
 def library_motions(height: float = 30.0, fps: float = 60.0) -> dict[str, Motion]:
+    """Every clip of the library by its file stem (``walk``, ``stroll``, ``idle``, ...)."""
     skel = build_skeleton(height)
-    return {name: _solve(skel, make(height, fps), fps) for name, make in CLIPS.items()}
+    return {stem: _solve(skel, make(height, fps), fps) for stem, (_, make) in CLIPS.items()}
 
 
 def builtin_database(height: float = 30.0, fps: float = 60.0) -> ClipDatabase:
     """The built-in library as a clip database, in memory (no files)."""
     clips = []
     skel = None
-    for name, m in library_motions(height, fps).items():
+    for stem, m in library_motions(height, fps).items():
         m, pos = normalise(m)
         skel = m.skeleton
         step = np.linalg.norm(np.diff(m.root[:, [0, 2]], axis=0), axis=1)
         speed = float(step.sum() / max(m.frames - 1, 1) * m.fps)
-        clips.append(Clip(f"{name}/{name}", name, f"(built-in {name})", m, pos, speed))
+        name = clip_name(stem)
+        clips.append(Clip(name, CLIPS[stem][0], f"(built-in {name})", m, pos, speed))
     assert skel is not None
     roles = find_roles(skel, clips[0].pos[0])
     return ClipDatabase("(built-in library)", skel, fps, tuple(clips), ALIASES, roles=roles)
 
 
 def write_library(folder: str | Path, height: float = 30.0, fps: float = 60.0) -> list[Path]:
-    """Write the library into ``folder`` as a clip database: ``<action>/<action>.bvh``
-    per clip and the index ``clips.toml`` (last), which lists them and the aliases.
-    Returns the files written."""
+    """Write the library into ``folder`` as a clip database: ``<action>/<stem>.bvh``
+    per clip (``walk/stroll.bvh``) and the index ``clips.toml`` (last), which lists
+    them and the aliases.  Returns the files written."""
     from ..fileio import write_text
     from .bvh import dumps_bvh
 
     out = []
     root = Path(folder)
-    for name, m in library_motions(height, fps).items():
-        d = root / name
+    for stem, m in library_motions(height, fps).items():
+        d = root / CLIPS[stem][0]
         d.mkdir(parents=True, exist_ok=True)
-        path = d / f"{name}.bvh"
+        path = d / f"{stem}.bvh"
         write_text(path, dumps_bvh(m))
         out.append(path)
     index = root / INDEX_NAME

@@ -104,6 +104,7 @@ class Synthesiser:
         st[0, [0, 2]] = 0.0
         self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
         self._warned: set[str] = set()
+        self._loop_cache: dict[int, bool] = {}
 
     def idle_frames(self, n: int, point: Floats, heading: float
                     ) -> tuple[Positions, Quats, Floats]:
@@ -167,9 +168,24 @@ class Synthesiser:
         return alive if len(alive) else idx
 
     def _pick(self, action: str, prev: int | None, speed: float | None) -> int:
+        """The clip of ``action`` to play after ``prev`` (None: none) at ``speed``
+        (units/s; None: any), among the action's clips, or the graph's successors of
+        ``prev`` if it is of the same action: the lowest transition cost (over the
+        database's median) plus ``speed_weight`` times the speed mismatch
+        ``|log(clip speed / speed)|`` (how far from 1x the clip would play; a clip
+        played at 1.25x and one at 0.8x mismatch alike).  After a clip that loops (its
+        last frame is its first pose one cycle on: a gait's cycle, such as the built-in
+        library's variants, which all start at a left heel strike), any loop of the
+        action may follow, itself included, at its cost in the graph: the transition
+        cost grows with the clips' own motion, so the graph keeps few edges out of the
+        faster variants (none back into themselves), and a gait could not change to
+        the pace of the next statement."""
         cands = self._candidates(action)
         if prev is not None and self.db.clips[prev].action == action:
             succ = self.graph.successors(prev)
+            if self._loops(prev):          # any loop of the action, itself included
+                idx = self._candidates(action)
+                succ = np.union1d(succ, [i for i in idx if self._loops(int(i))])
             if len(succ):
                 cands = succ
         score = np.zeros(len(cands))
@@ -178,8 +194,19 @@ class Synthesiser:
             score += row / (np.median(self.graph.cost) + 1e-12)
         if speed is not None and speed > 0:
             sp = np.array([self.db.clips[i].speed * self.scale for i in cands])
-            score += self.cfg.speed_weight * np.abs(sp - speed) / speed
+            score += self.cfg.speed_weight * np.abs(np.log(np.maximum(sp, 1e-9) / speed))
         return int(cands[int(np.argmin(score))])      # argmin: first on ties (fixed order)
+
+    def _loops(self, i: int) -> bool:
+        """Whether clip ``i``'s last frame is its first pose (about the root, within
+        0.1% of the body's extent): a cycle, which joins itself seamlessly."""
+        if i not in self._loop_cache:
+            pos = self.db.clips[i].pos
+            rel = pos[[0, -1]] - pos[[0, -1], :1]
+            extent = float(np.ptp(pos[0, :, 1])) or 1.0
+            self._loop_cache[i] = bool(len(pos) > 2 and
+                                       np.abs(rel[1] - rel[0]).max() <= 1e-3 * extent)
+        return self._loop_cache[i]
 
     def _join(self, clips: list[int]) -> _Source:
         """Join clips end to start, aligned, with blended junctions."""
@@ -258,7 +285,9 @@ class Synthesiser:
         s = np.interp(frames, seg.knots, cum)
         seconds = max((seg.end_frame - seg.start_frame) / self.fps, 1e-9)
         speed = total / seconds
-        clips = [self._pick(action, prev, speed)]
+        # the gait's variant is chosen for the speed the path holds, not its mean
+        cruise = cruise_speed(s, self.fps)
+        clips = [self._pick(action, prev, cruise)]
         covered = self._clip_length(clips[0])
         # Clips that barely travel (a mislabelled idle in walk/) would need
         # thousands of clips to cover the path: never join more source frames
@@ -266,7 +295,7 @@ class Synthesiser:
         budget = 4 * len(frames) + 2 * self.db.fps
         used = self.db.clips[clips[0]].frames
         while covered < self.cfg.cover * total + height and used < budget:
-            clips.append(self._pick(action, clips[-1], speed))
+            clips.append(self._pick(action, clips[-1], cruise))
             covered += self._clip_length(clips[-1])
             used += self.db.clips[clips[-1]].frames
         if covered < 0.5 * total and not any("hardly travel" in w.message
@@ -292,7 +321,7 @@ class Synthesiser:
         floor = self.cfg.min_play_rate * self.db.fps / self.fps
         while floor > 0 and tau[-1] >= len(src.rot) - 1 and used < budget:
             # the rate floor plays more source than the travel: more clips
-            clips.append(self._pick(action, clips[-1], speed))
+            clips.append(self._pick(action, clips[-1], cruise))
             used += self.db.clips[clips[-1]].frames
             src = self._join(clips)
             tau = self._warp(src, s, walk_n, total)
@@ -396,6 +425,17 @@ class Synthesiser:
         hh = np.interp(tau, np.arange(m), np.unwrap(h)) + turn
         return Piece(trans, rot, hh, i, pivot, False, [int(t0) for t0 in loops], rate,
                      np.full(n, rate), track)
+
+
+def cruise_speed(s: Floats, fps: float) -> float:
+    """The speed a path of arc lengths ``s (n,)`` per frame mostly holds (units/s):
+    the median speed over its frames at least half as fast as its fastest, so
+    that the ramps of a start and a stop (and a corner's slowing) do not pull a
+    statement's gait below its cruise, as its mean speed would."""
+    if len(s) < 2:
+        return 0.0
+    v = np.abs(np.gradient(s)) * fps
+    return float(np.median(v[v >= 0.5 * v.max()]))
 
 
 def blend_seam(trans: Positions, rot: Quats, t0: int, n: int,
