@@ -143,3 +143,48 @@ def test_a_long_planning_job_is_announced_before_the_work(tmp_path) -> None:
     planner = _Planner(story, load_story_scene(story, config), config, 0, None)
     [w] = [d for d in planner.diags if "planning may take" in d.message]
     assert "40 moves x 3 candidates over a 4000 x 4000 grid" in w.message
+
+
+def test_a_straight_run_never_squeezes_through_a_wall_corner() -> None:
+    """Found by bench/mapf.py on a maze of one-cell corridors: a diagonal step between
+    two cell centres goes exactly through a grid corner, touching the two cells either
+    side of it; when they are walls the body's centre would pass through the wall."""
+    from padlc.plan.correct import _segment_ok, segment_cells
+    from padlc.scene.grid import Grid
+
+    blocked = np.zeros((4, 4), bool)
+    blocked[1, 2] = blocked[2, 1] = True
+    z = np.zeros((4, 4))
+    g = Grid(0.0, 0.0, 1.0, blocked, np.full((4, 4), -1, np.int32), z,
+             np.where(blocked, 0.0, 1.0).astype(np.float32))
+    a, b = np.array([1.5, 1.5]), np.array([2.5, 2.5])          # cells (1, 1) -> (2, 2)
+    rows, cols = segment_cells(g, a, b)
+    assert set(zip(rows.tolist(), cols.tolist(), strict=True)) == {(1, 1), (2, 2)}
+    rows, cols = segment_cells(g, a, b, corners=True)
+    assert {(1, 2), (2, 1)} <= set(zip(rows.tolist(), cols.tolist(), strict=True))
+    assert not _segment_ok(g, a, b, 0.5)
+    g2 = Grid(0.0, 0.0, 1.0, np.zeros((4, 4), bool), np.full((4, 4), -1, np.int32),
+              np.zeros((4, 4)), np.ones((4, 4), np.float32))
+    assert _segment_ok(g2, a, b, 0.5)
+
+
+def test_a_rounded_corner_never_cuts_a_wall_corner() -> None:
+    """Also from the maze: a chord of a corner's arc clipped a wall cell between two
+    points that both held the MIN pose; every chord is now checked cell by cell."""
+    from padlc.plan.corners import fillet
+
+    poly = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    wall = (9.2, 0.6)                                 # inside the corner, near the turn
+    def fits(pts: np.ndarray) -> np.ndarray:
+        return np.ones(len(pts), bool)                # every arc point "fits"
+
+    def chord_ok(p: np.ndarray, q: np.ndarray) -> bool:
+        t = np.linspace(0.0, 1.0, 200)[:, None]
+        seg = p + t * (q - p)
+        return bool(np.all(np.hypot(seg[:, 0] - wall[0], seg[:, 1] - wall[1]) > 0.5))
+
+    free = fillet(poly, 4.0, fits, 0.0, None)
+    assert len(free) > 3                              # without a check the corner is round
+    kept = fillet(poly, 4.0, fits, 0.0, chord_ok)
+    for p, q in zip(kept[:-1], kept[1:], strict=True):
+        assert chord_ok(p, q)

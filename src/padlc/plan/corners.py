@@ -31,10 +31,14 @@ MIN_RADIUS = 0.25           # an arc smaller than this share of the radius asked
 
 
 def fillet(poly: Points2, radius: float, fits: Callable[[Points2], Bools],
-           min_chord: float = 0.0) -> Points2:
+           min_chord: float = 0.0,
+           chord_ok: Callable[[Points2, Points2], bool] | None = None) -> Points2:
     """``poly`` with its corners rounded (see the module notes); no chord of an arc
     is shorter than ``min_chord`` (the distance walked in a couple of frames: a
-    knot a frame would make the speed between knots jump with rounding)."""
+    knot a frame would make the speed between knots jump with rounding).
+    ``chord_ok(a, b)``: whether the straight chord a -> b (what PCAL walks) keeps
+    the MIN pose clear all along, every cell it crosses (points alone can miss a
+    chord clipping the corner of a wall)."""
     if len(poly) < 3 or radius <= 0:
         return poly
     out = [poly[0]]
@@ -61,7 +65,8 @@ def fillet(poly: Points2, radius: float, fits: Callable[[Points2], Bools],
             if r < MIN_RADIUS * radius:      # a tiny arc: many one-frame runs for nothing
                 break
             cand = _arc(p, u, v, turn, r, min_chord)
-            if bool(np.all(fits(cand))):
+            if bool(np.all(fits(cand))) and (chord_ok is None or all(
+                    chord_ok(q0, q1) for q0, q1 in zip(cand[:-1], cand[1:], strict=True))):
                 arc = cand
                 break
             r /= 2

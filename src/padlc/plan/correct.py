@@ -248,35 +248,73 @@ def polyline_cells(grid: Grid, poly: Points2) -> Cells:
     return cells[keep]
 
 
-def segment_cells(grid: Grid, a: Floats, b: Floats) -> tuple[Ints, Ints]:
-    """(rows, cols) of every cell the straight segment a -> b passes through.
+def segment_cells(grid: Grid, a: Floats, b: Floats, corners: bool = False
+                  ) -> tuple[Ints, Ints]:
+    """(rows, cols) of every cell the straight segment a -> b passes through, in
+    order.
 
     Exact: the segment is cut where it crosses a grid line, and each piece's
     midpoint names its cell (sampling at a fixed step can skip a cell whose
-    corner the segment just clips).
+    corner the segment just clips).  ``corners``: the cells it only touches
+    instead (:func:`corner_cells`).
     """
-    pa = (np.asarray(a, np.float64) - (grid.x0, grid.z0)) / grid.cell
-    pb = (np.asarray(b, np.float64) - (grid.x0, grid.z0)) / grid.cell
-    d = pb - pa
-    ts = [np.array([0.0, 1.0])]
-    for k in range(2):
-        if abs(d[k]) > 1e-12:
-            lo, hi = sorted((pa[k], pb[k]))
-            lines = np.arange(np.floor(lo) + 1, np.ceil(hi))
-            ts.append((lines - pa[k]) / d[k])
-    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    pa, d, cross = _crossings(grid, a, b)
+    if corners:
+        return corner_cells(pa, d, cross)
+    t = np.unique(np.clip(np.concatenate([np.array([0.0, 1.0]), *cross]), 0.0, 1.0))
     mid = (t[:-1] + t[1:]) / 2 if len(t) > 1 else t
     pts = pa[None, :] + mid[:, None] * d[None, :]
     return np.floor(pts[:, 1]).astype(np.int64), np.floor(pts[:, 0]).astype(np.int64)
 
 
-def _segment_ok(grid: Grid, a: Floats, b: Floats, need: float) -> bool:
-    """Whether the straight segment between world points a, b keeps ``need`` clearance."""
-    rows, cols = segment_cells(grid, a, b)
+def _crossings(grid: Grid, a: Floats, b: Floats) -> tuple[Floats, Floats, list[Floats]]:
+    """The segment in cell units (start (2,), direction (2,)) and the parameters t
+    at which it crosses the vertical and the horizontal grid lines."""
+    pa = (np.asarray(a, np.float64) - (grid.x0, grid.z0)) / grid.cell
+    pb = (np.asarray(b, np.float64) - (grid.x0, grid.z0)) / grid.cell
+    d = pb - pa
+    cross: list[Floats] = []
+    for k in range(2):
+        if abs(d[k]) > 1e-12:
+            lo, hi = sorted((pa[k], pb[k]))
+            lines = np.arange(np.floor(lo) + 1, np.ceil(hi))
+            cross.append(np.sort((lines - pa[k]) / d[k]))
+        else:
+            cross.append(np.zeros(0))
+    return pa, d, cross
+
+
+def corner_cells(pa: Floats, d: Floats, cross: list[Floats]) -> tuple[Ints, Ints]:
+    """(rows, cols) of the cells a segment only touches: where it goes exactly
+    through a grid corner (a diagonal step between cell centres), the four cells
+    around that corner (a wall on either side of the corner is in the way)."""
+    cx_t, cz_t = cross
+    if not len(cx_t) or not len(cz_t):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    k = np.searchsorted(cz_t, cx_t).clip(0, len(cz_t) - 1)
+    both = (np.abs(cz_t[k] - cx_t) < 1e-9) | (np.abs(cz_t[(k - 1).clip(0)] - cx_t) < 1e-9)
+    c = pa[None, :] + cx_t[both][:, None] * d[None, :]
+    x, z = np.round(c[:, 0]).astype(np.int64), np.round(c[:, 1]).astype(np.int64)
+    return (np.concatenate([z - 1, z - 1, z, z]), np.concatenate([x - 1, x, x - 1, x]))
+
+
+def _segment_ok(grid: Grid, a: Floats, b: Floats, need: float,
+                corner_need: float | None = None) -> bool:
+    """Whether the straight segment between world points a, b keeps ``need``
+    clearance in every cell it passes through, and ``corner_need`` (default: half
+    a cell, i.e. not a wall) in the cells it only touches at a corner: a body
+    never squeezes diagonally between two walls that meet at a corner."""
     h, w = grid.shape
-    if rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
-        return False
-    return bool(np.all(grid.clearance[rows, cols] >= need))
+    for (rows, cols), n in ((segment_cells(grid, a, b), need),
+                            (segment_cells(grid, a, b, corners=True),
+                             grid.cell / 2 if corner_need is None else corner_need)):
+        if not len(rows):
+            continue
+        if rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
+            return False
+        if not bool(np.all(grid.clearance[rows, cols] >= n)):
+            return False
+    return True
 
 
 def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:

@@ -31,7 +31,16 @@ from ..scene.load import load_scene
 from ..scene.model import Scene
 from . import crowd
 from .corners import fillet
-from .correct import Cut, Poses, check_turns, correct, cost_map, polyline_cells, straighten
+from .correct import (
+    Cut,
+    Poses,
+    _segment_ok,
+    check_turns,
+    correct,
+    cost_map,
+    polyline_cells,
+    straighten,
+)
 from .resolve import GridCache, Resolver
 from .search import Searcher, multi_path
 from .select import Candidate, select
@@ -763,8 +772,10 @@ class _Planner:
         need = float(np.hypot(*np.diff(poly, axis=0).T).sum()) / seconds
         if pc.timing == "natural" and pc.corner_radius > 0 and need <= pace:
             # (a statement already faster than the fastest pace cannot slow at corners)
+            need = poses_of(body, self.config, a.scale or 1.0).min / 2 + self.grid.cell / 2
             poly = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
-                          self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps)
+                          self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
+                          lambda p, q: _segment_ok(self.grid, p, q, need))
         tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
         timing = None
