@@ -773,3 +773,15 @@ def test_pruning_joins_a_clip_outside_the_cycle(tmp_path: Path,
     assert g.edges[2, 2]                                         # 2's cheapest edge out
     assert g.edges[2, 1] and not g.edges[2, 0]                   # its cheapest way back: 8
     assert g.thresholds == (("a", 5.0),)
+
+
+def test_a_database_of_too_many_clips_is_refused_before_loading(tmp_path: Path) -> None:
+    """The motion graph compares every pair of clips: a cap, checked on the listing."""
+    from padlc.errors import MotionError
+    from padlc.motion.library import write_library
+
+    write_library(tmp_path / "lib", 30.0, 30.0)
+    with pytest.raises(MotionError, match=r"has 12 clips; padlc loads at most 5") as e:
+        load_database(tmp_path / "lib", cache=False, max_clips=5)
+    assert "split it into smaller databases" in e.value.first.hint
+    assert len(load_database(tmp_path / "lib", cache=False).clips) == 12

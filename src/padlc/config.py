@@ -30,6 +30,9 @@ class Limits:
     # keep a render under about 4 GB
     max_render_joint_frames: int = 6_000_000          # frames x joints, one subject
     max_render_total_joint_frames: int = 24_000_000   # frames x joints x subjects
+    # clips in a database: the motion graph compares every pair (N x N costs, 8 bytes
+    # each, and about N² x window x joints work): 5,000 clips take 200 MB and minutes
+    max_clips: int = 5_000
 
 
 def _default_bodies() -> tuple[Body, ...]:

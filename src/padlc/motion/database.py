@@ -39,6 +39,7 @@ import numpy as np
 from ..arrays import Floats, Ints, Points3, Positions, Quats
 from ..cachecheck import BIG, LOAD_ERRORS, in_range, need, open_entry, read_npz
 from ..cachecheck import store as store_entry
+from ..config import DEFAULT
 from ..errors import BvhError, Diagnostic, InputError, MotionError, warning
 from ..fileio import cache_dir, read_capped
 from . import dbcache
@@ -420,7 +421,7 @@ def _speed(m: Motion) -> float:
 
 
 def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
-                  up: str | None = None) -> ClipDatabase:
+                  up: str | None = None, max_clips: int | None = None) -> ClipDatabase:
     """Load every clip of ``folder`` onto one skeleton (see the module docstring).
 
     Unreadable or bad files and clips too short to use are skipped with a warning
@@ -434,6 +435,14 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
     index = read_index(root)
     up = up if up is not None else index.up
     entries = list(index.entries)
+    cap = DEFAULT.limits.max_clips if max_clips is None else max_clips
+    if len(entries) > cap:
+        raise MotionError.in_file(
+            str(root / INDEX_NAME) if (root / INDEX_NAME).is_file() else str(folder), None,
+            f"the clip database has {len(entries):,} clips; padlc loads at most {cap:,} (its "
+            "motion graph compares every pair of clips)",
+            "split it into smaller databases (one per project or per performer), or list "
+            "the clips to use in clips.toml")
     whole = dbcache.entry_path(dbcache.database_key(
         root, root / INDEX_NAME, entries, (up, index.roles, index.reference, min_frames,
                                            code_digest()), CACHE_VERSION)) if cache else None
