@@ -79,6 +79,8 @@ class Gltf:
         out = {}
         anim = self.g.animations[0]
         for ch in anim.channels:
+            if ch.target.path == "pointer":          # a material's (KHR_animation_pointer)
+                continue
             s = anim.samplers[ch.sampler]
             assert s.interpolation == "LINEAR"
             out[(ch.target.node, ch.target.path)] = (self.array(s.input), self.array(s.output))
@@ -266,8 +268,9 @@ def test_animation_frames_and_times(shot: dict[str, Any]) -> None:
     doc = shot["doc"]
     anim = gf.g.animations[0]
     total = sum(m.skeleton.size + 1 for _, m in shot["rendering"].motions)
-    assert len(anim.channels) == total          # a rotation per joint, the root's translation
-    for s in anim.samplers:
+    joints = [ch for ch in anim.channels if ch.target.path != "pointer"]
+    assert len(joints) == total          # a rotation per joint, the root's translation
+    for s in (anim.samplers[ch.sampler] for ch in joints):
         times = gf.array(s.input)
         assert len(times) == doc.frame_count == len(gf.array(s.output))
         np.testing.assert_allclose(times, np.arange(doc.frame_count) / doc.fps, rtol=1e-6)
@@ -294,6 +297,20 @@ def test_material_from_colour_and_transparency(shot: dict[str, Any]) -> None:
     assert [s["frames"] for s in extras["statements"]] == [[0, 60], [61, 150]]
     assert extras["frames"] == [0, shot["doc"].frame_count - 1]
     assert isinstance(extras["joins"], list)
+    # bob's colour changes with his statement: animated (KHR_animation_pointer), red
+    # to the last frame of the wave, blue from the walk's first; alice's is constant
+    assert "KHR_animation_pointer" in gf.g.extensionsUsed
+    assert "KHR_animation_pointer" not in (gf.g.extensionsRequired or [])
+    ptr = {ch.target.extensions["KHR_animation_pointer"]["pointer"]: ch
+           for a in gf.g.animations for ch in a.channels if ch.target.path == "pointer"}
+    bob_k = [m.name for m in gf.g.materials].index("bob:material")
+    assert set(ptr) == {f"/materials/{bob_k}/pbrMetallicRoughness/baseColorFactor"}
+    sampler = gf.g.animations[0].samplers[next(iter(ptr.values())).sampler]
+    times, values = gf.array(sampler.input), gf.array(sampler.output)
+    fps = shot["doc"].fps
+    np.testing.assert_allclose(times, np.array([0, 60, 61]) / fps, rtol=1e-6)
+    np.testing.assert_allclose(values, [[*_linear("#ff0000"), 1.0], [*_linear("#ff0000"), 1.0],
+                                        [*_linear("#0000ff"), 1.0]], atol=1e-6)
 
 
 def test_scene_meshes_as_loaded(shot: dict[str, Any]) -> None:
@@ -408,6 +425,11 @@ def test_blender_imports_the_glb(shot: dict[str, Any]) -> None:
             assert err <= 1e-4 * height, (name, f, err)
     colour = got["base_colours"]["alice:material"]
     np.testing.assert_allclose(colour, [*_linear("#ff8000"), 0.75], atol=1e-4)
+    # the animated colour reaches Blender's material: bob red while waving, then blue
+    at = got["base_colours_at"]
+    np.testing.assert_allclose(at["1"]["bob:material"][:3], _linear("#ff0000"), atol=1e-4)
+    late = str(frames[-1])
+    np.testing.assert_allclose(at[late]["bob:material"][:3], _linear("#0000ff"), atol=1e-4)
 
 
 def test_unique_points_merges_equal_corners() -> None:

@@ -36,6 +36,10 @@ def main() -> None:
     result = {"fps": scene.render.fps / scene.render.fps_base, "armatures": {},
               "meshes": sorted(o.name for o in scene.objects if o.type == "MESH"),
               "base_colours": {m.name: _base_colour(m) for m in bpy.data.materials}}
+    result["base_colours_at"] = {}
+    for f in frames:                              # animated materials (KHR_animation_pointer)
+        scene.frame_set(f)
+        result["base_colours_at"][str(f)] = {m.name: _base_colour(m) for m in bpy.data.materials}
     for arm in arms:
         names = [b.name for b in arm.pose.bones]
         positions = {}

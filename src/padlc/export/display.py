@@ -2,12 +2,12 @@
 
 PADL's display options (``colour``, ``transparency``, ``scale``) are statement
 parameters; the planner copies them, with the statement's number
-(``statement``), onto every PCAL path the statement made.  A glTF material is
-one colour for the whole animation, so the character's material takes the
-first value each option is given in time order (the subject's palette colour
-and opaque when none is); every statement's own values are kept in the
-provenance (:func:`statements`), so a change of colour mid-shot is recorded,
-not lost.
+(``statement``), onto every PCAL path the statement made.  The character's
+material takes the first value each option is given in time order (the
+subject's palette colour and opaque when none is); where a statement changes it,
+:func:`material_keys` gives the samples that animate it (glTF with
+KHR_animation_pointer, USD with time samples); every statement's own values are
+kept in the provenance (:func:`statements`) too.
 
 Colours: PADL's ``#rrggbb`` is sRGB; glTF's ``baseColorFactor`` is linear, so
 the channels are converted (the sRGB transfer function), and the alpha is
@@ -23,13 +23,16 @@ from typing import Any
 from ..padl.story import Story
 from ..pcal import Document, Path
 
+#: A linear colour and its alpha, each in [0, 1].
+RGBA = tuple[float, float, float, float]
+
 
 @dataclass(frozen=True, slots=True)
 class Display:
     """A character's material: ``rgba`` linear, in [0, 1]; ``colour`` as given."""
 
     colour: str
-    rgba: tuple[float, float, float, float]
+    rgba: RGBA
     scale: float | None
 
     @property
@@ -93,3 +96,45 @@ def statements(doc: Document, subject: int, story: Story | None) -> list[dict[st
                 rec[key] = v
         out.append(rec)
     return out
+
+
+def _statement_groups(paths: tuple[Path, ...]) -> list[tuple[Path, ...]]:
+    """The subject's paths grouped by statement (consecutive paths of one statement
+    together, as :func:`padlc.export.display.statements` merges them)."""
+    groups: list[list[Path]] = []
+    for p in paths:
+        num = p.param("statement")
+        if groups and num is not None and groups[-1][0].param("statement") == num:
+            groups[-1].append(p)
+        else:
+            groups.append([p])
+    return [tuple(g) for g in groups]
+
+
+def material_keys(paths: tuple[Path, ...], look: Display,
+                  per_frame: float = 1.0) -> list[tuple[float, RGBA]]:
+    """Time samples ``(time code, rgba)`` of the material of a subject whose PCAL paths
+    are ``paths`` and whose constant material is ``look``: none when no statement
+    changes it, else one at frame 0 and two at each change (the last frame of the old
+    value, the first of the new).  ``per_frame``: time codes per frame."""
+    changes: list[tuple[int, RGBA]] = [(0, look.rgba)]
+    colour, alpha = look.colour, look.rgba[3]
+    for group in _statement_groups(paths):
+        shown = display_of(group, colour)          # no colour given: the one before
+        colour = shown.colour
+        if any(isinstance(p.param("transparency"), int | float) for p in group):
+            alpha = shown.rgba[3]
+        rgba = (*shown.rgba[:3], alpha)
+        if rgba != changes[-1][1]:
+            start = group[0].start_frame
+            if start <= changes[-1][0]:            # a change at frame 0: the first value
+                changes[-1] = (changes[-1][0], rgba)
+            else:
+                changes.append((start, rgba))
+    if len(changes) == 1:
+        return []
+    keys: dict[int, RGBA] = {0: changes[0][1]}
+    for (_, before), (start, after) in zip(changes, changes[1:], strict=False):
+        keys[start - 1] = before
+        keys[start] = after
+    return [(f * per_frame, v) for f, v in sorted(keys.items())]

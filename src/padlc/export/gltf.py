@@ -44,11 +44,12 @@ from ..padl.story import Story
 from ..pcal import Document
 from ..scene.model import Scene
 from .body import body_mesh, rest_positions
-from .display import Display, display_of, statements
+from .display import RGBA, Display, display_of, material_keys, statements
 from .shapes import object_mesh
 
 FLOAT, UINT16, UINT32 = 5126, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+POINTER = "KHR_animation_pointer"
 #: The materials of the scene's objects: obstacles grey, terrain a muted green (linear).
 OBSTACLE_RGBA = (0.45, 0.45, 0.45, 1.0)
 TERRAIN_RGBA = (0.25, 0.33, 0.2, 1.0)
@@ -160,6 +161,24 @@ def _add_joints(g: Any, blob: _Blob, name: str, motion: Motion) -> int:
     return first
 
 
+def _add_material_keys(g: Any, blob: _Blob, mat: int, keys: Sequence[tuple[float, RGBA]],
+                       fps: float, channels: list[Any], samplers: list[Any]) -> None:
+    """Animate material ``mat``'s base colour through ``keys`` ((frame, rgba), two at
+    each change: :func:`padlc.export.display.material_keys`) with the
+    KHR_animation_pointer extension; a viewer without it shows the first value."""
+    times = blob.add(np.array([f / fps for f, _ in keys], np.float32), gl.SCALAR, bounds=True)
+    values = blob.add(np.array([v for _, v in keys], np.float32), gl.VEC4)
+    samplers.append(gl.AnimationSampler(input=times, output=values,
+                                        interpolation=gl.ANIM_LINEAR))
+    pointer = f"/materials/{mat}/pbrMetallicRoughness/baseColorFactor"
+    channels.append(gl.AnimationChannel(sampler=len(samplers) - 1, target=gl.AnimationChannelTarget(
+        path="pointer", extensions={POINTER: {"pointer": pointer}})))
+    if POINTER not in g.extensionsUsed:
+        g.extensionsUsed.append(POINTER)
+    if any(v[3] < 1.0 for _, v in keys):
+        g.materials[mat].alphaMode = gl.BLEND
+
+
 def _add_body(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
               look: Display) -> int:
     """The capsule body bound to the last skin, in the character's material; its node
@@ -198,7 +217,8 @@ def _add_channels(blob: _Blob, motion: Motion, height: float, first: int, times:
 
 def _add_character(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
                    look: Display, extras: dict[str, Any], times: int | None,
-                   channels: list[Any], samplers: list[Any]) -> tuple[int, int]:
+                   channels: list[Any], samplers: list[Any],
+                   keys: Sequence[tuple[float, RGBA]] = ()) -> tuple[int, int]:
     """The joints, body, skin and animation channels of one subject (``times``:
     the keys' accessor, None for a motion without frames: the rest pose); its node
     and its body's node."""
@@ -206,6 +226,9 @@ def _add_character(g: Any, blob: _Blob, name: str, motion: Motion, height: float
     body = _add_body(g, blob, name, motion, height, look)
     if times is not None:
         _add_channels(blob, motion, height, first, times, channels, samplers)
+        if keys:
+            _add_material_keys(g, blob, len(g.materials) - 1, keys, motion.fps, channels,
+                               samplers)
     return _node(g, name=name, children=[first], extras={"padlc": extras}), body
 
 
@@ -233,17 +256,20 @@ def build_gltf(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scen
             inputs[key] = blob.add(t, gl.SCALAR, bounds=True)
         paths = doc.paths_of(subj.id)
         look = display_of(paths, subject_colour(names.index(name) if name in names else k))
+        keys = material_keys(paths, look, motion.fps / doc.fps)
         joins = getattr(motion, "joins", None)
         extras = {"subject": name, "id": subj.id, "fps": float(motion.fps),
                   "frames": [0, motion.frames - 1], "pcal": source,
                   "story": story.source.name if story is not None else None,
                   "colour": look.colour, "scale": look.scale,
-                  "material": "the first colour and transparency of the subject's statements",
+                  "material": ("each statement's colour and transparency (animated with "
+                               "KHR_animation_pointer; without it, the first)") if keys else
+                              "the subject's one colour and transparency",
                   "statements": statements(doc, subj.id, story),
                   "joins": None if joins is None else [int(j) for j in joins],
                   "provenance": embedded(motion, story, source)}
         roots.extend(_add_character(g, blob, name, motion, subj.body.height, look, extras,
-                                    inputs.get(key), channels, samplers))
+                                    inputs.get(key), channels, samplers, keys))
     if channels:
         g.animations.append(gl.Animation(name="shot", channels=channels, samplers=samplers))
     g.scenes.append(gl.Scene(name="shot", nodes=roots))

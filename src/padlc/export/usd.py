@@ -85,10 +85,9 @@ from ..motion.provenance import embedded
 from ..motion.skeleton import Motion, Skeleton
 from ..padl.story import Story
 from ..pcal import Document
-from ..pcal import Path as PcalPath
 from ..scene.model import Scene
 from .body import body_mesh, rest_positions
-from .display import Display, display_of, statements
+from .display import RGBA, display_of, material_keys, statements
 from .gltf import OBSTACLE_RGBA, TERRAIN_RGBA, _xyzw
 from .shapes import object_mesh
 
@@ -104,7 +103,6 @@ METERS_PER_UNIT = 1.0
 ROUGHNESS, METALLIC = 0.8, 0.0
 ROOT = "/shot"
 
-RGBA = tuple[float, float, float, float]
 
 
 def require_usd(path: str | Path) -> None:
@@ -161,48 +159,6 @@ def _material(stage: Any, path: str, rgba: RGBA,
     shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(METALLIC)
     mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
     return mat
-
-
-def _statement_groups(paths: tuple[PcalPath, ...]) -> list[tuple[PcalPath, ...]]:
-    """The subject's paths grouped by statement (consecutive paths of one statement
-    together, as :func:`padlc.export.display.statements` merges them)."""
-    groups: list[list[PcalPath]] = []
-    for p in paths:
-        num = p.param("statement")
-        if groups and num is not None and groups[-1][0].param("statement") == num:
-            groups[-1].append(p)
-        else:
-            groups.append([p])
-    return [tuple(g) for g in groups]
-
-
-def material_keys(paths: tuple[PcalPath, ...], look: Display,
-                  per_frame: float = 1.0) -> list[tuple[float, RGBA]]:
-    """Time samples ``(time code, rgba)`` of the material of a subject whose PCAL paths
-    are ``paths`` and whose constant material is ``look``: none when no statement
-    changes it, else one at frame 0 and two at each change (the last frame of the old
-    value, the first of the new).  ``per_frame``: time codes per frame."""
-    changes: list[tuple[int, RGBA]] = [(0, look.rgba)]
-    colour, alpha = look.colour, look.rgba[3]
-    for group in _statement_groups(paths):
-        shown = display_of(group, colour)          # no colour given: the one before
-        colour = shown.colour
-        if any(isinstance(p.param("transparency"), int | float) for p in group):
-            alpha = shown.rgba[3]
-        rgba = (*shown.rgba[:3], alpha)
-        if rgba != changes[-1][1]:
-            start = group[0].start_frame
-            if start <= changes[-1][0]:            # a change at frame 0: the first value
-                changes[-1] = (changes[-1][0], rgba)
-            else:
-                changes.append((start, rgba))
-    if len(changes) == 1:
-        return []
-    keys: dict[int, RGBA] = {0: changes[0][1]}
-    for (_, before), (start, after) in zip(changes, changes[1:], strict=False):
-        keys[start - 1] = before
-        keys[start] = after
-    return [(f * per_frame, v) for f, v in sorted(keys.items())]
 
 
 # the scene -------------------------------------------------------------------------------
