@@ -362,7 +362,7 @@ class _Solver:
         self.paths: dict[int, tuple[pcal.Path, ...]] = {}
         self.routes: dict[int, Points2] = {}
         self.conflicts: list[Conflict] = []
-        self.swapped: set[tuple[int, int]] = set()
+        self.swapped: set[tuple[int, int, int]] = set()
 
     def current(self, t: Track) -> tuple[pcal.Path, ...]:
         return self.paths.get(t.key, t.paths)
@@ -389,8 +389,13 @@ class _Solver:
             self.res.add(b)
             return
         how, paths, route, pen = self.yield_to(t, t.paths, hits)
-        if pen > 0 and self.opt.swaps and not _at_ends(hits, True) and self.swap(t, hits):
-            return
+        if pen > 0 and self.opt.swaps and not _at_ends(hits, True):
+            # boxed in: by one earlier moving statement as first planned, or, after
+            # yielding, by one alone
+            for mine, blockers in ((t.paths, hits),
+                                   (paths, self.res.overlap(_body(t, paths))[1])):
+                if self.swap(t, mine, blockers, hits):
+                    return
         if paths is not t.paths:
             self.paths[t.key] = paths
         if route is not None:
@@ -470,37 +475,44 @@ class _Solver:
                 break
         return best
 
-    def swap(self, t: Track, hits: list[tuple[_Body, Floats]]) -> bool:
-        """Where ``t`` stays boxed in by one earlier moving statement alone, plan that
-        one against ``t`` as first planned instead (once per pair); True when that
-        clears both."""
-        if len(hits) != 1 or hits[0][0].track.statement < 0 or not hits[0][0].track.moving:
+    def swap(self, t: Track, mine: tuple[pcal.Path, ...], blockers: list[tuple[_Body, Floats]],
+             hits: list[tuple[_Body, Floats]]) -> bool:
+        """Where ``t`` with ``mine`` is in the way of one earlier moving statement
+        alone (``blockers``), keep ``mine`` and plan that one against it instead
+        (once per pair); True when that clears both.  ``hits``: ``t``'s conflicts
+        as first planned (for the report)."""
+        if len(blockers) != 1 or blockers[0][0].track.statement < 0 \
+                or not blockers[0][0].track.moving:
             return False
-        old, pen0 = hits[0]
+        old = blockers[0][0]
         o = old.track
-        pair = (min(t.key, o.key), max(t.key, o.key))
+        pair = (min(t.key, o.key), max(t.key, o.key), len(mine))
         if pair in self.swapped:
             return False
         self.swapped.add(pair)
         self.res.remove(o.key)
-        mine = _body(t, t.paths)
-        if self.res.overlap(mine)[1]:                 # boxed in by others too
+        body = _body(t, mine)
+        if self.res.overlap(body)[1]:                 # boxed in by others too
             self.res.add(old)
             return False
-        self.res.add(mine)
+        self.res.add(body)
         _, oh = self.res.overlap(old)
         how, opaths, oroute, pen = self.yield_to(o, self.current(o), oh)
         if pen > 0:
             self.res.remove(t.key)
             self.res.add(old)
             return False
-        self.paths.pop(t.key, None)
+        if mine is t.paths:
+            self.paths.pop(t.key, None)
+        else:
+            self.paths[t.key] = mine
         self.paths[o.key] = opaths
         if oroute is not None:
             self.routes[o.key] = oroute
         nob = _body(o, opaths)
         self.res.add(nob)
-        self._report(t, nob, _body(t, t.paths), pen0, "swap", self._closest_pair(mine, nob))
+        first = next((p for b, p in hits if b.track.key == o.key), blockers[0][1])
+        self._report(t, nob, _body(t, t.paths), first, "swap", self._closest_pair(body, nob))
         return True
 
     # bookkeeping ---------------------------------------------------------------------

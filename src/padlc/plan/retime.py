@@ -10,7 +10,8 @@ about the action's own (``K`` is chosen so).  Dynamic programming over the
 nodes finds the cheapest monotone profile from the start to the end of the
 path within the statement's frame window, where a step costs
 
-- ``c_hit`` per unit of penetration into another body, per frame (a soft
+- ``c_hit`` per height of penetration into another body (plus ``HIT_FLOOR``),
+  per frame (a soft
   bound, so that where no clear profile exists the one with the least overlap
   comes out: the best plan found),
 - ``c_stop`` per stop (a wait becomes an explicit stationary PCAL segment) and
@@ -34,6 +35,9 @@ import numpy as np
 from ..arrays import Floats, Ints, Points2
 
 _INF = 1e30
+#: Heights of penetration every overlapping frame costs on top of its depth: a
+#: graze of a few millimetres must not be cheaper than waiting a few seconds.
+HIT_FLOOR = 0.05
 #: pen_of(samples (S, 2)) -> (F, S) penetration into other bodies, in units
 PenFn = Callable[[Points2], Floats]
 
@@ -110,8 +114,8 @@ def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: F
                     if j >= lo[t] and i <= hi[t]:
                         for m in range(1, n + 1):
                             p = pen[nodes[t] + m, i + (disp * m + n // 2) // n]
-                            if p > 0.0:
-                                c += p * c_hit
+                            if p > 0.0:          # any overlap costs at least HIT_FLOOR
+                                c += (p + HIT_FLOOR) * c_hit
                     if 0 < kk < kmin:
                         c += c_slow
                     if kk == 0 and k > 0 and j < S - 1:
