@@ -217,8 +217,9 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
 def knots(polyline: Points2, s: Floats, f0: int) -> tuple[Floats, Ints]:
     """``(arc lengths (n,), frames (n,))``: the PCAL knots of the timing ``s (F,)``
     (arc length at each frame from ``f0``): where the speed changes, where a
-    wait starts and ends, and at the polyline's vertices (at the nearest frame,
-    so that PCAL's straight paths keep to the route)."""
+    wait starts and ends, and every vertex of the polyline, each at its own frame
+    (the nearest, pushed a frame on where two would share one), so that PCAL's
+    straight paths between knots keep to the route and never cut a corner."""
     cum = arc(polyline)
     F = len(s)
     v = np.diff(s)
@@ -226,19 +227,33 @@ def knots(polyline: Points2, s: Floats, f0: int) -> tuple[Floats, Ints]:
     change = np.zeros(F, bool)
     change[0] = change[-1] = True
     change[1:-1] = np.abs(v[1:] - v[:-1]) > tol * 10
-    frames: list[int] = [int(f) for f in np.nonzero(change)[0]]
+    fr = np.nonzero(change)[0]
     inner = cum[1:-1]
-    if len(inner):
-        f_at = np.interp(inner, s, np.arange(F, dtype=np.float64))
-        frames.extend(int(round(float(f))) for f in f_at)
-    fr = np.unique(np.array(frames, np.int64))
-    ss = s[fr]
-    # a vertex knot replaces the frame's own position by the vertex where they are close
-    for c in inner:
-        k = int(np.argmin(np.abs(ss - c)))
-        if abs(ss[k] - c) <= max(float(np.max(np.abs(v))) if len(v) else 0.0, tol) and \
-                0 < k < len(ss) - 1 and ss[k - 1] < c < ss[k + 1]:
-            ss[k] = c
-    return ss, fr + f0
+    f_at = np.rint(np.interp(inner, s, np.arange(F, dtype=np.float64)))
+    ks = np.concatenate([s[fr], inner])
+    kf = np.concatenate([fr.astype(np.float64), f_at])
+    order = np.lexsort((kf, ks))
+    ks, kf = ks[order], kf[order].astype(np.int64)
+    # one knot per (place, frame); a knot further along the route than the one before
+    # comes at least a frame later (forwards), and the end stays on the last frame
+    # (backwards)
+    keep = np.ones(len(ks), bool)
+    keep[1:] = (np.abs(np.diff(ks)) > tol) | (np.diff(kf) != 0)
+    ks, kf = ks[keep], kf[keep]
+    for i in range(1, len(ks)):
+        gap = 1 if ks[i] > ks[i - 1] + tol else 0
+        kf[i] = max(kf[i], kf[i - 1] + gap)
+    kf[-1] = F - 1
+    for i in range(len(ks) - 2, -1, -1):
+        gap = 1 if ks[i + 1] > ks[i] + tol else 0
+        kf[i] = min(kf[i], kf[i + 1] - gap)
+    keep = np.ones(len(ks), bool)            # a wait of no frames: one knot
+    keep[1:] = (np.abs(np.diff(ks)) > tol) | (np.diff(kf) != 0)
+    ks, kf = ks[keep], kf[keep]
+    if kf[0] < 0 or np.any(np.diff(kf) < 0):
+        # more vertices than frames (a tight zigzag walked fast): the frames' own
+        # positions, as many vertices as fit
+        ks, kf = s[fr], fr.astype(np.int64)
+    return ks, kf + f0
 
 
