@@ -188,3 +188,34 @@ def test_a_rounded_corner_never_cuts_a_wall_corner() -> None:
     kept = fillet(poly, 4.0, fits, 0.0, chord_ok)
     for p, q in zip(kept[:-1], kept[1:], strict=True):
         assert chord_ok(p, q)
+
+
+def test_the_compiled_segment_check_sees_the_cells_segment_cells_names() -> None:
+    """_segment_ok walks the segment in numba; it must judge exactly the cells that
+    segment_cells lists (passed through, and touched at a corner)."""
+    from padlc.plan.correct import _segment_ok, segment_cells
+    from padlc.scene.grid import Grid
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        h, w = rng.integers(3, 12, 2)
+        clear = np.round(rng.random((h, w)) * 4, 1).astype(np.float32)
+        cell = float(rng.choice([0.5, 1.0, 1.5]))
+        g = Grid(-1.0, 2.0, cell, clear < 0.5, np.full((h, w), -1, np.int32),
+                 np.zeros((h, w)), clear)
+        for _ in range(25):
+            # grid-aligned points now and then: exact corners and lines
+            pts = rng.random((2, 2)) * (w * cell, h * cell) + (g.x0, g.z0)
+            if rng.random() < 0.5:
+                pts = g.x0 + (np.round((pts - (g.x0, g.z0)) / cell * 2) / 2) * cell
+                pts[:, 1] += g.z0 - g.x0
+            a, b = pts
+            need, corner = float(rng.random() * 3), float(rng.random() * 2)
+            rows, cols = segment_cells(g, a, b)
+            cr, cc = segment_cells(g, a, b, corners=True)
+            inside = lambda r, c: (r >= 0).all() and (c >= 0).all() and (r < h).all() \
+                and (c < w).all()                                   # noqa: E731
+            want = (inside(rows, cols) and bool(np.all(clear[rows, cols] >= need))
+                    and (len(cr) == 0 or (inside(cr, cc)
+                                          and bool(np.all(clear[cr, cc] >= corner)))))
+            assert _segment_ok(g, a, b, need, corner) == want, (trial, a, b, need, corner)

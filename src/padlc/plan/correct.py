@@ -39,8 +39,10 @@ create are cut out.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..arrays import CellCosts, Cells, CellValues, Floats, Ints, Mask, Points2
@@ -259,8 +261,10 @@ def segment_cells(grid: Grid, a: Floats, b: Floats, corners: bool = False
     instead (:func:`corner_cells`).
     """
     pa, d, cross = _crossings(grid, a, b)
-    if corners:
-        return corner_cells(pa, d, cross)
+    return corner_cells(pa, d, cross) if corners else _passed(pa, d, cross)
+
+
+def _passed(pa: Floats, d: Floats, cross: list[Floats]) -> tuple[Ints, Ints]:
     t = np.unique(np.clip(np.concatenate([np.array([0.0, 1.0]), *cross]), 0.0, 1.0))
     mid = (t[:-1] + t[1:]) / 2 if len(t) > 1 else t
     pts = pa[None, :] + mid[:, None] * d[None, :]
@@ -303,17 +307,73 @@ def _segment_ok(grid: Grid, a: Floats, b: Floats, need: float,
     """Whether the straight segment between world points a, b keeps ``need``
     clearance in every cell it passes through, and ``corner_need`` (default: half
     a cell, i.e. not a wall) in the cells it only touches at a corner: a body
-    never squeezes diagonally between two walls that meet at a corner."""
-    h, w = grid.shape
-    for (rows, cols), n in ((segment_cells(grid, a, b), need),
-                            (segment_cells(grid, a, b, corners=True),
-                             grid.cell / 2 if corner_need is None else corner_need)):
-        if not len(rows):
+    never squeezes diagonally between two walls that meet at a corner.  The same
+    cells as :func:`segment_cells` (tested), walked in numba: straightening asks
+    this tens of thousands of times per story."""
+    return bool(_segment_ok_kernel(
+        grid.clearance, float(grid.x0), float(grid.z0), float(grid.cell), float(a[0]),
+        float(a[1]), float(b[0]), float(b[1]), float(need),
+        grid.cell / 2 if corner_need is None else float(corner_need)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_ok_kernel(clear: CellValues, x0: float, z0: float, cell: float, ax: float,
+                       az: float, bx: float, bz: float, need: float,
+                       corner_need: float) -> bool:
+    h, w = clear.shape
+    px, pz = (ax - x0) / cell, (az - z0) / cell
+    dx, dz = (bx - x0) / cell - px, (bz - z0) / cell - pz
+    # the parameters t of the vertical (x) and horizontal (z) grid lines crossed
+    tx = np.empty(0)
+    tz = np.empty(0)
+    if abs(dx) > 1e-12:
+        lo, hi = min(px, px + dx), max(px, px + dx)
+        first, last = math.floor(lo) + 1, math.ceil(hi) - 1
+        tx = np.empty(max(last - first + 1, 0))
+        for k in range(len(tx)):
+            tx[k] = (first + k - px) / dx
+        tx.sort()
+    if abs(dz) > 1e-12:
+        lo, hi = min(pz, pz + dz), max(pz, pz + dz)
+        first, last = math.floor(lo) + 1, math.ceil(hi) - 1
+        tz = np.empty(max(last - first + 1, 0))
+        for k in range(len(tz)):
+            tz[k] = (first + k - pz) / dz
+        tz.sort()
+    # merged with 0 and 1: the pieces between crossings, each in one cell
+    ts = np.empty(len(tx) + len(tz) + 2)
+    ts[0] = 0.0
+    i = j = 0
+    n = 1
+    while i < len(tx) or j < len(tz):
+        if j >= len(tz) or (i < len(tx) and tx[i] <= tz[j]):
+            v = tx[i]
+            i += 1
+        else:
+            v = tz[j]
+            j += 1
+        ts[n] = min(max(v, 0.0), 1.0)
+        n += 1
+    ts[n] = 1.0
+    n += 1
+    for k in range(n - 1):
+        if ts[k + 1] - ts[k] <= 0.0 and n > 1:
             continue
-        if rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
+        m = (ts[k] + ts[k + 1]) / 2
+        c, r = math.floor(px + m * dx), math.floor(pz + m * dz)
+        if r < 0 or c < 0 or r >= h or c >= w or clear[r, c] < need:
             return False
-        if not bool(np.all(grid.clearance[rows, cols] >= n)):
-            return False
+    # corners the segment goes exactly through: the four cells around each
+    j = 0
+    for i in range(len(tx)):
+        while j < len(tz) and tz[j] < tx[i] - 1e-9:
+            j += 1
+        if j < len(tz) and abs(tz[j] - tx[i]) < 1e-9:
+            cx, cz = round(px + tx[i] * dx), round(pz + tx[i] * dz)
+            for r in (cz - 1, cz):
+                for c in (cx - 1, cx):
+                    if r < 0 or c < 0 or r >= h or c >= w or clear[r, c] < corner_need:
+                        return False
     return True
 
 

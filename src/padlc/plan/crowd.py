@@ -267,6 +267,20 @@ def _route(track: Track, paths: Sequence[pcal.Path]) -> tuple[Points2, Floats]:
     return np.ascontiguousarray(xyz[:, [0, 2]]), xyz[:, 1]
 
 
+def _cut(route: Points2, s: float) -> Points2:
+    """The part of ``route (k, 2)`` from arc length ``s`` on."""
+    cum = arc(route)
+    if s <= 0:
+        return route
+    k = int(np.searchsorted(cum, s, side="right"))
+    head = np.array([[np.interp(s, cum, route[:, 0]), np.interp(s, cum, route[:, 1])]])
+    rest = route[k:]
+    if len(rest) and float(np.hypot(*(rest[0] - head[0]))) <= 1e-9:
+        rest = rest[1:]
+    out: Points2 = np.vstack([head, rest])
+    return out
+
+
 def _orig_s(route: Points2, xz: Points2) -> Floats:
     """``(F,)`` arc length along ``route`` of each per-frame position (the
     original timing), by projecting onto the nearest run in order."""
@@ -451,26 +465,42 @@ class _Solver:
         # planned with a margin: PCAL's straight chords between knots, its rounding
         pad = self.opt.margin * t.height + 0.6 * step + 1e-3 * t.height
 
-        def pen_of(samples: Points2) -> Floats:
-            return self.res.pen_map(t, samples, pad)
-
-        ease = 0.0 if t.ease_in or len(xz) < 2 else float(np.hypot(*(xz[1] - xz[0])) * self.fps)
-        # a window much longer than the walk: first a table up to a little after the
-        # first timing arrives, the whole window only when that does not keep clear
+        # the table starts a few seconds before the first conflict (the timing
+        # before it stays), and first reaches only a little past the first timing's
+        # arrival; the whole statement when that does not keep clear
+        _, hits = self.res.overlap(_body(t, paths))
+        over = [int(np.argmax(p > 0)) for _, p in hits if np.any(p > 0)]
+        lead = max(min(over, default=0) - int(3.0 * self.fps), 0)
         arrive = t.start_frame + int(np.searchsorted(s0, length - 1e-6 * max(length, 1.0)))
         slack = max(3.0 * self.fps, 0.5 * (arrive - t.start_frame))
-        tries = [arrive + int(slack), t.end_frame] if arrive + slack < t.end_frame else \
-            [t.end_frame]
+        tries = [(lead, arrive + int(slack))] if arrive + slack < t.end_frame else []
+        tries += [(lead, t.end_frame)] if lead > 0 else []
+        tries.append((0, t.end_frame))
         best: tuple[tuple[pcal.Path, ...], float, int] | None = None
-        for until in tries:
-            prof = retime(route, t.start_frame, t.end_frame, self.fps, pen_of, s0, t.speeds,
-                          t.accel, t.height, ease, self.opt.weights, until)
+        for k0, until in dict.fromkeys(tries):
+            s_start = float(s0[k0])
+            sub = _cut(route, s_start)
+            if len(sub) < 2:
+                continue
+            if k0 == 0:
+                ease = 0.0 if t.ease_in or len(xz) < 2 else \
+                    float(np.hypot(*(xz[1] - xz[0])) * self.fps)
+            else:
+                ease = float(s0[k0] - s0[k0 - 1]) * self.fps
+
+            def pen_of(samples: Points2, k0: int = k0) -> Floats:
+                return self.res.pen_map(t, samples, pad)[k0:]
+
+            prof = retime(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
+                          s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
+                          self.opt.weights, until)
             if prof is None:
                 continue
-            new = _paths_of(t, route, heights, prof.s)
-            _, hits = self.res.overlap(_body(t, new))
-            if best is None or _total(hits) < best[1]:
-                best = (new, _total(hits), prof.waits)
+            s = np.concatenate([s0[:k0], s_start + prof.s])
+            new = _paths_of(t, route, heights, s)
+            _, left = self.res.overlap(_body(t, new))
+            if best is None or _total(left) < best[1]:
+                best = (new, _total(left), prof.waits)
             if best[1] <= 0:
                 break
         return best
