@@ -14,11 +14,13 @@ import re
 import stat
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..arrays import Floats
 from ..config import DEFAULT, Config
 from ..errors import SceneError
 from ..fileio import resolve_reference
@@ -200,9 +202,40 @@ def _toml_objects(path: Path, display: str) -> list[_Spec]:
     return specs
 
 
-def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
-    import trimesh
+#: A unit box's corners and triangles, in trimesh.creation.box's order (the same
+#: object as before this shortcut): a scene of boxes needs no trimesh (0.4 s to import).
+_BOX_VERTICES = np.array([[-0.5, -0.5, -0.5], [-0.5, -0.5, 0.5], [-0.5, 0.5, -0.5],
+                          [-0.5, 0.5, 0.5], [0.5, -0.5, -0.5], [0.5, -0.5, 0.5],
+                          [0.5, 0.5, -0.5], [0.5, 0.5, 0.5]])
+_BOX_FACES = np.array([[1, 3, 0], [4, 1, 0], [0, 3, 2], [2, 4, 0], [1, 7, 3], [5, 1, 4],
+                       [5, 7, 1], [3, 7, 2], [6, 4, 2], [2, 7, 6], [6, 5, 4], [7, 5, 6]])
 
+
+@dataclass(frozen=True, slots=True)
+class _Box:
+    """A described box as the object builder reads a mesh: world ``vertices (8, 3)``
+    and ``triangles (12, 3, 3)``."""
+
+    vertices: Floats
+    triangles: Floats
+
+
+def _box(size: tuple[float, float, float], T: Floats) -> _Box:
+    v = _BOX_VERTICES * np.asarray(size, np.float64) + (0.0, size[1] / 2, 0.0)
+    v = v @ T[:3, :3].T + T[:3, 3]
+    return _Box(v, v[_BOX_FACES])
+
+
+def _yaw_transform(yaw: float, scale: Floats, pos: Floats) -> Floats:
+    """4x4: scale, then turn ``yaw`` about +Y, then move to ``pos``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ np.diag(scale)
+    T[:3, 3] = pos
+    return T
+
+
+def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
     out = []
     for spec in _toml_objects(path, display):
         name, line = spec.name, spec.line
@@ -213,11 +246,13 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
         scale = spec.scale()
         front = spec.choice("front", tuple(_AXES), "+z")
         shape = spec.choice("shape", ("box", "cylinder", "mesh"), "box")
+        T = _yaw_transform(yaw, np.asarray(scale, np.float64), np.asarray(pos, np.float64))
+        mesh: Any
         if shape == "box":
-            size = spec.vector("size", None, positive=True)
-            mesh = trimesh.creation.box(extents=size)
-            mesh.apply_translation([0, size[1] / 2, 0])
+            mesh = _box(spec.vector("size", None, positive=True), T)
         elif shape == "cylinder":
+            import trimesh
+
             r, h = spec.number("radius", None, True), spec.number("height", None, True)
             mesh = trimesh.creation.cylinder(radius=r, height=h, sections=64)
             # trimesh's cylinder runs along +Z around the origin: stand it up on its base
@@ -225,6 +260,8 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             -math.pi / 2, [1, 0, 0]))
             mesh.apply_translation([0, h / 2, 0])
         else:
+            import trimesh
+
             file = resolve_reference(path.parent, spec.string("file"), display, "mesh file")
             try:
                 regular = stat.S_ISREG(os.stat(file).st_mode)   # a FIFO would hang trimesh
@@ -239,12 +276,9 @@ def _from_toml(path: Path, display: str, config: Config) -> list[SceneObject]:
             except Exception as exc:
                 raise SceneError.in_file(display, line, f"object '{name}': cannot load mesh "
                                          f"'{file}': {exc}") from None
-        T = trimesh.transformations.rotation_matrix(  # type: ignore[no-untyped-call]
-            yaw, [0, 1, 0])
-        T[:3, :3] = T[:3, :3] @ np.diag(scale)
-        T[:3, 3] = pos
-        mesh = mesh.copy()
-        mesh.apply_transform(T)
+        if shape != "box":
+            mesh = mesh.copy()
+            mesh.apply_transform(T)
         obj = _object(name, kind, mesh, yaw, spec.where)
         if shape != "mesh" and kind == "obstacle":
             # a described box or cylinder blocks its footprint (the paper's rule);
