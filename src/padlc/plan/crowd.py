@@ -42,6 +42,9 @@ from ..arrays import Floats, Points2
 from .retime import Weights, arc, knots, retime
 
 WAIT_ACTION = "stand"
+#: The first re-timing keeps within this many seconds (at the fastest pace) of the
+#: first timing: a narrow table, fast; the wider ones follow only where it fails.
+BAND_SECONDS = 6.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -473,11 +476,15 @@ class _Solver:
         lead = max(min(over, default=0) - int(3.0 * self.fps), 0)
         arrive = t.start_frame + int(np.searchsorted(s0, length - 1e-6 * max(length, 1.0)))
         slack = max(3.0 * self.fps, 0.5 * (arrive - t.start_frame))
-        tries = [(lead, arrive + int(slack))] if arrive + slack < t.end_frame else []
-        tries += [(lead, t.end_frame)] if lead > 0 else []
-        tries.append((0, t.end_frame))
+        # and within a few seconds of the first timing (waits longer than that: the
+        # wider tables after it)
+        horizon = min(arrive + int(slack), t.end_frame)
+        tries: list[tuple[int, int, float | None]] = [(lead, horizon, BAND_SECONDS)]
+        tries += [(lead, horizon, None)] if horizon < t.end_frame else []
+        tries += [(lead, t.end_frame, None)] if lead > 0 else []
+        tries.append((0, t.end_frame, None))
         best: tuple[tuple[pcal.Path, ...], float, int] | None = None
-        for k0, until in dict.fromkeys(tries):
+        for k0, until, band in dict.fromkeys(tries):
             s_start = float(s0[k0])
             sub = _cut(route, s_start)
             if len(sub) < 2:
@@ -493,7 +500,7 @@ class _Solver:
 
             prof = retime(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
                           s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
-                          self.opt.weights, until)
+                          self.opt.weights, until, band)
             if prof is None:
                 continue
             s = np.concatenate([s0[:k0], s_start + prof.s])

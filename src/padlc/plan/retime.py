@@ -63,26 +63,12 @@ class Weights:
 @numba.njit(cache=True, nogil=True)
 def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: Floats,
         ds_h: float, c_hit: float, c_stop: float, c_slow: float,
-        w_dev: float) -> tuple[Ints, float]:
+        w_dev: float, band: int, lo: Ints, hi: Ints) -> tuple[Ints, float]:
     """(i (T + 1,), cost): the cheapest sample index at each node (empty when the
     end cannot be reached in the window).  ``pen (F, S)``: penetration in heights
     at each frame offset and sample; ``nodes (T + 1,)``: frame offsets of the nodes."""
     F, S = pen.shape
     T = len(nodes) - 1
-    # per step, the samples any of its frames penetrates (lo > hi: none), so that a
-    # step clear of everybody costs no look-ups
-    lo = np.full(T, S, np.int64)
-    hi = np.full(T, -1, np.int64)
-    for t in range(T):
-        for f in range(nodes[t] + 1, nodes[t + 1] + 1):
-            for i in range(S):
-                if pen[f, i] > 0.0:
-                    lo[t] = min(lo[t], i)
-                    break
-            for i in range(S - 1, -1, -1):
-                if pen[f, i] > 0.0:
-                    hi[t] = max(hi[t], i)
-                    break
     cost = np.full((S, K + 1), _INF)
     cost[0, k0] = pen[0, 0] * c_hit
     back = np.zeros((T, S, K + 1), np.int8)
@@ -93,7 +79,11 @@ def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: F
         new[:, :] = _INF
         top = min(reach, S - 1)
         reach = reach + (K * n + dt // 2) // dt
-        for i in range(top + 1):
+        i0 = 0
+        if band > 0:                    # only within ``band`` samples of the first timing
+            i0 = max(int(s_orig[t]) - band, 0)
+            top = min(top, int(s_orig[t]) + band)
+        for i in range(i0, top + 1):
             for k in range(K + 1):
                 c0 = cost[i, k]
                 if c0 >= _INF:
@@ -144,6 +134,31 @@ def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: F
     return out, best
 
 
+def nodes_of(frames: int, dt: int) -> Ints:
+    """``(T + 1,)`` frame offsets of the table's nodes: every ``dt`` frames and the last."""
+    out: Ints = np.unique(np.concatenate([np.arange(0, frames, dt), [frames - 1]])
+                          ).astype(np.int64)
+    return out
+
+
+def _step_spans(pen: Floats, nodes: Ints) -> tuple[Ints, Ints]:
+    """``(lo (T,), hi (T,))``: per step of the table, the first and last sample any of
+    its frames (after its first node) penetrates (lo > hi: none), so that a step clear
+    of everybody costs no look-ups."""
+    F, S = pen.shape
+    hit = pen > 0.0
+    any_ = hit.any(axis=1)
+    first = np.where(any_, np.argmax(hit, axis=1), S)
+    last = np.where(any_, S - 1 - np.argmax(hit[:, ::-1], axis=1), -1)
+    lo = np.full(len(nodes) - 1, S, np.int64)
+    hi = np.full(len(nodes) - 1, -1, np.int64)
+    for k in range(len(nodes) - 1):
+        a, b = nodes[k] + 1, nodes[k + 1] + 1
+        if a < b and any_[a:b].any():
+            lo[k], hi[k] = int(first[a:b].min()), int(last[a:b].max())
+    return lo, hi
+
+
 def arc(polyline: Points2) -> Floats:
     """``(k,)`` arc length at each vertex of ``polyline (k, 2)``."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
@@ -170,14 +185,16 @@ def grid_of(length: float, frames: int, fps: float, v_max: float, accel: float,
 def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
            s_orig: Floats, speeds: tuple[float, float], accel: float, height: float,
            ease_in_speed: float, weights: Weights = Weights(),
-           until: int | None = None) -> Profile | None:
+           until: int | None = None, band: float | None = None) -> Profile | None:
     """The cheapest timing of a walk along ``polyline (k, 2)`` over frames
     ``f0..f1`` against the penetration ``pen_of(samples (S, 2)) -> (F, S)`` (in
     units, F = f1 - f0 + 1), starting at speed ``ease_in_speed`` (units/s) and
     ending at the path's end; ``s_orig (F,)`` is the original timing.  ``until``:
     arrive by this frame (and stand at the end after it; default ``f1``): a
-    shorter table where the window is much longer than the walk.  None when the
-    path cannot be walked in the window at all."""
+    shorter table where the window is much longer than the walk.  ``band``:
+    seconds at the fastest pace the timing may fall behind or run ahead of the
+    first one (a narrow, fast table; None: any).  None when the path cannot be
+    walked in the window at all."""
     cum = arc(polyline)
     length = float(cum[-1])
     total = f1 - f0 + 1
@@ -194,14 +211,16 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
     samples = np.stack([np.interp(samples_s, cum, polyline[:, 0]),
                         np.interp(samples_s, cum, polyline[:, 1])], axis=1)
     pen = pen_of(samples)[:frames] / height
-    nodes = np.unique(np.concatenate([np.arange(0, frames, dt), [frames - 1]])).astype(np.int64)
+    nodes = nodes_of(frames, dt)
+    lo, hi = _step_spans(pen, nodes)
     level = v_max / K                                   # units/s per level
     kmin = min(int(math.ceil(v_min / level - 1e-9)), K)
     k0 = min(int(round(ease_in_speed / level)), K)
     w = weights
     idx, cost = _dp(np.ascontiguousarray(pen, np.float64), nodes, dt, K, kmin, k0,
                     np.asarray(s_orig[nodes] / ds, np.float64), ds / height,
-                    w.c_hit, w.c_stop, w.c_slow, w.w_dev)
+                    w.c_hit, w.c_stop, w.c_slow, w.w_dev,
+                    0 if band is None else max(int(band * v_max / ds), 2 * K), lo, hi)
     if len(idx) == 0:
         return None
     s_nodes = idx * ds
