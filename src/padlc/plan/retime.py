@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ..arrays import Floats, Ints, Points2
+from ..arrays import Bools, Floats, Ints, Points2
 
 _INF = 1e30
 #: Heights of penetration every overlapping frame costs on top of its depth: a
@@ -147,7 +147,7 @@ def _step_spans(pen: Floats, nodes: Ints) -> tuple[Ints, Ints]:
     of everybody costs no look-ups."""
     F, S = pen.shape
     hit = pen > 0.0
-    any_ = hit.any(axis=1)
+    any_: Bools = np.asarray(hit.any(axis=1))
     first = np.where(any_, np.argmax(hit, axis=1), S)
     last = np.where(any_, S - 1 - np.argmax(hit[:, ::-1], axis=1), -1)
     lo = np.full(len(nodes) - 1, S, np.int64)
