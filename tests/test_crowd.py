@@ -11,6 +11,7 @@ that a solution with waits alone exists.
 from __future__ import annotations
 
 import math
+import os
 import random
 import subprocess
 import sys
@@ -74,7 +75,7 @@ def test_crossing_walks_keep_apart_by_timing(tmp_path: Path) -> None:
     for p in doc.paths:
         assert (p.start[2] == p.end[2] == 50) if p.subject == 1 else (p.start[0] == p.end[0] == 50)
     [c] = plan.conflicts
-    assert (c.subject, c.other, c.how) == ("bob", "alice", c.how)
+    assert (c.subject, c.other) == ("bob", "alice")
     assert c.how in ("wait", "speed") and c.closest >= c.need
     # the later statement yields within its action's natural pace (1.4 heights/s)
     pos = indep.plan_positions(doc, "bob", np.arange(151.0))
@@ -138,14 +139,25 @@ def test_group_members_and_others_never_overlap(tmp_path: Path) -> None:
     assert near["gap"] >= 0.0, near
 
 
-def test_same_inputs_same_bytes(tmp_path: Path) -> None:
-    text = HEAD + ("walk, alice, 0-150, (0, 0, 50), target: (100, 0, 50).\n"
-                   "walk, bob, 0-150, (100, 0, 50), target: (0, 0, 50).\n")
-    compile_text(tmp_path, text, "a.padl")
-    compile_text(tmp_path, text.replace("", ""), "b.padl")
-    a = (tmp_path / "a.padl.pcal").read_text().replace("a.padl", "X")
-    b = (tmp_path / "b.padl.pcal").read_text().replace("b.padl", "X")
-    assert a == b
+@pytest.mark.slow
+def test_same_inputs_same_bytes_whatever_the_hash_seed(tmp_path: Path) -> None:
+    """Two processes with different string-hash seeds write the same bytes (no
+    dict or set order leaks into the plan)."""
+    text = HEAD + ("character cat: human, height 30, width 4, arm 10.\n"
+                   "walk, alice, 0-150, (0, 0, 50), target: (100, 0, 50).\n"
+                   "walk, bob, 0-150, (100, 0, 50), target: (0, 0, 50).\n"
+                   "walk, cat, 0-150, (50, 0, 0), target: (50, 0, 100).\n")
+    (tmp_path / "s.padl").write_text(text, encoding="utf-8")
+    outs = []
+    for seed in ("0", "1"):
+        out = tmp_path / f"s{seed}.pcal"
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        run = subprocess.run([sys.executable, "-m", "padlc", "compile", str(tmp_path / "s.padl"),
+                              "-o", str(out), "-q"], capture_output=True, text=True,
+                             timeout=120, env=env)
+        assert run.returncode == 0, run.stderr
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
 
 
 def test_explain_and_stats_report_the_closest_approach(tmp_path: Path) -> None:
@@ -233,6 +245,13 @@ def test_random_crossing_stories_never_collide(tmp_path: Path, n: int, seed: int
     plan, doc = compile_text(tmp_path, text, f"p{seed}.padl")
     near = indep.closest_approach(doc, radii(doc))
     assert near["gap"] >= -1e-6, near
+    # the windows stay as written, and nobody walks much past the fastest natural pace
+    # (1.4 heights/s; a vertex rounded to a whole frame can take a frame from a short run)
+    frames = np.arange(doc.frame_count, dtype=float)
+    for m in names:
+        assert span_of(doc, m)[:2] == (0, window)
+        pos = indep.plan_positions(doc, m, frames)[:, [0, 2]]
+        assert np.hypot(*np.diff(pos, axis=0).T).max() * 30 / 30 <= 1.3 * 1.4, m
     for m, g in zip(names, goals, strict=True):
         end = span_of(doc, m)[3]
         assert math.isclose(end[0], g[0], abs_tol=0.01) and math.isclose(end[2], g[1],

@@ -26,7 +26,9 @@ window (which never changes):
 Bodies are discs of the MIN pose (:func:`padlc.plan.planner.poses_of`):
 two subjects touch when their centres are closer than the sum of the radii.
 The timing is planned with a margin of ``PlanConfig.crowd_margin`` heights
-and a sample on top (PCAL's straight paths between knots stay within it).
+plus most of a frame's walk, and the PCAL paths written from it (whose knots
+sit at whole frames) are checked again, frame by frame, against everything
+reserved: what still touches is reported, never silently kept.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import numpy as np
 
 from .. import pcal
 from ..arrays import Floats, Points2
-from .retime import Weights, arc, knots, retime
+from .retime import Pen, Weights, arc, knots, retime
 
 WAIT_ACTION = "stand"
 #: The first re-timing keeps within this many seconds (at the fastest pace) of the
@@ -104,6 +106,8 @@ class Result:
     closest: dict[tuple[str, str], float] = field(default_factory=dict)
 
 
+#: chord(track, a (2,), b (2,)) -> whether the straight chord keeps the body clear
+Chord = Callable[[Track, Points2, Points2], bool]
 #: reroute(track, discs (n, 3) x, z, radius) -> (route (k, 2), paths) or None
 Reroute = Callable[[Track, Floats], tuple[Points2, tuple[pcal.Path, ...]] | None]
 
@@ -192,20 +196,26 @@ class _Reserved:
                 hits.append((b, pen))
         return worst, hits
 
-    def pen_map(self, me: Track, samples: Points2, margin: float) -> Floats:
-        """``(F, S)`` penetration (units, 0 where clear) of ``me`` at each frame of
-        its window at each sample point of its route, by the reserved bodies."""
-        F = me.end_frame - me.start_frame + 1
-        out = np.zeros((F, len(samples)))
+    def pen_map(self, me: Track, samples: Points2, margin: float, first: int = 0,
+                last: int | None = None) -> Pen:
+        """``(F, S)`` float32 penetration (units, 0 where clear) of ``me`` at each
+        frame of its window from offset ``first`` to ``last`` (default: its end) at
+        each sample point of its route, by the reserved bodies."""
+        f0 = me.start_frame + first
+        f1 = me.end_frame if last is None else min(me.start_frame + last, me.end_frame)
+        F = max(f1 - f0 + 1, 0)
+        out = np.zeros((F, len(samples)), np.float32)
         lo, hi = samples.min(axis=0), samples.max(axis=0)
-        probe = _Body(me, me.start_frame, samples[:1].repeat(F, 0), lo, hi)
+        probe = _Body(me, f0, samples[:1].repeat(max(F, 1), 0), lo, hi)
         reach = me.radius + self.max_radius + margin
         frames, pts, need = [], [], []
         for b in self.near(probe, reach):
-            a0, a1 = max(me.start_frame, b.f0), min(me.end_frame + 1, b.f0 + len(b.xz))
+            a0, a1 = max(f0, b.f0), min(f1 + 1, b.f0 + len(b.xz))
+            if a1 <= a0:
+                continue
             xz = b.xz[a0 - b.f0:a1 - b.f0]
             keep = np.all((xz >= lo - reach) & (xz <= hi + reach), axis=1)
-            frames.append(np.arange(a0, a1)[keep] - me.start_frame)
+            frames.append(np.arange(a0, a1)[keep] - f0)
             pts.append(xz[keep])
             need.append(np.full(int(keep.sum()), me.radius + b.track.radius + margin))
         if not frames or sum(len(f) for f in frames) == 0:
@@ -220,7 +230,7 @@ class _Reserved:
         i, j, d = m["i"], m["j"], m["v"]
         val = nd[j] - d
         ok = val > 0
-        np.maximum.at(out, (fr[j[ok]], i[ok]), val[ok])
+        np.maximum.at(out, (fr[j[ok]], i[ok]), val[ok].astype(np.float32))
         return out
 
 
@@ -307,12 +317,15 @@ def _orig_s(route: Points2, xz: Points2) -> Floats:
     return np.maximum.accumulate(out)
 
 
-def _paths_of(track: Track, route: Points2, heights: Floats, s: Floats) -> tuple[pcal.Path, ...]:
+def _paths_of(track: Track, route: Points2, heights: Floats, s: Floats,
+              chord_ok: Callable[[Points2, Points2], bool] | None = None
+              ) -> tuple[pcal.Path, ...]:
     """PCAL paths that follow the timing ``s (F,)`` along ``route``: walks between
     knots (walked through where they follow each other), waits as stationary
-    ``stand`` paths."""
+    ``stand`` paths; no faster than the timing itself."""
     cum = arc(route)
-    kn_s, kn_f = knots(route, s, track.start_frame)
+    vmax = float(np.max(np.diff(s))) if len(s) > 1 else None
+    kn_s, kn_f = knots(route, s, track.start_frame, vmax, chord_ok)
     ref = track.paths[0]
     action = next(p.action for p in track.paths if p.start != p.end)
     params = next(p.params for p in track.paths if p.start != p.end)
@@ -363,18 +376,21 @@ class Options:
 
 
 def solve(tracks: Sequence[Track], frames: int, fps: float, options: Options = Options(),
-          reroute: Reroute | None = None) -> Result:
+          reroute: Reroute | None = None, chord: Chord | None = None) -> Result:
     """Make the ``tracks`` (every statement of every subject) keep clear of each
-    other over frames ``0..frames-1``; see the module docstring."""
-    st = _Solver(tracks, frames, fps, options, reroute)
+    other over frames ``0..frames-1``; see the module docstring.  ``chord(track, a,
+    b)``: whether the straight chord a -> b keeps the track's body clear of the
+    scene (a knot may then be dropped to keep a re-timed walk within its pace)."""
+    st = _Solver(tracks, frames, fps, options, reroute, chord)
     return st.run()
 
 
 class _Solver:
     def __init__(self, tracks: Sequence[Track], frames: int, fps: float, options: Options,
-                 reroute: Reroute | None) -> None:
+                 reroute: Reroute | None, chord: Chord | None = None) -> None:
         self.tracks = list(tracks)
         self.frames, self.fps, self.opt, self.reroute = frames, fps, options, reroute
+        self.chord = chord
         self.res = _Reserved()
         self.paths: dict[int, tuple[pcal.Path, ...]] = {}
         self.routes: dict[int, Points2] = {}
@@ -409,9 +425,9 @@ class _Solver:
         if pen > 0 and self.opt.swaps and not _at_ends(hits, True):
             # boxed in: by one earlier moving statement as first planned, or, after
             # yielding, by one alone
-            for mine, blockers in ((t.paths, hits),
-                                   (paths, self.res.overlap(_body(t, paths))[1])):
-                if self.swap(t, mine, blockers, hits):
+            for mine, mine_route, blockers in (
+                    (t.paths, None, hits), (paths, route, self.res.overlap(_body(t, paths))[1])):
+                if self.swap(t, mine, mine_route, blockers, hits):
                     return
         if paths is not t.paths:
             self.paths[t.key] = paths
@@ -495,8 +511,8 @@ class _Solver:
             else:
                 ease = float(s0[k0] - s0[k0 - 1]) * self.fps
 
-            def pen_of(samples: Points2, k0: int = k0) -> Floats:
-                return self.res.pen_map(t, samples, pad)[k0:]
+            def pen_of(samples: Points2, k0: int = k0, until: int = until) -> Pen:
+                return self.res.pen_map(t, samples, pad, k0, until - t.start_frame)
 
             prof = retime(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
                           s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
@@ -504,7 +520,9 @@ class _Solver:
             if prof is None:
                 continue
             s = np.concatenate([s0[:k0], s_start + prof.s])
-            new = _paths_of(t, route, heights, s)
+            chord = None if self.chord is None else \
+                (lambda p, q, t=t: self.chord(t, p, q))      # type: ignore[misc]
+            new = _paths_of(t, route, heights, s, chord)
             _, left = self.res.overlap(_body(t, new))
             if best is None or _total(left) < best[1]:
                 best = (new, _total(left), prof.waits)
@@ -512,8 +530,8 @@ class _Solver:
                 break
         return best
 
-    def swap(self, t: Track, mine: tuple[pcal.Path, ...], blockers: list[tuple[_Body, Floats]],
-             hits: list[tuple[_Body, Floats]]) -> bool:
+    def swap(self, t: Track, mine: tuple[pcal.Path, ...], mine_route: Points2 | None,
+             blockers: list[tuple[_Body, Floats]], hits: list[tuple[_Body, Floats]]) -> bool:
         """Where ``t`` with ``mine`` is in the way of one earlier moving statement
         alone (``blockers``), keep ``mine`` and plan that one against it instead
         (once per pair); True when that clears both.  ``hits``: ``t``'s conflicts
@@ -543,6 +561,10 @@ class _Solver:
             self.paths.pop(t.key, None)
         else:
             self.paths[t.key] = mine
+        if mine_route is not None:                    # kept its detour: draw that route
+            self.routes[t.key] = mine_route
+        else:
+            self.routes.pop(t.key, None)
         self.paths[o.key] = opaths
         if oroute is not None:
             self.routes[o.key] = oroute

@@ -679,7 +679,10 @@ class _Planner:
 
         opts = crowd.Options(pc.crowd_margin, weights=crowd.Weights(
             c_stop=pc.crowd_stop_cost, c_slow=pc.crowd_slow_cost, w_dev=pc.crowd_delay_cost))
-        res = crowd.solve(tracks, frames, self.story.fps, opts, reroute)
+        def chord(t: crowd.Track, p: Points2, q: Points2) -> bool:
+            return _segment_ok(self.grid, p, q, t.radius + self.grid.cell / 2)
+
+        res = crowd.solve(tracks, frames, self.story.fps, opts, reroute, chord)
         out = list(got)
         for k, paths in res.paths.items():
             out[k] = paths

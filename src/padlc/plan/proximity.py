@@ -37,11 +37,13 @@ class Approach:
 def approaches(doc: pcal.Document, config: Config = DEFAULT) -> list[Approach]:
     """One :class:`Approach` per subject and statement, in subject order."""
     F = doc.frame_count
-    if F <= 0 or len(doc.subjects) < 2:
+    # a subject with no paths is nowhere (not at the origin)
+    subjects = [s for s in doc.subjects if any(p.subject == s.id for p in doc.paths)]
+    if F <= 0 or len(subjects) < 2:
         return []
-    pos = np.zeros((len(doc.subjects), F, 2))
-    rad = np.zeros((len(doc.subjects), F))
-    for k, s in enumerate(doc.subjects):
+    pos = np.zeros((len(subjects), F, 2))
+    rad = np.zeros((len(subjects), F))
+    for k, s in enumerate(subjects):
         paths = [p for p in doc.paths if p.subject == s.id]
         xyz, _ = pcal.track_positions(paths, F)
         pos[k] = xyz[:, [0, 2]]
@@ -52,7 +54,7 @@ def approaches(doc: pcal.Document, config: Config = DEFAULT) -> list[Approach]:
             if isinstance(scale, float) and scale > 0:
                 rad[k, p.start_frame:p.end_frame + 1] = base * scale
     out: list[Approach] = []
-    for k, s in enumerate(doc.subjects):
+    for k, s in enumerate(subjects):
         spans: dict[int, list[int]] = {}
         for p in doc.paths:
             if p.subject == s.id:
@@ -60,13 +62,13 @@ def approaches(doc: pcal.Document, config: Config = DEFAULT) -> list[Approach]:
                 key = int(st) if isinstance(st, float) else -1
                 span = spans.setdefault(key, [p.start_frame, p.end_frame])
                 span[0], span[1] = min(span[0], p.start_frame), max(span[1], p.end_frame)
-        others = [j for j in range(len(doc.subjects)) if j != k]
+        others = [j for j in range(len(subjects)) if j != k]
         for st, (f0, f1) in sorted(spans.items(), key=lambda kv: kv[1][0]):
             d = np.hypot(*(pos[others, f0:f1 + 1] - pos[k, None, f0:f1 + 1]).transpose(2, 0, 1))
             gap = d - rad[others, f0:f1 + 1] - rad[k, None, f0:f1 + 1]
             j, f = np.unravel_index(int(np.argmin(gap)), gap.shape)
             o = others[int(j)]
-            out.append(Approach(s.name, st, (f0, f1), doc.subjects[o].name, f0 + int(f),
+            out.append(Approach(s.name, st, (f0, f1), subjects[o].name, f0 + int(f),
                                 float(d[j, f]), float(rad[o, f0 + f] + rad[k, f0 + f])))
     return out
 

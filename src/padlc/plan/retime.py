@@ -5,8 +5,9 @@ only *when* the walker is where along it changes.  The walker's arc length
 ``s`` is sampled every ``ds`` units (``S`` samples, the last one the path's
 end) and time every ``dt`` frames (the nodes); a state is (sample, speed
 level) with speed levels ``0..K`` (level ``k`` moves ``k`` samples per ``dt``
-frames), and a step changes the level by at most one: an acceleration bound of
-about the action's own (``K`` is chosen so).  Dynamic programming over the
+frames), and a step changes the level by at most one: an acceleration bound
+close to the action's own (``K`` is chosen so, within 4..16 levels; a walker
+arriving fast at its end stops at once, at a cost).  Dynamic programming over the
 nodes finds the cheapest monotone profile from the start to the end of the
 path within the statement's frame window, where a step costs
 
@@ -28,9 +29,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from ..arrays import Bools, Floats, Ints, Points2
 
@@ -38,8 +41,12 @@ _INF = 1e30
 #: Heights of penetration every overlapping frame costs on top of its depth: a
 #: graze of a few millimetres must not be cheaper than waiting a few seconds.
 HIT_FLOOR = 0.05
+#: ``(F, S) float32``: penetration into other bodies per frame and route sample
+Pen: TypeAlias = npt.NDArray[np.float32]
 #: pen_of(samples (S, 2)) -> (F, S) penetration into other bodies, in units
-PenFn = Callable[[Points2], Floats]
+PenFn = Callable[[Points2], Pen]
+#: chord_ok(a (2,), b (2,)): whether the straight chord a -> b keeps the body clear
+ChordFn = Callable[[Points2, Points2], bool]
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +68,7 @@ class Weights:
 
 
 @numba.njit(cache=True, nogil=True)
-def _dp(pen: Floats, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: Floats,
+def _dp(pen: Pen, nodes: Ints, dt: int, K: int, kmin: int, k0: int, s_orig: Floats,
         ds_h: float, c_hit: float, c_stop: float, c_slow: float,
         w_dev: float, band: int, lo: Ints, hi: Ints) -> tuple[Ints, float]:
     """(i (T + 1,), cost): the cheapest sample index at each node (empty when the
@@ -141,7 +148,7 @@ def nodes_of(frames: int, dt: int) -> Ints:
     return out
 
 
-def _step_spans(pen: Floats, nodes: Ints) -> tuple[Ints, Ints]:
+def _step_spans(pen: Pen, nodes: Ints) -> tuple[Ints, Ints]:
     """``(lo (T,), hi (T,))``: per step of the table, the first and last sample any of
     its frames (after its first node) penetrates (lo > hi: none), so that a step clear
     of everybody costs no look-ups."""
@@ -165,20 +172,32 @@ def arc(polyline: Points2) -> Floats:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
+#: The largest table: states (samples x nodes x levels, one byte of back pointer
+#: each) and penetration look-ups (frames x samples, four bytes each).
+MAX_STATES = 2e8
+MAX_LOOKUPS = 4e7
+
+
 def grid_of(length: float, frames: int, fps: float, v_max: float, accel: float,
             height: float) -> tuple[int, int, float]:
     """(dt frames, K levels, ds units): time steps of about a fifth of a second,
     speed levels so that one level per step is about ``accel``, samples to match
-    (and coarser on long walks, so that the table stays within 2e8 states)."""
+    (top level = ``v_max``).  On long walks the levels are fewer, then the steps
+    longer (the samples with them), so that the table stays within
+    :data:`MAX_STATES` and :data:`MAX_LOOKUPS` (about 400 MB in all)."""
     dt = max(int(round(fps / 5.0)), 1)
-    step_s = dt / fps
-    K = int(min(max(math.ceil(v_max / max(accel * step_s, 1e-12)), 4), 16))
-    ds = v_max * step_s / K
-    while (length / ds + 1) * (frames / dt + 1) * (K + 1) > 2e8 and K > 4:
+    K = int(min(max(math.ceil(v_max / max(accel * dt / fps, 1e-12)), 4), 16))
+
+    def big(dt: int, K: int) -> bool:
+        ds = v_max * (dt / fps) / K
+        S = length / ds + 1
+        return S * (frames / dt + 1) * (K + 1) > MAX_STATES or S * frames > MAX_LOOKUPS
+
+    while big(dt, K) and K > 4:
         K = max(K // 2, 4)
-        ds = v_max * step_s / K
-    while (length / ds + 1) * (frames / dt + 1) * (K + 1) > 2e8:
-        ds *= 2.0
+    while big(dt, K) and dt < frames:
+        dt *= 2
+    ds = v_max * (dt / fps) / K
     return dt, K, max(ds, 1e-9 * max(height, 1.0))
 
 
@@ -210,14 +229,15 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
     samples_s = np.arange(S) * ds
     samples = np.stack([np.interp(samples_s, cum, polyline[:, 0]),
                         np.interp(samples_s, cum, polyline[:, 1])], axis=1)
-    pen = pen_of(samples)[:frames] / height
+    pen = pen_of(samples)[:frames]
+    pen /= height
     nodes = nodes_of(frames, dt)
     lo, hi = _step_spans(pen, nodes)
     level = v_max / K                                   # units/s per level
     kmin = min(int(math.ceil(v_min / level - 1e-9)), K)
     k0 = min(int(round(ease_in_speed / level)), K)
     w = weights
-    idx, cost = _dp(np.ascontiguousarray(pen, np.float64), nodes, dt, K, kmin, k0,
+    idx, cost = _dp(np.ascontiguousarray(pen, np.float32), nodes, dt, K, kmin, k0,
                     np.asarray(s_orig[nodes] / ds, np.float64), ds / height,
                     w.c_hit, w.c_stop, w.c_slow, w.w_dev,
                     0 if band is None else max(int(band * v_max / ds), 2 * K), lo, hi)
@@ -233,12 +253,14 @@ def retime(polyline: Points2, f0: int, f1: int, fps: float, pen_of: PenFn,
     return Profile(s, hits * height, waits)
 
 
-def knots(polyline: Points2, s: Floats, f0: int) -> tuple[Floats, Ints]:
+def knots(polyline: Points2, s: Floats, f0: int, vmax: float | None = None,
+          chord_ok: ChordFn | None = None) -> tuple[Floats, Ints]:
     """``(arc lengths (n,), frames (n,))``: the PCAL knots of the timing ``s (F,)``
     (arc length at each frame from ``f0``): where the speed changes, where a
     wait starts and ends, and every vertex of the polyline, each at its own frame
     (the nearest, pushed a frame on where two would share one), so that PCAL's
-    straight paths between knots keep to the route and never cut a corner."""
+    straight paths between knots keep to the route and never cut a corner.
+    ``vmax`` (units per frame): no run faster than that (:func:`_keep_pace`)."""
     cum = arc(polyline)
     F = len(s)
     v = np.diff(s)
@@ -273,6 +295,63 @@ def knots(polyline: Points2, s: Floats, f0: int) -> tuple[Floats, Ints]:
         # more vertices than frames (a tight zigzag walked fast): the frames' own
         # positions, as many vertices as fit
         ks, kf = s[fr], fr.astype(np.int64)
+    elif vmax is not None and len(ks) > 2:
+        ks, kf = _keep_pace(ks, kf, cum, polyline, vmax, chord_ok, tol)
     return ks, kf + f0
+
+
+def _keep_pace(ks: Floats, kf: Ints, cum: Floats, polyline: Points2, vmax: float,
+               chord_ok: ChordFn | None, tol: float) -> tuple[Floats, Ints]:
+    """Knots moved so that no run between them is walked faster than ``vmax``
+    (units per frame; 10% over allowed): a vertex rounded to a whole frame can take
+    a frame from a short run.  A vertex knot next to a run too fast moves a frame
+    away from it where its other run has the time; where that cannot help, it is
+    dropped when the straight chord past it keeps clear (``chord_ok``)."""
+    limit = vmax * 1.1 + tol
+    vertex = np.isin(ks, cum[1:-1])
+    ks, kf = ks.copy(), kf.copy()
+
+    def speeds(a: int, b: int) -> float:             # the fastest run from knot a to b
+        lo, hi = max(a, 0), min(b, len(ks) - 1)
+        if hi <= lo:
+            return 0.0
+        d = np.diff(kf[lo:hi + 1]).astype(np.float64)
+        return float(np.max(np.diff(ks[lo:hi + 1]) / np.maximum(d, 1e-9)))
+
+    for _ in range(4):
+        run = np.diff(ks) / np.maximum(np.diff(kf), 1)
+        bad = np.nonzero(run > limit)[0]
+        if not len(bad):
+            break
+        for i in (int(x) for x in bad):
+            best, move = speeds(i - 1, i + 2), None
+            for k, step in ((i, -1), (i + 1, 1)):
+                if not (0 < k < len(ks) - 1 and vertex[k]):
+                    continue
+                f = kf[k] + step
+                if not kf[k - 1] < f < kf[k + 1]:
+                    continue
+                kf[k] += step
+                got = speeds(i - 1, i + 2)
+                kf[k] -= step
+                if got < best - 1e-12:
+                    best, move = got, (k, step)
+            if move is not None:
+                kf[move[0]] += move[1]
+    run = np.diff(ks) / np.maximum(np.diff(kf), 1)
+    if chord_ok is None or not np.any(run > limit):
+        return ks, kf
+    drop = np.zeros(len(ks), bool)
+    for i in (int(x) for x in np.nonzero(run > limit)[0]):
+        for k in (i, i + 1):
+            if 0 < k < len(ks) - 1 and vertex[k] and not drop[k - 1] and not drop[k + 1]:
+                p = np.array([np.interp(ks[k - 1], cum, polyline[:, 0]),
+                              np.interp(ks[k - 1], cum, polyline[:, 1])])
+                q = np.array([np.interp(ks[k + 1], cum, polyline[:, 0]),
+                              np.interp(ks[k + 1], cum, polyline[:, 1])])
+                if chord_ok(p, q):
+                    drop[k] = True
+                    break
+    return ks[~drop], kf[~drop]
 
 
