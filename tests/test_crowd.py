@@ -304,3 +304,19 @@ def test_a_group_goes_round_an_obstacle_together(tmp_path: Path) -> None:
         pos = indep.plan_positions(doc_off, name, frames)
         sides.add(pos[int(np.argmin(np.abs(pos[:, 2] - 120))), 0] > 160)
     assert len(sides) == 2                  # planned alone, the members split
+
+
+def test_a_group_that_yields_keeps_its_formation(tmp_path: Path) -> None:
+    """dan comes first in story order and crosses the group's way: the group yields
+    as one (the member in the way is re-timed, the others keep the same share of
+    their way at every frame), so the members stay abreast all along."""
+    text = ("fps 30.\n" + "".join(f"character {n}: human, height 30, width 4, arm 10.\n"
+                                  for n in ("ann", "ben", "cat", "dan")) +
+            "walk, dan, 0-200, (60, 0, 0), target: (60, 0, 120).\n"
+            "walk, {ann, ben, cat}, 0-200, (0, 0, 60), target: (120, 0, 60).\n")
+    plan, doc = compile_text(tmp_path, text)
+    assert indep.closest_approach(doc, radii(doc))["gap"] >= 0.0
+    assert any(c.subject in ("ann", "ben", "cat") for c in plan.conflicts)   # it yielded
+    frames = np.arange(201.0)
+    xs = np.stack([indep.plan_positions(doc, n, frames)[:, 0] for n in ("ann", "ben", "cat")])
+    assert float(np.ptp(xs, axis=0).max()) <= 1.0          # abreast at every frame

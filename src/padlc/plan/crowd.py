@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -117,8 +117,11 @@ Reroute = Callable[[Track, Floats], tuple[Points2, tuple[pcal.Path, ...]] | None
 def positions(paths: Sequence[pcal.Path], f0: int, f1: int) -> Points2:
     """``(f1 - f0 + 1, 2)`` the (x, z) of a track at each frame, read as PCAL says
     (:func:`padlc.pcal.track.positions`)."""
-    pos, _ = pcal.track_positions(paths, f1 + 1)
-    return np.ascontiguousarray(pos[f0:f1 + 1][:, [0, 2]])
+    # the window alone (frames shifted to start at 0): no rows before f0
+    shifted = [replace(p, start_frame=p.start_frame - f0, end_frame=p.end_frame - f0)
+               for p in paths]
+    pos, _ = pcal.track_positions(shifted, f1 - f0 + 1)
+    return np.ascontiguousarray(pos[:, [0, 2]])
 
 
 @dataclass(slots=True)
@@ -409,10 +412,83 @@ class _Solver:
             for other, pen in self.res.overlap(b)[1]:
                 self._report(t, other, b, pen, "unsolved", self._closest_pair(b, other))
             self.res.add(b)
+        groups: dict[int, list[Track]] = {}
         for t in moving:
-            self.place(t)
+            groups.setdefault(t.statement, []).append(t)
+        for t in moving:
+            members = groups[t.statement]
+            if len(members) > 1:
+                if t is members[0]:
+                    self.place_group(members)
+            else:
+                self.place(t)
         closest = self._closest()
         return Result(self.paths, self.routes, tuple(self.conflicts), closest)
+
+    # a group statement ----------------------------------------------------------------
+    def place_group(self, members: list[Track]) -> None:
+        """A group's members yield together: the member most in the way is re-timed,
+        and the others keep the same share of their own way at every frame, so the
+        formation holds.  Where that does not keep every member clear, each member
+        is placed alone (:meth:`place`)."""
+        bodies = [_body(m, m.paths) for m in members]
+        hits = [self.res.overlap(b)[1] for b in bodies]
+        if not any(hits):
+            # clear of everyone else: and of each other (single file may not be)?
+            added: list[_Body] = []
+            for b in bodies:
+                if self.res.overlap(b)[1]:
+                    break
+                self.res.add(b)
+                added.append(b)
+            if len(added) == len(bodies):
+                return
+            for b in added:
+                self.res.remove(b.track.key)
+            for m in members:
+                self.place(m)
+            return
+        k = max(range(len(members)), key=lambda i: _total(hits[i]))
+        lead = members[k]
+        got = self.retimed(lead, lead.paths)
+        if got is not None and got[1] <= 0:
+            lead_route, _ = _route(lead, lead.paths)
+            xz = positions(got[0], lead.start_frame, lead.end_frame)
+            share = _orig_s(lead_route, xz) / max(float(arc(lead_route)[-1]), 1e-12)
+            plans: list[tuple[Track, tuple[pcal.Path, ...]]] = []
+            for m in members:
+                if m is lead:
+                    plans.append((m, got[0]))
+                    continue
+                route, heights = _route(m, m.paths)
+                if len(route) < 2 or m.start_frame != lead.start_frame \
+                        or m.end_frame != lead.end_frame:
+                    break
+                chord = None if self.chord is None else \
+                    (lambda p, q, m=m: self.chord(m, p, q))        # type: ignore[misc]
+                s = np.minimum(share, 1.0) * float(arc(route)[-1])
+                plans.append((m, _paths_of(m, route, heights, s, chord)))
+            if len(plans) == len(members):
+                placed: list[_Body] = []
+                for m, paths in plans:
+                    nb = _body(m, paths)
+                    if self.res.overlap(nb)[1]:
+                        break
+                    self.res.add(nb)
+                    placed.append(nb)
+                if len(placed) == len(members):
+                    how = "wait" if got[2] else "speed"
+                    for (m, paths), b, h in zip(plans, bodies, hits, strict=True):
+                        if paths is not m.paths:
+                            self.paths[m.key] = paths
+                        nb = next(p for p in placed if p.track is m)
+                        for other, pen in h:
+                            self._report(m, other, b, pen, how, self._closest_pair(nb, other))
+                    return
+                for nb in placed:
+                    self.res.remove(nb.track.key)
+        for m in members:
+            self.place(m)
 
     # one moving statement ------------------------------------------------------------
     def place(self, t: Track) -> None:
