@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import pcal
-from ..arrays import Floats, Points2
+from ..arrays import Floats, Ints, Points2
 from .retime import Pen, Weights, arc, knots, retime
 
 WAIT_ACTION = "stand"
@@ -199,33 +199,48 @@ class _Reserved:
                 hits.append((b, pen))
         return worst, hits
 
-    def pen_map(self, me: Track, samples: Points2, margin: float, first: int = 0,
-                last: int | None = None) -> Pen:
-        """``(F, S)`` float32 penetration (units, 0 where clear) of ``me`` at each
-        frame of its window from offset ``first`` to ``last`` (default: its end) at
-        each sample point of its route, by the reserved bodies."""
-        f0 = me.start_frame + first
-        f1 = me.end_frame if last is None else min(me.start_frame + last, me.end_frame)
-        F = max(f1 - f0 + 1, 0)
-        out = np.zeros((F, len(samples)), np.float32)
-        lo, hi = samples.min(axis=0), samples.max(axis=0)
-        probe = _Body(me, f0, samples[:1].repeat(max(F, 1), 0), lo, hi)
+    def cloud(self, me: Track, lo: Floats, hi: Floats, margin: float
+              ) -> tuple[Ints, Points2, Floats]:
+        """The reserved bodies' positions that may touch ``me`` within the box
+        ``lo``-``hi`` (its route's): ``(frames (n,) offsets in me's window, points
+        (n, 2), need (n,) the sum of the radii plus margin)``."""
+        F = me.end_frame - me.start_frame + 1
+        probe = _Body(me, me.start_frame, lo[None].repeat(max(F, 1), 0), lo, hi)
         reach = me.radius + self.max_radius + margin
         frames, pts, need = [], [], []
         for b in self.near(probe, reach):
-            a0, a1 = max(f0, b.f0), min(f1 + 1, b.f0 + len(b.xz))
+            a0, a1 = max(me.start_frame, b.f0), min(me.end_frame + 1, b.f0 + len(b.xz))
             if a1 <= a0:
                 continue
             xz = b.xz[a0 - b.f0:a1 - b.f0]
             keep = np.all((xz >= lo - reach) & (xz <= hi + reach), axis=1)
-            frames.append(np.arange(a0, a1)[keep] - f0)
+            frames.append(np.arange(a0, a1)[keep] - me.start_frame)
             pts.append(xz[keep])
             need.append(np.full(int(keep.sum()), me.radius + b.track.radius + margin))
-        if not frames or sum(len(f) for f in frames) == 0:
+        if not frames:
+            return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0)
+        return np.concatenate(frames), np.concatenate(pts), np.concatenate(need)
+
+    def pen_map(self, me: Track, samples: Points2, margin: float, first: int = 0,
+                last: int | None = None,
+                cloud: tuple[Ints, Points2, Floats] | None = None) -> Pen:
+        """``(F, S)`` float32 penetration (units, 0 where clear) of ``me`` at each
+        frame of its window from offset ``first`` to ``last`` (default: its end) at
+        each sample point of its route, by the reserved bodies (``cloud``: their
+        positions near the route, :meth:`cloud`, when already gathered)."""
+        last = me.end_frame - me.start_frame if last is None else \
+            min(last, me.end_frame - me.start_frame)
+        F = max(last - first + 1, 0)
+        out = np.zeros((F, len(samples)), np.float32)
+        if cloud is None:
+            cloud = self.cloud(me, samples.min(axis=0), samples.max(axis=0), margin)
+        fr, P, nd = cloud
+        rows = (fr >= first) & (fr <= last)
+        if not rows.any():
             return out
         from scipy.spatial import cKDTree  # (0.4 s to import: only where bodies meet)
 
-        fr, P, nd = np.concatenate(frames), np.concatenate(pts), np.concatenate(need)
+        fr, P, nd = fr[rows] - first, P[rows], nd[rows]
         tree_s, tree_p = cKDTree(samples), cKDTree(P)
         m = tree_s.sparse_distance_matrix(tree_p, float(nd.max()), output_type="ndarray")
         if len(m) == 0:
@@ -576,6 +591,7 @@ class _Solver:
         tries += [(lead, t.end_frame, None)] if lead > 0 else []
         tries.append((0, t.end_frame, None))
         best: tuple[tuple[pcal.Path, ...], float, int] | None = None
+        near = self.res.cloud(t, route.min(axis=0), route.max(axis=0), pad)   # every try's
         for k0, until, band in dict.fromkeys(tries):
             s_start = float(s0[k0])
             sub = _cut(route, s_start)
@@ -588,7 +604,7 @@ class _Solver:
                 ease = float(s0[k0] - s0[k0 - 1]) * self.fps
 
             def pen_of(samples: Points2, k0: int = k0, until: int = until) -> Pen:
-                return self.res.pen_map(t, samples, pad, k0, until - t.start_frame)
+                return self.res.pen_map(t, samples, pad, k0, until - t.start_frame, near)
 
             prof = retime(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
                           s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
