@@ -65,6 +65,7 @@ class Track:
     speeds: tuple[float, float] = (0.0, 0.0)   # natural pace, units/s
     accel: float = 0.0                      # units/s²
     ease_in: bool = True                    # starts from rest (else moving in)
+    body_radius: float = 0.0                # unscaled (the frames on no statement); 0: radius
 
     @property
     def moving(self) -> bool:
@@ -279,9 +280,11 @@ def holds(tracks: Sequence[Track], frames: int) -> list[Track]:
         if last.end_frame < frames - 1:
             gaps.append((last.end_frame + 1, frames - 1,
                          max(last.paths, key=lambda p: p.end_frame).end))
+        # on no statement the body has no `scale:`: its own size (as proximity reads it)
+        radius = first.body_radius or first.radius
         for f0, f1, pt in gaps:
             p = pcal.Path(first.paths[0].subject, pt, pt, f0, f1, WAIT_ACTION)
-            out.append(Track(-1, name, -1, first.radius, first.height, (p,), f0, f1))
+            out.append(Track(-1, name, -1, radius, first.height, (p,), f0, f1))
     return out
 
 
@@ -660,6 +663,8 @@ class _Solver:
         self.paths[o.key] = opaths
         if oroute is not None:
             self.routes[o.key] = oroute
+        # the other was planned again: what it yielded for before no longer stands
+        self.conflicts = [c for c in self.conflicts if c.key != o.key]
         nob = _body(o, opaths)
         self.res.add(nob)
         first = next((p for b, p in hits if b.track.key == o.key), blockers[0][1])

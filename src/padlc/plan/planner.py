@@ -662,7 +662,8 @@ class _Planner:
                            poses_of(body, self.config, scale).min / 2, body.height * scale,
                            paths, min(frames), max(frames),
                            (lo * body.height, hi * body.height),
-                           (pc.run_accel if run else pc.accel) * body.height, not moving_in)
+                           (pc.run_accel if run else pc.accel) * body.height, not moving_in,
+                           poses_of(body, self.config).min / 2)
 
     def _crowd(self, order: list[StatementPlan], got: list[tuple[pcal.Path, ...]],
                flags: list[tuple[bool, bool]], ids: dict[str, int]
