@@ -28,7 +28,7 @@ from padlc.cli import cli
 from padlc.export import write_gltf
 from padlc.export.display import hex_rgb, srgb_to_linear
 from padlc.motion.skeleton import qslerp, world_transforms
-from padlc.plan.planner import load_story_scene
+from shots import make_shot
 
 ROOT = Path(__file__).resolve().parents[1]
 BLENDER_SCRIPT = ROOT / "tests" / "blender" / "import_gltf.py"
@@ -148,14 +148,8 @@ def world_matrices(gf: Gltf, t: float) -> dict[int, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def shot(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    tmp = tmp_path_factory.mktemp("shot")
-    (tmp / "square.toml").write_bytes((ROOT / "examples" / "square.toml").read_bytes())
-    (tmp / "shot.padl").write_text(STORY, encoding="utf-8")
-    story = pipeline.read_story(tmp / "shot.padl")
-    pipeline.write_plan(pipeline.compile_story(story), tmp / "shot.pcal")
-    planned = pipeline.read_plan(str(tmp / "shot.pcal"))
-    rendering = pipeline.render_document(planned.document, planned.config)
-    scene = load_story_scene(story, planned.config)
+    s = make_shot(tmp_path_factory.mktemp("shot"), STORY)
+    tmp, story, planned, rendering, scene = s.tmp, s.story, s.planned, s.rendering, s.scene
     files = {}
     for suffix in (".glb", ".gltf"):
         files[suffix] = tmp / f"shot{suffix}"

@@ -20,14 +20,14 @@ import trimesh
 from click.testing import CliRunner
 
 from blender_env import bpy_python
-from padlc import pcal, pipeline
+from padlc import pcal
 from padlc.errors import InputError
 from padlc.export import usd as usd_export
 from padlc.export import write_usd
 from padlc.export.body import rest_positions
 from padlc.export.display import display_of, hex_rgb, srgb_to_linear
 from padlc.motion.skeleton import Skeleton, qrot, qslerp, world_transforms
-from padlc.plan.planner import load_story_scene
+from shots import make_shot
 
 Usd = pytest.importorskip("pxr.Usd")
 from pxr import UsdGeom, UsdShade, UsdSkel  # noqa: E402  (after the skip)
@@ -56,14 +56,8 @@ def _linear(colour: str) -> list[float]:
 
 @pytest.fixture(scope="module")
 def shot(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    tmp = tmp_path_factory.mktemp("usdshot")
-    (tmp / "square.toml").write_bytes((ROOT / "examples" / "square.toml").read_bytes())
-    (tmp / "shot.padl").write_text(STORY, encoding="utf-8")
-    story = pipeline.read_story(tmp / "shot.padl")
-    pipeline.write_plan(pipeline.compile_story(story), tmp / "shot.pcal")
-    planned = pipeline.read_plan(str(tmp / "shot.pcal"))
-    rendering = pipeline.render_document(planned.document, planned.config)
-    scene = load_story_scene(story, planned.config)
+    s = make_shot(tmp_path_factory.mktemp("usdshot"), STORY)
+    tmp, story, planned, rendering, scene = s.tmp, s.story, s.planned, s.rendering, s.scene
     files = {}
     for suffix in SUFFIXES:
         files[suffix] = tmp / f"shot{suffix}"

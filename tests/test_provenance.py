@@ -242,23 +242,16 @@ def shot(tmp_path_factory: pytest.TempPathFactory, synth: dict[str, Any]) -> dic
     """The story compiled and rendered on the synthetic database, written as BVH (with
     the story's lines), GLB and USD."""
     from padlc.export import write_gltf, write_usd
-    from padlc.plan.planner import load_story_scene
+    from shots import make_shot
 
-    tmp = tmp_path_factory.mktemp("shot")
-    (tmp / "square.toml").write_bytes((ROOT / "examples" / "square.toml").read_bytes())
-    (tmp / "shot.padl").write_text(STORY, encoding="utf-8")
-    story = pipeline.read_story(tmp / "shot.padl")
-    pcal_path = tmp / "shot.pcal"
-    pipeline.write_plan(pipeline.compile_story(story), pcal_path)
-    planned = pipeline.read_plan(str(pcal_path))
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("PADLC_CACHE", str(tmp_path_factory.mktemp("cache")))
-        rendering = pipeline.render_document(planned.document, planned.config,
-                                             str(synth["folder"]))
+        s = make_shot(tmp_path_factory.mktemp("shot"), STORY, str(synth["folder"]))
+    tmp, story, pcal_path, planned = s.tmp, s.story, s.pcal, s.planned
+    rendering, scene = s.rendering, s.scene
     paths = output_paths(planned.document, str(tmp / "out") + "/", str(pcal_path))
     (tmp / "out").mkdir()
     pipeline.write_rendering(rendering, paths, planned.config, str(synth["folder"]), story)
-    scene = load_story_scene(story, planned.config)
     write_gltf(tmp / "shot.glb", planned.document, rendering.motions, scene, story,
                str(pcal_path))
     write_usd(tmp / "shot.usda", planned.document, rendering.motions, scene, story,
