@@ -149,7 +149,7 @@ def test_a_straight_run_never_squeezes_through_a_wall_corner() -> None:
     """Found by bench/mapf.py on a maze of one-cell corridors: a diagonal step between
     two cell centres goes exactly through a grid corner, touching the two cells either
     side of it; when they are walls the body's centre would pass through the wall."""
-    from padlc.plan.correct import _segment_ok, segment_cells
+    from padlc.plan.correct import segment_cells, segment_ok
     from padlc.scene.grid import Grid
 
     blocked = np.zeros((4, 4), bool)
@@ -162,10 +162,10 @@ def test_a_straight_run_never_squeezes_through_a_wall_corner() -> None:
     assert set(zip(rows.tolist(), cols.tolist(), strict=True)) == {(1, 1), (2, 2)}
     rows, cols = segment_cells(g, a, b, corners=True)
     assert {(1, 2), (2, 1)} <= set(zip(rows.tolist(), cols.tolist(), strict=True))
-    assert not _segment_ok(g, a, b, 0.5)
+    assert not segment_ok(g, a, b, 0.5)
     g2 = Grid(0.0, 0.0, 1.0, np.zeros((4, 4), bool), np.full((4, 4), -1, np.int32),
               np.zeros((4, 4)), np.ones((4, 4), np.float32))
-    assert _segment_ok(g2, a, b, 0.5)
+    assert segment_ok(g2, a, b, 0.5)
 
 
 def test_a_rounded_corner_never_cuts_a_wall_corner() -> None:
@@ -191,9 +191,9 @@ def test_a_rounded_corner_never_cuts_a_wall_corner() -> None:
 
 
 def test_the_compiled_segment_check_sees_the_cells_segment_cells_names() -> None:
-    """_segment_ok walks the segment in numba; it must judge exactly the cells that
+    """segment_ok walks the segment in numba; it must judge exactly the cells that
     segment_cells lists (passed through, and touched at a corner)."""
-    from padlc.plan.correct import _segment_ok, segment_cells
+    from padlc.plan.correct import segment_cells, segment_ok
     from padlc.scene.grid import Grid
 
     rng = np.random.default_rng(7)
@@ -213,9 +213,11 @@ def test_the_compiled_segment_check_sees_the_cells_segment_cells_names() -> None
             need, corner = float(rng.random() * 3), float(rng.random() * 2)
             rows, cols = segment_cells(g, a, b)
             cr, cc = segment_cells(g, a, b, corners=True)
-            inside = lambda r, c: (r >= 0).all() and (c >= 0).all() and (r < h).all() \
-                and (c < w).all()                                   # noqa: E731
+            def inside(r: np.ndarray, c: np.ndarray, h: int = int(h), w: int = int(w)) -> bool:
+                return bool((r >= 0).all() and (c >= 0).all() and (r < h).all()
+                            and (c < w).all())
+
             want = (inside(rows, cols) and bool(np.all(clear[rows, cols] >= need))
                     and (len(cr) == 0 or (inside(cr, cc)
                                           and bool(np.all(clear[cr, cc] >= corner)))))
-            assert _segment_ok(g, a, b, need, corner) == want, (trial, a, b, need, corner)
+            assert segment_ok(g, a, b, need, corner) == want, (trial, a, b, need, corner)

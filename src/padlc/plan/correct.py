@@ -221,12 +221,12 @@ def check_turns(poly: Points2, grid: Grid, poses: Poses, shift_steps: int
             out.append(v)
             continue
         fixed += 1
-        if _segment_ok(grid, prev, nxt, need_min):
+        if segment_ok(grid, prev, nxt, need_min):
             continue                                    # no turn needed here at all
         q = _climb(clear, (r, c), fit_rot, shift_steps)
         if fit_rot[q]:
             qw = np.array(grid.to_world(*q), np.float64)
-            if _segment_ok(grid, prev, qw, need_min) and _segment_ok(grid, qw, nxt, need_min):
+            if segment_ok(grid, prev, qw, need_min) and segment_ok(grid, qw, nxt, need_min):
                 out.append(qw)
                 continue
         out.append(v)
@@ -302,7 +302,7 @@ def corner_cells(pa: Floats, d: Floats, cross: list[Floats]) -> tuple[Ints, Ints
     return (np.concatenate([z - 1, z - 1, z, z]), np.concatenate([x - 1, x, x - 1, x]))
 
 
-def _segment_ok(grid: Grid, a: Floats, b: Floats, need: float,
+def segment_ok(grid: Grid, a: Floats, b: Floats, need: float,
                 corner_need: float | None = None) -> bool:
     """Whether the straight segment between world points a, b keeps ``need``
     clearance in every cell it passes through, and ``corner_need`` (default: half
@@ -395,7 +395,7 @@ def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:
         while True:
             j = min(i + step, n - 1)
             need = min(cap, float(clear[i:j + 1].min()))
-            if not _segment_ok(grid, pts[i], pts[j], need):
+            if not segment_ok(grid, pts[i], pts[j], need):
                 hi = j
                 break
             lo = j
@@ -406,7 +406,7 @@ def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:
         while hi - lo > 1:
             mid = (lo + hi) // 2
             need = min(cap, float(clear[i:mid + 1].min()))
-            if _segment_ok(grid, pts[i], pts[mid], need):
+            if segment_ok(grid, pts[i], pts[mid], need):
                 lo = mid
             else:
                 hi = mid

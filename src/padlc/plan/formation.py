@@ -23,7 +23,7 @@ import numpy as np
 
 from ..arrays import Points2
 from ..scene.grid import Grid
-from .correct import Poses, _segment_ok, check_turns
+from .correct import Poses, check_turns, segment_ok
 
 
 def follow(leader: Points2, start: tuple[float, float], goal: tuple[float, float],
@@ -51,7 +51,7 @@ def follow(leader: Points2, start: tuple[float, float], goal: tuple[float, float
     route = np.vstack([np.array(start, np.float64), inner, np.array(goal, np.float64)])
     need = poses.min / 2 + grid.cell / 2
     for a, b in zip(route[:-1], route[1:], strict=True):
-        if math.dist(a, b) <= 0 or not _segment_ok(grid, a, b, need):
+        if math.dist(a, b) <= 0 or not segment_ok(grid, a, b, need):
             return None
     fixed, _, cut = check_turns(route, grid, poses, shift_steps)
     if cut is not None or len(fixed) != len(route):

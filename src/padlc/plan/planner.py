@@ -34,11 +34,11 @@ from .corners import fillet
 from .correct import (
     Cut,
     Poses,
-    _segment_ok,
     check_turns,
     correct,
     cost_map,
     polyline_cells,
+    segment_ok,
     straighten,
 )
 from .resolve import GridCache, Resolver
@@ -47,7 +47,7 @@ from .select import Candidate, select
 from .timing import FrameError, natural_seconds, natural_timing, spread_frames
 
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
-WAIT_ACTION = "stand"          # the action of the wait after an early arrival
+WAIT_ACTION = crowd.WAIT_ACTION    # the action of a wait (an early arrival, a yield)
 SECONDS_PER_CELL = 1e-7        # a search visiting every cell (bench/planner.py, 1024² grids)
 
 
@@ -681,7 +681,7 @@ class _Planner:
         opts = crowd.Options(pc.crowd_margin, weights=crowd.Weights(
             c_stop=pc.crowd_stop_cost, c_slow=pc.crowd_slow_cost, w_dev=pc.crowd_delay_cost))
         def chord(t: crowd.Track, p: Points2, q: Points2) -> bool:
-            return _segment_ok(self.grid, p, q, t.radius + self.grid.cell / 2)
+            return segment_ok(self.grid, p, q, t.radius + self.grid.cell / 2)
 
         res = crowd.solve(tracks, frames, self.story.fps, opts, reroute, chord)
         out = list(got)
@@ -779,7 +779,7 @@ class _Planner:
             need = poses_of(body, self.config, a.scale or 1.0).min / 2 + self.grid.cell / 2
             poly = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
                           self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
-                          lambda p, q: _segment_ok(self.grid, p, q, need))
+                          lambda p, q: segment_ok(self.grid, p, q, need))
         tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
         timing = None
