@@ -315,27 +315,18 @@ def _cut(route: Points2, s: float) -> Points2:
     return out
 
 
-def _orig_s(route: Points2, xz: Points2) -> Floats:
-    """``(F,)`` arc length along ``route`` of each per-frame position (the
-    original timing), by projecting onto the nearest run in order."""
-    cum = arc(route)
-    out = np.zeros(len(xz))
-    seg = 0
-    for f, p in enumerate(xz):
-        while seg < len(route) - 2:
-            a, b = route[seg], route[seg + 1]
-            d = b - a
-            L2 = float(d @ d)
-            t = float((p - a) @ d) / L2 if L2 > 0 else 1.0
-            if t < 1.0 - 1e-9:
-                break
-            seg += 1
-        a, b = route[seg], route[seg + 1]
-        d = b - a
-        L2 = float(d @ d)
-        t = min(max(float((p - a) @ d) / L2, 0.0), 1.0) if L2 > 0 else 0.0
-        out[f] = cum[seg] + t * math.sqrt(L2)
-    return np.maximum.accumulate(out)
+def _arc_of(paths: Sequence[pcal.Path], f0: int, f1: int) -> Floats:
+    """``(f1 - f0 + 1,)`` the distance walked along a track's route at each frame (its
+    timing): its paths read as PCAL says, each mapped onto the arc length it covers
+    (the route is its paths one after another, :func:`_route`)."""
+    s = 0.0
+    mapped = []
+    for p in sorted(paths, key=lambda p: p.start_frame):
+        run = math.hypot(p.end[0] - p.start[0], p.end[2] - p.start[2])
+        mapped.append(replace(p, start=(s, 0.0, 0.0), end=(s + run, 0.0, 0.0)))
+        s += run
+    out: Floats = np.maximum.accumulate(positions(mapped, f0, f1)[:, 0])
+    return out
 
 
 def _paths_of(track: Track, route: Points2, heights: Floats, s: Floats,
@@ -471,8 +462,8 @@ class _Solver:
         got = self.retimed(lead, lead.paths)
         if got is not None and got[1] <= 0:
             lead_route, _ = _route(lead, lead.paths)
-            xz = positions(got[0], lead.start_frame, lead.end_frame)
-            share = _orig_s(lead_route, xz) / max(float(arc(lead_route)[-1]), 1e-12)
+            share = _arc_of(got[0], lead.start_frame, lead.end_frame) \
+                / max(float(arc(lead_route)[-1]), 1e-12)
             plans: list[tuple[Track, tuple[pcal.Path, ...]]] = []
             for m in members:
                 if m is lead:
@@ -571,7 +562,7 @@ class _Solver:
         if len(route) < 2:
             return None
         xz = positions(paths, t.start_frame, t.end_frame)
-        s0 = _orig_s(route, xz)
+        s0 = _arc_of(paths, t.start_frame, t.end_frame)
         length = float(arc(route)[-1])
         step = max(t.speeds[1], length * self.fps / max(t.end_frame - t.start_frame, 1)) \
             / self.fps
