@@ -13,16 +13,7 @@ import json
 import sys
 
 import bpy
-
-
-def _base_colour(mat) -> list:
-    """The Principled BSDF's base colour (linear RGB) and alpha (None: no such node)."""
-    nodes = mat.node_tree.nodes if mat.use_nodes and mat.node_tree else []
-    bsdf = next((n for n in nodes if n.type == "BSDF_PRINCIPLED"), None)
-    if bsdf is None:
-        return None
-    rgb = list(bsdf.inputs["Base Color"].default_value)[:3]
-    return rgb + [bsdf.inputs["Alpha"].default_value]
+from materials import base_colour as _base_colour  # beside this script
 
 
 def main() -> None:
