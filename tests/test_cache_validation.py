@@ -58,6 +58,19 @@ CONFIG = replace(DEFAULT, plan=replace(DEFAULT.plan, cell=0.5))     # 400 x 400 
 SEEDS = [(20.0, 0.0, 20.0)]     # a walkable place of the village
 FLIPS = settings(max_examples=40, deadline=None,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
+# One to three (position, xor mask) flips. Positions are drawn independently of the entry's
+# length and taken modulo it, so what Hypothesis draws never depends on data read from disk
+# (drawing ``integers(0, len - 1)`` made its replays inconsistent: FlakyStrategyDefinition).
+FLIP_SET = st.lists(st.tuples(st.integers(0, 2**32 - 1), st.integers(1, 255)),
+                    min_size=1, max_size=3)
+
+
+def flipped(good: bytes, flips: list[tuple[int, int]], bound: int | None = None) -> bytes:
+    """``good`` with each flip applied at ``position % bound`` (``bound`` the length)."""
+    raw = bytearray(good)
+    for at, mask in flips:
+        raw[at % (bound or len(raw))] ^= mask
+    return bytes(raw)
 
 
 # entries, framed as cachecheck frames them ---------------------------------------------
@@ -399,14 +412,12 @@ def test_scene_with_nan_is_not_stored(tmp_path: Path) -> None:
 
 
 @FLIPS
-@given(st.data())
+@given(flips=FLIP_SET)
 def test_scene_flipped_bytes_are_a_miss(scene_built: tuple[Any, str, bytes], tmp_path: Path,
-                                        data: st.DataObject) -> None:
+                                        flips: list[tuple[int, int]]) -> None:
     """Every byte of a scene entry is covered (head, CRC-32 of the header, zero
     padding, SHA-256 of the triangles): any flip is a miss."""
-    raw = bytearray(scene_built[2])
-    for _ in range(data.draw(st.integers(1, 3))):
-        raw[data.draw(st.integers(0, len(raw) - 1))] ^= data.draw(st.integers(1, 255))
+    raw = flipped(scene_built[2], flips)
     entry = tmp_path / scene_built[1]
     put(entry, bytes(raw))
     got = scene_cache.load(entry)
@@ -628,12 +639,10 @@ def test_grid_entry_of_another_key_is_a_miss(grid_built: tuple[Any, Grid, str, b
 
 
 @FLIPS
-@given(st.data())
+@given(flips=FLIP_SET)
 def test_grid_flipped_bytes_are_a_miss(grid_built: tuple[Any, Grid, str, bytes, dict],
-                                       tmp_path: Path, data: st.DataObject) -> None:
-    raw = bytearray(grid_built[3])
-    for _ in range(data.draw(st.integers(1, 3))):
-        raw[data.draw(st.integers(0, len(raw) - 1))] ^= data.draw(st.integers(1, 255))
+                                       tmp_path: Path, flips: list[tuple[int, int]]) -> None:
+    raw = flipped(grid_built[3], flips)
     entry = tmp_path / grid_built[2]
     put(entry, bytes(raw))
     assert (gridcache.load(entry) is None) == (bytes(raw) != grid_built[3])
@@ -861,17 +870,15 @@ def test_db_header_edited_by_hand_is_rebuilt(db_built: tuple[Path, ClipDatabase,
 
 @needs_cmu
 @FLIPS
-@given(st.data())
+@given(flips=FLIP_SET)
 def test_db_flipped_header_bytes_are_a_miss(db_built: tuple[Path, ClipDatabase, Path],
-                                            tmp_path: Path, data: st.DataObject) -> None:
+                                            tmp_path: Path, flips: list[tuple[int, int]]) -> None:
     """Flips in the head, the JSON or the padding (the clips' arrays are mapped, not
     read, and not checked: see ``motion/dbcache.py``)."""
     (entry,) = (db_built[2] / "padlc" / "databases").glob("*.db")
     good = entry.read_bytes()
     _, n, _ = HEAD.unpack_from(good)
-    raw = bytearray(good)
-    for _ in range(data.draw(st.integers(1, 3))):
-        raw[data.draw(st.integers(0, data_start(n) - 1))] ^= data.draw(st.integers(1, 255))
+    raw = flipped(good, flips, data_start(n))
     target = tmp_path / entry.name
     put(target, bytes(raw))
     got = _db_load(target, db_built[0])
@@ -1022,18 +1029,16 @@ def test_clip_damaged_file_is_rebuilt(how: str, db_built: tuple[Path, ClipDataba
 
 @needs_cmu
 @FLIPS
-@given(st.data())
+@given(flips=FLIP_SET)
 def test_clip_flipped_bytes_never_change_the_clip(db_built: tuple[Path, ClipDatabase, Path],
-                                                  tmp_path: Path, data: st.DataObject) -> None:
+                                                  tmp_path: Path, flips: list[tuple[int, int]]) -> None:
     """A flipped byte of a clip entry is a miss (the zip's CRC-32 covers the arrays and
     their headers) or lands where it changes nothing (a zip timestamp)."""
     entry = sorted((db_built[2] / "padlc" / "clips").glob("*.npz"))[0]
     good = entry.read_bytes()
     ref = database._read_cache(entry)
     assert ref is not None
-    raw = bytearray(good)
-    for _ in range(data.draw(st.integers(1, 3))):
-        raw[data.draw(st.integers(0, len(raw) - 1))] ^= data.draw(st.integers(1, 255))
+    raw = flipped(good, flips)
     target = tmp_path / entry.name
     put(target, bytes(raw))
     got = database._read_cache(target)
