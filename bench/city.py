@@ -304,6 +304,40 @@ def _run(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, subproc
     return time.perf_counter() - t0, p
 
 
+# The start-up floors: what any process pays before its own work, timed the same way.  The
+# numba row calls one trivial cached kernel (its cache in the run's folder, filled by a
+# first untimed run): numba's first call in a process loads its CPU target (its lowering
+# registries, and scipy.linalg for BLAS), whatever the kernel, so no padlc compile that
+# runs a numba kernel can finish sooner.
+FLOORS = {
+    "python + numpy": "import numpy",
+    "python + numba kernel": ("import os, numba, numpy\n"
+                              "@numba.njit(cache=True)\n"
+                              "def f(x):\n    return x.sum()\n"
+                              "f(numpy.ones(3))"),
+    "peer's imports": "import numpy, pyastar2d, shapely, trimesh, scipy.ndimage",
+}
+
+
+def floors(work: Path, rounds: int) -> dict[str, float]:
+    """Median wall seconds of each :data:`FLOORS` snippet as a whole process."""
+    folder = work / "floors"
+    folder.mkdir(parents=True, exist_ok=True)
+    env = {**_env(None), "NUMBA_CACHE_DIR": str(folder / "numba")}
+    out = {}
+    for name, code in FLOORS.items():
+        script = folder / f"{len(out)}.py"
+        script.write_text(code + "\n")
+        _run([sys.executable, str(script)], env, folder)        # untimed: fills the cache
+        times = []
+        for _ in range(rounds):
+            dt, p = _run([sys.executable, str(script)], env, folder)
+            _check(p, name)
+            times.append(dt)
+        out[name] = statistics.median(times)
+    return out
+
+
 class Problem(Exception):
     """A run that failed: reported, and the benchmark goes on with the next city."""
 
@@ -506,6 +540,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"    padlc cold {_s(r['median']['cold'])} s, warm {_s(r['median']['warm'])}"
                   f" s, peer {_s(r['median']['peer'])} s ({r['rounds']} round(s))",
                   file=sys.stderr, flush=True)
+        floor = {} if args.tiny else floors(work, 5)
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -542,13 +577,19 @@ def main(argv: list[str] | None = None) -> int:
           f"peer's paths: {', '.join(map(str, head['peer']['moves'])) or 'none'} moves")
     for w in pa["warnings"]:
         print(f"  padlc: {w}")
+    if floor:
+        peer = head["median"]["peer"]
+        print("start-up floors (whole processes, medians): " + ", ".join(
+            f"{k} {v:.2f} s" for k, v in floor.items()))
+        print(f"  the goals as seconds: cold <= {peer:.2f} s, warm <= {0.5 * peer:.2f} s; "
+              f"numba's floor alone is {floor['python + numba kernel'] / peer:.2f}x the peer")
     print(f"total {time.perf_counter() - t_all:.0f} s")
     if args.json:
         args.json.write_text(json.dumps({
             "padlc": state, "python": platform.python_version(),
             "platform": platform.platform(),
             "cores": os.cpu_count(), "load": [load0, load1],
-            "rows": rows, "problems": problems}, indent=1), encoding="utf-8")
+            "rows": rows, "floors": floor, "problems": problems}, indent=1), encoding="utf-8")
     return 1 if problems else 0
 
 

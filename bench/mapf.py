@@ -932,10 +932,11 @@ def goals(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
     head = by.get((*HEADLINE, "padlc"))
     if head is not None:
         ok = head["status"] == "yes"
+        met = ok and head.get("time") is not None and head["time"] < 2.0
         out.append(f"goal: 50 subjects on a 1024^2 city: {_s(head.get('time'))} s whole process, "
-                   f"{head['status']} (goal < 2 s, and solved)")
-        res["headline"] = {"time": head.get("time"), "status": head["status"],
-                           "met": ok and head.get("time") is not None and head["time"] < 2.0}
+                   f"{'solved' if ok else head['status']}: {'met' if met else 'not met'} "
+                   "(goal < 2 s, and solved)")
+        res["headline"] = {"time": head.get("time"), "status": head["status"], "met": met}
     else:
         out.append(f"goal: 50 subjects on a 1024^2 city: not run (needs --maps {HEADLINE[0]} "
                    f"--agents {HEADLINE[1]})")
