@@ -18,6 +18,7 @@ from click.testing import CliRunner
 
 from padlc import pcal
 from padlc.cli import cli
+from padlc.config import DEFAULT
 from padlc.motion import contacts, stats
 from padlc.motion.bvh import parse_bvh, read_bvh
 from padlc.motion.database import load_database, standing_height
@@ -121,6 +122,43 @@ def test_examples_meet_the_quality_bar(story_path: Path, library: str,
                     src = _source_skate(db, h, doc.fps, db.resolve(seg.action) or "walk")
                     assert seg.foot_skate <= 1.5 * src + 1e-9, (name, seg, src)
             assert seg.seam_jump <= limit_step, (name, seg, limit_step)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
+@pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)
+def test_the_root_rounds_the_plans_kinks_and_stays_on_it(story_path: Path, library: str,
+                                                         request: pytest.FixtureRequest
+                                                         ) -> None:
+    """PCAL's runs are straight at constant speed, so its velocity steps at every knot;
+    the render rounds those steps (RenderConfig.root_smooth_seconds).  Measured as an
+    independent reader would: the root's x, z at every frame against the PCAL's position
+    at that frame (tests/indep.plan_positions), and the per-frame second difference of
+    the root, in heights/s^2, against the same render with the rounding off (the clips'
+    own sway of the hips is in both)."""
+    import dataclasses
+
+    import indep
+    db, graph = request.getfixturevalue(library)
+    doc = plan_story(read_story(story_path)).document
+    results, _ = render(doc, db, graph)
+    sharp, _ = render(doc, db, graph, dataclasses.replace(DEFAULT.render,
+                                                          root_smooth_seconds=0.0))
+    for (name, motion), (_, raw) in zip(results, sharp, strict=True):
+        subj = doc.subject(name)
+        h = subj.body.height
+        frames = np.arange(motion.frames, dtype=float)
+        plan = indep.plan_positions(doc, subj.id, frames)[:, [0, 2]]
+        root = motion.trans[:, 0, [0, 2]]
+        err = np.linalg.norm(root - plan, axis=1) / h
+        assert err.mean() <= 0.03 and err.max() <= 0.10, (name, err.mean(), err.max())
+
+        def p99(x: np.ndarray, h: float = h) -> float:
+            a = np.linalg.norm(np.diff(x, n=2, axis=0), axis=1) * doc.fps ** 2 / h
+            return float(np.percentile(a, 99))
+
+        before = p99(raw.trans[:, 0, [0, 2]])
+        assert p99(root) <= 0.8 * before, (name, p99(root), before, p99(plan))
 
 
 @needs_cmu

@@ -393,3 +393,27 @@ def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: P
     results, warns = render(doc, db, build_graph(db, 10, "paper"))
     assert results[0][1].frames == 181
     assert any("hardly travel" in w.message for w in warns)
+
+
+def test_smooth_path_rounds_kinks_keeps_stands_and_cuts() -> None:
+    """synth.smooth_path: a velocity step becomes a ramp (the acceleration falls by the
+    kernel's width) and the shift stays within 0.4 x step x sigma; a standing stretch
+    stays put; a jump (a statement starting elsewhere) is not smeared."""
+    from padlc.motion.synth import smooth_path
+    sigma = 2.4                                                        # frames
+    v = np.r_[np.zeros(30), np.full(30, 1.0), np.zeros(30)]          # units per frame
+    x = np.cumsum(v)
+    x[75:] += 50.0                                                      # a jump at 75
+    pivot = np.stack([x, np.zeros_like(x)], axis=1)
+    trans = np.zeros((len(x), 2, 3))
+    trans[:, 0, 0], trans[:, 1, 0] = x + 0.25, 7.0                     # a sway, a child
+    before = pivot.copy()
+    smooth_path(trans, pivot, sigma, jump=10.0)
+    shift = pivot[:, 0] - before[:, 0]
+    assert np.allclose(trans[:, 0, 0] - 0.25, pivot[:, 0]) and np.all(trans[:, 1, 0] == 7.0)
+    assert np.abs(shift).max() <= 0.4 * 1.0 * sigma + 1e-9
+    assert np.allclose(shift[:15], 0.0) and np.allclose(shift[-8:], 0.0)
+    a0 = np.abs(np.diff(before[:70, 0], n=2)).max()
+    a1 = np.abs(np.diff(pivot[:70, 0], n=2)).max()
+    assert a1 < a0 / (2 * sigma)
+    assert pivot[75, 0] - pivot[74, 0] > 45.0, "the jump stays a jump"

@@ -69,6 +69,20 @@ def test_continuing_statements_do_not_stop_between(tmp_path: Path) -> None:
     assert (v < 0.4 * np.median(v)).sum() <= 1, "no stop at the join"
 
 
+def test_a_statement_that_turns_back_stops_first(tmp_path: Path) -> None:
+    """Walking to a point and straight back (PlanConfig.carry_turn): the subject ramps
+    down to a stop at the turn and up again, instead of reversing at full pace in one
+    frame (a velocity step of twice the pace)."""
+    doc = _story(tmp_path, "walk, alice, 0-100, (60, 0, 32), target: (120, 0, 32).\n"
+                 "walk, alice, 101-200, here, target: (60, 0, 34).")
+    v = _speeds(doc, "alice", 60, 140)
+    assert v[35:45].min() < 0.05 * np.median(v), "it stops at the turn"
+    p = indep.plan_positions(doc, "alice", np.arange(0, 201, dtype=float))[:, [0, 2]]
+    accel = np.linalg.norm(np.diff(p, n=2, axis=0), axis=1) * FPS ** 2 / H
+    assert accel.max() < 0.5 * 2 * float(np.median(v[v > 0])) * FPS / H, \
+        "no reversal at full pace within a frame"
+
+
 def test_even_timing_is_the_papers(tmp_path: Path) -> None:
     cfg = dataclasses.replace(DEFAULT, plan=dataclasses.replace(DEFAULT.plan, timing="even"))
     scene = Path(__file__).resolve().parents[1] / "examples" / "square.toml"

@@ -125,6 +125,10 @@ class PlanConfig:
     accel: float = 1.2
     run_accel: float = 4.0
     ease_steps: int = 3             # knots per second where the speed changes
+    # a walk or run that the subject's next statement continues on the next frame goes
+    # on moving into it, unless the way turns more than this (degrees) there: then it
+    # stops and starts again (people stop to turn back)
+    carry_turn: float = 90.0
     # corners are rounded into arcs of this radius (heights; smaller where runs are
     # short or the arc would leave the MIN pose's room; 0: sharp corners), walked no
     # faster than a lateral acceleration of turn_accel (runs: run_turn_accel) heights/s²
@@ -172,6 +176,9 @@ class RenderConfig:
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
     clip_up: str | None = None          # the BVH clips' up axis ("z", "-y", ...); None: found
+    # the path's kinks (PCAL's knots: ramp steps, arc chords, corners) rounded by a
+    # Gaussian of this many seconds (sigma) before the heading and the foot lock; 0: off
+    root_smooth_seconds: float = 0.08
     max_turn_rate: float = 150.0        # degrees per second the body's heading may turn
                                         # (5 a frame at 30 fps); 0: no limit
     # foot lock: blend in and out of a pin over this many seconds at the clips' own

@@ -48,6 +48,7 @@ from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
 
 FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
+PATH_JUMP = 0.5             # heights in one frame: a jump of the path (a cut), not a walk
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -119,6 +120,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     gaps = _gap_starts(filled)
     _fill_gaps(synth, trans, rot, filled, segs, head, pivot, track)
     seams = sorted(set(starts) | set(gaps))
+    if segs and cfg.root_smooth_seconds > 0:
+        smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, PATH_JUMP * height)
     if segs and cfg.max_turn_rate > 0:
         turn_smoothly(trans, rot, head, pivot, steer, seams, cuts(segs),
                       math.radians(cfg.max_turn_rate) / doc.fps, nb)
@@ -143,6 +146,35 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     prov = build(subj.name, doc, db, segs, seg_of, track, lock)
     return (SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates, prov),
             synth.warnings)
+
+
+def smooth_path(trans: Positions, pivot: Points2, sigma: float, jump: float) -> None:
+    """Round the path's kinks, in place: PCAL's runs are straight at constant speed, so
+    the velocity it gives steps at every knot (a ramp's speed steps, an arc's chords, a
+    corner) and the root's acceleration there is the step times the frame rate (a
+    0.27 heights/s ramp step at 30 fps: 8 heights/s^2, three times mocap's 99th
+    percentile).  ``pivot (T, 2)`` (the path point of each frame) is smoothed by a
+    Gaussian of ``sigma`` frames, and the root's x, z ``trans[:, 0]`` moved with it (the
+    clip's sway about the path stays).  A step of the path longer than ``jump`` in one
+    frame (a statement starting elsewhere) is a cut: each side is smoothed alone.  The
+    shift is at most about 0.4 x the velocity step x sigma (1 % of the height for a
+    ramp step): inside the position error the report bounds."""
+    from scipy.ndimage import gaussian_filter1d
+
+    t = len(pivot)
+    if t < 3 or sigma <= 0:
+        return
+    step = np.linalg.norm(np.diff(pivot, axis=0), axis=1)
+    edges = [0, *(np.nonzero(step > jump)[0] + 1).tolist(), t]
+    new = pivot.copy()
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b - a >= 3:
+            new[a:b] = gaussian_filter1d(pivot[a:b], sigma, axis=0, mode="nearest",
+                                         truncate=3.0)
+    shift = new - pivot
+    trans[:, 0, 0] += shift[:, 0]
+    trans[:, 0, 2] += shift[:, 1]
+    pivot[:] = new
 
 
 def _ground_line(segs: list[Segment], total: int) -> Floats:

@@ -638,7 +638,8 @@ class _Planner:
                     or before.end_frame + 1 != sp.start_frame:
                 moving_in = False
             goes_on = (after is not None and after.subject == sp.subject
-                       and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1)
+                       and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1
+                       and _turn(sp.polyline, after.polyline) <= self.config.plan.carry_turn)
             flags.append((moving_in, goes_on))
             paths, moving_in = self._paths(sp, ids[sp.subject], moving_in, goes_on)
             got.append(tuple(paths))
@@ -941,6 +942,16 @@ def _line_clearance(g: Grid, poly: Points2) -> float:
         rows, cols = segment_cells(g, a, b)
         best = min(best, float(g.clearance[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)].min()))
     return best
+
+
+def _turn(before: Points2, after: Points2) -> float:
+    """Degrees the way turns from the end of ``before (k, 2)`` into the start of
+    ``after (m, 2)`` (0 where either has no length there)."""
+    u, v = before[-1] - before[-2] if len(before) > 1 else None, after[1] - after[0]
+    if u is None or not np.any(u) or not np.any(v):
+        return 0.0
+    c = float(np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v)))
+    return math.degrees(math.acos(min(max(c, -1.0), 1.0)))
 
 
 def _round(v: float) -> float:
