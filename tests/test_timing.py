@@ -176,3 +176,28 @@ def test_fillet_geometry() -> None:
     # where the arc would not fit, the corner stays sharp
     kept = fillet(poly, 2.0, lambda pts: np.zeros(len(pts), bool))
     np.testing.assert_array_equal(kept, poly)
+
+
+def test_a_corner_left_sharp_is_passed_slowly() -> None:
+    """Where no arc fits (plan/corners.sharp_corners), the walk turns at a point and its
+    velocity changes at once, by the vector difference of the runs either side: the
+    timing slows there (PlanConfig.corner_jump_seconds of the lateral acceleration bound
+    the change at the profile's corner; PCAL's runs of 1/ease_steps s either side
+    average the ramp), and a corner rounded elsewhere is not slowed by it."""
+    pts = np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 60.0]])
+    lo, hi = DEFAULT.plan.walk_speed_min * H, DEFAULT.plan.walk_speed_max * H
+    acc, turn = DEFAULT.plan.accel * H, DEFAULT.plan.turn_accel * H
+    jump = DEFAULT.plan.corner_jump_seconds
+
+    def change_at_corner(sharp: np.ndarray | None) -> float:
+        t = natural_timing(pts, 0, 300, FPS, (lo, hi), acc, True, True, 3, turn, sharp, jump)
+        assert t is not None
+        k = int(np.argmin(np.linalg.norm(t.knots - pts[1], axis=1)))
+        v_in = (t.knots[k] - t.knots[k - 1]) / (t.frames[k] - t.frames[k - 1]) * FPS
+        v_out = (t.knots[k + 1] - t.knots[k]) / (t.frames[k + 1] - t.frames[k]) * FPS
+        return float(np.linalg.norm(v_out - v_in))
+
+    fast = change_at_corner(None)
+    slow = change_at_corner(pts[1:2])
+    assert slow <= 0.6 * fast, (slow, fast)
+    assert change_at_corner(np.array([[10.0, 10.0]])) == fast

@@ -135,6 +135,10 @@ class PlanConfig:
     corner_radius: float = 0.35
     turn_accel: float = 1.0
     run_turn_accel: float = 3.0
+    # a corner left sharp (no arc fits) is passed no faster than keeps the velocity's
+    # change there within what turn_accel gives in this many seconds (a walk: 0.25
+    # heights/s, so a right angle at 0.18 heights/s)
+    corner_jump_seconds: float = 0.25
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)

@@ -80,6 +80,23 @@ def fillet(poly: Points2, radius: float, fits: Callable[[Points2], Bools],
     return np.asarray(out, np.float64)
 
 
+def sharp_corners(before: Points2, after: Points2) -> Points2:
+    """``(n, 2)``: the corners of ``before`` that :func:`fillet` left sharp in
+    ``after`` (a rounded corner's point is gone, replaced by its arc), turning by at
+    least ``MIN_TURN`` degrees."""
+    if len(before) < 3:
+        return np.zeros((0, 2))
+    d = np.diff(before, axis=0)
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.degrees(np.abs((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi))
+    inner = before[1:-1][turn >= MIN_TURN]
+    if not len(inner) or not len(after):
+        return np.zeros((0, 2))
+    gap = np.min(np.linalg.norm(inner[:, None] - after[None], axis=2), axis=1)
+    kept: Points2 = inner[gap <= 1e-9 * max(float(np.abs(before).max()), 1.0)]
+    return kept
+
+
 def _arc(p: Points2, u: Points2, v: Points2, turn: float, r: float,
          min_chord: float = 0.0) -> Points2:
     """The arc of radius ``r`` tangent to the run arriving along ``u`` and leaving

@@ -30,7 +30,7 @@ from ..scene.grid import Grid, auto_margin, build_grid
 from ..scene.load import load_scene
 from ..scene.model import Scene
 from . import crowd
-from .corners import fillet
+from .corners import fillet, sharp_corners
 from .correct import (
     Cut,
     Poses,
@@ -775,12 +775,14 @@ class _Planner:
         pace = (pc.run_speed_max if a.action in RUNS else pc.walk_speed_max) * body.height
         seconds = max(sp.end_frame - sp.start_frame, 1) / self.story.fps
         need = float(np.hypot(*np.diff(poly, axis=0).T).sum()) / seconds
+        sharp = None
         if pc.timing == "natural" and pc.corner_radius > 0 and need <= pace:
             # (a statement already faster than the fastest pace cannot slow at corners)
             need = poses_of(body, self.config, a.scale or 1.0).min / 2 + self.grid.cell / 2
-            poly = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
-                          self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
-                          lambda p, q: segment_ok(self.grid, p, q, need))
+            rounded = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
+                             self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
+                             lambda p, q: segment_ok(self.grid, p, q, need))
+            sharp, poly = sharp_corners(poly, rounded), rounded
         tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
         timing = None
@@ -794,7 +796,8 @@ class _Planner:
                                         * body.height, not moving_in, not goes_on,
                                         pc.ease_steps,
                                         (pc.run_turn_accel if a.action in RUNS else
-                                         pc.turn_accel) * body.height)
+                                         pc.turn_accel) * body.height, sharp,
+                                        pc.corner_jump_seconds)
                 if timing is not None:
                     break
         if timing is not None:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..arrays import Floats, Ints, Points2
+from ..arrays import Bools, Floats, Ints, Points2
 
 
 class FrameError(ValueError):
@@ -76,6 +76,8 @@ def natural_seconds(length: float, v: float, accel: float, ramps: int) -> float:
     return length / v + ramps * v / (2 * accel)
 
 
+SHARP_STEP = 0.1            # seconds between the knots either side of a sharp corner
+
 @dataclass(frozen=True, slots=True)
 class Timing:
     """A moving statement's timing: knots on its polyline and the frame each is
@@ -89,10 +91,15 @@ class Timing:
     eased_out: bool              # it stops at the end (False: it goes on moving)
 
 
-def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float) -> tuple[Floats, Floats]:
+def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
+                   sharp: Points2 | None = None, jump_seconds: float = 0.0
+                   ) -> tuple[Floats, Floats]:
     """(arc lengths, speed limits) at the polyline's interior vertices: a vertex
     turning by ``d`` between chords of length ``c`` lies on a circle of radius about
-    ``c / (2 sin(d / 2))``, walked at most at ``sqrt(turn_accel * radius)``."""
+    ``c / (2 sin(d / 2))``, walked at most at ``sqrt(turn_accel * radius)``.  A vertex
+    at one of the ``sharp (n, 2)`` corners (no arc fitted there: the walk turns at a
+    point, its velocity changing by ``2 v sin(d / 2)`` at once) is passed no faster
+    than keeps that change within what ``turn_accel`` gives in ``jump_seconds``."""
     if len(polyline) < 3 or turn_accel <= 0:
         return np.zeros(0), np.zeros(0)
     d = np.diff(polyline, axis=0)
@@ -101,7 +108,22 @@ def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float) -> tuple[F
     turn = np.abs((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi)             # (k - 2,)
     chord = np.minimum(seg[:-1], seg[1:])
     radius = np.where(turn > 1e-6, chord / (2 * np.sin(np.maximum(turn, 1e-6) / 2)), np.inf)
-    return cum[1:-1], np.sqrt(turn_accel * radius)
+    limit = np.sqrt(turn_accel * radius)
+    if jump_seconds > 0:
+        at = _at_sharp(polyline, sharp)
+        jump = turn_accel * jump_seconds / (2 * np.sin(np.maximum(turn, 1e-6) / 2))
+        limit = np.where(at, np.minimum(limit, jump), limit)
+    return cum[1:-1], limit
+
+
+def _at_sharp(polyline: Points2, sharp: Points2 | None) -> Bools:
+    """``(k - 2,)``: which interior vertices of ``polyline`` are ``sharp`` corners."""
+    inner = polyline[1:-1]
+    if sharp is None or not len(sharp) or not len(inner):
+        return np.zeros(len(inner), bool)
+    tol = 1e-9 * max(float(np.abs(polyline).max()), 1.0)
+    at: Bools = np.min(np.linalg.norm(inner[:, None] - sharp[None], axis=2), axis=1) <= tol
+    return at
 
 
 def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: bool,
@@ -134,7 +156,8 @@ def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: boo
 
 def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    speeds: tuple[float, float], accel: float, ease_in: bool, ease_out: bool,
-                   steps: int, turn_accel: float = 0.0) -> Timing | None:
+                   steps: int, turn_accel: float = 0.0, sharp: Points2 | None = None,
+                   jump_seconds: float = 0.0) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -143,8 +166,10 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     allows -- a window too long for the slowest pace arrives early and waits
     (``arrive < end``), one too short goes faster than the fastest (the planner
     warns) -- and knots ``steps`` times per second of changing speed so that
-    PCAL's piecewise-constant speed follows the profile.  None when the frames
-    cannot hold the polyline's vertices (the caller falls back to an even speed)."""
+    PCAL's piecewise-constant speed follows the profile; ``sharp (n, 2)``: corners
+    left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``).
+    None when the frames cannot hold the polyline's vertices (the caller falls back to
+    an even speed)."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     length = float(cum[-1])
@@ -154,7 +179,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     v_min, v_max = speeds
     # corners slow the walk, but never so much that the rest of it must go faster
     # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off)
-    at, limit = _corner_limits(polyline, cum, turn_accel)
+    at, limit = _corner_limits(polyline, cum, turn_accel, sharp, jump_seconds)
     for relax in (1.0, 2.0, 4.0, 0.0):
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)
@@ -205,7 +230,14 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     # (at whole frames, so that rounding does not bend the speed between knots;
     # none within 2 frames of a vertex knot, whose frame is rounded)
     dt = 1.0 / max(float(steps), 1.0)
-    grid_f = np.unique(np.round(np.arange(dt, move, dt) * fps).astype(np.int64))
+    grid_t = np.arange(dt, move, dt)
+    if jump_seconds > 0 and len(polyline) > 2:
+        # around a sharp corner the speed dips and recovers within a fraction of a
+        # second: knots every SHARP_STEP s either side, so the runs follow the dip
+        t_sharp = time_at(cum[1:-1][_at_sharp(polyline, sharp)])
+        near_t = (t_sharp[:, None] + SHARP_STEP * np.array([-3, -2, -1, 1, 2, 3])).ravel()
+        grid_t = np.concatenate([grid_t, near_t[(near_t > 0) & (near_t < move)]])
+    grid_f = np.unique(np.round(grid_t * fps).astype(np.int64))
     grid_t = grid_f / fps
     grid_s = np.interp(grid_t, t_prof, s_prof)
     speed = np.gradient(grid_s, grid_t) if len(grid_t) > 2 else np.zeros(len(grid_t))
