@@ -161,6 +161,39 @@ def test_the_root_rounds_the_plans_kinks_and_stays_on_it(story_path: Path, libra
         assert p99(root) <= 0.8 * before, (name, p99(root), before, p99(plan))
 
 
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
+def test_a_walk_that_stops_keeps_its_feet_where_they_came_down(tmp_path: Path, library: str,
+                                                               request: pytest.FixtureRequest
+                                                               ) -> None:
+    """A walk arriving early stands (idle material blended in): the feet stay where its
+    last steps put them.  Independent reader (tests/indep.py) on the written BVH: over the
+    0.4 s after the switch to the stand, no foot point below 5% of the height slides more
+    than 5% of it in all (the stand used to glide both feet 10-31% of the height into the
+    idle's stance)."""
+    import indep
+    from padlc.motion.bvh import write_bvh
+    db, graph = request.getfixturevalue(library)
+    scene = ROOT / "examples" / "square.toml"
+    story = tmp_path / "stop.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
+                     "arm 10.\nwalk, alice, 0-300, (40, 0, 20), target: (40, 0, 100).\n",
+                     encoding="utf-8")
+    doc = plan_story(read_story(story)).document
+    stands = [p for p in doc.paths if p.action == "stand"]
+    assert stands, "the window is long: the walk arrives early and stands"
+    switch = stands[0].start_frame
+    (_, motion), = render(doc, db, graph)[0]
+    out = tmp_path / "stop.bvh"
+    write_bvh(str(out), motion)
+    take = indep.load(out)
+    h = 30.0
+    pts = take.points()[:, indep.foot_points(take)]
+    seg = pts[switch - 1:switch + 12]
+    low = indep.heights(take, seg)[1:] < 0.05 * h
+    slide = np.linalg.norm(np.diff(indep.horizontal(take, seg), axis=0), axis=-1)
+    assert float((slide * low).sum(axis=0).max()) <= 0.05 * h
+
+
 @needs_cmu
 def test_render_command_writes_one_bvh_per_subject(tmp_path: Path, cmu: tuple) -> None:
     story = ROOT / "examples" / "village.padl"

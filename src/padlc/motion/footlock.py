@@ -74,20 +74,26 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
 
 def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
               passes: int = 2, config: RenderConfig = DEFAULT.render,
-              weights: dict[int, Floats] | None = None) -> Motion:
+              weights: dict[int, Floats] | None = None, still: Bools | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
     ``(F,)`` correction weights (0: the leg is the synthesiser's, 1: fully
-    pinned; the larger of the passes')."""
+    pinned; the larger of the passes').  ``still (F,)``: frames where the body
+    stands (idle material, and the blend into it): there a low foot is planted
+    however fast the blend moves it, and a contact that reaches such frames is
+    pinned where the foot came down, not where it ends up: a walk that stops keeps
+    its feet where its last steps put them instead of gliding them into the idle's
+    stance."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     for _ in range(passes):
-        motion = _lock_once(motion, height, nb, min_run, config, weights)
+        motion = _lock_once(motion, height, nb, min_run, config, weights, still)
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
-               config: RenderConfig, weights: dict[int, Floats] | None = None) -> Motion:
+               config: RenderConfig, weights: dict[int, Floats] | None = None,
+               still: Bools | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -102,6 +108,11 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     con_all = contacts(wp, tuple(feet), motion.fps, height,
                        height_tol=config.lock_height_factor * CONTACT_HEIGHT,
                        speed_tol=config.lock_speed_factor * CONTACT_SPEED)
+    if still is not None and still.any():
+        low = contacts(wp, tuple(feet), motion.fps, height,
+                       height_tol=config.lock_height_factor * CONTACT_HEIGHT,
+                       speed_tol=np.inf)
+        con_all = np.where(still[:, None], low, con_all)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
@@ -122,6 +133,8 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
                 else np.zeros(1)
             m = r0 + int(np.argmin(speed))
+            if still is not None and still[r0:r1 + 1].any():
+                m = r0                   # a stop: where the foot came down
             pin_yaw = float(foot_heading[m])
             # the point that bears the contact: the ankle while it is down, else the
             # lowest toe (a foot rolling heel to toe turns about its toes; pinning

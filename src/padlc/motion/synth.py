@@ -43,12 +43,14 @@ from .floor import keep_above_floor
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import Synthesiser, blend_seam
-from .provenance import GAP, HOLD, NO_PATHS, Provenance, Track, build
+from .provenance import CLIP, GAP, HOLD, NO_PATHS, Provenance, Track, build
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
+from .skeleton import heading as body_heading
 
 FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 PATH_JUMP = 0.5             # heights in one frame: a jump of the path (a cut), not a walk
+STILL_TURN = 20.0           # degrees/s: a standing body turning faster moves its feet
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -137,7 +139,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # into the swing and let the foot go in one frame (a pop).  The blend
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
-        out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock)
+        out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
+                        still=_standing(track, rot, doc.fps))
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,
@@ -175,6 +178,24 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, jump: float) -> 
     trans[:, 0, 0] += shift[:, 0]
     trans[:, 0, 2] += shift[:, 1]
     pivot[:] = new
+
+
+def _standing(track: Track, rot: Quats, fps: float) -> Bools:
+    """``(T,)``: the frames where the body stands still (idle or held material, and
+    the blend into it) and does not turn faster than ``STILL_TURN`` degrees a
+    second (over a 0.5 s window): there the foot lock keeps the feet where they came
+    down (:func:`padlc.motion.footlock.lock_feet`); a body turning on the spot moves
+    its feet with it."""
+    still: Bools = track.kind != CLIP
+    if len(rot) < 3 or not still.any():
+        return still
+    yaw = np.unwrap(body_heading(rot[:, 0]))                  # (T,) the root's yaw
+    w = max(int(round(0.25 * fps)), 1)
+    ahead = np.r_[yaw[w:], np.repeat(yaw[-1], w)]
+    behind = np.r_[np.repeat(yaw[0], w), yaw[:-w]]
+    turning = np.abs(ahead - behind) > math.radians(STILL_TURN) * (2 * w / fps)
+    out: Bools = still & ~turning
+    return out
 
 
 def _ground_line(segs: list[Segment], total: int) -> Floats:
