@@ -417,3 +417,20 @@ def test_smooth_path_rounds_kinks_keeps_stands_and_cuts() -> None:
     a1 = np.abs(np.diff(pivot[:70, 0], n=2)).max()
     assert a1 < a0 / (2 * sigma)
     assert pivot[75, 0] - pivot[74, 0] > 45.0, "the jump stays a jump"
+
+
+def test_foot_lock_correction_never_snaps() -> None:
+    """footlock._slew: the correction moves from one pin to the next over frames, no
+    step longer than allowed (forwards and backwards), and a hold (steps as long as the
+    foot's own motion) passes unchanged."""
+    from padlc.motion.footlock import _slew
+    x = np.zeros((40, 3))
+    x[20:, 2] = 6.8                                    # a pin-to-pin jump of 6.8 units
+    step = np.full(40, 0.5)
+    out = _slew(x, step)
+    d = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    assert d.max() <= 0.5 + 1e-12
+    assert out[0, 2] == 0.0 and out[-1, 2] == 6.8     # both pins are still reached
+    assert np.allclose(out[:20, 2] + out[::-1][:20, 2], 6.8)   # spread evenly either side
+    hold = np.cumsum(np.full((20, 3), 0.3), axis=0)
+    assert np.array_equal(_slew(hold, np.full(20, 0.6)), hold)

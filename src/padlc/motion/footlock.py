@@ -157,6 +157,19 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     weight[i] = w
                     target[i] = wp[i, a] * (1 - w) + pinned[min(max(i, r0), r1) - r0] * w
                     yaw[i] = _wrap(pin_yaw - foot_heading[i]) * w
+        if config.lock_max_speed > 0 and weight.any():
+            # the locked foot moves no faster than the synthesised one plus
+            # lock_max_speed heights/s (holding a pin cancels the foot's own motion;
+            # what is bounded is the rest): where two pins of one foot come a frame or
+            # two apart (a slowing walk whose clip outpaces the travel), the foot goes
+            # from one to the next over frames instead of jumping in one (a pop)
+            off = np.where(weight[:, None] > 0, target - wp[:, a], 0.0)
+            own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
+            lim = _slew(off, own + config.lock_max_speed * height / motion.fps)
+            size = np.linalg.norm(lim, axis=1)
+            added = (weight == 0) & (size > 1e-9 * height)
+            weight[added] = np.clip(size[added] / (CONTACT_HEIGHT * height), 1e-4, 1.0)
+            target = wp[:, a] + lim
         idx = np.nonzero(weight > 0)[0]
         if len(idx) == 0:
             continue
@@ -167,6 +180,26 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         wq, wp2 = world(cur)
         _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx])
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def _slew(x: Points3, step: Floats) -> Points3:
+    """``x (F, 3)`` with no change from frame ``i - 1`` to ``i`` longer than ``step[i]``
+    (``(F,)``): the mean of the sequence clamped forwards and of the one clamped
+    backwards, so that a jump is spread evenly over the frames either side of it
+    (each bounds every step, so their mean does too)."""
+    fwd, bwd = x.copy(), x.copy()
+    for i in range(1, len(x)):
+        d = fwd[i] - fwd[i - 1]
+        n = float(np.sqrt(d @ d))
+        if n > step[i]:
+            fwd[i] = fwd[i - 1] + d * (step[i] / n)
+    for i in range(len(x) - 2, -1, -1):
+        d = bwd[i] - bwd[i + 1]
+        n = float(np.sqrt(d @ d))
+        if n > step[i + 1]:
+            bwd[i] = bwd[i + 1] + d * (step[i + 1] / n)
+    out: Points3 = (fwd + bwd) / 2
+    return out
 
 
 def _below(skel: Skeleton, j: int, a: int) -> bool:
