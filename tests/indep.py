@@ -331,6 +331,37 @@ def skating_ratio(take: Take, height: float, floor: float = 0.0, contact: float 
             "contact_steps": n, "steps": int(low.size)}
 
 
+def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0.0,
+                        contact: float = 0.05, slide: float = 0.014, band: float = 0.0) -> float:
+    """Issue 13's foot skating figure: the share of 1/30 s steps (resampled to 30 fps) in
+    which some ankle, foot or toe *joint* (no End Sites) in contact at both ends slides
+    horizontally more than ``slide`` x height.  In contact: its height above ``floor``
+    below ``contact`` x height; with ``band`` > 0, a joint stays in contact until it rises
+    above ``(contact + band)`` x height (hysteresis, as the issue asks of the report;
+    written here as a plain per-joint loop).  ``floor``: one height, or ``(F,)`` per
+    frame of the take (the PCAL's ground under the subject)."""
+    joints = [j for j, n in enumerate(take.names) if FOOT.search(n)]
+    if not joints:
+        raise ValueError(f"{take.path}: no joint named foot/toe/ankle")
+    p = resample(take, take.positions[:, joints])
+    ground = np.asarray(floor, float)
+    h = heights(take, p) - (resample(take, ground)[:, None] if ground.ndim else ground)
+    on = h < contact * height
+    if band > 0:
+        for k in range(h.shape[1]):
+            state = bool(on[0, k])
+            for i in range(h.shape[0]):
+                if h[i, k] < contact * height:
+                    state = True
+                elif h[i, k] > (contact + band) * height:
+                    state = False
+                on[i, k] = state
+    low = on[:-1] & on[1:]
+    d = np.linalg.norm(np.diff(horizontal(take, p), axis=0), axis=2)
+    steps = (low & (d > slide * height)).any(axis=1)
+    return float(steps.mean()) if steps.size else 0.0
+
+
 def cadence(take: Take, height: float, on: float = 0.012, off: float = 0.03) -> float:
     """Foot strikes per second.  Per side (l/r by joint name; unnamed sides together) the side's
     foot height is its lowest foot point (:func:`foot_points`) along up, measured from its own

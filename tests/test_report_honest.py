@@ -386,3 +386,44 @@ def test_the_table_heads_with_the_honest_figures() -> None:
     row = lines[5].split()
     assert row[:4] == ["1", "walk", "0-59", "yes"]
     assert row[5] == f"{100 * err.max() / H:.1f}%"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("library", ["builtin", "cmu"])
+@pytest.mark.parametrize("story", ["square", "village", "courtyard"])
+def test_the_reports_skating_is_what_an_independent_reader_counts(tmp_path: FilePath,
+                                                                 story: str, library: str
+                                                                 ) -> None:
+    """One definition of skating (issue 13): the share of 1/30 s steps in which an ankle
+    or toe joint in contact (below 5% of the height) slides more than 1.4% of it.  The
+    report's figure (``render --report``) and the independent reader's on the written
+    BVH (tests/indep.skating_steps_share, its own forward kinematics and contact loop,
+    with the report's 1% hysteresis band) agree within half a percentage point; without the
+    band the reader counts fewer contacts, never more skating."""
+    import indep
+    if library == "cmu" and not (CMU / "walk").is_dir():
+        pytest.skip("shared CMU mocap not present")
+    import shutil
+    for f in (ROOT / "examples").glob(f"{story}.*"):
+        shutil.copyfile(f, tmp_path / f.name)
+    for f in (ROOT / "examples").glob("*.toml"):
+        shutil.copyfile(f, tmp_path / f.name)
+    runner = CliRunner()
+    r = runner.invoke(cli, [str(tmp_path / f"{story}.padl"), "-o", str(tmp_path / "s.pcal")],
+                      catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    extra = ["--bvh-db", str(CMU)] if library == "cmu" else []
+    r = runner.invoke(cli, ["render", str(tmp_path / "s.pcal"), "-o", str(tmp_path / "r") + "/",
+                            "--report", str(tmp_path / "rep.json"), "-q", *extra],
+                      catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "rep.json").read_text())
+    doc = pipeline.read_plan(str(tmp_path / "s.pcal")).document
+    for subj in report["subjects"]:
+        take = indep.load(tmp_path / "r" / f"{subj['subject']}.bvh")
+        sid = doc.subject(subj["subject"]).id
+        ground = indep.plan_positions(doc, sid, np.arange(take.frames, dtype=float))[:, 1]
+        ours = indep.skating_steps_share(take, subj["height"], ground, band=0.01)
+        assert abs(subj["skate_ratio"] - ours) <= 0.005, (subj["subject"], subj["skate_ratio"],
+                                                         ours)
+        assert indep.skating_steps_share(take, subj["height"], ground) <= ours + 1e-12
