@@ -64,6 +64,23 @@ def compile_story(story: Story, config: Config = DEFAULT, seed: int = 0,
     return plan_story(story, config, seed, scene=scene)
 
 
+def speeds_from_clips(config: Config, bvh_db: str | None, *, cache: bool = True
+                      ) -> tuple[Config, tuple[str, ...]]:
+    """``config`` with its walk and run speed ranges refined from the clip database at
+    ``bvh_db`` (None: the built-in library; :mod:`padlc.plan.speeds`), and a note per
+    range.  The PCAL records the ranges (its options), so render and stats read them."""
+    from .plan.speeds import refine
+
+    if bvh_db is None:
+        from .motion.library import builtin_database
+        db = builtin_database()
+    else:
+        from .motion.database import load_database
+        db = load_database(bvh_db, min_frames=config.render.window, cache=cache,
+                           up=config.render.clip_up)
+    return refine(config, db)
+
+
 def document_for(doc: pcal.Document, output: str | Path) -> pcal.Document:
     """``doc`` with its story path relative to the folder ``output`` goes in (as is
     for standard output, and for a story that is not a file)."""
