@@ -194,6 +194,30 @@ def test_a_walk_that_stops_keeps_its_feet_where_they_came_down(tmp_path: Path, l
     assert float((slide * low).sum(axis=0).max()) <= 0.05 * h
 
 
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
+def test_a_run_that_stops_stands_on_the_floor(tmp_path: Path, library: str,
+                                             request: pytest.FixtureRequest) -> None:
+    """A run ends and the subject stands for ten seconds (no statement holds the
+    frames): its feet are on the floor, not held where a long last stride put them in
+    the air.  Independent reader on the written BVH: the lowest foot point's median
+    height over the stand is under 1.5% of the height (a regression once put it at 5%)."""
+    import indep
+    from padlc.motion.bvh import write_bvh
+    db, graph = request.getfixturevalue(library)
+    scene = ROOT / "examples" / "square.toml"
+    story = tmp_path / "stop.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter ray: human, height 30, width 4, '
+                     "arm 10.\nrun, ray, 0-90, (40, 0, 20), target: (40, 0, 160).\n"
+                     "stand, ray, 400, here.\n", encoding="utf-8")
+    doc = plan_story(read_story(story)).document
+    (_, motion), = render(doc, db, graph)[0]
+    out = tmp_path / "stop.bvh"
+    write_bvh(str(out), motion)
+    take = indep.load(out)
+    low = indep.heights(take, take.points()[:, indep.foot_points(take)]).min(axis=1)
+    assert float(np.median(low[150:390])) < 0.015 * 30.0
+
+
 @needs_cmu
 def test_render_command_writes_one_bvh_per_subject(tmp_path: Path, cmu: tuple) -> None:
     story = ROOT / "examples" / "village.padl"

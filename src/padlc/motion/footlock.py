@@ -20,6 +20,8 @@ from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
 
+STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
+
 
 def world(motion: Motion) -> tuple[Quats, Positions]:
     return world_transforms(motion.skeleton, motion.trans, motion.rot)
@@ -132,10 +134,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             seg = wp[r0:r1 + 1, a][:, [0, 2]]
             speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
                 else np.zeros(1)
-            m = r0 + int(np.argmin(speed))
-            if still is not None and still[r0:r1 + 1].any():
-                m = r0                   # a stop: where the foot came down
-            pin_yaw = float(foot_heading[m])
+            slowest = r0 + int(np.argmin(speed))
             # the point that bears the contact: the ankle while it is down, else the
             # lowest toe (a foot rolling heel to toe turns about its toes; pinning
             # the ankle there would drag the toes); hold that point, not the ankle
@@ -143,8 +142,17 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             for i in range(r0 + 1, r1 + 1):
                 c = a if con_self[i] or not toes else min(toes, key=lambda t: wp[i, t, 1])
                 drift[i - r0] = drift[i - r0 - 1] + wp[i, c] - wp[i - 1, c]
-            drift -= drift[m - r0]
-            pinned = wp[r0:r1 + 1, a] - drift
+            m, pinned = slowest, wp[r0:r1 + 1, a] - (drift - drift[slowest - r0])
+            if still is not None and bool(still[r0:r1 + 1].any()):
+                # a stop: held where it came down across the floor (not in the air:
+                # the blend into the stand may still lower it), unless the stand's
+                # pose is too far from there for the leg (a run's long last stride)
+                held = wp[r0:r1 + 1, a] - (drift - drift[0])
+                held[:, 1] = wp[r0:r1 + 1, a, 1]
+                reach = np.linalg.norm((held - wp[r0:r1 + 1, a])[:, [0, 2]], axis=1)
+                if float(reach.max()) <= STOP_REACH * height:
+                    m, pinned = r0, held
+            pin_yaw = float(foot_heading[m])
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for i in range(lo, hi + 1):
                 w = 1.0
