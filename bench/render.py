@@ -26,7 +26,10 @@ In one run this measures, on real BVH clips (the CMU set, 120 fps):
    of a generated 60-second zig-zag walk at 30 fps (1800 frames, 72 paths of
    20 units), with the real database loaded and its graph built beforehand;
    output frames per second and the ratio to real time (animation seconds /
-   wall seconds, goal >= 100x), and ``dumps_bvh`` of the result.
+   wall seconds, goal >= 100x), and ``dumps_bvh`` of the result; each document
+   by both synthesis methods (``RenderConfig.synthesis``: the motion graph and
+   motion matching), with their source switches and the share of the moving
+   frames played within the 0.8-1.25x band.
 
 Times are wall-clock (``time.perf_counter``), medians of ``--repeats`` runs
 (a cell stops adding runs once its runs took ``--budget`` seconds, at least
@@ -56,11 +59,13 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from padlc.config import RenderConfig
 from padlc.model import Body
 from padlc.motion.bvh import dumps_bvh
 from padlc.motion.database import ClipDatabase, load_database
@@ -77,6 +82,8 @@ K = 10                                   # Eq. 5 window, padlc's default
 GOAL_EXPONENT = 2.0
 GOAL_SPEEDUP = 50.0
 GOAL_REALTIME = 100.0
+METHODS = ("graph", "matching")          # RenderConfig.synthesis, each timed
+BAND = (0.8, 1.25)                       # issue 13's playback-rate band
 ZIGZAG_SECONDS, ZIGZAG_FPS, ZIGZAG_FRAMES_PER_PATH, ZIGZAG_LEG = 60, 30, 25, 20.0
 
 
@@ -122,6 +129,20 @@ def zigzag_document() -> Document:
         x, z = nx, nz
     subject = Subject(1, "walker", Body("human", 30.0, 4.0, 10.0))
     return Document(float(ZIGZAG_FPS), (subject,), tuple(paths), "zigzag", 0)
+
+
+def moving_rates(doc: Document, results: list[tuple[str, Any]]) -> np.ndarray:
+    """The playback rates (``SynthMotion.rates``) of every subject's frames on walk and
+    run paths that go somewhere."""
+    out = []
+    for name, m in results:
+        sid = doc.subject(name).id
+        frames = sorted({f for p in doc.paths if p.subject == sid and p.action in ("walk", "run")
+                         and tuple(p.start) != tuple(p.end)
+                         for f in range(p.start_frame, p.end_frame + 1)})
+        if m.rates is not None and frames:
+            out.append(m.rates[frames])
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 # the loops Eq. 5 is compared with -------------------------------------------------
@@ -343,13 +364,29 @@ def run_synthesis(args: argparse.Namespace, clips_folder: Path, caches: Caches
     t0 = time.perf_counter()
     village = plan_story(read_story(str(story))).document
     out["village_plan_ms"] = (time.perf_counter() - t0) * 1000.0
-    for name, doc in (("village", village), ("zigzag-60s", zigzag_document())):
-        render(doc, db, graph)                           # warm-up
-        ts, (results, warns) = timed(lambda d=doc: render(d, db, graph), args.repeats,
-                                     args.budget)
+    # motion matching's candidate table, built once per database and action (in memory)
+    from padlc.motion.matchfeatures import match_database
+    cfg = RenderConfig()
+    match_database.cache_clear()
+    t0 = time.perf_counter()
+    for action in db.actions():
+        match_database(db, action, cfg.match_horizons, cfg.match_weights, cfg.smooth_seconds)
+    out["match_features_ms"] = (time.perf_counter() - t0) * 1000.0
+    for (name, doc), method in ((d, m) for d in (("village", village),
+                                                 ("zigzag-60s", zigzag_document()))
+                                for m in METHODS):
+        config = replace(cfg, synthesis=method)
+        render(doc, db, graph, config)                   # warm-up
+        ts, (results, warns) = timed(lambda d=doc, c=config: render(d, db, graph, c),
+                                     args.repeats, args.budget)
         frames = [m.frames for _, m in results]
         own = [d.message for d in warns[len(db.warnings) + len(graph.warnings):]]
-        e: dict[str, Any] = {"name": name, "subjects": len(doc.subjects),
+        moving = moving_rates(doc, results)
+        e: dict[str, Any] = {"name": name, "method": method, "subjects": len(doc.subjects),
+                             "joins": sum(len(m.joins) for _, m in results),
+                             "in_band": float(np.mean((moving >= BAND[0] - 1e-9)
+                                                      & (moving <= BAND[1] + 1e-9)))
+                             if len(moving) else 1.0,
                              "paths": len(doc.paths), "frames": doc.frame_count,
                              "fps": doc.fps, "render": cell(ts), "warnings": len(warns),
                              "synthesis_warnings": own}
@@ -449,8 +486,9 @@ def _judge(res: dict[str, Any]) -> None:
             goals["speedup_" + name] = {"n": top["n"], "speedup": s, "limit": GOAL_SPEEDUP,
                                         "met": s >= GOAL_SPEEDUP}
     for e in res["synthesis"]["docs"]:
-        goals["realtime_" + e["name"]] = {"realtime": e["realtime"], "limit": GOAL_REALTIME,
-                                          "met": e["realtime"] >= GOAL_REALTIME}
+        goals[f"realtime_{e['name']}_{e['method']}"] = {
+            "realtime": e["realtime"], "limit": GOAL_REALTIME,
+            "met": e["realtime"] >= GOAL_REALTIME}
     res["goals"] = goals
     res["problems"] = [f"N={row['n']}: {p}" for row in rows for p in row.get("problems", [])] \
         + [f"{e['name']}: {p}" for e in res["synthesis"]["docs"] for p in e.get("problems", [])]
@@ -531,26 +569,30 @@ def report(res: dict[str, Any]) -> str:
             for r in ran)
         lines.append(f"us per pair without windows(): {pair_rates}")
     s = res["synthesis"]
-    head = (f"{'document':<11} {'subj':>4} {'paths':>5} {'frames':>6} {'anim s':>7} "
-            f"{'render ms':>11} {'out fps':>8} {'x real time':>11} {'dumps_bvh ms':>13} "
-            f"{'BVH MB':>7}")
+    head = (f"{'document':<11} {'method':<8} {'subj':>4} {'paths':>5} {'frames':>6} "
+            f"{'anim s':>7} {'render ms':>11} {'out fps':>8} {'x real time':>11} "
+            f"{'joins':>5} {'in band':>7} {'dumps_bvh ms':>13} {'BVH MB':>7}")
     lines += ["", f"3. synthesis: render() with the {s['clips']}-clip database and graph "
               f"loaded once (prepare() on a warm cache: {_cell(s['prepare_warm'])} ms; "
-              f"planning village.padl: {_ms(s['village_plan_ms'])} ms, not included)",
+              f"planning village.padl: {_ms(s['village_plan_ms'])} ms; motion matching's "
+              f"candidate tables: {_ms(s['match_features_ms'])} ms; none included)",
               head, "-" * len(head)]
     for e in s["docs"]:
-        lines.append(f"{e['name']:<11} {e['subjects']:>4} {e['paths']:>5} {e['frames']:>6} "
-                     f"{e['frames'] / e['fps']:>7.1f} {_cell(e['render']):>11} "
-                     f"{e['output_fps']:>8.0f} {e['realtime']:>10.0f}x "
+        lines.append(f"{e['name']:<11} {e['method']:<8} {e['subjects']:>4} {e['paths']:>5} "
+                     f"{e['frames']:>6} {e['frames'] / e['fps']:>7.1f} "
+                     f"{_cell(e['render']):>11} {e['output_fps']:>8.0f} "
+                     f"{e['realtime']:>10.0f}x {e['joins']:>5} {e['in_band']:>7.0%} "
                      f"{_cell(e['dumps_bvh']):>13} {e['bvh_bytes'] / 1e6:>7.2f}")
     for e in s["docs"]:
         own = e["synthesis_warnings"]
         where = (f"root ends {e['end_error']:.2f} units from the last path's end; "
                  if "end_error" in e else "")
-        lines.append(f"{e['name']}: {where}{e['warnings'] - len(own)} warnings of the database "
-                     f"and graph, {len(own)} of the synthesis"
+        lines.append(f"{e['name']} ({e['method']}): {where}{e['warnings'] - len(own)} "
+                     f"warnings of the database and graph, {len(own)} of the synthesis"
                      + "".join(f"\n  {m}" for m in own))
-    out_fps = "out fps = subject frames / render wall s; x real time = animation s / wall s"
+    out_fps = ("out fps = subject frames / render wall s; x real time = animation s / wall "
+               "s; joins = source switches; in band = share of the frames of moving walks and "
+               f"runs that play at {BAND[0]:g}-{BAND[1]:g}x")
     lines.append(out_fps)
     g = res["goals"]
     lines += ["", "goals"]
@@ -565,8 +607,8 @@ def report(res: dict[str, Any]) -> str:
                          f"{g[k]['speedup']:.2f}x (goal >= {GOAL_SPEEDUP:g}x) -- "
                          f"{_verdict(g[k])}")
     for e in s["docs"]:
-        k = "realtime_" + e["name"]
-        lines.append(f"  {e['name']}: {g[k]['realtime']:.0f}x real time "
+        k = f"realtime_{e['name']}_{e['method']}"
+        lines.append(f"  {e['name']} ({e['method']}): {g[k]['realtime']:.0f}x real time "
                      f"(goal >= {GOAL_REALTIME:g}x) -- {_verdict(g[k])}")
     for p in res["problems"]:
         lines.append(f"PROBLEM {p}")

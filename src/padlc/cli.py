@@ -314,11 +314,14 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
               help="Frames compared at a transition (the paper's 10).")
 @click.option("--up", "clip_up", type=click.Choice(CLIP_AXES), default=None,
               help="Up axis of the BVH clips (default: found per clip from the motion).")
+@click.option("--synthesis", type=click.Choice(["graph", "matching"]), default="graph",
+              show_default=True, help="How walks and runs are made: the motion graph's "
+              "clips (the paper) or motion matching over every clip frame.")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
 @quiet_opt
 @user_errors
 def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
-               cost: str, window: int, clip_up: str | None, no_cache: bool,
+               cost: str, window: int, clip_up: str | None, synthesis: str, no_cache: bool,
                quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from . import pipeline
@@ -351,7 +354,8 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
                     ("scene", shot[0].scene if shot[0] is not None else None),
                     *_database_files(db_folder)])
     config = replace(planned.config, render=replace(planned.config.render, window=window,
-                                                    cost=cost, clip_up=clip_up))
+                                                    cost=cost, clip_up=clip_up,
+                                                    synthesis=synthesis))
     bar = None
     if not quiet and sys.stderr.isatty() and len(doc.subjects) > 1:     # a long render shows
         from tqdm import tqdm  # how far it has got

@@ -195,6 +195,21 @@ class RenderConfig:
     # the locked foot moves no faster than the synthesised one plus this many
     # heights per second: never a snap from one pin to the next (0: no bound)
     lock_max_speed: float = 0.5
+    # How moving segments are made (padlc.motion.matching): "graph" walks the motion
+    # graph's clips, time-warped to the path (the paper); "matching" is motion
+    # matching, every clip frame a candidate: features are the root's travel and turn
+    # match_horizons seconds ahead, both ankles' positions and velocities and the hip
+    # velocity, weighted per group by match_weights (in that order); a search
+    # every match_search_seconds; the playing clip continues unless a candidate is
+    # cheaper by match_margin; clips play within match_rate_band of their own pace;
+    # switches are inertialised with a spring of match_halflife seconds.
+    synthesis: str = "graph"
+    match_horizons: tuple[float, ...] = (0.33, 0.67, 1.0)
+    match_weights: tuple[float, ...] = (1.0, 0.5, 0.75, 1.0, 1.0)
+    match_search_seconds: float = 0.1
+    match_margin: float = 0.5
+    match_rate_band: tuple[float, float] = (0.8, 1.25)
+    match_halflife: float = 0.1
 
 
 @dataclass(frozen=True, slots=True)

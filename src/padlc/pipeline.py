@@ -235,7 +235,7 @@ def _sidecar_json(name: str, motion: Motion, text: str, config: Config,
             "bvh_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
             "frames": motion.frames, "fps": motion.fps,
             "database": None if database is None else os.path.abspath(database),
-            "window": config.render.window,
+            "window": config.render.window, "synthesis": config.render.synthesis,
             "joins": None if joins is None else [int(j) for j in joins],
             "rates": _rates_list(rates)}
     return json.dumps(data, ensure_ascii=False, allow_nan=False) + "\n"

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from .idle import idle_frames, idle_of, idle_tau
 from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
+
+if TYPE_CHECKING:
+    from .matching import Matcher
 
 
 def _ease(n: int) -> Floats:
@@ -105,6 +109,7 @@ class Synthesiser:
         self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
         self._warned: set[str] = set()
         self._loop_cache: dict[int, bool] = {}
+        self._matcher: Matcher | None = None       # motion matching, made when first used
 
     def idle_frames(self, n: int, point: Floats, heading: float
                     ) -> tuple[Positions, Quats, Floats]:
@@ -276,7 +281,16 @@ class Synthesiser:
                chain: tuple[Points2, float] | None = None) -> Piece:
         """Walk ``seg`` with clips of ``action``.  ``chain``: the x, z polyline of
         the chain of statements ``seg`` belongs to and the arc length at which
-        ``seg`` starts on it (default: its own polyline), for the heading."""
+        ``seg`` starts on it (default: its own polyline), for the heading.
+        ``RenderConfig.synthesis == "matching"``: motion matching instead
+        (:mod:`padlc.motion.matching`)."""
+        if self.cfg.synthesis == "matching":
+            if self._matcher is None:
+                from .matching import Matcher
+                self._matcher = Matcher(self.db, self.scale, self.fps, self.cfg)
+            return self._matcher.moving(seg, action, prev, height, chain)
+        if self.cfg.synthesis != "graph":
+            raise ValueError(f"unknown synthesis {self.cfg.synthesis!r} (graph, matching)")
         pts = seg.points
         seglen = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seglen)])

@@ -1,0 +1,222 @@
+"""The candidates of motion matching: every frame of an action's clips, with its features.
+
+:func:`match_database` turns the clips of one action into one table of
+candidate frames, built once per :class:`~padlc.motion.database.ClipDatabase`
+and action (kept in memory, :func:`functools.lru_cache`: the last 8 tables,
+and so their databases, stay alive; no disk cache: a table takes milliseconds).  Each candidate is described in *its body's frame*: the
+origin is its clip's root path smoothed over ``smooth_seconds`` (the same
+smoothing as the motion-graph synthesiser's, :mod:`padlc.motion.pieces`), the
+forward axis its clip's smoothed facing.  That is the frame the synthesiser
+puts on the PCAL path: the output root is the PCAL position plus the clip's own
+sway about its smoothed path, turned with the path's heading.
+
+Features (Clavet 2016, Holden et al. 2020), ``D = 4k + 15`` numbers per frame
+for ``k`` horizons, in heights and heights per second:
+
+===============  =====  ===================================================
+group            dims   what
+===============  =====  ===================================================
+travel           k      arc length of the smoothed root path to each horizon ahead
+turn             3k     at each horizon: the sideways (x) part of the chord in the
+                        body frame, and (sin, cos) of the facing change
+feet             6      both ankles' positions relative to the root, body frame
+feet velocity    6      both ankles' velocities, body frame
+hip velocity     3      the root's velocity, body frame
+===============  =====  ===================================================
+
+The future trajectory is split in two groups, weighted apart, because the
+synthesiser follows the PCAL path by arc length (its time warp) and turns the
+body with the path whatever the clip does: how far the clip travels decides
+whether it can follow the path within the rate band; how it turns only adds its
+lean.  (On a curve a chord is shorter than the arc: matching chord positions, as
+in games, would favour clips too slow to follow it.)
+
+Each group is normalised by the mean over its dimensions of their standard
+deviations over the candidates (Holden's choice, rather than per dimension: a
+dimension that hardly varies -- the sideways travel of straight walks -- would
+otherwise be blown up to the weight of one that does), then multiplied by its
+weight.  The turn group's scale has a floor of 0.2 (the sine of 12 degrees), so
+that in a database whose clips hardly turn (the CMU walks turn less than 26
+degrees in a take) small differences of turning do not outweigh the rest.
+
+A horizon beyond the clip's end is extrapolated from its last half second (its
+mean velocity; its facing held: a gait's facing sways with every step, and that
+sway's rate extrapolated would be a turn): what the clip would do if it went on,
+which is what a search landing near the end asks of the next clip.
+
+The root's sway is its offset from the smoothed path, in the body frame, with that
+offset's own moving average taken away: the within-stride sway, without the bias
+of a curved clip (a moving average cuts inside a curve: a few per cent of the
+height on the figure-eight walk of ``../shared/mocap/other``), which would put the
+root off the PCAL.
+
+Glossary: ``N`` candidates, ``K`` clips, ``J`` joints, ``D`` features;
+``rot (N, J, 4)`` quaternions (w, x, y, z), ``trans (N, J, 3)``; headings
+radians about +Y (0 = facing +Z).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..arrays import Bools, Floats, Ints, Positions, Quats
+from .database import ClipDatabase, facing
+from .footlock import ankles
+from .heading import smooth, turn_xz
+from .skeleton import qmul, qyaw
+
+#: The feature groups, in column order, with the floor of their scale (so that a
+#: group no candidate varies, such as the facing of straight clips, stays finite).
+GROUPS = ("travel", "turn", "feet", "feet velocity", "hip velocity")
+_SCALE_FLOOR = (0.05, 0.2, 0.02, 0.05, 0.05)
+_EXTRAPOLATE_SECONDS = 0.5
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MatchDatabase:
+    """Every frame of one action's clips as a candidate (see the module notes).
+
+    ``clip (N,)`` the database clip of each candidate, ``frame (N,)`` its frame in
+    it, ``last (N,)`` the candidate index of its clip's last frame; ``trans``
+    ``(N, J, 3)`` and ``rot (N, J, 4)`` the pose in the body frame (the root's
+    translation: its sway (x, z) about the smoothed path, turned into the body
+    frame, and its height y; the root's rotation about the smoothed facing);
+    ``dist (N,)`` arc length along the clip's smoothed path (database units);
+    ``raw (N, D)`` the features, ``mean (D,)`` and ``weight (D,)`` their
+    normalisation (``(raw - mean) * weight`` is what is compared) and ``feats``
+    ``(N, D)`` the normalised ones; ``trajectory`` the number of leading columns
+    that the query's path part fills (travel and turn)."""
+
+    clip: Ints
+    frame: Ints
+    last: Ints
+    trans: Positions
+    rot: Quats
+    dist: Floats
+    raw: Floats
+    mean: Floats
+    weight: Floats
+    feats: Floats
+    trajectory: int
+
+    def normalise(self, raw: Floats) -> Floats:
+        """``raw (..., D)`` features in the compared units."""
+        out: Floats = (raw - self.mean) * self.weight
+        return out
+
+    def normalise_trajectory(self, raw: Floats) -> Floats:
+        """``raw (..., trajectory)``: the leading (travel and turn) features."""
+        nt = self.trajectory
+        out: Floats = (raw - self.mean[:nt]) * self.weight[:nt]
+        return out
+
+
+def horizon_frames(horizons: tuple[float, ...], fps: float) -> Ints:
+    """Frames ahead of each horizon (seconds) at ``fps``, at least one."""
+    return np.maximum(np.round(np.asarray(horizons, np.float64) * fps), 1).astype(np.int64)
+
+
+def _ahead(x: Floats, k: int, n_ext: int) -> Floats:
+    """``x (F, ...)`` ``k`` frames on; beyond the end extrapolated from the last
+    ``n_ext`` frames' mean step (0: held)."""
+    f = len(x)
+    idx = np.arange(f) + k
+    out = x[np.minimum(idx, f - 1)].copy()
+    if n_ext <= 0:
+        return out
+    m = max(min(n_ext, f - 1), 1)
+    step = (x[-1] - x[-1 - m]) / m if f > 1 else np.zeros_like(x[0])
+    over = np.maximum(idx - (f - 1), 0).astype(np.float64)
+    out += over.reshape((-1,) + (1,) * (x.ndim - 1)) * step
+    return out
+
+
+def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
+                ) -> tuple[Positions, Quats, Floats, Floats]:
+    """One clip's body-frame poses, arc length and raw features."""
+    c = db.clips[i]
+    pos, trans, rot = c.pos, c.motion.trans.copy(), c.motion.rot.copy()
+    f = len(rot)
+    path = smooth(trans[:, 0, [0, 2]], win)
+    head = smooth(np.unwrap(facing(db.skeleton, pos, rot)), win // 2)
+    dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    h = db.height
+    n_ext = max(int(round(_EXTRAPOLATE_SECONDS * db.fps)), 1)
+    cols = []
+    cols += [(_ahead(dist, int(k), n_ext) - dist)[:, None] / h for k in hz]
+    cols += [turn_xz(-head, _ahead(path, int(k), n_ext) - path)[:, :1] / h for k in hz]
+    turns = [_ahead(head, int(k), 0) - head for k in hz]
+    cols += [np.stack([np.sin(t), np.cos(t)], -1) for t in turns]
+    root = pos[:, 0]
+    for j in feet:                                      # positions relative to the root
+        rel = pos[:, j] - root
+        cols.append(np.column_stack([turn_xz(-head, rel[:, [0, 2]]), rel[:, 1]])[:, [0, 2, 1]]
+                    / h)
+    for j in feet:
+        v = np.gradient(pos[:, j], axis=0) * db.fps if f > 1 else np.zeros((f, 3))
+        cols.append(np.column_stack([turn_xz(-head, v[:, [0, 2]]), v[:, 1]])[:, [0, 2, 1]] / h)
+    v = np.gradient(root, axis=0) * db.fps if f > 1 else np.zeros((f, 3))
+    cols.append(np.column_stack([turn_xz(-head, v[:, [0, 2]]), v[:, 1]])[:, [0, 2, 1]] / h)
+    raw = np.concatenate(cols, axis=1)
+    # the pose in the body frame: sway about the smoothed path, facing removed
+    sway = turn_xz(-head, trans[:, 0, [0, 2]] - path)
+    sway -= smooth(sway, win)          # a curve's bias (the smoothed path cuts inside it)
+    trans[:, 0, 0], trans[:, 0, 2] = sway[:, 0], sway[:, 1]
+    rot[:, 0] = qmul(qyaw(-head), rot[:, 0])
+    return trans, rot, dist, raw
+
+
+@functools.lru_cache(maxsize=8)
+def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
+                   weights: tuple[float, ...], smooth_seconds: float) -> MatchDatabase:
+    """The candidates of ``action``'s clips in ``db`` (see the module notes);
+    ``weights``: one per feature group of :data:`GROUPS`."""
+    idx = [int(i) for i in db.indices(action)]
+    if not idx:
+        raise ValueError(f"no clips of action {action!r}")
+    feet = ankles(db.clips[idx[0]].motion)[:2]
+    hz = horizon_frames(horizons, db.fps)
+    win = max(int(round(smooth_seconds * db.fps)), 1)
+    parts = [_clip_table(db, i, feet, hz, win) for i in idx]
+    lengths = np.array([len(p[1]) for p in parts], np.int64)
+    start = np.concatenate([[0], np.cumsum(lengths)])
+    clip = np.repeat(np.array(idx, np.int64), lengths)
+    frame = np.concatenate([np.arange(n, dtype=np.int64) for n in lengths])
+    last = np.repeat(start[1:] - 1, lengths)
+    trans = np.concatenate([p[0] for p in parts])
+    rot = np.concatenate([p[1] for p in parts])
+    dist = np.concatenate([p[2] for p in parts])
+    raw = np.concatenate([p[3] for p in parts])
+    k = len(hz)
+    sizes = (k, 3 * k, 3 * len(feet), 3 * len(feet), 3)
+    if len(weights) != len(sizes):
+        raise ValueError(f"{len(weights)} feature weights for {len(sizes)} groups")
+    std = raw.std(axis=0)
+    weight = np.concatenate([np.full(n, w / max(float(std[a:a + n].mean()) if n else 0.0, fl))
+                             for n, w, fl, a in zip(sizes, weights, _SCALE_FLOOR,
+                                                    np.cumsum((0,) + sizes[:-1]), strict=True)])
+    mean = raw.mean(axis=0)
+    feats = (raw - mean) * weight
+    out = MatchDatabase(clip, frame, last, trans, rot, dist, raw, mean, weight, feats, 4 * k)
+    for a in (clip, frame, last, trans, rot, dist, raw, mean, weight, feats):
+        a.flags.writeable = False
+    return out
+
+
+def room_frames(search_seconds: float, max_rate: float, db_fps: float) -> int:
+    """Source frames a landed-on candidate must have left in its clip: enough to
+    play until the next search at the fastest rate."""
+    return int(math.ceil(search_seconds * max_rate * db_fps)) + 1
+
+
+def valid(md: MatchDatabase, room: int) -> Bools:
+    """(N,) the candidates a search may land on: ``room`` frames before their
+    clip's end (all but the last frame of a clip shorter than that)."""
+    ok: Bools = md.last - np.arange(len(md.clip)) >= room
+    if not ok.any():
+        ok = md.last - np.arange(len(md.clip)) >= 1
+    return ok

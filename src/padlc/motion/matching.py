@@ -1,0 +1,347 @@
+"""Motion matching: a moving segment's frames searched for among every frame of the clips.
+
+The second synthesis method for moving segments (``RenderConfig.synthesis =
+"matching"``, ``padlc render --synthesis matching``); the first, the motion
+graph's walk of whole clips, is :meth:`padlc.motion.pieces.Synthesiser.moving`.
+Both make the same :class:`~padlc.motion.pieces.Piece`: the root is the PCAL
+position at every frame (plus the clip's own sway about its smoothed path) and
+the body faces the path's smoothed tangent; everything after the piece (turn
+rate, seam blends, foot lock, floor, provenance) is shared.
+
+The method (Clavet 2016; Holden, Kanoun, Perepichka and Popa 2020), with our
+choices:
+
+- **Candidates**: every frame of the action's clips
+  (:mod:`padlc.motion.matchfeatures`: how far the root travels and how it turns
+  ``match_horizons`` seconds ahead, in the body's frame; both ankles' positions
+  and velocities; the hip velocity; normalised per feature group and weighted by
+  ``match_weights``).
+- **Query**: its trajectory part from the PCAL at the segment's own timing --
+  the arc length the path asks for by each horizon, where it puts the root
+  sideways and how the smoothed path heading turns by then, in the body frame of
+  the current frame (beyond the segment's end the subject is at its end point),
+  each number clamped to the range the candidates cover (a sharper turn or a
+  slower pace than any clip's asks for the clips' most, instead of letting the
+  excess outweigh the rest); its pose part is the features of the source frame
+  now playing, its velocities scaled by the rate it plays at (continuity), or
+  none at a segment's first frame (then only the trajectory is compared; a
+  segment that continues the one before on the next frame goes on from that
+  one's last frame).
+- **Search** every ``match_search_seconds`` of output, by brute force over the
+  candidates that have room to play until the next search (numpy: a few
+  thousand candidates of two dozen numbers take tens of microseconds); also
+  whenever the playing clip runs out.  The playing clip *continues* unless the
+  best candidate is cheaper by more than ``match_margin`` (in the compared,
+  squared units) and is not the playing frame itself (within a quarter second of
+  the same clip), and never lands in the second of the same clip just played
+  (a stutter: at a clip's end the search would otherwise replay its last steps).
+- **Playback**: between searches the source advances by the distance the path
+  asks for (the time warp of the graph method, frame by frame: the clip's smoothed
+  root travels as far as the PCAL's, so the stride fits the travel), at a rate
+  held within ``match_rate_band`` (0.8-1.25x): where the path asks for less
+  (the first steps of a start, the last of a stop) the clip plays at 0.8x and the
+  foot lock shortens the steps; nothing plays in slow motion, nothing is frozen.
+  There is no early arrival: the root is on the PCAL at every frame.
+- **Transitions** are inertialised (Bollo 2016; Holden's offset form): at a
+  switch the difference between the pose the old source would play now and the
+  new source's pose (every joint rotation, the root's sway and height, in the
+  body frame) is added to the new source and decays as a critically damped
+  spring with ``match_halflife`` seconds, weight ``(1 + y t) exp(-y t)``,
+  ``y = 2 ln 2 / halflife``, cut below 0.5 %.  The switch frame is a join; the
+  decaying weight is the provenance's blend weight of the old pose.  The
+  velocity offset is not carried (the weight starts flat, so the output's
+  velocity is the new source's), which keeps one blend weight per frame.
+
+Glossary: ``n`` output frames of the segment; ``g`` a fractional candidate index
+(candidate ``floor(g)`` blended towards the next frame of its clip);
+``s (n,)`` arc length the PCAL asks for per frame; headings radians about +Y.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from ..arrays import Floats, Points2, Quats
+from ..config import RenderConfig
+from .database import ClipDatabase
+from .heading import path_heading, turn_xz
+from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
+from .pieces import Piece
+from .provenance import CLIP, PLAYS, Track
+from .segments import Segment
+from .skeleton import qconj, qmul, qslerp, qyaw
+
+#: A search never lands this many seconds of source or less before the playing frame
+#: of the same clip: replaying what was just played would be a stutter.
+BACK_SECONDS = 1.0
+#: Inertialisation weights below this are dropped (the offset is spent).
+CUT = 0.005
+#: A best candidate this close (seconds of source) to the playing frame of the
+#: same clip is the playing frame: continuing, not a switch.
+SAME_SECONDS = 0.25
+
+
+def inertial_weights(halflife: float, fps: float) -> Floats:
+    """(m,) the decay of a transition's offset per output frame from the switch on:
+    a critically damped spring with zero initial velocity, ``(1 + y t) e^(-y t)``."""
+    y = 2.0 * math.log(2.0) / max(halflife, 1e-6)
+    t = np.arange(0, int(math.ceil(12.0 / y * fps)) + 1) / fps
+    w = (1.0 + y * t) * np.exp(-y * t)
+    out: Floats = w[w >= CUT]
+    return out
+
+
+class Matcher:
+    """Motion matching for one subject: clips of ``db`` scaled by ``scale``, output at
+    ``fps`` (the :class:`~padlc.motion.pieces.Synthesiser`'s)."""
+
+    def __init__(self, db: ClipDatabase, scale: float, fps: float, config: RenderConfig
+                 ) -> None:
+        self.db, self.scale, self.fps, self.cfg = db, scale, fps, config
+        self.weights = inertial_weights(config.match_halflife, fps)
+        # (action, end frame, g) of the last moving piece
+        self._last: tuple[str, int, float] | None = None
+
+    def _search(self, md: MatchDatabase) -> _Search:
+        c = self.cfg
+        return _search(md, room_frames(c.match_search_seconds, c.match_rate_band[1],
+                                       self.db.fps))
+
+    def table(self, action: str) -> MatchDatabase:
+        c = self.cfg
+        return match_database(self.db, action, tuple(c.match_horizons),
+                              tuple(c.match_weights), c.smooth_seconds)
+
+    def moving(self, seg: Segment, action: str, prev: int | None, height: float,
+               chain: tuple[Points2, float] | None = None) -> Piece:
+        """Walk ``seg`` with frames of ``action``'s clips (the arguments of
+        :meth:`padlc.motion.pieces.Synthesiser.moving`)."""
+        md = self.table(action)
+        pts = seg.points
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0),
+                                                              axis=1))])
+        frames = np.arange(seg.start_frame, seg.end_frame + 1, dtype=np.float64)
+        s = np.interp(frames, seg.knots, cum)
+        q = np.stack([np.interp(s, cum, pts[:, k]) for k in range(3)], -1)
+        cxz, off = chain if chain is not None else (pts[:, [0, 2]], 0.0)
+        head = path_heading(cxz, s + off, self.cfg.turn_radius * height)
+        query = self._trajectory(q[:, [0, 2]], s, head, height, md)
+        start = None                 # continuing the piece just before: its last frame
+        if self._last is not None and self._last[:2] == (action, seg.start_frame - 1) \
+                and prev is not None and int(md.clip[int(self._last[2])]) == prev:
+            start = self._last[2]
+        g, switches, rates = self._play(md, query, np.diff(s) / self.scale, start)
+        trans, rot, track = self._frames(md, g, switches)
+        # the body frame onto the path
+        out_t = trans * self.scale
+        out_t[:, 0, [0, 2]] = q[:, [0, 2]] + turn_xz(head, out_t[:, 0, [0, 2]])
+        out_t[:, 0, 1] += q[:, 1]
+        rot[:, 0] = qmul(qyaw(head), rot[:, 0])
+        last = int(md.clip[int(g[-1])])
+        self._last = (action, seg.end_frame, float(g[-1]))
+        joins = [i for i, _, _ in switches if i > 0]
+        return Piece(out_t, rot, head, last, q[:, [0, 2]].copy(), True, joins,
+                     float(np.median(rates)), rates, track)
+
+    # the query ---------------------------------------------------------------------
+    def _trajectory(self, xz: Points2, s: Floats, head: Floats, height: float,
+                    md: MatchDatabase) -> Floats:
+        """(n, trajectory columns) the trajectory and facing query of every frame,
+        normalised: the PCAL's ``xz (n, 2)`` positions and arc lengths ``s (n,)``
+        ahead, the path heading ``head (n,)``."""
+        n = len(xz)
+        i = np.arange(n)
+        cols = []
+        ahead = [np.minimum(i + int(k), n - 1)
+                 for k in horizon_frames(tuple(self.cfg.match_horizons), self.fps)]
+        cols += [(s[a] - s)[:, None] / height for a in ahead]
+        cols += [turn_xz(-head, xz[a] - xz)[:, :1] / height for a in ahead]
+        cols += [np.stack([np.sin(head[a] - head), np.cos(head[a] - head)], -1) for a in ahead]
+        raw = np.concatenate(cols, axis=1)
+        # asked for more than any clip does (a sharper turn, a slower pace): the most
+        # the clips do, so that the excess does not outweigh every other feature
+        search = self._search(md)
+        out: Floats = np.clip(md.normalise_trajectory(raw), search.lo, search.hi)
+        return out
+
+    # the search and the playback ----------------------------------------------------
+    def _play(self, md: MatchDatabase, query: Floats, ds: Floats, start: float | None
+              ) -> tuple[Floats, list[tuple[int, float, float]], Floats]:
+        """Per output frame, the candidate played ``g (n,)``; the switches ``(frame,
+        g of the old source continued, g of the new)``; the rates ``(n,)``.  ``ds``
+        ``(n - 1,)``: the path's travel per frame step, in database units."""
+        cfg = self.cfg
+        n = len(query)
+        lo, hi = cfg.match_rate_band
+        per = self.db.fps / self.fps                   # source frames per output frame at 1x
+        lo, hi = lo * per, hi * per                    # ... as source frames per output frame
+        every = max(int(round(cfg.match_search_seconds * self.fps)), 1)
+        search = self._search(md)
+        dist, last, clip = search.dist, search.last, search.clip
+        same = SAME_SECONDS * self.db.fps
+        back = int(round(BACK_SECONDS * self.db.fps))
+        g = np.zeros(n)
+        rates = np.ones(n)
+        switches: list[tuple[int, float, float]] = []
+        # continuing the piece before: one step on from its last frame
+        cur = None if start is None else min(start + per, float(last[int(start)]))
+        steps = ds.tolist()
+        for i in range(n):
+            a = -1 if cur is None else int(cur)
+            forced = cur is None
+            if cur is not None and i > 0:
+                # the time warp: as far through the source as the path goes, in the band
+                b = min(a + 1, last[a])
+                v = dist[b] - dist[a]
+                step = steps[i - 1] / v if v > 1e-9 else hi
+                step = min(max(step, lo), hi)
+                rates[i - 1] = step / per
+                cur += step
+                forced = cur > last[a]
+            if not (forced or i % every == 0):
+                g[i] = cur
+                continue
+            now = None if cur is None else min(int(cur), last[a])
+            # never back into the stretch just played (a stutter): at least `back`
+            # source frames before the playing frame of the same clip
+            k, best_cost, here = search.best(query[i], now, rates[i - 1] if i > 0 else 1.0,
+                                             None if now is None else (now - back, now))
+            if cur is None or forced:
+                old = float(k) if cur is None else min(cur, float(last[a]))
+                switches.append((i, old, float(k)))
+                cur = float(k)
+            elif (clip[k] != clip[now] or abs(k - cur) > same) \
+                    and best_cost < here - cfg.match_margin:
+                switches.append((i, cur, float(k)))
+                cur = float(k)
+            g[i] = cur
+        if n > 1:
+            rates[-1] = rates[-2]
+        return g, switches, rates
+
+    # the frames -----------------------------------------------------------------------
+    def _frames(self, md: MatchDatabase, g: Floats, switches: list[tuple[int, float, float]]
+                ) -> tuple[Floats, Quats, Track]:
+        """The body-frame poses of the candidates ``g (n,)`` (trans ``(n, J, 3)``,
+        database units; rot ``(n, J, 4)``) with each switch's offset decaying, and
+        their track."""
+        trans, rot = _sample(md, g)
+        n = len(g)
+        a = np.floor(g).astype(np.int64)
+        track = Track(np.full(n, CLIP, np.int64), np.full(n, PLAYS, np.int64),
+                      md.clip[a].copy(), md.frame[a] + (g - a), np.zeros(n, np.int64),
+                      np.zeros(n, np.int64), np.zeros(n), np.full(n, -1, np.int64),
+                      np.full(n, np.nan))
+        w = self.weights
+        off: tuple[int, Quats, Floats] | None = None   # (from frame, rotation, root offset)
+        bounds = [i for i, _, _ in switches] + [n]
+        for (i0, old, new), i1 in zip(switches, bounds[1:], strict=True):
+            if i0 == 0 and old == new:
+                off = None
+                continue
+            # the pose the old source would play now, with its own offset still decaying
+            ot, orot = _sample(md, np.array([old]))
+            ot, orot = ot[0], orot[0]
+            if off is not None:
+                ot, orot = _offset(ot, orot, off, w, i0)
+            dq = qmul(orot, qconj(rot[i0]))
+            droot = ot[0] - trans[i0, 0]
+            off = (i0, dq, droot)
+            m = min(i1 - i0, len(w))
+            track.blend[i0:i0 + m] = w[:m]
+            track.bclip[i0:i0 + m] = md.clip[int(old)]
+            track.bframe[i0:i0 + m] = md.frame[int(old)] + (old - int(old))
+            trans[i0:i1], rot[i0:i1] = _offset_run(trans[i0:i1], rot[i0:i1], dq, droot, w)
+        return trans, rot, track
+
+
+class _Search:
+    """Brute-force nearest candidates: the squared distance ``|f|^2 - 2 f.q + |q|^2``
+    of every candidate with room to play, from one matrix-vector product."""
+
+    def __init__(self, md: MatchDatabase, room: int) -> None:
+        self.md = md
+        nt = md.trajectory
+        self.moving = np.zeros(md.raw.shape[1], bool)    # the velocity columns
+        self.moving[nt + (md.raw.shape[1] - nt - 3) // 2:] = True
+        self.cand = np.flatnonzero(valid(md, room))
+        self.feats = np.ascontiguousarray(md.feats[self.cand])
+        nt = md.trajectory
+        self.sq = np.einsum("nd,nd->n", self.feats, self.feats)
+        self.sq_traj = np.einsum("nd,nd->n", self.feats[:, :nt], self.feats[:, :nt])
+        self.dist, self.last = md.dist.tolist(), md.last.tolist()
+        self.clip = md.clip.tolist()
+        self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
+
+    def best(self, traj: Floats, now: int | None, rate: float = 1.0,
+             skip: tuple[int, int] | None = None) -> tuple[int, float, float]:
+        """The cheapest candidate for the trajectory query ``traj`` and the pose of
+        candidate ``now`` played at ``rate`` (its velocities scaled by it; None: the
+        trajectory alone), candidates ``skip = (a, b)`` (inclusive, within ``now``'s
+        clip) left out: its index, its cost and the cost of ``now`` itself (inf:
+        none)."""
+        md, nt = self.md, self.md.trajectory
+        if now is None:
+            cost = self.sq_traj - 2.0 * (self.feats[:, :nt] @ traj)
+            k = int(np.argmin(cost))                     # first on ties: fixed order
+            return int(self.cand[k]), float(cost[k] + traj @ traj), math.inf
+        raw = np.where(self.moving, md.raw[now] * rate, md.raw[now])
+        q = np.concatenate([traj, md.normalise(raw)[nt:]])
+        cost = self.sq - 2.0 * (self.feats @ q)
+        if skip is not None:
+            first = now - int(md.frame[now])             # the clip's first candidate
+            a, b = np.searchsorted(self.cand, [max(skip[0], first), skip[1]], side="left")
+            b = np.searchsorted(self.cand, skip[1], side="right")
+            if b - a < len(cost):
+                cost[a:b] = math.inf
+        k = int(np.argmin(cost))
+        qq = float(q @ q)
+        d = md.feats[now] - q
+        return int(self.cand[k]), float(cost[k]) + qq, float(d @ d)
+
+
+@functools.lru_cache(maxsize=8)
+def _search(md: MatchDatabase, room: int) -> _Search:
+    """The search over ``md``'s candidates with ``room`` frames left (made once)."""
+    return _Search(md, room)
+
+
+def _sample(md: MatchDatabase, g: Floats) -> tuple[Floats, Quats]:
+    """The poses of fractional candidates ``g (m,)``, blended between frames of a clip."""
+    a = np.floor(g).astype(np.int64)
+    b = np.minimum(a + 1, md.last[a])
+    f = g - a
+    trans = md.trans[a] * (1 - f)[:, None, None] + md.trans[b] * f[:, None, None]
+    rot = qslerp(md.rot[a], md.rot[b], f[:, None])
+    return trans, rot
+
+
+def _offset_run(trans: Floats, rot: Quats, dq: Quats, droot: Floats, w: Floats
+                ) -> tuple[Floats, Quats]:
+    """A run's frames with an offset (``dq (J, 4)``, ``droot (3,)``) decaying by ``w``."""
+    m = min(len(rot), len(w))
+    if m == 0:
+        return trans, rot
+    trans, rot = trans.copy(), rot.copy()
+    ident = np.zeros_like(dq)
+    ident[:, 0] = 1.0
+    wm = w[:m]
+    part = qslerp(np.broadcast_to(ident, (m,) + dq.shape), np.broadcast_to(dq, (m,) + dq.shape),
+                  wm[:, None])
+    rot[:m] = qmul(part, rot[:m])
+    trans[:m, 0] += wm[:, None] * droot
+    return trans, rot
+
+
+def _offset(t: Floats, r: Quats, off: tuple[int, Quats, Floats], w: Floats, i: int
+            ) -> tuple[Floats, Quats]:
+    """One pose ``t (J, 3)``, ``r (J, 4)`` at output frame ``i`` with ``off`` applied."""
+    i0, dq, droot = off
+    k = i - i0
+    if k >= len(w):
+        return t, r
+    tt, rr = _offset_run(t[None], r[None], dq, droot, w[k:k + 1])
+    return tt[0], rr[0]
