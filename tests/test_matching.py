@@ -183,7 +183,7 @@ def test_render_command_takes_the_synthesis(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     for method in ("graph", "matching"):
         out = tmp_path / method
-        result = runner.invoke(cli, ["render", str(tmp_path / "s.pcal"), "--synthesis", method,
+        result = runner.invoke(cli, ["render", str(tmp_path / "s.pcal"), "--method", method,
                                      "-o", str(out) + "/", "-q"], catch_exceptions=False)
         assert result.exit_code == 0, result.output
         assert sorted(p.name for p in out.glob("*.bvh")) == ["ann.bvh", "cal.bvh", "jo.bvh",

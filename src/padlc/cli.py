@@ -314,9 +314,9 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
               help="Frames compared at a transition (the paper's 10).")
 @click.option("--up", "clip_up", type=click.Choice(CLIP_AXES), default=None,
               help="Up axis of the BVH clips (default: found per clip from the motion).")
-@click.option("--synthesis", type=click.Choice(["graph", "matching"]), default="graph",
-              show_default=True, help="How walks and runs are made: the motion graph's "
-              "clips (the paper) or motion matching over every clip frame.")
+@click.option("--method", "--synthesis", "synthesis", type=click.Choice(["graph", "matching"]),
+              default="graph", show_default=True, help="How walks and runs are made: the "
+              "motion graph's clips (the paper) or motion matching over every clip frame.")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
 @quiet_opt
 @user_errors
