@@ -67,3 +67,25 @@ def test_the_refined_ranges_reach_the_pcal_and_hold(tmp_path: Path) -> None:
     # a long window: it cruises at the slowest pace the clips allow, then stands
     assert cruise == pytest.approx(cfg.plan.walk_speed_min, rel=0.05)
     assert any(q.action == "stand" for q in doc.paths)
+
+
+def test_compile_speeds_from_option(tmp_path: Path) -> None:
+    """``padlc compile --speeds-from builtin``: the ranges reach the PCAL's options and
+    --explain says where they came from; a path that is no folder is a usage error."""
+    from click.testing import CliRunner
+
+    from padlc.cli import cli
+    runner = CliRunner()
+    out = tmp_path / "s.pcal"
+    r = runner.invoke(cli, ["compile", str(ROOT / "examples" / "square.padl"), "-o", str(out),
+                            "--speeds-from", "builtin", "--explain"])
+    assert r.exit_code == 0, r.output
+    assert "speeds: walk:" in r.output and "from the database's clips" in r.output
+    want, _ = refine(DEFAULT, builtin_database())
+    got = pipeline.read_plan(str(out)).config.plan
+    assert (got.walk_speed_min, got.walk_speed_max, got.run_speed_min, got.run_speed_max) == \
+        (want.plan.walk_speed_min, want.plan.walk_speed_max, want.plan.run_speed_min,
+         want.plan.run_speed_max)
+    r = runner.invoke(cli, ["compile", str(ROOT / "examples" / "square.padl"), "-o", str(out),
+                            "--speeds-from", str(tmp_path / "none")])
+    assert r.exit_code == 2 and "not a folder of clips" in r.output

@@ -204,6 +204,10 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
               help="Subjects and each other: 'spacetime' (default: every subject keeps clear "
               "of every other at every frame, by waiting, changing speed or a detour inside "
               "its statement's frames) or 'off' (each subject planned alone, as the paper).")
+@click.option("--speeds-from", "speeds_from", default=None, metavar="DIR",
+              help="Set the walk and run speed ranges from a clip database's own clips "
+              "(what they cover played at 0.8-1.25x; DIR, or 'builtin' for the built-in "
+              "library), instead of the defaults; recorded in the PCAL.")
 @click.option("--explain", is_flag=True, help="Print the candidate table of each statement "
               "and the conflicts between subjects and how each was resolved.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, metavar="MAP",
@@ -221,7 +225,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
 @user_errors
 def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | None,
                 octile: bool, max_detour: float | None, correction: str | None,
-                timing: str | None, crowd: str | None, explain: bool, plot: str | None,
+                timing: str | None, crowd: str | None, speeds_from: str | None,
+                explain: bool, plot: str | None,
                 plot_view: str, plot_subjects: tuple[str, ...], cell: float | None,
                 up: str | None, footprints: str | None, terrain: tuple[str, ...],
                 quiet: bool) -> None:
@@ -243,6 +248,13 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
 
     config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints,
                      timing, crowd)
+    speed_notes: tuple[str, ...] = ()
+    if speeds_from is not None:
+        if speeds_from != "builtin" and not Path(speeds_from).is_dir():
+            raise click.BadParameter(f"'{speeds_from}' is not a folder of clips (or 'builtin')",
+                                     param_hint="--speeds-from")
+        config, speed_notes = pipeline.speeds_from_clips(
+            config, None if speeds_from == "builtin" else speeds_from)
     checked = pipeline.read_story(story, config)
     _check_plot_subjects(plot_subjects, checked)
     scene_files = scene_inputs(checked.scene)                  # the scene and what it names
@@ -254,6 +266,8 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     pipeline.write_plan(plan, output, fmt)  # type: ignore[arg-type]
     if explain:
         from .plan.report import explain as explain_text
+        for note in speed_notes:
+            click.echo(f"speeds: {note}", err=output == "-")
         click.echo(explain_text(plan), nl=False, err=output == "-")
     if plot is not None and plot_view == "spacetime":
         from .draw.spacetime import plot_spacetime
