@@ -310,3 +310,29 @@ def test_a_render_too_large_for_bounded_memory_is_refused_before_the_work(tmp_pa
     from padlc.motion.render import check_size
     check_size(pcal.Document(30.0, doc.subjects, (pcal.Path(1, (0, 0, 0), (0, 0, 0), 0, 1000,
                                                             "wave"),)), 21)
+
+
+@pytest.mark.parametrize("frames", [40, 61, 150, 301])
+def test_an_in_place_action_without_a_count_plays_near_its_own_pace(tmp_path: Path,
+                                                                     frames: int,
+                                                                     builtin: tuple) -> None:
+    """RenderConfig.inplace_band: without ``repeat`` a wave plays whole times at a rate
+    within 0.8-1.25x of the clip's own pace where they fit, else within the band and
+    ending mid-play (it used to play once at up to 2x to fill short windows); with
+    ``repeat: 2`` the count is kept, at whatever rate fills the frames (up to 2x)."""
+    db, graph = builtin
+    scene = ROOT / "examples" / "square.toml"
+    for extra, band in (("", DEFAULT.render.inplace_band), (", repeat: 2", (0.5, 2.0))):
+        story = tmp_path / f"w{frames}{len(extra)}.padl"
+        story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, '
+                         f"width 4, arm 10.\nwave, alice, 0-{frames - 1}, (40, 0, 20){extra}.\n",
+                         encoding="utf-8")
+        doc = plan_story(read_story(story)).document
+        (_, motion), = render(doc, db, graph)[0]
+        rates = motion.rates[np.isfinite(motion.rates)]
+        assert band[0] - 1e-9 <= rates.min() and rates.max() <= band[1] + 1e-9, (extra, rates)
+        if extra:
+            (c,) = {c.name for c in motion.provenance.clips}
+            clip = next(k for k in db.clips if k.name == c)
+            plays = rates[0] * (frames - 1) * db.fps / doc.fps / (clip.frames - 1)
+            assert plays == pytest.approx(2.0, abs=0.05) or rates[0] in (0.5, 2.0)

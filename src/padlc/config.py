@@ -172,6 +172,9 @@ class RenderConfig:
     speed_weight: float = 8.0
     cover: float = 1.15                 # clips cover this many times the path's length
     max_rate: float = 2.0               # in-place actions play at most this much faster/slower
+    # an in-place action without a repeat count plays whole times at a rate in this
+    # band of its own pace where they fit its frames, else within it (ending mid-play)
+    inplace_band: tuple[float, float] = (0.8, 1.25)
     min_play_rate: float = 0.0          # > 0: a walk's clips never play slower than this
                                         # (ramps keep a cadence, the foot lock shortens the
                                         # steps); 0: the pure time warp.  Off by default: on

@@ -410,12 +410,20 @@ class Synthesiser:
         i = self._pick(action, prev, None)
         t, r, h = self._clip(i)
         m = len(t)
-        reps = max(seg.repeat, 1)
-        # Play `repeat` times at the clip's own pace, sped up or slowed down (at
-        # most 2x either way) to fill the statement's frames; loop beyond that.
-        natural = reps * (m - 1)
         needed = max(n - 1, 1) * self.db.fps / self.fps
-        rate = min(max(natural / needed, 1 / self.cfg.max_rate), self.cfg.max_rate)
+        if seg.repeat > 1:
+            # `repeat: n` asked for: n plays, sped up or slowed down (at most
+            # max_rate either way) to fill the statement's frames; loop beyond that
+            reps = seg.repeat
+            rate = min(max(reps * (m - 1) / needed, 1 / self.cfg.max_rate), self.cfg.max_rate)
+        else:
+            # no count: as many whole plays as fill the frames nearest the clip's own
+            # pace, within inplace_band of it; where none fits (a statement shorter
+            # than one play at the band's top) the last play ends where the frames do
+            lo, hi = self.cfg.inplace_band
+            reps = max(int(round(needed / max(m - 1, 1))), 1)
+            rate = min(max(reps * (m - 1) / needed, lo), hi)
+            reps = max(reps, int(math.ceil(rate * needed / max(m - 1, 1) - 1e-9)))
         pos = np.arange(n) * self.db.fps / self.fps * rate
         tau = pos % (m - 1) if m > 1 else np.zeros(n)
         a = np.floor(tau).astype(np.int64)
