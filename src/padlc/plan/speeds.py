@@ -70,5 +70,6 @@ def refine(config: Config, db: ClipDatabase) -> tuple[Config, tuple[str, ...]]:
             continue
         notes.append(f"{label}: {got[0]:g}-{got[1]:g} heights/s from the database's clips "
                      f"(was {getattr(plan, keys[0]):g}-{getattr(plan, keys[1]):g})")
-        plan = replace(plan, **{keys[0]: got[0], keys[1]: got[1]})
+        plan = (replace(plan, walk_speed_min=got[0], walk_speed_max=got[1]) if label == "walk"
+                else replace(plan, run_speed_min=got[0], run_speed_max=got[1]))
     return replace(config, plan=plan), tuple(notes)
