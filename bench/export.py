@@ -12,8 +12,8 @@ untimed run, wall-clock (``time.perf_counter``), after a ``gc.collect()``:
 
 * ``bvh``: ``pipeline.write_rendering`` -- what ``padlc render -o OUT.bvh`` writes: a
   BVH file and its sidecar per subject (the reference: no scene, no body, no material);
-* ``glb``: ``padlc.export.write_gltf`` to ``shot.glb`` (scene meshes, skinned bodies,
-  animation), and ``glb build``, its in-memory part (``build_gltf``);
+* ``glb``: ``padlc.export.write_gltf`` to ``shot.glb`` (scene meshes with their normals,
+  skinned bodies, animation), and ``glb build``, its in-memory part (``build_gltf``);
 * ``usdc``, ``usda``: ``padlc.export.write_usd`` to ``shot.usdc`` (binary crate) and
   ``shot.usda`` (text), and ``usd build``, the in-memory stage (``build_usd``).
 
@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from padlc import pipeline
+from padlc.fileio import write_text
 from padlc.model import Body
 from padlc.pcal import Document, Subject
 from padlc.pcal import Path as PcalPath
@@ -166,10 +167,10 @@ def main(argv: list[str] | None = None) -> int:
                         for w in ("glb", "usdc", "usda"))
     print(f"\ngoal (issue 15): within {GOAL_RATIO:g}x of the BVH write: {verdict}")
     if args.json:
-        Path(args.json).write_text(json.dumps({
+        write_text(args.json, json.dumps({
             "frames": args.frames, "subjects": args.subjects, "objects": len(scene.objects),
             "joints": joints, "repeats": args.repeats, "goal_ratio": GOAL_RATIO,
-            "python": platform.python_version(), "rows": rows}, indent=1), encoding="utf-8")
+            "python": platform.python_version(), "rows": rows}, indent=1) + "\n")
     return 0
 
 

@@ -2,13 +2,13 @@
 trimesh and Blender, and its joints move as padlc's own forward kinematics.
 
 The joints' world positions are computed from the file alone by a small glTF
-evaluator (node TRS composed down the hierarchy, LINEAR sampling of the
-animation) and compared with :func:`padlc.motion.skeleton.world_transforms`.
+evaluator (tests/gltf_eval.py: node TRS composed down the hierarchy, the animation
+sampled as the specification says) and compared with
+:func:`padlc.motion.skeleton.world_transforms`.
 """
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import shutil
@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pygltflib
 import pytest
 import trimesh
 from click.testing import CliRunner
 
 from blender_env import bpy_python
+from gltf_eval import Gltf, trs_matrix, world_matrices
 from padlc import pipeline
 from padlc.cli import cli
 from padlc.export import write_gltf
@@ -46,104 +46,6 @@ walk, bob, 61-150, here, target: in_front_of(houseB) close, colour: blue.
 """
 
 
-# a small glTF evaluator ----------------------------------------------------------------
-
-_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
-
-
-class Gltf:
-    """A glTF file read with pygltflib, with its accessors as numpy arrays."""
-
-    def __init__(self, path: Path) -> None:
-        self.g = pygltflib.GLTF2().load(str(path))
-        uri = self.g.buffers[0].uri
-        self.blob = (self.g.binary_blob() if uri is None
-                     else base64.b64decode(uri.split(",", 1)[1]))
-
-    def array(self, index: int) -> np.ndarray:
-        acc = self.g.accessors[index]
-        view = self.g.bufferViews[acc.bufferView]
-        start = (view.byteOffset or 0) + (acc.byteOffset or 0)
-        n = _WIDTH[acc.type]
-        a = np.frombuffer(self.blob, _DTYPES[acc.componentType], acc.count * n, start)
-        return a.reshape(acc.count, n) if n > 1 else a
-
-    def node_named(self, name: str) -> int:
-        return next(i for i, n in enumerate(self.g.nodes) if n.name == name)
-
-    def parents(self) -> dict[int, int]:
-        return {c: i for i, n in enumerate(self.g.nodes) for c in (n.children or [])}
-
-    def channels(self) -> dict[tuple[int, str], tuple[np.ndarray, np.ndarray]]:
-        out = {}
-        anim = self.g.animations[0]
-        for ch in anim.channels:
-            if ch.target.path == "pointer":          # a material's (KHR_animation_pointer)
-                continue
-            s = anim.samplers[ch.sampler]
-            assert s.interpolation == "LINEAR"
-            out[(ch.target.node, ch.target.path)] = (self.array(s.input), self.array(s.output))
-        return out
-
-
-def _sample(times: np.ndarray, values: np.ndarray, t: float, rotation: bool) -> np.ndarray:
-    """glTF LINEAR sampling at time ``t``: lerp, or slerp for rotations (x, y, z, w)."""
-    k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1))
-    if k == len(times) - 1 or t <= times[0]:
-        return values[k].astype(np.float64)
-    u = (t - times[k]) / (times[k + 1] - times[k])
-    a, b = values[k].astype(np.float64), values[k + 1].astype(np.float64)
-    if not rotation:
-        return a + u * (b - a)
-    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    if np.dot(a, b) < 0:
-        b = -b
-    th = np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))
-    if th < 1e-4:                   # nearly equal (float32 keys): the chord is the arc
-        q = a + u * (b - a)
-        return q / np.linalg.norm(q)
-    return (np.sin((1 - u) * th) * a + np.sin(u * th) * b) / np.sin(th)
-
-
-def _matrix(t: np.ndarray, q: np.ndarray, s: np.ndarray) -> np.ndarray:
-    x, y, z, w = q / np.linalg.norm(q)
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    m = np.eye(4)
-    m[:3, :3] = r * s
-    m[:3, 3] = t
-    return m
-
-
-def world_matrices(gf: Gltf, t: float) -> dict[int, np.ndarray]:
-    """Every node's world matrix at time ``t``."""
-    chans = gf.channels()
-    parents = gf.parents()
-    local = {}
-    for i, n in enumerate(gf.g.nodes):
-        tr = np.array(n.translation or [0.0, 0.0, 0.0])
-        rot = np.array(n.rotation or [0.0, 0.0, 0.0, 1.0])
-        sc = np.array(n.scale or [1.0, 1.0, 1.0])
-        if (i, "translation") in chans:
-            tr = _sample(*chans[(i, "translation")], t, rotation=False)
-        if (i, "rotation") in chans:
-            rot = _sample(*chans[(i, "rotation")], t, rotation=True)
-        local[i] = _matrix(tr, rot, sc)
-    world: dict[int, np.ndarray] = {}
-
-    def of(i: int) -> np.ndarray:
-        if i not in world:
-            p = parents.get(i)
-            world[i] = local[i] if p is None else of(p) @ local[i]
-        return world[i]
-
-    for i in range(len(gf.g.nodes)):
-        of(i)
-    return world
-
-
 # fixtures ------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -155,7 +57,8 @@ def shot(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         files[suffix] = tmp / f"shot{suffix}"
         write_gltf(files[suffix], planned.document, rendering.motions, scene, story,
                    str(tmp / "shot.pcal"))
-    return {"tmp": tmp, "rendering": rendering, "files": files, "doc": planned.document}
+    return {"tmp": tmp, "rendering": rendering, "files": files, "doc": planned.document,
+            "scene": scene}
 
 
 # tests ---------------------------------------------------------------------------------
@@ -247,7 +150,7 @@ def test_body_is_bound_in_the_rest_pose(shot: dict[str, Any]) -> None:
                 chain.append(i)
                 i = parents.get(i)
             for c in reversed(chain):
-                m = m @ _matrix(np.array(n[c].translation), np.array(n[c].rotation),
+                m = m @ trs_matrix(np.array(n[c].translation), np.array(n[c].rotation),
                                 np.ones(3))
             np.testing.assert_allclose(ibm[k] @ m, np.eye(4), atol=1e-4)
     prim = gf.g.meshes[gf.g.nodes[gf.node_named("alice:body")].mesh].primitives[0]
@@ -424,6 +327,135 @@ def test_blender_imports_the_glb(shot: dict[str, Any]) -> None:
     np.testing.assert_allclose(at["1"]["bob:material"][:3], _linear("#ff0000"), atol=1e-4)
     late = str(frames[-1])
     np.testing.assert_allclose(at[late]["bob:material"][:3], _linear("#0000ff"), atol=1e-4)
+
+
+# normals -------------------------------------------------------------------------------
+
+@pytest.mark.filterwarnings("ignore:pygltf.utils.validator is a provisional:UserWarning")
+def test_pygltflib_structural_check(shot: dict[str, Any]) -> None:
+    """pygltflib's validator (accessors, buffer views, meshes, animation channels)
+    accepts both files; every primitive has a NORMAL accessor beside its POSITION."""
+    from pygltflib.validator import validate
+
+    for suffix in (".glb", ".gltf"):
+        gf = Gltf(shot["files"][suffix])
+        validate(gf.g)
+        for mesh in gf.g.meshes:
+            for prim in mesh.primitives:
+                pos, nor = prim.attributes.POSITION, prim.attributes.NORMAL
+                assert nor is not None, mesh.name
+                acc = gf.g.accessors[nor]
+                assert (acc.type, acc.componentType) == ("VEC3", 5126)
+                assert acc.count == gf.g.accessors[pos].count
+
+
+def test_body_normals_are_unit_and_outward(shot: dict[str, Any]) -> None:
+    """The body's normals in the file are its capsules' (:func:`capsule`): unit, and
+    pointing away from the bone's axis."""
+    from padlc.export.body import body_mesh, capsule
+
+    a, b = np.array([1.0, 2.0, 3.0]), np.array([4.0, -1.0, 5.0])
+    verts, faces, _, normals = capsule(a, b, 0.5)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
+    u = (b - a) / np.linalg.norm(b - a)
+    axis = a + np.clip((verts - a) @ u, 0.0, np.linalg.norm(b - a))[:, None] * u
+    assert (np.einsum("ij,ij->i", normals, verts - axis) > 0).all()
+    # the vertex normal agrees with every face around it (winding and normal agree)
+    t = verts[faces]
+    fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    assert (np.einsum("ijk,ik->ij", normals[faces], fn) > 0).all()
+    gf = Gltf(shot["files"][".glb"])
+    for name, motion in shot["rendering"].motions:
+        prim = gf.g.meshes[gf.g.nodes[gf.node_named(f"{name}:body")].mesh].primitives[0]
+        got = gf.array(prim.attributes.NORMAL)
+        np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-6)
+        body = body_mesh(motion.skeleton, shot["doc"].subject(name).body.height)
+        np.testing.assert_array_equal(got, body.normals)
+        pos = gf.array(prim.attributes.POSITION)
+        t = pos[gf.array(prim.indices).reshape(-1, 3)]
+        fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        corner = got[gf.array(prim.indices).reshape(-1, 3)]
+        assert (np.einsum("ijk,ik->ij", corner, fn) > 0).all()
+
+
+def test_scene_normals_are_flat_on_boxes_and_round_on_cylinders(shot: dict[str, Any]) -> None:
+    """A box shades flat (a vertex per face corner direction: its six face normals),
+    a cylinder round (its sides' normals radial), and every normal is unit and on
+    the outer side of the faces around it."""
+    gf = Gltf(shot["files"][".glb"])
+    scene = gf.g.nodes[gf.node_named("scene")]
+    for c in scene.children:
+        node = gf.g.nodes[c]
+        prim = gf.g.meshes[node.mesh].primitives[0]
+        pos, nor = gf.array(prim.attributes.POSITION), gf.array(prim.attributes.NORMAL)
+        idx = gf.array(prim.indices).reshape(-1, 3)
+        np.testing.assert_allclose(np.linalg.norm(nor, axis=1), 1.0, atol=1e-6)
+        t = pos[idx].astype(np.float64)
+        fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+        assert (np.einsum("ijk,ik->ij", nor[idx], fn) > 0.8).all(), node.name
+        centre = (pos.min(axis=0) + pos.max(axis=0)) / 2
+        assert (np.einsum("ij,ij->i", nor, pos - centre) > 0).all(), node.name  # convex
+        if node.name == "houseA":                                     # square.toml: a box
+            assert len(pos) == 24
+            assert sorted(map(tuple, np.unique(np.round(nor), axis=0))) == \
+                sorted(map(tuple, np.concatenate([np.eye(3), -np.eye(3)])))
+        if node.name == "tower":                                      # a cylinder
+            side = np.abs(nor[:, 1]) < 1e-6
+            radial = (pos - centre)[side][:, [0, 2]]
+            radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+            np.testing.assert_allclose(nor[side][:, [0, 2]], radial, atol=1e-5)
+
+
+def test_shading_splits_only_at_sharp_edges() -> None:
+    from padlc.export.shapes import CIRCLE_SIDES, prism, shade, shade_many
+
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    ang = np.arange(CIRCLE_SIDES) * (2 * np.pi / CIRCLE_SIDES)
+    circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    box, cyl = (prism(o, 0.0, 3.0) for o in (square, circle))
+    v, f, n = shade(box).split()
+    assert (len(v), len(f)) == (24, 12)               # 8 corners, 3 faces each
+    v, f, n = shade(cyl).split()
+    assert len(v) == 4 * CIRCLE_SIDES                 # rims split from the sides, sides smooth
+    # one pass over many meshes gives each mesh's own result
+    many = shade_many([box, cyl, box])
+    for got, want in zip(many, [shade(box), shade(cyl), shade(box)], strict=True):
+        np.testing.assert_array_equal(got.groups, want.groups)
+        np.testing.assert_array_equal(got.corner_normals, want.corner_normals)
+    # a terrain-like sheet: no edge sharper than the crease, every corner of a vertex alike
+    xs, zs = np.meshgrid(np.arange(5.0), np.arange(5.0))
+    pts = np.stack([xs.ravel(), 0.1 * np.sin(xs.ravel()), zs.ravel()], axis=1)
+    quads = [(r * 5 + c, (r + 1) * 5 + c, r * 5 + c + 1) for r in range(4) for c in range(4)]
+    quads += [(r * 5 + c + 1, (r + 1) * 5 + c, (r + 1) * 5 + c + 1)
+              for r in range(4) for c in range(4)]
+    sheet = shade((pts, np.array(quads)))
+    v, _, n = sheet.split()
+    assert len(v) == len(pts) and (n[:, 1] > 0.9).all()
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_write_is_atomic(shot: dict[str, Any], tmp_path: Path, suffix: str,
+                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """A temporary file beside the target renamed over it: a failure while building
+    (here, in the normals) leaves the old file and no temporary."""
+    from padlc.export import gltf as gltf_export
+
+    doc, motions = shot["doc"], shot["rendering"].motions
+    out = tmp_path / f"out{suffix}"
+    out.write_bytes(b"old")
+    write_gltf(out, doc, motions[:1])
+    before = out.read_bytes()
+    assert before != b"old" and len(Gltf(out).g.skins) == 1
+
+    def broken(*args: Any, **kwargs: Any) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(gltf_export, "shade_many", broken)
+    with pytest.raises(RuntimeError):
+        write_gltf(out, doc, motions, shot["scene"])
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
 
 
 def test_unique_points_merges_equal_corners() -> None:

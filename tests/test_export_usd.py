@@ -227,6 +227,52 @@ def test_scene_meshes_as_loaded(shot: dict[str, Any]) -> None:
     assert mat.GetPath() == "/shot/materials/scene_obstacle"
 
 
+def test_meshes_have_outward_unit_normals(shot: dict[str, Any]) -> None:
+    """The body's normals per vertex (the glTF's: from its capsules' axes), the scene's
+    per face corner on the shared points (a box flat, a cylinder's sides round); all
+    unit and on the outer side of their faces."""
+    from padlc.export.body import body_mesh
+
+    stage = Usd.Stage.Open(str(shot["files"][".usdc"]))
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdGeom.Mesh):
+            continue
+        mesh = UsdGeom.Mesh(prim)
+        pts = np.array(mesh.GetPointsAttr().Get(), np.float64)
+        faces = np.array(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
+        normals = np.array(mesh.GetNormalsAttr().Get(), np.float64)
+        interp = mesh.GetNormalsInterpolation()
+        assert interp == (UsdGeom.Tokens.vertex if prim.GetName().endswith("_body")
+                          else UsdGeom.Tokens.faceVarying), prim.GetPath()
+        corner = normals[faces] if interp == UsdGeom.Tokens.vertex else normals.reshape(-1, 3, 3)
+        np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
+        t = pts[faces]
+        fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+        assert (np.einsum("ijk,ik->ij", corner, fn) > 0).all(), prim.GetPath()
+        if prim.GetName() == "houseA":
+            assert len(pts) == 8 and len(normals) == 36
+            np.testing.assert_allclose(np.abs(corner).sum(axis=2), 1.0, atol=1e-6)  # flat
+    for name, motion in shot["rendering"].motions:
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(f"/shot/characters/{name}/{name}_body"))
+        body = body_mesh(motion.skeleton, shot["doc"].subject(name).body.height)
+        np.testing.assert_array_equal(np.array(mesh.GetNormalsAttr().Get()), body.normals)
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_usd_validators_find_nothing(shot: dict[str, Any], suffix: str) -> None:
+    """usd-core's own validators (UsdValidation, since 24.11: schema types, material and
+    skeleton bindings, encapsulation, stage metadata) accept the stage."""
+    try:
+        from pxr import UsdValidation
+    except ImportError:
+        pytest.skip("this usd-core has no UsdValidation")
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    stage = Usd.Stage.Open(str(shot["files"][suffix]))
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    assert [(e.GetName(), e.GetMessage()) for e in errors] == []
+
+
 def test_a_mesh_scene_is_written_as_loaded(tmp_path: Path) -> None:
     from padlc.scene.load import load_scene
 

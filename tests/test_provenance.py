@@ -352,6 +352,91 @@ def test_padlc_why_command(shot: dict[str, Any]) -> None:
     assert r.exit_code == 2
 
 
+# every output gets one: render into a folder or to OUT_<subject>.bvh, and batch ------------
+
+def _check_beside(bvh: Path, subject: str, story_lines: set[int]) -> dict[str, Any]:
+    """The provenance beside ``bvh``: the BVH's hash, every frame, the statements'
+    story lines and the PCAL's lines; ``padlc why`` answers from it."""
+    import hashlib
+
+    side = pv.provenance_path(bvh)
+    assert side.is_file(), side
+    data = json.loads(side.read_text(encoding="utf-8"))
+    assert data["format"] == pv.FORMAT and data["subject"] == subject
+    assert data["bvh_sha256"] == hashlib.sha256(bvh.read_bytes()).hexdigest()
+    assert sum(r["count"] for r in data["runs"]) == data["frames"]
+    segs = [s for s in data["segments"] if s["statement"] > 0]
+    assert segs and {s["line"] for s in segs} <= story_lines
+    assert all(p[1] is not None for s in segs for p in s["paths"])     # PCAL lines
+    r = CliRunner().invoke(cli, ["why", str(bvh), "10"])
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith(f"{subject}, frame 10 of ") and "statement " in r.output
+    return data
+
+
+def test_render_writes_provenance_for_every_subject(shot: dict[str, Any], tmp_path: Path
+                                                    ) -> None:
+    """``padlc render -o FOLDER/`` (a BVH per subject inside it) and ``-o OUT.bvh`` with
+    several subjects (``OUT_<subject>.bvh``): a provenance file beside every BVH."""
+    pcal_path = shot["pcal"]
+    for out, names in ((tmp_path / "renders", {"alice": "alice.bvh", "bob": "bob.bvh"}),
+                       (tmp_path / "take.bvh", {"alice": "take_alice.bvh",
+                                                "bob": "take_bob.bvh"})):
+        arg = str(out) + "/" if out.suffix == "" else str(out)
+        r = CliRunner().invoke(cli, ["render", pcal_path, "-o", arg, "-q"],
+                               catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+        folder = out if out.suffix == "" else out.parent
+        for subject, file in names.items():
+            data = _check_beside(folder / file, subject, {7, 8, 9})
+            assert data["pcal"] == pcal_path
+
+
+def test_batch_render_writes_provenance_beside_every_bvh(tmp_path: Path) -> None:
+    """``padlc batch --render``: each BVH gets its OUT.provenance.json as ``padlc render``
+    writes it (the same bytes as rendering the batch's PCAL), listed in the stamp; a
+    rerun keeps them, and a rerun without ``--render`` removes them with the BVHs.
+    (Only the story's spelling differs: render finds it through the PCAL's relative
+    path, batch has it as given.)"""
+    from padlc.batch import STAMP
+
+    stories = tmp_path / "stories"
+    stories.mkdir()
+    (stories / "square.toml").write_bytes((ROOT / "examples" / "square.toml").read_bytes())
+    (stories / "shot.padl").write_text(STORY, encoding="utf-8")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["batch", str(stories / "shot.padl"), "-o", str(out),
+                                 "--render", "--workers", "0", "-q"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    folder = out / "shot"
+    stamp = json.loads((folder / STAMP).read_text(encoding="utf-8"))
+    assert sorted(stamp["outputs"]) == sorted(["shot.pcal", "alice.bvh", "alice.provenance.json",
+                                               "bob.bvh", "bob.provenance.json"])
+    ref = tmp_path / "ref"
+    # the batch renders with RenderConfig's defaults; render's options are given as those
+    rc = pipeline.DEFAULT.render
+    r = CliRunner().invoke(cli, ["render", str(folder / "shot.pcal"), "-o", str(ref) + "/",
+                                 "--method", rc.synthesis, "--window", str(rc.window),
+                                 "--cost", rc.cost, "-q"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    for subject in ("alice", "bob"):
+        data = _check_beside(folder / f"{subject}.bvh", subject, {7, 8, 9})
+        assert data["pcal"] == str(folder / "shot.pcal")
+        assert data["story"] == str(stories / "shot.padl")      # as given to batch
+        assert (folder / f"{subject}.bvh").read_bytes() == (ref / f"{subject}.bvh").read_bytes()
+        theirs = json.loads(pv.provenance_path(ref / f"{subject}.bvh").read_text("utf-8"))
+        assert Path(theirs.pop("story")).resolve() == Path(data.pop("story")).resolve()
+        assert data == theirs
+    r = CliRunner().invoke(cli, ["batch", str(stories / "shot.padl"), "-o", str(out),
+                                 "--render", "--workers", "0", "-q"], catch_exceptions=False)
+    assert r.exit_code == 0 and json.loads((out / "summary.json").read_text())[
+        "stories"][0]["status"] == "skipped"
+    r = CliRunner().invoke(cli, ["batch", str(stories / "shot.padl"), "-o", str(out),
+                                 "--workers", "0", "-q"], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in folder.iterdir()) == [STAMP, "shot.pcal"]
+
+
 # determinism -------------------------------------------------------------------------------
 
 def test_same_bytes_twice(synth: dict[str, Any], tmp_path: Path) -> None:

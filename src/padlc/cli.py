@@ -329,13 +329,15 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
 @click.option("--up", "clip_up", type=click.Choice(CLIP_AXES), default=None,
               help="Up axis of the BVH clips (default: found per clip from the motion).")
 @click.option("--method", "--synthesis", "synthesis", type=click.Choice(["graph", "matching"]),
-              default="graph", show_default=True, help="How walks and runs are made: the "
-              "motion graph's clips (the paper) or motion matching over every clip frame.")
+              default=None, help="How walks and runs are made: the motion graph's clips (the "
+              "paper; the default, RenderConfig.synthesis) or motion matching over every "
+              "clip frame.")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
 @quiet_opt
 @user_errors
 def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report: str | None,
-               cost: str, window: int, clip_up: str | None, synthesis: str, no_cache: bool,
+               cost: str, window: int, clip_up: str | None, synthesis: str | None,
+               no_cache: bool,
                quiet: bool) -> None:
     """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
     from . import pipeline
@@ -369,7 +371,8 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
                     *_database_files(db_folder)])
     config = replace(planned.config, render=replace(planned.config.render, window=window,
                                                     cost=cost, clip_up=clip_up,
-                                                    synthesis=synthesis))
+                                                    synthesis=synthesis or
+                                                    planned.config.render.synthesis))
     bar = None
     if not quiet and sys.stderr.isatty() and len(doc.subjects) > 1:     # a long render shows
         from tqdm import tqdm  # how far it has got
@@ -401,6 +404,8 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     else:
         story = statement_story(planned.story_path, planned.config)   # the statements' lines
         written = pipeline.write_rendering(rendering, paths, config, db_folder, story)
+        from .export.scaling import bvh_warnings
+        _print_warnings(bvh_warnings(doc, pcal_file), quiet)    # a BVH cannot show `scale`
     for p in written:
         if not quiet:
             click.echo(f"wrote {p}", err=True)

@@ -11,9 +11,14 @@ from the story's text, so a comment can neither hide the real scene nor name a
 file to read), and the options' hash (:func:`job_key`: render, the clip
 database's files by name, size and time, the seed, padlc's version).  A rerun
 skips jobs whose stamp matches and whose outputs all exist
-(:func:`up_to_date`), and redoes the rest.  The stamp is written last, so a job
-stopped before it ends is redone; outputs of an earlier run that this one did
-not write (BVH files after ``--render`` is turned off) are removed.
+(:func:`up_to_date`), and redoes the rest.  With ``--render`` each subject's BVH
+gets its ``OUT.provenance.json`` beside it, as ``padlc render`` writes it: the
+PCAL the job wrote is read back and rendered (what ``padlc render`` of it
+reads: the same motion, and the provenance names the PCAL file and each path's
+line in it), with the story's statement lines (:func:`write_rendered`).  The
+stamp is written last, so a job stopped before it ends is redone; outputs of an
+earlier run that this one did not write (BVH files and their provenance after
+``--render`` is turned off) are removed.
 """
 
 from __future__ import annotations
@@ -27,9 +32,13 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from glob import escape as glob_escape
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..version import padlc_version
+
+if TYPE_CHECKING:
+    from ..motion.skeleton import Motion
+    from ..padl.story import Story
 
 STAMP = ".padlc-stamp"
 SUMMARY = "summary.json"
@@ -242,7 +251,7 @@ def run_job(job: Job) -> JobResult:
         job.folder.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         from .. import pipeline
-        from ..motion.render import output_paths, write_outputs
+        from ..motion.render import output_paths
 
         story = pipeline.read_story(job.story)
         plan = pipeline.compile_story(story, seed=job.seed)
@@ -255,10 +264,15 @@ def run_job(job: Job) -> JobResult:
         quality: list[dict[str, Any]] = []
         if job.render:
             t1 = time.perf_counter()
-            rendering = pipeline.render_document(plan.document, plan.config, job.bvh_db)
+            from .. import pcal
+            written = pcal.read(str(pcal_path), plan.config)
+            rendering = pipeline.render_document(written, plan.config, job.bvh_db,
+                                                 source=str(pcal_path))
             warns.extend(d.render() for d in rendering.warnings)
-            paths = output_paths(plan.document, str(job.folder) + os.sep, str(pcal_path))
-            outputs.extend(str(p) for p in write_outputs(list(rendering.motions), paths))
+            from ..export.scaling import bvh_warnings
+            warns.extend(d.render() for d in bvh_warnings(written, str(pcal_path)))
+            paths = output_paths(written, str(job.folder) + os.sep, str(pcal_path))
+            outputs.extend(str(p) for p in write_rendered(rendering.motions, paths, story))
             quality = [r.to_dict() for r in pipeline.measure_rendering(rendering, plan.grid,
                                                                        plan.config)]
             seconds["render"] = time.perf_counter() - t1
@@ -275,6 +289,27 @@ def run_job(job: Job) -> JobResult:
     except Exception:   # an internal bug: keep the batch going, keep the evidence
         return JobResult(job.story, job.name, "failed", (), "internal error:\n" +
                          traceback.format_exc(limit=20), seconds)
+
+
+def write_rendered(motions: Sequence[tuple[str, Motion]], paths: dict[str, Path],
+                   story: Story | None) -> list[Path]:
+    """Write each subject's BVH to ``paths[name]`` and its provenance beside it
+    (``OUT.provenance.json`` with the BVH's SHA-256 and ``story``'s statement lines,
+    :func:`padlc.motion.provenance.write_beside`, as ``padlc render`` writes them;
+    both atomically): the files written, each BVH followed by its provenance."""
+    from ..fileio import write_text
+    from ..motion.bvh import dumps_bvh
+    from ..motion.provenance import write_beside
+
+    written: list[Path] = []
+    for name, motion in motions:
+        text = dumps_bvh(motion)
+        write_text(paths[name], text)
+        written.append(paths[name])
+        side = write_beside(paths[name], motion, text, story)
+        if side is not None:
+            written.append(side)
+    return written
 
 
 def check_database(folder: str) -> None:

@@ -6,6 +6,9 @@ Glossary (the skeleton's units, +Y up, bind pose = the rest pose):
   rotation identity, the root at its rest offset).
 - ``vertices: (n, 3) float32``, ``faces: (m, 3) uint32`` the body mesh in the
   bind pose.
+- ``normals: (n, 3) float32`` each vertex's outward unit normal: from the capsule's
+  axis to the vertex (exact for a capsule; the faces' average would tilt them at
+  its 8 sides).
 - ``joints: (n, 4) uint16`` the joints (skin indices = BVH joint indices) that
   move each vertex, ``weights: (n, 4) float32`` their weights, summing to 1.
 
@@ -45,6 +48,7 @@ class Body:
 
     vertices: npt.NDArray[np.float32]
     faces: npt.NDArray[np.uint32]
+    normals: npt.NDArray[np.float32]
     joints: npt.NDArray[np.uint16]
     weights: npt.NDArray[np.float32]
 
@@ -78,10 +82,12 @@ def _profile(length: float, r: float) -> tuple[Floats, Floats]:
     return z, rho
 
 
-def capsule(a: Floats, b: Floats, r: float) -> tuple[Points3, npt.NDArray[np.int64], Floats]:
+def capsule(a: Floats, b: Floats, r: float) -> tuple[Points3, npt.NDArray[np.int64], Floats,
+                                                   Points3]:
     """A capsule of radius ``r`` from ``a (3,)`` to ``b (3,)``: vertices ``(n, 3)``,
-    outward-wound faces ``(m, 3)`` and each vertex's place along the bone
-    ``(n,)`` in [0, 1]."""
+    outward-wound faces ``(m, 3)``, each vertex's place along the bone ``(n,)`` in
+    [0, 1] and its outward unit normal ``(n, 3)`` (from the nearest point of the
+    axis ``a``-``b``: the surface's own normal, which the faces only approximate)."""
     d = b - a
     length = float(np.linalg.norm(d))
     u = d / length
@@ -103,8 +109,19 @@ def capsule(a: Floats, b: Floats, r: float) -> tuple[Points3, npt.NDArray[np.int
     top = np.full(s, len(verts) - 1, np.int64)
     faces.append(np.stack([top, idx[-1], nxt[-1]], axis=1))
     f = np.concatenate(faces)
-    along = np.clip(np.concatenate([[-r], np.repeat(z, s), [length + r]]) / length, 0.0, 1.0)
-    return verts, outward(verts, f), along
+    axial = np.concatenate([[-r], np.repeat(z, s), [length + r]])
+    along = np.clip(axial / length, 0.0, 1.0)
+    normals = verts - (a + np.clip(axial, 0.0, length)[:, None] * u)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return verts, outward(verts, f), along, normals
+
+
+def unit_float32(n: Points3) -> npt.NDArray[np.float32]:
+    """``n (k, 3)`` as float32 unit vectors (normalised again after the cast: glTF's
+    validator checks a NORMAL's length to float32 precision)."""
+    out = n.astype(np.float32)
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    return out
 
 
 def outward(verts: Points3, faces: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -120,6 +137,7 @@ def body_mesh(skel: Skeleton, height: float) -> Body:
     rest = rest_positions(skel)
     verts: list[Points3] = []
     faces: list[npt.NDArray[np.int64]] = []
+    normals: list[Points3] = []
     joints: list[npt.NDArray[np.int64]] = []
     weights: list[Floats] = []
     count = 0
@@ -128,7 +146,7 @@ def body_mesh(skel: Skeleton, height: float) -> Body:
         if length < MIN_BONE * height:
             continue
         r = float(np.clip(RADIUS_OF_LENGTH * length, RADIUS_MIN * height, RADIUS_MAX * height))
-        v, f, along = capsule(rest[j], end, r)
+        v, f, along, n = capsule(rest[j], end, r)
         w_child = BLEND_END * np.clip((along - BLEND_FROM) / (1 - BLEND_FROM), 0.0, 1.0)
         if child < 0:
             w_child = np.zeros_like(along)
@@ -138,13 +156,16 @@ def body_mesh(skel: Skeleton, height: float) -> Body:
         wt = np.zeros((len(v), 4))
         wt[:, 0], wt[:, 1] = 1.0 - w_child, w_child
         verts.append(v)
+        normals.append(n)
         faces.append(f + count)
         joints.append(jt)
         weights.append(wt)
         count += len(v)
     if not verts:                       # a skeleton of one joint: a marker at the root
-        v, f, _ = capsule(rest[0], rest[0] + np.array([0.0, height, 0.0]), RADIUS_MAX * height)
-        verts, faces = [v], [f]
+        v, f, _, n = capsule(rest[0], rest[0] + np.array([0.0, height, 0.0]),
+                             RADIUS_MAX * height)
+        verts, faces, normals = [v], [f], [n]
         joints, weights = [np.zeros((len(v), 4), np.int64)], [np.tile([1.0, 0, 0, 0], (len(v), 1))]
     return Body(np.concatenate(verts).astype(np.float32), np.concatenate(faces).astype(np.uint32),
-                np.concatenate(joints).astype(np.uint16), np.concatenate(weights).astype(np.float32))
+                unit_float32(np.concatenate(normals)), np.concatenate(joints).astype(np.uint16),
+                np.concatenate(weights).astype(np.float32))

@@ -7,7 +7,9 @@ material takes the first value each option is given in time order (the
 subject's palette colour and opaque when none is); where a statement changes it,
 :func:`material_keys` gives the samples that animate it (glTF with
 KHR_animation_pointer, USD with time samples); every statement's own values are
-kept in the provenance (:func:`statements`) too.
+kept in the provenance (:func:`statements`) too.  ``scale`` is not a material: it
+sizes the skeleton (:mod:`padlc.export.scaling`); ``Display.scale`` is its first
+value, as recorded.
 
 Colours: PADL's ``#rrggbb`` is sRGB; glTF's ``baseColorFactor`` is linear, so
 the channels are converted (the sRGB transfer function), and the alpha is

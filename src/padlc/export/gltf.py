@@ -16,6 +16,10 @@ Layout of the file::
         node "<subject>:<joint>" ...   the BVH hierarchy: rest offsets as translations
       node "<subject>:body"   the capsule body (:mod:`padlc.export.body`), skinned to them
 
+Every mesh has its vertex normals (NORMAL): the body's from its capsules' axes, the
+scene's shaded smooth across flat edges and split at sharp ones
+(:func:`padlc.export.shapes.shade_many`).
+
 Each joint node's rest TRS is the BVH rest pose (offset, no rotation), and the
 inverse bind matrices are the inverses of those rest transforms, so the body is
 bound in the rest pose.  The animation (one per file, "shot") has a rotation
@@ -23,6 +27,11 @@ channel for every joint and a translation channel for the root (and for any
 other joint whose translation moves), sampled at every frame, LINEAR.  A
 joint's world position in glTF is then exactly padlc's forward kinematics
 (:func:`padlc.motion.skeleton.world_transforms`), up to float32.
+
+A statement's ``scale`` (:mod:`padlc.export.scaling`) is a scale channel on the
+root joint, keyed where it changes (LINEAR, two keys a change), with the root's
+height above the floor scaled alike: every joint is then the forward kinematics
+scaled by ``s`` about the floor point under the root.
 """
 
 from __future__ import annotations
@@ -45,7 +54,8 @@ from ..pcal import Document
 from ..scene.model import Scene
 from .body import body_mesh, rest_positions
 from .display import RGBA, Display, display_of, material_keys, statements
-from .shapes import object_mesh
+from .scaling import frame_scales, ground_line, scale_keys, scaled_root
+from .shapes import object_mesh, shade_many
 
 FLOAT, UINT16, UINT32 = 5126, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -58,8 +68,9 @@ FLOAT32_EPS = float(np.finfo(np.float32).eps)
 
 
 class _Blob:
-    """The one binary buffer: arrays appended 4-byte aligned, one bufferView and
-    one accessor each."""
+    """The one binary buffer: arrays appended 4-byte aligned, an accessor each, one
+    bufferView each (:meth:`add`) or one shared by a list of them (:meth:`add_many`:
+    a scene's hundreds of meshes, whose views would otherwise be most of the JSON)."""
 
     def __init__(self, g: Any) -> None:
         self.g = g
@@ -68,24 +79,37 @@ class _Blob:
 
     def add(self, arr: npt.NDArray[Any], kind: str, target: int | None = None,
             bounds: bool = False) -> int:
-        arr = np.ascontiguousarray(arr)
+        return self.add_many([arr], kind, target, bounds)[0]
+
+    def add_many(self, arrays: Sequence[npt.NDArray[Any]], kind: str, target: int | None = None,
+                 bounds: bool = False, stride: int | None = None) -> list[int]:
+        """One bufferView holding ``arrays`` (of one dtype) back to back, an accessor
+        for each; ``stride``: the view's byteStride (which glTF requires of a vertex
+        attribute view that several accessors share)."""
+        arrays = [np.ascontiguousarray(a) for a in arrays]
         comp = {np.dtype(np.float32): FLOAT, np.dtype(np.uint16): UINT16,
-                np.dtype(np.uint32): UINT32}[arr.dtype]
-        data = arr.tobytes()
+                np.dtype(np.uint32): UINT32}[arrays[0].dtype]
         pad = -self.size % 4
-        self.parts.append(b"\0" * pad + data)
+        self.parts.append(b"\0" * pad)
         self.size += pad
-        self.g.bufferViews.append(gl.BufferView(buffer=0, byteOffset=self.size,
-                                                byteLength=len(data), target=target))
-        self.size += len(data)
-        flat = arr.reshape(len(arr), -1)
-        acc = gl.Accessor(bufferView=len(self.g.bufferViews) - 1, componentType=comp,
-                          count=len(arr), type=kind)
-        if bounds:
-            acc.min = [float(x) for x in flat.min(axis=0)]
-            acc.max = [float(x) for x in flat.max(axis=0)]
-        self.g.accessors.append(acc)
-        return len(self.g.accessors) - 1
+        start, offset, out = self.size, 0, []
+        view = len(self.g.bufferViews)
+        for arr in arrays:
+            data = arr.tobytes()
+            self.parts.append(data)
+            acc = gl.Accessor(bufferView=view, byteOffset=offset or None, componentType=comp,
+                              count=len(arr), type=kind)
+            if bounds:
+                flat = arr.reshape(len(arr), -1)
+                acc.min = [float(x) for x in flat.min(axis=0)]
+                acc.max = [float(x) for x in flat.max(axis=0)]
+            self.g.accessors.append(acc)
+            out.append(len(self.g.accessors) - 1)
+            offset += len(data)             # float32 and uint32 rows: 4-byte aligned
+        self.g.bufferViews.append(gl.BufferView(buffer=0, byteOffset=start, byteLength=offset,
+                                                byteStride=stride, target=target))
+        self.size += offset
+        return out
 
     def data(self) -> bytes:
         return b"".join(self.parts)
@@ -109,18 +133,22 @@ def _add_scene(g: Any, blob: _Blob, scene: Scene) -> int | None:
     """A node holding one mesh node per object of ``scene`` (None: nothing to draw)."""
     mats: dict[str, int | None] = {"obstacle": None, "terrain": None}
     children = []
-    for obj in scene.objects:
-        mesh = object_mesh(obj)
-        if mesh is None:
-            continue
+    meshes = [(obj, m) for obj in scene.objects if (m := object_mesh(obj)) is not None]
+    if not meshes:
+        return None
+    # glTF has one normal per vertex: each mesh split where its corners' normals differ
+    split = [m.split() for m in shade_many([m for _, m in meshes])]
+    positions = blob.add_many([v for v, _, _ in split], gl.VEC3, ARRAY_BUFFER, True, 12)
+    normals = blob.add_many([n for _, _, n in split], gl.VEC3, ARRAY_BUFFER, stride=12)
+    indices = blob.add_many([f.reshape(-1) for _, f, _ in split], gl.SCALAR,
+                            ELEMENT_ARRAY_BUFFER)
+    for (obj, _), pos, nor, idx in zip(meshes, positions, normals, indices, strict=True):
         if mats[obj.kind] is None:
             mats[obj.kind] = _material(g, f"scene {obj.kind}", TERRAIN_RGBA
                                        if obj.kind == "terrain" else OBSTACLE_RGBA)
-        verts, faces = mesh
-        pos = blob.add(verts, gl.VEC3, ARRAY_BUFFER, bounds=True)
-        idx = blob.add(faces.reshape(-1), gl.SCALAR, ELEMENT_ARRAY_BUFFER)
         g.meshes.append(gl.Mesh(name=obj.name, primitives=[gl.Primitive(
-            attributes=gl.Attributes(POSITION=pos), indices=idx, material=mats[obj.kind])]))
+            attributes=gl.Attributes(POSITION=pos, NORMAL=nor), indices=idx,
+            material=mats[obj.kind])]))
         children.append(_node(g, name=obj.name, mesh=len(g.meshes) - 1,
                               extras={"padlc": {"origin": obj.origin, "kind": obj.kind}}))
     if not children:
@@ -186,6 +214,7 @@ def _add_body(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
     place it)."""
     body = body_mesh(motion.skeleton, height)
     attrs = gl.Attributes(POSITION=blob.add(body.vertices, gl.VEC3, ARRAY_BUFFER, bounds=True),
+                          NORMAL=blob.add(body.normals, gl.VEC3, ARRAY_BUFFER),
                           JOINTS_0=blob.add(body.joints, gl.VEC4, ARRAY_BUFFER),
                           WEIGHTS_0=blob.add(body.weights, gl.VEC4, ARRAY_BUFFER))
     mat = _material(g, f"{name}:material", look.rgba)
@@ -196,13 +225,17 @@ def _add_body(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
 
 
 def _add_channels(blob: _Blob, motion: Motion, height: float, first: int, times: int,
-                  channels: list[Any], samplers: list[Any]) -> None:
-    """A rotation channel per joint and a translation channel for the root (and any
-    joint whose translation leaves its rest offset), keyed at ``times``."""
+                  channels: list[Any], samplers: list[Any], root: npt.NDArray[np.float64],
+                  scales: Sequence[tuple[int, float]] = ()) -> None:
+    """A rotation channel per joint and a translation channel for the root (``root
+    (F, 3)``: the root's translations, scaled, :func:`padlc.export.scaling.scaled_root`)
+    and any joint whose translation leaves its rest offset, keyed at ``times``; a
+    scale channel for the root when ``scales`` has keys ((frame, scale))."""
     skel = motion.skeleton
 
-    def channel(values: npt.NDArray[np.float32], kind: str, node: int, path: str) -> None:
-        samplers.append(gl.AnimationSampler(input=times, output=blob.add(values, kind),
+    def channel(values: npt.NDArray[np.float32], kind: str, node: int, path: str,
+                keys: int = times) -> None:
+        samplers.append(gl.AnimationSampler(input=keys, output=blob.add(values, kind),
                                             interpolation=gl.ANIM_LINEAR))
         channels.append(gl.AnimationChannel(
             sampler=len(samplers) - 1, target=gl.AnimationChannelTarget(node=node, path=path)))
@@ -210,22 +243,33 @@ def _add_channels(blob: _Blob, motion: Motion, height: float, first: int, times:
     # below float32's resolution at the figure's size, a translation is its rest offset
     still = FLOAT32_EPS * max(height, float(np.abs(skel.offsets).max(initial=0.0)))
     for j in range(skel.size):
-        if j == 0 or float(np.abs(motion.trans[:, j] - skel.offsets[j]).max()) > still:
+        if j == 0:
+            channel(root.astype(np.float32), gl.VEC3, first, gl.TRANSLATION)
+        elif float(np.abs(motion.trans[:, j] - skel.offsets[j]).max()) > still:
             channel(motion.trans[:, j].astype(np.float32), gl.VEC3, first + j, gl.TRANSLATION)
         channel(_xyzw(motion.rot[:, j]), gl.VEC4, first + j, gl.ROTATION)
+    if scales:
+        at = blob.add(np.array([f / motion.fps for f, _ in scales], np.float32), gl.SCALAR,
+                      bounds=True)
+        channel(np.repeat(np.array([s for _, s in scales], np.float32)[:, None], 3, axis=1),
+                gl.VEC3, first, gl.SCALE, at)
 
 
 def _add_character(g: Any, blob: _Blob, name: str, motion: Motion, height: float,
                    look: Display, extras: dict[str, Any], times: int | None,
                    channels: list[Any], samplers: list[Any],
-                   keys: Sequence[tuple[float, RGBA]] = ()) -> tuple[int, int]:
+                   keys: Sequence[tuple[float, RGBA]] = (),
+                   scaling: tuple[npt.NDArray[np.float64], Sequence[tuple[int, float]]]
+                   | None = None) -> tuple[int, int]:
     """The joints, body, skin and animation channels of one subject (``times``:
-    the keys' accessor, None for a motion without frames: the rest pose); its node
-    and its body's node."""
+    the keys' accessor, None for a motion without frames: the rest pose; ``scaling``:
+    the root's translations and scale keys, default unscaled); its node and its
+    body's node."""
     first = _add_joints(g, blob, name, motion)
     body = _add_body(g, blob, name, motion, height, look)
     if times is not None:
-        _add_channels(blob, motion, height, first, times, channels, samplers)
+        root, scales = scaling if scaling is not None else (motion.trans[:, 0], ())
+        _add_channels(blob, motion, height, first, times, channels, samplers, root, scales)
         if keys:
             _add_material_keys(g, blob, len(g.materials) - 1, keys, motion.fps, channels,
                                samplers)
@@ -256,12 +300,18 @@ def build_gltf(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scen
             inputs[key] = blob.add(t, gl.SCALAR, bounds=True)
         paths = doc.paths_of(subj.id)
         look = display_of(paths, subject_colour(names.index(name) if name in names else k))
-        keys = material_keys(paths, look, motion.fps / doc.fps)
+        per = motion.fps / doc.fps                      # motion frames per PCAL frame
+        keys = material_keys(paths, look, per)
+        scales = frame_scales(paths, motion.frames, per)
+        scaling = (scaled_root(motion, scales, ground_line(paths, motion.frames, per)),
+                   scale_keys(scales))
         joins = getattr(motion, "joins", None)
         extras = {"subject": name, "id": subj.id, "fps": float(motion.fps),
                   "frames": [0, motion.frames - 1], "pcal": source,
                   "story": story.source.name if story is not None else None,
                   "colour": look.colour, "scale": look.scale,
+                  "scaling": ("each statement's scale: the root joint's scale channel, its "
+                              "height above the floor scaled alike") if scaling[1] else None,
                   "material": ("each statement's colour and transparency (animated with "
                                "KHR_animation_pointer; without it, the first)") if keys else
                               "the subject's one colour and transparency",
@@ -269,7 +319,7 @@ def build_gltf(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scen
                   "joins": None if joins is None else [int(j) for j in joins],
                   "provenance": embedded(motion, story, source)}
         roots.extend(_add_character(g, blob, name, motion, subj.body.height, look, extras,
-                                    inputs.get(key), channels, samplers, keys))
+                                    inputs.get(key), channels, samplers, keys, scaling))
     if channels:
         g.animations.append(gl.Animation(name="shot", channels=channels, samplers=samplers))
     g.scenes.append(gl.Scene(name="shot", nodes=roots))

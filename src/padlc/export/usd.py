@@ -24,9 +24,22 @@ Layout of the stage::
                                          ("Hips", "Hips/Spine", ...), jointNames = the BVH
                                          names, rest and bind transforms
         <subject>_animation              SkelAnimation: every joint's translation and rotation
-                                         at every frame, one constant scale
+                                         at every frame; the scales (1, time-sampled where
+                                         a statement's ``scale`` changes the root's)
         <subject>_body                   Mesh: the capsule body (:mod:`padlc.export.body`),
-                                         SkelBindingAPI with its joint indices and weights
+                                         SkelBindingAPI with its joint indices and weights,
+                                         its vertex normals
+
+Normals: every Mesh has ``normals``: the body's per vertex (from its capsules' axes),
+the scene's ``faceVarying`` on the shared points, smooth across flat edges and apart
+at sharp ones (:func:`padlc.export.shapes.shade_many`, the glTF's normals).
+
+Scale: a statement's ``scale`` (:mod:`padlc.export.scaling`) is the root joint's
+``scales`` time-sampled where it changes (the last frame of the old value and the first
+of the new), with the root's height above the floor scaled alike, as in the glTF.
+UsdSkel's scales are half floats (``half3[]``): the scale written is the nearest
+half (1.2 is 1.2001953: within 2^-11, 0.05 %, of any scale), and the root's
+height is scaled by that same value, so the feet stay on the floor exactly.
 
 Prim names (and joint path elements) are the names made valid USD identifiers
 (ASCII: ``Tf.MakeValidIdentifier``, ``_`` before a leading digit, ``_2``, ``_3``...
@@ -89,7 +102,8 @@ from ..scene.model import Scene
 from .body import body_mesh, rest_positions
 from .display import RGBA, display_of, material_keys, statements
 from .gltf import OBSTACLE_RGBA, TERRAIN_RGBA, _xyzw
-from .shapes import object_mesh
+from .scaling import frame_scales, ground_line, scale_keys, scaled_root
+from .shapes import object_mesh, shade_many
 
 try:                                    # usd-core: only writing USD needs it
     from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -164,18 +178,43 @@ def _material(stage: Any, path: str, rgba: RGBA,
 # the scene -------------------------------------------------------------------------------
 
 def _mesh(stage: Any, path: str, verts: npt.NDArray[np.float32],
-          faces: npt.NDArray[np.uint32], material: Any) -> Any:
-    """A triangle Mesh (no subdivision: the triangles are the surface) bound to ``material``."""
-    mesh = UsdGeom.Mesh.Define(stage, path)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(verts, np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
-        np.ascontiguousarray(faces, np.int32).reshape(-1)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(
+          faces: npt.NDArray[np.uint32], material: Any, normals: npt.NDArray[np.float32],
+          interpolation: str, custom: dict[str, Any] | None = None) -> Any:
+    """A triangle Mesh (no subdivision: the triangles are the surface) bound to
+    ``material``, with ``normals`` (``(n, 3)`` per vertex, or ``(3 m, 3)`` per face
+    corner: ``interpolation`` vertex or faceVarying) and customData ``padlc``
+    ``custom``; its prim spec.  Written as specs on the root layer (what
+    ``UsdGeom.Mesh`` and ``UsdShade.MaterialBindingAPI`` author, a third of their
+    time: a scene has hundreds), so a caller may batch many in one
+    ``Sdf.ChangeBlock``."""
+    spec = Sdf.CreatePrimInLayer(stage.GetRootLayer(), path)
+    spec.specifier = Sdf.SpecifierDef
+    spec.typeName = "Mesh"
+    spec.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["MaterialBindingAPI"]))
+    names = Sdf.ValueTypeNames
+
+    def attr(name: str, kind: Any, value: Any, uniform: bool = False) -> Any:
+        a = Sdf.AttributeSpec(spec, name, kind,
+                              Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying)
+        a.default = value
+        return a
+
+    attr("points", names.Point3fArray,
+         Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(verts, np.float32)))
+    attr("faceVertexCounts", names.IntArray,
+         Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)))
+    attr("faceVertexIndices", names.IntArray,
+         Vt.IntArray.FromNumpy(np.ascontiguousarray(faces, np.int32).reshape(-1)))
+    attr("subdivisionScheme", names.Token, UsdGeom.Tokens.none, uniform=True)
+    attr("normals", names.Normal3fArray, Vt.Vec3fArray.FromNumpy(
+        np.ascontiguousarray(normals, np.float32))).SetInfo("interpolation", interpolation)
+    attr("extent", names.Float3Array, Vt.Vec3fArray.FromNumpy(
         np.stack([verts.min(axis=0), verts.max(axis=0)]).astype(np.float32)))
-    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
-    return mesh
+    rel = Sdf.RelationshipSpec(spec, UsdShade.Tokens.materialBinding, False)
+    rel.targetPathList.explicitItems = [material.GetPath()]
+    if custom is not None:
+        spec.customData = {"padlc": {k: v for k, v in custom.items() if v is not None}}
+    return spec
 
 
 def _add_scene(stage: Any, scene: Scene) -> None:
@@ -184,14 +223,16 @@ def _add_scene(stage: Any, scene: Scene) -> None:
     if not meshes:
         return
     _custom(UsdGeom.Xform.Define(stage, f"{ROOT}/scene").GetPrim(), {"scene": scene.name})
-    mats: dict[str, Any] = {}
-    for (obj, (verts, faces)), name in zip(meshes, _names([o.name for o, _ in meshes]),
-                                           strict=True):
-        if obj.kind not in mats:
-            mats[obj.kind] = _material(stage, f"{ROOT}/materials/scene_{obj.kind}",
-                                       TERRAIN_RGBA if obj.kind == "terrain" else OBSTACLE_RGBA)
-        mesh = _mesh(stage, f"{ROOT}/scene/{name}", verts, faces, mats[obj.kind])
-        _custom(mesh.GetPrim(), {"name": obj.name, "origin": obj.origin, "kind": obj.kind})
+    mats = {kind: _material(stage, f"{ROOT}/materials/scene_{kind}",
+                            TERRAIN_RGBA if kind == "terrain" else OBSTACLE_RGBA)
+            for kind in dict.fromkeys(obj.kind for obj, _ in meshes)}
+    shaded = shade_many([m for _, m in meshes])
+    with Sdf.ChangeBlock():
+        for (obj, _), sh, name in zip(meshes, shaded, _names([o.name for o, _ in meshes]),
+                                      strict=True):
+            _mesh(stage, f"{ROOT}/scene/{name}", sh.vertices, sh.faces, mats[obj.kind],
+                  sh.corner_normals.reshape(-1, 3), UsdGeom.Tokens.faceVarying,
+                  {"name": obj.name, "origin": obj.origin, "kind": obj.kind})
 
 
 # characters ------------------------------------------------------------------------------
@@ -229,16 +270,27 @@ def _samples(layer: Any, path: Any, values: npt.NDArray[Any], array: Any,
             layer.SetTimeSample(path, float(t), array.FromNumpy(v))
 
 
-def _add_animation(stage: Any, path: str, joints: Any, motion: Motion, tcps: float) -> None:
-    """The SkelAnimation of ``motion`` at ``path``: time code of frame k is k * tcps / fps."""
+def _add_animation(stage: Any, path: str, joints: Any, motion: Motion, tcps: float,
+                   scales: npt.NDArray[np.float64], ground: npt.NDArray[np.float64]) -> None:
+    """The SkelAnimation of ``motion`` at ``path``: time code of frame k is k * tcps / fps;
+    ``scales (F,)`` the root's scale at each frame, ``ground (F,)`` the floor under it
+    (:mod:`padlc.export.scaling`)."""
     anim = UsdSkel.Animation.Define(stage, path)
     anim.CreateJointsAttr(joints)
     j = motion.skeleton.size
-    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((j, 3), np.float16)))
+    times = np.arange(motion.frames, dtype=np.float64) * (tcps / motion.fps)
+    scales = scales.astype(np.float16).astype(np.float64)     # as the half3[] holds them
+    ones = np.ones((j, 3), np.float16)
+    scale_attr = anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(ones))
+    keys = scale_keys(scales)
+    for k, s in keys:
+        ones[0] = s
+        scale_attr.Set(Vt.Vec3hArray.FromNumpy(ones), float(times[k]))
     trans_attr = anim.CreateTranslationsAttr()
     rot_attr = anim.CreateRotationsAttr()
-    times = np.arange(motion.frames, dtype=np.float64) * (tcps / motion.fps)
-    trans = np.ascontiguousarray(motion.trans, np.float32)
+    trans = np.array(motion.trans, np.float32)
+    if keys:
+        trans[:, 0] = scaled_root(motion, scales, ground)
     rot = np.ascontiguousarray(np.stack([_xyzw(motion.rot[:, k]) for k in range(j)], axis=1))
     layer = stage.GetRootLayer()
     _samples(layer, trans_attr.GetPath(), trans, Vt.Vec3fArray, times)
@@ -246,9 +298,12 @@ def _add_animation(stage: Any, path: str, joints: Any, motion: Motion, tcps: flo
 
 
 def _add_character(stage: Any, path: str, name: str, motion: Motion, height: float,
-                   material: Any, data: dict[str, Any], tcps: float) -> None:
+                   material: Any, data: dict[str, Any], tcps: float,
+                   scaling: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]
+                   | None = None) -> None:
     """The SkelRoot at ``path``: skeleton, animation (none for a motion without frames:
-    the rest pose) and the body bound to them."""
+    the rest pose) and the body bound to them; ``scaling``: the root's scale and the
+    floor under it at each frame (default: unscaled)."""
     skel = motion.skeleton
     root = UsdSkel.Root.Define(stage, path)
     _custom(root.GetPrim(), data)
@@ -261,12 +316,15 @@ def _add_character(stage: Any, path: str, name: str, motion: Motion, height: flo
     skeleton.CreateRestTransformsAttr(_translations(np.asarray(skel.offsets, np.float64)))
     if motion.frames > 0:
         anim_path = f"{path}/{prefix}_animation"
-        _add_animation(stage, anim_path, joints, motion, tcps)
+        scales, ground = scaling if scaling is not None else \
+            (np.ones(motion.frames), np.zeros(motion.frames))
+        _add_animation(stage, anim_path, joints, motion, tcps, scales, ground)
         UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
             [Sdf.Path(anim_path)])
     body = body_mesh(skel, height)
-    mesh = _mesh(stage, f"{path}/{prefix}_body", body.vertices, body.faces, material)
-    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    spec = _mesh(stage, f"{path}/{prefix}_body", body.vertices, body.faces, material,
+                 body.normals, UsdGeom.Tokens.vertex)
+    binding = UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(spec.path))
     binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
     binding.CreateJointIndicesPrimvar(False, 4).Set(
         Vt.IntArray.FromNumpy(body.joints.astype(np.int32).reshape(-1)))
@@ -308,12 +366,18 @@ def build_usd(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scene
         subj = doc.subject(name)
         paths = doc.paths_of(subj.id)
         look = display_of(paths, subject_colour(names.index(name) if name in names else k))
-        keys = material_keys(paths, look, fps / motion.fps)
+        keys = material_keys(paths, look)                # time code k is PCAL frame k
+        per = motion.fps / fps
+        scaling = (frame_scales(paths, motion.frames, per),
+                   ground_line(paths, motion.frames, per))
         mat = _material(stage, f"{ROOT}/materials/{prim}_material", look.rgba, keys)
         joins = getattr(motion, "joins", None)
         data = {"subject": name, "id": subj.id, "fps": float(motion.fps),
                 "frames": Vt.IntArray([0, motion.frames - 1]), "colour": look.colour,
                 "scale": look.scale,
+                "scaling": "each statement's scale: the root joint's scales, time-sampled, "
+                           "its height above the floor scaled alike"
+                if scale_keys(scaling[0]) else None,
                 "material": "each statement's colour and transparency, time-sampled where "
                             "they change" if keys else "the subject's one colour and "
                             "transparency",
@@ -322,7 +386,7 @@ def build_usd(doc: Document, motions: Sequence[tuple[str, Motion]], scene: Scene
                 "provenance": None if (prov := embedded(motion, story, source)) is None
                 else json.dumps(prov, ensure_ascii=False, allow_nan=False)}
         _add_character(stage, f"{ROOT}/characters/{prim}", name, motion, subj.body.height,
-                       mat, data, fps)
+                       mat, data, fps, scaling)
     return stage
 
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from ..config import DEFAULT, Limits, RenderConfig
 from ..errors import Diagnostic, MotionError
 from ..pcal import Document
-from .bvh import MAX_FRAMES, dumps_bvh
+from .bvh import MAX_FRAMES
 from .database import ClipDatabase, load_database
 from .graph import MotionGraph, build_graph
 from .skeleton import Motion
@@ -104,15 +104,6 @@ def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
         if progress is not None:
             progress(s.name)
     return out, warns
-
-
-def write_outputs(results: list[tuple[str, Motion]], paths: dict[str, Path]) -> list[Path]:
-    from ..fileio import write_text
-    written = []
-    for name, motion in results:
-        write_text(paths[name], dumps_bvh(motion))
-        written.append(paths[name])
-    return written
 
 
 def report_json(reports: Sequence[QualityReport], near: Sequence[Approach] = ()) -> str:
