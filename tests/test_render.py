@@ -336,3 +336,48 @@ def test_an_in_place_action_without_a_count_plays_near_its_own_pace(tmp_path: Pa
             clip = next(k for k in db.clips if k.name == c)
             plays = rates[0] * (frames - 1) * db.fps / doc.fps / (clip.frames - 1)
             assert plays == pytest.approx(2.0, abs=0.05) or rates[0] in (0.5, 2.0)
+
+
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
+def test_a_cut_is_neither_smeared_nor_pinned_across(tmp_path: Path, library: str,
+                                                    request: pytest.FixtureRequest) -> None:
+    """Two stands 10 units apart, the second starting on the next frame: the story moves
+    the character (a cut).  The root jumps at the cut frame (the path's rounding does not
+    glide it over), and no foot joint rises or sinks by 2% of the height on either side (a
+    pin held across the cut once lifted a foot 11% of the height for a whole stand).
+    Independent reader."""
+    import indep
+    from padlc.motion.bvh import write_bvh
+    db, graph = request.getfixturevalue(library)
+    scene = ROOT / "examples" / "square.toml"
+    story = tmp_path / "cut.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
+                     "arm 10.\nstand, alice, 0-60, (20, 0, 20).\n"
+                     "stand, alice, 61-120, (30, 0, 20).\n", encoding="utf-8")
+    doc = plan_story(read_story(story)).document
+    (_, motion), = render(doc, db, graph)[0]
+    out = tmp_path / "cut.bvh"
+    write_bvh(str(out), motion)
+    take = indep.load(out)
+    root = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
+    assert abs(root[55, 0] - 20.0) < 1.5 and abs(root[66, 0] - 30.0) < 1.5
+    joints = [j for j, n in enumerate(take.names) if indep.FOOT.search(n)]
+    rise = np.ptp(indep.heights(take, take.positions[:, joints]), axis=0)
+    assert float(rise.max()) < 0.02 * 30.0, rise            # no foot leaves its place
+
+
+def test_whole_plays_end_on_the_clips_last_frame(tmp_path: Path, builtin: tuple) -> None:
+    """``repeat: 3`` over frames that fit three plays: the statement's last frame is the
+    clip's last frame of its third play (it used to wrap to the first frame of a fourth)."""
+    db, graph = builtin
+    scene = ROOT / "examples" / "square.toml"
+    story = tmp_path / "w.padl"
+    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter bob: human, height 30, width 5, '
+                     "arm 11.\nwave, bob, 0-300, (200, 0, 200), repeat: 3.\n", encoding="utf-8")
+    doc = plan_story(read_story(story)).document
+    (_, motion), = render(doc, db, graph)[0]
+    pv = motion.provenance
+    clip = next(c for c in db.clips if c.name == pv.clips[int(pv.clip[-1])].name)
+    assert pv.frame[-1] == pytest.approx(clip.frames - 1)
+    assert (int(pv.rep[-1]), int(pv.reps[-1])) == (3, 3)
+    assert int(pv.rep.max()) == 3

@@ -398,7 +398,7 @@ def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: P
 def test_smooth_path_rounds_kinks_keeps_stands_and_cuts() -> None:
     """synth.smooth_path: a velocity step becomes a ramp (the acceleration falls by the
     kernel's width) and the shift stays within 0.4 x step x sigma; a standing stretch
-    stays put; a jump (a statement starting elsewhere) is not smeared."""
+    stays put; a cut (a statement starting elsewhere, segments.cuts) is not smeared."""
     from padlc.motion.synth import smooth_path
     sigma = 2.4                                                        # frames
     v = np.r_[np.zeros(30), np.full(30, 1.0), np.zeros(30)]          # units per frame
@@ -408,7 +408,7 @@ def test_smooth_path_rounds_kinks_keeps_stands_and_cuts() -> None:
     trans = np.zeros((len(x), 2, 3))
     trans[:, 0, 0], trans[:, 1, 0] = x + 0.25, 7.0                     # a sway, a child
     before = pivot.copy()
-    smooth_path(trans, pivot, sigma, jump=10.0)
+    smooth_path(trans, pivot, sigma, [75])
     shift = pivot[:, 0] - before[:, 0]
     assert np.allclose(trans[:, 0, 0] - 0.25, pivot[:, 0]) and np.all(trans[:, 1, 0] == 7.0)
     assert np.abs(shift).max() <= 0.4 * 1.0 * sigma + 1e-9

@@ -135,8 +135,10 @@ def test_corners_are_rounded_and_walked_smoothly(tmp_path: Path) -> None:
     body = "walk, alice, 0-200, (40, 0, 20), target: (40, 0, 160)."
 
     def plan(radius: float) -> tuple[object, object, float]:
-        cfg = dataclasses.replace(DEFAULT, plan=dataclasses.replace(DEFAULT.plan,
-                                                                    corner_radius=radius))
+        # (radius 0 with corner_jump_seconds 0: the plain polyline at pace, corners and all)
+        cfg = dataclasses.replace(DEFAULT, plan=dataclasses.replace(
+            DEFAULT.plan, corner_radius=radius,
+            corner_jump_seconds=DEFAULT.plan.corner_jump_seconds if radius else 0.0))
         scene = Path(__file__).resolve().parents[1] / "examples" / "square.toml"
         story = tmp_path / f"s{radius}.padl"
         story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, '

@@ -76,7 +76,8 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
 
 def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
               passes: int = 2, config: RenderConfig = DEFAULT.render,
-              weights: dict[int, Floats] | None = None, still: Bools | None = None) -> Motion:
+              weights: dict[int, Floats] | None = None, still: Bools | None = None,
+              cuts: list[int] | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -86,16 +87,18 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: 
     however fast the blend moves it, and a contact that reaches such frames is
     pinned where the foot came down, not where it ends up: a walk that stops keeps
     its feet where its last steps put them instead of gliding them into the idle's
-    stance."""
+    stance.  ``cuts``: frames where a statement starts away from where the one before
+    ended (the story moves the character): no pin, blend or speed bound reaches across
+    one."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     for _ in range(passes):
-        motion = _lock_once(motion, height, nb, min_run, config, weights, still)
+        motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [])
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
-               still: Bools | None = None) -> Motion:
+               still: Bools | None = None, cuts: list[int] | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -115,10 +118,13 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                        height_tol=config.lock_height_factor * CONTACT_HEIGHT,
                        speed_tol=np.inf)
         con_all = np.where(still[:, None], low, con_all)
+    cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
         con_a = np.asarray(con_all[:, mine].any(axis=1))
+        for c in cut:                       # a contact never runs across a cut
+            con_a[c - 1] = False
         foot_heading = heading(wq0[:, a])
         k = int(skel.parents[a])
         h = int(skel.parents[k])
@@ -154,6 +160,11 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     m, pinned = r0, held
             pin_yaw = float(foot_heading[m])
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
+            for c in cut:                   # nor does its blend in or out
+                if lo < c <= r0:
+                    lo = c
+                if r1 < c <= hi:
+                    hi = c - 1
             for i in range(lo, hi + 1):
                 w = 1.0
                 if i < r0:
@@ -173,7 +184,15 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             # from one to the next over frames instead of jumping in one (a pop)
             off = np.where(weight[:, None] > 0, target - wp[:, a], 0.0)
             own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
-            lim = _slew(off, own + config.lock_max_speed * height / motion.fps)
+            step = own + config.lock_max_speed * height / motion.fps
+            step[cut] = np.inf
+            lim = _slew(off, step)
+            # the planted foot's heading correction, likewise: no faster than the
+            # foot's own turn plus the body's limit (a pin's heading never snaps)
+            own_turn = np.r_[0.0, np.abs(_wrap(np.diff(foot_heading)))]
+            turn = own_turn + np.radians(config.max_turn_rate or 360.0) / motion.fps
+            turn[cut] = np.inf
+            yaw = _slew(np.where(weight > 0, yaw, 0.0)[:, None], turn)[:, 0]
             size = np.linalg.norm(lim, axis=1)
             added = (weight == 0) & (size > 1e-9 * height)
             weight[added] = np.clip(size[added] / (CONTACT_HEIGHT * height), 1e-4, 1.0)
@@ -190,23 +209,34 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 
-def _slew(x: Points3, step: Floats) -> Points3:
-    """``x (F, 3)`` with no change from frame ``i - 1`` to ``i`` longer than ``step[i]``
+def _slew(x: Floats, step: Floats) -> Floats:
+    """``x (F, D)`` with no change from frame ``i - 1`` to ``i`` longer than ``step[i]``
     (``(F,)``): the mean of the sequence clamped forwards and of the one clamped
     backwards, so that a jump is spread evenly over the frames either side of it
     (each bounds every step, so their mean does too)."""
-    fwd, bwd = x.copy(), x.copy()
-    for i in range(1, len(x)):
-        d = fwd[i] - fwd[i - 1]
-        n = float(np.sqrt(d @ d))
-        if n > step[i]:
-            fwd[i] = fwd[i - 1] + d * (step[i] / n)
-    for i in range(len(x) - 2, -1, -1):
-        d = bwd[i] - bwd[i + 1]
-        n = float(np.sqrt(d @ d))
-        if n > step[i + 1]:
-            bwd[i] = bwd[i + 1] + d * (step[i + 1] / n)
-    out: Points3 = (fwd + bwd) / 2
+    fwd = _clamp(x, step)
+    bwd = _clamp(x[::-1], np.r_[step[1:], 0.0][::-1])[::-1]
+    out: Floats = (fwd + bwd) / 2
+    return out
+
+
+def _clamp(x: Floats, step: Floats) -> Floats:
+    """``x (F, D)`` clamped forwards so that no step ``i - 1 -> i`` is longer than
+    ``step[i]``.  Only the stretches from a step too long, until the clamped
+    sequence meets ``x`` again, are walked frame by frame (usually none)."""
+    out = x.copy()
+    d = np.linalg.norm(np.diff(x, axis=0), axis=1) if x.ndim > 1 else np.abs(np.diff(x))
+    done = 0
+    for i0 in np.nonzero(d > step[1:])[0] + 1:
+        i = max(int(i0), done)
+        while i < len(out):
+            dv = out[i] - out[i - 1]
+            n = float(np.sqrt(dv @ dv))
+            if n <= step[i]:
+                break                       # unclamped: out[i] is x[i] again
+            out[i] = out[i - 1] + dv * (step[i] / n)
+            i += 1
+        done = i
     return out
 
 

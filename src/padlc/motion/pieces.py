@@ -425,15 +425,19 @@ class Synthesiser:
             rate = min(max(reps * (m - 1) / needed, lo), hi)
             reps = max(reps, int(math.ceil(rate * needed / max(m - 1, 1) - 1e-9)))
         pos = np.arange(n) * self.db.fps / self.fps * rate
-        tau = pos % (m - 1) if m > 1 else np.zeros(n)
+        span = max(m - 1, 1)
+        play = np.floor(pos / span + 1e-9)                  # (n,) which play, from 0
+        tau = pos - play * span if m > 1 else np.zeros(n)
+        if m > 1 and n > 1 and tau[-1] < 1e-6 and pos[-1] > 0:
+            tau[-1], play[-1] = m - 1.0, play[-1] - 1       # the last play ends on its end
+        tau = np.clip(tau, 0.0, m - 1.0)
         a = np.floor(tau).astype(np.int64)
         b = np.minimum(a + 1, m - 1)
         f = tau - a
         trans = t[a] * (1 - f)[:, None, None] + t[b] * f[:, None, None]
         rot = qslerp(r[a], r[b], f[:, None])
-        loops = np.nonzero(np.diff(np.floor(pos / max(m - 1, 1))) > 0)[0] + 1
-        track = Track.of(CLIP, 0, i, tau, np.floor(pos / max(m - 1, 1)).astype(np.int64) + 1,
-                         reps)
+        loops = np.nonzero(np.diff(play) > 0)[0] + 1
+        track = Track.of(CLIP, 0, i, tau, play.astype(np.int64) + 1, reps)
         nb = max(int(round(self.cfg.blend_seconds * self.fps)), 1)
         for t0 in loops:                     # blend each loop's seam
             blend_seam(trans, rot, int(t0), nb, track)

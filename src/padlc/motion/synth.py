@@ -49,7 +49,6 @@ from .skeleton import Motion
 from .skeleton import heading as body_heading
 
 FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
-PATH_JUMP = 0.5             # heights in one frame: a jump of the path (a cut), not a walk
 STILL_TURN = 20.0           # degrees/s: a standing body turning faster moves its feet
 
 
@@ -122,10 +121,11 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     gaps = _gap_starts(filled)
     _fill_gaps(synth, trans, rot, filled, segs, head, pivot, track)
     seams = sorted(set(starts) | set(gaps))
+    story_cuts = cuts(segs)
     if segs and cfg.root_smooth_seconds > 0:
-        smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, PATH_JUMP * height)
+        smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts)
     if segs and cfg.max_turn_rate > 0:
-        turn_smoothly(trans, rot, head, pivot, steer, seams, cuts(segs),
+        turn_smoothly(trans, rot, head, pivot, steer, seams, story_cuts,
                       math.radians(cfg.max_turn_rate) / doc.fps, nb)
     for t0 in seams:
         blend_seam(trans, rot, t0, nb, track)
@@ -140,7 +140,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
-                        still=_standing(track, rot, doc.fps))
+                        still=_standing(track, rot, doc.fps), cuts=story_cuts)
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,
@@ -151,15 +151,16 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
             synth.warnings)
 
 
-def smooth_path(trans: Positions, pivot: Points2, sigma: float, jump: float) -> None:
+def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int]) -> None:
     """Round the path's kinks, in place: PCAL's runs are straight at constant speed, so
     the velocity it gives steps at every knot (a ramp's speed steps, an arc's chords, a
     corner) and the root's acceleration there is the step times the frame rate (a
     0.27 heights/s ramp step at 30 fps: 8 heights/s^2, three times mocap's 99th
     percentile).  ``pivot (T, 2)`` (the path point of each frame) is smoothed by a
     Gaussian of ``sigma`` frames, and the root's x, z ``trans[:, 0]`` moved with it (the
-    clip's sway about the path stays).  A step of the path longer than ``jump`` in one
-    frame (a statement starting elsewhere) is a cut: each side is smoothed alone.  The
+    clip's sway about the path stays).  ``cut_at``: the frames where a statement starts
+    away from where the one before ended (:func:`padlc.motion.segments.cuts`): each side
+    of a cut is smoothed alone.  The
     shift is at most about 0.4 x the velocity step x sigma (1 % of the height for a
     ramp step): inside the position error the report bounds."""
     from scipy.ndimage import gaussian_filter1d
@@ -167,8 +168,7 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, jump: float) -> 
     t = len(pivot)
     if t < 3 or sigma <= 0:
         return
-    step = np.linalg.norm(np.diff(pivot, axis=0), axis=1)
-    edges = [0, *(np.nonzero(step > jump)[0] + 1).tolist(), t]
+    edges = [0, *sorted(c for c in set(cut_at) if 0 < c < t), t]
     new = pivot.copy()
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         if b - a >= 3:

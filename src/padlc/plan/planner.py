@@ -783,6 +783,8 @@ class _Planner:
                              self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
                              lambda p, q: segment_ok(self.grid, p, q, need))
             sharp, poly = sharp_corners(poly, rounded), rounded
+        elif pc.timing == "natural" and need <= pace:
+            sharp = sharp_corners(poly, poly)          # no rounding asked: every corner
         tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
         timing = None

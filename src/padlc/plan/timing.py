@@ -238,9 +238,14 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         near_t = (t_sharp[:, None] + SHARP_STEP * np.array([-3, -2, -1, 1, 2, 3])).ravel()
         grid_t = np.concatenate([grid_t, near_t[(near_t > 0) & (near_t < move)]])
     grid_f = np.unique(np.round(grid_t * fps).astype(np.int64))
+    grid_f = grid_f[(grid_f > 0) & (grid_f / fps < move)]
     grid_t = grid_f / fps
     grid_s = np.interp(grid_t, t_prof, s_prof)
-    speed = np.gradient(grid_s, grid_t) if len(grid_t) > 2 else np.zeros(len(grid_t))
+    # speeds from the profile with its ends (at rest there, or not): the first and last
+    # samples see the ramp beside them
+    ends_t = np.r_[0.0, grid_t, move]
+    speed = np.gradient(np.interp(ends_t, t_prof, s_prof), ends_t)[1:-1] \
+        if len(grid_t) and move > 0 else np.zeros(len(grid_t))
     near = np.zeros(int(vertex_f[-1] - start) + 3, bool)
     for f in vertex_f - start:
         near[max(int(f) - 2, 0):int(f) + 3] = True
