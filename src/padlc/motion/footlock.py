@@ -144,10 +144,13 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             # the point that bears the contact: the ankle while it is down, else the
             # lowest toe (a foot rolling heel to toe turns about its toes; pinning
             # the ankle there would drag the toes); hold that point, not the ankle
+            frames = np.arange(r0 + 1, r1 + 1)
+            bearer = np.full(len(frames), a, np.int64)         # (n,) the joint bearing it
+            if toes:
+                lowest = np.asarray(toes)[np.argmin(wp[frames][:, toes, 1], axis=1)]
+                bearer = np.where(con_self[frames], a, lowest)
             drift = np.zeros((r1 - r0 + 1, 3))
-            for i in range(r0 + 1, r1 + 1):
-                c = a if con_self[i] or not toes else min(toes, key=lambda t: wp[i, t, 1])
-                drift[i - r0] = drift[i - r0 - 1] + wp[i, c] - wp[i - 1, c]
+            drift[1:] = np.cumsum(wp[frames, bearer] - wp[frames - 1, bearer], axis=0)
             m, pinned = slowest, wp[r0:r1 + 1, a] - (drift - drift[slowest - r0])
             if still is not None and bool(still[r0:r1 + 1].any()):
                 # a stop: held where it came down across the floor (not in the air:
@@ -165,17 +168,17 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     lo = c
                 if r1 < c <= hi:
                     hi = c - 1
-            for i in range(lo, hi + 1):
-                w = 1.0
-                if i < r0:
-                    w = (i - lo + 1) / (r0 - lo + 1)
-                elif i > r1:
-                    w = (hi - i + 1) / (hi - r1 + 1)
-                w = w * w * (3 - 2 * w)          # ease in and out: no speed step
-                if w > weight[i]:
-                    weight[i] = w
-                    target[i] = wp[i, a] * (1 - w) + pinned[min(max(i, r0), r1) - r0] * w
-                    yaw[i] = _wrap(pin_yaw - foot_heading[i]) * w
+            span = np.arange(lo, hi + 1)
+            w = np.ones(len(span))
+            w[span < r0] = (span[span < r0] - lo + 1) / (r0 - lo + 1)
+            w[span > r1] = (hi - span[span > r1] + 1) / (hi - r1 + 1)
+            w = w * w * (3 - 2 * w)                  # ease in and out: no speed step
+            more = w > weight[span]                  # a stronger pin than one before wins
+            at, wm = span[more], w[more]
+            weight[at] = wm
+            target[at] = (wp[at, a] * (1 - wm)[:, None]
+                          + pinned[np.clip(at, r0, r1) - r0] * wm[:, None])
+            yaw[at] = _wrap(pin_yaw - foot_heading[at]) * wm
         if config.lock_max_speed > 0 and weight.any():
             # the locked foot moves no faster than the synthesised one plus
             # lock_max_speed heights/s (holding a pin cancels the foot's own motion;
