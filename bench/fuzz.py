@@ -53,16 +53,17 @@ subprocess; its findings go to the same folder.
 
 ``--attacks [FAMILY]`` runs the attack families of issue 16 instead
 (:mod:`fuzz_attacks`: special files, huge and endless inputs, caps at their
-limits, hostile names, hostile schedulers), each a whole ``padlc`` run in a
-subprocess under ``--attack-timeout`` (default 60 s) and ``--memory-limit``, and
-reports per family: inputs, tracebacks, hangs, peak memory, partial files and
-silent wrong results.
+limits, cache tampering, hostile names, hostile schedulers), each a whole
+``padlc`` run in a subprocess under ``--attack-timeout`` (default 60 s) and
+``--memory-limit``, and reports per family: inputs, tracebacks, hangs, peak
+memory (and runs over 4 GB), partial files and silent wrong results; ``--heavy``
+adds the inputs at the caps that take minutes each.
 
 Run from the repository root in the project's virtualenv::
 
     python bench/fuzz.py [--examples N] [--seconds S] [--seed S] [--findings DIR]
                          [--timeout S] [--memory-limit MIB] [--json FILE]
-    python bench/fuzz.py --attacks [FAMILY] [--attack-timeout S] [--memory-limit MIB]
+    python bench/fuzz.py --attacks [FAMILY] [--heavy] [--attack-timeout S] [--memory-limit MIB]
 """
 
 from __future__ import annotations
@@ -982,8 +983,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--atheris-worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--attacks", nargs="?", const="all", default=None, metavar="FAMILY",
                     help="run the attack families of whole padlc runs instead (all, or one "
-                         "of: special-files, huge-endless, caps, hostile-names, "
-                         "hostile-schedulers)")
+                         "of: special-files, huge-endless, caps, cache-tampering, "
+                         "hostile-names, hostile-schedulers)")
+    ap.add_argument("--heavy", action="store_true",
+                    help="with --attacks: also the inputs at the caps that take minutes each "
+                         "(a render at the all-subjects cap, a 64 MiB PCAL, 5,000 clips)")
     ap.add_argument("--attack-timeout", type=float, default=60.0, metavar="S",
                     help="time limit of one attack's padlc run (default 60)")
     args = ap.parse_args(argv)
@@ -994,7 +998,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.attacks != "all" and args.attacks not in fuzz_attacks.FAMILIES:
             ap.error(f"--attacks: unknown family {args.attacks!r}")
         stats = fuzz_attacks.main(args.attack_timeout, args.memory_limit,
-                                  None if args.attacks == "all" else args.attacks)
+                                  None if args.attacks == "all" else args.attacks,
+                                  heavy=args.heavy)
         if args.json is not None:
             args.json.write_text(json.dumps({k: vars(v) for k, v in stats.items()}, indent=2)
                                  + "\n", encoding="utf-8")

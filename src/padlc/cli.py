@@ -608,7 +608,7 @@ def preview_cmd(bvh_files: tuple[str, ...], output: str, pcal_file: str | None,
               help="Run on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786).")
 @click.option("--timeout", type=FiniteRange(min=0), default=None, metavar="S",
               help="Seconds one story may take (default 3600); a story stopped at it is "
-              "reported failed, timed out (0: no limit; not on a Dask cluster).")
+              "reported failed, timed out (0: no limit).")
 @quiet_opt
 @user_errors
 def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder: str | None,
@@ -643,7 +643,7 @@ def batch_cmd(stories: tuple[str, ...], out_dir: str, do_render: bool, db_folder
     stop: batch.BatchInterrupted | None = None
     try:
         if scheduler is not None:
-            results = batch.run_dask(jobs, scheduler, progress)
+            results = batch.run_dask(jobs, scheduler, progress, timeout=timeout)
         elif workers == 0:
             results = batch.run_serial(jobs, progress, timeout=timeout)
         else:

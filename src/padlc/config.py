@@ -26,10 +26,12 @@ class Limits:
     mask_cache_bytes: int = 256 * 1024 * 1024
     # rendering: one subject's synthesis peaks at about 420 bytes per frame and
     # joint (measured: 1.8 GB for 200,000 frames of a 21-joint skeleton), and every
-    # subject's motion is kept until written (56 bytes per frame and joint): these
-    # keep a render under about 4 GB
+    # subject's motion and what is measured of it is kept until written (measured
+    # with the CMU clips, 43 joints at 120 fps: 2.6 GB for one subject at the
+    # one-subject cap, 3.4 GB for two, out of memory at 4 GB for four): these keep
+    # a render under 4 GB
     max_render_joint_frames: int = 6_000_000          # frames x joints, one subject
-    max_render_total_joint_frames: int = 24_000_000   # frames x joints x subjects
+    max_render_total_joint_frames: int = 12_000_000   # frames x joints x subjects
     # clips in a database: the motion graph compares every pair (N x N costs, 8 bytes
     # each, and about N² x window x joints work): 5,000 clips take 200 MB and minutes
     max_clips: int = 5_000

@@ -21,8 +21,9 @@ outputs whether jobs run serially, on the pool or on the cluster.
 
 A story may take at most ``timeout`` seconds (``padlc batch --timeout``, default
 :data:`TIMEOUT`, an hour): then it is stopped (its pool worker terminated, or, in
-a serial batch, interrupted by SIGALRM) and reported failed, "timed out"; on a
-Dask cluster a running story cannot be stopped from here.
+a serial batch, interrupted by SIGALRM; on a Dask cluster, its child process on
+the worker killed: :func:`padlc.batch.runners.run_job_limited`) and reported
+failed, "timed out".
 
 SIGINT and SIGTERM stop a batch (:mod:`padlc.batch.signals`): nothing more is
 started, the stories being worked on get a short grace period to finish (then

@@ -13,17 +13,29 @@ A Dask scheduler is probed before Dask's client connects (:func:`probe_scheduler
 each step of the handshake is bounded by :data:`HANDSHAKE_TIMEOUT`, so a closed
 port fails at once and a server that is silent, or speaks another protocol,
 fails within seconds instead of hanging or allocating exabytes.
+
+On Dask a story's time limit cannot be a signal (a Dask worker runs its tasks in
+threads, and only the main thread gets SIGALRM) nor a terminated pool (the
+worker is shared): each story runs in a child process of the worker
+(:func:`run_job_limited`), killed when its time is up and reported timed out,
+and the worker goes on with the next one.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
 import signal
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import replace
+from functools import partial
 from typing import Any
 
 from ..errors import PadlcError
@@ -224,6 +236,119 @@ def run_pool(jobs: Sequence[Job], workers: int, report: Report, retries: int = 1
     return [results[i] for i in range(len(jobs))]
 
 
+#: Bytes of a child's stderr kept for the message of a child that died.
+_STDERR_TAIL = 2000
+#: Seconds between a child's looks at its parent (a child whose worker died ends).
+_ORPHAN_POLL = 1.0
+_CHILD = "from padlc.batch.runners import _child_main; _child_main()"
+
+
+def _child_main() -> None:
+    """The child of :func:`run_job_limited`: a pickled :class:`Job` on stdin, its
+    pickled :class:`JobResult` on stdout.  Anything the job prints goes to stderr
+    (stdout carries the result only).  The child ends when its parent does: a
+    Dask worker that is killed does not leave its stories running."""
+    sys.stdout.flush()
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    # the parent's pid comes on the command line: a parent that died before this
+    # line ran would otherwise be missed (getppid() would already name the reaper)
+    parent = int(sys.argv[1]) if len(sys.argv) > 1 else os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_ORPHAN_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+    job = pickle.load(sys.stdin.buffer)
+    r = run_job(job)
+    pickle.dump(r, out)
+    out.close()
+
+
+def child_command() -> list[str]:
+    """The command line of a child of :func:`run_job_limited` (this process its parent)."""
+    return [sys.executable, "-c", _CHILD, str(os.getpid())]
+
+
+def _child_env() -> dict[str, str]:
+    """The worker's environment, with padlc's own folder first on the child's path
+    (a worker may have found padlc through its sys.path, not PYTHONPATH)."""
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.environ.get("PYTHONPATH")
+    return {**os.environ, "PYTHONPATH": here + (os.pathsep + path if path else "")}
+
+
+def _kill_group(proc: subprocess.Popen[bytes]) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except OSError:
+        proc.kill()
+
+
+def run_job_limited(job: Job, timeout: float | None = None, retries: int = 1) -> JobResult:
+    """:func:`padlc.batch.jobs.run_job` in a child process that is killed after
+    ``timeout`` seconds (None or 0: no limit, the job runs in this process).
+
+    This is how a story's time limit holds on a Dask worker: a worker thread
+    cannot take SIGALRM, and a thread cannot be stopped.  A story past its time
+    is reported timed out (its stamp and partial files removed, as for the local
+    runners).  A child that dies (killed, out of memory) is run again up to
+    ``retries`` times, as the pool does with a lost worker, then reported failed
+    with the end of what it wrote to stderr."""
+    if not timeout:
+        return run_job(job)
+    attempt = 1
+    while True:
+        r = _in_child(job, timeout)
+        if isinstance(r, JobResult):
+            return replace(r, attempts=attempt) if attempt > 1 else r
+        forget_job(job)
+        if attempt > retries:
+            how, tail = r
+            times = f", {attempt} attempts" if attempt > 1 else ""
+            return JobResult(job.story, job.name, "failed", (),
+                             f"the process running this story died ({how}{times})"
+                             + (f":\n{tail}" if tail else ""), attempts=attempt)
+        attempt += 1
+
+
+def _in_child(job: Job, timeout: float) -> JobResult | tuple[str, str]:
+    """One run of ``job`` in a child process: its result, or how the child died and
+    the end of its stderr."""
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(child_command(), stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, stderr=err, env=_child_env(),
+                                start_new_session=True)     # killed as a group
+        try:
+            data, _ = proc.communicate(pickle.dumps(job), timeout=timeout)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc)
+            proc.communicate()
+            forget_job(job)
+            return timed_out(job, timeout)
+        except BaseException:
+            _kill_group(proc)
+            proc.wait()
+            raise
+        if proc.returncode == 0 and data:
+            try:
+                r = pickle.loads(data)
+            except Exception:       # noqa: BLE001 -- a damaged result: the story failed
+                r = None
+            if isinstance(r, JobResult):
+                return r
+        err.seek(max(err.seek(0, os.SEEK_END) - _STDERR_TAIL, 0))
+        tail = err.read().decode("utf-8", "replace").strip()
+    code = proc.returncode
+    try:
+        how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
+    except ValueError:
+        how = f"killed by signal {-code}"
+    return how, tail
+
+
 #: Seconds to connect to a Dask scheduler and to get its first message (a loaded
 #: machine can be slow to answer; a closed port fails at once whatever this is).
 HANDSHAKE_TIMEOUT = 10.0
@@ -313,9 +438,13 @@ def _dask_client(address: str) -> Any:
         raise BatchError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
 
-def run_dask(jobs: Sequence[Job], address: str, report: Report, retries: int = 1
-             ) -> list[JobResult]:
+def run_dask(jobs: Sequence[Job], address: str, report: Report, retries: int = 1,
+             timeout: float | None = TIMEOUT) -> list[JobResult]:
     """The same jobs on a Dask distributed cluster (the scheduler at ``address``).
+
+    ``timeout``: seconds a job may take (None or 0: no limit); each job then runs
+    in a child process of its worker (:func:`run_job_limited`), stopped and
+    reported timed out when its time is up.
 
     A stop cancels the jobs not finished; those already running on a worker
     cannot be stopped from here and may still finish (and leave their stamp).  A
@@ -326,7 +455,8 @@ def run_dask(jobs: Sequence[Job], address: str, report: Report, retries: int = 1
     try:
         results: dict[int, JobResult] = {}
         with Stop() as stop:
-            futures = client.map(run_job, list(jobs), pure=False, retries=retries)
+            run = partial(run_job_limited, timeout=timeout or None)
+            futures = client.map(run, list(jobs), pure=False, retries=retries)
             index = {f.key: i for i, f in enumerate(futures)}
             pending = as_completed(futures)
             while not stop and not pending.is_empty():

@@ -19,13 +19,16 @@ import numpy as np
 from ..arrays import Floats, Quats
 from ..config import DEFAULT
 from ..errors import BvhError
-from ..pcal.model import MIN_FPS
+from ..pcal.model import MAX_COORD, MIN_FPS
 from .skeleton import POS_CHANNELS, ROT_CHANNELS, Motion, Skeleton, euler_to_quat, quat_to_euler
 
 MAX_JOINTS = 1024
 MAX_FRAMES = 2_000_000
 MAX_BVH_BYTES = 1 << 30          # a BVH file is read only up to this size (1 GiB)
 MAX_FPS = DEFAULT.limits.max_fps  # the one fps range of stories, PCAL and BVH
+#: The largest OFFSET and position channel value read (any unit: 1e7 mm is 10 km).
+#: Beyond it the forward kinematics overflows to inf and NaN.
+MAX_BVH_COORD = MAX_COORD
 _CHANNELS = set(POS_CHANNELS + ROT_CHANNELS)
 
 
@@ -39,13 +42,15 @@ def _fail(name: str, line: int | None, msg: str, hint: str | None = None) -> Bvh
     return BvhError.in_file(name, line, msg, hint)
 
 
-def _number(name: str, ln: _Line, k: int, what: str) -> float:
+def _number(name: str, ln: _Line, k: int, what: str, most: float | None = None) -> float:
     try:
         v = float(ln.words[k])
     except (IndexError, ValueError):
         raise _fail(name, ln.number, f"expected a number for {what}") from None
     if not np.isfinite(v):
         raise _fail(name, ln.number, f"{what} is not a finite number")
+    if most is not None and abs(v) > most:
+        raise _fail(name, ln.number, f"{what} is {v:g}, beyond the limit of {most:g}")
     return v
 
 
@@ -81,6 +86,7 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
     if ln.words[0] != "ROOT" or len(ln.words) != 2:
         raise _fail(name, ln.number, "expected 'ROOT name'")
     pending: tuple[str, int, int] | None = (ln.words[1], -1, ln.number)
+    root_line = ln.number
     while True:
         if pending is not None:
             jname, parent, at = pending
@@ -105,8 +111,9 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
         if key == "OFFSET":
             if len(w) != 4:
                 raise _fail(name, ln.number, "OFFSET needs three numbers")
-            vec = (_number(name, ln, 1, "OFFSET x"), _number(name, ln, 2, "OFFSET y"),
-                   _number(name, ln, 3, "OFFSET z"))
+            vec = (_number(name, ln, 1, "OFFSET x", MAX_BVH_COORD),
+                   _number(name, ln, 2, "OFFSET y", MAX_BVH_COORD),
+                   _number(name, ln, 3, "OFFSET z", MAX_BVH_COORD))
             if not stack:
                 raise _fail(name, ln.number, "OFFSET outside a joint")
             top = stack[-1]
@@ -210,9 +217,29 @@ def parse_bvh(text: str, name: str = "<bvh>", max_frames: int = MAX_FRAMES) -> M
     if not np.all(np.isfinite(data)):
         bad_row = int(np.argwhere(~np.isfinite(data))[0, 0])
         raise _fail(name, rows[bad_row] + 1, "frame line holds a value that is not finite")
+    _check_positions(name, data, channels, rows)
+    if (len(names) > 1 or any(e is not None for e in ends)) and \
+            not any(any(v) for v in offsets[1:]) and not any(any(e) for e in ends if e):
+        raise _fail(name, root_line, "the skeleton has no size: every OFFSET below the root "
+                    "is 0", "a BVH skeleton's bones are its joints' OFFSETs")
     skel = Skeleton(tuple(names), np.array(parents, np.int64), np.array(offsets, np.float64),
                     tuple(channels), tuple(ends))
     return _to_motion(skel, data, 1.0 / frame_time)
+
+
+def _check_positions(name: str, data: Floats, channels: list[tuple[str, ...]],
+                     rows: list[int]) -> None:
+    """Position channels within :data:`MAX_BVH_COORD` (``data (F, C)``, ``rows``
+    the frames' line indices): beyond it the forward kinematics overflows."""
+    cols = [k for k, c in enumerate(c for chans in channels for c in chans)
+            if c in POS_CHANNELS]
+    if not cols or not len(data):
+        return
+    big = np.abs(data[:, cols]) > MAX_BVH_COORD
+    if big.any():
+        row, col = (int(v) for v in np.argwhere(big)[0])
+        raise _fail(name, rows[row] + 1, f"a position channel is {data[row, cols[col]]:g}, "
+                    f"beyond the limit of {MAX_BVH_COORD:g}")
 
 
 def _last_joint(stack: list[int]) -> int:

@@ -63,7 +63,9 @@ def _line_of(text: str, pattern: str) -> int | None:
 
 
 def _folder_entries(folder: Path) -> tuple[Entry, ...]:
-    files = sorted(p for p in folder.rglob("*.bvh") if p.is_file())
+    # everything but folders: a link to a device, a FIFO or a dangling link is
+    # refused by the loader with a warning instead of vanishing without one
+    files = sorted(p for p in folder.rglob("*.bvh") if not p.is_dir())
     out = []
     for p in files:
         rel = p.relative_to(folder)

@@ -393,6 +393,11 @@ def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Load
     """Retarget a canonical clip onto ``ref`` (None: it is the reference),
     measure its floor and height, and normalise it."""
     m, roles, scale, retargeted = c.motion, c.roles, 1.0, False
+    if not standing_height(m.skeleton) > 0:     # bones of length 0 give NaN directions
+        raise BvhError.in_file(name, None, "the skeleton has no height: in its rest pose "
+                               "the head is no higher than the feet",
+                               "its joints' OFFSETs may all lie in one horizontal plane, "
+                               "or the up axis is wrong (the index's [skeleton] up)")
     src_floor, src_height = floor_and_height(m, roles)
     if ref is not None:
         if topology_key(m.skeleton) != topology_key(ref.motion.skeleton):
@@ -407,6 +412,10 @@ def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Load
         else:
             m = Motion(ref.motion.skeleton, m.fps, m.trans, m.rot)
     floor, height = floor_and_height(m, roles) if retargeted else (src_floor, src_height)
+    if not (np.isfinite(height) and height > 0 and np.isfinite(floor)):
+        raise BvhError.in_file(name, None, f"the clip has no standing height (its head is "
+                               f"{height:g} above its floor)", "the up axis may be wrong "
+                               "(the index's [skeleton] up)")
     out, pos = normalise(m, floor)
     info = ClipInfo(c.up, c.up_forced, c.motion.skeleton.names[0], c.dropped,
                     tuple(sorted(roles.as_names(out.skeleton).items())), roles.how,
@@ -477,8 +486,8 @@ def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up
             if got is None:
                 c = _canonical(data, entry, up, index.roles)
                 if ref is None and c.motion.frames >= min_frames:
-                    ref, first = c, shown
                     got = _finish(c, None, shown, shown)
+                    ref, first = c, shown       # once usable: a bad clip is no reference
                 else:
                     got = _finish(c, ref, shown, first)
                 if path is not None:

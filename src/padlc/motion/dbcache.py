@@ -21,21 +21,24 @@ a miss, and the database is loaded again (through the per-clip cache) and its
 entry written anew: the framing (magic, lengths against the file's size, the
 header's CRC-32 and padding), the version and key (the entry's file name), every
 field's type and range (joint names and channels, parents before their
-children, finite offsets and End Sites, fps within the BVH reader's range and
-every clip's within 0.1 % of the database's, frame counts, speeds, heights and
+children, offsets and End Sites within the BVH reader's coordinate range, fps
+within the BVH reader's range and every clip's within 0.1 % of the database's,
+frame counts, speeds, heights and
 every clip's :class:`~padlc.motion.database.ClipInfo`, role indices within the
 skeleton, warnings' severities), and the blocks' layout: each clip's ``at`` is
-where the previous one ends, and the blocks end where the file does.  The
-values inside the blocks are not read, so not checked: a 1,000-clip database
-maps 1.5 GB, of which a warm run reads the frames it uses, in 60 ms; reading it
-all to check it would cost several times that.  (The per-clip entries, read in
-full anyway, are checked to the last value.)
+where the previous one ends, and the blocks end where the file does; and the
+blocks' CRC-32 (``crc``): a value changed inside them changed the render
+silently.  That reads the whole entry on every warm load, about 1 s per GB (a
+1,000-clip database maps 1.5 GB; without the CRC its warm load read only the
+frames it used, in 60 ms).  (The per-clip entries, read in full anyway, are
+checked to the last value.)
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -65,15 +68,16 @@ from ..cachecheck import store as store_entry
 from ..errors import Diagnostic
 from ..fileio import cache_dir
 from ..pcal.model import MIN_FPS
-from .bvh import MAX_FPS, MAX_FRAMES, MAX_JOINTS
+from .bvh import MAX_BVH_COORD, MAX_FPS, MAX_FRAMES, MAX_JOINTS
 from .clipindex import Entry
 from .roles import ROLE_NAMES, Roles
 from .skeleton import POS_CHANNELS, ROT_CHANNELS, Motion, Skeleton
 
-VERSION = 2              # 2: the header's CRC-32, version and key; every field checked
+VERSION = 3              # 2: the header's CRC-32, version and key; every field checked
+                         # 3: the blocks' CRC-32 (a flipped value changed the render)
 _MAGIC = b"PADLCDB2"
 _MAX_HEADER = 1 << 30
-_KEYS = frozenset({"version", "key", "skeleton", "fps", "clips", "aliases", "warnings",
+_KEYS = frozenset({"version", "key", "crc", "skeleton", "fps", "clips", "aliases", "warnings",
                    "roles", "height", "skipped", "bytes"})
 _SKELETON = frozenset({"names", "parents", "offsets", "channels", "ends"})
 _CLIP = frozenset({"name", "action", "source", "frames", "fps", "speed", "info", "at"})
@@ -133,10 +137,12 @@ def _skeleton(v: object) -> Skeleton:
     need(1 <= j <= MAX_JOINTS)
     parents = [whole(p, -1, j - 1) for p in items(d["parents"], j)]
     check_parents(parents)
-    offsets = [nums(o, 3) for o in items(d["offsets"], j)]
+    # the BVH reader's range: beyond it the forward kinematics overflows
+    offsets = [nums(o, 3, -MAX_BVH_COORD, MAX_BVH_COORD) for o in items(d["offsets"], j)]
     channels = tuple(texts(c) for c in items(d["channels"], j))
     need(all(CHANNELS.issuperset(c) for c in channels))
-    ends = tuple(None if e is None else nums(e, 3) for e in items(d["ends"], j))
+    ends = tuple(None if e is None else nums(e, 3, -MAX_BVH_COORD, MAX_BVH_COORD)
+                 for e in items(d["ends"], j))
     return Skeleton(names, np.array(parents, np.int64), np.array(offsets, np.float64),
                     channels, ends)  # type: ignore[arg-type]
 
@@ -206,6 +212,7 @@ def store(path: Path, db: Any) -> None:
     blocks: list[bytes] = []
     clips = []
     at = 0
+    crc = 0
     for c in db.clips:
         arrays = [np.ascontiguousarray(c.motion.trans, "<f8"),
                   np.ascontiguousarray(c.motion.rot, "<f8"), np.ascontiguousarray(c.pos, "<f8")]
@@ -214,9 +221,11 @@ def store(path: Path, db: Any) -> None:
                       "info": None if c.info is None else c.info.to_json(), "at": at})
         for a in arrays:
             blocks.append(a.tobytes())
+            crc = zlib.crc32(blocks[-1], crc)
             at += a.nbytes
     roles = db.roles
-    meta = {"version": VERSION, "key": path.stem, "skeleton": _skeleton_json(db.skeleton),
+    meta = {"version": VERSION, "key": path.stem, "crc": crc,
+            "skeleton": _skeleton_json(db.skeleton),
             "fps": db.fps, "clips": clips, "aliases": [list(a) for a in db.aliases],
             "warnings": [_diag(d) for d in db.warnings],
             "roles": None if roles is None else [roles.root, roles.hips, roles.head,
@@ -243,7 +252,11 @@ def load(path: Path, folder: str, make_db: Any, make_clip: Any, make_info: Any) 
             need(meta["key"] == path.stem)
             total = whole(meta["bytes"], 0, size - start)
             need(size - start == total and total % 8 == 0)
-            data = map_data(fh, start, size).view("<f8")
+            raw = map_data(fh, start, size)
+            # every value of the blocks, once: about 1 s per GB (1.5 s for a
+            # 1,000-clip database, whose warm load took 60 ms without it)
+            need(zlib.crc32(raw.data) == whole(meta["crc"], 0, 0xFFFFFFFF))
+            data = raw.view("<f8")
         skel = _skeleton(meta["skeleton"])
         fps = num(meta["fps"], *FPS_RANGE)
         clips = tuple(_clips(items(meta["clips"]), skel, fps, data, make_clip, make_info))

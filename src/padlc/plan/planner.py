@@ -115,11 +115,41 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
     except PlanError as exc:
         if tall is None or any(o.kind == "terrain" for o in scene.objects):
             raise
-        # Without terrain the border grows with the tallest character: say so, there.
         d = exc.first
+        pts = _absolute_points(story)
+        if _cells(pts, None, config) > config.plan.max_cells:
+            # the story's own positions are too far apart: name the farthest one
+            raise PlanError.at(_farthest(story, pts).span, d.message, "the story's positions "
+                               "are too far apart for the grid; use a larger cell size "
+                               "(--cell)") from None
+        if _cells(pts, scene, config) > config.plan.max_cells:
+            raise                   # the scene's extent: its message names the largest object
+        # Without terrain the border grows with the tallest character: say so, there.
         raise PlanError.at(tall.span, d.message, f"the scene gets a border of {margin:,.0f} units "
                            f"for '{tall.name}' (height {tall.body.height:,.0f}) to move in; "
                            "use a larger cell size (--cell)") from None
+
+
+def _cells(pts: Points2, scene: Scene | None, config: Config) -> float:
+    """Cells of a grid around ``pts`` (and the scene's objects) without a border."""
+    boxes = [(pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max())] \
+        if len(pts) else []
+    if scene is not None and scene.objects:
+        boxes.append(scene.bounds())
+    if not boxes:
+        return 0.0
+    cell = config.plan.cell
+    return float(((max(b[2] for b in boxes) - min(b[0] for b in boxes)) / cell + 2)
+                 * ((max(b[3] for b in boxes) - min(b[1] for b in boxes)) / cell + 2))
+
+
+def _farthest(story: Story, pts: Points2) -> Absolute:
+    """The absolute position farthest from the story's first one (``pts[0]``)."""
+    mid = pts[0]
+    absolute = [p for a in story.actions for p in (a.initial, a.target)
+                if isinstance(p, Absolute)]
+    return max(absolute, key=lambda p: float(np.hypot(p.point[0] - mid[0],
+                                                      p.point[2] - mid[1])))
 
 
 def _seeds(story: Story, scene: Scene) -> list[tuple[float, float, float]]:

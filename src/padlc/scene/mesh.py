@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -211,7 +212,28 @@ def read_mesh_scene(path: Path, display: str) -> Any:
     try:
         return trimesh.load(str(path), force="scene", **kwargs)
     except Exception as exc:  # trimesh raises many kinds of exception on bad files
-        raise SceneError.in_file(display, None, f"cannot load scene: {exc}") from None
+        raise SceneError.in_file(display, None, f"cannot load scene: {_load_error(exc, path)}"
+                                 ) from None
+
+
+def _load_error(exc: Exception, path: Path) -> str:
+    """What a trimesh failure says to a user: not an internal message (a missing
+    optional module trimesh falls back on for text that is not UTF-8, an index
+    out of range in its parser) nor an empty one."""
+    what = f"not a valid {path.suffix.lstrip('.').upper() or 'mesh'} file"
+    if isinstance(exc, ImportError):        # charset_normalizer: text it cannot decode
+        return f"{what} (it is not UTF-8 text)"
+    text = " ".join(str(exc).split())
+    if not text or isinstance(exc, (IndexError, KeyError, TypeError, AttributeError,
+                                    ZeroDivisionError)):
+        return f"{what} ({type(exc).__name__}{': ' + text if text else ''})"
+    return text
+
+
+def _shown(value: Any) -> str:
+    """A short rendering of a JSON value in a message."""
+    text = repr(value) if isinstance(value, str) else json.dumps(value, default=str)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 # objects ----------------------------------------------------------------------------
@@ -295,11 +317,15 @@ def _objects_of(scene: Any, named: list[NamedObject], display: str,
     scene_area = max(float(span[0] * span[1]), 1e-12)
     out = []
     for o, mesh, yaw, meta in items:       # by name: independent of the file's node order
+        k = meta.get("padlc_kind")
+        if k is not None and (not isinstance(k, str) or k not in ("terrain", "obstacle")):
+            raise SceneError.in_file(display, None, f"object '{o.name}': padlc_kind must be "
+                                     f"terrain or obstacle, not {_shown(k)}")
         kind = _kind_of((o.name, *o.aliases), mesh, meta, scene_area, config)
         front = meta.get("padlc_front", "+z")
-        if front not in AXES:
+        if not isinstance(front, str) or front not in AXES:
             raise SceneError.in_file(display, None, f"object '{o.name}': padlc_front must be "
-                                     f"one of {', '.join(AXES)}")
+                                     f"one of {', '.join(AXES)}, not {_shown(front)}")
         obj = make_object(o.name, kind, mesh, yaw, f"{display} node '{o.name}'")
         if front != "+z":
             f, left = axes_from_yaw(yaw + AXES[front])
