@@ -1,4 +1,4 @@
-"""Natural speed ranges refined from a clip database (padlc.plan.speeds,
+"""Natural speed ranges refined from a clip database (padlc.motion.speeds,
 pipeline.speeds_from_clips): the ranges are what the database's clips cover within
 the 0.8-1.25 playback band, they reach the PCAL's options, and the planner keeps to
 them (measured on the PCAL at every frame)."""
@@ -14,7 +14,7 @@ import indep
 from padlc import pipeline
 from padlc.config import DEFAULT
 from padlc.motion.library import builtin_database
-from padlc.plan.speeds import PLAY_BAND, clip_speeds, refine
+from padlc.motion.speeds import PLAY_BAND, clip_speeds, refine
 
 ROOT = Path(__file__).resolve().parents[1]
 CMU = ROOT.parent / "shared" / "mocap" / "cmu"

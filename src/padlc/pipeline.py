@@ -67,9 +67,9 @@ def compile_story(story: Story, config: Config = DEFAULT, seed: int = 0,
 def speeds_from_clips(config: Config, bvh_db: str | None, *, cache: bool = True
                       ) -> tuple[Config, tuple[str, ...]]:
     """``config`` with its walk and run speed ranges refined from the clip database at
-    ``bvh_db`` (None: the built-in library; :mod:`padlc.plan.speeds`), and a note per
+    ``bvh_db`` (None: the built-in library; :mod:`padlc.motion.speeds`), and a note per
     range.  The PCAL records the ranges (its options), so render and stats read them."""
-    from .plan.speeds import refine
+    from .motion.speeds import refine
 
     if bvh_db is None:
         from .motion.library import builtin_database

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -54,8 +54,13 @@ from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
 
-if TYPE_CHECKING:
-    from .matching import Matcher
+
+class MovingMaker(Protocol):
+    """Another way to make a moving segment's piece (motion matching,
+    :class:`padlc.motion.matching.Matcher`; chosen by :mod:`padlc.motion.synth`)."""
+
+    def moving(self, seg: Segment, action: str, prev: int | None, height: float,
+               chain: tuple[Points2, float] | None = None) -> Piece: ...
 
 
 def _ease(n: int) -> Floats:
@@ -100,7 +105,7 @@ class Synthesiser:
     database lacks, clips that hardly travel), each said once."""
 
     def __init__(self, db: ClipDatabase, graph: MotionGraph, scale: float, fps: float,
-                 config: RenderConfig) -> None:
+                 config: RenderConfig, maker: MovingMaker | None = None) -> None:
         self.db, self.graph, self.scale, self.fps, self.cfg = db, graph, scale, fps, config
         self.warnings: list[Diagnostic] = []
         st, sr = standing_pose(db)
@@ -109,7 +114,7 @@ class Synthesiser:
         self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
         self._warned: set[str] = set()
         self._loop_cache: dict[int, bool] = {}
-        self._matcher: Matcher | None = None       # motion matching, made when first used
+        self._maker = maker             # moving segments made another way (None: the graph)
 
     def idle_frames(self, n: int, point: Floats, heading: float
                     ) -> tuple[Positions, Quats, Floats]:
@@ -282,15 +287,10 @@ class Synthesiser:
         """Walk ``seg`` with clips of ``action``.  ``chain``: the x, z polyline of
         the chain of statements ``seg`` belongs to and the arc length at which
         ``seg`` starts on it (default: its own polyline), for the heading.
-        ``RenderConfig.synthesis == "matching"``: motion matching instead
-        (:mod:`padlc.motion.matching`)."""
-        if self.cfg.synthesis == "matching":
-            if self._matcher is None:
-                from .matching import Matcher
-                self._matcher = Matcher(self.db, self.scale, self.fps, self.cfg)
-            return self._matcher.moving(seg, action, prev, height, chain)
-        if self.cfg.synthesis != "graph":
-            raise ValueError(f"unknown synthesis {self.cfg.synthesis!r} (graph, matching)")
+        With a ``maker`` (motion matching, :mod:`padlc.motion.matching`), it makes
+        the piece instead."""
+        if self._maker is not None:
+            return self._maker.moving(seg, action, prev, height, chain)
         pts = seg.points
         seglen = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seglen)])

@@ -42,7 +42,7 @@ from .database import ClipDatabase
 from .floor import keep_above_floor
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
-from .pieces import Synthesiser, blend_seam
+from .pieces import MovingMaker, Synthesiser, blend_seam
 from .provenance import CLIP, GAP, HOLD, NO_PATHS, Provenance, Track, build
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
@@ -74,7 +74,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     subj = doc.subject(subject)
     height = subj.body.height
     scale = height / db.height
-    synth = Synthesiser(db, graph, scale, doc.fps, cfg)
+    synth = Synthesiser(db, graph, scale, doc.fps, cfg, _maker(db, scale, doc.fps, cfg))
     skel = db.skeleton.scaled(scale)
     total = doc.frame_count
     jn = skel.size
@@ -196,6 +196,18 @@ def _standing(track: Track, rot: Quats, fps: float) -> Bools:
     turning = np.abs(ahead - behind) > math.radians(STILL_TURN) * (2 * w / fps)
     out: Bools = still & ~turning
     return out
+
+
+def _maker(db: ClipDatabase, scale: float, fps: float, cfg: RenderConfig
+           ) -> MovingMaker | None:
+    """What makes the moving segments other than the motion graph
+    (``RenderConfig.synthesis``): None for "graph", a matcher for "matching"."""
+    if cfg.synthesis == "graph":
+        return None
+    if cfg.synthesis == "matching":
+        from .matching import Matcher
+        return Matcher(db, scale, fps, cfg)
+    raise ValueError(f"unknown synthesis {cfg.synthesis!r} (graph, matching)")
 
 
 def _ground_line(segs: list[Segment], total: int) -> Floats:

@@ -19,12 +19,9 @@ An action the database lacks keeps the configured range.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 from ..config import Config
-
-if TYPE_CHECKING:
-    from ..motion.database import ClipDatabase
+from .database import ClipDatabase
 
 PLAY_BAND = (0.8, 1.25)       # the playback rates render keeps to (issue 13)
 MOVING = 0.1                  # heights/s: slower clips do not set a range
