@@ -785,3 +785,15 @@ def test_a_database_of_too_many_clips_is_refused_before_loading(tmp_path: Path) 
         load_database(tmp_path / "lib", cache=False, max_clips=5)
     assert "split it into smaller databases" in e.value.first.hint
     assert len(load_database(tmp_path / "lib", cache=False).clips) == 12
+
+
+@needs_cmu
+def test_a_database_with_more_motion_than_the_cap_is_refused_at_the_clip(tmp_path: Path
+                                                                         ) -> None:
+    """Limits.max_clip_joint_frames: the clips' frames x joints together are capped (each
+    clip is kept whole); the error names the clip that passes the cap."""
+    from padlc.errors import MotionError
+    with pytest.raises(MotionError) as info:
+        load_database(CMU, cache=False, max_joint_frames=50_000)
+    d = info.value.diagnostics[0]
+    assert "frames x joints" in d.message and d.file and d.file.endswith(".bvh")

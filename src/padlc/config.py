@@ -35,6 +35,11 @@ class Limits:
     # clips in a database: the motion graph compares every pair (N x N costs, 8 bytes
     # each, and about N² x window x joints work): 5,000 clips take 200 MB and minutes
     max_clips: int = 5_000
+    # and their motion together (frames x joints over every clip): each clip is kept in
+    # memory whole, 80 bytes a joint and frame (translations, rotations, positions), so
+    # 25,000,000 is 2 GB of clip arrays (from the array sizes; not measured at the cap):
+    # 81 minutes of 120 fps capture on a 43-joint skeleton
+    max_clip_joint_frames: int = 25_000_000
 
 
 def _default_bodies() -> tuple[Body, ...]:

@@ -430,7 +430,8 @@ def _speed(m: Motion) -> float:
 
 
 def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
-                  up: str | None = None, max_clips: int | None = None) -> ClipDatabase:
+                  up: str | None = None, max_clips: int | None = None,
+                  max_joint_frames: int | None = None) -> ClipDatabase:
     """Load every clip of ``folder`` onto one skeleton (see the module docstring).
 
     Unreadable or bad files and clips too short to use are skipped with a warning
@@ -459,14 +460,16 @@ def load_database(folder: str | Path, min_frames: int = 10, cache: bool = True,
         hit = dbcache.load(whole, str(folder), ClipDatabase, Clip, ClipInfo.from_json)
         if hit is not None:
             return cast(ClipDatabase, hit)
-    db = _load(root, folder, index, entries, up, min_frames, cache)
+    limit = DEFAULT.limits.max_clip_joint_frames if max_joint_frames is None \
+        else max_joint_frames
+    db = _load(root, folder, index, entries, up, min_frames, cache, limit)
     if whole is not None:
         dbcache.store(whole, db)
     return db
 
 
 def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up: str | None,
-          min_frames: int, cache: bool) -> ClipDatabase:
+          min_frames: int, cache: bool, max_joint_frames: int) -> ClipDatabase:
     if index.reference is not None:                     # the reference is loaded first
         entries.sort(key=lambda e: e.path != index.reference)
     folder_cache = cache_dir() if cache else None
@@ -476,6 +479,7 @@ def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up
     ref: Canonical | None = None
     ref_digest = "reference"
     first = ""
+    held = 0                                # frames x joints of the clips loaded so far
     for entry in entries:
         shown = str(entry.path)
         try:
@@ -516,6 +520,14 @@ def _load(root: Path, folder: str | Path, index: Index, entries: list[Entry], up
                                     None, None, shown))
             skipped.append((shown, f"cannot read it ({exc})"))
             continue
+        held += got.motion.frames * got.motion.skeleton.size
+        if held > max_joint_frames:
+            raise MotionError.in_file(
+                shown, None, f"the clip database holds more than {max_joint_frames:,} frames "
+                "x joints of motion by this clip; padlc keeps every clip in memory whole "
+                "(about 80 bytes a joint and frame)",
+                "split it into smaller databases, or list fewer or shorter clips (frame "
+                "ranges) in clips.toml")
         if got.motion.frames < min_frames:
             why = (f"{got.motion.frames} frames, fewer than the {min_frames} the transition "
                    "window needs")
