@@ -65,6 +65,28 @@ def _source_skate(db, height: float, fps: float, action: str) -> float:
     return float(np.median(vals))
 
 
+def _square_story(tmp_path: Path, name: str, statements: str,
+                  character: str = "alice: human, height 30, width 4, arm 10") -> Path:
+    """A story of ``statements`` for one character over the example square."""
+    story = tmp_path / f"{name}.padl"
+    story.write_text(f'scene "{ROOT / "examples" / "square.toml"}".\nfps 30.\n'
+                     f"character {character}.\n{statements}", encoding="utf-8")
+    return story
+
+
+def _rendered(tmp_path: Path, name: str, statements: str, db_graph: tuple,
+              character: str = "alice: human, height 30, width 4, arm 10") -> tuple:
+    """(document, motion, take): ``statements`` planned, rendered with ``db_graph`` and
+    read back from the written BVH by the independent reader (tests/indep.py)."""
+    import indep
+    from padlc.motion.bvh import write_bvh
+    doc = plan_story(read_story(_square_story(tmp_path, name, statements, character))).document
+    (_, motion), = render(doc, *db_graph)[0]
+    out = tmp_path / f"{name}.bvh"
+    write_bvh(str(out), motion)
+    return doc, motion, indep.load(out)
+
+
 #: Contact feet of the built-in library's renders slide no faster than this (heights/s,
 #: mean over contact frames, :func:`padlc.motion.contacts.skate`): about the bar the
 #: renders met before the library's walk and run were rebuilt (1.5x their clips' own
@@ -171,21 +193,11 @@ def test_a_walk_that_stops_keeps_its_feet_where_they_came_down(tmp_path: Path, l
     than 5% of it in all (the stand used to glide both feet 10-31% of the height into the
     idle's stance)."""
     import indep
-    from padlc.motion.bvh import write_bvh
-    db, graph = request.getfixturevalue(library)
-    scene = ROOT / "examples" / "square.toml"
-    story = tmp_path / "stop.padl"
-    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
-                     "arm 10.\nwalk, alice, 0-300, (40, 0, 20), target: (40, 0, 100).\n",
-                     encoding="utf-8")
-    doc = plan_story(read_story(story)).document
+    doc, _, take = _rendered(tmp_path, "stop", "walk, alice, 0-300, (40, 0, 20), "
+                             "target: (40, 0, 100).\n", request.getfixturevalue(library))
     stands = [p for p in doc.paths if p.action == "stand"]
     assert stands, "the window is long: the walk arrives early and stands"
     switch = stands[0].start_frame
-    (_, motion), = render(doc, db, graph)[0]
-    out = tmp_path / "stop.bvh"
-    write_bvh(str(out), motion)
-    take = indep.load(out)
     h = 30.0
     pts = take.points()[:, indep.foot_points(take)]
     seg = pts[switch - 1:switch + 12]
@@ -202,18 +214,10 @@ def test_a_run_that_stops_stands_on_the_floor(tmp_path: Path, library: str,
     the air.  Independent reader on the written BVH: the lowest foot point's median
     height over the stand is under 1.5% of the height (a regression once put it at 5%)."""
     import indep
-    from padlc.motion.bvh import write_bvh
-    db, graph = request.getfixturevalue(library)
-    scene = ROOT / "examples" / "square.toml"
-    story = tmp_path / "stop.padl"
-    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter ray: human, height 30, width 4, '
-                     "arm 10.\nrun, ray, 0-90, (40, 0, 20), target: (40, 0, 160).\n"
-                     "stand, ray, 400, here.\n", encoding="utf-8")
-    doc = plan_story(read_story(story)).document
-    (_, motion), = render(doc, db, graph)[0]
-    out = tmp_path / "stop.bvh"
-    write_bvh(str(out), motion)
-    take = indep.load(out)
+    _, _, take = _rendered(tmp_path, "stop", "run, ray, 0-90, (40, 0, 20), target: "
+                           "(40, 0, 160).\nstand, ray, 400, here.\n",
+                           request.getfixturevalue(library),
+                           "ray: human, height 30, width 4, arm 10")
     low = indep.heights(take, take.points()[:, indep.foot_points(take)]).min(axis=1)
     assert float(np.median(low[150:390])) < 0.015 * 30.0
 
@@ -321,14 +325,10 @@ def test_an_in_place_action_without_a_count_plays_near_its_own_pace(tmp_path: Pa
     ending mid-play (it used to play once at up to 2x to fill short windows); with
     ``repeat: 2`` the count is kept, at whatever rate fills the frames (up to 2x)."""
     db, graph = builtin
-    scene = ROOT / "examples" / "square.toml"
     for extra, band in (("", DEFAULT.render.inplace_band), (", repeat: 2", (0.5, 2.0))):
-        story = tmp_path / f"w{frames}{len(extra)}.padl"
-        story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, '
-                         f"width 4, arm 10.\nwave, alice, 0-{frames - 1}, (40, 0, 20){extra}.\n",
-                         encoding="utf-8")
-        doc = plan_story(read_story(story)).document
-        (_, motion), = render(doc, db, graph)[0]
+        doc, motion, _ = _rendered(tmp_path, f"w{frames}{len(extra)}",
+                                   f"wave, alice, 0-{frames - 1}, (40, 0, 20){extra}.\n",
+                                   builtin)
         rates = motion.rates[np.isfinite(motion.rates)]
         assert band[0] - 1e-9 <= rates.min() and rates.max() <= band[1] + 1e-9, (extra, rates)
         if extra:
@@ -347,18 +347,9 @@ def test_a_cut_is_neither_smeared_nor_pinned_across(tmp_path: Path, library: str
     pin held across the cut once lifted a foot 11% of the height for a whole stand).
     Independent reader."""
     import indep
-    from padlc.motion.bvh import write_bvh
-    db, graph = request.getfixturevalue(library)
-    scene = ROOT / "examples" / "square.toml"
-    story = tmp_path / "cut.padl"
-    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter alice: human, height 30, width 4, '
-                     "arm 10.\nstand, alice, 0-60, (20, 0, 20).\n"
-                     "stand, alice, 61-120, (30, 0, 20).\n", encoding="utf-8")
-    doc = plan_story(read_story(story)).document
-    (_, motion), = render(doc, db, graph)[0]
-    out = tmp_path / "cut.bvh"
-    write_bvh(str(out), motion)
-    take = indep.load(out)
+    _, _, take = _rendered(tmp_path, "cut", "stand, alice, 0-60, (20, 0, 20).\n"
+                           "stand, alice, 61-120, (30, 0, 20).\n",
+                           request.getfixturevalue(library))
     root = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
     assert abs(root[55, 0] - 20.0) < 1.5 and abs(root[66, 0] - 30.0) < 1.5
     joints = [j for j, n in enumerate(take.names) if indep.FOOT.search(n)]
@@ -369,13 +360,9 @@ def test_a_cut_is_neither_smeared_nor_pinned_across(tmp_path: Path, library: str
 def test_whole_plays_end_on_the_clips_last_frame(tmp_path: Path, builtin: tuple) -> None:
     """``repeat: 3`` over frames that fit three plays: the statement's last frame is the
     clip's last frame of its third play (it used to wrap to the first frame of a fourth)."""
-    db, graph = builtin
-    scene = ROOT / "examples" / "square.toml"
-    story = tmp_path / "w.padl"
-    story.write_text(f'scene "{scene}".\nfps 30.\ncharacter bob: human, height 30, width 5, '
-                     "arm 11.\nwave, bob, 0-300, (200, 0, 200), repeat: 3.\n", encoding="utf-8")
-    doc = plan_story(read_story(story)).document
-    (_, motion), = render(doc, db, graph)[0]
+    db, _ = builtin
+    _, motion, _ = _rendered(tmp_path, "w", "wave, bob, 0-300, (200, 0, 200), repeat: 3.\n",
+                             builtin, "bob: human, height 30, width 5, arm 11")
     pv = motion.provenance
     clip = next(c for c in db.clips if c.name == pv.clips[int(pv.clip[-1])].name)
     assert pv.frame[-1] == pytest.approx(clip.frames - 1)
