@@ -160,9 +160,9 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
     Gaussian of ``sigma`` frames, and the root's x, z ``trans[:, 0]`` moved with it (the
     clip's sway about the path stays).  ``cut_at``: the frames where a statement starts
     away from where the one before ended (:func:`padlc.motion.segments.cuts`): each side
-    of a cut is smoothed alone.  The
-    shift is at most about 0.4 x the velocity step x sigma (1 % of the height for a
-    ramp step): inside the position error the report bounds."""
+    of a cut is smoothed alone.  The shift is at most about 0.4 x the velocity step x
+    sigma (1 % of the height for a ramp step): inside the position error the report
+    bounds."""
     from scipy.ndimage import gaussian_filter1d
 
     t = len(pivot)
