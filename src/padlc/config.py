@@ -202,8 +202,9 @@ class RenderConfig:
     lock_blend_seconds: float = 0.15
     lock_height_factor: float = 1.5
     lock_speed_factor: float = 1.6
-    # the locked foot moves no faster than the synthesised one plus this many
-    # heights per second: never a snap from one pin to the next (0: no bound)
+    # the foot lock's correction of a foot changes, frame to frame, by no more than the
+    # foot's own step plus this many heights per second: never a snap from one pin to
+    # the next (0: no bound)
     lock_max_speed: float = 0.5
     # How moving segments are made (padlc.motion.matching): "graph" walks the motion
     # graph's clips, time-warped to the path (the paper); "matching" is motion

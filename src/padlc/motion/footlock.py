@@ -180,11 +180,11 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                           + pinned[np.clip(at, r0, r1) - r0] * wm[:, None])
             yaw[at] = _wrap(pin_yaw - foot_heading[at]) * wm
         if config.lock_max_speed > 0 and weight.any():
-            # the locked foot moves no faster than the synthesised one plus
-            # lock_max_speed heights/s (holding a pin cancels the foot's own motion;
-            # what is bounded is the rest): where two pins of one foot come a frame or
-            # two apart (a slowing walk whose clip outpaces the travel), the foot goes
-            # from one to the next over frames instead of jumping in one (a pop)
+            # the correction (pin - foot) changes by no more than the synthesised
+            # foot's own step plus lock_max_speed heights/s (holding a pin cancels the
+            # foot's own motion: that much change is the pin's): where two pins of one
+            # foot come a frame or two apart (a slowing walk whose clip outpaces the
+            # travel), the foot goes from one to the next over frames, not in one (a pop)
             off = np.where(weight[:, None] > 0, target - wp[:, a], 0.0)
             own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
             step = own + config.lock_max_speed * height / motion.fps
