@@ -189,7 +189,7 @@ def test_a_corner_left_sharp_is_passed_slowly() -> None:
     pts = np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 60.0]])
     lo, hi = DEFAULT.plan.walk_speed_min * H, DEFAULT.plan.walk_speed_max * H
     acc, turn = DEFAULT.plan.accel * H, DEFAULT.plan.turn_accel * H
-    jump = DEFAULT.plan.corner_jump_seconds
+    jump = 0.25                           # (PlanConfig.corner_jump_seconds is off by default)
 
     def change_at_corner(sharp: np.ndarray | None) -> float:
         t = natural_timing(pts, 0, 300, FPS, (lo, hi), acc, True, True, 3, turn, sharp, jump)

@@ -142,10 +142,12 @@ class PlanConfig:
     corner_radius: float = 0.35
     turn_accel: float = 1.0
     run_turn_accel: float = 3.0
-    # a corner left sharp (no arc fits) is passed no faster than keeps the velocity's
-    # change there within what turn_accel gives in this many seconds (a walk: 0.25
-    # heights/s, so a right angle at 0.18 heights/s)
-    corner_jump_seconds: float = 0.25
+    # > 0: a corner left sharp (no arc fits) is passed no faster than keeps the
+    # velocity's change there within what turn_accel gives in this many seconds (0.25:
+    # a walk's right angle at 0.18 heights/s).  Off by default: on the 256 maze of
+    # bench/mapf.py it slowed so many corners that the space-time stage left 2 pairs of
+    # 50 subjects colliding, which it resolves without it
+    corner_jump_seconds: float = 0.0
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)
