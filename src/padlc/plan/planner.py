@@ -812,8 +812,10 @@ class _Planner:
             rounded = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
                              self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
                              lambda p, q: segment_ok(self.grid, p, q, need))
-            sharp, poly = sharp_corners(poly, rounded), rounded
-        elif pc.timing == "natural" and need <= pace:
+            if pc.corner_jump_seconds > 0:             # (off by default)
+                sharp = sharp_corners(poly, rounded)
+            poly = rounded
+        elif pc.timing == "natural" and need <= pace and pc.corner_jump_seconds > 0:
             sharp = sharp_corners(poly, poly)          # no rounding asked: every corner
         tol = pc.drape_tolerance * body.height
         draped = drape(self.grid, poly, tol)
