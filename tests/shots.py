@@ -15,6 +15,20 @@ from padlc.scene.model import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: An open 420 x 420 ground and nothing on it (the gait and motion-matching tests' scene).
+OPEN_SCENE = """\
+[scene]
+version = 1
+name = "open"
+
+[[object]]
+name = "ground"
+shape = "box"
+size = [420, 1, 420]
+position = [210, -1, 210]
+kind = "terrain"
+"""
+
 
 @dataclass(frozen=True)
 class Shot:

@@ -37,6 +37,7 @@ from padlc.motion.pieces import Synthesiser
 from padlc.motion.render import render
 from padlc.padl import read_story
 from padlc.plan import plan_story
+from shots import OPEN_SCENE
 
 H = 30.0
 BAND = (0.8, 1.25)
@@ -47,18 +48,6 @@ NATURAL = {"walk": (DEFAULT.plan.walk_speed_min, DEFAULT.plan.walk_speed_max),
 #: default; at 2 a transition's cost can keep a variant up to 1.29x).
 WEIGHT = 8.0
 
-SCENE = """\
-[scene]
-version = 1
-name = "open"
-
-[[object]]
-name = "ground"
-shape = "box"
-size = [420, 1, 420]
-position = [210, -1, 210]
-kind = "terrain"
-"""
 
 #: subject -> (action, cruise speed asked, heights/s): a stroll, a walk, a brisk
 #: walk, a jog, a run, a fast run, each on its own straight line.
@@ -105,7 +94,7 @@ def cruise_frames(doc: pcal.Document, subject: str) -> dict[int, str]:
 def rendered(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The straight story compiled and rendered by the CLI, in its folder."""
     folder = tmp_path_factory.mktemp("gaits")
-    (folder / "open.toml").write_text(SCENE, encoding="utf-8")
+    (folder / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
     (folder / "gaits.padl").write_text(_story(STRAIGHTS), encoding="utf-8")
     runner = CliRunner()
     for args in (["compile", str(folder / "gaits.padl"), "-o", str(folder / "gaits.pcal")],
@@ -157,7 +146,7 @@ def test_speeds_between_variants_stay_in_the_band() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        (folder / "open.toml").write_text(SCENE, encoding="utf-8")
+        (folder / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
         story = _story(BETWEEN) + (
             "walk, ann, 460-620, here, target: (200, 0, 60).\n"       # a corner, then a stop
             "run, cal, 230-350, here, target: (150, 0, 300).\n")

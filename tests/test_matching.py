@@ -28,24 +28,13 @@ from padlc.motion.matchfeatures import GROUPS, match_database
 from padlc.motion.matching import inertial_weights
 from padlc.motion.render import prepare, render
 from padlc.plan import Plan
+from shots import OPEN_SCENE
 
 ROOT = Path(__file__).resolve().parents[1]
 CMU = ROOT.parent / "shared" / "mocap" / "cmu"
 BAND = (0.8, 1.25)
 MATCHING = replace(DEFAULT.render, synthesis="matching")
 
-SCENE = """\
-[scene]
-version = 1
-name = "open"
-
-[[object]]
-name = "ground"
-shape = "box"
-size = [420, 1, 420]
-position = [210, -1, 210]
-kind = "terrain"
-"""
 
 STORY = """\
 scene "open.toml".
@@ -67,7 +56,7 @@ run, jo, 0-187, (10, 0, 380), target: (390, 0, 380).
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> Plan:
     folder = tmp_path_factory.mktemp("matching")
-    (folder / "open.toml").write_text(SCENE, encoding="utf-8")
+    (folder / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
     (folder / "story.padl").write_text(STORY, encoding="utf-8")
     return pipeline.compile_story(pipeline.read_story(str(folder / "story.padl")))
 
@@ -175,7 +164,7 @@ def test_inertial_weights_decay_from_one() -> None:
 
 
 def test_render_command_takes_the_synthesis(tmp_path: Path) -> None:
-    (tmp_path / "open.toml").write_text(SCENE, encoding="utf-8")
+    (tmp_path / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
     (tmp_path / "s.padl").write_text(STORY, encoding="utf-8")
     runner = CliRunner()
     result = runner.invoke(cli, ["compile", str(tmp_path / "s.padl"), "-o",
