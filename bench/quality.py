@@ -1,0 +1,358 @@
+"""Motion quality matrix (issue 13): every story kind on every clip library, measured
+the way an independent reader would, against the source clips measured the same way.
+
+Stories: the example stories (``examples/*.padl``) and generated ones over an open
+ground (``--stories``): a stroll, a brisk walk, a run, a walk that starts, stops, waits
+and walks back, a zig-zag of corners, a long straight with time to spare, and a group
+of three.  Libraries (``--libraries``): the built-in one (``builtin``), the shared CMU
+clips (``cmu``, ``../shared/mocap/cmu``, read in place) and a second rig (``pymo``: the
+PyMO figure-8 walk of ``../shared/mocap/other``, linked into a temporary ``walk/``
+folder).  Each story is compiled and rendered by padlc's command line
+(``padlc compile``, ``padlc render -o DIR/ [--bvh-db DB] --method M``) and every
+written BVH is read back by the test suite's independent reader (``tests/indep.py``:
+its own BVH parser and forward kinematics, nothing of padlc's).
+
+Measured per subject (H: the subject's height in the PCAL), the issue's "done means":
+
+| column   | what                                                          | bar                 |
+|----------|---------------------------------------------------------------|---------------------|
+| `pos`    | hips against the PCAL position at each frame, mean / max, % H | <= 3 / <= 10        |
+| `skate`  | share of 1/30 s steps with a foot joint below 5 % H sliding over 1.4 % H (30 fps samples, no speed cap) | <= the sources' |
+| `pop`    | largest per-frame joint move relative to the hips, % H (at 30 fps) | <= 1.5 x sources' p99 |
+| `rate`   | playback rates of the clip frames (the provenance's runs): min / max | 0.8 - 1.25     |
+| `frozen` | frames whose every joint equals the previous frame's           | 0                   |
+| `toe`    | lowest foot point below the PCAL's ground, % H                 | >= -1               |
+| `acc`    | hips' horizontal acceleration p99, H/s^2 (30 fps)              | <= 1.5 x sources'   |
+
+Sources: each library's clips of the actions rendered (walk and run kinds), each
+measured at its own standing height, at 30 fps, by the same functions; the bar uses
+the median of the clips' skating shares and the pooled per-frame p99 of pop and root
+acceleration.  A cell that misses its bar is marked ``*``; the last lines count the
+misses per column.
+
+Run from the repository root in the project's virtualenv::
+
+    python bench/quality.py [--libraries builtin,cmu,pymo] [--stories all|examples|generated]
+                            [--method graph|matching] [--keep DIR] [--json FILE]
+
+It takes a few minutes (the CMU database is loaded from padlc's cache after its first
+build).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import math
+import os
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+import indep  # noqa: E402
+
+from padlc import pcal, pipeline  # noqa: E402
+from padlc.cli import cli  # noqa: E402
+from padlc.config import Config  # noqa: E402
+from padlc.motion.provenance import statement_story  # noqa: E402
+
+SHARED = ROOT.parent / "shared"
+CMU = SHARED / "mocap" / "cmu"
+PYMO = SHARED / "mocap" / "other" / "pymo" / "AV_8Walk_Meredith_HVHA_Rep1.bvh"
+H = 30.0
+BAND = 0.01          # contact hysteresis of the skating measure, heights (the same for all)
+
+OPEN = """\
+[scene]
+version = 1
+name = "open"
+
+[[object]]
+name = "ground"
+shape = "box"
+size = [420, 1, 420]
+position = [210, -1, 210]
+kind = "terrain"
+"""
+
+HEAD = 'scene "open.toml".\nfps 30.\n'
+
+
+def _who(*names: str) -> str:
+    return "".join(f"character {n}: human, height 30, width 4, arm 10.\n" for n in names)
+
+
+def _frames(dist: float, speed: float, ramp: float = 0.8) -> int:
+    return int(math.ceil((dist / H / speed + ramp) * 30))
+
+
+#: name -> story text over the open ground (H = 30 units; speeds in heights/s).
+GENERATED = {
+    "stroll": HEAD + _who("sam")
+    + f"walk, sam, 0-{_frames(240, 0.65)}, (30, 0, 100), target: (270, 0, 100).\n",
+    "brisk": HEAD + _who("bea")
+    + f"walk, bea, 0-{_frames(300, 1.3)}, (30, 0, 100), target: (330, 0, 100).\n",
+    "run": HEAD + _who("ray")
+    + f"run, ray, 0-{_frames(360, 2.3, 1.0)}, (20, 0, 100), target: (380, 0, 100).\n",
+    "startstop": HEAD + _who("sid")
+    + "walk, sid, 0-200, (40, 0, 200), target: (220, 0, 200).\n"
+    + "walk, sid, 290-480, here, target: (40, 0, 200).\n",
+    "corners": HEAD + _who("cora")
+    + "walk, cora, 0-110, (60, 0, 60), target: (160, 0, 60).\n"
+    + "walk, cora, 111-220, here, target: (160, 0, 160).\n"
+    + "walk, cora, 221-330, here, target: (260, 0, 160).\n"
+    + "walk, cora, 331-440, here, target: (260, 0, 260).\n",
+    "longstraight": HEAD + _who("lou")
+    + "walk, lou, 0-900, (20, 0, 300), target: (400, 0, 300).\n",
+    "group": HEAD + _who("ann", "ben", "cal")
+    + "walk, {ann, ben, cal}, 0-300, (60, 0, 80), target: (300, 0, 320).\n",
+}
+
+
+def _at30(take: indep.Take) -> indep.Take:
+    """The take's joint and End Site positions resampled to 30 fps (rotations dropped)."""
+    pos = indep.resample(take, take.positions)
+    ends = indep.resample(take, take.end_positions)
+    n = pos.shape[0]
+    return replace(take, fps=30.0, positions=pos, end_positions=ends,
+                   motion=np.zeros((n, 0)), rotations=np.zeros((n, 0, 3, 3)), cache={})
+
+
+def _acc(t30: indep.Take, h: float) -> np.ndarray:
+    """(F - 2,) the hips' horizontal acceleration at each 30 fps sample, heights/s^2."""
+    p = indep.horizontal(t30, t30.positions[:, indep.root_joint(t30)])
+    return np.linalg.norm(np.diff(p, n=2, axis=0), axis=1) * 900.0 / h
+
+
+def _source_files(library: str, tmp: Path) -> list[Path]:
+    if library == "builtin":
+        from padlc.motion import library as lib
+        folder = tmp / "builtin_clips"
+        if not folder.is_dir():
+            lib.write_library(folder, H, 30.0)
+        files = sorted(folder.glob("*/*.bvh"))
+    elif library == "cmu":
+        files = sorted(CMU.glob("*/*.bvh"))
+    else:
+        return [PYMO]
+    return [f for f in files if f.parent.name.startswith(("walk", "run"))]
+
+
+def source_figures(library: str, tmp: Path) -> dict[str, float]:
+    """The bars' source figures: median skating share; pooled p99 of per-frame pop and of
+    root acceleration, at 30 fps, each clip at its own standing height."""
+    skates, pops, accs = [], [], []
+    for f in _source_files(library, tmp):
+        take = indep.load(f)
+        if library == "cmu":
+            take = take.cut(5)                 # the T-pose lead-in (see its README)
+        h = indep.standing_height(take)
+        t30 = _at30(take)
+        skates.append(indep.skating_steps_share(take, h, floor=float(
+            indep.heights(take, take.points()[:, indep.foot_points(take)]).min()), band=BAND))
+        r = indep.root_joint(t30)
+        rel = t30.positions - t30.positions[:, r:r + 1]
+        pops.append(np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h)
+        accs.append(_acc(t30, h))
+    return {"clips": len(skates), "skate": float(np.median(skates)),
+            "pop_p99": float(np.percentile(np.concatenate(pops), 99)),
+            "acc_p99": float(np.percentile(np.concatenate(accs), 99))}
+
+
+def _rates(prov: Path) -> tuple[float, float, float]:
+    """(min, max, share outside 0.8-1.25) of the playback rate of clip frames: per step
+    between two frames played from the same clip (the provenance's runs, unrolled:
+    source frame = run frame + k x rate x source fps / fps), its source seconds per
+    second; steps that jump back in the clip or into another clip (joins) are left out."""
+    data = json.loads(prov.read_text(encoding="utf-8"))
+    n = int(data["frames"])
+    clip = np.full(n, -1)
+    frame = np.full(n, np.nan)
+    per = float(data["source_fps"]) / float(data["fps"])
+    for r in data["runs"]:
+        if r["source"] != "clip" or r.get("rate") is None:
+            continue
+        k = np.arange(r["count"])
+        clip[r["start"]:r["start"] + r["count"]] = r["clip"]
+        frame[r["start"]:r["start"] + r["count"]] = r["frame"] + k * r["rate"] * per
+    same = (clip[1:] == clip[:-1]) & (clip[1:] >= 0)
+    step = np.diff(frame) / per
+    v = step[same & (step >= 0)]
+    if not v.size:
+        return math.nan, math.nan, math.nan
+    out = float(np.mean((v < 0.8 - 1e-6) | (v > 1.25 + 1e-6)))
+    return float(v.min()), float(v.max()), out
+
+
+def measure(bvh: Path, doc: pcal.Document, name: str) -> dict[str, float]:
+    take = indep.load(bvh)
+    h = doc.subject(name).body.height
+    dev = indep.root_deviation(take, doc, name)
+    ground = indep.plan_positions(doc, name, np.arange(take.frames) / take.fps * doc.fps)[:, 1]
+    feet = indep.heights(take, take.points()[:, indep.foot_points(take)])
+    toe = float(((feet - ground[:, None]).min(axis=1)).min() / h)
+    t30 = _at30(take)
+    pop = indep.joint_pop(t30, h)["pop"]
+    acc = float(np.percentile(_acc(t30, h), 99))
+    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND)
+    lo, hi, out = _rates(bvh.with_name(bvh.stem + ".provenance.json"))
+    return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
+            "pop": pop, "rate_min": lo, "rate_max": hi, "rate_out": out,
+            "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc}
+
+
+def misses(row: dict[str, float], src: dict[str, float]) -> list[str]:
+    bad = []
+    if row["pos_mean"] > 0.03 or row["pos_max"] > 0.10:
+        bad.append("pos")
+    if row["skate"] > src["skate"] + 1e-9:
+        bad.append("skate")
+    if row["pop"] > 1.5 * src["pop_p99"]:
+        bad.append("pop")
+    if not (row["rate_min"] >= 0.8 - 1e-6 and row["rate_max"] <= 1.25 + 1e-6):
+        bad.append("rate")
+    if row["frozen"] > 0:
+        bad.append("frozen")
+    if row["toe"] < -0.01:
+        bad.append("toe")
+    if row["acc"] > 1.5 * src["acc_p99"]:
+        bad.append("acc")
+    return bad
+
+
+def _invoke(args: list[str]) -> str:
+    r = CliRunner().invoke(cli, args, catch_exceptions=False)
+    if r.exit_code != 0:
+        raise SystemExit(f"padlc {' '.join(args)} failed:\n{r.output}")
+    return r.output
+
+
+def _override(config: Config, sets: list[str]) -> Config:
+    """``config`` with each ``SECTION.FIELD=VALUE`` of ``sets`` (a Python literal)."""
+    for item in sets:
+        key, _, value = item.partition("=")
+        section, _, name = key.partition(".")
+        part = getattr(config, section)
+        config = replace(config, **{section: replace(part, **{name: ast.literal_eval(value)})})
+    return config
+
+
+def run_story(path: Path, library: str, db: Path | None, method: str, out: Path,
+              sets: list[str]) -> list[tuple[str, dict[str, float]]]:
+    """``padlc compile`` then render as ``padlc render -o OUT/ --method METHOD`` does
+    (through the same pipeline calls, so that ``--set`` can change the render config)."""
+    out.mkdir(parents=True, exist_ok=True)
+    plan = out / "plan.pcal"
+    _invoke(["compile", str(path), "-o", str(plan), "-q"])
+    planned = pipeline.read_plan(str(plan))
+    config = replace(planned.config, render=replace(planned.config.render, synthesis=method))
+    config = _override(config, [s for s in sets if s.startswith("render.")])
+    doc = planned.document
+    rendering = pipeline.render_document(doc, config, None if db is None else str(db),
+                                         source=str(plan))
+    story = statement_story(planned.story_path, planned.config)
+    paths = {s.name: out / f"{s.name}.bvh" for s in doc.subjects}
+    pipeline.write_rendering(rendering, paths, config, None if db is None else str(db), story)
+    rows = []
+    for s in doc.subjects:
+        if any(p.subject == s.id for p in doc.paths):
+            rows.append((s.name, measure(out / f"{s.name}.bvh", doc, s.name)))
+    return rows
+
+
+def _db(library: str, tmp: Path) -> Path | None:
+    if library == "builtin":
+        return None
+    if library == "cmu":
+        return CMU
+    folder = tmp / "pymo_db" / "walk"
+    folder.mkdir(parents=True, exist_ok=True)
+    link = folder / PYMO.name
+    if not link.exists():
+        link.symlink_to(PYMO)
+    return folder.parent
+
+
+def _stories(which: str, tmp: Path) -> list[Path]:
+    out: list[Path] = []
+    if which in ("all", "examples"):
+        out += sorted((ROOT / "examples").glob("*.padl"))
+    if which in ("all", "generated"):
+        folder = tmp / "stories"
+        folder.mkdir(exist_ok=True)
+        (folder / "open.toml").write_text(OPEN, encoding="utf-8")
+        for name, text in GENERATED.items():
+            (folder / f"{name}.padl").write_text(text, encoding="utf-8")
+            out.append(folder / f"{name}.padl")
+    return out
+
+
+def _fmt(row: dict[str, float], bad: list[str]) -> str:
+    def m(col: str) -> str:
+        return "*" if col in bad else " "
+    return (f"{100 * row['pos_mean']:5.2f}/{100 * row['pos_max']:5.2f}{m('pos')} "
+            f"{row['skate']:6.3f}{m('skate')} {100 * row['pop']:6.2f}{m('pop')} "
+            f"{row['rate_min']:4.2f}-{row['rate_max']:4.2f} {100 * row['rate_out']:3.0f}%{m('rate')} "
+            f"{row['frozen']:5d}{m('frozen')} {100 * row['toe']:6.2f}{m('toe')} "
+            f"{row['acc']:6.2f}{m('acc')}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--libraries", default="builtin,cmu,pymo")
+    ap.add_argument("--stories", default="all", choices=["all", "examples", "generated"])
+    ap.add_argument("--only", default="", help="comma-separated story names to run")
+    ap.add_argument("--method", default="graph", choices=["graph", "matching"])
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="render with this config field changed (e.g. render.lock_feet=False)")
+    ap.add_argument("--keep", type=Path, help="keep the renders in this folder")
+    ap.add_argument("--json", type=Path, help="also write the results as JSON")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="padlc-quality-") as t:
+        tmp = a.keep or Path(t)
+        tmp.mkdir(parents=True, exist_ok=True)
+        os.environ.setdefault("PADLC_CACHE", str(Path.home() / ".cache" / "padlc"))
+        results: list[dict[str, object]] = []
+        counts: dict[str, int] = {}
+        for library in a.libraries.split(","):
+            if library == "cmu" and not CMU.is_dir() or library == "pymo" and not PYMO.is_file():
+                print(f"# {library}: no clips here, skipped")
+                continue
+            src = source_figures(library, tmp)
+            print(f"\n## {library}: sources ({src['clips']} walk/run clips): skate "
+                  f"{src['skate']:.3f}, pop p99 {100 * src['pop_p99']:.2f} % H (bar "
+                  f"{150 * src['pop_p99']:.2f}), root acc p99 {src['acc_p99']:.2f} H/s^2 "
+                  f"(bar {1.5 * src['acc_p99']:.2f})")
+            print(f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate':7s} "
+                  f"{'pop %':7s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} {'acc':7s}")
+            db = _db(library, tmp)
+            for story in _stories(a.stories, tmp):
+                if a.only and story.stem not in a.only.split(","):
+                    continue
+                rows = run_story(story, library, db, a.method, tmp / library / story.stem,
+                                 a.set)
+                for name, row in rows:
+                    bad = misses(row, src)
+                    for b in bad:
+                        counts[f"{library}:{b}"] = counts.get(f"{library}:{b}", 0) + 1
+                    print(f"{story.stem:13s} {name:8s} {_fmt(row, bad)}")
+                    results.append({"library": library, "story": story.stem,
+                                    "subject": name, **row, "misses": bad,
+                                    "sources": src})
+        print("\nmisses (subject rows):", ", ".join(f"{k} {v}" for k, v in
+                                                   sorted(counts.items())) or "none")
+        if a.json:
+            a.json.write_text(json.dumps({"method": a.method, "rows": results}, indent=1),
+                              encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
