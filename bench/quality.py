@@ -33,10 +33,13 @@ misses per column.
 Run from the repository root in the project's virtualenv::
 
     python bench/quality.py [--libraries builtin,cmu,pymo] [--stories all|examples|generated]
-                            [--method graph|matching] [--keep DIR] [--json FILE]
+                            [--only NAMES] [--method graph|matching]
+                            [--set SECTION.FIELD=VALUE ...] [--tiny] [--keep DIR] [--json FILE]
 
-It takes a few minutes (the CMU database is loaded from padlc's cache after its first
-build).
+The whole matrix takes about a minute (the CMU database is loaded from padlc's cache
+after its first build).  ``--set render.min_play_rate=0.8`` renders with a changed
+config field, to compare a setting; the table's first line names the sources'
+figures the bars come from.
 """
 
 from __future__ import annotations
@@ -57,7 +60,6 @@ from click.testing import CliRunner
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 import indep  # noqa: E402
-
 from padlc import pcal, pipeline  # noqa: E402
 from padlc.cli import cli  # noqa: E402
 from padlc.config import Config  # noqa: E402
@@ -314,7 +316,11 @@ def main() -> int:
                     help="render with this config field changed (e.g. render.lock_feet=False)")
     ap.add_argument("--keep", type=Path, help="keep the renders in this folder")
     ap.add_argument("--json", type=Path, help="also write the results as JSON")
+    ap.add_argument("--tiny", action="store_true",
+                    help="the built-in library and the stroll only (the smoke test's size)")
     a = ap.parse_args()
+    if a.tiny:
+        a.libraries, a.stories, a.only = "builtin", "generated", "stroll"
     with tempfile.TemporaryDirectory(prefix="padlc-quality-") as t:
         tmp = a.keep or Path(t)
         tmp.mkdir(parents=True, exist_ok=True)
@@ -330,8 +336,10 @@ def main() -> int:
                   f"{src['skate']:.3f}, pop p99 {100 * src['pop_p99']:.2f} % H (bar "
                   f"{150 * src['pop_p99']:.2f}), root acc p99 {src['acc_p99']:.2f} H/s^2 "
                   f"(bar {1.5 * src['acc_p99']:.2f})")
-            print(f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate':7s} "
-                  f"{'pop %':7s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} {'acc':7s}")
+            head = (f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate':7s} "
+                    f"{'pop %':7s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} {'acc':7s}")
+            print(head)
+            print("-" * len(head))
             db = _db(library, tmp)
             for story in _stories(a.stories, tmp):
                 if a.only and story.stem not in a.only.split(","):

@@ -66,6 +66,7 @@ SCRIPTS = {
     "city.py": (_city, r"^\s*size\s+objects\s+cover"),
     "export.py": (_export, r"^format\s+median ms\s+min ms"),
     "mapf.py": (lambda tmp: ["--tiny"], r"^map\s+agents\s+solver"),
+    "quality.py": (lambda tmp: ["--tiny"], r"^story\s+subject\s+pos"),
 }
 
 

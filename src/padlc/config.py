@@ -205,9 +205,17 @@ class RenderConfig:
     lock_height_factor: float = 1.5
     lock_speed_factor: float = 1.6
     # the foot lock's correction of a foot changes, frame to frame, by no more than the
-    # foot's own step plus this many heights per second: never a snap from one pin to
-    # the next (0: no bound)
+    # foot's own step (times how fully it is pinned: a pin cancels the foot's motion)
+    # plus this many heights per second: never a snap from one pin to the next (0: no
+    # bound)
     lock_max_speed: float = 0.5
+    # two contacts of one foot less than this many seconds apart are one (no swing is
+    # that short: a run's lasts 0.25 s and more); a seam or a corner's turn breaks a
+    # contact for a frame or two, and a second pin there would pull the leg off the first
+    lock_merge_seconds: float = 0.12
+    # a pin lets go where holding it would move the foot more than this many heights
+    # from where the synthesiser put it (the body has walked on; the leg cannot reach)
+    lock_max_reach: float = 0.25
     # How moving segments are made (padlc.motion.matching): "graph" walks the motion
     # graph's clips, time-warped to the path (the paper); "matching" is motion
     # matching, every clip frame a candidate: features are the root's travel and turn

@@ -21,6 +21,7 @@ from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
+KNEE_LEAD = 0.05         # the IK's bend plane leans this much (x the thigh) over the toes
 
 
 def world(motion: Motion) -> tuple[Quats, Positions]:
@@ -77,7 +78,7 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
 def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
               passes: int = 2, config: RenderConfig = DEFAULT.render,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
-              cuts: list[int] | None = None) -> Motion:
+              cuts: list[int] | None = None, planted: Bools | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -89,16 +90,20 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: 
     its feet where its last steps put them instead of gliding them into the idle's
     stance.  ``cuts``: frames where a statement starts away from where the one before
     ended (the story moves the character): no pin, blend or speed bound reaches across
-    one."""
+    one.  ``planted (F, K)``: where each foot (:func:`foot_joints`) is planted in the
+    source clip: there a low foot is in contact however fast it moves (a clip played
+    faster than the body travels slides its planted foot backwards)."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     for _ in range(passes):
-        motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [])
+        motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [],
+                            planted)
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
-               still: Bools | None = None, cuts: list[int] | None = None) -> Motion:
+               still: Bools | None = None, cuts: list[int] | None = None,
+               planted: Bools | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -113,16 +118,26 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     con_all = contacts(wp, tuple(feet), motion.fps, height,
                        height_tol=config.lock_height_factor * CONTACT_HEIGHT,
                        speed_tol=config.lock_speed_factor * CONTACT_SPEED)
+    anyway = np.zeros_like(con_all)
     if still is not None and still.any():
+        anyway |= still[:, None]
+    if planted is not None and planted.any():
+        anyway |= planted
+    if anyway.any():
         low = contacts(wp, tuple(feet), motion.fps, height,
                        height_tol=config.lock_height_factor * CONTACT_HEIGHT,
                        speed_tol=np.inf)
-        con_all = np.where(still[:, None], low, con_all)
+        con_all = np.where(anyway, low, con_all)
     cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
         con_a = np.asarray(con_all[:, mine].any(axis=1))
+        gap = int(round(config.lock_merge_seconds * motion.fps))
+        runs = _runs(con_a)
+        for (_, e0), (s1, _) in zip(runs, runs[1:], strict=False):
+            if s1 - e0 - 1 <= gap:          # one contact, broken for a frame or two
+                con_a[e0 + 1:s1] = True
         for c in cut:                       # a contact never runs across a cut
             con_a[c - 1] = False
         foot_heading = heading(wq0[:, a])
@@ -161,6 +176,19 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 reach = np.linalg.norm((held - wp[r0:r1 + 1, a])[:, [0, 2]], axis=1)
                 if float(reach.max()) <= STOP_REACH * height:
                     m, pinned = r0, held
+            # a pin the leg cannot hold (the body has walked on from it) lets go:
+            # the contact is the frames about the pin's within lock_max_reach of it
+            # (a stop's pin has its own bound, STOP_REACH, from the stand's foot)
+            reach = np.linalg.norm((pinned - wp[r0:r1 + 1, a])[:, [0, 2]], axis=1)
+            if still is not None:
+                reach[still[r0:r1 + 1]] = 0.0
+            far = np.flatnonzero(reach > config.lock_max_reach * height) + r0
+            if far.size:
+                before, after = far[far < m], far[far > m]
+                n0 = int(before.max()) + 1 if before.size else r0
+                n1 = int(after.min()) - 1 if after.size else r1
+                pinned = pinned[n0 - r0:n1 - r0 + 1]
+                r0, r1 = n0, n1
             pin_yaw = float(foot_heading[m])
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for c in cut:                   # nor does its blend in or out
@@ -187,7 +215,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             # travel), the foot goes from one to the next over frames, not in one (a pop)
             off = np.where(weight[:, None] > 0, target - wp[:, a], 0.0)
             own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
-            step = own + config.lock_max_speed * height / motion.fps
+            step = weight * own + config.lock_max_speed * height / motion.fps
             step[cut] = np.inf
             lim = _slew(off, step)
             # the planted foot's heading correction, likewise: no faster than the
@@ -208,7 +236,8 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             np.maximum(acc, weight, out=acc)
         cur = Motion(skel, motion.fps, motion.trans, rot)
         wq, wp2 = world(cur)
-        _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx])
+        _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
+                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 
@@ -257,15 +286,26 @@ def _wrap(a: float | Floats) -> Floats:
 
 
 def _solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
-               h: int, k: int, a: int, t: Points3, yaw: Floats) -> None:
+               h: int, k: int, a: int, t: Points3, yaw: Floats, toe: int = -1) -> None:
     H, K, A = wp[:, h], wp[:, k], wp[:, a]
     l1 = np.linalg.norm(K - H, axis=1)
     l2 = np.linalg.norm(A - K, axis=1)
     d_vec = t - H
     d = np.clip(np.linalg.norm(d_vec, axis=1), 1e-9, 0.999 * (l1 + l2))
     u = d_vec / np.linalg.norm(d_vec, axis=1, keepdims=True)
-    # keep the knee in its current bend plane: pole = current knee direction
-    pole = K - H
+    # keep the knee bending the way it bends: the pole is the knee's offset from the
+    # leg's own hip-ankle line (not from the line to the target: a target behind the
+    # foot would put a forward-bent knee on the far side of it, bending it backwards);
+    # and over the toes a little (``toe``: the foot's toe joint), so that a leg nearly
+    # straight, whose knee lies on its line, bends forward, not to either side by
+    # round-off (a knee flipping over is a pop)
+    own = (A - H) / np.maximum(np.linalg.norm(A - H, axis=1, keepdims=True), 1e-12)
+    pole = (K - H) - np.sum((K - H) * own, axis=1, keepdims=True) * own
+    if toe >= 0:
+        ahead = wp[:, toe] - A
+        ahead[:, 1] = 0.0
+        pole = pole + KNEE_LEAD * l1[:, None] * ahead / np.maximum(
+            np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
     v = pole - np.sum(pole * u, axis=1, keepdims=True) * u
     vn = np.linalg.norm(v, axis=1, keepdims=True)
     v = np.where(vn > 1e-9, v / np.maximum(vn, 1e-12), 0.0)

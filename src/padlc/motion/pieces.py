@@ -126,7 +126,7 @@ class Synthesiser:
     def idle_track(self, n: int, why: int) -> Track:
         """The source of :meth:`idle_frames`' ``n`` frames (``why``: why it stands)."""
         idle = idle_of(self.db)
-        tau = idle_tau(len(idle.rot), n, self.db.fps / self.fps)
+        tau = idle_tau(len(idle.rot), n, self.db.fps / self.fps, idle.cyclic)
         if idle.clip < 0:
             return Track.of(HOLD, why, -1, np.full(n, np.nan))
         return Track.of(IDLE, why, idle.clip, idle.first + tau)
@@ -231,6 +231,23 @@ class Synthesiser:
             tracks.append(Track.of(CLIP, 0, i, np.arange(len(t), dtype=np.float64)))
             if k == 0:
                 t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
+            elif self._loops(clips[k - 1]) and len(ts[-1]) > 2:
+                # After a loop, whose last frame is its first pose one cycle on, this
+                # clip's frame 0 takes the place of that last frame (played once, not
+                # twice: a repeated pose is a one-frame hitch in every joint), and
+                # blends from its pose (none at all where a clip loops into itself).
+                pt, pr, ph = ts[-1], rs[-1], hs[-1]
+                ts[-1], rs[-1], hs[-1] = pt[:-1], pr[:-1], ph[:-1]
+                tracks[-2] = tracks[-2].first(len(pt) - 1)
+                turn = ph[-1] - h[0]
+                xz = turn_xz(turn, t[:, 0, [0, 2]] - t[0, 0, [0, 2]])
+                t[:, 0, [0, 2]] = xz + pt[-1, 0, [0, 2]]
+                r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
+                h = h + turn
+                n = min(nb, len(t))
+                w = _ease(n)
+                d = qmul(pr[-1], qconj(r[0]))
+                dy = pt[-1, 0, 1] - t[0, 0, 1]
             else:
                 # align frame 0 of this clip to one step past the previous last frame
                 pt, pr, ph = ts[-1], rs[-1], hs[-1]
@@ -238,21 +255,21 @@ class Synthesiser:
                 step = pt[-1, 0, [0, 2]] - pt[-2, 0, [0, 2]] if len(pt) > 1 else 0.0
                 xz = turn_xz(turn, t[:, 0, [0, 2]] - t[0, 0, [0, 2]])
                 t[:, 0, [0, 2]] = xz + pt[-1, 0, [0, 2]] + step
-                t[:, 0, 1] += 0.0
                 r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
                 h = h + turn
-                # blend the joints (and root height) from the previous pose
                 n = min(nb, len(t))
                 w = _ease(n)
                 d = qmul(pr[-1], qconj(r[0]))             # (J, 4) offsets at the seam
                 dy = pt[-1, 0, 1] - t[0, 0, 1]
+            if k > 0:
+                # blend the joints (and root height) from the previous pose
                 ident = np.zeros_like(d)
                 ident[:, 0] = 1.0
                 for p in range(n):
                     off = qslerp(ident, d, w[p])
                     r[p] = qmul(off, r[p])
                     t[p, 0, 1] += dy * w[p]
-                tracks[-1].junction(n, w, clips[k - 1], float(len(rs[-1]) - 1))
+                tracks[-1].junction(n, w, clips[k - 1], float(len(pr) - 1))
             ts.append(t)
             rs.append(r)
             hs.append(h)

@@ -158,6 +158,10 @@ class Track:
     def __len__(self) -> int:
         return len(self.kind)
 
+    def first(self, n: int) -> Track:
+        """The first ``n`` frames (a copy)."""
+        return Track(*(getattr(self, k)[:n].copy() for k in _COLUMNS))
+
     def put(self, a: int, other: Track) -> None:
         """Frames ``a, a + 1, ...`` become ``other``'s."""
         b = a + len(other)

@@ -28,6 +28,7 @@ w, x, y, z); headings are radians about +Y (0 = facing +Z).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -37,7 +38,7 @@ from ..arrays import Bools, Floats, Points2, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from ..errors import Diagnostic, warning
 from ..pcal import Document
-from .contacts import foot_joints
+from .contacts import contacts, foot_joints
 from .database import ClipDatabase
 from .floor import keep_above_floor
 from .graph import MotionGraph
@@ -140,7 +141,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
-                        still=_standing(track, rot, doc.fps), cuts=story_cuts)
+                        still=_standing(track, rot, doc.fps), cuts=story_cuts,
+                        planted=source_plants(db, track) & (rates <= cfg.max_rate)[:, None])
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,
@@ -178,6 +180,34 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
     trans[:, 0, 0] += shift[:, 0]
     trans[:, 0, 2] += shift[:, 1]
     pivot[:] = new
+
+
+@functools.lru_cache(maxsize=8)
+def _clip_plants(db: ClipDatabase) -> tuple[Bools, ...]:
+    """Per clip of ``db``, ``(F, K)``: where each foot (:func:`foot_joints`) is planted
+    in the clip itself (low and slow in the clip's own space)."""
+    feet = foot_joints(db.skeleton)
+    return tuple(contacts(c.pos, feet, c.motion.fps, db.height) for c in db.clips)
+
+
+def source_plants(db: ClipDatabase, track: Track) -> Bools:
+    """``(T, K)``: the frames whose source clip frame has each foot planted, by the
+    timeline's ``track`` (clip frames only; rounded to the nearest source frame).
+    Where a clip plays faster than the body travels (a start or a stop, played at
+    no less than ``min_play_rate``), its planted foot slides backwards in the
+    output, too fast for a contact found from the output alone: the foot lock
+    pins it all the same (:func:`padlc.motion.footlock.lock_feet`'s ``planted``;
+    only where the clip plays at most ``max_rate`` times its own pace: a clip that
+    hardly travels, warped to a walk's pace, says nothing of where a walk's feet
+    stand)."""
+    plants = _clip_plants(db)
+    k = len(foot_joints(db.skeleton))
+    out = np.zeros((len(track), k), bool)
+    for i in np.unique(track.clip[track.kind == CLIP]):
+        rows = np.flatnonzero((track.kind == CLIP) & (track.clip == i))
+        frames = np.clip(np.rint(track.frame[rows]), 0, len(plants[i]) - 1).astype(np.int64)
+        out[rows] = plants[int(i)][frames]
+    return out
 
 
 def _standing(track: Track, rot: Quats, fps: float) -> Bools:
