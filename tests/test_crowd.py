@@ -320,3 +320,88 @@ def test_a_group_that_yields_keeps_its_formation(tmp_path: Path) -> None:
     frames = np.arange(201.0)
     xs = np.stack([indep.plan_positions(doc, n, frames)[:, 0] for n in ("ann", "ben", "cat")])
     assert float(np.ptp(xs, axis=0).max()) <= 1.0          # abreast at every frame
+
+
+# the re-timing's kernels, against their definitions -----------------------------------
+
+def test_pen_fill_is_the_deepest_penetration_of_each_frame_and_sample() -> None:
+    from padlc.plan.crowd import _pen_fill
+
+    rng = np.random.default_rng(3)
+    for trial in range(40):
+        S, n, F = int(rng.integers(1, 120)), int(rng.integers(1, 400)), int(rng.integers(1, 50))
+        samples = np.cumsum(rng.normal(size=(S, 2)) * rng.uniform(0.1, 3), axis=0) \
+            + rng.uniform(-500, 500, 2)
+        pts = samples[rng.integers(0, S, n)] + rng.normal(size=(n, 2)) * rng.uniform(0.5, 5)
+        need = rng.uniform(0.5, 4, n)
+        fr = rng.integers(0, F, n).astype(np.int64)
+        got = np.zeros((F, S), np.float32)
+        lo, hi = np.full(F, S, np.int64), np.full(F, -1, np.int64)
+        _pen_fill(got, fr, pts, need, samples, float(need.max()), lo, hi)
+        # every pair, directly
+        d = np.sqrt(((samples[None, :, :] - pts[:, None, :]) ** 2).sum(axis=2))   # (n, S)
+        want = np.zeros((F, S), np.float32)
+        np.maximum.at(want, fr, np.maximum(need[:, None] - d, 0).astype(np.float32))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-6, err_msg=str(trial))
+        # and each frame's span of samples above 0
+        for f in range(F):
+            nz = np.nonzero(got[f] > 0)[0]
+            assert (lo[f], hi[f]) == ((nz[0], nz[-1]) if len(nz) else (S, -1)), (trial, f)
+
+
+def _table(pen: np.ndarray, seconds: float = 4.0, band: float | None = None):
+    """A re-timing table of a straight 10-unit walk over ``pen`` (F, S), in a window
+    just long enough to walk it (at most 1 height/s, height 10) and then some."""
+    from padlc.plan.retime import Table
+
+    F, S = pen.shape
+    line = np.array([[0.0, 0.0], [10.0, 0.0]])
+    s_orig = np.minimum(np.arange(F) * 10.0 / (F - 1) * 1.5, 10.0)
+
+    def pen_of(samples: np.ndarray) -> np.ndarray:
+        # the blocks of ``pen`` resampled onto the table's own samples
+        at = np.minimum((samples[:, 0] / 10.0 * (S - 1)).round().astype(int), S - 1)
+        return np.array(pen[:, at], np.float32)
+
+    return Table(line, 0, F - 1, 10.0, pen_of, s_orig, (2.0, 10.0), 20.0, 10.0, 0.0)
+
+
+def test_can_clear_admits_every_clear_profile_and_no_blocked_table() -> None:
+    rng = np.random.default_rng(5)
+    seen = {True: 0, False: 0}
+    for trial in range(60):
+        F, S = int(rng.integers(20, 60)), 40
+        pen = np.zeros((F, S), np.float32)
+        for _ in range(int(rng.integers(1, 4))):
+            f0, s0 = int(rng.integers(0, F)), int(rng.integers(1, S - 1))
+            pen[f0:f0 + int(rng.integers(2, 30)), s0:s0 + int(rng.integers(1, 10))] = 1.0
+        tab = _table(pen)
+        for band in (None, 1.0):
+            prof = tab.solve(band)
+            clear = prof is not None and prof.cost == 0.0
+            can = tab.can_clear(band, 0.0)
+            # a relaxation: a clear profile is one of its walks
+            assert can or not clear, (trial, band)
+            seen[can] += 1
+        # the whole table holds what a band does
+        assert tab.can_clear(None, 0.0) or not tab.can_clear(1.0, 0.0)
+    assert seen[True] and seen[False]          # both kinds were met
+    # a body that stands across the way (a quarter of it) for the whole window: no
+    # walk passes (a frame's walk is a tenth of the way at most)
+    blocked = np.zeros((40, 40), np.float32)
+    blocked[:, 15:25] = 1.0
+    assert not _table(blocked).can_clear(None, 0.0)
+    assert _table(blocked).solve(None).cost > 0
+    # ... unless the margin the map was drawn with (units) covers its depth
+    assert _table(blocked).can_clear(None, 1.01)
+
+
+def test_a_band_as_wide_as_the_table_is_the_whole_table() -> None:
+    pen = np.zeros((40, 40), np.float32)
+    pen[5:25, 18:22] = 0.5
+    tab = _table(pen)
+    whole, wide = tab.solve(None), tab.solve(1e6)
+    assert whole is not None and wide is not None and whole.whole and wide.whole
+    assert np.array_equal(whole.s, wide.s) and whole.cost == wide.cost
+    narrow = tab.solve(0.01)
+    assert narrow is None or not narrow.whole

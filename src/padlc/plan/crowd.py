@@ -15,7 +15,13 @@ window (which never changes):
    Otherwise it yields, cheapest first:
    - **re-timed** along its own route (:mod:`padlc.plan.retime`): slower,
      faster within the action's natural range, or a wait (an explicit
-     stationary ``stand`` segment), with the action's acceleration;
+     stationary ``stand`` segment), with the action's acceleration.  The
+     timing is first looked for within a few seconds of the first one, then
+     in bands twice as wide each time, then anywhere; a table (or band) in
+     which no walk at all -- of any acceleration -- keeps clear is left out
+     (:meth:`padlc.plan.retime.Table.can_clear`, a cheap test), and where a
+     band holds such a walk but its timing still does not keep clear, the
+     whole table is next;
    - **detoured**: re-routed with the bodies in its way blocked on the grid
      (``reroute``), then re-timed;
    - **swapped**: where it is still boxed in by one earlier moving statement,
@@ -37,11 +43,12 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
+import numba
 import numpy as np
 
 from .. import pcal
 from ..arrays import Floats, Ints, Points2
-from .retime import Pen, Weights, arc, knots, retime
+from .retime import Pen, Table, Weights, arc, knots
 
 WAIT_ACTION = "stand"
 #: The first re-timing keeps within this many seconds (at the fastest pace) of the
@@ -119,8 +126,8 @@ def positions(paths: Sequence[pcal.Path], f0: int, f1: int) -> Points2:
     """``(f1 - f0 + 1, 2)`` the (x, z) of a track at each frame, read as PCAL says
     (:func:`padlc.pcal.track.positions`)."""
     # the window alone (frames shifted to start at 0): no rows before f0
-    shifted = [replace(p, start_frame=p.start_frame - f0, end_frame=p.end_frame - f0)
-               for p in paths]
+    shifted = paths if f0 == 0 else \
+        [replace(p, start_frame=p.start_frame - f0, end_frame=p.end_frame - f0) for p in paths]
     pos, _ = pcal.track_positions(shifted, f1 - f0 + 1)
     return np.ascontiguousarray(pos[:, [0, 2]])
 
@@ -193,10 +200,12 @@ class _Reserved:
         for b in self.near(me, me.track.radius + 2 * self.max_radius + margin):
             a0, a1 = max(me.f0, b.f0), min(me.f0 + F, b.f0 + len(b.xz))
             d = np.hypot(*(me.xz[a0 - me.f0:a1 - me.f0] - b.xz[a0 - b.f0:a1 - b.f0]).T)
-            pen = np.full(F, -np.inf)
-            pen[a0 - me.f0:a1 - me.f0] = me.track.radius + b.track.radius + margin - d
-            np.maximum(worst, pen, out=worst)
-            if np.any(pen > 0):
+            val = me.track.radius + b.track.radius + margin - d
+            part = worst[a0 - me.f0:a1 - me.f0]
+            np.maximum(part, val, out=part)
+            if np.any(val > 0):
+                pen = np.full(F, -np.inf)
+                pen[a0 - me.f0:a1 - me.f0] = val
                 hits.append((b, pen))
         return worst, hits
 
@@ -229,28 +238,79 @@ class _Reserved:
         frame of its window from offset ``first`` to ``last`` (default: its end) at
         each sample point of its route, by the reserved bodies (``cloud``: their
         positions near the route, :meth:`cloud`, when already gathered)."""
+        return self.pen_rows(me, samples, margin, first, last, cloud)[0]
+
+    def pen_rows(self, me: Track, samples: Points2, margin: float, first: int = 0,
+                 last: int | None = None,
+                 cloud: tuple[Ints, Points2, Floats] | None = None
+                 ) -> tuple[Pen, Ints, Ints]:
+        """:meth:`pen_map`, and ``(F,)`` each frame's first and last sample it is
+        not 0 at (first > last: none)."""
         last = me.end_frame - me.start_frame if last is None else \
             min(last, me.end_frame - me.start_frame)
         F = max(last - first + 1, 0)
         out = np.zeros((F, len(samples)), np.float32)
+        lo = np.full(F, len(samples), np.int64)
+        hi = np.full(F, -1, np.int64)
         if cloud is None:
             cloud = self.cloud(me, samples.min(axis=0), samples.max(axis=0), margin)
         fr, P, nd = cloud
         rows = (fr >= first) & (fr <= last)
         if not rows.any():
-            return out
-        from scipy.spatial import cKDTree  # (0.4 s to import: only where bodies meet)
+            return out, lo, hi
+        _pen_fill(out, np.ascontiguousarray(fr[rows] - first, np.int64),
+                  np.ascontiguousarray(P[rows], np.float64),
+                  np.ascontiguousarray(nd[rows], np.float64),
+                  np.ascontiguousarray(samples, np.float64), float(nd[rows].max()), lo, hi)
+        return out, lo, hi
 
-        fr, P, nd = fr[rows] - first, P[rows], nd[rows]
-        tree_s, tree_p = cKDTree(samples), cKDTree(P)
-        m = tree_s.sparse_distance_matrix(tree_p, float(nd.max()), output_type="ndarray")
-        if len(m) == 0:
-            return out
-        i, j, d = m["i"], m["j"], m["v"]
-        val = nd[j] - d
-        ok = val > 0
-        np.maximum.at(out, (fr[j[ok]], i[ok]), val[ok].astype(np.float32))
-        return out
+
+@numba.njit(cache=True, nogil=True)
+def _pen_fill(out: Pen, fr: Ints, pts: Points2, need: Floats, samples: Points2,
+              cell: float, lo: Ints, hi: Ints) -> None:
+    """``out[fr[j], i]`` raised to ``need[j] - |samples[i] - pts[j]|`` where that is
+    above 0, for every point ``j`` (at frame ``fr[j]``) and sample ``i``: the
+    samples binned on a grid of ``cell`` (>= every ``need``), so that a point looks
+    at the samples of the 3 x 3 cells around its own only.  ``lo``, ``hi`` (per
+    frame) widened to every sample written."""
+    S = len(samples)
+    if S == 0 or len(fr) == 0:
+        return
+    x0, z0 = samples[0, 0], samples[0, 1]
+    x1, z1 = x0, z0
+    for i in range(S):
+        x0, x1 = min(x0, samples[i, 0]), max(x1, samples[i, 0])
+        z0, z1 = min(z0, samples[i, 1]), max(z1, samples[i, 1])
+    cell = max(cell, 1e-9 * max(x1 - x0, z1 - z0, 1.0))
+    nx, nz = int((x1 - x0) / cell) + 1, int((z1 - z0) / cell) + 1
+    while nx * nz > max(4 * S, 1 << 20):        # (a coarser grid: more to look at)
+        cell *= 2.0
+        nx, nz = int((x1 - x0) / cell) + 1, int((z1 - z0) / cell) + 1
+    head = np.full(nx * nz, -1, np.int64)
+    nxt = np.full(S, -1, np.int64)
+    for i in range(S - 1, -1, -1):
+        c = int((samples[i, 0] - x0) / cell) * nz + int((samples[i, 1] - z0) / cell)
+        nxt[i] = head[c]
+        head[c] = i
+    for j in range(len(fr)):
+        f = fr[j]
+        px, pz, nd = pts[j, 0], pts[j, 1], need[j]
+        cx = int(math.floor((px - x0) / cell))
+        cz = int(math.floor((pz - z0) / cell))
+        for a in range(max(cx - 1, 0), min(cx + 1, nx - 1) + 1):
+            for b in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+                i = head[a * nz + b]
+                while i >= 0:
+                    dx = samples[i, 0] - px
+                    dz = samples[i, 1] - pz
+                    v = nd - math.sqrt(dx * dx + dz * dz)
+                    if v > 0.0:
+                        v32 = np.float32(v)
+                        if v32 > out[f, i]:
+                            out[f, i] = v32
+                            lo[f] = min(lo[f], i)
+                            hi[f] = max(hi[f], i)
+                    i = nxt[i]
 
 
 def _max_radius(bodies: Sequence[_Body]) -> float:
@@ -342,11 +402,14 @@ def _paths_of(track: Track, route: Points2, heights: Floats, s: Floats,
     action = next(p.action for p in track.paths if p.start != p.end)
     params = next(p.params for p in track.paths if p.start != p.end)
 
+    # every knot's place at once (as np.interp gives each alone), rounded as PCAL is
+    at = {float(q): (round(x, 4) + 0.0, round(y, 4) + 0.0, round(z, 4) + 0.0)
+          for q, x, y, z in zip(kn_s.tolist(), np.interp(kn_s, cum, route[:, 0]).tolist(),
+                                np.interp(kn_s, cum, heights).tolist(),
+                                np.interp(kn_s, cum, route[:, 1]).tolist(), strict=True)}
+
     def point(q: float) -> tuple[float, float, float]:
-        x = float(np.interp(q, cum, route[:, 0]))
-        z = float(np.interp(q, cum, route[:, 1]))
-        y = float(np.interp(q, cum, heights))
-        return (round(x, 4) + 0.0, round(y, 4) + 0.0, round(z, 4) + 0.0)
+        return at[float(q)]
 
     out: list[pcal.Path] = []
     n = len(kn_s)
@@ -408,16 +471,26 @@ class _Solver:
         self.routes: dict[int, Points2] = {}
         self.conflicts: list[Conflict] = []
         self.swapped: set[tuple[int, int, int]] = set()
+        self._bodies: dict[int, tuple[tuple[pcal.Path, ...], _Body]] = {}
 
     def current(self, t: Track) -> tuple[pcal.Path, ...]:
         return self.paths.get(t.key, t.paths)
+
+    def body(self, t: Track, paths: tuple[pcal.Path, ...]) -> _Body:
+        """``t``'s body with ``paths`` (the last one asked for each track is kept:
+        the yielding asks for the same one several times)."""
+        got = self._bodies.get(t.key)
+        if got is None or got[0] is not paths:
+            got = (paths, _body(t, paths))
+            self._bodies[t.key] = got
+        return got[1]
 
     def run(self) -> Result:
         fixed = [t for t in self.tracks if not t.moving] + holds(self.tracks, self.frames)
         moving = sorted((t for t in self.tracks if t.moving),
                         key=lambda t: (t.statement, t.subject, t.start_frame))
         for t in sorted(fixed, key=lambda t: (t.start_frame, t.subject)):
-            b = _body(t, t.paths)
+            b = self.body(t, t.paths)
             for other, pen in self.res.overlap(b)[1]:
                 self._report(t, other, b, pen, "unsolved", self._closest_pair(b, other))
             self.res.add(b)
@@ -440,7 +513,7 @@ class _Solver:
         and the others keep the same share of their own way at every frame, so the
         formation holds.  Where that does not keep every member clear, each member
         is placed alone (:meth:`place`)."""
-        bodies = [_body(m, m.paths) for m in members]
+        bodies = [self.body(m, m.paths) for m in members]
         hits = [self.res.overlap(b)[1] for b in bodies]
         if not any(hits):
             # clear of everyone else: and of each other (single file may not be)?
@@ -480,7 +553,7 @@ class _Solver:
             if len(plans) == len(members):
                 placed: list[_Body] = []
                 for m, paths in plans:
-                    nb = _body(m, paths)
+                    nb = self.body(m, paths)
                     if self.res.overlap(nb)[1]:
                         break
                     self.res.add(nb)
@@ -501,7 +574,7 @@ class _Solver:
 
     # one moving statement ------------------------------------------------------------
     def place(self, t: Track) -> None:
-        b = _body(t, t.paths)
+        b = self.body(t, t.paths)
         _, hits = self.res.overlap(b)
         if not hits:
             self.res.add(b)
@@ -511,14 +584,14 @@ class _Solver:
             # boxed in: by one earlier moving statement as first planned, or, after
             # yielding, by one alone
             for mine, mine_route, blockers in (
-                    (t.paths, None, hits), (paths, route, self.res.overlap(_body(t, paths))[1])):
+                    (t.paths, None, hits), (paths, route, self.res.overlap(self.body(t, paths))[1])):
                 if self.swap(t, mine, mine_route, blockers, hits):
                     return
         if paths is not t.paths:
             self.paths[t.key] = paths
         if route is not None:
             self.routes[t.key] = route
-        nb = _body(t, paths)
+        nb = self.body(t, paths)
         _, left = self.res.overlap(nb)
         if left:
             for other, p in left:
@@ -544,7 +617,7 @@ class _Solver:
             alt = self.reroute(t, self._discs(t, hits))
             if alt is not None:
                 route, alt_paths = alt
-                _, ah = self.res.overlap(_body(t, alt_paths))
+                _, ah = self.res.overlap(self.body(t, alt_paths))
                 cand = (alt_paths, _total(ah))
                 if cand[1] > 0:
                     rt = self.retimed(t, alt_paths)
@@ -561,7 +634,7 @@ class _Solver:
         route, heights = _route(t, paths)
         if len(route) < 2:
             return None
-        xz = positions(paths, t.start_frame, t.end_frame)
+        xz = self.body(t, paths).xz
         s0 = _arc_of(paths, t.start_frame, t.end_frame)
         length = float(arc(route)[-1])
         step = max(t.speeds[1], length * self.fps / max(t.end_frame - t.start_frame, 1)) \
@@ -572,7 +645,7 @@ class _Solver:
         # the table starts a few seconds before the first conflict (the timing
         # before it stays), and first reaches only a little past the first timing's
         # arrival; the whole statement when that does not keep clear
-        _, hits = self.res.overlap(_body(t, paths))
+        _, hits = self.res.overlap(self.body(t, paths))
         over = [int(np.argmax(p > 0)) for _, p in hits if np.any(p > 0)]
         lead = max(min(over, default=0) - int(3.0 * self.fps), 0)
         arrive = t.start_frame + int(np.searchsorted(s0, length - 1e-6 * max(length, 1.0)))
@@ -580,38 +653,102 @@ class _Solver:
         # and within a few seconds of the first timing (waits longer than that: the
         # wider tables after it)
         horizon = min(arrive + int(slack), t.end_frame)
+        # each wider table in bands doubling from there (a band is far cheaper than
+        # the whole table), skipping those in which no walk at all keeps clear
         tries: list[tuple[int, int, float | None]] = [(lead, horizon, BAND_SECONDS)]
-        tries += [(lead, horizon, None)] if horizon < t.end_frame else []
-        tries += [(lead, t.end_frame, None)] if lead > 0 else []
-        tries.append((0, t.end_frame, None))
+        wide = [(lead, horizon)] if horizon < t.end_frame else []
+        wide += [(lead, t.end_frame)] if lead > 0 else []
+        wide.append((0, t.end_frame))
+        for k0, until in wide:
+            wider = 2 * BAND_SECONDS
+            while wider < (until - t.start_frame - k0) / self.fps:
+                tries.append((k0, until, wider))
+                wider *= 2
+            tries.append((k0, until, None))
         best: tuple[tuple[pcal.Path, ...], float, int] | None = None
         near = self.res.cloud(t, route.min(axis=0), route.max(axis=0), pad)   # every try's
-        for k0, until, band in dict.fromkeys(tries):
-            s_start = float(s0[k0])
-            sub = _cut(route, s_start)
-            if len(sub) < 2:
-                continue
-            if k0 == 0:
-                ease = 0.0 if t.ease_in or len(xz) < 2 else \
-                    float(np.hypot(*(xz[1] - xz[0])) * self.fps)
+        tables: dict[tuple[int, int], Table | None] = {}    # one per window, for its bands
+        whole: set[tuple[int, int]] = set()     # windows already solved without a band
+        tried: set[tuple[int, int]] = set()     # windows already solved in a band
+
+        def table(k0: int, until: int) -> Table | None:
+            if (k0, until) not in tables:
+                s_start = float(s0[k0])
+                sub = _cut(route, s_start)
+                tab = None
+                if len(sub) >= 2:
+                    if k0 == 0:
+                        ease = 0.0 if t.ease_in or len(xz) < 2 else \
+                            float(np.hypot(*(xz[1] - xz[0])) * self.fps)
+                    else:
+                        ease = float(s0[k0] - s0[k0 - 1]) * self.fps
+
+                    def pen_of(samples: Points2) -> tuple[Pen, Ints, Ints]:
+                        return self.res.pen_rows(t, samples, pad, k0, until - t.start_frame,
+                                                 near)
+
+                    tab = Table(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
+                                s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
+                                self.opt.weights, until)
+                    tab = tab if tab.ok else None
+                tables[(k0, until)] = tab
+            return tables[(k0, until)]
+
+        # per window, the narrowest band known to hold a clear walk and the widest
+        # known not to (math.inf: the whole table): a wider band holds all a narrower
+        # one does
+        known: dict[tuple[int, int], tuple[float | None, float]] = {}
+
+        def hopeful(tab: Table, k0: int, until: int, band: float | None) -> bool:
+            yes, no = known.get((k0, until), (None, -1.0))
+            b = math.inf if band is None else band
+            if yes is not None and b >= yes:
+                return True
+            if b <= no:
+                return False
+            ok = tab.can_clear(band, pad)
+            if ok:
+                yes = b
             else:
-                ease = float(s0[k0] - s0[k0 - 1]) * self.fps
+                no = b
+                if band is not None and not tab.can_clear(None, pad):
+                    no = math.inf               # not even the whole table: no band
+            known[(k0, until)] = (yes, no)
+            return ok
 
-            def pen_of(samples: Points2, k0: int = k0, until: int = until) -> Pen:
-                return self.res.pen_map(t, samples, pad, k0, until - t.start_frame, near)
-
-            prof = retime(sub, t.start_frame + k0, t.end_frame, self.fps, pen_of,
-                          s0[k0:] - s_start, t.speeds, t.accel, t.height, ease,
-                          self.opt.weights, until, band)
+        def attempt(k0: int, until: int, band: float | None, check: bool
+                    ) -> tuple[tuple[pcal.Path, ...], float, int, bool] | None:
+            tab = table(k0, until)
+            if tab is None or (check and not hopeful(tab, k0, until, band)):
+                return None
+            prof = tab.solve(band)
             if prof is None:
-                continue
-            s = np.concatenate([s0[:k0], s_start + prof.s])
+                return None
+            s = np.concatenate([s0[:k0], float(s0[k0]) + prof.s])
             chord = None if self.chord is None else \
                 (lambda p, q, t=t: self.chord(t, p, q))      # type: ignore[misc]
             new = _paths_of(t, route, heights, s, chord)
-            _, left = self.res.overlap(_body(t, new))
-            if best is None or _total(left) < best[1]:
-                best = (new, _total(left), prof.waits)
+            _, left = self.res.overlap(self.body(t, new))
+            return new, _total(left), prof.waits, prof.whole
+
+        for k0, until, band in dict.fromkeys(tries):
+            if (k0, until) in whole or (band is not None and (k0, until) in tried):
+                continue
+            # (until a table gave a timing at all, each is solved: the least overlap)
+            check = best is not None
+            got = attempt(k0, until, band, check)
+            if got is None:
+                continue
+            tab = table(k0, until)
+            if got[1] > 0 and tab is not None and (check or hopeful(tab, k0, until, band)):
+                # a band that holds a clear walk and still does not keep clear: the
+                # acceleration or the costs are in the way, not the band; the whole
+                # table next (not the bands between)
+                tried.add((k0, until))
+            if got[3]:
+                whole.add((k0, until))
+            if best is None or got[1] < best[1]:
+                best = got[:3]
             if best[1] <= 0:
                 break
         return best
@@ -632,7 +769,7 @@ class _Solver:
             return False
         self.swapped.add(pair)
         self.res.remove(o.key)
-        body = _body(t, mine)
+        body = self.body(t, mine)
         if self.res.overlap(body)[1]:                 # boxed in by others too
             self.res.add(old)
             return False
@@ -656,10 +793,10 @@ class _Solver:
             self.routes[o.key] = oroute
         # the other was planned again: what it yielded for before no longer stands
         self.conflicts = [c for c in self.conflicts if c.key != o.key]
-        nob = _body(o, opaths)
+        nob = self.body(o, opaths)
         self.res.add(nob)
         first = next((p for b, p in hits if b.track.key == o.key), blockers[0][1])
-        self._report(t, nob, _body(t, t.paths), first, "swap", self._closest_pair(body, nob))
+        self._report(t, nob, self.body(t, t.paths), first, "swap", self._closest_pair(body, nob))
         return True
 
     # bookkeeping ---------------------------------------------------------------------
