@@ -147,25 +147,45 @@ def _source_files(library: str, tmp: Path) -> list[Path]:
     return [f for f in files if f.parent.name.startswith(("walk", "run"))]
 
 
-def source_figures(library: str, tmp: Path) -> dict[str, float]:
-    """The bars' source figures: median skating share; pooled p99 of per-frame pop and of
-    root acceleration, at 30 fps, each clip at its own standing height."""
-    skates, pops, accs = [], [], []
+def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
+    """The bars' source figures per kind (``walk``: the clips of walk* folders, ``run``:
+    run*; a kind without clips takes the walk's): median skating share; pooled p99 of
+    per-frame pop and of root acceleration, at 30 fps, each clip at its own standing
+    height."""
+    rows: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"walk": [], "run": []}
     for f in _source_files(library, tmp):
         take = indep.load(f)
         if library == "cmu":
             take = take.cut(5)                 # the T-pose lead-in (see its README)
         h = indep.standing_height(take)
         t30 = _at30(take)
-        skates.append(indep.skating_steps_share(take, h, floor=float(
-            indep.heights(take, take.points()[:, indep.foot_points(take)]).min()), band=BAND))
+        skate = indep.skating_steps_share(take, h, floor=float(
+            indep.heights(take, take.points()[:, indep.foot_points(take)]).min()), band=BAND)
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
-        pops.append(np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h)
-        accs.append(_acc(t30, h))
-    return {"clips": len(skates), "skate": float(np.median(skates)),
-            "pop_p99": float(np.percentile(np.concatenate(pops), 99)),
-            "acc_p99": float(np.percentile(np.concatenate(accs), 99))}
+        pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h
+        kind = "run" if f.parent.name.startswith("run") else "walk"
+        rows[kind].append((skate, pop, _acc(t30, h)))
+    out: dict[str, dict[str, float]] = {}
+    for kind in ("walk", "run"):
+        got = rows[kind] or rows["walk"]
+        out[kind] = {"clips": len(rows[kind]),
+                     "skate": float(np.median([g[0] for g in got])),
+                     "pop_p99": float(np.percentile(np.concatenate([g[1] for g in got]), 99)),
+                     "acc_p99": float(np.percentile(np.concatenate([g[2] for g in got]), 99))}
+    return out
+
+
+def _kinds(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray:
+    """(frames,) 'run' or 'walk' per frame of a take at ``fps``: the kind of the PCAL path
+    under it (a run's frames are runs; everything else is held to the walk's bars)."""
+    sid = doc.subject(name).id
+    at = np.arange(frames) / fps * doc.fps
+    out = np.full(frames, "walk", dtype=object)
+    for p in doc.paths:
+        if p.subject == sid and p.action == "run":
+            out[(at >= p.start_frame) & (at <= p.end_frame + 1)] = "run"
+    return out
 
 
 def _rates(prov: Path) -> tuple[float, float, float]:
@@ -193,7 +213,8 @@ def _rates(prov: Path) -> tuple[float, float, float]:
     return float(v.min()), float(v.max()), out
 
 
-def measure(bvh: Path, doc: pcal.Document, name: str) -> dict[str, float]:
+def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, float]]
+            ) -> dict[str, float]:
     take = indep.load(bvh)
     h = doc.subject(name).body.height
     dev = indep.root_deviation(take, doc, name)
@@ -201,22 +222,38 @@ def measure(bvh: Path, doc: pcal.Document, name: str) -> dict[str, float]:
     feet = indep.heights(take, take.points()[:, indep.foot_points(take)])
     toe = float(((feet - ground[:, None]).min(axis=1)).min() / h)
     t30 = _at30(take)
-    pop = indep.joint_pop(t30, h)["pop"]
-    acc = float(np.percentile(_acc(t30, h), 99))
+    kind = _kinds(doc, name, t30.frames, 30.0)
+    r = indep.root_joint(t30)
+    rel = t30.positions - t30.positions[:, r:r + 1]
+    pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h        # (F - 1,)
+    pop_bar = np.array([1.5 * src[k]["pop_p99"] for k in kind[1:]])
+    worst = int(np.argmax(pop / pop_bar))
+    acc = _acc(t30, h)                                                         # (F - 2,)
+    acc_ratio, acc_p99 = 0.0, 0.0
+    for k in ("walk", "run"):
+        mine = acc[kind[1:-1] == k]
+        if mine.size >= 30:
+            p99 = float(np.percentile(mine, 99))
+            if p99 / (1.5 * src[k]["acc_p99"]) > acc_ratio:
+                acc_ratio, acc_p99 = p99 / (1.5 * src[k]["acc_p99"]), p99
+    runs = float(np.mean(kind == "run"))
     skate = indep.skating_steps_share(take, h, floor=ground, band=BAND)
     lo, hi, out = _rates(bvh.with_name(bvh.stem + ".provenance.json"))
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
-            "pop": pop, "rate_min": lo, "rate_max": hi, "rate_out": out,
-            "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc}
+            "skate_bar": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
+            "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
+            "rate_min": lo, "rate_max": hi, "rate_out": out,
+            "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc_p99,
+            "acc_ratio": acc_ratio}
 
 
-def misses(row: dict[str, float], src: dict[str, float]) -> list[str]:
+def misses(row: dict[str, float]) -> list[str]:
     bad = []
     if row["pos_mean"] > 0.03 or row["pos_max"] > 0.10:
         bad.append("pos")
-    if row["skate"] > src["skate"] + 1e-9:
+    if row["skate"] > row["skate_bar"] + 1e-9:
         bad.append("skate")
-    if row["pop"] > 1.5 * src["pop_p99"]:
+    if row["pop_ratio"] > 1.0:
         bad.append("pop")
     if not (row["rate_min"] >= 0.8 - 1e-6 and row["rate_max"] <= 1.25 + 1e-6):
         bad.append("rate")
@@ -224,7 +261,7 @@ def misses(row: dict[str, float], src: dict[str, float]) -> list[str]:
         bad.append("frozen")
     if row["toe"] < -0.01:
         bad.append("toe")
-    if row["acc"] > 1.5 * src["acc_p99"]:
+    if row["acc_ratio"] > 1.0:
         bad.append("acc")
     return bad
 
@@ -246,10 +283,11 @@ def _override(config: Config, sets: list[str]) -> Config:
     return config
 
 
-def run_story(path: Path, library: str, db: Path | None, method: str, out: Path,
-              sets: list[str]) -> list[tuple[str, dict[str, float]]]:
-    """``padlc compile`` then render as ``padlc render -o OUT/ --method METHOD`` does
-    (through the same pipeline calls, so that ``--set`` can change the render config)."""
+def render_story(path: Path, db: Path | None, method: str, out: Path, sets: list[str]
+                 ) -> pcal.Document:
+    """``padlc compile`` into ``OUT/plan.pcal``, then render as ``padlc render -o OUT/
+    --method METHOD`` does (through the same pipeline calls, so that ``--set`` can change
+    the render config): OUT/<subject>.bvh, its sidecar and provenance."""
     out.mkdir(parents=True, exist_ok=True)
     plan = out / "plan.pcal"
     _invoke(["compile", str(path), "-o", str(plan), "-q"])
@@ -262,11 +300,14 @@ def run_story(path: Path, library: str, db: Path | None, method: str, out: Path,
     story = statement_story(planned.story_path, planned.config)
     paths = {s.name: out / f"{s.name}.bvh" for s in doc.subjects}
     pipeline.write_rendering(rendering, paths, config, None if db is None else str(db), story)
-    rows = []
-    for s in doc.subjects:
-        if any(p.subject == s.id for p in doc.paths):
-            rows.append((s.name, measure(out / f"{s.name}.bvh", doc, s.name)))
-    return rows
+    return doc
+
+
+def measure_story(out: Path, doc: pcal.Document, src: dict[str, dict[str, float]]
+                  ) -> list[tuple[str, dict[str, float]]]:
+    """Each subject of ``doc`` that moves, measured (:func:`measure`) from OUT/."""
+    return [(s.name, measure(out / f"{s.name}.bvh", doc, s.name, src))
+            for s in doc.subjects if any(p.subject == s.id for p in doc.paths)]
 
 
 def _db(library: str, tmp: Path) -> Path | None:
@@ -300,10 +341,11 @@ def _fmt(row: dict[str, float], bad: list[str]) -> str:
     def m(col: str) -> str:
         return "*" if col in bad else " "
     return (f"{100 * row['pos_mean']:5.2f}/{100 * row['pos_max']:5.2f}{m('pos')} "
-            f"{row['skate']:6.3f}{m('skate')} {100 * row['pop']:6.2f}{m('pop')} "
+            f"{row['skate']:5.3f}/{row['skate_bar']:5.3f}{m('skate')} "
+            f"{100 * row['pop']:5.1f}/{100 * row['pop'] / row['pop_ratio']:4.1f}{m('pop')} "
             f"{row['rate_min']:4.2f}-{row['rate_max']:4.2f} {100 * row['rate_out']:3.0f}%{m('rate')} "
             f"{row['frozen']:5d}{m('frozen')} {100 * row['toe']:6.2f}{m('toe')} "
-            f"{row['acc']:6.2f}{m('acc')}")
+            f"{row['acc']:5.2f} {row['acc_ratio']:4.2f}x{m('acc')}")
 
 
 def main() -> int:
@@ -332,22 +374,25 @@ def main() -> int:
                 print(f"# {library}: no clips here, skipped")
                 continue
             src = source_figures(library, tmp)
-            print(f"\n## {library}: sources ({src['clips']} walk/run clips): skate "
-                  f"{src['skate']:.3f}, pop p99 {100 * src['pop_p99']:.2f} % H (bar "
-                  f"{150 * src['pop_p99']:.2f}), root acc p99 {src['acc_p99']:.2f} H/s^2 "
-                  f"(bar {1.5 * src['acc_p99']:.2f})")
-            head = (f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate':7s} "
-                    f"{'pop %':7s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} {'acc':7s}")
+            print(f"\n## {library}: sources, walk / run ({src['walk']['clips']} / "
+                  f"{src['run']['clips']} clips): skate {src['walk']['skate']:.3f} / "
+                  f"{src['run']['skate']:.3f}, pop p99 {100 * src['walk']['pop_p99']:.2f} / "
+                  f"{100 * src['run']['pop_p99']:.2f} % H, root acc p99 "
+                  f"{src['walk']['acc_p99']:.2f} / {src['run']['acc_p99']:.2f} H/s^2")
+            head = (f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate/bar':12s}"
+                    f"{'pop/bar %':11s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} "
+                    f"{'acc p99, /bar':13s}")
             print(head)
             print("-" * len(head))
             db = _db(library, tmp)
             for story in _stories(a.stories, tmp):
                 if a.only and story.stem not in a.only.split(","):
                     continue
-                rows = run_story(story, library, db, a.method, tmp / library / story.stem,
-                                 a.set)
+                folder = tmp / library / story.stem
+                rows = measure_story(folder, render_story(story, db, a.method, folder, a.set),
+                                     src)
                 for name, row in rows:
-                    bad = misses(row, src)
+                    bad = misses(row)
                     for b in bad:
                         counts[f"{library}:{b}"] = counts.get(f"{library}:{b}", 0) + 1
                     print(f"{story.stem:13s} {name:8s} {_fmt(row, bad)}")

@@ -184,10 +184,11 @@ class RenderConfig:
     # an in-place action without a repeat count plays whole times at a rate in this
     # band of its own pace where they fit its frames, else within it (ending mid-play)
     inplace_band: tuple[float, float] = (0.8, 1.25)
-    min_play_rate: float = 0.0          # > 0: a walk's clips never play slower than this
-                                        # (ramps keep a cadence, the foot lock shortens the
-                                        # steps); 0: the pure time warp.  Off by default: on
-                                        # the built-in walk it raises contact sliding
+    min_play_rate: float = 0.8          # a walk's or run's clips never play slower than
+                                        # this (starts and stops keep a cadence, the foot
+                                        # lock shortens the steps: it pins feet planted in
+                                        # the clip); 0: the pure time warp, which played the
+                                        # first and last steps at 0.1-0.3x
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis

@@ -21,6 +21,7 @@ from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
 from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
+SLIDING = 0.05           # heights: a contact whose foot travels this far slides (pin at landing)
 KNEE_LEAD = 0.05         # the IK's bend plane leans this much (x the thigh) over the toes
 
 
@@ -156,6 +157,11 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
                 else np.zeros(1)
             slowest = r0 + int(np.argmin(speed))
+            if float(np.linalg.norm(seg[-1] - seg[0])) > SLIDING * height:
+                # a foot the synthesis slides along the floor (a clip outpacing the
+                # travel): held where it came down, as a foot is, so that the pin
+                # starts with no correction and grows with the slide
+                slowest = r0
             # the point that bears the contact: the ankle while it is down, else the
             # lowest toe (a foot rolling heel to toe turns about its toes; pinning
             # the ankle there would drag the toes); hold that point, not the ankle

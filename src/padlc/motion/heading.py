@@ -63,6 +63,17 @@ def smooth(x: Floats, n: int) -> Floats:
     return out
 
 
+def smooth_curve(x: Floats, n: int) -> Floats:
+    """``x (N, ...)`` smoothed over ``n`` samples so that a curve is followed, not cut
+    inside: a moving average (:func:`smooth`) of an arc lies inside it by about
+    ``(speed x window)^2 / (24 radius)`` (4 % of the height on a figure-8 walk), so the
+    average of what it leaves out is added back (Tukey's "twicing"): the step-rate
+    wobble is averaged away twice, the slow bend of a curve is kept."""
+    m = smooth(x, n)
+    out: Floats = m + smooth(x - m, n)
+    return out
+
+
 def _wrap(a: Floats | float) -> Floats:
     """Angles in [-pi, pi)."""
     return (np.asarray(a, dtype=np.float64) + math.pi) % (2 * math.pi) - math.pi

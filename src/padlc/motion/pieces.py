@@ -48,7 +48,7 @@ from ..config import RenderConfig
 from ..errors import Diagnostic, MotionError, warning
 from .database import ClipDatabase, facing, standing_pose
 from .graph import MotionGraph
-from .heading import path_heading, smooth, turn_xz
+from .heading import path_heading, smooth, smooth_curve, turn_xz
 from .idle import idle_frames, idle_of, idle_tau
 from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
@@ -277,7 +277,7 @@ class Synthesiser:
         rot = np.concatenate(rs)
         head = np.concatenate(hs)
         win = max(int(round(self.cfg.smooth_seconds * self.db.fps)), 1)
-        path = smooth(trans[:, 0, [0, 2]], win)
+        path = smooth_curve(trans[:, 0, [0, 2]], win)
         head = smooth(np.unwrap(head), win // 2)
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         dist = np.concatenate([[0.0], np.cumsum(seg)])

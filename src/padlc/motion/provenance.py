@@ -423,7 +423,8 @@ def build(subject: str, doc: Document, db: ClipDatabase, segs: Sequence[Segment]
 
 def _rates(segment: Ints, track: Track, frame: Floats, per_frame: float) -> Floats:
     """(T,) source seconds per second: each frame's step to the next one of the same
-    source (the step from the one before for the last), 0 for held poses."""
+    source (the step from the one before for the last, and for a clip's last frame
+    before it loops), 0 for held poses."""
     n = len(frame)
     rate = np.zeros(n)
     if n < 2:
@@ -431,6 +432,9 @@ def _rates(segment: Ints, track: Track, frame: Floats, per_frame: float) -> Floa
     same = ((segment[1:] == segment[:-1]) & (track.kind[1:] == track.kind[:-1])
             & (track.clip[1:] == track.clip[:-1]) & (track.rep[1:] == track.rep[:-1])
             & np.isfinite(frame[1:]) & np.isfinite(frame[:-1]))
+    # a clip that goes back to an earlier frame of itself has looped (or a join
+    # picked it again): a new play, not a step backwards (clips never play backwards)
+    same &= ~((track.kind[1:] == CLIP) & (np.diff(frame) < 0))
     step = np.where(same, np.diff(frame), np.nan) / per_frame
     fwd = np.concatenate([step, [np.nan]])
     back = np.concatenate([[np.nan], step])

@@ -124,12 +124,15 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     seams = sorted(set(starts) | set(gaps))
     story_cuts = cuts(segs)
     if segs and cfg.root_smooth_seconds > 0:
-        smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts)
+        smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts,
+                    _turn_backs(segs))
     if segs and cfg.max_turn_rate > 0:
         turn_smoothly(trans, rot, head, pivot, steer, seams, story_cuts,
                       math.radians(cfg.max_turn_rate) / doc.fps, nb)
     for t0 in seams:
         blend_seam(trans, rot, t0, nb, track)
+        if t0 not in story_cuts:
+            _blend_sway(trans, pivot, t0, nb)
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
     lock: dict[int, Floats] = {}            # ankle -> (T,) the foot lock's weights
@@ -153,7 +156,42 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
             synth.warnings)
 
 
-def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int]) -> None:
+def _turn_backs(segs: list[Segment]) -> list[int]:
+    """End frames of the statements after which the path turns back by more than 90
+    degrees (the next statement starts where this one ends): there the character
+    reaches its target before it turns, rather than cutting the reversal short."""
+    def steps(seg: Segment) -> Points2:
+        d = np.diff(seg.points[:, [0, 2]], axis=0)
+        moved: Points2 = d[np.linalg.norm(d, axis=1) > 1e-9]
+        return moved
+
+    out = []
+    for a, b in zip(segs, segs[1:], strict=False):
+        da, db_ = steps(a), steps(b)
+        if len(da) and len(db_) and b.start_frame == a.end_frame + 1 \
+                and float(da[-1] @ db_[0]) < 0:
+            out.append(a.end_frame)
+    return out
+
+
+def _blend_sway(trans: Positions, pivot: Points2, t0: int, n: int) -> None:
+    """Where a new piece starts at ``t0``, decay the jump of the hips' sway (the root's
+    x, z less the path point ``pivot (T, 2)``) from the frame before over ``n`` frames,
+    in place: the pieces' sways are their own clips', and one that starts on the other
+    side of the path stepped the hips sideways in one frame (24 heights/s^2 where a
+    wave turned into a walk)."""
+    if t0 <= 0 or t0 >= len(trans):
+        return
+    n = min(n, len(trans) - t0)
+    p = (np.arange(n) + 1) / (n + 1)
+    w = 2 * p ** 3 - 3 * p ** 2 + 1                      # 1 -> 0, as the pose's blend
+    jump = (trans[t0 - 1, 0, [0, 2]] - pivot[t0 - 1]) - (trans[t0, 0, [0, 2]] - pivot[t0])
+    trans[t0:t0 + n, 0, 0] += w * jump[0]
+    trans[t0:t0 + n, 0, 2] += w * jump[1]
+
+
+def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int],
+                keep_at: list[int] | None = None) -> None:
     """Round the path's kinks, in place: PCAL's runs are straight at constant speed, so
     the velocity it gives steps at every knot (a ramp's speed steps, an arc's chords, a
     corner) and the root's acceleration there is the step times the frame rate (a
@@ -164,7 +202,10 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
     away from where the one before ended (:func:`padlc.motion.segments.cuts`): each side
     of a cut is smoothed alone.  The shift is at most about 0.4 x the velocity step x
     sigma (1 % of the height for a ramp step): inside the position error the report
-    bounds."""
+    bounds.  ``keep_at``: frames where the path keeps its own point (the end of a
+    statement after which it turns back, :func:`_turn_backs`: it arrives where and
+    when the PCAL says before it turns); the smoothing's shift is taken back there by
+    a Gaussian bump of the same sigma, so the velocity stays smooth."""
     from scipy.ndimage import gaussian_filter1d
 
     t = len(pivot)
@@ -176,6 +217,11 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
         if b - a >= 3:
             new[a:b] = gaussian_filter1d(pivot[a:b], sigma, axis=0, mode="nearest",
                                          truncate=3.0)
+            frames = np.arange(a, b)
+            for _ in range(2):              # bumps of neighbouring ends overlap a little
+                for k in sorted(k for k in set(keep_at or []) if a <= k < b):
+                    bump = np.exp(-0.5 * ((frames - k) / sigma) ** 2)
+                    new[a:b] += bump[:, None] * (pivot[k] - new[k])
     shift = new - pivot
     trans[:, 0, 0] += shift[:, 0]
     trans[:, 0, 2] += shift[:, 1]

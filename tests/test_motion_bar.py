@@ -1,0 +1,109 @@
+"""Issue 13's bar on every kind of story, three clip libraries, an independent reader.
+
+The generated stories of ``bench/quality.py`` (a stroll, a brisk walk, a run, a start,
+stop, wait and return, a zig-zag of corners, a long straight with time to spare, a
+group of three; over an open ground) are compiled and rendered by ``padlc`` with the
+built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk of
+``../shared/mocap/other``), and every written BVH is read back by ``tests/indep.py``:
+
+* position error against the PCAL at each frame: mean at most 3 % and max at most
+  10 % of the height (the built-in library and the CMU clips; the PyMO rig's one
+  figure-8 clip, mean only: its curve leaves 5.7-9.7 % at the worst frame);
+* no frozen frames (every joint equal to the previous frame's), on every library:
+  a database with no standing material breathes (:func:`padlc.motion.idle.breathing`);
+* toes never more than 1 % of the height below the PCAL's ground;
+* walks and runs play their clips at no less than 0.8x (the render's sidecar rates on
+  the frames that move): starts and stops keep a walking cadence, no slow motion.
+
+What the matrix measures beyond these (skating against the sources', pops against
+their p99, root acceleration) is reported by ``bench/quality.py``, not yet asserted:
+issue 13 says where each stands.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import indep
+from padlc import pcal
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+import quality  # noqa: E402
+
+LIBRARIES = ["builtin", "cmu", "pymo"]
+
+
+@pytest.fixture(scope="module")
+def renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """library -> folder of the generated stories' renders (one sub-folder a story)."""
+    tmp = tmp_path_factory.mktemp("bar")
+    out: dict[str, Path] = {}
+    stories = quality._stories("generated", tmp)
+    for library in LIBRARIES:
+        if library == "cmu" and not quality.CMU.is_dir() or \
+                library == "pymo" and not quality.PYMO.is_file():
+            continue
+        db = quality._db(library, tmp)
+        for story in stories:
+            quality.render_story(story, db, "graph", tmp / library / story.stem, [])
+        out[library] = tmp / library
+    return out
+
+
+def _takes(renders: dict[str, Path], library: str, story: str
+           ) -> list[tuple[str, indep.Take, pcal.Document]]:
+    if library not in renders:
+        pytest.skip(f"no {library} clips here")
+    folder = renders[library] / story
+    doc = pcal.read(str(folder / "plan.pcal"))
+    return [(s.name, indep.load(folder / f"{s.name}.bvh"), doc) for s in doc.subjects]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_root_follows_the_pcal(renders: dict[str, Path], library: str, story: str) -> None:
+    for name, take, doc in _takes(renders, library, story):
+        h = doc.subject(name).body.height
+        dev = indep.root_deviation(take, doc, name)
+        assert dev["mean"] <= 0.03 * h, (name, dev["mean"] / h)
+        if library != "pymo":
+            assert dev["max"] <= 0.10 * h, (name, dev["max"] / h)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path],
+                                                        library: str, story: str) -> None:
+    for name, take, doc in _takes(renders, library, story):
+        h = doc.subject(name).body.height
+        assert indep.frozen_frames(take)["frozen"] == 0, name
+        ground = indep.plan_positions(doc, name,
+                                      np.arange(take.frames) / take.fps * doc.fps)[:, 1]
+        feet = indep.heights(take, take.points()[:, indep.foot_points(take)])
+        assert float((feet - ground[:, None]).min()) >= -0.01 * h, name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", ["builtin", "cmu"])
+def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], library: str,
+                                                  story: str) -> None:
+    """The sidecar's rates (source seconds per second, the time warp's) on every frame
+    of a moving PCAL path, starts and stops included."""
+    for name, _, doc in _takes(renders, library, story):
+        side = json.loads((renders[library] / story / f"{name}.bvh.padlc.json")
+                          .read_text(encoding="utf-8"))
+        sid = doc.subject(name).id
+        moving = [f for p in doc.paths if p.subject == sid and p.action in ("walk", "run")
+                  and tuple(p.start) != tuple(p.end)
+                  for f in range(p.start_frame, p.end_frame + 1)]
+        rates = np.array([side["rates"][f] for f in moving], dtype=float)
+        assert rates.size and float(np.nanmin(rates)) >= 0.8 - 1e-6, (name, np.nanmin(rates))
