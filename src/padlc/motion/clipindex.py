@@ -1,7 +1,9 @@
 """A clip database's entries: its folders, or its index file ``clips.toml``.
 
 Without an index a clip's action is its sub-folder (``walk/02_01.bvh`` is a
-walk).  An index lists the clips, cuts named clips out of longer takes, maps
+walk); a sub-folder named for a pace of an action (``walk_slow/``, ``run_fast/``:
+:data:`PACES`) holds more clips of that action, among which the synthesiser picks by
+speed (a stroll plays the slow walks), and its name is an alias of the action.  An index lists the clips, cuts named clips out of longer takes, maps
 action names, and says what the loader cannot guess about the rig::
 
     [[clip]]
@@ -36,6 +38,8 @@ from .roles import ROLE_NAMES
 
 INDEX_NAME = "clips.toml"               # a database folder's optional clip index
 INDEX_CAP = 16 << 20                    # bytes of an index read at most
+PACES = ("slow", "fast")                # <action>_<pace>/ folders hold <action> clips
+_PACED = re.compile(r"(.+)_(" + "|".join(PACES) + r")")
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,15 +74,28 @@ def _folder_entries(folder: Path) -> tuple[Entry, ...]:
     for p in files:
         rel = p.relative_to(folder)
         action = rel.parts[0] if len(rel.parts) > 1 else p.stem
-        out.append(Entry(p, action, rel.with_suffix("").as_posix(), None))
+        paced = _PACED.fullmatch(action) if len(rel.parts) > 1 else None
+        out.append(Entry(p, paced.group(1) if paced else action,
+                         rel.with_suffix("").as_posix(), None))
     return tuple(out)
+
+
+def _pace_aliases(folder: Path, entries: tuple[Entry, ...]) -> tuple[tuple[str, str], ...]:
+    """``(walk_slow, walk)`` for each pace folder of ``entries``."""
+    out = set()
+    for e in entries:
+        top = e.path.relative_to(folder).parts
+        if len(top) > 1 and top[0] != e.action and _PACED.fullmatch(top[0]):
+            out.add((top[0], e.action))
+    return tuple(sorted(out))
 
 
 def read_index(folder: Path) -> Index:
     """The entries of the database at ``folder`` (its ``clips.toml`` if it has one)."""
     index = folder / INDEX_NAME
     if not index.is_file():
-        return Index(_folder_entries(folder))
+        entries = _folder_entries(folder)
+        return Index(entries, _pace_aliases(folder, entries))
     shown = str(index)
     try:
         text = read_capped(index, INDEX_CAP, "clip index").decode("utf-8")
@@ -87,16 +104,19 @@ def read_index(folder: Path) -> Index:
         raise MotionError.in_file(shown, None, f"cannot read the clip index: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise toml_error(MotionError, shown, exc) from None
+    paces: tuple[tuple[str, str], ...] = ()
     if "clip" in data:
         entries = _clip_entries(folder, shown, text, data["clip"])
     else:
         entries = _folder_entries(folder)
+        paces = _pace_aliases(folder, entries)
     table = data.get("aliases", {})
     if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
         raise MotionError.in_file(shown, _line_of(text, r"\s*\[\s*aliases\s*\]"),
                                   '[aliases] must map action names to action names: '
                                   'idle = "stand"')
-    aliases = tuple(sorted((str(a), str(b)) for a, b in table.items()))
+    given = {str(a): str(b) for a, b in table.items()}
+    aliases = tuple(sorted({**dict(paces), **given}.items()))
     skel = data.get("skeleton", {})
     line = _line_of(text, r"\s*\[\s*skeleton\s*\]")
     if not isinstance(skel, dict):
