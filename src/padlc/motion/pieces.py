@@ -114,6 +114,7 @@ class Synthesiser:
         self.stand = (st, sr)          # (J, 3), (J, 4): the standing pose at the origin
         self._warned: set[str] = set()
         self._loop_cache: dict[int, bool] = {}
+        self._steady_cache: dict[int, tuple[int, int]] = {}
         self._maker = maker             # moving segments made another way (None: the graph)
 
     def idle_frames(self, n: int, point: Floats, heading: float
@@ -227,8 +228,9 @@ class Synthesiser:
         nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
         for k, i in enumerate(clips):
             t, r, h = self._clip(i)
-            t, r = t.copy(), r.copy()
-            tracks.append(Track.of(CLIP, 0, i, np.arange(len(t), dtype=np.float64)))
+            a, b = self._steady(i)
+            t, r, h = t[a:b].copy(), r[a:b].copy(), h[a:b]
+            tracks.append(Track.of(CLIP, 0, i, np.arange(a, b, dtype=np.float64)))
             if k == 0:
                 t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
             elif self._loops(clips[k - 1]) and len(ts[-1]) > 2:
@@ -406,9 +408,40 @@ class Synthesiser:
         out: Floats = np.concatenate([[tau[0]], tau[0] + np.cumsum(step)])
         return out
 
+    def _steady(self, i: int) -> tuple[int, int]:
+        """The frames ``[a, b)`` of clip ``i`` that a walk plays: the longest stretch
+        whose root speed (over half a second) stays within ``inplace_band`` of the
+        clip's median speed, if it holds most of the clip; else the whole clip.  A
+        take whose performer slows down at its end (CMU walk/05_01's last 100
+        frames) would otherwise be played fast there by the time warp (1.7x)."""
+        if i not in self._steady_cache:
+            c = self.db.clips[i]
+            n = c.frames
+            self._steady_cache[i] = (0, n)
+            xz = c.motion.root[:, [0, 2]]
+            k = max(int(round(0.5 * c.motion.fps)), 1)
+            if n > 4 * k:
+                v = np.linalg.norm(xz[k:] - xz[:-k], axis=1)       # (n - k,) over k frames
+                med = float(np.median(v))
+                lo, hi = self.cfg.inplace_band
+                ok = (v >= lo * med) & (v <= hi * med) if med > 0 else np.ones(len(v), bool)
+                best, start = (0, 0), None
+                for j, good in enumerate(np.append(ok, False)):
+                    if good and start is None:
+                        start = j
+                    elif not good and start is not None:
+                        if j - start > best[1] - best[0]:
+                            best = (start, j)
+                        start = None
+                a, b = best[0], best[1] + k             # the window's frames end k later
+                if b - a >= 0.6 * n and (a, b) != (0, n):
+                    self._steady_cache[i] = (a, min(b, n))
+        return self._steady_cache[i]
+
     def _clip_length(self, i: int) -> float:
         c = self.db.clips[i]
-        xz = c.motion.root[:, [0, 2]] * self.scale
+        a, b = self._steady(i)
+        xz = c.motion.root[a:b, [0, 2]] * self.scale
         win = max(int(round(self.cfg.smooth_seconds * self.db.fps)), 1)
         sm = smooth(xz, win)
         return float(np.linalg.norm(np.diff(sm, axis=0), axis=1).sum())
