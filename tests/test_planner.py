@@ -221,3 +221,139 @@ def test_the_compiled_segment_check_sees_the_cells_segment_cells_names() -> None
                     and (len(cr) == 0 or (inside(cr, cc)
                                           and bool(np.all(clear[cr, cc] >= corner)))))
             assert segment_ok(g, a, b, need, corner) == want, (trial, a, b, need, corner)
+
+
+# speed work that must not change a plan ------------------------------------------
+
+def _pcal_text(plan) -> str:  # noqa: ANN001
+    from padlc import pcal
+
+    return pcal.dumps_text(plan.document)
+
+
+@pytest.mark.parametrize("story", ["village.padl", "courtyard.padl", "square.padl"])
+def test_searches_prefetched_on_a_thread_give_the_same_plan(story: str,
+                                                            monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """The searches known in advance run on a worker thread (search.Prefetch); the
+    plan is the one planned without it, whichever thread ran which search."""
+    from padlc.plan import planner, search
+
+    monkeypatch.setattr(search, "_cpus", lambda: 2)
+    threaded = _plan(EXAMPLES / story)
+    monkeypatch.setattr(planner._Planner, "_prefetch", lambda self: None)
+    alone = _plan(EXAMPLES / story)
+    assert _pcal_text(threaded) == _pcal_text(alone)
+    assert [d.message for d in threaded.warnings] == [d.message for d in alone.warnings]
+
+
+def test_prefetch_answers_only_its_own_tasks_and_each_once() -> None:
+    from padlc.plan.search import Prefetch, Searcher, multi_path
+
+    free = np.ones((30, 40), bool)
+    free[10, 5:35] = False
+    other = free.copy()
+    tasks = [(free, (0, 0), (29, 39), 3, 4, 1, None), (free, (29, 0), (0, 39), 3, 4, 0, None),
+             (free, (5, 5), (25, 30), 2, 4, 0, None)]
+    pre = Prefetch(list(tasks), free.shape, Searcher(free.shape))
+    try:
+        for t in tasks:
+            want = multi_path(t[0], t[1], t[2], t[3], t[4], Searcher(free.shape), t[5], t[6])
+            got = pre.take(*t)
+            assert got is not None and len(got) == len(want)
+            assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+            assert pre.take(*t) is None                 # taken: asked again, not known
+        assert pre.take(other, (0, 0), (29, 39), 3, 4, 1, None) is None   # an equal mask
+    finally:
+        pre.close()
+
+
+def test_compiled_polyline_cells_and_clearance_match_the_numpy_walk() -> None:
+    """segment_cells / polyline_cells / line_clearance run in numba; the cells are
+    those of the numpy walk (_crossings + _passed), to the last bit."""
+    from padlc.plan import correct
+    from padlc.scene.grid import Grid
+
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        cell = float(rng.choice([1.0, 1.5, 0.25, 0.7]))
+        h, w = 30, 40
+        g = Grid(float(rng.uniform(-10, 10)), float(rng.uniform(-10, 10)), cell,
+                 np.zeros((h, w), bool), np.zeros((h, w), np.int32), np.zeros((h, w)),
+                 rng.random((h, w)).astype(np.float32))
+        k = int(rng.integers(2, 6))
+        if rng.random() < 0.5:              # cell centres and corners: exact crossings
+            poly = g.cells_to_world(rng.integers(-2, 32, (k, 2))) + (rng.random() < 0.3) * cell / 2
+        else:
+            poly = np.column_stack([rng.uniform(g.x0 - 3, g.x0 + w * cell + 3, k),
+                                    rng.uniform(g.z0 - 3, g.z0 + h * cell + 3, k)])
+        parts, low = [], np.inf
+        for a, b in zip(poly[:-1], poly[1:], strict=True):
+            rows, cols = correct._passed(*correct._crossings(g, a, b))
+            got = correct.segment_cells(g, a, b)
+            assert rows.tolist() == got[0].tolist() and cols.tolist() == got[1].tolist()
+            parts.append(np.stack([rows, cols], axis=1))
+            low = min(low, float(g.clearance[rows.clip(0, h - 1), cols.clip(0, w - 1)].min()))
+        cells = np.concatenate(parts)
+        keep = np.ones(len(cells), bool)
+        keep[1:] = np.any(cells[1:] != cells[:-1], axis=1)
+        assert correct.polyline_cells(g, poly).tolist() == cells[keep].tolist()
+        assert correct.line_clearance(g, poly) == low
+
+
+def test_compiled_straighten_keeps_the_points_of_the_python_loop() -> None:
+    """straighten's probe and bisection run in one kernel: the same points as the
+    loop over segment_ok it replaced."""
+    from scipy import ndimage
+
+    from padlc.plan import correct
+    from padlc.plan.search import Searcher
+    from padlc.scene.grid import Grid
+
+    def loop(cells, grid, poses):  # noqa: ANN001, ANN202
+        pts = grid.cells_to_world(cells)
+        if len(pts) <= 2:
+            return pts
+        clear = grid.clearance[cells[:, 0], cells[:, 1]]
+        cap = poses.rot / 2 + grid.cell / 2
+        out, i, n = [0], 0, len(pts)
+        while i < n - 1:
+            lo, step = i + 1, 1
+            while True:
+                j = min(i + step, n - 1)
+                if not correct.segment_ok(grid, pts[i], pts[j],
+                                          min(cap, float(clear[i:j + 1].min()))):
+                    hi = j
+                    break
+                lo = j
+                if j == n - 1:
+                    hi = n
+                    break
+                step *= 2
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if correct.segment_ok(grid, pts[i], pts[mid],
+                                      min(cap, float(clear[i:mid + 1].min()))):
+                    lo = mid
+                else:
+                    hi = mid
+            out.append(lo)
+            i = lo
+        return correct._drop_collinear(pts[out])
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    while checked < 60:
+        h, w = int(rng.integers(20, 70)), int(rng.integers(20, 70))
+        cell = float(rng.choice([1.0, 1.5, 0.5]))
+        blocked = rng.random((h, w)) < rng.uniform(0.02, 0.2)
+        clear = (ndimage.distance_transform_edt(~blocked) * cell).astype(np.float32)
+        g = Grid(0.0, 0.0, cell, blocked, np.zeros((h, w), np.int32), np.zeros((h, w)), clear)
+        poses = correct.Poses(*sorted(rng.uniform(0.5, 4, 3) * cell, reverse=True))
+        free = np.argwhere(~blocked)
+        a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+        p = Searcher((h, w)).search(~blocked, tuple(a), tuple(b), int(rng.choice([4, 8])))
+        if p is None:
+            continue
+        assert loop(p, g, poses).tolist() == correct.straighten(p, g, poses).tolist()
+        checked += 1

@@ -210,7 +210,7 @@ def check_turns(poly: Points2, grid: Grid, poses: Poses, shift_steps: int
     h, w = grid.shape
     need_rot = poses.rot / 2 + grid.cell / 2
     need_min = poses.min / 2 + grid.cell / 2
-    fit_rot = grid.fits(poses.rot)
+    fit_rot = None                      # the whole grid's mask, made at the first turn to move
     out = [poly[0]]
     fixed = 0
     for k in range(1, len(poly) - 1):
@@ -223,6 +223,8 @@ def check_turns(poly: Points2, grid: Grid, poses: Poses, shift_steps: int
         fixed += 1
         if segment_ok(grid, prev, nxt, need_min):
             continue                                    # no turn needed here at all
+        if fit_rot is None:
+            fit_rot = grid.fits(poses.rot)
         q = _climb(clear, (r, c), fit_rot, shift_steps)
         if fit_rot[q]:
             qw = np.array(grid.to_world(*q), np.float64)
@@ -240,14 +242,16 @@ def polyline_cells(grid: Grid, poly: Points2) -> Cells:
     """``(n, 2) int64``: the cells the polyline passes through, in order."""
     if len(poly) == 1:
         return np.array([grid.to_cell(float(poly[0, 0]), float(poly[0, 1]))], np.int64)
-    parts = []
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
-        rows, cols = segment_cells(grid, a, b)
-        parts.append(np.stack([rows, cols], axis=1))
-    cells = np.concatenate(parts)
-    keep = np.ones(len(cells), bool)
-    keep[1:] = np.any(cells[1:] != cells[:-1], axis=1)
-    return cells[keep]
+    cells: Cells = _polyline_cells_kernel(float(grid.x0), float(grid.z0), float(grid.cell),
+                                          np.ascontiguousarray(poly, np.float64))
+    return cells
+
+
+def line_clearance(grid: Grid, poly: Points2) -> float:
+    """Smallest clearance of the cells the polyline ``(k >= 2, 2)`` passes through
+    (those off the grid count as the nearest edge cell)."""
+    return float(_line_clearance_kernel(grid.clearance, float(grid.x0), float(grid.z0),
+                                        float(grid.cell), np.ascontiguousarray(poly, np.float64)))
 
 
 def segment_cells(grid: Grid, a: Floats, b: Floats, corners: bool = False
@@ -258,10 +262,101 @@ def segment_cells(grid: Grid, a: Floats, b: Floats, corners: bool = False
     Exact: the segment is cut where it crosses a grid line, and each piece's
     midpoint names its cell (sampling at a fixed step can skip a cell whose
     corner the segment just clips).  ``corners``: the cells it only touches
-    instead (:func:`corner_cells`).
+    instead (:func:`corner_cells`).  The cells passed are walked in numba
+    (:func:`_segment_cells_kernel`, the same arithmetic as :func:`_passed`, tested).
     """
-    pa, d, cross = _crossings(grid, a, b)
-    return corner_cells(pa, d, cross) if corners else _passed(pa, d, cross)
+    if corners:
+        pa, d, cross = _crossings(grid, a, b)
+        return corner_cells(pa, d, cross)
+    rows, cols = _segment_cells_kernel(float(grid.x0), float(grid.z0), float(grid.cell),
+                                       float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+    return rows, cols
+
+
+@numba.njit(cache=True, nogil=True)
+def _grid_lines(p: float, q: float) -> Floats:  # pragma: no cover
+    """The parameters t in (0, 1) at which p + t (q - p) crosses an integer, as
+    ``np.sort((np.arange(floor(lo) + 1, ceil(hi)) - p) / (q - p))`` (empty when the
+    run is flat)."""
+    d = q - p
+    if not abs(d) > 1e-12:
+        return np.empty(0)
+    lo, hi = min(p, q), max(p, q)
+    first = math.floor(lo) + 1.0
+    count = max(int(math.ceil(math.ceil(hi) - first)), 0)
+    t = np.empty(count)
+    for k in range(count):
+        t[k] = ((first + k) - p) / d
+    t.sort()
+    return t
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_cells_kernel(x0: float, z0: float, cell: float, ax: float, az: float,
+                          bx: float, bz: float) -> tuple[Ints, Ints]:  # pragma: no cover
+    """:func:`_crossings` and :func:`_passed` in one compiled pass, operation for
+    operation (the same cells to the last bit)."""
+    pax, paz = (ax - x0) / cell, (az - z0) / cell
+    pbx, pbz = (bx - x0) / cell, (bz - z0) / cell
+    dx, dz = pbx - pax, pbz - paz
+    tx = _grid_lines(pax, pbx)
+    tz = _grid_lines(paz, pbz)
+    t = np.empty(len(tx) + len(tz) + 2)
+    t[0], t[1] = 0.0, 1.0
+    t[2:2 + len(tx)] = tx
+    t[2 + len(tx):] = tz
+    for k in range(len(t)):
+        t[k] = min(max(t[k], 0.0), 1.0)
+    t.sort()
+    m = 1                                   # np.unique: drop repeats
+    for k in range(1, len(t)):
+        if t[k] != t[m - 1]:
+            t[m] = t[k]
+            m += 1
+    n = m - 1 if m > 1 else 1
+    rows = np.empty(n, np.int64)
+    cols = np.empty(n, np.int64)
+    for k in range(n):
+        mid = (t[k] + t[k + 1]) / 2 if m > 1 else t[k]
+        cols[k] = math.floor(pax + mid * dx)
+        rows[k] = math.floor(paz + mid * dz)
+    return rows, cols
+
+
+@numba.njit(cache=True, nogil=True)
+def _polyline_cells_kernel(x0: float, z0: float, cell: float,
+                           poly: Points2) -> Cells:  # pragma: no cover
+    total = 0
+    parts = []
+    for i in range(poly.shape[0] - 1):
+        rows, cols = _segment_cells_kernel(x0, z0, cell, poly[i, 0], poly[i, 1],
+                                           poly[i + 1, 0], poly[i + 1, 1])
+        parts.append((rows, cols))
+        total += len(rows)
+    out = np.empty((total, 2), np.int64)
+    n = 0
+    for rows, cols in parts:
+        for k in range(len(rows)):
+            if n == 0 or rows[k] != out[n - 1, 0] or cols[k] != out[n - 1, 1]:
+                out[n, 0] = rows[k]
+                out[n, 1] = cols[k]
+                n += 1
+    return out[:n]
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_clearance_kernel(clear: CellValues, x0: float, z0: float, cell: float,
+                           poly: Points2) -> float:  # pragma: no cover
+    h, w = clear.shape
+    best = np.inf
+    for i in range(poly.shape[0] - 1):
+        rows, cols = _segment_cells_kernel(x0, z0, cell, poly[i, 0], poly[i, 1],
+                                           poly[i + 1, 0], poly[i + 1, 1])
+        for k in range(len(rows)):
+            v = float(clear[min(max(rows[k], 0), h - 1), min(max(cols[k], 0), w - 1)])
+            if v < best:
+                best = v
+    return best
 
 
 def _passed(pa: Floats, d: Floats, cross: list[Floats]) -> tuple[Ints, Ints]:
@@ -384,18 +479,39 @@ def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:
     pts = grid.cells_to_world(cells)
     if len(pts) <= 2:
         return pts
-    clear = grid.clearance[cells[:, 0], cells[:, 1]]
+    clear = grid.clearance[cells[:, 0], cells[:, 1]].astype(np.float64)
     cap = poses.rot / 2 + grid.cell / 2
-    out = [0]
+    out = _straighten_kernel(grid.clearance, float(grid.x0), float(grid.z0), float(grid.cell),
+                             np.ascontiguousarray(pts), clear, float(cap), grid.cell / 2)
+    poly = pts[out]
+    return _drop_collinear(poly)
+
+
+@numba.njit(cache=True, nogil=True)
+def _straighten_kernel(clearance: CellValues, x0: float, z0: float, cell: float,
+                       pts: Points2, clear: Floats, cap: float,
+                       corner_need: float) -> Ints:  # pragma: no cover
+    """The indices into ``pts`` that :func:`straighten` keeps: from each kept point,
+    the farthest one a straight line reaches keeping the clearance the cells
+    between had (capped at ``cap``; ``clear``: each point's cell's clearance),
+    found by an exponential probe and then bisection."""
+    n = pts.shape[0]
+    out = np.empty(n, np.int64)
+    out[0] = 0
+    m = 1
     i = 0
-    n = len(pts)
     while i < n - 1:
-        # exponential probe then bisection for the farthest visible cell
         lo, step = i + 1, 1
+        low = clear[i]                      # min(clear[i:j + 1]), grown with j
+        upto = i
         while True:
             j = min(i + step, n - 1)
-            need = min(cap, float(clear[i:j + 1].min()))
-            if not segment_ok(grid, pts[i], pts[j], need):
+            for k in range(upto + 1, j + 1):
+                low = min(low, clear[k])
+            upto = j
+            need = min(cap, low)
+            if not _segment_ok_kernel(clearance, x0, z0, cell, pts[i, 0], pts[i, 1],
+                                      pts[j, 0], pts[j, 1], need, corner_need):
                 hi = j
                 break
             lo = j
@@ -405,15 +521,19 @@ def straighten(cells: Cells, grid: Grid, poses: Poses) -> Points2:
             step *= 2
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            need = min(cap, float(clear[i:mid + 1].min()))
-            if segment_ok(grid, pts[i], pts[mid], need):
+            need = clear[i]
+            for k in range(i + 1, mid + 1):
+                need = min(need, clear[k])
+            need = min(cap, need)
+            if _segment_ok_kernel(clearance, x0, z0, cell, pts[i, 0], pts[i, 1],
+                                  pts[mid, 0], pts[mid, 1], need, corner_need):
                 lo = mid
             else:
                 hi = mid
-        out.append(lo)
+        out[m] = lo
+        m += 1
         i = lo
-    poly = pts[out]
-    return _drop_collinear(poly)
+    return out[:m]
 
 
 def _drop_collinear(poly: Points2) -> Points2:

@@ -37,12 +37,13 @@ from .correct import (
     check_turns,
     correct,
     cost_map,
+    line_clearance,
     polyline_cells,
     segment_ok,
     straighten,
 )
-from .resolve import GridCache, Resolver
-from .search import Searcher, multi_path
+from .resolve import GridCache, Resolved, Resolver
+from .search import Prefetch, Searcher, multi_path
 from .select import Candidate, select
 from .timing import FrameError, natural_seconds, natural_timing, spread_frames
 
@@ -201,6 +202,10 @@ class _Planner:
         self.formations: dict[tuple[int, str], list[tuple[int, int]]] = {}
         self.conflicts: tuple[crowd.Conflict, ...] = ()
         self.closest: dict[tuple[str, str], float] = {}
+        # the searches of the statements whose places are known before planning, run
+        # ahead on a second thread (:meth:`_prefetch`), and those places
+        self.prefetch: Prefetch | None = None
+        self._resolved: dict[tuple[Position, float, float], Resolved] = {}
 
     def _estimate(self) -> None:
         """Warn, before the work, when planning may take long: each moving statement
@@ -235,7 +240,7 @@ class _Planner:
             self.diags.append(error(f"'{pos.describe()}' needs a scene to resolve",
                                     pos.span, 'declare one: scene "village.toml".'))
             return None
-        r = self.resolver.resolve(pos, poses.min, body.height)
+        r = self._resolve(pos, poses.min, body.height)
         if isinstance(r, Diagnostic):
             self.diags.append(r)
             return None
@@ -255,6 +260,15 @@ class _Planner:
             return r.cell
         near = self.resolver.nearest(self.resolver.fits(poses.min), x + offset[0], z + offset[1])
         return near or r.cell
+
+    def _resolve(self, pos: Position, min_pose: float, height: float
+                 ) -> Resolved | Diagnostic:
+        """:meth:`Resolver.resolve`, or what :meth:`_prefetch` already resolved."""
+        try:
+            known = self._resolved.get((pos, min_pose, height))
+        except TypeError:                                 # pragma: no cover - unhashable
+            known = None
+        return known if known is not None else self.resolver.resolve(pos, min_pose, height)
 
     def formation(self, a: Action, name: str, here: tuple[int, int] | None
                   ) -> tuple[tuple[float, float], tuple[_Slot | None, _Slot | None]]:
@@ -421,8 +435,11 @@ class _Planner:
         free = self.resolver.fits(poses.min) if free is None else free
         spread = int(round(self.config.plan.spread * poses.max / 2 / g.cell))
         cost = self.cost(poses)
-        paths = multi_path(free, start, goal, self.n, self.config.plan.connectivity,
-                           self.searcher, spread, cost)
+        paths = self.prefetch.take(free, start, goal, self.n, self.config.plan.connectivity,
+                                   spread, cost) if self.prefetch is not None else None
+        if paths is None:
+            paths = multi_path(free, start, goal, self.n, self.config.plan.connectivity,
+                               self.searcher, spread, cost)
         toward = goal
         if not paths:
             # No route at all: head for the reachable cell nearest the goal.
@@ -602,10 +619,19 @@ class _Planner:
 
     # whole story ------------------------------------------------------------
     def run(self) -> Plan:
-        for ch in self.story.characters:
-            here: tuple[int, int] | None = None
-            for a in self.story.timeline(ch.name):
-                here = self.statement(a, ch.name, here)
+        self.prefetch = self._prefetch()
+        done = False
+        try:
+            for ch in self.story.characters:
+                here: tuple[int, int] | None = None
+                for a in self.story.timeline(ch.name):
+                    here = self.statement(a, ch.name, here)
+            done = True
+        finally:
+            if self.prefetch is not None:       # (a time limit does not wait for the worker)
+                self.prefetch.close(wait=done)
+            self.prefetch = None
+            self._resolved.clear()
         if self.config.plan.crowd == "spacetime":
             self._formations()
         doc = self.document()
@@ -614,6 +640,40 @@ class _Planner:
         return Plan(self.story, self.scene, self.grid, tuple(self.plans), doc,
                     tuple(self.story.warnings) + tuple(sorted(self.diags, key=_pos)),
                     self.config, self.conflicts, self.closest)
+
+    def _prefetch(self) -> Prefetch | None:
+        """The first searches of the statements whose start and target are known
+        before any is planned (one subject, its own initial place, both places
+        resolved), in planning order, for :class:`Prefetch` to run ahead.  A
+        statement whose places come out otherwise when it is planned simply
+        searches then: the plan is the same either way."""
+        tasks: list[tuple[object, ...]] = []
+        conn = self.config.plan.connectivity
+        for ch in self.story.characters:
+            for a in self.story.timeline(ch.name):
+                if a.target is None or len(a.subjects) != 1 or isinstance(a.initial, Here):
+                    continue
+                if self.story.scene is None and any(isinstance(p, RelativeTo)
+                                                    for p in (a.initial, a.target)):
+                    continue
+                body = self.story.character(ch.name).body
+                poses = poses_of(body, self.config, a.scale or 1.0)
+                cells = []
+                for pos in (a.initial, a.target):
+                    r = self._resolve(pos, poses.min, body.height)
+                    if isinstance(r, Diagnostic):
+                        break
+                    try:
+                        self._resolved[(pos, poses.min, body.height)] = r
+                    except TypeError:                     # pragma: no cover - unhashable
+                        pass
+                    cells.append(r.cell)
+                if len(cells) < 2:
+                    continue
+                spread = int(round(self.config.plan.spread * poses.max / 2 / self.grid.cell))
+                tasks.append((self.resolver.fits(poses.min), cells[0], cells[1], self.n, conn,
+                              spread, self.cost(poses)))
+        return Prefetch(tasks, self.grid.shape, self.searcher) if len(tasks) >= 2 else None
 
     def _formations(self) -> None:
         """Group members follow their leader's route side by side
@@ -968,17 +1028,11 @@ def drape(g: Grid, poly: Points2, tol: float) -> Points2:
 
 def _line_clearance(g: Grid, poly: Points2) -> float:
     """Smallest clearance of the cells the polyline itself passes through."""
-    from .correct import segment_cells
-
     h, w = g.shape
     if len(poly) == 1:
         r, c = g.to_cell(float(poly[0, 0]), float(poly[0, 1]))
         return float(g.clearance[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
-    best = np.inf
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
-        rows, cols = segment_cells(g, a, b)
-        best = min(best, float(g.clearance[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)].min()))
-    return best
+    return line_clearance(g, poly)
 
 
 def _turn(before: Points2, after: Points2) -> float:

@@ -27,6 +27,8 @@ searches (on 2048 x 2048 grids clearing costs more than an easy search).
 from __future__ import annotations
 
 import math
+import os
+import threading
 from typing import Any
 
 import numba
@@ -470,6 +472,20 @@ def _goal_targets(flat: Mask, h: int, w: int, goal: tuple[int, int]
     return np.array(rows, np.int64), np.array(cols, np.int64)
 
 
+#: a cost map ready for the kernels: (flat uint8 costs, the same as int32, their maximum)
+_Costs = tuple[npt.NDArray[np.uint8], npt.NDArray[np.int32], int]
+
+
+def _prepare(cost: CellCosts, start: tuple[int, int], goal: tuple[int, int], w: int) -> _Costs:
+    """``cost`` flattened, its start and goal cells made enterable (at least 1)."""
+    cflat = np.ascontiguousarray(cost, dtype=np.uint8).reshape(-1)
+    if cflat[goal[0] * w + goal[1]] == 0 or cflat[start[0] * w + start[1]] == 0:
+        cflat = cflat.copy()
+        cflat[goal[0] * w + goal[1]] = max(int(cflat[goal[0] * w + goal[1]]), 1)
+        cflat[start[0] * w + start[1]] = max(int(cflat[start[0] * w + start[1]]), 1)
+    return cflat, cflat.astype(np.int32), int(cflat.max())
+
+
 class Searcher:
     """Reusable A* buffers for one grid size (the 8-connected ones made on first use)."""
 
@@ -497,22 +513,21 @@ class Searcher:
         return self._eight
 
     def search(self, passable: Mask, start: tuple[int, int], goal: tuple[int, int],
-               connectivity: int = 4, cost: CellCosts | None = None) -> Cells | None:
+               connectivity: int = 4, cost: CellCosts | None = None,
+               prepared: _Costs | None = None) -> Cells | None:
         """A shortest path ``(n, 2)`` from ``start`` to ``goal`` over ``passable (H, W)``
         (start and goal are used even if not passable), or None.
 
         ``cost: (H, W) uint8`` (optional, >= 1 where passable): entering a cell costs
         that much (times sqrt(2) diagonally), and the path has the least total cost;
-        without it every move costs 1 (the paper's shortest path)."""
+        without it every move costs 1 (the paper's shortest path).  ``prepared``:
+        :func:`_prepare` of the same ``cost``, ``start`` and ``goal`` (a caller
+        searching them again and again converts them once)."""
         h, w = self.shape
         flat = np.ascontiguousarray(passable, dtype=np.bool_).reshape(-1)
-        cflat = None
-        if cost is not None:
-            cflat = np.ascontiguousarray(cost, dtype=np.uint8).reshape(-1)
-            if cflat[goal[0] * w + goal[1]] == 0 or cflat[start[0] * w + start[1]] == 0:
-                cflat = cflat.copy()
-                cflat[goal[0] * w + goal[1]] = max(int(cflat[goal[0] * w + goal[1]]), 1)
-                cflat[start[0] * w + start[1]] = max(int(cflat[start[0] * w + start[1]]), 1)
+        if cost is not None and prepared is None:
+            prepared = _prepare(cost, start, goal, w)
+        cflat = None if prepared is None else prepared[0]
         s, t = start[0] * w + start[1], goal[0] * w + goal[1]
         if s == t:
             return np.array([start], np.int64)
@@ -531,11 +546,11 @@ class Searcher:
             if targets is None:
                 return None
             tr, tc = targets
-            if cflat is not None:
-                ring = np.full(int(cflat.max()) + 2, -1, np.int32)
+            if prepared is not None:
+                ring = np.full(prepared[2] + 2, -1, np.int32)
                 near = 0 if (len(tr) == 1 and tr[0] == goal[0] and tc[0] == goal[1]) else 1
                 cost4, self.nxt, self.val = _astar4w(
-                    flat, cflat.astype(np.int32), h, w, s, t, tr, tc, near, self.g, self.move,
+                    flat, prepared[1], h, w, s, t, tr, tc, near, self.g, self.move,
                     self.state, self.gen, ring, self.nxt, self.val)
                 return None if cost4 < 0 else _trace4(self.move, s, t, w)
             if len(tr) == 1:
@@ -589,9 +604,10 @@ def multi_path(passable: Mask, start: tuple[int, int], goal: tuple[int, int],
     """
     searcher = searcher or Searcher(passable.shape)
     work = np.array(passable, dtype=np.bool_, copy=True)
+    prepared = None if cost is None else _prepare(cost, start, goal, passable.shape[1])
     out: list[Cells] = []
     for _ in range(n):
-        p = searcher.search(work, start, goal, connectivity, cost)
+        p = searcher.search(work, start, goal, connectivity, cost, prepared)
         if p is None:
             break
         out.append(p)
@@ -601,3 +617,112 @@ def multi_path(passable: Mask, start: tuple[int, int], goal: tuple[int, int],
         if spread > 0:
             _block_around(work, p[1:-1], spread, start, goal)
     return out
+
+
+#: a prefetch worker has a :class:`Searcher` of its own (about 18 bytes a cell): none on
+#: grids larger than this, where that memory matters more than the time
+PREFETCH_MAX_CELLS = 1 << 23
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):            # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class Prefetch:
+    """:func:`multi_path` for searches known in advance, shared with a worker thread
+    (the kernels release the GIL): the caller works through them in order, running
+    each the worker has not started itself, while the worker takes them from the
+    last one back, so that the two meet in the middle.
+
+    ``tasks`` are the argument tuples ``(passable, start, goal, n, connectivity,
+    spread, cost)`` in the order the caller will ask for them.  :meth:`take` returns
+    the paths of a task given the same arguments (``passable`` and ``cost`` the very
+    same objects), computing it on the calling thread when the worker has not
+    started it, and None when it was not one of the tasks.  A search's result does
+    not depend on which thread or buffers ran it, so the plan is the same as
+    without prefetching.  Each task is taken at most once.
+    """
+
+    def __init__(self, tasks: list[tuple[Any, ...]], shape: tuple[int, int],
+                 searcher: Searcher) -> None:
+        self._tasks = tasks
+        self._searcher = searcher
+        self._shape = shape
+        self._lock = threading.Lock()
+        self._back = len(tasks) - 1                  # the worker works from the last one
+        self._done: dict[int, threading.Event] = {}
+        self._out: dict[int, list[Cells] | BaseException] = {}
+        self._index: dict[tuple[Any, ...], list[int]] = {}
+        for i, t in enumerate(tasks):
+            self._index.setdefault(self._key(t), []).append(i)
+        self._stop = False
+        self._thread: threading.Thread | None = None
+        if len(tasks) >= 2 and _cpus() >= 2 and shape[0] * shape[1] <= PREFETCH_MAX_CELLS:
+            self._thread = threading.Thread(target=self._work, name="padlc-search",
+                                            daemon=True)
+            self._thread.start()
+
+    @staticmethod
+    def _key(t: tuple[Any, ...]) -> tuple[Any, ...]:
+        passable, start, goal, n, connectivity, spread, cost = t
+        return (id(passable), tuple(start), tuple(goal), n, connectivity, spread, id(cost))
+
+    def _claim(self) -> int | None:
+        with self._lock:
+            while self._back >= 0 and self._back in self._done:    # the caller's already
+                self._back -= 1
+            if self._stop or self._back < 0:
+                return None
+            i = self._back
+            self._back -= 1
+            self._done[i] = threading.Event()
+            return i
+
+    def _run(self, i: int, searcher: Searcher) -> None:
+        passable, start, goal, n, connectivity, spread, cost = self._tasks[i]
+        try:
+            self._out[i] = multi_path(passable, start, goal, n, connectivity, searcher,
+                                      spread, cost)
+        except BaseException as exc:      # re-raised (recomputed) on the caller's thread
+            self._out[i] = exc
+        finally:
+            self._done[i].set()
+
+    def _work(self) -> None:
+        searcher = Searcher(self._shape)
+        while (i := self._claim()) is not None:
+            self._run(i, searcher)
+
+    def take(self, passable: Mask, start: tuple[int, int], goal: tuple[int, int], n: int,
+             connectivity: int, spread: int, cost: CellCosts | None) -> list[Cells] | None:
+        t = (passable, start, goal, n, connectivity, spread, cost)
+        with self._lock:
+            left = self._index.get(self._key(t), [])
+            # the same objects, not just equal ids (a freed array's id can come back)
+            i = next((j for j in left if self._tasks[j][0] is passable
+                      and self._tasks[j][6] is cost), None)
+            if i is None:
+                return None
+            left.remove(i)
+            mine = i not in self._done
+            if mine:                            # not started: the caller runs it
+                self._done[i] = threading.Event()
+        if mine:
+            self._run(i, self._searcher)
+        self._done[i].wait()
+        out = self._out.pop(i)
+        if isinstance(out, BaseException):
+            return multi_path(passable, start, goal, n, connectivity, self._searcher,
+                              spread, cost)
+        return out
+
+    def close(self, wait: bool = True) -> None:
+        """Stop the worker after its current search (and wait for it)."""
+        with self._lock:
+            self._stop = True
+        if self._thread is not None and wait:
+            self._thread.join()
+        self._thread = None

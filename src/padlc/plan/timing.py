@@ -249,15 +249,16 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     near = np.zeros(int(vertex_f[-1] - start) + 3, bool)
     for f in vertex_f - start:
         near[max(int(f) - 2, 0):int(f) + 3] = True
-    keep: list[tuple[float, int]] = []
-    for k, (q, fq) in enumerate(zip(grid_s, grid_f, strict=True)):
-        neigh = speed[max(k - 1, 0):k + 2]
-        if len(neigh) and float(np.ptp(neigh)) <= 0.02 * max(float(neigh.max()), 1e-9):
-            continue
-        if 0 < fq < vertex_f[-1] - start and not near[int(fq)]:
-            keep.append((float(q), start + int(fq)))
-    all_s = np.concatenate([cum, [q for q, _ in keep]])
-    all_f = np.concatenate([vertex_f, [f for _, f in keep]]).astype(np.int64)
+    # a knot where the speed over it and its neighbours (speed[k-1:k+2]) varies by
+    # more than 2% of their largest, on a frame inside the move and not near a vertex
+    padded = np.concatenate([speed[:1], speed, speed[-1:]])
+    hi = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
+    lo = np.minimum(np.minimum(padded[:-2], padded[1:-1]), padded[2:])
+    inside = (grid_f > 0) & (grid_f < vertex_f[-1] - start)
+    keep = ~((hi - lo) <= 0.02 * np.maximum(hi, 1e-9)) & inside
+    keep[inside] &= ~near[grid_f[inside]]
+    all_s = np.concatenate([cum, grid_s[keep]])
+    all_f = np.concatenate([vertex_f, start + grid_f[keep]]).astype(np.int64)
     order = np.argsort(all_f, kind="stable")
     all_s, all_f = all_s[order], all_f[order]
     pts = np.stack([np.interp(all_s, cum, polyline[:, 0]),
