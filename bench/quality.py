@@ -17,18 +17,21 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 | column   | what                                                          | bar                 |
 |----------|---------------------------------------------------------------|---------------------|
 | `pos`    | hips against the PCAL position at each frame, mean / max, % H | <= 3 / <= 10        |
-| `skate`  | share of 1/30 s steps with a foot joint below 5 % H sliding over 1.4 % H (30 fps samples, no speed cap) | <= the sources' |
+| `skate`  | share of 1/30 s steps with a foot joint below 5 % H (hysteresis 1 % H) sliding over 1.4 % H, no speed cap; a render's steps on moving PCAL paths only | <= the sources' |
 | `pop`    | largest per-frame joint move relative to the hips, % H (at 30 fps) | <= 1.5 x sources' p99 |
-| `rate`   | playback rates of the clip frames (the provenance's runs): min / max | 0.8 - 1.25     |
+| `rate`   | playback rates of clip frames (the provenance's runs, joins and blended frames left out): min-max, share outside the band | 0.8 - 1.25 |
 | `frozen` | frames whose every joint equals the previous frame's           | 0                   |
 | `toe`    | lowest foot point below the PCAL's ground, % H                 | >= -1               |
-| `acc`    | hips' horizontal acceleration p99, H/s^2 (30 fps)              | <= 1.5 x sources'   |
+| `acc`    | hips' horizontal acceleration p99, H/s^2 (30 fps, quadratic Savitzky-Golay over 0.2 s, as padlc's report) | <= 1.5 x sources' |
 
-Sources: each library's clips of the actions rendered (walk and run kinds), each
-measured at its own standing height, at 30 fps, by the same functions; the bar uses
-the median of the clips' skating shares and the pooled per-frame p99 of pop and root
-acceleration.  A cell that misses its bar is marked ``*``; the last lines count the
-misses per column.
+Sources: the clips padlc plays for walks and runs (the database's own entries of those
+actions: its folders, pace folders such as ``walk_slow/`` as their action), each
+measured at its own standing height, at 30 fps, by the same functions; per kind (walk,
+run) the bar uses the median of the clips' skating shares and the pooled per-frame
+p99 of pop and root acceleration, and a subject's frames are held to the bars of the
+kind of PCAL path under them.  A cell that misses its bar is marked ``*``; the last
+line counts the misses per column.  Renders are measured at the PCAL's height of the
+subject, sources at their own measured standing height.
 
 Run from the repository root in the project's virtualenv::
 
@@ -128,32 +131,45 @@ def _at30(take: indep.Take) -> indep.Take:
 
 
 def _acc(t30: indep.Take, h: float) -> np.ndarray:
-    """(F - 2,) the hips' horizontal acceleration at each 30 fps sample, heights/s^2."""
+    """(F,) the hips' horizontal acceleration at each 30 fps sample, heights/s^2: the
+    second derivative of a quadratic Savitzky-Golay fit over 7 samples (0.2 s, the
+    window padlc's report uses; raw second differences of capture are mostly marker
+    noise)."""
+    from scipy.signal import savgol_filter
+
     p = indep.horizontal(t30, t30.positions[:, indep.root_joint(t30)])
-    return np.linalg.norm(np.diff(p, n=2, axis=0), axis=1) * 900.0 / h
+    if len(p) < 7:
+        return np.zeros(len(p))
+    a = savgol_filter(p, 7, 2, deriv=2, delta=1.0 / 30.0, axis=0, mode="interp")
+    out: np.ndarray = np.linalg.norm(a, axis=1) / h
+    return out
 
 
-def _source_files(library: str, tmp: Path) -> list[Path]:
+def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
+    """(file, 'walk' or 'run') of the clips padlc plays for walks and runs: the
+    database's own entries (its folders, pace folders as their action) of those two."""
+    from padlc.motion.clipindex import read_index
+
+    if library == "pymo":
+        return [(PYMO, "walk")]
     if library == "builtin":
         from padlc.motion import library as lib
         folder = tmp / "builtin_clips"
         if not folder.is_dir():
             lib.write_library(folder, H, 30.0)
-        files = sorted(folder.glob("*/*.bvh"))
-    elif library == "cmu":
-        files = sorted(CMU.glob("*/*.bvh"))
     else:
-        return [PYMO]
-    return [f for f in files if f.parent.name.startswith(("walk", "run"))]
+        folder = CMU
+    return [(e.path, e.action) for e in read_index(folder).entries
+            if e.action in ("walk", "run")]
 
 
 def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
-    """The bars' source figures per kind (``walk``: the clips of walk* folders, ``run``:
-    run*; a kind without clips takes the walk's): median skating share; pooled p99 of
-    per-frame pop and of root acceleration, at 30 fps, each clip at its own standing
-    height."""
+    """The bars' source figures per kind (``walk`` and ``run``: the clips padlc plays
+    for them, :func:`_source_files`; a kind without clips takes the walk's): median
+    skating share; pooled p99 of per-frame pop and of root acceleration, at 30 fps,
+    each clip at its own standing height."""
     rows: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"walk": [], "run": []}
-    for f in _source_files(library, tmp):
+    for f, kind in _source_files(library, tmp):
         take = indep.load(f)
         if library == "cmu":
             take = take.cut(5)                 # the T-pose lead-in (see its README)
@@ -164,7 +180,6 @@ def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
         pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h
-        kind = "run" if f.parent.name.startswith("run") else "walk"
         rows[kind].append((skate, pop, _acc(t30, h)))
     out: dict[str, dict[str, float]] = {}
     for kind in ("walk", "run"):
@@ -176,6 +191,18 @@ def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
     return out
 
 
+def _moving(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray:
+    """(frames,) bool: a PCAL path that moves lies under the take's frame (the sources
+    are pure walks and runs: a render's waits are left out of its skating share)."""
+    sid = doc.subject(name).id
+    at = np.arange(frames) / fps * doc.fps
+    out = np.zeros(frames, bool)
+    for p in doc.paths:
+        if p.subject == sid and tuple(p.start) != tuple(p.end):
+            out[(at >= p.start_frame) & (at <= p.end_frame)] = True
+    return out
+
+
 def _kinds(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray:
     """(frames,) 'run' or 'walk' per frame of a take at ``fps``: the kind of the PCAL path
     under it (a run's frames are runs; everything else is held to the walk's bars)."""
@@ -184,7 +211,7 @@ def _kinds(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray
     out = np.full(frames, "walk", dtype=object)
     for p in doc.paths:
         if p.subject == sid and p.action == "run":
-            out[(at >= p.start_frame) & (at <= p.end_frame + 1)] = "run"
+            out[(at >= p.start_frame) & (at <= p.end_frame)] = "run"
     return out
 
 
@@ -192,7 +219,9 @@ def _rates(prov: Path) -> tuple[float, float, float]:
     """(min, max, share outside 0.8-1.25) of the playback rate of clip frames: per step
     between two frames played from the same clip (the provenance's runs, unrolled:
     source frame = run frame + k x rate x source fps / fps), its source seconds per
-    second; steps that jump back in the clip or into another clip (joins) are left out."""
+    second; steps that jump back in the clip or into another clip, and steps from or to
+    a frame blended from another pose (a join: its provenance frame is the next play's
+    first), are left out."""
     data = json.loads(prov.read_text(encoding="utf-8"))
     n = int(data["frames"])
     clip = np.full(n, -1)
@@ -204,7 +233,11 @@ def _rates(prov: Path) -> tuple[float, float, float]:
         k = np.arange(r["count"])
         clip[r["start"]:r["start"] + r["count"]] = r["clip"]
         frame[r["start"]:r["start"] + r["count"]] = r["frame"] + k * r["rate"] * per
-    same = (clip[1:] == clip[:-1]) & (clip[1:] >= 0)
+    blended = np.zeros(n, bool)             # a frame blended from another (a join):
+    for b in data.get("blends", []):        # its source frame is the next play's
+        k = sum(c for _, c in b["weights"])
+        blended[b["start"]:b["start"] + k] = True
+    same = (clip[1:] == clip[:-1]) & (clip[1:] >= 0) & ~blended[1:] & ~blended[:-1]
     step = np.diff(frame) / per
     v = step[same & (step >= 0)]
     if not v.size:
@@ -228,16 +261,17 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, f
     pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h        # (F - 1,)
     pop_bar = np.array([1.5 * src[k]["pop_p99"] for k in kind[1:]])
     worst = int(np.argmax(pop / pop_bar))
-    acc = _acc(t30, h)                                                         # (F - 2,)
+    acc = _acc(t30, h)                                                         # (F,)
     acc_ratio, acc_p99 = 0.0, 0.0
     for k in ("walk", "run"):
-        mine = acc[kind[1:-1] == k]
+        mine = acc[kind == k]
         if mine.size >= 30:
             p99 = float(np.percentile(mine, 99))
             if p99 / (1.5 * src[k]["acc_p99"]) > acc_ratio:
                 acc_ratio, acc_p99 = p99 / (1.5 * src[k]["acc_p99"]), p99
     runs = float(np.mean(kind == "run"))
-    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND)
+    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND,
+                                      frames=_moving(doc, name, take.frames, take.fps))
     lo, hi, out = _rates(bvh.with_name(bvh.stem + ".provenance.json"))
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
             "skate_bar": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],

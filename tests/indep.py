@@ -332,14 +332,17 @@ def skating_ratio(take: Take, height: float, floor: float = 0.0, contact: float 
 
 
 def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0.0,
-                        contact: float = 0.05, slide: float = 0.014, band: float = 0.0) -> float:
+                        contact: float = 0.05, slide: float = 0.014, band: float = 0.0,
+                        frames: np.ndarray | None = None) -> float:
     """Issue 13's foot skating figure: the share of 1/30 s steps (resampled to 30 fps) in
     which some ankle, foot or toe *joint* (no End Sites) in contact at both ends slides
     horizontally more than ``slide`` x height.  In contact: its height above ``floor``
     below ``contact`` x height; with ``band`` > 0, a joint stays in contact until it rises
     above ``(contact + band)`` x height (hysteresis, as the issue asks of the report;
     written here as a plain per-joint loop).  ``floor``: one height, or ``(F,)`` per
-    frame of the take (the PCAL's ground under the subject)."""
+    frame of the take (the PCAL's ground under the subject).  ``frames``: an ``(F,)``
+    bool of the take's frames to count (say, those that move: a render's waits would
+    dilute the share); a step counts where both its ends fall on such frames."""
     joints = [j for j, n in enumerate(take.names) if FOOT.search(n)]
     if not joints:
         raise ValueError(f"{take.path}: no joint named foot/toe/ankle")
@@ -359,6 +362,9 @@ def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0
     low = on[:-1] & on[1:]
     d = np.linalg.norm(np.diff(horizontal(take, p), axis=0), axis=2)
     steps = (low & (d > slide * height)).any(axis=1)
+    if frames is not None:
+        keep = resample(take, np.asarray(frames, float)) > 0.5
+        steps = steps[keep[:-1] & keep[1:]]
     return float(steps.mean()) if steps.size else 0.0
 
 

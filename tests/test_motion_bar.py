@@ -13,7 +13,9 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
   a database with no standing material breathes (:func:`padlc.motion.idle.breathing`);
 * toes never more than 1 % of the height below the PCAL's ground;
 * walks and runs play their clips at no less than 0.8x (the render's sidecar rates on
-  the frames that move): starts and stops keep a walking cadence, no slow motion.
+  every frame that moves, each one known): starts and stops keep a walking cadence,
+  no slow motion.  (This reads what the render says of itself; the foot strikes of a
+  start's first second, counted from the motion, are too few to tell 0.3x from 0.8x.)
 
 What the matrix measures beyond these (skating against the sources', pops against
 their p99, root acceleration) is reported by ``bench/quality.py``, not yet asserted:
@@ -93,7 +95,7 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
 
 @pytest.mark.slow
 @pytest.mark.parametrize("story", sorted(quality.GENERATED))
-@pytest.mark.parametrize("library", ["builtin", "cmu"])
+@pytest.mark.parametrize("library", LIBRARIES)
 def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], library: str,
                                                   story: str) -> None:
     """The sidecar's rates (source seconds per second, the time warp's) on every frame
@@ -106,4 +108,5 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
                   and tuple(p.start) != tuple(p.end)
                   for f in range(p.start_frame, p.end_frame + 1)]
         rates = np.array([side["rates"][f] for f in moving], dtype=float)
-        assert rates.size and float(np.nanmin(rates)) >= 0.8 - 1e-6, (name, np.nanmin(rates))
+        assert rates.size and np.isfinite(rates).all(), name
+        assert float(rates.min()) >= 0.8 - 1e-6, (name, float(rates.min()))

@@ -189,6 +189,10 @@ class RenderConfig:
                                         # lock shortens the steps: it pins feet planted in
                                         # the clip); 0: the pure time warp, which played the
                                         # first and last steps at 0.1-0.3x
+    # a walk plays of each walk or run clip its longest stretch whose speed stays within
+    # this band of the clip's median (when that is most of the clip): a take that slows
+    # down at its end is not played fast there
+    steady_band: tuple[float, float] = (0.8, 1.25)
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis

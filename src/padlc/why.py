@@ -257,8 +257,8 @@ def _source(fs: FrameSource) -> list[str]:
     if fs.source == "clip" and fs.why == "missing" and c is not None:
         stands = f"; the database has no clips of the action: {c.action} clips play instead"
     if fs.source == "hold" or c is None:
-        return [f"  source: generated, a held standing pose (the database has nothing that "
-                f"stands){stands}"]
+        return [f"  source: generated standing, breathing from the database's standing frame "
+                f"(it has nothing that stands){stands}"]
     what = "clip" if fs.source == "clip" else "idle material from clip"
     rate = f"{_num(fs.rate)}x" + (" (backwards)" if fs.rate < 0 else "")
     rep = f", repetition {fs.repeat[0]} of {fs.repeat[1]}" if fs.repeat is not None else ""
@@ -276,7 +276,7 @@ def _generated(fs: FrameSource) -> list[str]:
     out = []
     if fs.blend > 0 and fs.blend_from is not None:
         clip, frame = fs.blend_from
-        src = "a held standing pose" if clip is None else \
+        src = "generated standing" if clip is None else \
             f"{escape_display(clip.name)} frame {_num(frame or 0.0)}"
         out.append(f"  generated: blend, weight {_num(fs.blend, 3)} of the pose it blends "
                    f"from ({src})")
@@ -330,7 +330,7 @@ def _line(group: list[FrameSource]) -> str:
         f"path {seg.paths.index(a.path) + 1}/{len(seg.paths)}" + (
             f" (line {a.path.line})" if a.path.line is not None else "")
     if a.clip is None:
-        src = "held standing pose"
+        src = "generated standing (breathing)"
     else:
         kind = "clip" if a.source == "clip" else "idle"
         fr = _num(a.source_frame or 0.0) if a.source_frame is not None else "?"

@@ -302,16 +302,18 @@ def _solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
     # keep the knee bending the way it bends: the pole is the knee's offset from the
     # leg's own hip-ankle line (not from the line to the target: a target behind the
     # foot would put a forward-bent knee on the far side of it, bending it backwards);
-    # and over the toes a little (``toe``: the foot's toe joint), so that a leg nearly
-    # straight, whose knee lies on its line, bends forward, not to either side by
-    # round-off (a knee flipping over is a pop)
+    # and over the toes a little (``toe``: the foot's toe joint; without one, the
+    # body's forward), so that a leg nearly straight, whose knee lies on its line,
+    # bends forward, not to either side by round-off (a knee flipping over is a pop)
     own = (A - H) / np.maximum(np.linalg.norm(A - H, axis=1, keepdims=True), 1e-12)
     pole = (K - H) - np.sum((K - H) * own, axis=1, keepdims=True) * own
     if toe >= 0:
         ahead = wp[:, toe] - A
-        ahead[:, 1] = 0.0
-        pole = pole + KNEE_LEAD * l1[:, None] * ahead / np.maximum(
-            np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
+    else:       # no toe joint: the body's forward (a database's rest pose faces +Z)
+        ahead = qrot(wq[:, 0], np.array([0.0, 0.0, 1.0]))
+    ahead[:, 1] = 0.0
+    pole = pole + KNEE_LEAD * l1[:, None] * ahead / np.maximum(
+        np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
     v = pole - np.sum(pole * u, axis=1, keepdims=True) * u
     vn = np.linalg.norm(v, axis=1, keepdims=True)
     v = np.where(vn > 1e-9, v / np.maximum(vn, 1e-12), 0.0)

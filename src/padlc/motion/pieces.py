@@ -233,7 +233,8 @@ class Synthesiser:
             tracks.append(Track.of(CLIP, 0, i, np.arange(a, b, dtype=np.float64)))
             if k == 0:
                 t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
-            elif self._loops(clips[k - 1]) and len(ts[-1]) > 2:
+            elif self._loops(clips[k - 1]) and len(ts[-1]) > 2 \
+                    and self._steady(clips[k - 1]) == (0, self.db.clips[clips[k - 1]].frames):
                 # After a loop, whose last frame is its first pose one cycle on, this
                 # clip's frame 0 takes the place of that last frame (played once, not
                 # twice: a repeated pose is a one-frame hitch in every joint), and
@@ -271,7 +272,10 @@ class Synthesiser:
                     off = qslerp(ident, d, w[p])
                     r[p] = qmul(off, r[p])
                     t[p, 0, 1] += dy * w[p]
-                tracks[-1].junction(n, w, clips[k - 1], float(len(pr) - 1))
+                # (the previous clip's last frame, in its own frames: its stretch may
+                # start later than its frame 0, _steady)
+                tracks[-1].junction(n, w, clips[k - 1],
+                                    float(self._steady(clips[k - 1])[0] + len(pr) - 1))
             ts.append(t)
             rs.append(r)
             hs.append(h)
@@ -409,21 +413,25 @@ class Synthesiser:
         return out
 
     def _steady(self, i: int) -> tuple[int, int]:
-        """The frames ``[a, b)`` of clip ``i`` that a walk plays: the longest stretch
-        whose root speed (over half a second) stays within ``inplace_band`` of the
-        clip's median speed, if it holds most of the clip; else the whole clip.  A
-        take whose performer slows down at its end (CMU walk/05_01's last 100
-        frames) would otherwise be played fast there by the time warp (1.7x)."""
+        """The frames ``[a, b)`` of clip ``i`` that a walk plays: for a clip of the
+        database's walks or runs, the longest stretch whose root speed (over half a
+        second) stays within ``steady_band`` of the clip's median speed, if it holds
+        most of the clip; else (and for other actions: start material, say) the whole
+        clip.  A take whose performer slows down at its end (CMU walk/05_01, whose
+        last 58 frames go) would otherwise be played fast there by the time warp
+        (1.7x)."""
         if i not in self._steady_cache:
             c = self.db.clips[i]
             n = c.frames
             self._steady_cache[i] = (0, n)
+            if c.action not in {self.db.resolve("walk"), self.db.resolve("run")}:
+                return self._steady_cache[i]          # walks and runs only
             xz = c.motion.root[:, [0, 2]]
             k = max(int(round(0.5 * c.motion.fps)), 1)
             if n > 4 * k:
                 v = np.linalg.norm(xz[k:] - xz[:-k], axis=1)       # (n - k,) over k frames
                 med = float(np.median(v))
-                lo, hi = self.cfg.inplace_band
+                lo, hi = self.cfg.steady_band
                 ok = (v >= lo * med) & (v <= hi * med) if med > 0 else np.ones(len(v), bool)
                 best, start = (0, 0), None
                 for j, good in enumerate(np.append(ok, False)):

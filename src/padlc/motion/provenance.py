@@ -17,7 +17,9 @@ A frame's source is one of
   the planner's wait), ``gap`` (no statement holds the frame), ``early`` (a walk
   arrived before its end frame), ``missing`` (the database has no clips of the
   action), ``no-paths`` (the subject has none);
-- ``hold``: a held standing pose (the database has nothing that stands).
+- ``hold``: standing generated from the database's standing frame, which it has
+  nothing else to stand with (:func:`padlc.motion.idle.breathing`: the spine breathes
+  and leans; no clip frame to name).
 
 A ``clip`` frame with ``why`` ``missing`` moves with the database's walk clips, which
 play in place of the clips of an action it lacks.

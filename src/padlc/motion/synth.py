@@ -217,11 +217,12 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
         if b - a >= 3:
             new[a:b] = gaussian_filter1d(pivot[a:b], sigma, axis=0, mode="nearest",
                                          truncate=3.0)
-            frames = np.arange(a, b)
+            reach = int(math.ceil(4 * sigma))     # a bump is nothing 4 sigma away
             for _ in range(2):              # bumps of neighbouring ends overlap a little
                 for k in sorted(k for k in set(keep_at or []) if a <= k < b):
-                    bump = np.exp(-0.5 * ((frames - k) / sigma) ** 2)
-                    new[a:b] += bump[:, None] * (pivot[k] - new[k])
+                    lo, hi = max(k - reach, a), min(k + reach + 1, b)
+                    bump = np.exp(-0.5 * ((np.arange(lo, hi) - k) / sigma) ** 2)
+                    new[lo:hi] += bump[:, None] * (pivot[k] - new[k])
     shift = new - pivot
     trans[:, 0, 0] += shift[:, 0]
     trans[:, 0, 2] += shift[:, 1]
