@@ -242,7 +242,7 @@ def _rates(prov: Path) -> tuple[float, float, float]:
     v = step[same & (step >= 0)]
     if not v.size:
         return math.nan, math.nan, math.nan
-    out = float(np.mean((v < 0.8 - 1e-6) | (v > 1.25 + 1e-6)))
+    out = float(np.mean((v < 0.8 - 1e-3) | (v > 1.25 + 1e-3)))
     return float(v.min()), float(v.max()), out
 
 
@@ -289,7 +289,8 @@ def misses(row: dict[str, float]) -> list[str]:
         bad.append("skate")
     if row["pop_ratio"] > 1.0:
         bad.append("pop")
-    if not (row["rate_min"] >= 0.8 - 1e-6 and row["rate_max"] <= 1.25 + 1e-6):
+    # (the provenance keeps source frames to 1e-4: a step's rate is known to about 1e-3)
+    if not (row["rate_min"] >= 0.8 - 1e-3 and row["rate_max"] <= 1.25 + 1e-3):
         bad.append("rate")
     if row["frozen"] > 0:
         bad.append("frozen")
