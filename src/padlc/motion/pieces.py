@@ -63,7 +63,7 @@ class MovingMaker(Protocol):
                chain: tuple[Points2, float] | None = None) -> Piece: ...
 
 
-def _ease(n: int) -> Floats:
+def ease(n: int) -> Floats:
     """Blend weights 1 -> 0 over n frames (Kovar's 2p^3 - 3p^2 + 1)."""
     p = (np.arange(n) + 1) / (n + 1)
     return 2 * p ** 3 - 3 * p ** 2 + 1
@@ -248,7 +248,7 @@ class Synthesiser:
                 r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
                 h = h + turn
                 n = min(nb, len(t))
-                w = _ease(n)
+                w = ease(n)
                 d = qmul(pr[-1], qconj(r[0]))
                 dy = pt[-1, 0, 1] - t[0, 0, 1]
             else:
@@ -261,7 +261,7 @@ class Synthesiser:
                 r[:, 0] = qmul(qyaw(turn)[None], r[:, 0])
                 h = h + turn
                 n = min(nb, len(t))
-                w = _ease(n)
+                w = ease(n)
                 d = qmul(pr[-1], qconj(r[0]))             # (J, 4) offsets at the seam
                 dy = pt[-1, 0, 1] - t[0, 0, 1]
             if k > 0:
@@ -530,7 +530,7 @@ def blend_seam(trans: Positions, rot: Quats, t0: int, n: int,
     if t0 <= 0 or t0 >= len(rot):
         return
     n = min(n, len(rot) - t0)
-    w = _ease(n)
+    w = ease(n)
     if track is not None:
         track.blended(t0, w)
     d = qmul(rot[t0 - 1], qconj(rot[t0]))

@@ -43,7 +43,7 @@ from .database import ClipDatabase
 from .floor import keep_above_floor
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
-from .pieces import MovingMaker, Synthesiser, blend_seam
+from .pieces import MovingMaker, Synthesiser, blend_seam, ease
 from .provenance import CLIP, GAP, HOLD, NO_PATHS, Provenance, Track, build
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
@@ -183,8 +183,7 @@ def _blend_sway(trans: Positions, pivot: Points2, t0: int, n: int) -> None:
     if t0 <= 0 or t0 >= len(trans):
         return
     n = min(n, len(trans) - t0)
-    p = (np.arange(n) + 1) / (n + 1)
-    w = 2 * p ** 3 - 3 * p ** 2 + 1                      # 1 -> 0, as the pose's blend
+    w = ease(n)                                          # 1 -> 0, as the pose's blend
     jump = (trans[t0 - 1, 0, [0, 2]] - pivot[t0 - 1]) - (trans[t0, 0, [0, 2]] - pivot[t0])
     trans[t0:t0 + n, 0, 0] += w * jump[0]
     trans[t0:t0 + n, 0, 2] += w * jump[1]
