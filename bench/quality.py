@@ -67,25 +67,13 @@ from padlc import pcal, pipeline  # noqa: E402
 from padlc.cli import cli  # noqa: E402
 from padlc.config import Config  # noqa: E402
 from padlc.motion.provenance import statement_story  # noqa: E402
+from shots import OPEN_SCENE as OPEN  # noqa: E402  (the tests' open ground)
 
 SHARED = ROOT.parent / "shared"
 CMU = SHARED / "mocap" / "cmu"
 PYMO = SHARED / "mocap" / "other" / "pymo" / "AV_8Walk_Meredith_HVHA_Rep1.bvh"
 H = 30.0
 BAND = 0.01          # contact hysteresis of the skating measure, heights (the same for all)
-
-OPEN = """\
-[scene]
-version = 1
-name = "open"
-
-[[object]]
-name = "ground"
-shape = "box"
-size = [420, 1, 420]
-position = [210, -1, 210]
-kind = "terrain"
-"""
 
 HEAD = 'scene "open.toml".\nfps 30.\n'
 
