@@ -214,13 +214,14 @@ def test_frames_marked_as_a_clip_frame_are_its_pose(synth: dict[str, Any]) -> No
 
 def test_the_foot_lock_marks_every_leg_it_changes(synth: dict[str, Any], tmp_path: Path
                                                   ) -> None:
-    """Without the foot lock the legs of the marked frames are the clip's too: the lock's
-    weights are where the legs changed."""
+    """Without the foot lock and the stride warp (the leg IK's two users) the legs of
+    the marked frames are the clip's too: the lock's weights are where the legs
+    changed."""
     from dataclasses import replace
 
     from padlc.config import DEFAULT
 
-    cfg = replace(DEFAULT.render, lock_feet=False)
+    cfg = replace(DEFAULT.render, lock_feet=False, stride_warp=False)
     motions, _ = render(synth["doc"], synth["db"], synth["graph"], cfg)
     free = dict(motions)["alice"]
     locked = synth["motions"]["alice"]

@@ -369,3 +369,27 @@ def test_whole_plays_end_on_the_clips_last_frame(tmp_path: Path, builtin: tuple)
     assert pv.frame[-1] == pytest.approx(clip.frames - 1)
     assert (int(pv.rep[-1]), int(pv.reps[-1])) == (3, 3)
     assert int(pv.rep.max()) == 3
+
+
+def test_a_repeat_that_does_not_fit_its_frames_is_said(builtin: tuple, tmp_path: Path
+                                                        ) -> None:
+    """``wave, bob, 0-60, ..., repeat: 2`` asks for two 3 s waves in 2 s: played at 2x
+    (the in-place limit, ending mid-play), and the render says so, with the time two
+    plays take at the clip's pace; a repeat that fits is not warned about."""
+    db, graph = builtin
+
+    def said(last: int) -> list:
+        story = tmp_path / f"wave{last}.padl"
+        story.write_text(f'scene "{ROOT / "examples" / "square.toml"}".\nfps 30.\n'
+                         "character bob: human, height 30, width 5, arm 11.\n"
+                         f"wave, bob, 0-{last}, on_right_of(well), object: well, repeat: 2.\n",
+                         encoding="utf-8")
+        _, out = render(plan_story(read_story(story)).document, db, graph)
+        return [d for d in out if "plays 'wave'" in d.message]
+
+    short = said(60)
+    assert [d.message for d in short] == [
+        "'bob' plays 'wave' 2 times in 2.0 s at 2.00x its clip's pace (one play takes "
+        "3.0 s), and ends mid-play"]
+    assert short[0].hint == "give the statement about 6.0 s, or fewer repeats"
+    assert said(180) == []

@@ -148,6 +148,13 @@ class PlanConfig:
     # bench/mapf.py it slowed so many corners that the space-time stage left 2 pairs of
     # 50 subjects colliding, which it resolves without it
     corner_jump_seconds: float = 0.0
+    # a walk or run that goes on into the subject's next statement round a turn of d
+    # degrees (at most carry_turn) passes that junction no faster than keeps its
+    # velocity's change there (2 v sin(d / 2)) within what turn_accel (runs:
+    # run_turn_accel) gives in this many seconds (0.5: a walk's right angle at 0.35
+    # heights/s, where it swept round at full pace, 8 heights/s^2 in the render);
+    # relaxed with the corners where the window needs the speed; 0: off
+    junction_seconds: float = 0.5
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)
@@ -189,6 +196,15 @@ class RenderConfig:
                                         # lock shortens the steps: it pins feet planted in
                                         # the clip); 0: the pure time warp, which played the
                                         # first and last steps at 0.1-0.3x
+    # ... nor faster than this: a path faster than the clips lengthens the stride
+    # instead (the body travels the path, the foot lock holds the planted feet and the
+    # leg IK reaches the longer step), up to max_stride times the clip's own step;
+    # beyond that the clips play faster (a database without runs asked to run)
+    max_play_rate: float = 1.25
+    max_stride: float = 1.3
+    # steps as long as the body's travel (padlc.motion.stride): the feet moved along the
+    # body's forward by the path's travel over the clip's, before the foot lock
+    stride_warp: bool = True
     # a walk plays of each walk or run clip its longest stretch whose speed stays within
     # this band of the clip's median (when that is most of the clip): a take that slows
     # down at its end is not played fast there

@@ -132,7 +132,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
-        mine = [i for i, f in enumerate(feet) if f == a or _below(skel, f, a)]
+        mine = [i for i, f in enumerate(feet) if f == a or below(skel, f, a)]
         con_a = np.asarray(con_all[:, mine].any(axis=1))
         gap = int(round(config.lock_merge_seconds * motion.fps))
         runs = _runs(con_a)
@@ -148,7 +148,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         yaw = np.zeros(motion.frames)
         weight = np.zeros(motion.frames)
         con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
-        toes = [f for f in feet if f != a and _below(skel, f, a)]
+        toes = [f for f in feet if f != a and below(skel, f, a)]
         for r0, r1 in _runs(con_a):
             if r1 - r0 + 1 < min_run:
                 continue
@@ -242,7 +242,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             np.maximum(acc, weight, out=acc)
         cur = Motion(skel, motion.fps, motion.trans, rot)
         wq, wp2 = world(cur)
-        _solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
+        solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                    toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
@@ -278,7 +278,8 @@ def _clamp(x: Floats, step: Floats) -> Floats:
     return out
 
 
-def _below(skel: Skeleton, j: int, a: int) -> bool:
+def below(skel: Skeleton, j: int, a: int) -> bool:
+    """Whether joint ``j`` hangs below joint ``a`` (a descendant)."""
     p = int(skel.parents[j])
     while p >= 0:
         if p == a:
@@ -291,8 +292,12 @@ def _wrap(a: float | Floats) -> Floats:
     return (np.asarray(a, np.float64) + np.pi) % (2 * np.pi) - np.pi
 
 
-def _solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
-               h: int, k: int, a: int, t: Points3, yaw: Floats, toe: int = -1) -> None:
+def solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
+              h: int, k: int, a: int, t: Points3, yaw: Floats, toe: int = -1) -> None:
+    """Two-bone IK, in place: the frames ``idx`` of ``rot`` turned so that the leg
+    hip ``h``, knee ``k``, ankle ``a`` reaches ``t (n, 3)`` (as far as it can), the
+    foot keeping its world orientation turned by ``yaw (n,)``; ``wq``, ``wp``: those
+    frames' world rotations and positions."""
     H, K, A = wp[:, h], wp[:, k], wp[:, a]
     l1 = np.linalg.norm(K - H, axis=1)
     l2 = np.linalg.norm(A - K, axis=1)

@@ -83,6 +83,10 @@ class Piece:
     tempo: float = 1.0          # how much faster than their own pace the clips play
     rates: Floats | None = None     # (n,) source seconds played per second; None: unknown
     provenance: Track | None = None     # (n,) the source of each frame
+    # (n,) the body's travel over the clip's, per frame (1: steps as captured; below
+    # 1 a start or stop, above 1 a path faster than the clips at their top rate):
+    # :mod:`padlc.motion.stride` scales the steps by it; None: as captured
+    stride: Floats | None = None
 
 
 @dataclass(slots=True)
@@ -97,6 +101,17 @@ class _Source:
     last_clip: int
     starts: tuple[int, ...] = ()    # source frames where clips 2, 3, ... begin
     track: Track | None = None      # (N,) which clip and frame each source frame is
+
+
+#: The stride ratio (:meth:`Synthesiser._stride`) is smoothed over this many seconds
+#: and never shortens a step below STRIDE_MIN of the clip's.
+STRIDE_SECONDS = 0.2
+STRIDE_MIN = 0.2
+#: A clip joined after another is entered within its first this many seconds, at
+#: the pose nearest the other's last (:meth:`Synthesiser._entry`); joint velocities
+#: count as the moves they make in ENTRY_VELOCITY seconds.
+ENTRY_SECONDS = 1.2
+ENTRY_VELOCITY = 0.1
 
 
 class Synthesiser:
@@ -115,6 +130,7 @@ class Synthesiser:
         self._warned: set[str] = set()
         self._loop_cache: dict[int, bool] = {}
         self._steady_cache: dict[int, tuple[int, int]] = {}
+        self._entry_cache: dict[tuple[int, int], int] = {}
         self._maker = maker             # moving segments made another way (None: the graph)
 
     def idle_frames(self, n: int, point: Floats, heading: float
@@ -155,7 +171,7 @@ class Synthesiser:
                 f"{idle_of(db).source}",
                 hint="add clips in a sub-folder of that name, or an alias in clips.toml"))
         if not seg.moving:
-            return self.stationary(seg, action, prev, heading)
+            return self.stationary(seg, action, prev, heading, who)
         if action is None:
             action = db.resolve("walk")
             if action is None:
@@ -226,15 +242,20 @@ class Synthesiser:
         hs: list[Floats] = []
         tracks: list[Track] = []
         nb = max(int(round(self.cfg.blend_seconds * self.db.fps)), 1)
+        first = 0                           # the first frame played of the clip before
         for k, i in enumerate(clips):
             t, r, h = self._clip(i)
             a, b = self._steady(i)
+            after_loop = k > 0 and self._loops(clips[k - 1]) and len(ts[-1]) > 2 \
+                and self._steady(clips[k - 1]) == (0, self.db.clips[clips[k - 1]].frames)
+            if k > 0 and not after_loop:
+                a += self._entry(clips[k - 1], i)     # the pose nearest the one before
             t, r, h = t[a:b].copy(), r[a:b].copy(), h[a:b]
             tracks.append(Track.of(CLIP, 0, i, np.arange(a, b, dtype=np.float64)))
+            prev_first, first = first, a
             if k == 0:
                 t[:, 0, [0, 2]] -= t[0, 0, [0, 2]]
-            elif self._loops(clips[k - 1]) and len(ts[-1]) > 2 \
-                    and self._steady(clips[k - 1]) == (0, self.db.clips[clips[k - 1]].frames):
+            elif after_loop:
                 # After a loop, whose last frame is its first pose one cycle on, this
                 # clip's frame 0 takes the place of that last frame (played once, not
                 # twice: a repeated pose is a one-frame hitch in every joint), and
@@ -273,9 +294,8 @@ class Synthesiser:
                     r[p] = qmul(off, r[p])
                     t[p, 0, 1] += dy * w[p]
                 # (the previous clip's last frame, in its own frames: its stretch may
-                # start later than its frame 0, _steady)
-                tracks[-1].junction(n, w, clips[k - 1],
-                                    float(self._steady(clips[k - 1])[0] + len(pr) - 1))
+                # start later than its frame 0, _steady, _entry)
+                tracks[-1].junction(n, w, clips[k - 1], float(prev_first + len(pr) - 1))
             ts.append(t)
             rs.append(r)
             hs.append(h)
@@ -328,8 +348,9 @@ class Synthesiser:
         covered = self._clip_length(clips[0])
         # Clips that barely travel (a mislabelled idle in walk/) would need
         # thousands of clips to cover the path: never join more source frames
-        # than a few times the statement's own; the time warp stretches them.
-        budget = 4 * len(frames) + 2 * self.db.fps
+        # than a few times the statement's own (in source frames: a 120 fps take
+        # has four for each of a 30 fps render's); the time warp stretches them.
+        budget = 4 * len(frames) * self.db.fps / self.fps + 2 * self.db.fps
         used = self.db.clips[clips[0]].frames
         while covered < self.cfg.cover * total + height and used < budget:
             clips.append(self._pick(action, clips[-1], cruise))
@@ -393,7 +414,24 @@ class Synthesiser:
         rates = np.gradient(tau) * self.fps / self.db.fps if n > 1 else np.ones(n)
         rates[walk_n:] = 1.0                 # standing: idle material at its own pace
         return Piece(out_t, out_r, h_path, src.last_clip, q[:, [0, 2]].copy(), True, joins,
-                     tempo, rates, track)
+                     tempo, rates, track, self._stride(src, tau, s, walk_n))
+
+    def _stride(self, src: _Source, tau: Floats, s: Floats, walk_n: int) -> Floats:
+        """(n,) the path's travel per frame over the played source's (its smoothed
+        root path), smoothed over STRIDE_SECONDS and bounded by STRIDE_MIN and
+        ``max_stride``; 1 where it stands (from ``walk_n`` on) or either hardly moves."""
+        n = len(tau)
+        out = np.ones(n)
+        if n < 3 or walk_n < 3:
+            return out
+        played = np.interp(tau[:walk_n], np.arange(len(src.dist), dtype=np.float64), src.dist)
+        k = max(int(round(STRIDE_SECONDS * self.fps)), 1)
+        body = smooth(np.gradient(s[:walk_n]), k)                    # (walk_n,) per frame
+        clip = smooth(np.gradient(played), k)
+        ok = clip > 1e-9
+        ratio = np.where(ok, body / np.where(ok, clip, 1.0), 1.0)
+        out[:walk_n] = np.clip(ratio, STRIDE_MIN, max(self.cfg.max_stride, 1.0))
+        return out
 
     def _warp(self, src: _Source, s: Floats, walk_n: int, total: float) -> Floats:
         """(n,) source frame per output frame: the source's travel follows the arc
@@ -404,11 +442,17 @@ class Synthesiser:
         scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
         tau: Floats = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
         floor = self.cfg.min_play_rate * self.db.fps / self.fps
-        if floor <= 0 or len(tau) < 2:
+        top = self.cfg.max_play_rate * self.db.fps / self.fps
+        if len(tau) < 2 or (floor <= 0 and top <= 0):
             return tau
         step = np.diff(tau)
         m = min(walk_n, len(tau)) - 1
-        step[:m] = np.maximum(step[:m], floor)
+        if top > 0:
+            # a faster path takes longer strides, up to max_stride, before faster plays
+            stride = max(self.cfg.max_stride, 1.0)
+            step[:m] = np.minimum(step[:m], np.maximum(top, step[:m] / stride))
+        if floor > 0:
+            step[:m] = np.maximum(step[:m], floor)
         out: Floats = np.concatenate([[tau[0]], tau[0] + np.cumsum(step)])
         return out
 
@@ -446,6 +490,48 @@ class Synthesiser:
                     self._steady_cache[i] = (a, min(b, n))
         return self._steady_cache[i]
 
+    def _entry(self, prev: int, i: int) -> int:
+        """Frames into clip ``i``'s stretch (:meth:`_steady`) at which it is entered
+        after clip ``prev`` ends: within its first ``ENTRY_SECONDS``, the frame whose
+        pose and joint velocities, about the root and in the body's facing, are
+        nearest ``prev``'s last (the paper's transitions join clip ends to clip starts;
+        a take that starts on the other foot, or a clip joined to itself, dragged both
+        feet through the seam's blend).  0 (the clip's start) on ties and for clips
+        too short to give up their start."""
+        key = (prev, i)
+        if key not in self._entry_cache:
+            a, b = self._steady(i)
+            span = min(int(round(ENTRY_SECONDS * self.db.fps)), (b - a) // 3)
+            best = 0
+            if span >= 2:
+                end = self._steady(prev)[1] - 1
+                want = self._features(prev, np.array([end]))
+                got = self._features(i, a + np.arange(span))
+                cost = ((got - want) ** 2).sum(axis=1)                   # (span,)
+                o = int(np.argmin(cost))
+                best = o if cost[o] < 0.999 * cost[0] else 0
+            self._entry_cache[key] = best
+        return self._entry_cache[key]
+
+    def _features(self, i: int, frames: Ints) -> Floats:
+        """(len(frames), 6J): clip ``i``'s joint positions about the root and their
+        velocities (over ENTRY_VELOCITY seconds), turned into the body's facing."""
+        c = self.db.clips[i]
+        pos = c.pos                                          # (F, J, 3)
+        head = facing(self.db.skeleton, pos, c.motion.rot)   # (F,)
+        lo = np.maximum(frames - 1, 0)
+        hi = np.minimum(frames + 1, c.frames - 1)
+
+        def about(f: Ints) -> Floats:
+            out = pos[f] - pos[f, :1]                        # (n, J, 3)
+            out[..., [0, 2]] = turn_xz(-head[f][:, None], out[..., [0, 2]])
+            return out
+
+        vel = (about(hi) - about(lo)) / np.maximum(hi - lo, 1)[:, None, None] \
+            * (ENTRY_VELOCITY * c.motion.fps)
+        feats: Floats = np.concatenate([about(frames), vel], axis=2).reshape(len(frames), -1)
+        return feats
+
     def _clip_length(self, i: int) -> float:
         c = self.db.clips[i]
         a, b = self._steady(i)
@@ -454,8 +540,8 @@ class Synthesiser:
         sm = smooth(xz, win)
         return float(np.linalg.norm(np.diff(sm, axis=0), axis=1).sum())
 
-    def stationary(self, seg: Segment, action: str | None, prev: int | None, heading: float
-                   ) -> Piece:
+    def stationary(self, seg: Segment, action: str | None, prev: int | None, heading: float,
+                   who: str = "") -> Piece:
         n = seg.end_frame - seg.start_frame + 1
         point = seg.points[0]
         pivot = np.repeat(point[None, [0, 2]], n, 0)
@@ -473,7 +559,17 @@ class Synthesiser:
             # `repeat: n` asked for: n plays, sped up or slowed down (at most
             # max_rate either way) to fill the statement's frames; loop beyond that
             reps = seg.repeat
-            rate = min(max(reps * (m - 1) / needed, 1 / self.cfg.max_rate), self.cfg.max_rate)
+            want = reps * (m - 1) / needed
+            rate = min(max(want, 1 / self.cfg.max_rate), self.cfg.max_rate)
+            lo, hi = self.cfg.inplace_band
+            if not lo <= want <= hi:
+                # (said, not hidden: the story asks for a pace the clip does not have)
+                sec = (m - 1) / self.db.fps
+                self.warnings.append(warning(
+                    f"'{who or 'the subject'}' plays '{seg.action}' {reps} times in "
+                    f"{needed / self.db.fps:.1f} s at {rate:.2f}x its clip's pace (one play "
+                    f"takes {sec:.1f} s){'' if rate == want else ', and ends mid-play'}",
+                    hint=f"give the statement about {reps * sec:.1f} s, or fewer repeats"))
         else:
             # no count: as many whole plays as fill the frames nearest the clip's own
             # pace, within inplace_band of it; where none fits (a statement shorter

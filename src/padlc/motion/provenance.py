@@ -26,9 +26,10 @@ play in place of the clips of an action it lacks.
 
 Over the source, a frame may be *generated*: ``blend`` (the weight, in [0, 1], of the
 pose it blends from: a clip join, a loop of an in-place clip, a statement or gap
-starting) and ``lock`` (the foot lock's correction weight of each leg, in [0, 1]:
-where it is above zero the leg's hip, knee and ankle rotations are re-solved,
-:mod:`padlc.motion.footlock`).  A frame of source ``clip`` with no blend is that
+starting) and ``lock`` (the leg IK's weight of each leg, in [0, 1]: the foot lock's
+correction weight, :mod:`padlc.motion.footlock`, or how far the stride warp scaled
+the step, :mod:`padlc.motion.stride`; where it is above zero the leg's hip, knee and
+ankle rotations are re-solved).  A frame of source ``clip`` with no blend is that
 clip's pose at ``frame`` up to the retargeting (the skeleton scaled to the subject),
 the path (the root's translation and heading are the path's, never the clip's) and
 the joints of the legs it locks.  In-place actions also say which repetition a frame

@@ -48,6 +48,7 @@ from .provenance import CLIP, GAP, HOLD, NO_PATHS, Provenance, Track, build
 from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
 from .skeleton import heading as body_heading
+from .stride import warp_strides
 
 FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 STILL_TURN = 20.0           # degrees/s: a standing body turning faster moves its feet
@@ -83,6 +84,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     rot = np.zeros((total, jn, 4))
     filled = np.zeros(total, bool)
     rates = np.ones(total)                  # gaps stand, playing idle material at 1x
+    stride = np.ones(total)                 # the steps' length over the clips' (stride.py)
     head = np.zeros(total)                  # the heading each frame was given
     pivot = np.zeros((total, 2))            # the point each frame turns about
     steer = np.zeros(total, bool)           # frames whose heading follows the path
@@ -104,6 +106,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         head[a:b], pivot[a:b], steer[a:b] = piece.head, piece.pivot, piece.steer
         joins.update(a + j for j in piece.joins)
         rates[a:b] = piece.rates if piece.rates is not None else np.nan
+        if piece.stride is not None:
+            stride[a:b] = piece.stride
         filled[a:b] = True
         seg_of[a:b] = k
         if piece.provenance is not None:
@@ -122,6 +126,11 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     gaps = _gap_starts(filled)
     _fill_gaps(synth, trans, rot, filled, segs, head, pivot, track)
     seams = sorted(set(starts) | set(gaps))
+    lock: dict[int, Floats] = {}            # ankle -> (T,) the leg IK's weights
+    if cfg.stride_warp:
+        # each piece's steps as long as its travel, before the seams blend one piece's
+        # last pose into the next (a stop's short last step into the stand)
+        rot = warp_strides(Motion(skel, doc.fps, trans, rot), stride, head, lock).rot
     story_cuts = cuts(segs)
     if segs and cfg.root_smooth_seconds > 0:
         smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts,
@@ -133,9 +142,14 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         blend_seam(trans, rot, t0, nb, track)
         if t0 not in story_cuts:
             _blend_sway(trans, pivot, t0, nb)
+        if 0 < t0 < total:
+            # a seam blends the warped legs of the frame before into the next piece
+            w = ease(min(nb, total - t0))
+            for weight in lock.values():
+                np.maximum(weight[t0:t0 + len(w)], weight[t0 - 1] * w,
+                           out=weight[t0:t0 + len(w)])
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
-    lock: dict[int, Floats] = {}            # ankle -> (T,) the foot lock's weights
     if cfg.lock_feet:
         from .footlock import lock_feet
         # A gait played faster than its clips swings its feet in fewer frames:
@@ -319,9 +333,11 @@ def _fill_gaps(synth: Synthesiser, trans: Positions, rot: Quats, filled: Bools,
         j = i
         while j < total and not filled[j]:
             j += 1
-        # where: the end of the segment before, else the start of the one after
+        # where: the end of the segment before, else the start of the one after (its
+        # path point, not its hips: a walk ends mid-stride with the hips swayed off the
+        # path, and the seam's blend takes the sway away)
         ref = i - 1 if i > 0 else j
-        x, z = trans[ref, 0, 0], trans[ref, 0, 2]
+        x, z = pivot[ref]
         heading = float(head[ref])
         ground = _ground_of(segs, ref)
         t, r, hh = synth.idle_frames(j - i, np.array([x, ground, z]), heading)

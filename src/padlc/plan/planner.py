@@ -48,6 +48,9 @@ from .select import Candidate, select
 from .timing import FrameError, natural_seconds, natural_timing, spread_frames
 
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
+#: How a statement meets its neighbours: (arrives moving, goes on moving, degrees the
+#: way turns into it, degrees it turns out of it)
+Flags = tuple[bool, bool, float, float]
 WAIT_ACTION = crowd.WAIT_ACTION    # the action of a wait (an early arrival, a yield)
 SECONDS_PER_CELL = 1e-7        # a search visiting every cell (bench/planner.py, 1024² grids)
 
@@ -719,19 +722,24 @@ class _Planner:
         subjects = tuple(pcal.Subject(ids[n], n, self.story.character(n).body) for n in names)
         order = sorted(self.plans, key=lambda p: (ids[p.subject], p.start_frame))
         moving_in = False                   # the subject arrives at this plan still moving
+        turn_in = 0.0                       # ... round this many degrees
         got: list[tuple[pcal.Path, ...]] = []
-        flags: list[tuple[bool, bool]] = []
+        flags: list[Flags] = []
         for k, sp in enumerate(order):
             before = order[k - 1] if k else None
             after = order[k + 1] if k + 1 < len(order) else None
             if before is None or before.subject != sp.subject \
                     or before.end_frame + 1 != sp.start_frame:
                 moving_in = False
+            turn_out = _turn(sp.polyline, after.polyline) if after is not None \
+                and len(after.polyline) > 1 else 0.0
             goes_on = (after is not None and after.subject == sp.subject
                        and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1
-                       and _turn(sp.polyline, after.polyline) <= self.config.plan.carry_turn)
-            flags.append((moving_in, goes_on))
-            paths, moving_in = self._paths(sp, ids[sp.subject], moving_in, goes_on)
+                       and turn_out <= self.config.plan.carry_turn)
+            flags.append((moving_in, goes_on, turn_in if moving_in else 0.0,
+                          turn_out if goes_on else 0.0))
+            paths, moving_in = self._paths(sp, ids[sp.subject], *flags[-1])
+            turn_in = turn_out
             got.append(tuple(paths))
         if self.config.plan.crowd == "spacetime" and len(names) > 1:
             got = self._crowd(order, got, flags, ids)
@@ -757,7 +765,7 @@ class _Planner:
                            poses_of(body, self.config).min / 2)
 
     def _crowd(self, order: list[StatementPlan], got: list[tuple[pcal.Path, ...]],
-               flags: list[tuple[bool, bool]], ids: dict[str, int]
+               flags: list[Flags], ids: dict[str, int]
                ) -> list[tuple[pcal.Path, ...]]:
         """Every subject keeps clear of every other (:mod:`padlc.plan.crowd`)."""
         pc = self.config.plan
@@ -807,7 +815,7 @@ class _Planner:
                 "give one of them more frames, another route or another time"))
         return out
 
-    def _reroute(self, sp: StatementPlan, sid: int, flags: tuple[bool, bool], discs: Floats
+    def _reroute(self, sp: StatementPlan, sid: int, flags: Flags, discs: Floats
                  ) -> tuple[Points2, tuple[pcal.Path, ...]] | None:
         """``sp`` routed again with the discs ``(n, 3)`` (x, z, radius: the other
         body's and this one's together) as obstacles: a detour around the bodies
@@ -850,10 +858,12 @@ class _Planner:
         return (poly, tuple(paths)) if paths else None
 
     def _paths(self, sp: StatementPlan, sid: int, moving_in: bool = False,
-               goes_on: bool = False) -> tuple[list[pcal.Path], bool]:
+               goes_on: bool = False, turn_in: float = 0.0, turn_out: float = 0.0
+               ) -> tuple[list[pcal.Path], bool]:
         """The PCAL paths of one statement, and whether the subject is still moving
         at its end.  ``moving_in``: it arrives moving from the statement before;
-        ``goes_on``: a moving statement follows on the next frame."""
+        ``goes_on``: a moving statement follows on the next frame; ``turn_in``,
+        ``turn_out``: degrees the way turns there."""
         a = sp.action
         params = _params(a)
         poly = sp.polyline
@@ -883,15 +893,16 @@ class _Planner:
         if pc.timing == "natural":
             lo, hi = ((pc.run_speed_min, pc.run_speed_max) if a.action in RUNS else
                       (pc.walk_speed_min, pc.walk_speed_max))
+            lateral = (pc.run_turn_accel if a.action in RUNS else pc.turn_accel) * body.height
+            v_in, v_out = (_junction(t, lateral, pc.junction_seconds)
+                           for t in (turn_in, turn_out))
             for line in (draped, poly) if len(draped) > len(poly) else (poly,):
                 timing = natural_timing(line, sp.start_frame, sp.end_frame, self.story.fps,
                                         (lo * body.height, hi * body.height),
                                         (pc.run_accel if a.action in RUNS else pc.accel)
                                         * body.height, not moving_in, not goes_on,
-                                        pc.ease_steps,
-                                        (pc.run_turn_accel if a.action in RUNS else
-                                         pc.turn_accel) * body.height, sharp,
-                                        pc.corner_jump_seconds)
+                                        pc.ease_steps, lateral, sharp,
+                                        pc.corner_jump_seconds, v_in, v_out)
                 if timing is not None:
                     break
         if timing is not None:
@@ -1033,6 +1044,16 @@ def _line_clearance(g: Grid, poly: Points2) -> float:
         r, c = g.to_cell(float(poly[0, 0]), float(poly[0, 1]))
         return float(g.clearance[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
     return line_clearance(g, poly)
+
+
+def _junction(turn: float, lateral: float, seconds: float) -> float | None:
+    """The speed limit (units/s) where a walk turns ``turn`` degrees into the next
+    statement: its velocity changes by ``2 v sin(turn / 2)`` there, kept within what
+    ``lateral`` (units/s²) gives in ``seconds``; None: no limit."""
+    half = math.sin(math.radians(turn) / 2)
+    if seconds <= 0 or lateral <= 0 or half < 1e-6:
+        return None
+    return lateral * seconds / (2 * half)
 
 
 def _turn(before: Points2, after: Points2) -> float:

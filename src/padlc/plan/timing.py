@@ -157,7 +157,8 @@ def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: boo
 def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    speeds: tuple[float, float], accel: float, ease_in: bool, ease_out: bool,
                    steps: int, turn_accel: float = 0.0, sharp: Points2 | None = None,
-                   jump_seconds: float = 0.0) -> Timing | None:
+                   jump_seconds: float = 0.0, v_in: float | None = None,
+                   v_out: float | None = None) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -167,7 +168,9 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     (``arrive < end``), one too short goes faster than the fastest (the planner
     warns) -- and knots ``steps`` times per second of changing speed so that
     PCAL's piecewise-constant speed follows the profile; ``sharp (n, 2)``: corners
-    left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``).
+    left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``);
+    ``v_in``, ``v_out``: speed limits (units/s) where it starts or ends moving (not
+    eased), at a turn into or out of the statement beside it, relaxed with the corners'.
     None when the frames cannot hold the polyline's vertices (the caller falls back to
     an even speed)."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
@@ -180,6 +183,9 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     # corners slow the walk, but never so much that the rest of it must go faster
     # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off)
     at, limit = _corner_limits(polyline, cum, turn_accel, sharp, jump_seconds)
+    for where, lim_end, eased in ((0.0, v_in, ease_in), (length, v_out, ease_out)):
+        if lim_end is not None and not eased:
+            at, limit = np.append(at, where), np.append(limit, lim_end)
     for relax in (1.0, 2.0, 4.0, 0.0):
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)

@@ -1,0 +1,57 @@
+"""Stride warping: a walk's steps as long as the body's travel needs.
+
+The time warp plays a gait's clips within a band of their own pace (about
+0.8-1.25x, :class:`padlc.config.RenderConfig`), so where the path goes slower
+(starting, stopping) or faster than the clip at that rate, the clip's feet travel
+a different distance per step than the body does: a planted foot slides, and the
+foot lock has to hold it against a pose that walks off it, letting go late with a
+jump.  As game engines do for locomotion (Unreal's "stride warping"), the feet are
+moved toward or away from the hips along the body's forward axis by the ratio of
+the body's travel to the clip's (:class:`padlc.motion.pieces.Piece`'s ``stride``),
+and the legs reach them by the foot lock's two-bone IK: a planted foot then stands
+still, a swinging foot makes a step of the body's length.  Sideways offsets, heights
+and the feet's orientation stay as captured.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..arrays import Floats
+from .contacts import foot_joints
+from .footlock import ankles, below, solve_leg, world
+from .skeleton import Motion
+
+#: Frames whose stride ratio is within this of 1 are left as they are.
+STILL = 1e-3
+
+
+def warp_strides(motion: Motion, stride: Floats, head: Floats,
+                 weights: dict[int, Floats] | None = None) -> Motion:
+    """``motion`` with each leg's ankle moved, per frame, to ``stride (T,)`` times its
+    forward offset from the root (along the heading ``head (T,)``, radians: forward
+    is (sin, 0, cos)), reached by the leg's IK; frames with a ratio of 1 untouched.
+    ``weights``: ankle -> (T,), raised (in place) to ``min(|1 - stride|, 1)`` where the
+    leg was changed, as the foot lock marks its legs for the provenance."""
+    idx = np.flatnonzero(np.abs(stride - 1.0) > STILL)
+    legs = ankles(motion)
+    if not len(idx) or not legs:
+        return motion
+    if weights is not None:
+        for a in legs:
+            w = weights.setdefault(a, np.zeros(motion.frames))
+            w[idx] = np.maximum(w[idx], np.minimum(np.abs(stride[idx] - 1.0), 1.0))
+    skel = motion.skeleton
+    rot = motion.rot.copy()
+    feet = foot_joints(skel)
+    fwd = np.stack([np.sin(head[idx]), np.zeros(len(idx)), np.cos(head[idx])], -1)   # (n, 3)
+    for a in legs:
+        k = int(skel.parents[a])
+        h = int(skel.parents[k])
+        wq, wp = world(Motion(skel, motion.fps, motion.trans, rot))
+        rel = wp[idx, a] - wp[idx, 0]
+        ahead = np.sum(rel * fwd, axis=1)                                   # (n,)
+        target = wp[idx, a] + ((stride[idx] - 1.0) * ahead)[:, None] * fwd
+        toes = [f for f in feet if f != a and below(skel, f, a)]
+        solve_leg(skel, rot, wq[idx], wp[idx], idx, h, k, a, target,
+                  np.zeros(len(idx)), toes[0] if toes else -1)
+    return Motion(skel, motion.fps, motion.trans.copy(), rot)
