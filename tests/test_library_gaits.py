@@ -140,6 +140,34 @@ def pelvis_motion(take: indep.Take, height: float) -> dict[str, float]:
     return {"bob": spread(y, 1), "sway": spread(across, 2)}
 
 
+def hips_surge(take: indep.Take, height: float) -> dict[str, float]:
+    """How the hips' travel speeds up and slows down within a step, at 30 fps: ``acc``,
+    the 99th percentile of their horizontal acceleration in heights/s^2 (second
+    derivative of a quadratic Savitzky-Golay fit over 0.2 s, as bench/quality.py
+    takes it; raw differences of capture are marker noise); ``apart`` and
+    ``together``, their forward speed band-passed to 1-4 Hz (the step rate) as a share
+    of the mean speed, averaged over the frames where the ankles are furthest apart
+    along the way (the fifth of the frames: double support) and closest (mid-stance).
+    The CMU walks are fastest with the feet apart (+0.10 to +0.24) and slowest with
+    them together (-0.05 to -0.14)."""
+    from scipy.signal import butter, filtfilt, savgol_filter
+
+    pos = indep.resample(take, take.positions)                  # (F, J, 3) at 30 fps
+    xz = indep.horizontal(take, pos[:, indep.root_joint(take)])
+    acc = savgol_filter(xz, 7, 2, deriv=2, delta=1 / 30, axis=0, mode="interp")
+    way = (xz[-1] - xz[0]) / np.linalg.norm(xz[-1] - xz[0])
+    v = np.gradient(xz @ way) * 30.0
+    b, a = butter(2, [1.0 / 15.0, 4.0 / 15.0], "band")
+    vb = filtfilt(b, a, v) / v.mean()
+    ankles = [i for i, n in enumerate(take.names) if n.lower() in ("lfoot", "rfoot",
+                                                                      "leftfoot", "rightfoot")]
+    gap = np.abs((indep.horizontal(take, pos[:, ankles[0]])
+                  - indep.horizontal(take, pos[:, ankles[1]])) @ way)
+    return {"acc": float(np.percentile(np.linalg.norm(acc, axis=1), 99) / height),
+            "apart": float(vb[gap >= np.percentile(gap, 80)].mean()),
+            "together": float(vb[gap <= np.percentile(gap, 20)].mean())}
+
+
 def looped(take: indep.Take, per_cycle: int, cycles: int = 8) -> indep.Take:
     """The take's first cycle (``per_cycle`` frames) played ``cycles`` times, from a
     quarter cycle in (so no strike falls on the first frame): for counting strikes
@@ -175,6 +203,7 @@ def _measure_reference(path: Path) -> dict[str, float]:
     h = indep.standing_height(take)
     row = gait_measures(take, h) | pelvis_motion(take, h)
     row["skating"] = indep.skating_ratio(take, h)["ratio"]
+    row |= hips_surge(take, h)
     row["cadence"] = indep.cadence(take, h)
     return row
 
@@ -319,9 +348,10 @@ def test_run_is_faster_than_walk_and_both_go_steadily_forward(motions: dict[str,
     assert all(speeds[a] < speeds[b] for a, b in zip(order, order[1:], strict=False)), speeds
     for name, g in GAITS.items():
         assert speeds[name] == pytest.approx(g.speed * HEIGHT, rel=0.02)
+        # forward all the time, the speed swinging by the gait's surge within a step
         dz = np.diff(motions[name].root[:, 2])
-        assert dz.min() > 0.8 * dz.mean(), name
-        assert dz.max() < 1.2 * dz.mean(), name
+        assert dz.min() > (1 - g.surge - 0.05) * dz.mean() > 0, name
+        assert dz.max() < (1 + g.surge + 0.05) * dz.mean(), name
         drift = np.abs(motions[name].root[:, 0]).max()
         assert drift < 0.05 * HEIGHT, (name, drift)
 
@@ -420,6 +450,27 @@ def test_pelvis_bobs_and_sways_like_the_mocap(written: dict[str, indep.Take], bo
     for key in ("bob", "sway"):
         ref = reference[name][key]
         assert within(ours[key], ref), (name, key, ours[key], min(ref), max(ref))
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", sorted(GAITS))
+def test_hips_surge_like_the_mocap(written: dict[str, indep.Take], body: float,
+                                   reference: dict[str, dict[str, list[float]]],
+                                   name: str) -> None:
+    """The hips' horizontal acceleration (99th percentile) within the CMU clips' range
+    (the old gaits moved at constant speed: 0.6-1.0 heights/s^2, against the CMU walks'
+    1.7-3.2 and runs' 3.3-4.6, so any start or turn of a render measured against them
+    looked 2-8x too abrupt); and a walk vaults over its stance leg as the CMU walks do:
+    slowest with the feet together, faster with them apart.  (Weaker than in the CMU
+    walks: apart less together 0.07-0.16 against their 0.16-0.38, as our speed peaks
+    at toe-off, where the trailing leg's reach allows it, rather than mid-way through
+    double support.)"""
+    ours = hips_surge(written[name], body)
+    assert within(ours["acc"], reference[name]["acc"]), (name, ours, reference[name]["acc"])
+    if KIND[name] == "walk":
+        assert ours["together"] < -0.05 and ours["apart"] - ours["together"] > 0.05, (name, ours)
+        assert min(reference[name]["apart"]) > 0.05, reference[name]["apart"]
+        assert max(reference[name]["together"]) < -0.04, reference[name]["together"]
 
 
 @needs_cmu

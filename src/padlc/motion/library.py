@@ -303,6 +303,11 @@ class Gait:
     lean: float = 0.04          # forward lean
     arm: float = 0.35           # arm swing amplitude
     elbow: float = 0.25         # mean elbow bend
+    # the hips' forward speed swings by this share of ``speed`` at the step rate,
+    # slowest over the stance foot and fastest between the feet (a walk vaults over
+    # its leg, a run brakes at landing and pushes off): the CMU walks' speed varies by
+    # 9-16% (coefficient of variation), the runs' by 5-9%
+    surge: float = 0.0
     flight: bool = False        # a run: both feet leave the ground between steps
 
 
@@ -320,33 +325,33 @@ class Gait:
 #: A stroll, as the CMU walks and slow walks of 0.59-0.77 heights/s (1.35-2.0
 #: strikes/s, steps 0.36-0.46 heights, double support 40-63% of the time).
 STROLL = Gait(speed=0.6, cadence=1.55, stance=0.65,
-              knee=((0.0, 6.0), (0.15, 34.0), (0.45, 31.0), (0.75, 4.0), (1.0, 42.0)),
+              knee=((0.0, 6.0), (0.15, 30.0), (0.45, 30.0), (0.75, 4.0), (1.0, 42.0)),
               lift=0.045, over=0.07, heel=0.26, toe=1.05, sway=0.024, roll=0.03, lean=0.03,
-              arm=0.26, elbow=0.22)
+              arm=0.26, elbow=0.22, surge=0.32)
 #: A walk at the pace and knee of the shared CMU walks (as tests/test_library_gaits.py
 #: measures them with an independent reader: 0.59-1.08 heights/s, 1.5-2.6 strikes/s,
 #: stance knee bend 11-21 / 30-42 / 40-53 degrees at the 5th / 50th / 95th percentile).
 WALK = Gait(speed=0.8, cadence=1.8, stance=0.62,
-            knee=((0.0, 8.0), (0.15, 38.0), (0.45, 34.0), (0.75, 5.0), (1.0, 44.0)))
+            knee=((0.0, 8.0), (0.15, 38.0), (0.45, 34.0), (0.75, 5.0), (1.0, 44.0)), surge=0.3)
 #: A brisk walk, a little faster than the fastest CMU walks (1.02-1.08 heights/s,
 #: 2.0-2.6 strikes/s, steps 0.41-0.53 heights, double support 23-43%).
 BRISK = Gait(speed=1.15, cadence=2.25, stance=0.58,
-             knee=((0.0, 6.0), (0.15, 42.0), (0.45, 37.0), (0.75, 3.0), (1.0, 53.0)),
+             knee=((0.0, 6.0), (0.15, 40.0), (0.45, 35.0), (0.75, 3.0), (1.0, 50.0)),
              lift=0.055, heel=0.34, toe=1.25, sway=0.015, roll=0.028, lean=0.06, arm=0.45,
-             elbow=0.35)
+             elbow=0.35, surge=0.2)
 #: A jog, a little slower than the CMU "run/jog" (1.74 heights/s, 2.8 strikes/s,
 #: flight 38%): shorter flight and a less bent knee than the run.
 JOG = Gait(speed=1.6, cadence=2.6, stance=0.28,
            knee=((0.0, 33.0), (0.25, 53.0), (0.65, 53.0), (1.0, 37.0)),
            lift=0.08, land=0.8, over=0.05, heel=0.10, flat=0.15, heel_off=0.40, toe=0.95,
-           sway=0.011, roll=0.012, lean=0.12, arm=0.65, elbow=1.3, flight=True)
+           sway=0.011, roll=0.012, lean=0.12, arm=0.65, elbow=1.3, flight=True, surge=0.17)
 #: A run at the pace and knee of the shared CMU runs (1.7-2.4 heights/s, 2.5-3.5
 #: strikes/s, both feet off the ground 27-45% of the time, stance knee 24-36 / 46-52 /
 #: 52-60 degrees).
 RUN = Gait(speed=2.2, cadence=2.7, stance=0.28,
            knee=((0.0, 30.0), (0.25, 56.0), (0.65, 56.0), (1.0, 34.0)),
            lift=0.10, land=1.0, over=0.05, heel=0.12, flat=0.15, heel_off=0.40, toe=1.0,
-           sway=0.012, roll=0.012, lean=0.16, arm=0.8, elbow=1.35, flight=True)
+           sway=0.012, roll=0.012, lean=0.16, arm=0.8, elbow=1.35, flight=True, surge=0.12)
 #: A fast run, beyond the CMU runs' speeds: cadence and step length both grown on
 #: (3.1 strikes/s, steps 0.94 heights, the longest CMU run step's), less time on the
 #: ground (more flight), wider arms with more bent elbows, more lean; the stance knee
@@ -355,7 +360,7 @@ RUN = Gait(speed=2.2, cadence=2.7, stance=0.28,
 FAST = Gait(speed=2.9, cadence=3.1, stance=0.25,
             knee=((0.0, 30.0), (0.25, 52.0), (0.65, 54.0), (1.0, 36.0)),
             lift=0.13, land=1.2, over=0.04, heel=0.14, flat=0.15, heel_off=0.40, toe=1.05,
-            sway=0.011, roll=0.010, lean=0.20, arm=0.95, elbow=1.4, flight=True)
+            sway=0.011, roll=0.010, lean=0.20, arm=0.95, elbow=1.4, flight=True, surge=0.1)
 
 #: Gravity in heights per second squared (9.81 m/s^2 for a body 1.75 m tall).
 GRAVITY = 5.6
@@ -481,7 +486,12 @@ def gait_clip(g: Gait, H: float, fps: float, cycles: int = 2,
     mid = g.stance / 2
     over_left = np.sin(2 * math.pi * (phase - mid + 0.25))     # +1 over the left foot
     pose.root[:, 0] = g.sway * H * over_left
-    pose.root[:, 2] = g.speed * H * t
+    # speed v (1 + surge cos(w (t - t_off))) at w = 2 pi steps/s: fastest as the
+    # trailing foot pushes off (its toe-off, where the leg reaches furthest: the hips
+    # are where a steady body's are), slowest just after mid-stance
+    w = 4 * math.pi / period
+    t_off = (g.stance - 0.5) * period
+    pose.root[:, 2] = g.speed * H * (t + g.surge / w * np.sin(w * (t - t_off)))
     pose.pitch[:] = g.lean
     pose.roll[:] = g.roll * over_left
     for side, sx, off in (("Left", 1.0, 0.0), ("Right", -1.0, 0.5)):
