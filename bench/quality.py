@@ -17,7 +17,7 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 | column   | what                                                          | bar                 |
 |----------|---------------------------------------------------------------|---------------------|
 | `pos`    | hips against the PCAL position at each frame, mean / max, % H | <= 3 / <= 10        |
-| `skate`  | share of 1/30 s steps with a foot joint below 5 % H (hysteresis 1 % H) sliding over 1.4 % H, no speed cap; a render's steps on moving PCAL paths only | <= the sources' |
+| `skate`  | share of 1/30 s steps with a foot joint below 5 % H (hysteresis 1 % H) sliding over 1.4 % H, no speed cap; a render's steps on moving PCAL paths only | <= the played clips' |
 | `pop`    | largest per-frame joint move relative to the hips, % H (at 30 fps) | <= 1.5 x sources' p99 |
 | `rate`   | playback rates of clip frames (the provenance's runs, joins and blended frames left out): min-max, share outside the band | 0.8 - 1.25 |
 | `frozen` | frames whose every joint equals the previous frame's           | 0                   |
@@ -27,9 +27,14 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 Sources: the clips padlc plays for walks and runs (the database's own entries of those
 actions: its folders, pace folders such as ``walk_slow/`` as their action), each
 measured at its own standing height, at 30 fps, by the same functions; per kind (walk,
-run) the bar uses the median of the clips' skating shares and the pooled per-frame
-p99 of pop and root acceleration, and a subject's frames are held to the bars of the
-kind of PCAL path under them.  A cell that misses its bar is marked ``*``; the last
+run) the bar uses the pooled per-frame p99 of pop and root acceleration, and a
+subject's frames are held to the bars of the kind of PCAL path under them.  The skating
+bar is the played clips' own: the skating shares of the source clips the render
+played, weighted by the moving frames each gave (from its provenance; the share moves
+with how low a rig's ankle joints sit against the 5 % contact height: CMU walks whose
+planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps, those at 4.5 % and more
+0.00-0.03, so a render of one low-ankled take was held to the median of all of them
+before); the JSON keeps that kind median as ``skate_median``.  A cell that misses its bar is marked ``*``; the last
 line counts the misses per column.  Renders are measured at the PCAL's height of the
 subject, sources at their own measured standing height.
 
@@ -66,6 +71,7 @@ import indep  # noqa: E402
 from padlc import pcal, pipeline  # noqa: E402
 from padlc.cli import cli  # noqa: E402
 from padlc.config import Config  # noqa: E402
+from padlc.motion import provenance  # noqa: E402
 from padlc.motion.provenance import statement_story  # noqa: E402
 from shots import OPEN_SCENE as OPEN  # noqa: E402  (the tests' open ground)
 
@@ -139,7 +145,7 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
     from padlc.motion.clipindex import read_index
 
     if library == "pymo":
-        return [(PYMO, "walk")]
+        return [(PYMO, "walk", f"walk/{PYMO.stem}")]
     if library == "builtin":
         from padlc.motion import library as lib
         folder = tmp / "builtin_clips"
@@ -147,7 +153,7 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
             lib.write_library(folder, H, 30.0)
     else:
         folder = CMU
-    return [(e.path, e.action) for e in read_index(folder).entries
+    return [(e.path, e.action, e.name) for e in read_index(folder).entries
             if e.action in ("walk", "run")]
 
 
@@ -157,7 +163,8 @@ def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
     skating share; pooled p99 of per-frame pop and of root acceleration, at 30 fps,
     each clip at its own standing height."""
     rows: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"walk": [], "run": []}
-    for f, kind in _source_files(library, tmp):
+    by_clip: dict[str, float] = {}
+    for f, kind, clip in _source_files(library, tmp):
         take = indep.load(f)
         if library == "cmu":
             take = take.cut(5)                 # the T-pose lead-in (see its README)
@@ -169,7 +176,8 @@ def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
         rel = t30.positions - t30.positions[:, r:r + 1]
         pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h
         rows[kind].append((skate, pop, _acc(t30, h)))
-    out: dict[str, dict[str, float]] = {}
+        by_clip[clip] = skate
+    out: dict[str, dict[str, float]] = {"by_clip": by_clip}
     for kind in ("walk", "run"):
         got = rows[kind] or rows["walk"]
         out[kind] = {"clips": len(rows[kind]),
@@ -215,10 +223,12 @@ def _rates(prov: Path) -> tuple[float, float, float]:
     clip = np.full(n, -1)
     frame = np.full(n, np.nan)
     per = float(data["source_fps"]) / float(data["fps"])
-    for r in data["runs"]:
+    run = np.full(n, -1)
+    for j, r in enumerate(data["runs"]):
         if r["source"] != "clip" or r.get("rate") is None:
             continue
         k = np.arange(r["count"])
+        run[r["start"]:r["start"] + r["count"]] = j
         clip[r["start"]:r["start"] + r["count"]] = r["clip"]
         frame[r["start"]:r["start"] + r["count"]] = r["frame"] + k * r["rate"] * per
     blended = np.zeros(n, bool)             # a frame blended from another (a join):
@@ -227,11 +237,30 @@ def _rates(prov: Path) -> tuple[float, float, float]:
         blended[b["start"]:b["start"] + k] = True
     same = (clip[1:] == clip[:-1]) & (clip[1:] >= 0) & ~blended[1:] & ~blended[:-1]
     step = np.diff(frame) / per
-    v = step[same & (step >= 0)]
+    keep = same & (step >= 0)
+    v = step[keep]
     if not v.size:
         return math.nan, math.nan, math.nan
-    out = float(np.mean((v < 0.8 - 1e-3) | (v > 1.25 + 1e-3)))
+    # a step within one run has the run's rate (to 1e-6); a step from one run to the
+    # next is known to twice the runs' tolerance (provenance.TOLERANCE source frames)
+    tol = np.where((run[1:] == run[:-1])[keep], 1e-6, 2 * provenance.TOLERANCE / per)
+    out = float(np.mean((v < 0.8 - tol) | (v > 1.25 + tol)))
     return float(v.min()), float(v.max()), out
+
+
+def _played_skate(prov: Path, moving: np.ndarray, kind: np.ndarray,
+                  src: dict[str, dict[str, float]]) -> float:
+    """The skating share of the source clips a render played, weighted by the moving
+    frames each gave (the provenance's runs; a frame blended from two clips counts the
+    one it blends into): "no worse than the source clips' own".  A moving frame from no
+    walk or run clip (standing material) takes the median of its kind's clips."""
+    data = json.loads(prov.read_text(encoding="utf-8"))
+    names = [c["name"] for c in data["clips"]]
+    per = np.array([src[k]["skate"] for k in kind], dtype=float)
+    for r in data["runs"]:
+        if r["source"] == "clip" and names[r["clip"]] in src["by_clip"]:
+            per[r["start"]:r["start"] + r["count"]] = src["by_clip"][names[r["clip"]]]
+    return float(per[moving].mean()) if moving.any() else float(per.mean())
 
 
 def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, float]]
@@ -258,11 +287,14 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, f
             if p99 / (1.5 * src[k]["acc_p99"]) > acc_ratio:
                 acc_ratio, acc_p99 = p99 / (1.5 * src[k]["acc_p99"]), p99
     runs = float(np.mean(kind == "run"))
-    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND,
-                                      frames=_moving(doc, name, take.frames, take.fps))
-    lo, hi, out = _rates(bvh.with_name(bvh.stem + ".provenance.json"))
+    moving = _moving(doc, name, take.frames, take.fps)
+    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND, frames=moving)
+    prov = bvh.with_name(bvh.stem + ".provenance.json")
+    lo, hi, out = _rates(prov)
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
-            "skate_bar": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
+            "skate_bar": _played_skate(prov, moving, _kinds(doc, name, take.frames, take.fps),
+                                       src),
+            "skate_median": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,
             "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc_p99,
@@ -277,8 +309,8 @@ def misses(row: dict[str, float]) -> list[str]:
         bad.append("skate")
     if row["pop_ratio"] > 1.0:
         bad.append("pop")
-    # (the provenance keeps source frames to 1e-4: a step's rate is known to about 1e-3)
-    if not (row["rate_min"] >= 0.8 - 1e-3 and row["rate_max"] <= 1.25 + 1e-3):
+    # (rate_out allows for what the provenance's runs round: see _rates)
+    if not row["rate_out"] == 0:
         bad.append("rate")
     if row["frozen"] > 0:
         bad.append("frozen")

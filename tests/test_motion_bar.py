@@ -17,9 +17,11 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
   no slow motion.  (This reads what the render says of itself; the foot strikes of a
   start's first second, counted from the motion, are too few to tell 0.3x from 0.8x.)
 
-What the matrix measures beyond these (skating against the sources', pops against
-their p99, root acceleration) is reported by ``bench/quality.py``, not yet asserted:
-issue 13 says where each stands.
+and every bar of the matrix (``quality.misses``: skating against the played clips' own,
+the largest pop against 1.5x the sources' p99, playback rates within 0.8-1.25, root
+acceleration against 1.5x the sources' p99, with the three above) holds on every
+generated story and library but the misses listed in ``KNOWN``: no new miss, and a
+known one that is gone must leave the list (issue 13 says why each stands).
 """
 
 from __future__ import annotations
@@ -110,3 +112,50 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
         rates = np.array([side["rates"][f] for f in moving], dtype=float)
         assert rates.size and np.isfinite(rates).all(), name
         assert float(rates.min()) >= 0.8 - 1e-6, (name, float(rates.min()))
+
+
+#: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
+#: subjects of a story alike): PyMO's one figure-8 walk skates 0.19-0.37 of steps against
+#: its own 0.07 (its toe joints swing within the 5 % contact height) and plays the runs
+#: and brisk walks past 1.25x; a run turns on its pop and root acceleration bars.
+KNOWN: dict[tuple[str, str], set[str]] = {
+    ("builtin", "brisk"): {"pop"},
+    ("builtin", "corners"): {"skate"},
+    ("builtin", "group"): {"pop", "skate"},
+    ("builtin", "startstop"): {"skate"},
+    ("cmu", "longstraight"): {"skate"},
+    ("cmu", "run"): {"pop", "acc"},
+    ("pymo", "brisk"): {"skate", "pop", "rate"},
+    ("pymo", "corners"): {"skate", "rate"},
+    ("pymo", "group"): {"skate", "pop"},
+    ("pymo", "longstraight"): {"skate"},
+    ("pymo", "run"): {"skate", "pop", "rate", "acc"},
+    ("pymo", "startstop"): {"skate"},
+    ("pymo", "stroll"): {"skate"},
+}
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    """library -> the bars' source figures (``quality.source_figures``)."""
+    tmp = tmp_path_factory.mktemp("sources")
+    return {lib: quality.source_figures(lib, tmp) for lib in LIBRARIES
+            if not (lib == "cmu" and not quality.CMU.is_dir()
+                    or lib == "pymo" and not quality.PYMO.is_file())}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_the_matrix_bars_hold_but_the_known_misses(renders: dict[str, Path],
+                                                   sources: dict[str, dict], library: str,
+                                                   story: str) -> None:
+    known = KNOWN.get((library, story), set())
+    seen: set[str] = set()
+    for name, _, doc in _takes(renders, library, story):
+        row = quality.measure(renders[library] / story / f"{name}.bvh", doc, name,
+                              sources[library])
+        bad = set(quality.misses(row))
+        assert bad <= known, (name, sorted(bad - known), row)
+        seen |= bad
+    assert seen == known, f"no longer missed: {sorted(known - seen)}: take them off KNOWN"
