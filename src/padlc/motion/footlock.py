@@ -240,10 +240,10 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         if weights is not None:
             acc = weights.setdefault(a, np.zeros(motion.frames))
             np.maximum(acc, weight, out=acc)
-        cur = Motion(skel, motion.fps, motion.trans, rot)
-        wq, wp2 = world(cur)
-        solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
-                   toes[0] if toes else -1)
+        # (the legs are separate chains: solving one leaves the other's hip, knee and
+        # ankle where the input had them, so the input's world transforms serve)
+        solve_leg(skel, rot, wq0[idx], wp[idx], idx, h, k, a, target[idx], yaw[idx],
+                  toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 

@@ -44,10 +44,10 @@ def warp_strides(motion: Motion, stride: Floats, head: Floats,
     rot = motion.rot.copy()
     feet = foot_joints(skel)
     fwd = np.stack([np.sin(head[idx]), np.zeros(len(idx)), np.cos(head[idx])], -1)   # (n, 3)
+    wq, wp = world(motion)      # (each leg a separate chain: one leg's IK moves no other)
     for a in legs:
         k = int(skel.parents[a])
         h = int(skel.parents[k])
-        wq, wp = world(Motion(skel, motion.fps, motion.trans, rot))
         rel = wp[idx, a] - wp[idx, 0]
         ahead = np.sum(rel * fwd, axis=1)                                   # (n,)
         target = wp[idx, a] + ((stride[idx] - 1.0) * ahead)[:, None] * fwd
