@@ -232,7 +232,7 @@ def test_the_foot_lock_marks_every_leg_it_changes(synth: dict[str, Any], tmp_pat
         idx = [names.index(j) for j in leg]
         off = p.lock[:, k] == 0
         err = _angle(qmul(locked.rot[:, idx], qconj(free.rot[:, idx])))
-        assert err[off].max() < 1e-9                     # unmarked: untouched
+        assert not off.any() or err[off].max() < 1e-9    # unmarked: untouched
         assert err[p.lock[:, k] == 1].max() > 1e-4       # pinned: re-solved
 
 

@@ -97,8 +97,15 @@ def _rendered(tmp_path: Path, name: str, statements: str, db_graph: tuple,
 #: ratio of the renders is reported against the sources', not yet met).
 #: With walk and run variants in the library (stroll to fast run) the courtyard's cat
 #: plays a fast run at 1.05x, inside the band, and is measured: 0.044 (as at 1.39x
-#: before), so the bar is 0.05 (a human run scaled to an 8-unit animal).
-BUILTIN_SKATE = 0.05
+#: before), so the bar was 0.05 (a human run scaled to an 8-unit animal).
+#: The foot lock now fades a pin's correction out instead of holding the foot back as
+#: it swings away, and carries it across the swing to the next pin (no leap at toe-off:
+#: the largest pops of the example runs fell to within 1.5x the sources' p99): the runs'
+#: contact frames at toe-off move a little more, 0.048 -> 0.055 (the cat), 0.035 ->
+#: 0.051 (square's alice), 0.013 -> 0.029 (village's bob), the walks 0.011-0.027 as
+#: before; so the bar is 0.06.  (The standard skating share of bench/quality.py, issue
+#: 13's measure, held or fell on those rows.)
+BUILTIN_SKATE = 0.06
 
 
 @pytest.mark.parametrize("story_path", EXAMPLES, ids=lambda p: p.stem)

@@ -180,7 +180,10 @@ def test_l_shaped_path_turns_by_ninety_degrees_smoothly(cmu: tuple) -> None:
 def test_stationary_jump_with_repeat_plays_in_place(cmu: tuple) -> None:
     point: Vec = (20.0, 0.0, 30.0)
     m, warns = _render(cmu, _doc(_path(point, point, 0, 89, "jump", repeat=2)))
-    assert warns == []
+    # two plays of a 2.9 s take in 3 s: played at 1.94x, and said (nothing else is)
+    assert [w.message for w in warns] == [
+        "'alice' plays 'jump' 2 times in 3.0 s at 1.94x its clip's pace (one play takes "
+        "2.9 s)"]
     assert m.frames == 90
     off = np.linalg.norm(m.root[:, [0, 2]] - [point[0], point[2]], axis=1)
     assert off.max() < 0.5 * HEIGHT, off.max()

@@ -23,6 +23,8 @@ from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
 SLIDING = 0.05           # heights: a contact whose foot travels this far slides (pin at landing)
 KNEE_LEAD = 0.05         # the IK's bend plane leans this much (x the thigh) over the toes
+SWING_SECONDS = 0.6      # a swing this short carries one pin's correction into the next's
+LAND_SPEED = 2.5        # heights/s: a foot landing faster is not drawn to its landing spot
 
 
 def world(motion: Motion) -> tuple[Quats, Positions]:
@@ -149,6 +151,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         weight = np.zeros(motion.frames)
         con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
         toes = [f for f in feet if f != a and below(skel, f, a)]
+        pins: list[tuple[int, int]] = []
         for r0, r1 in _runs(con_a):
             if r1 - r0 + 1 < min_run:
                 continue
@@ -196,6 +199,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 pinned = pinned[n0 - r0:n1 - r0 + 1]
                 r0, r1 = n0, n1
             pin_yaw = float(foot_heading[m])
+            pins.append((r0, r1))
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for c in cut:                   # nor does its blend in or out
                 if lo < c <= r0:
@@ -210,9 +214,24 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             more = w > weight[span]                  # a stronger pin than one before wins
             at, wm = span[more], w[more]
             weight[at] = wm
-            target[at] = (wp[at, a] * (1 - wm)[:, None]
-                          + pinned[np.clip(at, r0, r1) - r0] * wm[:, None])
-            yaw[at] = _wrap(pin_yaw - foot_heading[at]) * wm
+            # into the pin, the foot is drawn to where it lands; out of it, the pin's
+            # correction fades (a swinging foot blended toward where it was pinned is
+            # held back ever more as it swings away, then let go in a leap)
+            near = np.clip(at, r0, r1)
+            held = pinned[near - r0]
+            out = at > r1
+            held[out] = wp[at[out], a] + pinned[-1] - wp[r1, a]
+            if r0 > lo:
+                # a foot coming down faster than LAND_SPEED (a run's) is not drawn to
+                # its landing in the blend's frame or two (a leap): the correction fades in
+                v_in = float(np.linalg.norm(wp[r0, a] - wp[lo, a])) / (r0 - lo) * motion.fps
+                if v_in > LAND_SPEED * height:
+                    into = at < r0
+                    held[into] = wp[at[into], a] + pinned[0] - wp[r0, a]
+            target[at] = wp[at, a] * (1 - wm)[:, None] + held * wm[:, None]
+            yaw[at] = _wrap(pin_yaw - foot_heading[near]) * wm
+        _carry_through_swings(pins, target, yaw, weight, wp[:, a],
+                              int(round(SWING_SECONDS * motion.fps)), cut)
         if config.lock_max_speed > 0 and weight.any():
             # the correction (pin - foot) changes by no more than the synthesised
             # foot's own step plus lock_max_speed heights/s (holding a pin cancels the
@@ -245,6 +264,31 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         solve_leg(skel, rot, wq0[idx], wp[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Floats,
+                          weight: Floats, foot: Points3, longest: int, cut: list[int]
+                          ) -> None:
+    """In place: between two pins of one foot (``pins``, their first and last frames)
+    at most ``longest`` frames apart, with no cut between, what the pins' blends let go
+    of (1 - ``weight``) is not left to the synthesised foot (``foot (T, 3)``) but to
+    the foot plus a correction going smoothly, across the floor (x, z; and in ``yaw``),
+    from the first pin's last correction to the next pin's first: a pin left behind by
+    a slowing or turning body was caught up in the blend's few frames, the swing made
+    at twice its speed.  The height keeps the blends.  ``target``, ``yaw``: the blended
+    pins; ``weight``: their weights (raised to mark the swing as corrected)."""
+    for (_, e0), (s1, _) in zip(pins, pins[1:], strict=False):
+        if s1 - e0 < 2 or s1 - e0 > longest or any(e0 < c <= s1 for c in cut):
+            continue
+        off0, off1 = target[e0] - foot[e0], target[s1] - foot[s1]
+        t = np.arange(e0 + 1, s1)
+        u = (t - e0) / (s1 - e0)
+        u = u * u * (3 - 2 * u)
+        free = 1.0 - weight[t]                          # (n,) what the blends let go
+        for ax in (0, 2):
+            target[t, ax] += free * ((1 - u) * off0[ax] + u * off1[ax])
+        yaw[t] += free * ((1 - u) * yaw[e0] + u * yaw[s1])
+        weight[t] = np.maximum(weight[t], np.minimum(weight[e0], weight[s1]))
 
 
 def _slew(x: Floats, step: Floats) -> Floats:
