@@ -157,6 +157,21 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
             if e.action in ("walk", "run")]
 
 
+def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:
+    """(F,) the floor under a source clip's feet: per frame, the lowest foot point's
+    height at its lowest over the ``seconds`` around (a capture's floor drifts and
+    tilts: the CMU walks' by 1.6-7.0 % of the height within a take, the PyMO figure-8's
+    by 3.5 %; held to the clip's single lowest point, most of a take's contacts sat
+    above the 5 % contact height and went uncounted, CMU walk 07_06 skating 0.05 of
+    steps against 0.21 under its feet).  As tests/test_library_gaits.py finds its CMU
+    contacts; a level clip (the built-in library's) has its single lowest point."""
+    from scipy.ndimage import minimum_filter1d
+
+    low = indep.heights(take, take.points()[:, indep.foot_points(take)]).min(axis=1)
+    out: np.ndarray = minimum_filter1d(low, int(round(seconds * take.fps)) | 1, mode="nearest")
+    return out
+
+
 def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
     """The bars' source figures per kind (``walk`` and ``run``: the clips padlc plays
     for them, :func:`_source_files`; a kind without clips takes the walk's): median
@@ -170,8 +185,7 @@ def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
             take = take.cut(5)                 # the T-pose lead-in (see its README)
         h = indep.standing_height(take)
         t30 = _at30(take)
-        skate = indep.skating_steps_share(take, h, floor=float(
-            indep.heights(take, take.points()[:, indep.foot_points(take)]).min()), band=BAND)
+        skate = indep.skating_steps_share(take, h, floor=source_floor(take), band=BAND)
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
         pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h

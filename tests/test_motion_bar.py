@@ -115,23 +115,20 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike): PyMO's one figure-8 walk skates 0.19-0.37 of steps against
-#: its own 0.07 (its toe joints swing within the 5 % contact height) and plays the runs
-#: and brisk walks past 1.25x; a run turns on its pop and root acceleration bars.
+#: subjects of a story alike): the built-in brisk walk's swing toe against the pooled
+#: walks' p99 (16.3 against 16.0 % of the height); its zig-zag's corners skate 0.21
+#: against 0.19; the CMU run's start (the planner's 4 heights/s² ramp and the clip's own
+#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
+#: plays the runs and the brisk walk past 1.25x, and skates more than itself where it
+#: starts and stops and turns corners.
 KNOWN: dict[tuple[str, str], set[str]] = {
     ("builtin", "brisk"): {"pop"},
     ("builtin", "corners"): {"skate"},
-    ("builtin", "group"): {"pop", "skate"},
-    ("builtin", "startstop"): {"skate"},
-    ("cmu", "longstraight"): {"skate"},
-    ("cmu", "run"): {"pop", "acc"},
-    ("pymo", "brisk"): {"skate", "pop", "rate"},
+    ("cmu", "run"): {"acc"},
+    ("pymo", "brisk"): {"rate"},
     ("pymo", "corners"): {"skate", "rate"},
-    ("pymo", "group"): {"skate", "pop"},
-    ("pymo", "longstraight"): {"skate"},
     ("pymo", "run"): {"skate", "pop", "rate", "acc"},
     ("pymo", "startstop"): {"skate"},
-    ("pymo", "stroll"): {"skate"},
 }
 
 
