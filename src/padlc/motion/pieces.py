@@ -438,7 +438,9 @@ class Synthesiser:
         length ``s (n,)`` (the time warp), but never plays slower than
         ``min_play_rate`` of its own pace while walking (the first ``walk_n``
         frames): where the path asks for less (starting, stopping), the steps
-        keep a natural cadence and the foot lock shortens them."""
+        keep a natural cadence and the stride warp shortens them; nor faster than
+        ``max_play_rate``, up to ``max_stride`` times the path's need (the steps
+        lengthen instead, :mod:`padlc.motion.stride`)."""
         scale_d = src.dist[-1] / max(total, 1e-9) if src.dist[-1] < total else 1.0
         tau: Floats = np.interp(s * scale_d, src.dist, np.arange(len(src.dist), dtype=np.float64))
         floor = self.cfg.min_play_rate * self.db.fps / self.fps
