@@ -53,6 +53,7 @@ from .idle import idle_frames, idle_of, idle_tau
 from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
+from .stride import stride_ratio
 
 
 class MovingMaker(Protocol):
@@ -103,10 +104,6 @@ class _Source:
     track: Track | None = None      # (N,) which clip and frame each source frame is
 
 
-#: The stride ratio (:meth:`Synthesiser._stride`) is smoothed over this many seconds
-#: and never shortens a step below STRIDE_MIN of the clip's.
-STRIDE_SECONDS = 0.2
-STRIDE_MIN = 0.2
 #: A clip joined after another is entered within its first this many seconds, at
 #: the pose nearest the other's last (:meth:`Synthesiser._entry`); joint velocities
 #: count as the moves they make in ENTRY_VELOCITY seconds.
@@ -418,19 +415,15 @@ class Synthesiser:
 
     def _stride(self, src: _Source, tau: Floats, s: Floats, walk_n: int) -> Floats:
         """(n,) the path's travel per frame over the played source's (its smoothed
-        root path), smoothed over STRIDE_SECONDS and bounded by STRIDE_MIN and
-        ``max_stride``; 1 where it stands (from ``walk_n`` on) or either hardly moves."""
+        root path), :func:`padlc.motion.stride.stride_ratio`; 1 where it stands (from
+        ``walk_n`` on)."""
         n = len(tau)
         out = np.ones(n)
         if n < 3 or walk_n < 3:
             return out
         played = np.interp(tau[:walk_n], np.arange(len(src.dist), dtype=np.float64), src.dist)
-        k = max(int(round(STRIDE_SECONDS * self.fps)), 1)
-        body = smooth(np.gradient(s[:walk_n]), k)                    # (walk_n,) per frame
-        clip = smooth(np.gradient(played), k)
-        ok = clip > 1e-9
-        ratio = np.where(ok, body / np.where(ok, clip, 1.0), 1.0)
-        out[:walk_n] = np.clip(ratio, STRIDE_MIN, max(self.cfg.max_stride, 1.0))
+        out[:walk_n] = stride_ratio(np.gradient(s[:walk_n]), np.gradient(played), self.fps,
+                                    self.cfg.max_stride)
         return out
 
     def _warp(self, src: _Source, s: Floats, walk_n: int, total: float) -> Floats:

@@ -19,10 +19,27 @@ import numpy as np
 from ..arrays import Floats
 from .contacts import foot_joints
 from .footlock import ankles, below, solve_leg, world
+from .heading import smooth
 from .skeleton import Motion
 
 #: Frames whose stride ratio is within this of 1 are left as they are.
 STILL = 1e-3
+#: The stride ratio (:func:`stride_ratio`) is smoothed over this many seconds and never
+#: shortens a step below STRIDE_MIN of the clip's.
+STRIDE_SECONDS = 0.2
+STRIDE_MIN = 0.2
+
+
+def stride_ratio(body: Floats, clip: Floats, fps: float, top: float) -> Floats:
+    """(n,) the body's travel per frame ``body (n,)`` over the played clip's ``clip
+    (n,)`` (any one unit), each smoothed over STRIDE_SECONDS at ``fps``, bounded by
+    STRIDE_MIN and ``top``; 1 where the clip hardly moves."""
+    k = max(int(round(STRIDE_SECONDS * fps)), 1)
+    b, c = smooth(np.asarray(body, np.float64), k), smooth(np.asarray(clip, np.float64), k)
+    ok = c > 1e-9
+    ratio: Floats = np.clip(np.where(ok, b / np.where(ok, c, 1.0), 1.0), STRIDE_MIN,
+                            max(top, 1.0))
+    return ratio
 
 
 def warp_strides(motion: Motion, stride: Floats, head: Floats,
