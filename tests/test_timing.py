@@ -203,3 +203,38 @@ def test_a_corner_left_sharp_is_passed_slowly() -> None:
     slow = change_at_corner(pts[1:2])
     assert slow <= 0.6 * fast, (slow, fast)
     assert change_at_corner(np.array([[10.0, 10.0]])) == fast
+
+
+def test_a_short_window_corners_at_most_twice_the_lateral_limit() -> None:
+    """A run round a right angle with too little time for the corner at its lateral
+    limit: with ``relax_max`` 2 the arc is run no faster than twice the limit allows
+    (sqrt 2 x the speed, give or take the knots' whole frames) and the straights go
+    past the fastest pace instead; the old ladder (x2, x4, then off) swept the arc at
+    the straights' pace."""
+    from padlc.plan.corners import fillet
+
+    h = 30.0
+    radius = 0.35 * h
+    poly = np.array([[0.0, 0.0], [6 * h, 0.0], [6 * h, 6 * h]])
+    arc = fillet(poly, radius, lambda p: np.ones(len(p), bool), 1.0, lambda p, q: True)
+    lo, hi, acc, lateral = 1.4 * h, 3.2 * h, 4.0 * h, 3.0 * h
+    inner = arc[1:-1]                                       # the arc's vertices
+    length = float(np.linalg.norm(np.diff(inner, axis=0), axis=1).sum())
+
+    def arc_speed(relax: float | None) -> tuple[float, float]:
+        """(mean speed over the arc, fastest knot-to-knot speed), heights/s."""
+        t = natural_timing(arc, 0, 140, FPS, (lo, hi), acc, True, True, 3, lateral,
+                           None, 0.0, None, None, relax)
+        assert t is not None
+        on = [k for k, p in enumerate(t.knots)
+              if np.min(np.linalg.norm(inner - p, axis=1)) < 1e-6]
+        spent = (t.frames[on[-1]] - t.frames[on[0]]) / FPS
+        seg = np.linalg.norm(np.diff(t.knots, axis=0), axis=1)
+        top = float((seg / np.maximum(np.diff(t.frames), 1) * FPS).max())
+        return length / spent / h, top / h
+
+    capped, top = arc_speed(2.0)
+    assert capped <= 1.2 * np.sqrt(2 * lateral * radius) / h, capped
+    assert top > hi / h                                    # the straights go faster
+    old, _ = arc_speed(None)
+    assert old > 1.15 * capped, (old, capped)

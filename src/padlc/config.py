@@ -142,6 +142,11 @@ class PlanConfig:
     corner_radius: float = 0.35
     turn_accel: float = 1.0
     run_turn_accel: float = 3.0
+    # where the window needs more speed than the corners allow, their lateral limit is
+    # relaxed at most this many times (2: a run corners at 6 heights/s², about 1 g);
+    # beyond that the walk goes faster than its fastest natural pace instead (before:
+    # x4, then off: square's run turned 96 degrees at 12 heights/s², 2 g)
+    turn_relax_max: float = 2.0
     # > 0: a corner left sharp (no arc fits) is passed no faster than keeps the
     # velocity's change there within what turn_accel gives in this many seconds (0.25:
     # a walk's right angle at 0.18 heights/s).  Off by default: on the 256 maze of

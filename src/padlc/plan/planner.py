@@ -902,7 +902,8 @@ class _Planner:
                                         (pc.run_accel if a.action in RUNS else pc.accel)
                                         * body.height, not moving_in, not goes_on,
                                         pc.ease_steps, lateral, sharp,
-                                        pc.corner_jump_seconds, v_in, v_out)
+                                        pc.corner_jump_seconds, v_in, v_out,
+                                        pc.turn_relax_max)
                 if timing is not None:
                     break
         if timing is not None:

@@ -158,7 +158,8 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    speeds: tuple[float, float], accel: float, ease_in: bool, ease_out: bool,
                    steps: int, turn_accel: float = 0.0, sharp: Points2 | None = None,
                    jump_seconds: float = 0.0, v_in: float | None = None,
-                   v_out: float | None = None) -> Timing | None:
+                   v_out: float | None = None, relax_max: float | None = None
+                   ) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -170,7 +171,9 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     PCAL's piecewise-constant speed follows the profile; ``sharp (n, 2)``: corners
     left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``);
     ``v_in``, ``v_out``: speed limits (units/s) where it starts or ends moving (not
-    eased), at a turn into or out of the statement beside it, relaxed with the corners'.
+    eased), at a turn into or out of the statement beside it, relaxed with the corners';
+    ``relax_max``: the corners' lateral limit is relaxed at most this many times (then
+    the walk goes faster than the fastest pace instead); None: x2, x4, then off.
     None when the frames cannot hold the polyline's vertices (the caller falls back to
     an even speed)."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
@@ -181,17 +184,21 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         return None
     v_min, v_max = speeds
     # corners slow the walk, but never so much that the rest of it must go faster
-    # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off)
+    # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off; or
+    # up to relax_max, and the rest goes faster)
     at, limit = _corner_limits(polyline, cum, turn_accel, sharp, jump_seconds)
     for where, lim_end, eased in ((0.0, v_in, ease_in), (length, v_out, ease_out)):
         if lim_end is not None and not eased:
             at, limit = np.append(at, where), np.append(limit, lim_end)
-    for relax in (1.0, 2.0, 4.0, 0.0):
+    ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
+        tuple(r for r in (1.0, 2.0, 4.0) if r <= max(relax_max, 1.0))
+    for relax in ladder:
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)
             break
         lim = limit * math.sqrt(relax)
-        if float(_profile(length, v_max, accel, ease_in, ease_out, at, lim)[1][-1]) <= seconds:
+        if relax == ladder[-1] or float(_profile(length, v_max, accel, ease_in, ease_out, at,
+                                                 lim)[1][-1]) <= seconds:
             limit = lim
             break
 
