@@ -58,6 +58,11 @@ CONFIG = replace(DEFAULT, plan=replace(DEFAULT.plan, cell=0.5))     # 400 x 400 
 SEEDS = [(20.0, 0.0, 20.0)]     # a walkable place of the village
 FLIPS = settings(max_examples=40, deadline=None,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
+# Hypothesis writes out a test's arguments, fixtures included, when it reports an example;
+# a built clip database's repr is some 40 kB, and its "overly large repr" warning (an
+# error under the project's filterwarnings) failed a passing run once.  Not about the test.
+LARGE_REPR = pytest.mark.filterwarnings(
+    "ignore:Generating overly large repr:hypothesis.errors.HypothesisWarning")
 # One to three (position, xor mask) flips. Positions are drawn independently of the entry's
 # length and taken modulo it, so what Hypothesis draws never depends on data read from disk
 # (drawing ``integers(0, len - 1)`` made its replays inconsistent: FlakyStrategyDefinition).
@@ -411,6 +416,7 @@ def test_scene_with_nan_is_not_stored(tmp_path: Path) -> None:
     assert not entry.exists()
 
 
+@LARGE_REPR
 @FLIPS
 @given(flips=FLIP_SET)
 def test_scene_flipped_bytes_are_a_miss(scene_built: tuple[Any, str, bytes], tmp_path: Path,
@@ -638,6 +644,7 @@ def test_grid_entry_of_another_key_is_a_miss(grid_built: tuple[Any, Grid, str, b
     assert gridcache.load(grid_entry) is not None
 
 
+@LARGE_REPR
 @FLIPS
 @given(flips=FLIP_SET)
 def test_grid_flipped_bytes_are_a_miss(grid_built: tuple[Any, Grid, str, bytes, dict],
@@ -869,6 +876,7 @@ def test_db_header_edited_by_hand_is_rebuilt(db_built: tuple[Path, ClipDatabase,
 
 
 @needs_cmu
+@LARGE_REPR
 @FLIPS
 @given(flips=FLIP_SET)
 def test_db_flipped_header_bytes_are_a_miss(db_built: tuple[Path, ClipDatabase, Path],
@@ -1028,6 +1036,7 @@ def test_clip_damaged_file_is_rebuilt(how: str, db_built: tuple[Path, ClipDataba
 
 
 @needs_cmu
+@LARGE_REPR
 @FLIPS
 @given(flips=FLIP_SET)
 def test_clip_flipped_bytes_never_change_the_clip(db_built: tuple[Path, ClipDatabase, Path],
