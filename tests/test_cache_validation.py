@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import padlc.motion.database as database
@@ -60,7 +60,8 @@ FLIPS = settings(max_examples=40, deadline=None,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
 # Hypothesis writes out a test's arguments, fixtures included, when it reports an example;
 # a built clip database's repr is some 40 kB, and its "overly large repr" warning (an
-# error under the project's filterwarnings) failed a passing run once.  Not about the test.
+# error under the project's filterwarnings) hid the falsifying example it was reporting
+# (a flipped byte in an array header: numpy's SyntaxError, now a miss, LOAD_ERRORS).
 LARGE_REPR = pytest.mark.filterwarnings(
     "ignore:Generating overly large repr:hypothesis.errors.HypothesisWarning")
 # One to three (position, xor mask) flips. Positions are drawn independently of the entry's
@@ -1039,6 +1040,7 @@ def test_clip_damaged_file_is_rebuilt(how: str, db_built: tuple[Path, ClipDataba
 @LARGE_REPR
 @FLIPS
 @given(flips=FLIP_SET)
+@example(flips=[(4036, 8)])     # into an array's header: numpy's parser raised SyntaxError
 def test_clip_flipped_bytes_never_change_the_clip(db_built: tuple[Path, ClipDatabase, Path],
                                                   tmp_path: Path, flips: list[tuple[int, int]]) -> None:
     """A flipped byte of a clip entry is a miss (the zip's CRC-32 covers the arrays and

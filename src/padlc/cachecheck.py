@@ -45,6 +45,7 @@ import os
 import stat
 import struct
 import sys
+import tokenize
 import weakref
 import zlib
 from collections.abc import Mapping
@@ -64,10 +65,13 @@ ALIGN = 64
 BIG = sys.float_info.max
 
 #: What a cache loader catches: a damaged entry is a miss, never a traceback.
-#: (:func:`read_npz` turns the zip module's own errors into :class:`Bad`.)
+#: (:func:`read_npz` turns the zip module's own errors into :class:`Bad`.)  numpy parses
+#: an array's header with the tokenizer and ``ast.literal_eval``: a flipped byte there
+#: is a ``SyntaxError`` or a ``tokenize.TokenError`` (Hypothesis found one:
+#: tests/test_cache_validation.py).
 LOAD_ERRORS: tuple[type[BaseException], ...] = (
     OSError, ValueError, TypeError, KeyError, IndexError, struct.error, RecursionError,
-    OverflowError, EOFError)
+    OverflowError, EOFError, SyntaxError, tokenize.TokenError)
 
 
 class Bad(ValueError):
