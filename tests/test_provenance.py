@@ -234,6 +234,36 @@ def test_the_foot_lock_marks_every_leg_it_changes(synth: dict[str, Any], tmp_pat
         err = _angle(qmul(locked.rot[:, idx], qconj(free.rot[:, idx])))
         assert not off.any() or err[off].max() < 1e-9    # unmarked: untouched
         assert err[p.lock[:, k] == 1].max() > 1e-4       # pinned: re-solved
+    # (with both on, this story leaves no leg unmarked: the walks are stride-warped and
+    # their swings carried, the stands pinned; the stride warp's own marks are checked
+    # against unmarked frames below)
+
+
+def test_the_stride_warp_marks_every_leg_it_changes(synth: dict[str, Any]) -> None:
+    """The foot lock off, the stride warp on against off: the frames it leaves
+    unmarked (standing, or a ratio of 1) are the clip's legs exactly, and there are
+    such frames."""
+    from dataclasses import replace
+
+    from padlc.config import DEFAULT
+
+    runs = {}
+    for warp in (False, True):
+        cfg = replace(DEFAULT.render, lock_feet=False, stride_warp=warp)
+        motions, _ = render(synth["doc"], synth["db"], synth["graph"], cfg)
+        runs[warp] = dict(motions)["alice"]
+    p = _prov(runs[True])
+    assert p.lock.any() and not _prov(runs[False]).lock.any()
+    names = list(runs[True].skeleton.names)
+    unmarked = 0
+    for k, leg in enumerate(p.legs):
+        idx = [names.index(j) for j in leg]
+        off = p.lock[:, k] == 0
+        unmarked += int(off.sum())
+        err = _angle(qmul(runs[True].rot[:, idx], qconj(runs[False].rot[:, idx])))
+        assert not off.any() or err[off].max() < 1e-9
+        assert err[p.lock[:, k] > 0.05].max() > 1e-4     # warped: re-solved
+    assert unmarked > 10
 
 
 # padlc why ---------------------------------------------------------------------------------

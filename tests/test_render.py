@@ -103,8 +103,10 @@ def _rendered(tmp_path: Path, name: str, statements: str, db_graph: tuple,
 #: the largest pops of the example runs fell to within 1.5x the sources' p99): the runs'
 #: contact frames at toe-off move a little more, 0.048 -> 0.055 (the cat), 0.035 ->
 #: 0.051 (square's alice), 0.013 -> 0.029 (village's bob), the walks 0.011-0.027 as
-#: before; so the bar is 0.06.  (The standard skating share of bench/quality.py, issue
-#: 13's measure, held or fell on those rows.)
+#: before; so the bar is 0.06.  That is a trade: the leaps at toe-off went, and the
+#: runs' feet slide a little more as they leave the ground.  (On bench/quality.py's
+#: standard skating share, issue 13's measure, those three rows held or fell; others
+#: rose a little, the courtyard guard and village alice.)
 BUILTIN_SKATE = 0.06
 
 

@@ -57,11 +57,25 @@ def ankles(motion: Motion) -> list[int]:
         k = int(skel.parents[f])
         if k < 0 or int(skel.parents[k]) < 0:
             continue
-        # the ankle is the foot joint nearest the knee (toes hang below it)
-        if f in out or any(int(skel.parents[f]) == a for a in out):
+        # the ankle is the foot joint nearest the knee (toes hang below it, however
+        # many joints down: a toe's end joint is no leg of its own)
+        if f in out or any(below(skel, f, a) for a in out):
             continue
         out.append(f)
     return out
+
+
+def separate_chains(skel: Skeleton, legs: list[int]) -> bool:
+    """Whether no leg's hip, knee or ankle (``legs``: ankles) is another leg's joint or
+    an ancestor of one: then solving one leg leaves every other leg's world transforms
+    as they were, and one forward-kinematics pass serves them all."""
+    chains = [(int(skel.parents[int(skel.parents[a])]), int(skel.parents[a]), a)
+              for a in legs]
+    for i, mine in enumerate(chains):
+        for j, other in enumerate(chains):
+            if i != j and any(o == m or below(skel, o, m) for m in mine for o in other):
+                return False
+    return True
 
 
 def _runs(mask: Bools) -> list[tuple[int, int]]:
@@ -115,6 +129,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
 
     rot = motion.rot.copy()
     wq0, wp = world(motion)
+    separate = separate_chains(skel, legs)
     feet = foot_joints(skel)
     # find contacts a little more generously than the quality report does, so
     # that its contact frames fall inside the pinned run, not in the blend
@@ -230,17 +245,21 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     held[into] = wp[at[into], a] + pinned[0] - wp[r0, a]
             target[at] = wp[at, a] * (1 - wm)[:, None] + held * wm[:, None]
             yaw[at] = _wrap(pin_yaw - foot_heading[near]) * wm
-        _carry_through_swings(pins, target, yaw, weight, wp[:, a],
-                              int(round(SWING_SECONDS * motion.fps)), cut)
+        carried = _carry_through_swings(pins, target, yaw, weight, wp[:, a],
+                                        int(round(SWING_SECONDS * motion.fps)), cut)
         if config.lock_max_speed > 0 and weight.any():
             # the correction (pin - foot) changes by no more than the synthesised
             # foot's own step plus lock_max_speed heights/s (holding a pin cancels the
             # foot's own motion: that much change is the pin's): where two pins of one
             # foot come a frame or two apart (a slowing walk whose clip outpaces the
             # travel), the foot goes from one to the next over frames, not in one (a pop)
-            off = np.where(weight[:, None] > 0, target - wp[:, a], 0.0)
+            active = (weight > 0) | carried
+            off = np.where(active[:, None], target - wp[:, a], 0.0)
             own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
-            step = weight * own + config.lock_max_speed * height / motion.fps
+            # (over a carried swing the correction is smooth by construction: it may
+            # move with the foot, as a pin's does)
+            step = np.where(carried, 1.0, weight) * own \
+                + config.lock_max_speed * height / motion.fps
             step[cut] = np.inf
             lim = _slew(off, step)
             # the planted foot's heading correction, likewise: no faster than the
@@ -248,27 +267,36 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             own_turn = np.r_[0.0, np.abs(_wrap(np.diff(foot_heading)))]
             turn = own_turn + np.radians(config.max_turn_rate or 360.0) / motion.fps
             turn[cut] = np.inf
-            yaw = _slew(np.where(weight > 0, yaw, 0.0)[:, None], turn)[:, 0]
+            yaw = _slew(np.where(active, yaw, 0.0)[:, None], turn)[:, 0]
             size = np.linalg.norm(lim, axis=1)
-            added = (weight == 0) & (size > 1e-9 * height)
+            added = (weight == 0) & ((size > 1e-9 * height) | (carried & (yaw != 0)))
             weight[added] = np.clip(size[added] / (CONTACT_HEIGHT * height), 1e-4, 1.0)
             target = wp[:, a] + lim
+        else:
+            # (no slew: a carried frame is marked by its correction's size likewise)
+            size = np.linalg.norm(target - wp[:, a], axis=1)
+            added = (weight == 0) & carried
+            weight[added] = np.clip(size[added] / (CONTACT_HEIGHT * height), 1e-4, 1.0)
         idx = np.nonzero(weight > 0)[0]
         if len(idx) == 0:
             continue
         if weights is not None:
             acc = weights.setdefault(a, np.zeros(motion.frames))
             np.maximum(acc, weight, out=acc)
-        # (the legs are separate chains: solving one leaves the other's hip, knee and
-        # ankle where the input had them, so the input's world transforms serve)
-        solve_leg(skel, rot, wq0[idx], wp[idx], idx, h, k, a, target[idx], yaw[idx],
+        # (where the legs are separate chains, solving one leaves the others' hips,
+        # knees and ankles where the input had them: the input's transforms serve)
+        if separate:
+            wq, wp2 = wq0, wp
+        else:
+            wq, wp2 = world(Motion(skel, motion.fps, motion.trans, rot))
+        solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 
 def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Floats,
                           weight: Floats, foot: Points3, longest: int, cut: list[int]
-                          ) -> None:
+                          ) -> Bools:
     """In place: between two pins of one foot (``pins``, their first and last frames)
     at most ``longest`` frames apart, with no cut between, what the pins' blends let go
     of (1 - ``weight``) is not left to the synthesised foot (``foot (T, 3)``) but to
@@ -276,7 +304,10 @@ def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Flo
     from the first pin's last correction to the next pin's first: a pin left behind by
     a slowing or turning body was caught up in the blend's few frames, the swing made
     at twice its speed.  The height keeps the blends.  ``target``, ``yaw``: the blended
-    pins; ``weight``: their weights (raised to mark the swing as corrected)."""
+    pins; ``weight``: their weights (left alone: the frames the carry corrects are marked
+    by the size of their correction, as those of the slew are).  Returns ``(T,)``: the
+    frames carried."""
+    carried = np.zeros(len(weight), bool)
     for (_, e0), (s1, _) in zip(pins, pins[1:], strict=False):
         if s1 - e0 < 2 or s1 - e0 > longest or any(e0 < c <= s1 for c in cut):
             continue
@@ -288,7 +319,8 @@ def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Flo
         for ax in (0, 2):
             target[t, ax] += free * ((1 - u) * off0[ax] + u * off1[ax])
         yaw[t] += free * ((1 - u) * yaw[e0] + u * yaw[s1])
-        weight[t] = np.maximum(weight[t], np.minimum(weight[e0], weight[s1]))
+        carried[t] = True
+    return carried
 
 
 def _slew(x: Floats, step: Floats) -> Floats:

@@ -416,7 +416,7 @@ class Synthesiser:
     def _stride(self, src: _Source, tau: Floats, s: Floats, walk_n: int) -> Floats:
         """(n,) the path's travel per frame over the played source's (its smoothed
         root path), :func:`padlc.motion.stride.stride_ratio`; 1 where it stands (from
-        ``walk_n`` on)."""
+        ``walk_n`` on, after easing back over the stand's blend)."""
         n = len(tau)
         out = np.ones(n)
         if n < 3 or walk_n < 3:
@@ -424,6 +424,11 @@ class Synthesiser:
         played = np.interp(tau[:walk_n], np.arange(len(src.dist), dtype=np.float64), src.dist)
         out[:walk_n] = stride_ratio(np.gradient(s[:walk_n]), np.gradient(played), self.fps,
                                     self.cfg.max_stride)
+        if walk_n < n:
+            # arrived early: the stand's first frames blend from the last step's pose,
+            # so the ratio eases back to 1 over that blend (no jump of the feet there)
+            nb = min(max(int(round(self.cfg.blend_seconds * self.fps)), 1), n - walk_n)
+            out[walk_n:walk_n + nb] = 1.0 + (out[walk_n - 1] - 1.0) * ease(nb)
         return out
 
     def _warp(self, src: _Source, s: Floats, walk_n: int, total: float) -> Floats:

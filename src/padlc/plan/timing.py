@@ -191,7 +191,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         if lim_end is not None and not eased:
             at, limit = np.append(at, where), np.append(limit, lim_end)
     ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
-        tuple(r for r in (1.0, 2.0, 4.0) if r <= max(relax_max, 1.0))
+        tuple(sorted({r for r in (1.0, 2.0, 4.0) if r < relax_max} | {max(relax_max, 1.0)}))
     for relax in ladder:
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)
