@@ -775,7 +775,11 @@ class _Planner:
 
         def reroute(t: crowd.Track, discs: Floats
                     ) -> tuple[Points2, tuple[pcal.Path, ...]] | None:
-            return self._reroute(order[t.key], ids[t.subject], flags[t.key], discs)
+            k = t.key
+            moving_in, goes_on = flags[k][0], flags[k][1]
+            return self._reroute(order[k], ids[t.subject], flags[k], discs,
+                                 order[k - 1].polyline if moving_in else None,
+                                 order[k + 1].polyline if goes_on else None)
 
         opts = crowd.Options(pc.crowd_margin, weights=crowd.Weights(
             c_stop=pc.crowd_stop_cost, c_slow=pc.crowd_slow_cost, w_dev=pc.crowd_delay_cost))
@@ -815,12 +819,15 @@ class _Planner:
                 "give one of them more frames, another route or another time"))
         return out
 
-    def _reroute(self, sp: StatementPlan, sid: int, flags: Flags, discs: Floats
+    def _reroute(self, sp: StatementPlan, sid: int, flags: Flags, discs: Floats,
+                 before: Points2 | None = None, after: Points2 | None = None
                  ) -> tuple[Points2, tuple[pcal.Path, ...]] | None:
         """``sp`` routed again with the discs ``(n, 3)`` (x, z, radius: the other
         body's and this one's together) as obstacles: a detour around the bodies
         in its way, corrected and timed as any route (on a grid whose clearance
-        counts the discs); None when no detour reaches the goal."""
+        counts the discs); None when no detour reaches the goal.  ``before``,
+        ``after``: the polylines of the statements it runs on from and into (the
+        junctions' turns are taken again against the detour's ends)."""
         if sp.goal is None or not len(discs):
             return None
         body = self.story.character(sp.subject).body
@@ -851,7 +858,9 @@ class _Planner:
             poly = self._ends(chosen.polyline, self.exact.get(sp.start),
                               self.exact.get(sp.goal))
             new = replace(sp, candidates=tuple(cands), chosen=chosen, polyline=poly)
-            paths, _ = self._paths(new, sid, *flags)
+            turns = (_turn(before, poly) if before is not None else flags[2],
+                     _turn(poly, after) if after is not None else flags[3])
+            paths, _ = self._paths(new, sid, flags[0], flags[1], *turns)
         finally:
             self.grid, self._costs = saved[0], saved[1]
             del self.diags[saved[2]:]
