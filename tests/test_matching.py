@@ -24,9 +24,12 @@ from padlc import pipeline
 from padlc.cli import cli
 from padlc.config import DEFAULT, RenderConfig
 from padlc.motion.bvh import dumps_bvh, write_bvh
-from padlc.motion.matchfeatures import GROUPS, match_database
-from padlc.motion.matching import inertial_weights
+from padlc.motion.heading import smooth, smooth_fit
+from padlc.motion.library import builtin_database
+from padlc.motion.matchfeatures import GROUPS, is_loop, match_database
+from padlc.motion.matching import _Offset, inertial_weights
 from padlc.motion.render import prepare, render
+from padlc.motion.skeleton import Motion
 from padlc.plan import Plan
 from shots import OPEN_SCENE
 
@@ -155,6 +158,75 @@ def test_features_are_built_once_per_database(library: tuple) -> None:
     assert md.feats.shape[1] == 4 * len(c.match_horizons) + 15
     assert len(c.match_weights) == len(GROUPS)
     assert np.isfinite(md.feats).all()
+
+
+def test_the_built_in_gaits_are_loops_and_a_cut_of_one_is_not() -> None:
+    """is_loop: the built-in gaits are whole cycles (their last frame is their first one
+    period on); the same clip cut short mid-cycle, or a capture, is not a loop."""
+    db = builtin_database()
+    for name in ("walk/walk", "walk/stroll", "walk/brisk", "run/run"):
+        c = next(c for c in db.clips if c.name == name)
+        assert is_loop(c.motion, db.height), name
+        m = c.motion
+        cut = Motion(m.skeleton, m.fps, m.trans[:-m.frames // 3], m.rot[:-m.frames // 3])
+        assert not is_loop(cut, db.height), name
+    if CMU.is_dir():
+        cmu, _ = prepare(str(CMU))
+        assert not any(is_loop(c.motion, cmu.height) for c in cmu.clips)
+
+
+def test_a_loop_plays_round_without_a_switch(planned: Plan) -> None:
+    """With the built-in (looping) gaits, a long cruise goes round its clip's loop: the
+    source frame falls from the clip's end to its start with no switch there (no join, no
+    new blend), and the
+    pose steps across the wrap as much as between the frames about it (the joints'
+    largest rotation from one frame to the next)."""
+    db, graph = prepare(None)
+    results, _ = render(planned.document, db, graph, MATCHING)
+    motion = dict(results)["sam"]
+    prov = motion.provenance
+    moving = _moving_frames(planned.document, "sam")
+    wraps = [t for t in moving[1:] if prov.clip[t] == prov.clip[t - 1] and prov.kind[t] == 0
+             and prov.frame[t] < prov.frame[t - 1] - 0.5 * db.clips[prov.clip[t]].frames]
+    assert wraps
+    rot = motion.rot[:, 1:]
+    dots = np.abs(np.einsum("tjk,tjk->tj", rot[1:], rot[:-1])).clip(0.0, 1.0)
+    step = (2.0 * np.arccos(dots)).max(axis=1)             # (T - 1,) radians
+    for t in wraps:
+        assert t not in motion.joins and prov.blend[t] <= prov.blend[t - 1], t
+        assert step[t - 1] <= 2.0 * np.median(step[t - 10:t + 10]) + 1e-9, t
+
+
+def test_smooth_fit_keeps_a_speeding_path_and_bounds_the_sway() -> None:
+    """heading.smooth_fit: a path that speeds up (a take's first steps) or bends is
+    kept exactly, ends included, where the moving average lags it; a sway of one
+    cycle per window leaks into it by less than twice its amplitude (the fitted
+    quadratic's ends; the moving average's own ends leak about half as much)."""
+    fps = 120
+    t = np.arange(3 * fps) / fps
+    x = 1.3 * t + 0.2 * t ** 2
+    assert np.abs(smooth_fit(x, fps) - x).max() < 1e-9
+    assert np.abs(smooth(x, fps) - x).max() > 0.01
+    for phase in np.linspace(0.0, 2 * np.pi, 7):
+        sway = 0.02 * np.sin(2 * np.pi * t + phase)
+        assert np.abs(smooth_fit(x + sway, fps) - x).max() < 2.0 * 0.02
+
+
+def test_a_switch_keeps_the_root_velocity() -> None:
+    """_Offset: the root's offset starts at the position difference and moves at the
+    velocity difference (the hips keep the old source's velocity at a switch), then
+    decays to nothing; the rotations' offset follows the inertialisation weights."""
+    w = inertial_weights(0.1, 30.0)
+    dq = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    off = _Offset(10, dq, np.array([0.3, 0.0, -0.2]), np.array([0.05, 0.0, 0.01]), 0.02)
+    frames = np.arange(10, 10 + len(w))
+    trans, rot = off.apply(np.zeros((len(w), 2, 3)), np.tile(dq, (len(w), 1, 1)), frames, w)
+    assert np.allclose(trans[0, 0], [0.3, 0.0, -0.2])
+    assert np.allclose(trans[1, 0] - trans[0, 0], [0.05, 0.0, 0.01], atol=2e-3)
+    assert np.allclose(rot, dq) and (trans[:, 1] == 0).all()
+    fast = _Offset(10, dq, np.array([0.3, 0.0, -0.2]), np.zeros(3), 2.0)
+    end, _ = fast.apply(np.zeros((1, 2, 3)), dq[None], np.array([10 + len(w) - 1]), w)
+    assert np.abs(end).max() < 0.01 * 0.3
 
 
 def test_inertial_weights_decay_from_one() -> None:

@@ -24,6 +24,7 @@ from click.testing import CliRunner
 
 from padlc import pcal, pipeline
 from padlc.cli import cli
+from padlc.config import DEFAULT
 from padlc.errors import InputError
 from padlc.motion import provenance as pv
 from padlc.motion.bvh import dumps_bvh
@@ -147,9 +148,13 @@ def test_what_each_stretch_of_the_document_is_marked(synth: dict[str, Any]) -> N
     walk = [alice.at(t) for t in range(0, 130)]
     assert {f.source for f in walk} == {"clip"} and {f.segment.statement for f in walk} == {1}
     assert {f.path.index for f in walk} == {0, 1}
-    # the walk joins clips: frames blend from a clip's last frame into the next clip
-    joins = [f for f in walk if f.blend_from is not None and f.blend_from[0] is not None
-             and f.blend_from[1] == f.blend_from[0].frames - 1 and f.source_frame < 5]
+    # the walk switches source: frames blend from another clip frame into the one now
+    # playing (the graph: a clip's last frame into the next clip; matching: the frame
+    # the old source would play now, decaying)
+    joins = [f for f in walk if f.blend > 0 and f.blend_from is not None
+             and f.blend_from[0] is not None and f.clip is not None
+             and (f.blend_from[0].name, round(f.blend_from[1])) !=
+             (f.clip.name, round(f.source_frame))]
     assert joins
     assert {alice.at(t).why for t in range(130, 150)} == {"gap"}
     assert alice.at(135).segment is None and alice.at(135).source == "idle"
@@ -160,7 +165,12 @@ def test_what_each_stretch_of_the_document_is_marked(synth: dict[str, Any]) -> N
     assert {alice.at(t).why for t in range(210, 240)} == {"missing"}
     assert {alice.at(t).why for t in range(240, 270)} == {"statement"}
     tail = [alice.at(t) for t in range(270, 360)]
-    assert tail[0].source == "clip" and tail[-1].why == "early"  # too slow: arrives early
+    # too slow for the gait: the motion graph arrives early and stands; motion
+    # matching keeps to the PCAL, its steps shortened (the stride warp marks the legs)
+    if DEFAULT.render.synthesis == "graph":
+        assert tail[0].source == "clip" and tail[-1].why == "early"
+    else:
+        assert {f.source for f in tail} == {"clip"} and all(f.lock > 0 for f in tail)
     crawl = [alice.at(t) for t in range(365, 390)]
     assert {(f.source, f.why, f.clip.action) for f in crawl} == {("clip", "missing", "walk")}
     assert alice.at(150).blend > 0.9                              # a statement starts
@@ -204,10 +214,11 @@ def test_frames_marked_as_a_clip_frame_are_its_pose(synth: dict[str, Any]) -> No
             locked = {names.index(j) for leg, _ in fs.locks for j in leg}
             joints = [j for j in range(1, len(names)) if j not in locked]
             err = _angle(qmul(got[joints], qconj(want[joints])))
-            assert err.max() < 1e-9, (fs, names[joints[int(np.argmax(err))]])
+            # (to round-off: matching samples between the clip's frames by its own slerp)
+            assert err.max() < 1e-7, (fs, names[joints[int(np.argmax(err))]])
             # the root: the clip's rotation turned about +Y (the path's heading)
             d = qmul(got[0], qconj(want[0]))
-            assert abs(d[1]) < 1e-9 and abs(d[3]) < 1e-9, fs
+            assert abs(d[1]) < 1e-7 and abs(d[3]) < 1e-7, fs
             checked += 1
     assert checked > 300 and differ > 10
 

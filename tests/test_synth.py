@@ -376,10 +376,16 @@ def test_render_lists_its_joins_and_the_report_measures_each(cmu: tuple) -> None
     assert walk.seam_frame > 0
 
 
-def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: Path) -> None:
+@pytest.mark.parametrize("method", ["graph", "matching"])
+def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: Path,
+                                                                     method: str) -> None:
     """A walk/ folder holding a standing clip: the path cannot be covered by
-    travel, so the renderer stops joining clips early and says why."""
+    travel, so the renderer stops joining clips early and says why (both synthesis
+    methods: motion matching plays it along the path, and says so too)."""
+    import dataclasses
+
     from padlc import pcal
+    from padlc.config import DEFAULT
     from padlc.motion.database import load_database
     from padlc.motion.graph import build_graph
     from padlc.motion.library import write_library
@@ -393,7 +399,8 @@ def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: P
     db = load_database(tmp_path / "db", cache=False)
     doc = pcal.loads("pcal 1.\nfps 30.\nsubject 1 a: human, height 30, width 4, arm 10.\n"
                      "path 1: (0, 0, 0), (40, 0, 0), 0, 180, walk.\n")
-    results, warns = render(doc, db, build_graph(db, 10, "paper"))
+    cfg = dataclasses.replace(DEFAULT.render, synthesis=method)
+    results, warns = render(doc, db, build_graph(db, 10, "paper"), cfg)
     assert results[0][1].frames == 181
     assert any("hardly travel" in w.message for w in warns)
 

@@ -63,6 +63,27 @@ def smooth(x: Floats, n: int) -> Floats:
     return out
 
 
+def smooth_fit(x: Floats, n: int, order: int = 2) -> Floats:
+    """``x (N, ...)`` smoothed by a polynomial of ``order`` fitted over ``n`` samples
+    about each frame (Savitzky-Golay; within half a window of either end, the value
+    at that frame of the polynomial fitted over the first or last window: scipy's
+    "interp" ends).  A trend whose speed changes (a take's first steps) and a
+    curve's bend are kept, ends included, where :func:`smooth` lags the one and cuts
+    inside the other.  The price is at the ends: an oscillation of about one cycle
+    per window (the hips' sway, one stride a second) leaks into the fitted end by up
+    to 1.8x its amplitude, about twice what the moving average's ends let through.
+    On the captures here the trade pays (the matcher's hips against the PCAL: CMU
+    mean 1.2 -> 0.6 % of the height, the figure-eight's worst frame 7.9 -> 5.4 %)."""
+    from scipy.signal import savgol_filter
+
+    m = min(n, len(x))
+    m -= 1 - m % 2                                   # odd, at most len(x)
+    if m <= order:
+        return np.asarray(x, np.float64).copy()
+    out: Floats = savgol_filter(np.asarray(x, np.float64), m, order, axis=0, mode="interp")
+    return out
+
+
 def smooth_curve(x: Floats, n: int) -> Floats:
     """``x (N, ...)`` smoothed over ``n`` samples so that a curve is followed, not cut
     inside: a moving average (:func:`smooth`) of an arc lies inside it by about

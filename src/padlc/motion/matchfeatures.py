@@ -3,12 +3,23 @@
 :func:`match_database` turns the clips of one action into one table of
 candidate frames, built once per :class:`~padlc.motion.database.ClipDatabase`
 and action (kept in memory, :func:`functools.lru_cache`: the last 8 tables,
-and so their databases, stay alive; no disk cache: a table takes milliseconds).  Each candidate is described in *its body's frame*: the
-origin is its clip's root path smoothed over ``smooth_seconds`` (the same
-smoothing as the motion-graph synthesiser's, :mod:`padlc.motion.pieces`), the
-forward axis its clip's smoothed facing.  That is the frame the synthesiser
-puts on the PCAL path: the output root is the PCAL position plus the clip's own
-sway about its smoothed path, turned with the path's heading.
+and so their databases, stay alive; no disk cache: a table takes milliseconds).
+Each candidate is described in *its body's frame*: the origin is its clip's root
+path smoothed over ``smooth_seconds``, the forward axis its clip's smoothed
+facing.  That is the frame the synthesiser puts on the PCAL path: the output root
+is the PCAL position plus the clip's own sway about its smoothed path, turned with
+the path's heading.
+
+How a clip is smoothed depends on whether it is a *loop* (:func:`is_loop`: its
+last frame is its first one period on, as the built-in gaits' whole cycles are).
+A loop is smoothed round the loop, and its features look ahead round it: its
+ends are frames like any other, and playing on past its last frame is going
+round (:mod:`padlc.motion.matching`), not a switch.  Another clip (a capture) is
+smoothed by a quadratic fitted over the window (:func:`padlc.motion.heading.smooth_fit`),
+which keeps a take's speeding-up first steps and its curves where the moving
+average lags the one and cuts inside the other: the figure-eight's first second
+sat 4.1 % of the height off its moving-average path (2.3 % now), and the search
+lands there (a take's start is where it is slowest and straightest).
 
 Features (Clavet 2016, Holden et al. 2020), ``D = 4k + 15`` numbers per frame
 for ``k`` horizons, in heights and heights per second:
@@ -66,14 +77,18 @@ import numpy as np
 from ..arrays import Bools, Floats, Ints, Positions, Quats
 from .database import ClipDatabase, facing
 from .footlock import ankles
-from .heading import smooth, turn_xz
-from .skeleton import qmul, qyaw
+from .heading import smooth, smooth_fit, turn_xz
+from .skeleton import Motion, heading, qmul, qyaw
 
 #: The feature groups, in column order, with the floor of their scale (so that a
 #: group no candidate varies, such as the facing of straight clips, stays finite).
 GROUPS = ("travel", "turn", "feet", "feet velocity", "hip velocity")
 _SCALE_FLOOR = (0.05, 0.2, 0.02, 0.05, 0.05)
 _EXTRAPOLATE_SECONDS = 0.5
+#: A clip is a loop (:func:`is_loop`) if its last frame is its first to within these:
+#: degrees of every joint's rotation, heights of the root's height.
+LOOP_DEGREES = 1.0
+LOOP_HEIGHT = 0.005
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -102,6 +117,7 @@ class MatchDatabase:
     weight: Floats
     feats: Floats
     trajectory: int
+    loop: Bools
 
     def normalise(self, raw: Floats) -> Floats:
         """``raw (..., D)`` features in the compared units."""
@@ -120,11 +136,17 @@ def horizon_frames(horizons: tuple[float, ...], fps: float) -> Ints:
     return np.maximum(np.round(np.asarray(horizons, np.float64) * fps), 1).astype(np.int64)
 
 
-def _ahead(x: Floats, k: int, n_ext: int) -> Floats:
+def _ahead(x: Floats, k: int, n_ext: int, loop: bool = False) -> Floats:
     """``x (F, ...)`` ``k`` frames on; beyond the end extrapolated from the last
-    ``n_ext`` frames' mean step (0: held)."""
+    ``n_ext`` frames' mean step (0: held), or, for a ``loop`` (``x[-1]`` is ``x[0]``
+    one period on), the clip going round again."""
     f = len(x)
     idx = np.arange(f) + k
+    if loop and f > 1:
+        p = f - 1
+        wraps = (idx // p).astype(np.float64).reshape((-1,) + (1,) * (x.ndim - 1))
+        looped: Floats = x[idx % p] + wraps * (x[-1] - x[0])
+        return looped
     out = x[np.minimum(idx, f - 1)].copy()
     if n_ext <= 0:
         return out
@@ -135,21 +157,54 @@ def _ahead(x: Floats, k: int, n_ext: int) -> Floats:
     return out
 
 
+def is_loop(motion: Motion, height: float) -> bool:
+    """Whether a clip's last frame is its first one period on (the built-in gaits:
+    a whole number of cycles): every joint's rotation within LOOP_DEGREES, the root's
+    height within LOOP_HEIGHT of the height.  Its root may have travelled and turned."""
+    rot, trans = motion.rot, motion.trans
+    if len(rot) < 3:
+        return False
+    a = qmul(qyaw(-heading(rot[:1, 0])), rot[:1, 0])[0]
+    b = qmul(qyaw(-heading(rot[-1:, 0])), rot[-1:, 0])[0]
+    first = np.concatenate([a[None], rot[0, 1:]])
+    last = np.concatenate([b[None], rot[-1, 1:]])
+    dots = np.clip(np.abs(np.einsum("jk,jk->j", first, last)), 0.0, 1.0)
+    return bool(2.0 * np.arccos(dots).max() < math.radians(LOOP_DEGREES)
+                and abs(trans[0, 0, 1] - trans[-1, 0, 1]) < LOOP_HEIGHT * height)
+
+
+def _smooth_clip(x: Floats, n: int, loop: bool) -> Floats:
+    """``x (F, ...)`` of one clip smoothed over ``n`` frames: a loop as the periodic
+    signal it is (a moving average round the loop, :func:`smooth` of the clip played
+    round as often as the window needs), another clip by :func:`smooth_fit`."""
+    f = len(x)
+    if not loop or f < 3:
+        return smooth_fit(x, n)
+    p = f - 1
+    reps = int(math.ceil(n / p)) + 1
+    d = x[-1] - x[0]
+    ext = np.concatenate([x[:p] + r * d for r in range(-reps, reps + 1)])
+    out: Floats = smooth(ext, n)[reps * p:reps * p + f]
+    return out
+
+
 def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
-                ) -> tuple[Positions, Quats, Floats, Floats]:
-    """One clip's body-frame poses, arc length and raw features."""
+                ) -> tuple[Positions, Quats, Floats, Floats, bool]:
+    """One clip's body-frame poses, arc length and raw features, and whether it is a
+    loop."""
     c = db.clips[i]
     pos, trans, rot = c.pos, c.motion.trans.copy(), c.motion.rot.copy()
     f = len(rot)
-    path = smooth(trans[:, 0, [0, 2]], win)
-    head = smooth(np.unwrap(facing(db.skeleton, pos, rot)), win // 2)
+    loop = is_loop(c.motion, db.height)
+    path = _smooth_clip(trans[:, 0, [0, 2]], win, loop)
+    head = _smooth_clip(np.unwrap(facing(db.skeleton, pos, rot)), win // 2, loop)
     dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     h = db.height
     n_ext = max(int(round(_EXTRAPOLATE_SECONDS * db.fps)), 1)
     cols = []
-    cols += [(_ahead(dist, int(k), n_ext) - dist)[:, None] / h for k in hz]
-    cols += [turn_xz(-head, _ahead(path, int(k), n_ext) - path)[:, :1] / h for k in hz]
-    turns = [_ahead(head, int(k), 0) - head for k in hz]
+    cols += [(_ahead(dist, int(k), n_ext, loop) - dist)[:, None] / h for k in hz]
+    cols += [turn_xz(-head, _ahead(path, int(k), n_ext, loop) - path)[:, :1] / h for k in hz]
+    turns = [_ahead(head, int(k), 0, loop) - head for k in hz]
     cols += [np.stack([np.sin(t), np.cos(t)], -1) for t in turns]
     root = pos[:, 0]
     for j in feet:                                      # positions relative to the root
@@ -164,10 +219,10 @@ def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
     raw = np.concatenate(cols, axis=1)
     # the pose in the body frame: sway about the smoothed path, facing removed
     sway = turn_xz(-head, trans[:, 0, [0, 2]] - path)
-    sway -= smooth(sway, win)          # a curve's bias (the smoothed path cuts inside it)
+    sway -= _smooth_clip(sway, win, loop)     # a curve's bias (the smoothed path cuts inside)
     trans[:, 0, 0], trans[:, 0, 2] = sway[:, 0], sway[:, 1]
     rot[:, 0] = qmul(qyaw(-head), rot[:, 0])
-    return trans, rot, dist, raw
+    return trans, rot, dist, raw, loop
 
 
 @functools.lru_cache(maxsize=8)
@@ -191,6 +246,7 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
     rot = np.concatenate([p[1] for p in parts])
     dist = np.concatenate([p[2] for p in parts])
     raw = np.concatenate([p[3] for p in parts])
+    loop = np.repeat(np.array([p[4] for p in parts], bool), lengths)
     k = len(hz)
     sizes = (k, 3 * k, 3 * len(feet), 3 * len(feet), 3)
     if len(weights) != len(sizes):
@@ -201,8 +257,9 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                                                     np.cumsum((0,) + sizes[:-1]), strict=True)])
     mean = raw.mean(axis=0)
     feats = (raw - mean) * weight
-    out = MatchDatabase(clip, frame, last, trans, rot, dist, raw, mean, weight, feats, 4 * k)
-    for a in (clip, frame, last, trans, rot, dist, raw, mean, weight, feats):
+    out = MatchDatabase(clip, frame, last, trans, rot, dist, raw, mean, weight, feats, 4 * k,
+                        loop)
+    for a in (clip, frame, last, trans, rot, dist, raw, mean, weight, feats, loop):
         a.flags.writeable = False
     return out
 
@@ -216,7 +273,7 @@ def room_frames(search_seconds: float, max_rate: float, db_fps: float) -> int:
 def valid(md: MatchDatabase, room: int) -> Bools:
     """(N,) the candidates a search may land on: ``room`` frames before their
     clip's end (all but the last frame of a clip shorter than that)."""
-    ok: Bools = md.last - np.arange(len(md.clip)) >= room
+    ok: Bools = (md.last - np.arange(len(md.clip)) >= room) | md.loop
     if not ok.any():
         ok = md.last - np.arange(len(md.clip)) >= 1
     return ok

@@ -40,8 +40,11 @@ choices:
   root travels as far as the PCAL's, so the stride fits the travel), at a rate
   held within ``match_rate_band`` (0.8-1.25x): where the path asks for less
   (the first steps of a start, the last of a stop) the clip plays at 0.8x and the
-  foot lock shortens the steps; nothing plays in slow motion, nothing is frozen.
-  There is no early arrival: the root is on the PCAL at every frame.
+  stride warp shortens the steps (:mod:`padlc.motion.stride`, as for the graph;
+  it lengthens them, up to ``max_stride``, where the path asks for more than
+  1.25x); nothing plays in slow motion, nothing is frozen.  There is no early
+  arrival: the root is on the PCAL at every frame.  A loop's clip plays on
+  round its loop; another clip that runs out forces a search.
 - **Transitions** are inertialised (Bollo 2016; Holden's offset form): at a
   switch the difference between the pose the old source would play now and the
   new source's pose (every joint rotation, the root's sway and height, in the
@@ -49,8 +52,10 @@ choices:
   spring with ``match_halflife`` seconds, weight ``(1 + y t) exp(-y t)``,
   ``y = 2 ln 2 / halflife``, cut below 0.5 %.  The switch frame is a join; the
   decaying weight is the provenance's blend weight of the old pose.  The
-  velocity offset is not carried (the weight starts flat, so the output's
-  velocity is the new source's), which keeps one blend weight per frame.
+  joints' velocity offset is not carried (the weight starts flat, so their
+  velocity is the new source's), which keeps one blend weight per frame; the
+  root's is (:class:`_Offset`): the hips keep the old source's velocity at the
+  switch and ease to the new one's.
 
 Glossary: ``n`` output frames of the segment; ``g`` a fractional candidate index
 (candidate ``floor(g)`` blended towards the next frame of its clip);
@@ -61,10 +66,11 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..arrays import Floats, Points2, Quats
+from ..arrays import Floats, Ints, Points2, Quats
 from ..config import RenderConfig
 from .database import ClipDatabase
 from .heading import path_heading, turn_xz
@@ -73,6 +79,7 @@ from .pieces import Piece
 from .provenance import CLIP, PLAYS, Track
 from .segments import Segment
 from .skeleton import qconj, qmul, qslerp, qyaw
+from .stride import stride_ratio
 
 #: A search never lands this many seconds of source or less before the playing frame
 #: of the same clip: replaying what was just played would be a stutter.
@@ -133,8 +140,9 @@ class Matcher:
         if self._last is not None and self._last[:2] == (action, seg.start_frame - 1) \
                 and prev is not None and int(md.clip[int(self._last[2])]) == prev:
             start = self._last[2]
-        g, switches, rates = self._play(md, query, np.diff(s) / self.scale, start)
-        trans, rot, track = self._frames(md, g, switches)
+        ds = np.diff(s) / self.scale
+        g, switches, rates, travel = self._play(md, query, ds, start)
+        trans, rot, track = self._frames(md, g, switches, rates)
         # the body frame onto the path
         out_t = trans * self.scale
         out_t[:, 0, [0, 2]] = q[:, [0, 2]] + turn_xz(head, out_t[:, 0, [0, 2]])
@@ -143,8 +151,13 @@ class Matcher:
         last = int(md.clip[int(g[-1])])
         self._last = (action, seg.end_frame, float(g[-1]))
         joins = [i for i, _, _ in switches if i > 0]
+        stride = None
+        if len(s) >= 3:
+            stride = stride_ratio(np.r_[ds, ds[-1]], np.r_[travel, travel[-1]], self.fps,
+                                  self.cfg.max_stride)
         return Piece(out_t, rot, head, last, q[:, [0, 2]].copy(), True, joins,
-                     float(np.median(rates)), rates, track)
+                     float(np.median(rates)), rates, track, stride,
+                     float(travel.sum()) * self.scale)
 
     # the query ---------------------------------------------------------------------
     def _trajectory(self, xz: Points2, s: Floats, head: Floats, height: float,
@@ -169,7 +182,7 @@ class Matcher:
 
     # the search and the playback ----------------------------------------------------
     def _play(self, md: MatchDatabase, query: Floats, ds: Floats, start: float | None
-              ) -> tuple[Floats, list[tuple[int, float, float]], Floats]:
+              ) -> tuple[Floats, list[tuple[int, float, float]], Floats, Floats]:
         """Per output frame, the candidate played ``g (n,)``; the switches ``(frame,
         g of the old source continued, g of the new)``; the rates ``(n,)``.  ``ds``
         ``(n - 1,)``: the path's travel per frame step, in database units."""
@@ -180,26 +193,33 @@ class Matcher:
         lo, hi = lo * per, hi * per                    # ... as source frames per output frame
         every = max(int(round(cfg.match_search_seconds * self.fps)), 1)
         search = self._search(md)
-        dist, last, clip = search.dist, search.last, search.clip
+        dist, last, clip, loop = search.dist, search.last, search.clip, search.loop
         same = SAME_SECONDS * self.db.fps
         back = int(round(BACK_SECONDS * self.db.fps))
         g = np.zeros(n)
         rates = np.ones(n)
+        travel = np.zeros(max(n - 1, 0))        # the source's travel per frame step
         switches: list[tuple[int, float, float]] = []
         # continuing the piece before: one step on from its last frame
-        cur = None if start is None else min(start + per, float(last[int(start)]))
+        cur = None
+        if start is not None:            # (a clip that ends there ends: a search lands)
+            cur = min(_on(start + per, int(start), last, loop), float(last[int(start)]))
         steps = ds.tolist()
         for i in range(n):
             a = -1 if cur is None else int(cur)
             forced = cur is None
             if cur is not None and i > 0:
                 # the time warp: as far through the source as the path goes, in the band
-                b = min(a + 1, last[a])
-                v = dist[b] - dist[a]
+                if a < last[a]:
+                    v = dist[a + 1] - dist[a]
+                else:                                # a loop's last frame is its first
+                    first = a - loop[a][1]
+                    v = dist[first + 1] - dist[first] if loop[a][0] else 0.0
                 step = steps[i - 1] / v if v > 1e-9 else hi
                 step = min(max(step, lo), hi)
                 rates[i - 1] = step / per
-                cur += step
+                travel[i - 1] = step * v
+                cur = _on(cur + step, a, last, loop)
                 forced = cur > last[a]
             if not (forced or i % every == 0):
                 g[i] = cur
@@ -220,15 +240,16 @@ class Matcher:
             g[i] = cur
         if n > 1:
             rates[-1] = rates[-2]
-        return g, switches, rates
+        return g, switches, rates, travel
 
     # the frames -----------------------------------------------------------------------
-    def _frames(self, md: MatchDatabase, g: Floats, switches: list[tuple[int, float, float]]
-                ) -> tuple[Floats, Quats, Track]:
+    def _frames(self, md: MatchDatabase, g: Floats, switches: list[tuple[int, float, float]],
+                rates: Floats) -> tuple[Floats, Quats, Track]:
         """The body-frame poses of the candidates ``g (n,)`` (trans ``(n, J, 3)``,
         database units; rot ``(n, J, 4)``) with each switch's offset decaying, and
-        their track."""
+        their track; ``rates (n,)`` the rates they play at."""
         trans, rot = _sample(md, g)
+        raw_root = trans[:, 0].copy()               # the new sources' own root, per frame
         n = len(g)
         a = np.floor(g).astype(np.int64)
         track = Track(np.full(n, CLIP, np.int64), np.full(n, PLAYS, np.int64),
@@ -236,26 +257,81 @@ class Matcher:
                       np.zeros(n, np.int64), np.zeros(n), np.full(n, -1, np.int64),
                       np.full(n, np.nan))
         w = self.weights
-        off: tuple[int, Quats, Floats] | None = None   # (from frame, rotation, root offset)
+        y = 2.0 * math.log(2.0) / max(self.cfg.match_halflife * self.fps, 1e-6)  # per frame
+        per = self.db.fps / self.fps
+        off: _Offset | None = None
         bounds = [i for i, _, _ in switches] + [n]
         for (i0, old, new), i1 in zip(switches, bounds[1:], strict=True):
             if i0 == 0 and old == new:
                 off = None
                 continue
-            # the pose the old source would play now, with its own offset still decaying
-            ot, orot = _sample(md, np.array([old]))
-            ot, orot = ot[0], orot[0]
+            # the pose the old source would play now and one frame on, with its own
+            # offset still decaying
+            step = float(rates[i0]) * per
+            ahead = old + step <= md.last[int(old)]
+            nxt = old + step if ahead else old - step
+            ot, orot = _sample(md, np.array([old, nxt]))
             if off is not None:
-                ot, orot = _offset(ot, orot, off, w, i0)
-            dq = qmul(orot, qconj(rot[i0]))
-            droot = ot[0] - trans[i0, 0]
-            off = (i0, dq, droot)
+                ot, orot = off.apply(ot, orot, np.array([i0, i0 + (1 if ahead else -1)]), w)
+            v_old = (ot[1, 0] - ot[0, 0]) * (1.0 if ahead else -1.0)
+            v_new = raw_root[i0 + 1] - raw_root[i0] if i0 + 1 < i1 else np.zeros(3)
+            off = _Offset(i0, qmul(orot[0], qconj(rot[i0])), ot[0, 0] - raw_root[i0],
+                          v_old - v_new, y)
             m = min(i1 - i0, len(w))
             track.blend[i0:i0 + m] = w[:m]
             track.bclip[i0:i0 + m] = md.clip[int(old)]
             track.bframe[i0:i0 + m] = md.frame[int(old)] + (old - int(old))
-            trans[i0:i1], rot[i0:i1] = _offset_run(trans[i0:i1], rot[i0:i1], dq, droot, w)
+            trans[i0:i1], rot[i0:i1] = off.apply(trans[i0:i1], rot[i0:i1],
+                                                 np.arange(i0, i1), w)
         return trans, rot, track
+
+
+@dataclass(frozen=True, slots=True)
+class _Offset:
+    """A switch's offset from output frame ``start`` on: the joints' rotation offset
+    ``dq (J, 4)`` decays by the inertialisation weights; the root's translation offset
+    ``x0 (3,)`` with its velocity offset ``v0 (3,)`` (database units per frame) as a
+    critically damped spring of rate ``y`` per frame, ``e^(-y t) (x0 + (v0 + y x0) t)``:
+    the root keeps the old source's velocity at the switch, no kink in its path (the
+    hips' sway and surge differ from clip to clip; a velocity step there was a spike of
+    the root's acceleration at every switch)."""
+
+    start: int
+    dq: Quats
+    x0: Floats
+    v0: Floats
+    y: float
+
+    def apply(self, trans: Floats, rot: Quats, frames: Ints, w: Floats
+              ) -> tuple[Floats, Quats]:
+        """Poses ``trans (m, J, 3)``, ``rot (m, J, 4)`` at output ``frames (m,)`` with
+        the offset added."""
+        k = frames - self.start
+        trans, rot = trans.copy(), rot.copy()
+        t = k.astype(np.float64)
+        on = (k >= 0) & (k < len(w))
+        if on.any():
+            spring = np.exp(-self.y * t[on])[:, None] * (
+                self.x0 + (self.v0 + self.y * self.x0) * t[on][:, None])
+            trans[on, 0] += spring
+            ident = np.zeros_like(self.dq)
+            ident[:, 0] = 1.0
+            shape = (int(on.sum()),) + self.dq.shape
+            part = qslerp(np.broadcast_to(ident, shape), np.broadcast_to(self.dq, shape),
+                          w[k[on]][:, None])
+            rot[on] = qmul(part, rot[on])
+        return trans, rot
+
+
+def _on(g: float, a: int, last: list[int], loop: list[tuple[bool, int]]) -> float:
+    """Fractional candidate ``g``, reached from candidate ``a``'s clip: past a loop's
+    last frame, the same pose one period back (the clip goes round); past another
+    clip's, left past it (the clip has run out)."""
+    end = last[a]
+    if g > end and loop[a][0]:
+        period = loop[a][1]
+        g -= period * math.ceil((g - end) / period)
+    return g
 
 
 class _Search:
@@ -274,6 +350,9 @@ class _Search:
         self.sq_traj = np.einsum("nd,nd->n", self.feats[:, :nt], self.feats[:, :nt])
         self.dist, self.last = md.dist.tolist(), md.last.tolist()
         self.clip = md.clip.tolist()
+        # per candidate: (its clip is a loop, the loop's period in frames)
+        periods = md.last - (np.arange(len(md.clip)) - md.frame)
+        self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
         self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
 
     def best(self, traj: Floats, now: int | None, rate: float = 1.0,
@@ -317,31 +396,3 @@ def _sample(md: MatchDatabase, g: Floats) -> tuple[Floats, Quats]:
     trans = md.trans[a] * (1 - f)[:, None, None] + md.trans[b] * f[:, None, None]
     rot = qslerp(md.rot[a], md.rot[b], f[:, None])
     return trans, rot
-
-
-def _offset_run(trans: Floats, rot: Quats, dq: Quats, droot: Floats, w: Floats
-                ) -> tuple[Floats, Quats]:
-    """A run's frames with an offset (``dq (J, 4)``, ``droot (3,)``) decaying by ``w``."""
-    m = min(len(rot), len(w))
-    if m == 0:
-        return trans, rot
-    trans, rot = trans.copy(), rot.copy()
-    ident = np.zeros_like(dq)
-    ident[:, 0] = 1.0
-    wm = w[:m]
-    part = qslerp(np.broadcast_to(ident, (m,) + dq.shape), np.broadcast_to(dq, (m,) + dq.shape),
-                  wm[:, None])
-    rot[:m] = qmul(part, rot[:m])
-    trans[:m, 0] += wm[:, None] * droot
-    return trans, rot
-
-
-def _offset(t: Floats, r: Quats, off: tuple[int, Quats, Floats], w: Floats, i: int
-            ) -> tuple[Floats, Quats]:
-    """One pose ``t (J, 3)``, ``r (J, 4)`` at output frame ``i`` with ``off`` applied."""
-    i0, dq, droot = off
-    k = i - i0
-    if k >= len(w):
-        return t, r
-    tt, rr = _offset_run(t[None], r[None], dq, droot, w[k:k + 1])
-    return tt[0], rr[0]

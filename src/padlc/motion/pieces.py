@@ -88,6 +88,9 @@ class Piece:
     # 1 a start or stop, above 1 a path faster than the clips at their top rate):
     # :mod:`padlc.motion.stride` scales the steps by it; None: as captured
     stride: Floats | None = None
+    # how far the played clips' own root paths travel over the piece, in output units
+    # (None: not known); under half the path's length the clips hardly travel
+    covered: float | None = None
 
 
 @dataclass(slots=True)
@@ -321,6 +324,16 @@ class Synthesiser:
         path = src.path[a] * (1 - f)[:, None] + src.path[b] * f[:, None]
         return trans, rot, head, path
 
+    def _travels(self, action: str, covered: float, total: float) -> None:
+        """Warn (once) where the clips played for a ``total``-unit path travel less
+        than half of it (``covered`` units): a mislabelled idle in walk/."""
+        if covered < 0.5 * total and not any("hardly travel" in w.message
+                                             for w in self.warnings):
+            self.warnings.append(warning(
+                f"the '{action}' clips hardly travel ({covered:.1f} units for a "
+                f"{total:.1f}-unit path): the character slides along it",
+                hint="put travelling clips in that action's folder"))
+
     # segments ------------------------------------------------------------------------
     def moving(self, seg: Segment, action: str, prev: int | None, height: float,
                chain: tuple[Points2, float] | None = None) -> Piece:
@@ -329,12 +342,15 @@ class Synthesiser:
         ``seg`` starts on it (default: its own polyline), for the heading.
         With a ``maker`` (motion matching, :mod:`padlc.motion.matching`), it makes
         the piece instead."""
-        if self._maker is not None:
-            return self._maker.moving(seg, action, prev, height, chain)
         pts = seg.points
         seglen = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seglen)])
         total = float(cum[-1])
+        if self._maker is not None:
+            piece = self._maker.moving(seg, action, prev, height, chain)
+            if piece.covered is not None:
+                self._travels(action, piece.covered, total)
+            return piece
         frames = np.arange(seg.start_frame, seg.end_frame + 1, dtype=np.float64)
         s = np.interp(frames, seg.knots, cum)
         seconds = max((seg.end_frame - seg.start_frame) / self.fps, 1e-9)
@@ -353,12 +369,7 @@ class Synthesiser:
             clips.append(self._pick(action, clips[-1], cruise))
             covered += self._clip_length(clips[-1])
             used += self.db.clips[clips[-1]].frames
-        if covered < 0.5 * total and not any("hardly travel" in w.message
-                                             for w in self.warnings):
-            self.warnings.append(warning(
-                f"the '{action}' clips hardly travel ({covered:.1f} units for a "
-                f"{total:.1f}-unit path): the character slides along it",
-                hint="put travelling clips in that action's folder"))
+        self._travels(action, covered, total)
         # Too slow for the gait (a walk asked to creep): walk at no less than
         # `min_rate` of the clips' own pace, arrive early and stand until the end
         # frame, instead of playing the gait in slow motion (which slides the feet).
