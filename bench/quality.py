@@ -17,7 +17,7 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 | column   | what                                                          | bar                 |
 |----------|---------------------------------------------------------------|---------------------|
 | `pos`    | hips against the PCAL position at each frame, mean / max, % H | <= 3 / <= 10        |
-| `skate`  | share of 1/30 s steps with a foot joint below 5 % H (hysteresis 1 % H) sliding over 1.4 % H, no speed cap; a render's steps on moving PCAL paths only | <= the played clips' |
+| `skate`  | share of 1/30 s steps with a foot joint below 5 % H (hysteresis 1 % H) sliding over 1.4 % H, no speed cap; a render's steps on moving PCAL paths only | <= the played frames' |
 | `pop`    | largest per-frame joint move relative to the hips, % H (at 30 fps) | <= 1.5 x sources' p99 |
 | `rate`   | playback rates of clip frames (the provenance's runs, joins and blended frames left out): min-max, share outside the band | 0.8 - 1.25 |
 | `frozen` | frames whose every joint equals the previous frame's           | 0                   |
@@ -29,12 +29,14 @@ actions: its folders, pace folders such as ``walk_slow/`` as their action), each
 measured at its own standing height, at 30 fps, by the same functions; per kind (walk,
 run) the bar uses the pooled per-frame p99 of pop and root acceleration, and a
 subject's frames are held to the bars of the kind of PCAL path under them.  The skating
-bar is the played clips' own: the skating shares of the source clips the render
-played, weighted by the moving frames each gave (from its provenance; the share moves
-with how low a rig's ankle joints sit against the 5 % contact height: CMU walks whose
-planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps, those at 4.5 % and more
-0.00-0.03, so a render of one low-ankled take was held to the median of all of them
-before); the JSON keeps that kind median as ``skate_median``.  A cell that misses its bar is marked ``*``; the last
+bar is the played frames' own: per moving frame, whether the source clip's own 1/30 s
+step at the frame it played skates (:func:`_played_skate`, from the provenance), as a
+share (the share moves with how low a rig's ankle joints sit against the 5 % contact
+height: CMU walks whose planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps,
+those at 4.5 % and more 0.00-0.03; and with the part of a take played: the PyMO
+figure-8's first second skates 0.53 of its steps, the take 0.27); the JSON keeps the
+whole clips' share, frame-weighted, as ``skate_clip_bar`` and the kind median as
+``skate_median``.  A cell that misses its bar is marked ``*``; the last
 line counts the misses per column.  Renders are measured at the PCAL's height of the
 subject, sources at their own measured standing height.
 
@@ -61,6 +63,7 @@ import sys
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from click.testing import CliRunner
@@ -172,26 +175,31 @@ def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:
     return out
 
 
-def source_figures(library: str, tmp: Path) -> dict[str, dict[str, float]]:
+def source_figures(library: str, tmp: Path) -> dict[str, Any]:
     """The bars' source figures per kind (``walk`` and ``run``: the clips padlc plays
     for them, :func:`_source_files`; a kind without clips takes the walk's): median
     skating share; pooled p99 of per-frame pop and of root acceleration, at 30 fps,
     each clip at its own standing height."""
     rows: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"walk": [], "run": []}
     by_clip: dict[str, float] = {}
+    steps: dict[str, tuple[np.ndarray, int, float]] = {}
     for f, kind, clip in _source_files(library, tmp):
         take = indep.load(f)
-        if library == "cmu":
-            take = take.cut(5)                 # the T-pose lead-in (see its README)
+        full = take.frames
+        cut = 5 if library == "cmu" else 0     # the CMU takes' T-pose lead-in (see its README)
+        if cut:
+            take = take.cut(cut)
         h = indep.standing_height(take)
         t30 = _at30(take)
+        flags = indep.skating_steps(take, h, floor=source_floor(take), band=BAND)
+        steps[clip] = (flags, full - cut, take.fps)
         skate = indep.skating_steps_share(take, h, floor=source_floor(take), band=BAND)
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
         pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h
         rows[kind].append((skate, pop, _acc(t30, h)))
         by_clip[clip] = skate
-    out: dict[str, dict[str, float]] = {"by_clip": by_clip}
+    out: dict[str, Any] = {"by_clip": by_clip, "steps": steps}
     for kind in ("walk", "run"):
         got = rows[kind] or rows["walk"]
         out[kind] = {"clips": len(rows[kind]),
@@ -263,21 +271,41 @@ def _rates(prov: Path) -> tuple[float, float, float]:
 
 
 def _played_skate(prov: Path, moving: np.ndarray, kind: np.ndarray,
-                  src: dict[str, dict[str, float]]) -> float:
-    """The skating share of the source clips a render played, weighted by the moving
-    frames each gave (the provenance's runs; a frame blended from two clips counts the
-    one it blends into): "no worse than the source clips' own".  A moving frame from no
-    walk or run clip (standing material) takes the median of its kind's clips."""
+                  src: dict[str, Any], frames: bool = True) -> float:
+    """The skating share of the source material a render played: "no worse than the
+    source clips' own".  Per moving frame, the source clip's own 1/30 s step at the
+    frame it played (the provenance's runs, unrolled; a frame blended from two clips
+    counts the one it blends into), skating or not: the share of the *played frames*
+    (a matcher that loops a take's first second plays its slowest, most sliding steps:
+    the PyMO figure-eight's first second skates 0.53 of its steps, the whole take
+    0.27).  ``frames=False``: each frame takes its whole clip's share instead (the bar
+    before, kept in the JSON as ``skate_clip_bar``).  A moving frame from no walk or run
+    clip (standing material) takes the median of its kind's clips."""
     data = json.loads(prov.read_text(encoding="utf-8"))
     names = [c["name"] for c in data["clips"]]
+    lengths = [int(c["frames"]) for c in data["clips"]]
+    per_f = float(data["source_fps"]) / float(data["fps"])
     per = np.array([src[k]["skate"] for k in kind], dtype=float)
     for r in data["runs"]:
-        if r["source"] == "clip" and names[r["clip"]] in src["by_clip"]:
-            per[r["start"]:r["start"] + r["count"]] = src["by_clip"][names[r["clip"]]]
+        name = names[r["clip"]] if r["source"] == "clip" else None
+        if name not in src["by_clip"]:
+            continue
+        a, n = r["start"], r["count"]
+        if not frames or name not in src["steps"]:
+            per[a:a + n] = src["by_clip"][name]
+            continue
+        flags, take_frames, take_fps = src["steps"][name]
+        # the database drops a take's leading frames (a T-pose): its frame 0 is the
+        # take's time (take's length - clip's length); the database may resample
+        fps = float(data["source_fps"])
+        lead = max(take_frames / take_fps - lengths[r["clip"]] / fps, 0.0)
+        f = r["frame"] + np.arange(n) * (r.get("rate") or 0.0) * per_f
+        k = np.clip(np.floor((f / fps + lead) * 30.0).astype(int), 0, len(flags) - 1)
+        per[a:a + n] = flags[k]
     return float(per[moving].mean()) if moving.any() else float(per.mean())
 
 
-def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, float]]
+def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
             ) -> dict[str, float]:
     take = indep.load(bvh)
     h = doc.subject(name).body.height
@@ -304,10 +332,11 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, dict[str, f
     moving = _moving(doc, name, take.frames, take.fps)
     skate = indep.skating_steps_share(take, h, floor=ground, band=BAND, frames=moving)
     prov = bvh.with_name(bvh.stem + ".provenance.json")
+    kinds = _kinds(doc, name, take.frames, take.fps)
     lo, hi, out = _rates(prov)
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
-            "skate_bar": _played_skate(prov, moving, _kinds(doc, name, take.frames, take.fps),
-                                       src),
+            "skate_bar": _played_skate(prov, moving, kinds, src),
+            "skate_clip_bar": _played_skate(prov, moving, kinds, src, frames=False),
             "skate_median": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,
@@ -372,7 +401,7 @@ def render_story(path: Path, db: Path | None, method: str, out: Path, sets: list
     return doc
 
 
-def measure_story(out: Path, doc: pcal.Document, src: dict[str, dict[str, float]]
+def measure_story(out: Path, doc: pcal.Document, src: dict[str, Any]
                   ) -> list[tuple[str, dict[str, float]]]:
     """Each subject of ``doc`` that moves, measured (:func:`measure`) from OUT/."""
     return [(s.name, measure(out / f"{s.name}.bvh", doc, s.name, src))
@@ -467,7 +496,8 @@ def main() -> int:
                     print(f"{story.stem:13s} {name:8s} {_fmt(row, bad)}")
                     results.append({"library": library, "story": story.stem,
                                     "subject": name, **row, "misses": bad,
-                                    "sources": src})
+                                    "sources": {k: v for k, v in src.items()
+                                                if k != "steps"}})
         print("\nmisses (subject rows):", ", ".join(f"{k} {v}" for k, v in
                                                    sorted(counts.items())) or "none")
         if a.json:

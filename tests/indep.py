@@ -334,15 +334,27 @@ def skating_ratio(take: Take, height: float, floor: float = 0.0, contact: float 
 def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0.0,
                         contact: float = 0.05, slide: float = 0.014, band: float = 0.0,
                         frames: np.ndarray | None = None) -> float:
-    """Issue 13's foot skating figure: the share of 1/30 s steps (resampled to 30 fps) in
+    """Issue 13's foot skating figure: the share of :func:`skating_steps` among the
+    steps whose both ends fall on ``frames`` (an ``(F,)`` bool of the take's frames to
+    count, say those that move: a render's waits would dilute the share; None: all)."""
+    steps = skating_steps(take, height, floor, contact, slide, band)
+    if frames is not None:
+        keep = resample(take, np.asarray(frames, float)) > 0.5
+        steps = steps[keep[:-1] & keep[1:]]
+    return float(steps.mean()) if steps.size else 0.0
+
+
+def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
+                  contact: float = 0.05, slide: float = 0.014, band: float = 0.0
+                  ) -> np.ndarray:
+    """Issue 13's foot skating steps: the 1/30 s steps (resampled to 30 fps) in
     which some ankle, foot or toe *joint* (no End Sites) in contact at both ends slides
     horizontally more than ``slide`` x height.  In contact: its height above ``floor``
     below ``contact`` x height; with ``band`` > 0, a joint stays in contact until it rises
     above ``(contact + band)`` x height (hysteresis, as the issue asks of the report;
     written here as a plain per-joint loop).  ``floor``: one height, or ``(F,)`` per
-    frame of the take (the PCAL's ground under the subject).  ``frames``: an ``(F,)``
-    bool of the take's frames to count (say, those that move: a render's waits would
-    dilute the share); a step counts where both its ends fall on such frames."""
+    frame of the take (the PCAL's ground under the subject).  Returns ``(S - 1,)`` bool,
+    S the 30 fps samples: step k, from sample k to k + 1, skates."""
     joints = [j for j, n in enumerate(take.names) if FOOT.search(n)]
     if not joints:
         raise ValueError(f"{take.path}: no joint named foot/toe/ankle")
@@ -361,11 +373,8 @@ def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0
                 on[i, k] = state
     low = on[:-1] & on[1:]
     d = np.linalg.norm(np.diff(horizontal(take, p), axis=0), axis=2)
-    steps = (low & (d > slide * height)).any(axis=1)
-    if frames is not None:
-        keep = resample(take, np.asarray(frames, float)) > 0.5
-        steps = steps[keep[:-1] & keep[1:]]
-    return float(steps.mean()) if steps.size else 0.0
+    out: np.ndarray = (low & (d > slide * height)).any(axis=1)
+    return out
 
 
 def cadence(take: Take, height: float, on: float = 0.012, off: float = 0.03) -> float:

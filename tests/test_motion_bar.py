@@ -17,7 +17,7 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
   no slow motion.  (This reads what the render says of itself; the foot strikes of a
   start's first second, counted from the motion, are too few to tell 0.3x from 0.8x.)
 
-and every bar of the matrix (``quality.misses``: skating against the played clips' own,
+and every bar of the matrix (``quality.misses``: skating against the played frames' own,
 the largest pop against 1.5x the sources' p99, playback rates within 0.8-1.25, root
 acceleration against 1.5x the sources' p99, with the three above) holds on every
 generated story and library but the misses listed in ``KNOWN``: no new miss, and a
@@ -126,7 +126,7 @@ KNOWN: dict[tuple[str, str], set[str]] = {
     ("builtin", "corners"): {"skate"},
     ("cmu", "run"): {"acc"},
     ("pymo", "brisk"): {"rate"},
-    ("pymo", "corners"): {"skate", "rate"},
+    ("pymo", "corners"): {"rate"},
     ("pymo", "run"): {"skate", "pop", "rate", "acc"},
     ("pymo", "startstop"): {"skate"},
 }
