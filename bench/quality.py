@@ -73,7 +73,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 import indep  # noqa: E402
 from padlc import pcal, pipeline  # noqa: E402
 from padlc.cli import cli  # noqa: E402
-from padlc.config import Config  # noqa: E402
+from padlc.config import DEFAULT, Config  # noqa: E402
 from padlc.motion import provenance  # noqa: E402
 from padlc.motion.provenance import statement_story  # noqa: E402
 from shots import OPEN_SCENE as OPEN  # noqa: E402  (the tests' open ground)
@@ -451,7 +451,8 @@ def main() -> int:
     ap.add_argument("--libraries", default="builtin,cmu,pymo")
     ap.add_argument("--stories", default="all", choices=["all", "examples", "generated"])
     ap.add_argument("--only", default="", help="comma-separated story names to run")
-    ap.add_argument("--method", default="graph", choices=["graph", "matching"])
+    ap.add_argument("--method", default=DEFAULT.render.synthesis, choices=["graph", "matching"],
+                    help="synthesis method (default: the renderer's, RenderConfig.synthesis)")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="render with this config field changed (e.g. render.lock_feet=False)")
     ap.add_argument("--keep", type=Path, help="keep the renders in this folder")

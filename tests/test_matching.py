@@ -94,8 +94,10 @@ def _moving_frames(doc: object, name: str) -> np.ndarray:
     return np.array(sorted(frames), dtype=np.int64)
 
 
-def test_graph_stays_the_default() -> None:
-    assert RenderConfig().synthesis == "graph"
+def test_matching_is_the_default() -> None:
+    """Issue 13: motion matching makes the walks and runs unless asked otherwise; the
+    paper's motion graph stays as ``--method graph``."""
+    assert RenderConfig().synthesis == DEFAULT.render.synthesis == "matching"
 
 
 def test_same_bytes_twice(planned: Plan, library: tuple) -> None:

@@ -7,8 +7,9 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
 ``../shared/mocap/other``), and every written BVH is read back by ``tests/indep.py``:
 
 * position error against the PCAL at each frame: mean at most 3 % and max at most
-  10 % of the height (the built-in library and the CMU clips; the PyMO rig's one
-  figure-8 clip, mean only: its curve leaves 5.7-9.7 % at the worst frame);
+  10 % of the height, on every library (the motion graph's render of the PyMO rig's
+  one figure-8 clip leaves 5.7-15 % at the worst frame; motion matching, the default,
+  plays its straighter stretches);
 * no frozen frames (every joint equal to the previous frame's), on every library:
   a database with no standing material breathes (:func:`padlc.motion.idle.breathing`);
 * toes never more than 1 % of the height below the PCAL's ground;
@@ -21,7 +22,8 @@ and every bar of the matrix (``quality.misses``: skating against the played fram
 the largest pop against 1.5x the sources' p99, playback rates within 0.8-1.25, root
 acceleration against 1.5x the sources' p99, with the three above) holds on every
 generated story and library but the misses listed in ``KNOWN``: no new miss, and a
-known one that is gone must leave the list (issue 13 says why each stands).
+known one that is gone must leave the list (issue 13 says why each stands).  The
+renders use the default synthesis, ``RenderConfig.synthesis``.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import pytest
 
 import indep
 from padlc import pcal
+from padlc.config import DEFAULT
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -55,7 +58,8 @@ def renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             continue
         db = quality._db(library, tmp)
         for story in stories:
-            quality.render_story(story, db, "graph", tmp / library / story.stem, [])
+            quality.render_story(story, db, DEFAULT.render.synthesis, tmp / library / story.stem,
+                                 [])
         out[library] = tmp / library
     return out
 
@@ -77,8 +81,7 @@ def test_root_follows_the_pcal(renders: dict[str, Path], library: str, story: st
         h = doc.subject(name).body.height
         dev = indep.root_deviation(take, doc, name)
         assert dev["mean"] <= 0.03 * h, (name, dev["mean"] / h)
-        if library != "pymo":
-            assert dev["max"] <= 0.10 * h, (name, dev["max"] / h)
+        assert dev["max"] <= 0.10 * h, (name, dev["max"] / h)
 
 
 @pytest.mark.slow
@@ -121,14 +124,12 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
 #: plays the runs and the brisk walk past 1.25x, and skates more than itself where it
 #: starts and stops and turns corners.
-KNOWN: dict[tuple[str, str], set[str]] = {
-    ("builtin", "brisk"): {"pop"},
-    ("builtin", "corners"): {"skate"},
-    ("cmu", "run"): {"acc"},
-    ("pymo", "brisk"): {"rate"},
-    ("pymo", "corners"): {"rate"},
-    ("pymo", "run"): {"skate", "pop", "rate", "acc"},
-    ("pymo", "startstop"): {"skate"},
+KNOWN: dict[tuple[str, str], set[str]] = {       # with the default synthesis (matching)
+    ("builtin", "corners"): {"acc"},
+    ("builtin", "startstop"): {"acc"},
+    ("pymo", "brisk"): {"skate"},
+    ("pymo", "group"): {"skate"},
+    ("pymo", "run"): {"skate", "pop"},
 }
 
 

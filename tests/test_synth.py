@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from padlc.config import DEFAULT
 from padlc.model import Body
 from padlc.motion import contacts, stats, steps
 from padlc.motion.bvh import dumps_bvh
@@ -273,8 +274,22 @@ def builtin() -> tuple[ClipDatabase, MotionGraph]:
 
 
 #: Degrees per frame at 30 fps: RenderConfig.max_turn_rate (150 degrees/s, 5 a
-#: frame) plus the gait's own sway of the hips.
+#: frame) plus the gait's own sway of the hips (at least 3 degrees a frame; a clip
+#: library's own largest, :func:`_own_turn`: the CMU runs 09_01 and 09_02 turn their
+#: hips by up to 3.6 degrees a frame with each stride).
 TURN_BOUND = 8.0
+
+
+def _own_turn(db: ClipDatabase, actions: set[str]) -> float:
+    """The largest turn of the hips' facing from one 30 fps frame to the next in the
+    clips of ``actions`` themselves, degrees."""
+    step = max(int(round(db.fps / FPS)), 1)
+    out = 0.0
+    for c in db.clips:
+        if c.action in actions and c.frames > 2 * step:
+            f = np.unwrap(facing(db.skeleton, c.pos, c.motion.rot))[::step]
+            out = max(out, float(np.degrees(np.abs(np.diff(f))).max()))
+    return out
 
 SHARP_CORNERS = {
     # two walks meeting at a 150-degree corner
@@ -298,7 +313,9 @@ def _turns_smoothly(lib: tuple[ClipDatabase, MotionGraph], paths: tuple) -> None
     seam = paths[1].start_frame
     h = _heading(m)
     rate = np.degrees(np.abs(np.diff(h)))
-    assert rate.max() < TURN_BOUND, (int(rate.argmax()), float(rate.max()))
+    bound = max(TURN_BOUND, DEFAULT.render.max_turn_rate / FPS + _own_turn(
+        lib[0], {p.action for p in paths}))
+    assert rate.max() < bound, (int(rate.argmax()), float(rate.max()), bound)
     # it does turn: the heading at the end is the second statement's direction
     (x0, _, z0), (x1, _, z1) = paths[1].start, paths[1].end
     want = math.atan2(x1 - x0, z1 - z0)
@@ -385,7 +402,6 @@ def test_clips_that_do_not_travel_are_warned_not_joined_by_thousands(tmp_path: P
     import dataclasses
 
     from padlc import pcal
-    from padlc.config import DEFAULT
     from padlc.motion.database import load_database
     from padlc.motion.graph import build_graph
     from padlc.motion.library import write_library

@@ -329,9 +329,9 @@ def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | 
 @click.option("--up", "clip_up", type=click.Choice(CLIP_AXES), default=None,
               help="Up axis of the BVH clips (default: found per clip from the motion).")
 @click.option("--method", "--synthesis", "synthesis", type=click.Choice(["graph", "matching"]),
-              default=None, help="How walks and runs are made: the motion graph's clips (the "
-              "paper; the default, RenderConfig.synthesis) or motion matching over every "
-              "clip frame.")
+              default=None, help="How walks and runs are made: motion matching over every "
+              "clip frame (the default, RenderConfig.synthesis) or the motion graph's clips "
+              "(the paper's method).")
 @click.option("--no-cache", is_flag=True, help="Do not read or write the clip cache.")
 @quiet_opt
 @user_errors

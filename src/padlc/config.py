@@ -242,20 +242,25 @@ class RenderConfig:
     # a pin lets go where holding it would move the foot more than this many heights
     # from where the synthesiser put it (the body has walked on; the leg cannot reach)
     lock_max_reach: float = 0.25
-    # How moving segments are made (padlc.motion.matching): "graph" walks the motion
-    # graph's clips, time-warped to the path (the paper); "matching" is motion
-    # matching, every clip frame a candidate: features are the root's travel and turn
+    # How moving segments are made (padlc.motion.matching): "matching" (the default)
+    # is motion matching, every clip frame a candidate; "graph" walks the motion
+    # graph's clips, time-warped to the path (the paper's method, for reproducing it).
+    # Matching: features are the root's travel and turn
     # match_horizons seconds ahead, both ankles' positions and velocities and the hip
     # velocity, weighted per group by match_weights (in that order); a search
     # every match_search_seconds; the playing clip continues unless a candidate is
     # cheaper by match_margin; clips play within match_rate_band of their own pace;
     # switches are inertialised with a spring of match_halflife seconds.
-    synthesis: str = "graph"
+    synthesis: str = "matching"
     match_horizons: tuple[float, ...] = (0.33, 0.67, 1.0)
     match_weights: tuple[float, ...] = (1.0, 0.5, 0.75, 1.0, 1.0)
     match_search_seconds: float = 0.1
     match_margin: float = 0.5
     match_rate_band: tuple[float, float] = (0.8, 1.25)
+    # the travel a candidate can follow within match_rate_band costs this share of its
+    # plain difference from the path's (the excess beyond the band counts in full): a
+    # clip that can slow to a corner's pace by playing at 0.8x is not left for another
+    match_band_travel: float = 0.5
     match_halflife: float = 0.1
 
 

@@ -30,7 +30,11 @@ choices:
 - **Search** every ``match_search_seconds`` of output, by brute force over the
   candidates that have room to play until the next search (numpy: a few
   thousand candidates of two dozen numbers take tens of microseconds); also
-  whenever the playing clip runs out.  The playing clip *continues* unless the
+  whenever the playing clip runs out.  The cost is the squared distance, but for
+  the travel: the part of the path's travel a candidate can follow by playing
+  within ``match_rate_band`` costs only ``match_band_travel`` of its plain
+  difference (a walk that can slow to a corner's pace at 0.8x is not swapped
+  for a slower clip and back).  The playing clip *continues* unless the
   best candidate is cheaper by more than ``match_margin`` (in the compared,
   squared units) and is not the playing frame itself (within a quarter second of
   the same clip), and never lands in the second of the same clip just played
@@ -89,6 +93,8 @@ CUT = 0.005
 #: A best candidate this close (seconds of source) to the playing frame of the
 #: same clip is the playing frame: continuing, not a switch.
 SAME_SECONDS = 0.25
+#: The root's spring is spent (dropped) this many time constants on: e^-12 (1 + 12) < 1e-4.
+SPRING_SPENT = 12.0
 
 
 def inertial_weights(halflife: float, fps: float) -> Floats:
@@ -115,7 +121,9 @@ class Matcher:
     def _search(self, md: MatchDatabase) -> _Search:
         c = self.cfg
         return _search(md, room_frames(c.match_search_seconds, c.match_rate_band[1],
-                                       self.db.fps))
+                                       self.db.fps),
+                       (float(c.match_rate_band[0]), float(c.match_rate_band[1])),
+                       float(c.match_band_travel))
 
     def table(self, action: str) -> MatchDatabase:
         c = self.cfg
@@ -309,11 +317,12 @@ class _Offset:
         k = frames - self.start
         trans, rot = trans.copy(), rot.copy()
         t = k.astype(np.float64)
+        near = (k >= 0) & (t * self.y < SPRING_SPENT)
+        if near.any():
+            trans[near, 0] += np.exp(-self.y * t[near])[:, None] * (
+                self.x0 + (self.v0 + self.y * self.x0) * t[near][:, None])
         on = (k >= 0) & (k < len(w))
         if on.any():
-            spring = np.exp(-self.y * t[on])[:, None] * (
-                self.x0 + (self.v0 + self.y * self.x0) * t[on][:, None])
-            trans[on, 0] += spring
             ident = np.zeros_like(self.dq)
             ident[:, 0] = 1.0
             shape = (int(on.sum()),) + self.dq.shape
@@ -338,7 +347,8 @@ class _Search:
     """Brute-force nearest candidates: the squared distance ``|f|^2 - 2 f.q + |q|^2``
     of every candidate with room to play, from one matrix-vector product."""
 
-    def __init__(self, md: MatchDatabase, room: int) -> None:
+    def __init__(self, md: MatchDatabase, room: int, band: tuple[float, float],
+                 keep: float) -> None:
         self.md = md
         nt = md.trajectory
         self.moving = np.zeros(md.raw.shape[1], bool)    # the velocity columns
@@ -354,6 +364,9 @@ class _Search:
         periods = md.last - (np.arange(len(md.clip)) - md.frame)
         self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
         self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
+        self.k = nt // 4                                 # the travel columns
+        self.travel = md.raw[self.cand, :self.k]
+        self.band, self.keep = band, keep
 
     def best(self, traj: Floats, now: int | None, rate: float = 1.0,
              skip: tuple[int, int] | None = None) -> tuple[int, float, float]:
@@ -370,6 +383,7 @@ class _Search:
         raw = np.where(self.moving, md.raw[now] * rate, md.raw[now])
         q = np.concatenate([traj, md.normalise(raw)[nt:]])
         cost = self.sq - 2.0 * (self.feats @ q)
+        cost += self._band(traj, self.feats[:, :self.k], self.travel)
         if skip is not None:
             first = now - int(md.frame[now])             # the clip's first candidate
             a, b = np.searchsorted(self.cand, [max(skip[0], first), skip[1]], side="left")
@@ -379,13 +393,31 @@ class _Search:
         k = int(np.argmin(cost))
         qq = float(q @ q)
         d = md.feats[now] - q
-        return int(self.cand[k]), float(cost[k]) + qq, float(d @ d)
+        here = float(d @ d) + float(self._band(traj, md.feats[now:now + 1, :self.k],
+                                               md.raw[now:now + 1, :self.k])[0])
+        return int(self.cand[k]), float(cost[k]) + qq, here
+
+    def _band(self, traj: Floats, feats: Floats, travel: Floats) -> Floats:
+        """(m,) what the travel part of the cost of candidates with normalised travel
+        features ``feats (m, k)`` and raw ones ``travel (m, k)`` (heights) gains by the
+        rate band: the travel a candidate can follow by playing within the band costs
+        ``keep`` of its plain squared difference; the excess beyond the band counts in
+        full.  (Added to the plain cost, which already holds the whole difference.)"""
+        md, k = self.md, self.k
+        w = md.weight[:k]
+        want = traj[:k] / w + md.mean[:k]                 # (k,) heights
+        lo, hi = self.band
+        excess = (want - np.clip(want, travel * lo, travel * hi)) * w
+        plain = feats - traj[:k]
+        out: Floats = (excess ** 2).sum(axis=1) - (1.0 - self.keep) * (plain ** 2).sum(axis=1)
+        return out
 
 
 @functools.lru_cache(maxsize=8)
-def _search(md: MatchDatabase, room: int) -> _Search:
+def _search(md: MatchDatabase, room: int, band: tuple[float, float], keep: float
+            ) -> _Search:
     """The search over ``md``'s candidates with ``room`` frames left (made once)."""
-    return _Search(md, room)
+    return _Search(md, room, band, keep)
 
 
 def _sample(md: MatchDatabase, g: Floats) -> tuple[Floats, Quats]:
