@@ -289,8 +289,9 @@ class Matcher:
             track.blend[i0:i0 + m] = w[:m]
             track.bclip[i0:i0 + m] = md.clip[int(old)]
             track.bframe[i0:i0 + m] = md.frame[int(old)] + (old - int(old))
-            trans[i0:i1], rot[i0:i1] = off.apply(trans[i0:i1], rot[i0:i1],
-                                                 np.arange(i0, i1), w)
+            end = min(i1, i0 + max(len(w), int(math.ceil(SPRING_SPENT / y))))
+            trans[i0:end], rot[i0:end] = off.apply(trans[i0:end], rot[i0:end],
+                                                   np.arange(i0, end), w)
         return trans, rot, track
 
 
@@ -323,11 +324,14 @@ class _Offset:
                 self.x0 + (self.v0 + self.y * self.x0) * t[near][:, None])
         on = (k >= 0) & (k < len(w))
         if on.any():
-            ident = np.zeros_like(self.dq)
-            ident[:, 0] = 1.0
-            shape = (int(on.sum()),) + self.dq.shape
-            part = qslerp(np.broadcast_to(ident, shape), np.broadcast_to(self.dq, shape),
-                          w[k[on]][:, None])
+            # the identity slerped towards dq by w: dq to the power w (the shorter arc)
+            dq = np.where(self.dq[:, :1] < 0, -self.dq, self.dq)         # (J, 4)
+            half = np.arccos(np.clip(dq[:, 0], -1.0, 1.0))               # (J,)
+            sin = np.sin(half)
+            axis = dq[:, 1:] / np.where(sin < 1e-9, 1.0, sin)[:, None]
+            wh = w[k[on]][:, None] * half                                # (m, J)
+            part = np.concatenate([np.cos(wh)[..., None],
+                                   np.sin(wh)[..., None] * axis], axis=-1)
             rot[on] = qmul(part, rot[on])
         return trans, rot
 
@@ -364,9 +368,16 @@ class _Search:
         periods = md.last - (np.arange(len(md.clip)) - md.frame)
         self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
         self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
-        self.k = nt // 4                                 # the travel columns
-        self.travel = md.raw[self.cand, :self.k]
-        self.band, self.keep = band, keep
+        self.k = k = nt // 4                             # the travel columns
+        self.keep = keep
+        # (N, k) the travel each candidate can follow within the band, normalised as
+        # the features are (increasing: clipping commutes with it)
+        travel = md.raw[:, :k]
+        self.t_lo = (travel * band[0] - md.mean[:k]) * md.weight[:k]
+        self.t_hi = (travel * band[1] - md.mean[:k]) * md.weight[:k]
+        self.c_lo, self.c_hi = self.t_lo[self.cand], self.t_hi[self.cand]
+        self.f_k = np.ascontiguousarray(self.feats[:, :k])
+        self.sq_k = np.einsum("nd,nd->n", self.f_k, self.f_k)
 
     def best(self, traj: Floats, now: int | None, rate: float = 1.0,
              skip: tuple[int, int] | None = None) -> tuple[int, float, float]:
@@ -383,33 +394,50 @@ class _Search:
         raw = np.where(self.moving, md.raw[now] * rate, md.raw[now])
         q = np.concatenate([traj, md.normalise(raw)[nt:]])
         cost = self.sq - 2.0 * (self.feats @ q)
-        cost += self._band(traj, self.feats[:, :self.k], self.travel)
         if skip is not None:
             first = now - int(md.frame[now])             # the clip's first candidate
             a, b = np.searchsorted(self.cand, [max(skip[0], first), skip[1]], side="left")
             b = np.searchsorted(self.cand, skip[1], side="right")
             if b - a < len(cost):
                 cost[a:b] = math.inf
+        cost = self._banded(cost, traj)
         k = int(np.argmin(cost))
         qq = float(q @ q)
         d = md.feats[now] - q
-        here = float(d @ d) + float(self._band(traj, md.feats[now:now + 1, :self.k],
-                                               md.raw[now:now + 1, :self.k])[0])
+        sl = slice(now, now + 1)
+        here = float(d @ d) + float(self._band(traj, md.feats[sl, :self.k], self.t_lo[sl],
+                                               self.t_hi[sl])[0])
         return int(self.cand[k]), float(cost[k]) + qq, here
 
-    def _band(self, traj: Floats, feats: Floats, travel: Floats) -> Floats:
+    def _banded(self, cost: Floats, traj: Floats) -> Floats:
+        """The plain costs ``cost (m,)`` of every candidate with their travel part made
+        band-aware (:meth:`_band`), exactly where it can decide the best: the band-aware
+        cost lies between ``low = cost - (1 - keep) p`` and ``low + p`` (``p`` the plain
+        travel part; the excess beyond the band is part of the plain difference), so a
+        candidate whose ``low`` is above the least ``low + p`` cannot be the cheapest and
+        keeps ``low + p`` (an upper bound: the argmin is the exact one's)."""
+        want = traj[:self.k]
+        p = self.sq_k - 2.0 * (self.f_k @ want) + float(want @ want)
+        low = cost - (1.0 - self.keep) * p
+        out: Floats = low + p
+        near = np.flatnonzero(low <= out.min())
+        excess = (np.maximum(want - self.c_hi[near], 0.0)
+                  + np.minimum(want - self.c_lo[near], 0.0))
+        out[near] = low[near] + np.einsum("ij,ij->i", excess, excess)
+        return out
+
+    def _band(self, traj: Floats, feats: Floats, lo: Floats, hi: Floats) -> Floats:
         """(m,) what the travel part of the cost of candidates with normalised travel
-        features ``feats (m, k)`` and raw ones ``travel (m, k)`` (heights) gains by the
-        rate band: the travel a candidate can follow by playing within the band costs
-        ``keep`` of its plain squared difference; the excess beyond the band counts in
-        full.  (Added to the plain cost, which already holds the whole difference.)"""
-        md, k = self.md, self.k
-        w = md.weight[:k]
-        want = traj[:k] / w + md.mean[:k]                 # (k,) heights
-        lo, hi = self.band
-        excess = (want - np.clip(want, travel * lo, travel * hi)) * w
-        plain = feats - traj[:k]
-        out: Floats = (excess ** 2).sum(axis=1) - (1.0 - self.keep) * (plain ** 2).sum(axis=1)
+        features ``feats (m, k)`` gains by the rate band (``lo``, ``hi`` ``(m, k)``: the
+        travel they can follow within it, normalised): the travel a candidate can
+        follow by playing within the band costs ``keep`` of its plain squared
+        difference; the excess beyond the band counts in full.  (Added to the plain
+        cost, which already holds the whole difference.)"""
+        want = traj[:self.k]
+        excess = np.maximum(want - hi, 0.0) + np.minimum(want - lo, 0.0)
+        plain = feats - want
+        out: Floats = (np.einsum("ij,ij->i", excess, excess)
+                       - (1.0 - self.keep) * np.einsum("ij,ij->i", plain, plain))
         return out
 
 
