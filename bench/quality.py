@@ -153,7 +153,7 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
         from padlc.motion import library as lib
         folder = tmp / "builtin_clips"
         if not folder.is_dir():
-            lib.write_library(folder, H, 30.0)
+            lib.write_library(folder, H, 60.0)    # as the renderer's built-in database
     else:
         folder = CMU
     return [(e.path, e.action, e.name) for e in read_index(folder).entries
@@ -295,10 +295,15 @@ def _played_skate(prov: Path, moving: np.ndarray, kind: np.ndarray,
             per[a:a + n] = src["by_clip"][name]
             continue
         flags, take_frames, take_fps = src["steps"][name]
-        # the database drops a take's leading frames (a T-pose): its frame 0 is the
-        # take's time (take's length - clip's length); the database may resample
+        # the database drops only a take's leading frames (a T-pose): its frame 0 is
+        # the take's time (take's length - clip's length); the built-in library's
+        # files, written at 30 fps, round a cycle to whole frames at that rate, so
+        # their clips differ from the 60 fps database's by up to a frame
         fps = float(data["source_fps"])
-        lead = max(take_frames / take_fps - lengths[r["clip"]] / fps, 0.0)
+        lead = (take_frames - 1) / take_fps - (lengths[r["clip"]] - 1) / fps
+        if lead < -0.1:
+            raise ValueError(f"{name}: the database's clip is longer than its take")
+        lead = max(lead, 0.0)
         f = r["frame"] + np.arange(n) * (r.get("rate") or 0.0) * per_f
         k = np.clip(np.floor((f / fps + lead) * 30.0).astype(int), 0, len(flags) - 1)
         per[a:a + n] = flags[k]

@@ -29,7 +29,7 @@ from padlc.motion.library import builtin_database
 from padlc.motion.matchfeatures import GROUPS, is_loop, match_database
 from padlc.motion.matching import _Offset, inertial_weights
 from padlc.motion.render import prepare, render
-from padlc.motion.skeleton import Motion
+from padlc.motion.skeleton import Motion, qmul, qslerp
 from padlc.plan import Plan
 from shots import OPEN_SCENE
 
@@ -226,6 +226,18 @@ def test_a_switch_keeps_the_root_velocity() -> None:
     assert np.allclose(trans[0, 0], [0.3, 0.0, -0.2])
     assert np.allclose(trans[1, 0] - trans[0, 0], [0.05, 0.0, 0.01], atol=2e-3)
     assert np.allclose(rot, dq) and (trans[:, 1] == 0).all()
+    # a real rotation offset: the identity slerped towards it by the weights
+    rng = np.random.default_rng(7)
+    turn = rng.normal(size=(2, 4))
+    turn /= np.linalg.norm(turn, axis=1, keepdims=True)
+    turn[1] = [np.cos(1e-9), np.sin(1e-9), 0.0, 0.0]            # next to nothing
+    base = np.tile(rng.normal(size=(2, 4)), (len(w), 1, 1))
+    base /= np.linalg.norm(base, axis=-1, keepdims=True)
+    spun = _Offset(10, turn, np.zeros(3), np.zeros(3), 0.02)
+    _, got = spun.apply(np.zeros((len(w), 2, 3)), base, frames, w)
+    ident = np.tile([1.0, 0.0, 0.0, 0.0], (len(w), 2, 1))
+    want = qmul(qslerp(ident, np.broadcast_to(turn, ident.shape), w[:, None]), base)
+    assert np.allclose(np.abs(np.einsum("tjk,tjk->tj", got, want)), 1.0, atol=1e-12)
     fast = _Offset(10, dq, np.array([0.3, 0.0, -0.2]), np.zeros(3), 2.0)
     end, _ = fast.apply(np.zeros((1, 2, 3)), dq[None], np.array([10 + len(w) - 1]), w)
     assert np.abs(end).max() < 0.01 * 0.3

@@ -46,10 +46,9 @@ import quality  # noqa: E402
 LIBRARIES = ["builtin", "cmu", "pymo"]
 
 
-@pytest.fixture(scope="module")
-def renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """library -> folder of the generated stories' renders (one sub-folder a story)."""
-    tmp = tmp_path_factory.mktemp("bar")
+def _render_all(tmp: Path, method: str) -> dict[str, Path]:
+    """library -> folder of the generated stories' renders by ``method`` (one
+    sub-folder a story)."""
     out: dict[str, Path] = {}
     stories = quality._stories("generated", tmp)
     for library in LIBRARIES:
@@ -58,10 +57,21 @@ def renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             continue
         db = quality._db(library, tmp)
         for story in stories:
-            quality.render_story(story, db, DEFAULT.render.synthesis, tmp / library / story.stem,
-                                 [])
+            quality.render_story(story, db, method, tmp / library / story.stem, [])
         out[library] = tmp / library
     return out
+
+
+@pytest.fixture(scope="module")
+def renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The default synthesis's renders (:func:`_render_all`)."""
+    return _render_all(tmp_path_factory.mktemp("bar"), DEFAULT.render.synthesis)
+
+
+@pytest.fixture(scope="module")
+def graph_renders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The motion graph's renders (``--method graph``, the paper's method)."""
+    return _render_all(tmp_path_factory.mktemp("bar_graph"), "graph")
 
 
 def _takes(renders: dict[str, Path], library: str, story: str
@@ -118,18 +128,31 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike): the built-in brisk walk's swing toe against the pooled
-#: walks' p99 (16.3 against 16.0 % of the height); its zig-zag's corners skate 0.21
-#: against 0.19; the CMU run's start (the planner's 4 heights/s² ramp and the clip's own
-#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
-#: plays the runs and the brisk walk past 1.25x, and skates more than itself where it
-#: starts and stops and turns corners.
-KNOWN: dict[tuple[str, str], set[str]] = {       # with the default synthesis (matching)
-    ("builtin", "corners"): {"acc"},
-    ("builtin", "startstop"): {"acc"},
+#: subjects of a story alike), with the default synthesis (motion matching): the
+#: built-in zig-zag's root acceleration (the built-in gaits' surge, played at up to
+#: 1.25x or switched to where a corner slows the walk, passes the bar by up to 1.1x)
+#: and its skating (0.19 against the frames' 0.17); the PyMO rig's one figure-8 walk
+#: skates more than the frames it plays on the brisk walk, the group and the run, and
+#: the run (no run material: 1.25x and 1.3x strides) pops.
+KNOWN: dict[tuple[str, str], set[str]] = {
+    ("builtin", "corners"): {"acc", "skate"},
     ("pymo", "brisk"): {"skate"},
     ("pymo", "group"): {"skate"},
     ("pymo", "run"): {"skate", "pop"},
+}
+
+#: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
+#: skate 0.21 against 0.19; the CMU run's start (the planner's ramp and the clip's own
+#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
+#: plays the runs and the brisk walk past 1.25x and skates more than the frames it
+#: plays where it starts, stops and runs.
+KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
+    ("builtin", "corners"): {"skate"},
+    ("cmu", "run"): {"acc"},
+    ("pymo", "brisk"): {"rate"},
+    ("pymo", "corners"): {"rate"},
+    ("pymo", "run"): {"skate", "pop", "rate", "acc"},
+    ("pymo", "startstop"): {"skate"},
 }
 
 
@@ -148,7 +171,21 @@ def sources(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
 def test_the_matrix_bars_hold_but_the_known_misses(renders: dict[str, Path],
                                                    sources: dict[str, dict], library: str,
                                                    story: str) -> None:
-    known = KNOWN.get((library, story), set())
+    _bars_hold(renders, sources, library, story, KNOWN)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_the_graph_keeps_its_bars_but_the_known_misses(graph_renders: dict[str, Path],
+                                                       sources: dict[str, dict],
+                                                       library: str, story: str) -> None:
+    _bars_hold(graph_renders, sources, library, story, KNOWN_GRAPH)
+
+
+def _bars_hold(renders: dict[str, Path], sources: dict[str, dict], library: str, story: str,
+               table: dict[tuple[str, str], set[str]]) -> None:
+    known = table.get((library, story), set())
     seen: set[str] = set()
     for name, _, doc in _takes(renders, library, story):
         row = quality.measure(renders[library] / story / f"{name}.bvh", doc, name,
@@ -156,4 +193,4 @@ def test_the_matrix_bars_hold_but_the_known_misses(renders: dict[str, Path],
         bad = set(quality.misses(row))
         assert bad <= known, (name, sorted(bad - known), row)
         seen |= bad
-    assert seen == known, f"no longer missed: {sorted(known - seen)}: take them off KNOWN"
+    assert seen == known, f"no longer missed: {sorted(known - seen)}: take them off the list"

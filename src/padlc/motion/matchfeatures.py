@@ -78,7 +78,7 @@ from ..arrays import Bools, Floats, Ints, Positions, Quats
 from .database import ClipDatabase, facing
 from .footlock import ankles
 from .heading import smooth, smooth_fit, turn_xz
-from .skeleton import Motion, heading, qmul, qyaw
+from .skeleton import Motion, qmul, qyaw
 
 #: The feature groups, in column order, with the floor of their scale (so that a
 #: group no candidate varies, such as the facing of straight clips, stays finite).
@@ -104,7 +104,8 @@ class MatchDatabase:
     ``raw (N, D)`` the features, ``mean (D,)`` and ``weight (D,)`` their
     normalisation (``(raw - mean) * weight`` is what is compared) and ``feats``
     ``(N, D)`` the normalised ones; ``trajectory`` the number of leading columns
-    that the query's path part fills (travel and turn)."""
+    that the query's path part fills (travel and turn); ``loop (N,)`` whether the
+    candidate's clip is a loop (:func:`is_loop`)."""
 
     clip: Ints
     frame: Ints
@@ -159,16 +160,15 @@ def _ahead(x: Floats, k: int, n_ext: int, loop: bool = False) -> Floats:
 
 def is_loop(motion: Motion, height: float) -> bool:
     """Whether a clip's last frame is its first one period on (the built-in gaits:
-    a whole number of cycles): every joint's rotation within LOOP_DEGREES, the root's
-    height within LOOP_HEIGHT of the height.  Its root may have travelled and turned."""
+    a whole number of cycles): every joint's rotation, the root's included, within
+    LOOP_DEGREES, the root's height within LOOP_HEIGHT of the height.  Its root may
+    have travelled, not turned: a loop is played round by translating it
+    (:func:`_smooth_clip`, :func:`_ahead`), so a turn on the spot (the built-in
+    turn_left) is not one."""
     rot, trans = motion.rot, motion.trans
     if len(rot) < 3:
         return False
-    a = qmul(qyaw(-heading(rot[:1, 0])), rot[:1, 0])[0]
-    b = qmul(qyaw(-heading(rot[-1:, 0])), rot[-1:, 0])[0]
-    first = np.concatenate([a[None], rot[0, 1:]])
-    last = np.concatenate([b[None], rot[-1, 1:]])
-    dots = np.clip(np.abs(np.einsum("jk,jk->j", first, last)), 0.0, 1.0)
+    dots = np.clip(np.abs(np.einsum("jk,jk->j", rot[0], rot[-1])), 0.0, 1.0)
     return bool(2.0 * np.arccos(dots).max() < math.radians(LOOP_DEGREES)
                 and abs(trans[0, 0, 1] - trans[-1, 0, 1]) < LOOP_HEIGHT * height)
 
@@ -272,7 +272,8 @@ def room_frames(search_seconds: float, max_rate: float, db_fps: float) -> int:
 
 def valid(md: MatchDatabase, room: int) -> Bools:
     """(N,) the candidates a search may land on: ``room`` frames before their
-    clip's end (all but the last frame of a clip shorter than that)."""
+    clip's end (all but the last frame of a clip shorter than that), or any frame of
+    a loop (it plays on round)."""
     ok: Bools = (md.last - np.arange(len(md.clip)) >= room) | md.loop
     if not ok.any():
         ok = md.last - np.arange(len(md.clip)) >= 1

@@ -210,12 +210,15 @@ class Matcher:
         switches: list[tuple[int, float, float]] = []
         # continuing the piece before: one step on from its last frame
         cur = None
-        if start is not None:            # (a clip that ends there ends: a search lands)
-            cur = min(_on(start + per, int(start), last, loop), float(last[int(start)]))
+        ran_out = False                  # the clip before ends there: a search must land
+        if start is not None:
+            cur = _on(start + per, int(start), last, loop)
+            if cur > last[int(start)]:
+                cur, ran_out = float(last[int(start)]), True
         steps = ds.tolist()
         for i in range(n):
             a = -1 if cur is None else int(cur)
-            forced = cur is None
+            forced = cur is None or (i == 0 and ran_out)
             if cur is not None and i > 0:
                 # the time warp: as far through the source as the path goes, in the band
                 if a < last[a]:
@@ -282,7 +285,11 @@ class Matcher:
             if off is not None:
                 ot, orot = off.apply(ot, orot, np.array([i0, i0 + (1 if ahead else -1)]), w)
             v_old = (ot[1, 0] - ot[0, 0]) * (1.0 if ahead else -1.0)
-            v_new = raw_root[i0 + 1] - raw_root[i0] if i0 + 1 < i1 else np.zeros(3)
+            if i0 + 1 < i1:
+                v_new = raw_root[i0 + 1] - raw_root[i0]
+            else:                                   # the next switch is one frame on
+                nt, _ = _sample(md, np.array([new, min(new + step, float(md.last[int(new)]))]))
+                v_new = nt[1, 0] - nt[0, 0]
             off = _Offset(i0, qmul(orot[0], qconj(rot[i0])), ot[0, 0] - raw_root[i0],
                           v_old - v_new, y)
             m = min(i1 - i0, len(w))
@@ -326,8 +333,8 @@ class _Offset:
         if on.any():
             # the identity slerped towards dq by w: dq to the power w (the shorter arc)
             dq = np.where(self.dq[:, :1] < 0, -self.dq, self.dq)         # (J, 4)
-            half = np.arccos(np.clip(dq[:, 0], -1.0, 1.0))               # (J,)
-            sin = np.sin(half)
+            sin = np.linalg.norm(dq[:, 1:], axis=1)                       # (J,)
+            half = np.arctan2(sin, dq[:, 0])
             axis = dq[:, 1:] / np.where(sin < 1e-9, 1.0, sin)[:, None]
             wh = w[k[on]][:, None] * half                                # (m, J)
             part = np.concatenate([np.cos(wh)[..., None],
@@ -373,8 +380,11 @@ class _Search:
         # (N, k) the travel each candidate can follow within the band, normalised as
         # the features are (increasing: clipping commutes with it)
         travel = md.raw[:, :k]
-        self.t_lo = (travel * band[0] - md.mean[:k]) * md.weight[:k]
-        self.t_hi = (travel * band[1] - md.mean[:k]) * md.weight[:k]
+        # (a band that leaves out 1x still covers the clip's own travel: the excess
+        # is then part of the plain difference, which _banded's bound relies on)
+        own = md.feats[:, :k]
+        self.t_lo = np.minimum((travel * band[0] - md.mean[:k]) * md.weight[:k], own)
+        self.t_hi = np.maximum((travel * band[1] - md.mean[:k]) * md.weight[:k], own)
         self.c_lo, self.c_hi = self.t_lo[self.cand], self.t_hi[self.cand]
         self.f_k = np.ascontiguousarray(self.feats[:, :k])
         self.sq_k = np.einsum("nd,nd->n", self.f_k, self.f_k)
@@ -388,7 +398,7 @@ class _Search:
         none)."""
         md, nt = self.md, self.md.trajectory
         if now is None:
-            cost = self.sq_traj - 2.0 * (self.feats[:, :nt] @ traj)
+            cost = self._banded(self.sq_traj - 2.0 * (self.feats[:, :nt] @ traj), traj)
             k = int(np.argmin(cost))                     # first on ties: fixed order
             return int(self.cand[k]), float(cost[k] + traj @ traj), math.inf
         raw = np.where(self.moving, md.raw[now] * rate, md.raw[now])
@@ -411,33 +421,35 @@ class _Search:
 
     def _banded(self, cost: Floats, traj: Floats) -> Floats:
         """The plain costs ``cost (m,)`` of every candidate with their travel part made
-        band-aware (:meth:`_band`), exactly where it can decide the best: the band-aware
-        cost lies between ``low = cost - (1 - keep) p`` and ``low + p`` (``p`` the plain
-        travel part; the excess beyond the band is part of the plain difference), so a
-        candidate whose ``low`` is above the least ``low + p`` cannot be the cheapest and
-        keeps ``low + p`` (an upper bound: the argmin is the exact one's)."""
+        band-aware (:meth:`_band`), exactly where it can decide the best: with ``p`` the
+        plain travel part and ``E <= p`` the excess beyond the band, the band-aware
+        cost ``cost - (1 - keep) (p - E)`` lies between ``low = cost - (1 - keep) p``
+        and ``cost``; a candidate whose ``low`` is above the least ``cost`` cannot be
+        the cheapest and keeps ``cost`` (an upper bound: the argmin is the exact one's)."""
         want = traj[:self.k]
         p = self.sq_k - 2.0 * (self.f_k @ want) + float(want @ want)
         low = cost - (1.0 - self.keep) * p
-        out: Floats = low + p
+        out: Floats = cost.copy()
         near = np.flatnonzero(low <= out.min())
         excess = (np.maximum(want - self.c_hi[near], 0.0)
                   + np.minimum(want - self.c_lo[near], 0.0))
-        out[near] = low[near] + np.einsum("ij,ij->i", excess, excess)
+        out[near] = low[near] + (1.0 - self.keep) * np.einsum("ij,ij->i", excess, excess)
         return out
 
     def _band(self, traj: Floats, feats: Floats, lo: Floats, hi: Floats) -> Floats:
         """(m,) what the travel part of the cost of candidates with normalised travel
         features ``feats (m, k)`` gains by the rate band (``lo``, ``hi`` ``(m, k)``: the
-        travel they can follow within it, normalised): the travel a candidate can
-        follow by playing within the band costs ``keep`` of its plain squared
-        difference; the excess beyond the band counts in full.  (Added to the plain
-        cost, which already holds the whole difference.)"""
+        travel they can follow within it, normalised): ``-(1 - keep) (p - E)``, ``p``
+        their plain squared travel difference, ``E`` the part of it beyond the band.
+        The travel a candidate can follow within the band costs ``keep`` of its plain
+        difference, the excess beyond it its plain difference: between the two, never
+        more than the plain cost.  (Added to the plain cost, which holds the whole
+        difference.)"""
         want = traj[:self.k]
         excess = np.maximum(want - hi, 0.0) + np.minimum(want - lo, 0.0)
         plain = feats - want
-        out: Floats = (np.einsum("ij,ij->i", excess, excess)
-                       - (1.0 - self.keep) * np.einsum("ij,ij->i", plain, plain))
+        out: Floats = -(1.0 - self.keep) * (np.einsum("ij,ij->i", plain, plain)
+                                            - np.einsum("ij,ij->i", excess, excess))
         return out
 
 
