@@ -15,6 +15,7 @@ Glossary (fairmotion's, with BVH conventions):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,15 +164,29 @@ def world_transforms(skel: Skeleton, trans: Positions, rot: Quats
     f, j = rot.shape[:2]
     wq = np.empty((f, j, 4))
     wp = np.empty((f, j, 3))
-    for k in range(j):
-        p = int(skel.parents[k])
-        if p < 0:
-            wq[:, k] = rot[:, k]
-            wp[:, k] = trans[:, k]
-        else:
-            wq[:, k] = qmul(wq[:, p], rot[:, k])
-            wp[:, k] = wp[:, p] + qrot(wq[:, p], trans[:, k])
+    roots, levels = _levels(tuple(int(p) for p in skel.parents))
+    wq[:, roots] = rot[:, roots]
+    wp[:, roots] = trans[:, roots]
+    # a level's joints at once (the same arithmetic per joint as one at a time: the
+    # same bits, a tenth of the numpy calls)
+    for kids, parents in levels:
+        wq[:, kids] = qmul(wq[:, parents], rot[:, kids])
+        wp[:, kids] = wp[:, parents] + qrot(wq[:, parents], trans[:, kids])
     return wq, wp
+
+
+@functools.lru_cache(maxsize=64)
+def _levels(parents: tuple[int, ...]) -> tuple[Ints, list[tuple[Ints, Ints]]]:
+    """The roots of a skeleton given by its ``parents``, and its other joints by depth:
+    ``(joints, their parents)`` per level, shallowest first."""
+    depth = np.zeros(len(parents), np.int64)
+    for k, p in enumerate(parents):
+        depth[k] = 0 if p < 0 else depth[p] + 1
+    par = np.asarray(parents, np.int64)
+    roots = np.flatnonzero(depth == 0)
+    levels = [(np.flatnonzero(depth == d), par[depth == d])
+              for d in range(1, int(depth.max(initial=0)) + 1)]
+    return roots, levels
 
 
 def forward_kinematics(skel: Skeleton, trans: Positions, rot: Quats) -> Positions:
