@@ -258,8 +258,9 @@ class RenderConfig:
     match_margin: float = 0.5
     match_rate_band: tuple[float, float] = (0.8, 1.25)
     # the travel a candidate can follow within match_rate_band costs this share of its
-    # plain difference from the path's (the excess beyond the band counts in full): a
-    # clip that can slow to a corner's pace by playing at 0.8x is not left for another
+    # plain difference from the path's; beyond the band the cost rises towards the
+    # plain difference: a clip that can slow to a corner's pace by playing at 0.8x is
+    # not left for another
     match_band_travel: float = 0.5
     match_halflife: float = 0.1
 

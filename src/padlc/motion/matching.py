@@ -33,8 +33,9 @@ choices:
   whenever the playing clip runs out.  The cost is the squared distance, but for
   the travel: the part of the path's travel a candidate can follow by playing
   within ``match_rate_band`` costs only ``match_band_travel`` of its plain
-  difference (a walk that can slow to a corner's pace at 0.8x is not swapped
-  for a slower clip and back).  The playing clip *continues* unless the
+  difference, and a candidate that cannot follow it within the band pays up to
+  its plain difference (a walk that can slow to a corner's pace at 0.8x is not
+  swapped for a slower clip and back).  The playing clip *continues* unless the
   best candidate is cheaper by more than ``match_margin`` (in the compared,
   squared units) and is not the playing frame itself (within a quarter second of
   the same clip), and never lands in the second of the same clip just played
