@@ -73,7 +73,7 @@ def smooth_fit(x: Floats, n: int, order: int = 2) -> Floats:
     per window (the hips' sway, one stride a second) leaks into the fitted end by up
     to 1.8x its amplitude, about twice what the moving average's ends let through.
     On the captures here the trade pays (the matcher's hips against the PCAL: CMU
-    mean 1.2 -> 0.6 % of the height, the figure-eight's worst frame 7.9 -> 5.4 %)."""
+    mean 1.2 -> 0.6 % of the height, the figure-eight's worst frame 7.9 -> 5.9 %)."""
     from scipy.signal import savgol_filter
 
     m = min(n, len(x))
