@@ -233,14 +233,13 @@ def _kinds(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray
     return out
 
 
-def _rates(prov: Path) -> tuple[float, float, float]:
+def _rates(data: dict[str, Any]) -> tuple[float, float, float]:
     """(min, max, share outside 0.8-1.25) of the playback rate of clip frames: per step
     between two frames played from the same clip (the provenance's runs, unrolled:
     source frame = run frame + k x rate x source fps / fps), its source seconds per
     second; steps that jump back in the clip or into another clip, and steps from or to
     a frame blended from another pose (a join: its provenance frame is the next play's
     first), are left out."""
-    data = json.loads(prov.read_text(encoding="utf-8"))
     n = int(data["frames"])
     clip = np.full(n, -1)
     frame = np.full(n, np.nan)
@@ -270,7 +269,7 @@ def _rates(prov: Path) -> tuple[float, float, float]:
     return float(v.min()), float(v.max()), out
 
 
-def _played_skate(prov: Path, moving: np.ndarray, kind: np.ndarray,
+def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
                   src: dict[str, Any], frames: bool = True) -> float:
     """The skating share of the source material a render played: "no worse than the
     source clips' own".  Per moving frame, the source clip's own 1/30 s step at the
@@ -281,7 +280,6 @@ def _played_skate(prov: Path, moving: np.ndarray, kind: np.ndarray,
     0.27).  ``frames=False``: each frame takes its whole clip's share instead (the bar
     before, kept in the JSON as ``skate_clip_bar``).  A moving frame from no walk or run
     clip (standing material) takes the median of its kind's clips."""
-    data = json.loads(prov.read_text(encoding="utf-8"))
     names = [c["name"] for c in data["clips"]]
     lengths = [int(c["frames"]) for c in data["clips"]]
     per_f = float(data["source_fps"]) / float(data["fps"])
@@ -338,10 +336,11 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
     skate = indep.skating_steps_share(take, h, floor=ground, band=BAND, frames=moving)
     prov = bvh.with_name(bvh.stem + ".provenance.json")
     kinds = _kinds(doc, name, take.frames, take.fps)
-    lo, hi, out = _rates(prov)
+    data = json.loads(prov.read_text(encoding="utf-8"))      # the render's provenance
+    lo, hi, out = _rates(data)
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
-            "skate_bar": _played_skate(prov, moving, kinds, src),
-            "skate_clip_bar": _played_skate(prov, moving, kinds, src, frames=False),
+            "skate_bar": _played_skate(data, moving, kinds, src),
+            "skate_clip_bar": _played_skate(data, moving, kinds, src, frames=False),
             "skate_median": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,

@@ -432,9 +432,8 @@ class _Search:
         low = cost - (1.0 - self.keep) * p
         out: Floats = cost.copy()
         near = np.flatnonzero(low <= out.min())
-        excess = (np.maximum(want - self.c_hi[near], 0.0)
-                  + np.minimum(want - self.c_lo[near], 0.0))
-        out[near] = low[near] + (1.0 - self.keep) * np.einsum("ij,ij->i", excess, excess)
+        out[near] = low[near] + (1.0 - self.keep) * _excess(want, self.c_lo[near],
+                                                           self.c_hi[near])
         return out
 
     def _band(self, traj: Floats, feats: Floats, lo: Floats, hi: Floats) -> Floats:
@@ -447,11 +446,18 @@ class _Search:
         more than the plain cost.  (Added to the plain cost, which holds the whole
         difference.)"""
         want = traj[:self.k]
-        excess = np.maximum(want - hi, 0.0) + np.minimum(want - lo, 0.0)
         plain = feats - want
         out: Floats = -(1.0 - self.keep) * (np.einsum("ij,ij->i", plain, plain)
-                                            - np.einsum("ij,ij->i", excess, excess))
+                                            - _excess(want, lo, hi))
         return out
+
+
+def _excess(want: Floats, lo: Floats, hi: Floats) -> Floats:
+    """(m,) the squared part of the travel ``want (k,)`` beyond each candidate's band
+    ``[lo, hi]`` ``(m, k)``, summed over the horizons."""
+    e = np.maximum(want - hi, 0.0) + np.minimum(want - lo, 0.0)
+    out: Floats = np.einsum("ij,ij->i", e, e)
+    return out
 
 
 @functools.lru_cache(maxsize=8)
