@@ -217,7 +217,7 @@ def _moving(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarra
     out = np.zeros(frames, bool)
     for p in doc.paths:
         if p.subject == sid and tuple(p.start) != tuple(p.end):
-            out[(at >= p.start_frame) & (at <= p.end_frame)] = True
+            out[(at >= p.start_frame) & (at < p.end_frame + 1)] = True
     return out
 
 
@@ -229,7 +229,7 @@ def _kinds(doc: pcal.Document, name: str, frames: int, fps: float) -> np.ndarray
     out = np.full(frames, "walk", dtype=object)
     for p in doc.paths:
         if p.subject == sid and p.action == "run":
-            out[(at >= p.start_frame) & (at <= p.end_frame)] = "run"
+            out[(at >= p.start_frame) & (at < p.end_frame + 1)] = "run"
     return out
 
 

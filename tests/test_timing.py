@@ -106,7 +106,7 @@ def test_timing_properties(length: float, frames: int, ease_in: bool, ease_out: 
     seg = np.hypot(*np.diff(pts, axis=0).T)
     pts = pts / max(seg.sum(), 1e-9) * length
     lo, hi, acc = 0.6 * H, 1.4 * H, 1.2 * H
-    t = natural_timing(pts, 0, frames, FPS, (lo, hi), acc, ease_in, ease_out, 3)
+    t = natural_timing(pts, 0, frames, FPS, (lo, hi), acc, ease_in, ease_out, 0.002 * H)
     if t is None:                      # the corners do not fit the frames: even spread
         return
     assert np.all(np.diff(t.frames) > 0)
@@ -197,7 +197,7 @@ def test_a_corner_left_sharp_is_passed_slowly() -> None:
     jump = 0.25                           # (PlanConfig.corner_jump_seconds is off by default)
 
     def change_at_corner(sharp: np.ndarray | None) -> float:
-        t = natural_timing(pts, 0, 300, FPS, (lo, hi), acc, True, True, 3, turn, sharp, jump)
+        t = natural_timing(pts, 0, 300, FPS, (lo, hi), acc, True, True, 0.002 * H, turn, sharp, jump)
         assert t is not None
         k = int(np.argmin(np.linalg.norm(t.knots - pts[1], axis=1)))
         v_in = (t.knots[k] - t.knots[k - 1]) / (t.frames[k] - t.frames[k - 1]) * FPS
@@ -228,7 +228,7 @@ def test_a_short_window_corners_at_most_twice_the_lateral_limit() -> None:
 
     def arc_speed(relax: float | None) -> tuple[float, float]:
         """(mean speed over the arc, fastest knot-to-knot speed), heights/s."""
-        t = natural_timing(arc, 0, 140, FPS, (lo, hi), acc, True, True, 3, lateral,
+        t = natural_timing(arc, 0, 140, FPS, (lo, hi), acc, True, True, 0.002 * h, lateral,
                            None, 0.0, None, None, relax)
         assert t is not None
         on = [k for k, p in enumerate(t.knots)
@@ -243,3 +243,68 @@ def test_a_short_window_corners_at_most_twice_the_lateral_limit() -> None:
     assert top > hi / h                                    # the straights go faster
     old, _ = arc_speed(None)
     assert old > 1.15 * capped, (old, capped)
+
+
+def _read_acc(t: object) -> np.ndarray:
+    """(F,) horizontal acceleration, units/s², of the timing's knots walked as PCAL does
+    (straight, at constant speed from knot to knot), sampled on its frames and read as
+    tests/indep and bench/quality read a take: the second derivative of a quadratic
+    Savitzky-Golay fit over 0.2 s."""
+    from scipy.signal import savgol_filter
+
+    f = np.arange(int(t.frames[0]), int(t.frames[-1]) + 1, dtype=float)   # type: ignore[attr-defined]
+    xz = np.stack([np.interp(f, t.frames, t.knots[:, k]) for k in (0, 1)], axis=1)  # type: ignore[attr-defined]
+    out: np.ndarray = np.linalg.norm(savgol_filter(xz, 7, 2, deriv=2, delta=1 / FPS, axis=0,
+                                                   mode="interp"), axis=1)
+    return out
+
+
+def test_a_ramp_is_sampled_not_stepped() -> None:
+    """A run from rest to rest: PCAL samples the ramp (a knot every frame or few), so an
+    independent reader sees the ramp's acceleration, not a step in speed at each knot
+    (three knots a second, before, stepped a run's speed by 1.3 heights/s at each:
+    11 heights/s² read over 0.2 s against the 4 asked)."""
+    pts = np.array([[0.0, 0.0], [12 * H, 0.0]])
+    acc = DEFAULT.plan.run_accel * H
+    t = natural_timing(pts, 0, 150, FPS, (1.4 * H, 3.2 * H), acc, True, True,
+                       DEFAULT.plan.knot_tolerance * H)
+    assert t is not None
+    assert float(_read_acc(t).max()) <= 1.15 * acc
+    # and the knots are few where the speed holds: the cruise is one straight run
+    assert len(t.frames) < 0.6 * (t.frames[-1] - t.frames[0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(turn=st.floats(30.0, 150.0), frames=st.integers(100, 400))
+def test_an_arc_is_walked_through_within_its_lateral_limit(turn: float, frames: int) -> None:
+    """A run round a rounded corner (the planner's arc: run_corner_radius, chords of
+    corners.MAX_STEP degrees): the chords are not knots of their own (a vertex rounded to
+    a whole frame stepped the speed by up to half a frame in a few), PCAL samples the
+    profile along the arc, every knot on the polyline, and an independent reader's
+    acceleration stays within 10% of the larger of the ramps' and the arc's lateral
+    bound (relaxed at most ``turn_relax_max`` times).  (The chord-vertex knots of
+    before, on the arcs of before, read 1.2 times it.)"""
+    from padlc.plan.corners import fillet
+
+    pc = DEFAULT.plan
+    a = np.radians(turn)
+    poly = np.array([[0.0, 0.0], [6 * H, 0.0], [6 * H + 6 * H * np.cos(a), 6 * H * np.sin(a)]])
+    arc = fillet(poly, pc.run_corner_radius * H, lambda p: np.ones(len(p), bool))
+    lo, hi = pc.run_speed_min * H, pc.run_speed_max * H
+    acc, lateral = pc.run_accel * H, pc.run_turn_accel * H
+    length = float(np.hypot(*np.diff(arc, axis=0).T).sum())
+    if frames < 1.2 * natural_seconds(length, hi, acc, 2) * FPS:
+        return                  # a window too short for the fastest pace: squeezed, warned
+    t = natural_timing(arc, 0, frames, FPS, (lo, hi), acc, True, True,
+                       pc.knot_tolerance * H, lateral, None, 0.0, None, None,
+                       pc.turn_relax_max, np.zeros((0, 2)))
+    assert t is not None
+    np.testing.assert_allclose(t.knots[[0, -1]], arc[[0, -1]], atol=1e-9)
+    seg_a, seg_b = arc[:-1], arc[1:]
+    d = seg_b - seg_a
+    w = np.clip(np.einsum("kij,ij->ki", t.knots[:, None] - seg_a[None], d)
+                / np.einsum("ij,ij->i", d, d)[None], 0.0, 1.0)
+    off = np.linalg.norm(t.knots[:, None] - (seg_a[None] + w[..., None] * d[None]), axis=2)
+    assert float(off.min(axis=1).max()) < 1e-3               # every knot is on the line
+    bound = max(acc, pc.turn_relax_max * lateral)
+    assert float(np.percentile(_read_acc(t), 99)) <= 1.1 * bound

@@ -120,8 +120,11 @@ class PlanConfig:
     max_speed_factor: float = 2.5   # warn when a path needs more than factor x speed
     # Natural timing (plan/timing.py) of walks and runs: "natural" ramps up from
     # rest and down to a stop at `accel` (runs: `run_accel`) heights/s² and
-    # cruises within the action's natural range (heights/s), with a PCAL knot
-    # `ease_steps` times a second where the speed changes; a window longer than the
+    # cruises within the action's natural range (heights/s); PCAL's knots sample
+    # that profile on whole frames, as few as keep every frame within
+    # `knot_tolerance` heights of it (a knot every frame or few where the speed
+    # changes or the way bends; 3 a second, before, stepped a run's speed by 1.3
+    # heights/s at each, 11 heights/s^2 read over 0.2 s); a window longer than the
     # slowest pace needs arrives early and waits (a stationary "stand" path).
     # "even": the paper's constant speed over the whole window.
     timing: str = "natural"
@@ -131,22 +134,27 @@ class PlanConfig:
     run_speed_max: float = 3.2
     accel: float = 1.2
     run_accel: float = 4.0
-    ease_steps: int = 3             # knots per second where the speed changes
+    knot_tolerance: float = 0.002
     # a walk or run that the subject's next statement continues on the next frame goes
     # on moving into it, unless the way turns more than this (degrees) there: then it
     # stops and starts again (people stop to turn back)
     carry_turn: float = 90.0
-    # corners are rounded into arcs of this radius (heights; smaller where runs are
-    # short or the arc would leave the MIN pose's room; 0: sharp corners), walked no
-    # faster than a lateral acceleration of turn_accel (runs: run_turn_accel) heights/s²
+    # corners are rounded into arcs of this radius (heights; runs: run_corner_radius;
+    # smaller where runs are short or the arc would leave the MIN pose's room; 0:
+    # sharp corners), walked no faster than a lateral acceleration of turn_accel
+    # (runs: run_turn_accel) heights/s².  A run's arc is wider: at 0.35 a run slowed
+    # to 1.45 heights/s at its corners, and a short window had it sweep them at 6-7
+    # heights/s², the bar of the sources' own (bench/quality.py)
     corner_radius: float = 0.35
+    run_corner_radius: float = 1.0
     turn_accel: float = 1.0
     run_turn_accel: float = 3.0
     # where the window needs more speed than the corners allow, their lateral limit is
-    # relaxed at most this many times (2: a run corners at 6 heights/s², about 1 g);
+    # relaxed at most this many times (1.5: a run corners at 4.5 heights/s²);
     # beyond that the walk goes faster than its fastest natural pace instead (before:
-    # x4, then off: square's run turned 96 degrees at 12 heights/s², 2 g)
-    turn_relax_max: float = 2.0
+    # x4, then off: square's run turned 96 degrees at 12 heights/s², 2 g; then x2,
+    # 6 heights/s², which the render's own sway took past the sources' 1.5 x p99)
+    turn_relax_max: float = 1.5
     # > 0: a corner left sharp (no arc fits) is passed no faster than keeps the
     # velocity's change there within what turn_accel gives in this many seconds (0.25:
     # a walk's right angle at 0.18 heights/s).  Off by default: on the 256 maze of

@@ -884,15 +884,17 @@ class _Planner:
         pace = (pc.run_speed_max if a.action in RUNS else pc.walk_speed_max) * body.height
         seconds = max(sp.end_frame - sp.start_frame, 1) / self.story.fps
         need = float(np.hypot(*np.diff(poly, axis=0).T).sum()) / seconds
-        sharp = None
+        sharp = corners = None
         if pc.timing == "natural" and pc.corner_radius > 0 and need <= pace:
             # (a statement already faster than the fastest pace cannot slow at corners)
             need = poses_of(body, self.config, a.scale or 1.0).min / 2 + self.grid.cell / 2
-            rounded = fillet(poly, pc.corner_radius * body.height * (a.scale or 1.0),
-                             self._fits_min(body, a.scale or 1.0), 2.5 * pace / self.story.fps,
+            radius = pc.run_corner_radius if a.action in RUNS else pc.corner_radius
+            rounded = fillet(poly, radius * body.height * (a.scale or 1.0),
+                             self._fits_min(body, a.scale or 1.0), 0.0,
                              lambda p, q: segment_ok(self.grid, p, q, need))
+            corners = sharp_corners(poly, rounded)      # (the arcs are walked through)
             if pc.corner_jump_seconds > 0:             # (off by default)
-                sharp = sharp_corners(poly, rounded)
+                sharp = corners
             poly = rounded
         elif pc.timing == "natural" and need <= pace and pc.corner_jump_seconds > 0:
             sharp = sharp_corners(poly, poly)          # no rounding asked: every corner
@@ -910,13 +912,18 @@ class _Planner:
                                         (lo * body.height, hi * body.height),
                                         (pc.run_accel if a.action in RUNS else pc.accel)
                                         * body.height, not moving_in, not goes_on,
-                                        pc.ease_steps, lateral, sharp,
+                                        pc.knot_tolerance * body.height, lateral, sharp,
                                         pc.corner_jump_seconds, v_in, v_out,
-                                        pc.turn_relax_max)
+                                        pc.turn_relax_max, corners)
                 if timing is not None:
                     break
         if timing is not None:
-            pts = [self._point3(p) for p in timing.knots]
+            # heights linear along the line between its vertices (the draped ones follow
+            # the ground), wherever a knot falls on it
+            cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
+            ys = np.interp(timing.along, cum, [self._point3(p)[1] for p in line])
+            pts = [(_round(float(p[0])), _round(float(y)), _round(float(p[1])))
+                   for p, y in zip(timing.knots, ys, strict=True)]
             f = timing.frames
             out = [pcal.Path(sid, pts[k], pts[k + 1], int(f[k]),
                              int(f[k + 1]) - (1 if k + 2 < len(pts) else 0), a.action, params)

@@ -11,7 +11,7 @@ even along the whole statement, whatever it is.
 jogs with the run's speeds and accelerations, every other action with the
 walk's): people start and stop with a bounded acceleration and walk within a
 natural range of speeds.  A statement that starts from rest ramps up, one that stops ramps down
-(each ramp written as a few runs of rising or falling speed), the cruise speed
+(PCAL samples the ramp: a knot every frame or few), the cruise speed
 is what the window needs, but never below the slowest natural pace: a window
 longer than the path needs at that pace arrives early and waits, as an
 explicit stationary PCAL path, instead of playing the walk in slow motion.
@@ -76,19 +76,18 @@ def natural_seconds(length: float, v: float, accel: float, ramps: int) -> float:
     return length / v + ramps * v / (2 * accel)
 
 
-SHARP_STEP = 0.1            # seconds between the knots either side of a sharp corner
-
 @dataclass(frozen=True, slots=True)
 class Timing:
     """A moving statement's timing: knots on its polyline and the frame each is
     reached at; the subject arrives at ``arrive`` and waits until the statement's
     end frame when ``arrive`` is before it."""
 
-    knots: Points2               # (n, 2) points, the polyline's corners and the ramp steps
+    knots: Points2               # (n, 2) points on the polyline (see natural_timing)
     frames: Ints                 # (n,) frame at which each knot is reached, increasing
     arrive: int
     speed: float                 # cruise speed, units/s
     eased_out: bool              # it stops at the end (False: it goes on moving)
+    along: Floats                # (n,) each knot's arc length along the polyline
 
 
 def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
@@ -156,10 +155,10 @@ def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: boo
 
 def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    speeds: tuple[float, float], accel: float, ease_in: bool, ease_out: bool,
-                   steps: int, turn_accel: float = 0.0, sharp: Points2 | None = None,
+                   tolerance: float, turn_accel: float = 0.0, sharp: Points2 | None = None,
                    jump_seconds: float = 0.0, v_in: float | None = None,
-                   v_out: float | None = None, relax_max: float | None = None
-                   ) -> Timing | None:
+                   v_out: float | None = None, relax_max: float | None = None,
+                   corners: Points2 | None = None) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -167,8 +166,15 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     inside ``speeds`` (units/s: slowest, fastest natural pace) where the window
     allows -- a window too long for the slowest pace arrives early and waits
     (``arrive < end``), one too short goes faster than the fastest (the planner
-    warns) -- and knots ``steps`` times per second of changing speed so that
-    PCAL's piecewise-constant speed follows the profile; ``sharp (n, 2)``: corners
+    warns).  PCAL walks straight at constant speed from knot to knot: the knots are
+    the profile sampled on whole frames, as few as keep every frame within
+    ``tolerance`` (units) of it -- where the speed changes (a ramp, a corner's slowing)
+    or the way bends (an arc), a knot every frame or few.  The ends and ``corners
+    (n, 2)`` (the vertices the walk turns at a point; None: every vertex) are knots
+    themselves, each on its nearest whole frame; the polyline's other vertices (an
+    arc's chords, a draped run's kinks) are walked through, PCAL's straight runs
+    between frames cutting them by at most ``tolerance`` plus a frame's travel times
+    the sine of half their turn.  ``sharp (n, 2)``: corners
     left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``);
     ``v_in``, ``v_out``: speed limits (units/s) where it starts or ends moving (not
     eased), at a turn into or out of the statement beside it, relaxed with the corners';
@@ -226,10 +232,20 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         out: Floats = np.interp(q, s_prof, t_prof)
         return out
 
-    vertex_f = start + np.round(time_at(cum) * fps).astype(np.int64)
+    # the knots that must be PCAL knots, each on a whole frame: the ends and the corners
+    # the walk turns at a point (a rounded corner's arc and a draped run's kinks are
+    # walked through: PCAL samples the profile along them, below)
+    hard = np.ones(len(polyline), bool)
+    if corners is not None:
+        hard[1:-1] = _at_sharp(polyline, corners)
+    if sharp is not None:
+        hard[1:-1] |= _at_sharp(polyline, sharp)
+    hard_t = time_at(cum[hard])
+    hard_t[-1] = move
+    vertex_f = start + np.round(hard_t * fps).astype(np.int64)
     vertex_f[-1] = start + int(math.ceil(move * fps - 1e-9))
-    # vertices closer than a frame (short runs, the chords of a small arc) are
-    # pushed a frame apart, forwards and then back from the end
+    # corners closer than a frame are pushed a frame apart, forwards and then back
+    # from the end
     for i in range(1, len(vertex_f)):
         vertex_f[i] = max(vertex_f[i], vertex_f[i - 1] + 1)
     if vertex_f[-1] > end:
@@ -238,42 +254,39 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
             vertex_f[i] = min(vertex_f[i], vertex_f[i + 1] - 1)
     if vertex_f[0] != start or np.any(np.diff(vertex_f) <= 0):
         return None
-    # extra knots where the speed changes: every 1/steps s of the profile whose
-    # speed differs from its neighbours' by more than 2%
-    # (at whole frames, so that rounding does not bend the speed between knots;
-    # none within 2 frames of a vertex knot, whose frame is rounded)
-    dt = 1.0 / max(float(steps), 1.0)
-    grid_t = np.arange(dt, move, dt)
-    if jump_seconds > 0 and len(polyline) > 2:
-        # around a sharp corner the speed dips and recovers within a fraction of a
-        # second: knots every SHARP_STEP s either side, so the runs follow the dip
-        t_sharp = time_at(cum[1:-1][_at_sharp(polyline, sharp)])
-        near_t = (t_sharp[:, None] + SHARP_STEP * np.array([-3, -2, -1, 1, 2, 3])).ravel()
-        grid_t = np.concatenate([grid_t, near_t[(near_t > 0) & (near_t < move)]])
-    grid_f = np.unique(np.round(grid_t * fps).astype(np.int64))
-    grid_f = grid_f[(grid_f > 0) & (grid_f / fps < move)]
-    grid_t = grid_f / fps
-    grid_s = np.interp(grid_t, t_prof, s_prof)
-    # speeds from the profile with its ends (at rest there, or not): the first and last
-    # samples see the ramp beside them
-    ends_t = np.r_[0.0, grid_t, move]
-    speed = np.gradient(np.interp(ends_t, t_prof, s_prof), ends_t)[1:-1] \
-        if len(grid_t) and move > 0 else np.zeros(len(grid_t))
-    near = np.zeros(int(vertex_f[-1] - start) + 3, bool)
-    for f in vertex_f - start:
-        near[max(int(f) - 2, 0):int(f) + 3] = True
-    # a knot where the speed over it and its neighbours (speed[k-1:k+2]) varies by
-    # more than 2% of their largest, on a frame inside the move and not near a vertex
-    padded = np.concatenate([speed[:1], speed, speed[-1:]])
-    hi = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
-    lo = np.minimum(np.minimum(padded[:-2], padded[1:-1]), padded[2:])
-    inside = (grid_f > 0) & (grid_f < vertex_f[-1] - start)
-    keep = ~((hi - lo) <= 0.02 * np.maximum(hi, 1e-9)) & inside
-    keep[inside] &= ~near[grid_f[inside]]
-    all_s = np.concatenate([cum, grid_s[keep]])
-    all_f = np.concatenate([vertex_f, start + grid_f[keep]]).astype(np.int64)
-    order = np.argsort(all_f, kind="stable")
-    all_s, all_f = all_s[order], all_f[order]
-    pts = np.stack([np.interp(all_s, cum, polyline[:, 0]),
-                    np.interp(all_s, cum, polyline[:, 1])], axis=1)
-    return Timing(pts, all_f, int(all_f[-1]), v, ease_out)
+    # the profile at every frame, its clock stretched between the hard knots so that
+    # each is reached on its whole frame (a rounding of half a frame at most)
+    g = np.arange(int(vertex_f[-1] - start) + 1, dtype=np.float64)
+    clock = np.interp(g, (vertex_f - start).astype(np.float64), hard_t)
+    s_at = np.interp(clock, t_prof, s_prof)
+    s_at[vertex_f - start] = cum[hard]
+    xz = np.stack([np.interp(s_at, cum, polyline[:, 0]),
+                   np.interp(s_at, cum, polyline[:, 1])], axis=1)          # (F, 2)
+    keep = _simplify(xz, vertex_f - start, tolerance)
+    pts: Points2 = xz[keep]
+    all_f = start + keep.astype(np.int64)
+    return Timing(pts, all_f, int(all_f[-1]), v, ease_out, s_at[keep])
+
+
+def _simplify(xz: Points2, fixed: Ints, tolerance: float) -> Ints:
+    """Frames (sorted indices into ``xz (F, 2)``, a position per frame) to keep as
+    PCAL knots so that walking straight at constant speed from knot to knot is within
+    ``tolerance`` of ``xz`` at every frame; every frame in ``fixed`` is kept.  The
+    Douglas-Peucker split in space-time: a stretch whose worst frame is off is split
+    there."""
+    keep = np.zeros(len(xz), bool)
+    keep[fixed] = True
+    todo = [(int(a), int(b)) for a, b in zip(fixed[:-1], fixed[1:], strict=True)]
+    while todo:
+        a, b = todo.pop()
+        if b - a < 2:
+            continue
+        w = (np.arange(a + 1, b) - a)[:, None] / (b - a)
+        off = np.linalg.norm(xz[a + 1:b] - (xz[a] + w * (xz[b] - xz[a])), axis=1)
+        k = int(np.argmax(off))
+        if off[k] > tolerance:
+            m = a + 1 + k
+            keep[m] = True
+            todo += [(a, m), (m, b)]
+    out: Ints = np.nonzero(keep)[0]
+    return out
