@@ -267,3 +267,41 @@ def test_render_command_takes_the_synthesis(tmp_path: Path) -> None:
         (tmp_path / "matching" / "sam.bvh").read_bytes()
     result = runner.invoke(cli, ["render", str(tmp_path / "s.pcal"), "--synthesis", "blend"])
     assert result.exit_code == 2
+
+
+def test_sway_scale_undoes_only_a_faster_play() -> None:
+    from padlc.motion.matching import sway_scale
+
+    np.testing.assert_allclose(sway_scale(np.full(30, 0.8), 30.0), 1.0)
+    np.testing.assert_allclose(sway_scale(np.full(30, 1.25), 30.0), 0.8)
+    steps = sway_scale(np.r_[np.full(30, 1.0), np.full(30, 1.25)], 30.0)
+    assert np.all(np.diff(steps) <= 1e-12) and np.abs(np.diff(steps)).max() < 0.05
+
+
+def test_a_faster_play_keeps_the_hips_captured_sway_speed(tmp_path: Path) -> None:
+    """A walk between the built-in walk's pace and the brisk walk's plays one of them
+    faster than captured (the time warp multiplies the hips' surge acceleration by the
+    rate squared): with ``calm_sway`` the hips' acceleration about the path (read back
+    by tests/indep.py, 0.2 s quadratic fits at 30 fps, 99th percentile) is lower than
+    without, and the hips are nearer the PCAL."""
+    from scipy.signal import savgol_filter
+
+    (tmp_path / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
+    (tmp_path / "s.padl").write_text(
+        'scene "open.toml".\nfps 30.\ncharacter sam: human, height 30, width 4, arm 10.\n'
+        "walk, sam, 0-330, (10, 0, 30), target: (310, 0, 30).\n", encoding="utf-8")
+    plan = pipeline.compile_story(pipeline.read_story(str(tmp_path / "s.padl")))
+    db, graph = prepare(None)
+    out = {}
+    for calm in (True, False):
+        results, _ = render(plan.document, db, graph, replace(MATCHING, calm_sway=calm))
+        motion = dict(results)["sam"]
+        assert motion.provenance.rate[np.isfinite(motion.provenance.rate)].max() > 1.05
+        write_bvh(str(tmp_path / f"{calm}.bvh"), motion)
+        take = indep.load(tmp_path / f"{calm}.bvh")
+        xz = indep.horizontal(take, take.positions[:, indep.root_joint(take)])
+        acc = np.linalg.norm(savgol_filter(xz, 7, 2, deriv=2, delta=1 / 30, axis=0), axis=1)
+        out[calm] = (float(np.percentile(acc, 99)),
+                     float(indep.root_deviation(take, plan.document, "sam")["mean"]))
+    assert out[True][0] < 0.9 * out[False][0], out
+    assert out[True][1] < out[False][1], out

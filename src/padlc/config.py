@@ -167,7 +167,7 @@ class PlanConfig:
     # run_turn_accel) gives in this many seconds (0.5: a walk's right angle at 0.35
     # heights/s, where it swept round at full pace, 8 heights/s^2 in the render);
     # relaxed with the corners where the window needs the speed; 0: off
-    junction_seconds: float = 0.5
+    junction_seconds: float = 0.25
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)
@@ -271,6 +271,10 @@ class RenderConfig:
     # not left for another
     match_band_travel: float = 0.5
     match_halflife: float = 0.1
+    # matching: a clip played faster than captured has its root's sway about the path scaled by
+    # 1 / rate: the sway moves at its captured speed, and the time warp does not
+    # multiply its acceleration by rate² (motion.matching.sway_scale)
+    calm_sway: bool = True
 
 
 @dataclass(frozen=True, slots=True)
