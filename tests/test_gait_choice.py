@@ -10,8 +10,9 @@ rendered by ``padlc render`` without a clip database, and the playback rate read
 back from what the render wrote: the runs of ``OUT.provenance.json`` (each run's
 ``rate``, source seconds per second) and the sidecar's ``rates``.  A frame counts
 where the subject moves at its statement's cruise: on a PCAL path whose speed is
-within 3% of the statement's fastest path (the ramps of a start and a stop are
-left out) and inside the action's natural range.  The provenance's rate of the
+within 1% of the statement's fastest path (the ramps of a start and a stop are
+left out: PCAL samples them, a knot every frame or few, and their last frames come
+within 3% of the cruise) and inside the action's natural range.  The provenance's rate of the
 frame before a clip join and of the join itself is left out too: a looping clip's
 last frame is the next one's first pose, which the join plays twice (one source
 frame, 1/60 s), so the provenance sees those two frames play slower (0.5-0.75x);
@@ -85,7 +86,7 @@ def cruise_frames(doc: pcal.Document, subject: str) -> dict[int, str]:
         top = max(speeds)
         for p, v in zip(mine, speeds, strict=True):
             lo, hi = NATURAL[p.action]
-            if v >= 0.97 * top and lo <= v <= hi:      # (its first frame: the knot)
+            if v >= 0.99 * top and lo <= v <= hi:      # (its first frame: the knot)
                 out.update({f: p.action for f in range(p.start_frame + 1, p.end_frame + 1)})
     return out
 

@@ -129,28 +129,27 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching): the
-#: built-in zig-zag's root acceleration (the built-in gaits' surge, played at up to
-#: 1.25x or switched to where a corner slows the walk, passes the bar by up to 1.1x)
-#: and its skating (0.19 against the frames' 0.17); the PyMO rig's one figure-8 walk
-#: skates more than the frames it plays on the brisk walk, the group and the run, and
-#: the run (no run material: 1.25x and 1.3x strides) pops.
+#: built-in start-and-stop's skating (0.201 against the frames' 0.199, since PCAL
+#: samples the ramps: the walk's first and last steps play at 0.8x with shortened
+#: strides over more frames); the PyMO rig's one figure-8 walk skates more than the
+#: frames it plays on the brisk walk, the group and the run, and the run (no run
+#: material: 1.25x and 1.3x strides) pops.
 KNOWN: dict[tuple[str, str], set[str]] = {
-    ("builtin", "corners"): {"acc", "skate"},
+    ("builtin", "startstop"): {"skate"},
     ("pymo", "brisk"): {"skate"},
     ("pymo", "group"): {"skate"},
     ("pymo", "run"): {"skate", "pop"},
 }
 
-#: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
-#: skate 0.21 against 0.19; the CMU run's start (the planner's ramp and the clip's own
-#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
-#: plays the runs and the brisk walk past 1.25x and skates more than the frames it
-#: plays where it starts, stops and runs.
+#: The same with the motion graph (``--method graph``): the built-in brisk walk's
+#: largest pop (1.03 x the bar, since PCAL samples the ramps); the CMU run's start (the planner's ramp
+#: and the clip's own surge) passes its root acceleration bar by 1.2x; the PyMO rig's one
+#: figure-8 walk plays the runs and the brisk walk past 1.25x and skates more than the
+#: frames it plays where it starts, stops and runs.
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
-    ("builtin", "corners"): {"skate"},
+    ("builtin", "brisk"): {"pop"},
     ("cmu", "run"): {"acc"},
     ("pymo", "brisk"): {"rate"},
-    ("pymo", "corners"): {"rate"},
     ("pymo", "run"): {"skate", "pop", "rate", "acc"},
     ("pymo", "startstop"): {"skate"},
 }

@@ -333,7 +333,10 @@ def test_why_reads_the_bvh_glb_and_usd(shot: dict[str, Any], kind: str) -> None:
         got = _one(why(out, t, subject=subject, as_json=True)[0])
         want = mem.at(t).to_dict()
         assert abs(got.pop("source_frame") - want.pop("source_frame")) <= pv.TOLERANCE
-        assert abs(got.pop("rate") - want.pop("rate")) <= 0.1    # a run's rate: its first
+        # a run's rate is its first: at a run's last frame, the step into it (memory's
+        # is the step out of it, the next run's)
+        rate = got.pop("rate")
+        assert min(abs(rate - want.pop("rate")), abs(rate - mem.at(max(t - 1, 0)).rate)) <= 0.1
         assert got == want
     rng, _ = why(out, 55, 70, subject=subject)
     assert rng.splitlines()[0] == f"bob, frames 55-70 of 0-{mem.frames - 1}"

@@ -914,16 +914,15 @@ class _Planner:
                                         * body.height, not moving_in, not goes_on,
                                         pc.knot_tolerance * body.height, lateral, sharp,
                                         pc.corner_jump_seconds, v_in, v_out,
-                                        pc.turn_relax_max, corners)
+                                        pc.turn_relax_max, corners,
+                                        np.array([self._point3(p)[1] for p in line]))
                 if timing is not None:
                     break
         if timing is not None:
-            # heights linear along the line between its vertices (the draped ones follow
-            # the ground), wherever a knot falls on it
-            cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
-            ys = np.interp(timing.along, cum, [self._point3(p)[1] for p in line])
+            # (heights linear along the line between its vertices: the draped ones follow
+            # the ground)
             pts = [(_round(float(p[0])), _round(float(y)), _round(float(p[1])))
-                   for p, y in zip(timing.knots, ys, strict=True)]
+                   for p, y in zip(timing.knots, timing.heights, strict=True)]
             f = timing.frames
             out = [pcal.Path(sid, pts[k], pts[k + 1], int(f[k]),
                              int(f[k + 1]) - (1 if k + 2 < len(pts) else 0), a.action, params)

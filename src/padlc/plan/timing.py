@@ -87,7 +87,7 @@ class Timing:
     arrive: int
     speed: float                 # cruise speed, units/s
     eased_out: bool              # it stops at the end (False: it goes on moving)
-    along: Floats                # (n,) each knot's arc length along the polyline
+    heights: Floats              # (n,) each knot's height, linear along the polyline
 
 
 def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
@@ -158,7 +158,8 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    tolerance: float, turn_accel: float = 0.0, sharp: Points2 | None = None,
                    jump_seconds: float = 0.0, v_in: float | None = None,
                    v_out: float | None = None, relax_max: float | None = None,
-                   corners: Points2 | None = None) -> Timing | None:
+                   corners: Points2 | None = None, heights: Floats | None = None
+                   ) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -174,7 +175,9 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     themselves, each on its nearest whole frame; the polyline's other vertices (an
     arc's chords, a draped run's kinks) are walked through, PCAL's straight runs
     between frames cutting them by at most ``tolerance`` plus a frame's travel times
-    the sine of half their turn.  ``sharp (n, 2)``: corners
+    the sine of half their turn.  ``heights (k,)``: the polyline's vertices' heights
+    (a draped run's), linear between them and kept within ``tolerance`` by the knots
+    too.  ``sharp (n, 2)``: corners
     left sharp (no arc fits), passed slowly (:func:`_corner_limits`, ``jump_seconds``);
     ``v_in``, ``v_out``: speed limits (units/s) where it starts or ends moving (not
     eased), at a turn into or out of the statement beside it, relaxed with the corners';
@@ -260,16 +263,17 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     clock = np.interp(g, (vertex_f - start).astype(np.float64), hard_t)
     s_at = np.interp(clock, t_prof, s_prof)
     s_at[vertex_f - start] = cum[hard]
-    xz = np.stack([np.interp(s_at, cum, polyline[:, 0]),
-                   np.interp(s_at, cum, polyline[:, 1])], axis=1)          # (F, 2)
-    keep = _simplify(xz, vertex_f - start, tolerance)
-    pts: Points2 = xz[keep]
+    ys = np.zeros(len(polyline)) if heights is None else np.asarray(heights, np.float64)
+    xyz = np.stack([np.interp(s_at, cum, polyline[:, 0]), np.interp(s_at, cum, ys),
+                    np.interp(s_at, cum, polyline[:, 1])], axis=1)          # (F, 3)
+    keep = _simplify(xyz, vertex_f - start, tolerance)
+    pts: Points2 = xyz[keep][:, [0, 2]]
     all_f = start + keep.astype(np.int64)
-    return Timing(pts, all_f, int(all_f[-1]), v, ease_out, s_at[keep])
+    return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1])
 
 
-def _simplify(xz: Points2, fixed: Ints, tolerance: float) -> Ints:
-    """Frames (sorted indices into ``xz (F, 2)``, a position per frame) to keep as
+def _simplify(xz: Floats, fixed: Ints, tolerance: float) -> Ints:
+    """Frames (sorted indices into ``xz (F, d)``, a position per frame) to keep as
     PCAL knots so that walking straight at constant speed from knot to knot is within
     ``tolerance`` of ``xz`` at every frame; every frame in ``fixed`` is kept.  The
     Douglas-Peucker split in space-time: a stretch whose worst frame is off is split
