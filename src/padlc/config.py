@@ -164,12 +164,13 @@ class PlanConfig:
     # a walk or run that goes on into the subject's next statement round a turn of d
     # degrees (at most carry_turn) passes that junction no faster than keeps its
     # velocity's change there (2 v sin(d / 2)) within what turn_accel (runs:
-    # run_turn_accel) gives in this many seconds (0.25: a walk's right angle at 0.18
-    # heights/s; it swept round at full pace before, 8 heights/s^2 in the render, and
-    # at 0.5 the PCAL's own turn there read 4.7 heights/s^2 over 0.2 s, past 1.5 x the
-    # walks' 99th percentile); relaxed with the corners where the window needs the
+    # run_turn_accel) gives in this many seconds (0.5: a walk's right angle at 0.35
+    # heights/s, where it swept round at full pace, 8 heights/s^2 in the render; the
+    # turn reads 4.7 heights/s^2 over 0.2 s in the PCAL, for a few frames: 0.25 halved
+    # that, but slowed a 68-degree junction to 0.2 heights/s, all but a stop, and moved
+    # no bar of the matrix); relaxed with the corners where the window needs the
     # speed; 0: off
-    junction_seconds: float = 0.25
+    junction_seconds: float = 0.5
     idle_seconds: float = 2.0       # length of an in-place action with an open end
     # PCAL heights are linear along each path: runs are split where the ground
     # leaves that line by more than this x the character's height (draping)

@@ -256,9 +256,11 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             active = (weight > 0) | carried
             off = np.where(active[:, None], target - wp[:, a], 0.0)
             own = np.r_[0.0, np.linalg.norm(np.diff(wp[:, a], axis=0), axis=1)]
-            # (over a carried swing the correction is smooth by construction: it may
-            # move with the foot, as a pin's does)
-            step = np.where(carried, 1.0, weight) * own \
+            # (a carried swing's correction, too, changes by no more than the pins'
+            # blend weight of the foot's own step plus lock_max_speed: let move with the
+            # swinging foot, as a pin's is, a correction that grows with a fast swing
+            # doubled the swing's speed, a pop of up to 1.25 x the bar on the matrix)
+            step = weight * own \
                 + config.lock_max_speed * height / motion.fps
             step[cut] = np.inf
             lim = _slew(off, step)

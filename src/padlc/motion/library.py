@@ -569,14 +569,20 @@ def idle_clip(H: float, fps: float, seconds: float = 4.0, p: Proportions | None 
     return pose
 
 
-def wave_clip(H: float, fps: float, seconds: float = 3.0, p: Proportions | None = None) -> _Pose:
+def wave_clip(H: float, fps: float, seconds: float = 1.2, p: Proportions | None = None) -> _Pose:
+    """One wave of the right hand: the arm rises (a quarter of the clip, at most 0.5 s),
+    the forearm waves at 2.5 Hz, the arm comes down.  One play is one wave, about a
+    second, as a wave in passing takes: ``repeat: 2`` over two seconds plays it at 1.2x
+    (a 3 s clip played it at 2x, beyond the time-warp band, RenderConfig.inplace_band);
+    a longer statement without a count waves as many times as fill it."""
     pose = idle_clip(H, fps, seconds, p)
     n = len(pose.root)
     t = np.arange(n) / fps
-    raise_ = _smoothstep(t / 0.5) * _smoothstep((seconds - t) / 0.5)
+    ramp = min(0.5, seconds / 4)
+    raise_ = _smoothstep(t / ramp) * _smoothstep((seconds - t) / ramp)
     pose.arm_down["Right"] = math.radians(78) * (1 - raise_) + math.radians(-35) * raise_
     pose.arm_swing["Right"] = 0.05 + 0.25 * raise_
-    pose.elbow["Right"] = 0.15 + raise_ * (1.0 + 0.45 * np.sin(2 * math.pi * 2.0 * t))
+    pose.elbow["Right"] = 0.15 + raise_ * (1.0 + 0.45 * np.sin(2 * math.pi * 2.5 * (t - ramp)))
     pose.spine_twist[:] = 0.05 * raise_
     return pose
 
