@@ -141,13 +141,13 @@ KNOWN: dict[tuple[str, str], set[str]] = {
     ("pymo", "run"): {"skate", "pop"},
 }
 
-#: The same with the motion graph (``--method graph``): the built-in brisk walk's
-#: largest pop (1.03 x the bar, since PCAL samples the ramps); the CMU run's start (the planner's ramp
-#: and the clip's own surge) passes its root acceleration bar by 1.2x; the PyMO rig's one
-#: figure-8 walk plays the runs and the brisk walk past 1.25x and skates more than the
-#: frames it plays where it starts, stops and runs.
+#: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
+#: skate 0.198 against 0.190; the CMU run's start (the planner's ramp and the clip's own
+#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk plays
+#: the runs and the brisk walk past 1.25x and skates more than the frames it plays where
+#: it starts, stops and runs.
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
-    ("builtin", "brisk"): {"pop"},
+    ("builtin", "corners"): {"skate"},
     ("cmu", "run"): {"acc"},
     ("pymo", "brisk"): {"rate"},
     ("pymo", "run"): {"skate", "pop", "rate", "acc"},

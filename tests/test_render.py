@@ -375,7 +375,7 @@ def test_whole_plays_end_on_the_clips_last_frame(tmp_path: Path, builtin: tuple)
     """``repeat: 3`` over frames that fit three plays: the statement's last frame is the
     clip's last frame of its third play (it used to wrap to the first frame of a fourth)."""
     db, _ = builtin
-    _, motion, _ = _rendered(tmp_path, "w", "wave, bob, 0-300, (200, 0, 200), repeat: 3.\n",
+    _, motion, _ = _rendered(tmp_path, "w", "wave, bob, 0-108, (200, 0, 200), repeat: 3.\n",
                              builtin, "bob: human, height 30, width 5, arm 11")
     pv = motion.provenance
     clip = next(c for c in db.clips if c.name == pv.clips[int(pv.clip[-1])].name)
@@ -386,7 +386,7 @@ def test_whole_plays_end_on_the_clips_last_frame(tmp_path: Path, builtin: tuple)
 
 def test_a_repeat_that_does_not_fit_its_frames_is_said(builtin: tuple, tmp_path: Path
                                                         ) -> None:
-    """``wave, bob, 0-60, ..., repeat: 2`` asks for two 3 s waves in 2 s: played at 2x
+    """``wave, bob, 0-30, ..., repeat: 2`` asks for two 1.2 s waves in 1 s: played at 2x
     (the in-place limit, ending mid-play), and the render says so, with the time two
     plays take at the clip's pace; a repeat that fits is not warned about."""
     db, graph = builtin
@@ -400,9 +400,9 @@ def test_a_repeat_that_does_not_fit_its_frames_is_said(builtin: tuple, tmp_path:
         _, out = render(plan_story(read_story(story)).document, db, graph)
         return [d for d in out if "plays 'wave'" in d.message]
 
-    short = said(60)
+    short = said(30)
     assert [d.message for d in short] == [
-        "'bob' plays 'wave' 2 times in 2.0 s at 2.00x its clip's pace (one play takes "
-        "3.0 s), and ends mid-play"]
-    assert short[0].hint == "give the statement about 6.0 s, or fewer repeats"
-    assert said(180) == []
+        "'bob' plays 'wave' 2 times in 1.0 s at 2.00x its clip's pace (one play takes "
+        "1.2 s), and ends mid-play"]
+    assert short[0].hint == "give the statement about 2.4 s, or fewer repeats"
+    assert said(72) == [] and said(60) == []          # (the examples' two waves in 2 s)
