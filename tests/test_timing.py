@@ -189,8 +189,8 @@ def test_a_corner_left_sharp_is_passed_slowly() -> None:
     """Where no arc fits (plan/corners.sharp_corners), the walk turns at a point and its
     velocity changes at once, by the vector difference of the runs either side: the
     timing slows there (PlanConfig.corner_jump_seconds of the lateral acceleration bound
-    the change at the profile's corner; PCAL's runs of 1/ease_steps s either side
-    average the ramp), and a corner rounded elsewhere is not slowed by it."""
+    the change at the profile's corner; PCAL's knots either side sample the ramp), and
+    a corner rounded elsewhere is not slowed by it."""
     pts = np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 60.0]])
     lo, hi = DEFAULT.plan.walk_speed_min * H, DEFAULT.plan.walk_speed_max * H
     acc, turn = DEFAULT.plan.accel * H, DEFAULT.plan.turn_accel * H

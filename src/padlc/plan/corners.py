@@ -34,8 +34,10 @@ def fillet(poly: Points2, radius: float, fits: Callable[[Points2], Bools],
            min_chord: float = 0.0,
            chord_ok: Callable[[Points2, Points2], bool] | None = None) -> Points2:
     """``poly`` with its corners rounded (see the module notes); no chord of an arc
-    is shorter than ``min_chord`` (the distance walked in a couple of frames: a
-    knot a frame would make the speed between knots jump with rounding).
+    is shorter than ``min_chord`` (the planner passes 0: the timing walks through an
+    arc's vertices, sampling it on whole frames, :func:`padlc.plan.timing.natural_timing`;
+    when every vertex was a knot on its own rounded frame, chords of a couple of frames
+    kept the speed between knots from jumping with the rounding).
     ``chord_ok(a, b)``: whether the straight chord a -> b (what PCAL walks) keeps
     the MIN pose clear all along, every cell it crosses (points alone can miss a
     chord clipping the corner of a wall)."""
