@@ -272,13 +272,13 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1])
 
 
-def _simplify(xz: Floats, fixed: Ints, tolerance: float) -> Ints:
-    """Frames (sorted indices into ``xz (F, d)``, a position per frame) to keep as
+def _simplify(pos: Floats, fixed: Ints, tolerance: float) -> Ints:
+    """Frames (sorted indices into ``pos (F, d)``, a position per frame) to keep as
     PCAL knots so that walking straight at constant speed from knot to knot is within
-    ``tolerance`` of ``xz`` at every frame; every frame in ``fixed`` is kept.  The
+    ``tolerance`` of ``pos`` at every frame; every frame in ``fixed`` is kept.  The
     Douglas-Peucker split in space-time: a stretch whose worst frame is off is split
     there."""
-    keep = np.zeros(len(xz), bool)
+    keep = np.zeros(len(pos), bool)
     keep[fixed] = True
     todo = [(int(a), int(b)) for a, b in zip(fixed[:-1], fixed[1:], strict=True)]
     while todo:
@@ -286,7 +286,7 @@ def _simplify(xz: Floats, fixed: Ints, tolerance: float) -> Ints:
         if b - a < 2:
             continue
         w = (np.arange(a + 1, b) - a)[:, None] / (b - a)
-        off = np.linalg.norm(xz[a + 1:b] - (xz[a] + w * (xz[b] - xz[a])), axis=1)
+        off = np.linalg.norm(pos[a + 1:b] - (pos[a] + w * (pos[b] - pos[a])), axis=1)
         k = int(np.argmax(off))
         if off[k] > tolerance:
             m = a + 1 + k
