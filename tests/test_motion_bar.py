@@ -129,9 +129,8 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching): the
-#: built-in start-and-stop's skating (0.201 against the frames' 0.199, since PCAL
-#: samples the ramps: the walk's first and last steps play at 0.8x with shortened
-#: strides over more frames); the PyMO rig's one figure-8 walk skates more than the
+#: built-in start-and-stop's skating (0.201, as before PCAL sampled the ramps, but the
+#: frames it plays now skate 0.199 in their clips, against 0.207); the PyMO rig's one figure-8 walk skates more than the
 #: frames it plays on the brisk walk, the group and the run, and the run (no run
 #: material: 1.25x and 1.3x strides) pops.
 KNOWN: dict[tuple[str, str], set[str]] = {
