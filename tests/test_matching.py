@@ -270,7 +270,7 @@ def test_render_command_takes_the_synthesis(tmp_path: Path) -> None:
 
 
 def test_sway_scale_undoes_only_a_faster_play() -> None:
-    from padlc.motion.matching import sway_scale
+    from padlc.motion.stride import sway_scale
 
     np.testing.assert_allclose(sway_scale(np.full(30, 0.8), 30.0), 1.0)
     np.testing.assert_allclose(sway_scale(np.full(30, 1.25), 30.0), 0.8)
@@ -278,10 +278,13 @@ def test_sway_scale_undoes_only_a_faster_play() -> None:
     assert np.all(np.diff(steps) <= 1e-12) and np.abs(np.diff(steps)).max() < 0.05
 
 
-def test_a_faster_play_keeps_the_hips_captured_sway_speed(tmp_path: Path) -> None:
-    """A walk between the built-in walk's pace and the brisk walk's plays one of them
-    faster than captured (the time warp multiplies the hips' surge acceleration by the
-    rate squared): with ``calm_sway`` the hips' acceleration about the path (read back
+@pytest.mark.parametrize(("method", "last"), [("matching", 330), ("graph", 350)])
+def test_a_faster_play_keeps_the_hips_captured_sway_speed(tmp_path: Path, method: str,
+                                                          last: int) -> None:
+    """A walk between the built-in walk's pace and the brisk walk's (300 units in 11-12 s)
+    plays one of them faster than captured (the time warp multiplies the hips' surge
+    acceleration by the rate squared): with ``calm_sway``, by either method, the hips'
+    acceleration (read back
     by tests/indep.py, 0.2 s quadratic fits at 30 fps, 99th percentile) is lower than
     without, and the hips are nearer the PCAL."""
     from scipy.signal import savgol_filter
@@ -289,12 +292,13 @@ def test_a_faster_play_keeps_the_hips_captured_sway_speed(tmp_path: Path) -> Non
     (tmp_path / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
     (tmp_path / "s.padl").write_text(
         'scene "open.toml".\nfps 30.\ncharacter sam: human, height 30, width 4, arm 10.\n'
-        "walk, sam, 0-330, (10, 0, 30), target: (310, 0, 30).\n", encoding="utf-8")
+        f"walk, sam, 0-{last}, (10, 0, 30), target: (310, 0, 30).\n", encoding="utf-8")
     plan = pipeline.compile_story(pipeline.read_story(str(tmp_path / "s.padl")))
     db, graph = prepare(None)
     out = {}
     for calm in (True, False):
-        results, _ = render(plan.document, db, graph, replace(MATCHING, calm_sway=calm))
+        results, _ = render(plan.document, db, graph,
+                            replace(MATCHING, synthesis=method, calm_sway=calm))
         motion = dict(results)["sam"]
         assert motion.provenance.rate[np.isfinite(motion.provenance.rate)].max() > 1.05
         write_bvh(str(tmp_path / f"{calm}.bvh"), motion)

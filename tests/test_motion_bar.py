@@ -149,7 +149,7 @@ KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
     ("builtin", "corners"): {"skate"},
     ("cmu", "run"): {"acc"},
     ("pymo", "brisk"): {"rate"},
-    ("pymo", "run"): {"skate", "pop", "rate", "acc"},
+    ("pymo", "run"): {"skate", "pop", "rate"},
     ("pymo", "startstop"): {"skate"},
 }
 

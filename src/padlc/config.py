@@ -274,9 +274,9 @@ class RenderConfig:
     # not left for another
     match_band_travel: float = 0.5
     match_halflife: float = 0.1
-    # matching: a clip played faster than captured has its root's sway about the path scaled by
+    # a clip played faster than captured has its root's sway about the path scaled by
     # 1 / rate: the sway moves at its captured speed, and the time warp does not
-    # multiply its acceleration by rate² (motion.matching.sway_scale)
+    # multiply its acceleration by rate² (motion.stride.sway_scale; both methods)
     calm_sway: bool = True
 
 

@@ -53,7 +53,7 @@ from .idle import idle_frames, idle_of, idle_tau
 from .provenance import CLIP, EARLY, HOLD, IDLE, MISSING, STATEMENT, Track
 from .segments import Segment
 from .skeleton import forward_kinematics, qconj, qmul, qslerp, qyaw
-from .stride import stride_ratio
+from .stride import stride_ratio, sway_scale
 
 
 class MovingMaker(Protocol):
@@ -400,6 +400,8 @@ class Synthesiser:
         cxz, off = chain if chain is not None else (pts[:, [0, 2]], 0.0)
         h_path = path_heading(cxz, s + off, r)
         sway = turn_xz(-head_src, trans[:, 0, [0, 2]] - spath)
+        if self.cfg.calm_sway and len(tau) > 1:         # (played faster than captured)
+            sway = sway * sway_scale(np.gradient(tau) * self.fps / self.db.fps, self.fps)[:, None]
         out_t = trans.copy()
         out_t[:, 0, [0, 2]] = q[:, [0, 2]] + turn_xz(h_path, sway)
         out_t[:, 0, 1] = trans[:, 0, 1] + q[:, 1]

@@ -75,3 +75,22 @@ def warp_strides(motion: Motion, stride: Floats, head: Floats,
         solve_leg(skel, rot, wq[idx], wp[idx], idx, h, k, a, target,
                   np.zeros(len(idx)), toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def sway_scale(rates: Floats, fps: float) -> Floats:
+    """(n,) the factor on the root's sway (its offset from the smoothed path) of frames
+    played at ``rates (n,)`` times the clip's own pace: ``1 / rate`` above 1, 1 below,
+    its steps smoothed over 0.2 s.  A time warp of ``r`` multiplies the sway's velocity
+    by ``r`` and its acceleration by ``r²``: the built-in walk's surge, 2.7 heights/s²
+    as captured, read 4.2 at 1.25x and, with the path's own slowing, 4.8 -- past 1.5 x
+    the clips' 99th percentile (bench/quality.py).  Scaled so, the sway moves at its
+    captured speed (its acceleration grows as ``r``, not ``r²``); it is a few
+    hundredths of a height.  (``1 / r²`` passed two more rows' acceleration on the
+    matrix, but the planted feet, pinned where the body's sway no longer carries them,
+    caught up at the lock's release: pops rose on four rows, 0.95 -> 1.10 x the bar on
+    the built-in brisk walk.)"""
+    f = 1.0 / np.maximum(rates, 1.0)
+    k = max(int(round(0.1 * fps)), 1)
+    pad = np.pad(f, k, mode="edge")
+    out: Floats = np.convolve(pad, np.full(2 * k + 1, 1.0 / (2 * k + 1)), mode="valid")
+    return out
