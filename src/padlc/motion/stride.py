@@ -11,6 +11,9 @@ the body's travel to the clip's (:class:`padlc.motion.pieces.Piece`'s ``stride``
 and the legs reach them by the foot lock's two-bone IK: a planted foot then stands
 still, a swinging foot makes a step of the body's length.  Sideways offsets, heights
 and the feet's orientation stay as captured.
+
+The time warp's other side effect is on the hips: played faster than captured, their
+sway about the path swings faster too; :func:`sway_scale` keeps its speed as captured.
 """
 from __future__ import annotations
 
@@ -89,8 +92,8 @@ def sway_scale(rates: Floats, fps: float) -> Floats:
     matrix, but the planted feet, pinned where the body's sway no longer carries them,
     caught up at the lock's release: pops rose on four rows, 0.95 -> 1.10 x the bar on
     the built-in brisk walk.)"""
+    from scipy.ndimage import uniform_filter1d
+
     f = 1.0 / np.maximum(rates, 1.0)
-    k = max(int(round(0.1 * fps)), 1)
-    pad = np.pad(f, k, mode="edge")
-    out: Floats = np.convolve(pad, np.full(2 * k + 1, 1.0 / (2 * k + 1)), mode="valid")
+    out: Floats = uniform_filter1d(f, 2 * max(int(round(0.1 * fps)), 1) + 1, mode="nearest")
     return out
