@@ -161,17 +161,22 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
 
 
 def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:
-    """(F,) the floor under a source clip's feet: per frame, the lowest foot point's
-    height at its lowest over the ``seconds`` around (a capture's floor drifts and
-    tilts: the CMU walks' by 1.6-7.0 % of the height within a take, the PyMO figure-8's
-    by 3.5 %; held to the clip's single lowest point, most of a take's contacts sat
-    above the 5 % contact height and went uncounted, CMU walk 07_06 skating 0.05 of
-    steps against 0.21 under its feet).  As tests/test_library_gaits.py finds its CMU
-    contacts; a level clip (the built-in library's) has its single lowest point."""
-    from scipy.ndimage import minimum_filter1d
+    """(F,) the floor under a source clip's feet: the lowest foot point's height per
+    frame, its lower envelope over ``seconds`` (a grey opening: the highest curve of
+    ``seconds``-wide flats that stays under it, so a swing's rise is cut and a tilt is
+    followed).  A capture's floor drifts and tilts: the CMU walks' by 1.6-7.0 % of the
+    height within a take, the PyMO figure-8's by 3.5 %.  Held to the clip's single
+    lowest point, most of a take's contacts sat above the 5 % contact height and went
+    uncounted (CMU walk 07_06 skated 0.05 of its steps against 0.21 under its feet).
+    A plain moving minimum (the floor before) lags a tilt by half its window: the
+    built-in walks and runs tilted to a 2 % grade read 0.9-3.1 % H under their floor
+    with it, within 0.3 % with the opening (bench/README.md), and so too few of a
+    tilted take's contacts counted.  A level clip's floor is its lowest point either way."""
+    from scipy.ndimage import grey_opening
 
     low = indep.heights(take, take.points()[:, indep.foot_points(take)]).min(axis=1)
-    out: np.ndarray = minimum_filter1d(low, int(round(seconds * take.fps)) | 1, mode="nearest")
+    out: np.ndarray = grey_opening(low, size=int(round(seconds * take.fps)) | 1,
+                                   mode="nearest")
     return out
 
 

@@ -48,6 +48,7 @@ from .clipindex import INDEX_NAME as INDEX_NAME  # re-exported: the library writ
 from .clipindex import Entry, Index, read_index
 from .retarget import (
     Canonical,
+    Floor,
     canonical,
     first_difference,
     floor_and_height,
@@ -59,7 +60,7 @@ from .retarget import (
 from .roles import Roles
 from .skeleton import Motion, Skeleton, forward_kinematics, qmul, qrot, qyaw
 
-CACHE_VERSION = 2        # 2: clips canonical (+Y up, re-rooted), retargeted, floor from contacts
+CACHE_VERSION = 3        # 2: clips canonical (+Y up, re-rooted), retargeted, floor from contacts; 3: floor a plane
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
 
 
@@ -239,9 +240,11 @@ def _blend_in_frames(pos: Positions) -> int:
     return k + 1 if k else 0
 
 
-def normalise(m: Motion, floor: float | None = None) -> tuple[Motion, Positions]:
+def normalise(m: Motion, floor: Floor | None = None) -> tuple[Motion, Positions]:
     """Root to the origin facing +Z at frame 0, ``floor`` (default: the clip's
-    lowest point) at height 0."""
+    lowest point) at height 0: each frame lowered by the floor's height under
+    its root (a tilted capture floor levelled)."""
+    under = floor.under(m.trans[:, 0][:, [0, 2]]) if floor is not None else None  # (F,)
     pos = forward_kinematics(m.skeleton, m.trans[:1], m.rot[:1])    # frame 0's facing
     head = facing(m.skeleton, pos, m.rot[:1])[0]
     turn = qyaw(-head)
@@ -253,9 +256,9 @@ def normalise(m: Motion, floor: float | None = None) -> tuple[Motion, Positions]
     trans[:, 0] = qrot(turn[None], trans[:, 0])
     rot[:, 0] = qmul(turn[None], rot[:, 0])
     p = Motion(m.skeleton, m.fps, trans, rot).positions()
-    ground = float(p[..., 1].min()) if floor is None else floor
+    ground = np.full(m.frames, p[..., 1].min()) if under is None else under
     trans[:, 0, 1] -= ground
-    p[..., 1] -= ground
+    p[..., 1] -= ground[:, None]
     return Motion(m.skeleton, m.fps, trans, rot), p
 
 
@@ -412,7 +415,8 @@ def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Load
         else:
             m = Motion(ref.motion.skeleton, m.fps, m.trans, m.rot)
     floor, height = floor_and_height(m, roles) if retargeted else (src_floor, src_height)
-    if not (np.isfinite(height) and height > 0 and np.isfinite(floor)):
+    if not (np.isfinite(height) and height > 0
+            and np.isfinite([floor.level, *floor.slope]).all()):
         raise BvhError.in_file(name, None, f"the clip has no standing height (its head is "
                                f"{height:g} above its floor)", "the up axis may be wrong "
                                "(the index's [skeleton] up)")

@@ -21,8 +21,9 @@ Every clip of a database goes through two steps before the motion graph sees it:
    leg lengths (so strides and hip height fit the reference's legs).
 
 :func:`floor_and_height` then measures, from the motion and not the rest pose,
-the floor (a low percentile of the feet's heights while they are planted, so
-one noisy frame cannot lift the body) and the standing height (head top above
+the floor (:class:`Floor`: a plane under the feet while they are planted, lowered
+to a low percentile of their heights, so that a tilted capture floor is levelled
+and one noisy frame cannot lift the body) and the standing height (head top above
 the floor, median over upright frames).
 
 Glossary: ``F`` frames, ``J`` joints; ``pos (F, J, 3)`` world joint positions;
@@ -209,16 +210,71 @@ def retarget(m: Motion, roles: Roles, ref: Skeleton, ref_roles: Roles) -> tuple[
     return Motion(ref, m.fps, trans, m.rot.copy()), scale
 
 
+@dataclass(frozen=True, slots=True)
+class Floor:
+    """A capture's floor under its planted feet: the plane
+    ``height = level + slope . (x, z)`` in the clip's own (+Y up) coordinates.
+
+    A capture's floor is seldom level: over a CMU walk's few metres its planted
+    feet rise or fall by 2-7 % of the performer's height (a tilted calibration),
+    while a plane through them leaves 0.6-1.2 %; held to one height, the feet
+    of one end of a take stand in the floor and those of the other hover over
+    it.  ``slope`` is (0, 0) where the planted feet do not spread far enough to
+    tell a tilt (``TILT_SPREAD``), or where the fit is steeper than
+    ``MAX_TILT`` (a clip that climbs: its rise is its own, not the floor's)."""
+
+    level: float
+    slope: tuple[float, float] = (0.0, 0.0)
+
+    def under(self, xz: Floats) -> Floats:
+        """``(N,)`` the floor's height under ``xz (N, 2)``."""
+        out: Floats = self.level + np.asarray(xz, float) @ np.asarray(self.slope)
+        return out
+
+    @property
+    def grade(self) -> float:
+        """The floor's steepest rise per unit of horizontal travel."""
+        return float(np.hypot(*self.slope))
+
+
+TILT_SPREAD = 0.5           # heights: the planted feet's spread that can tell a tilt
+MAX_TILT = 0.1              # rise per unit run (5.7 degrees): steeper is the clip's own
+
+
+def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
+    """The :class:`Floor` under planted foot points ``xz (N, 2)`` at heights
+    ``y (N,)``: a least-squares plane along the directions in which the points
+    spread ``TILT_SPREAD`` heights or more (one direction for a straight walk, two
+    for a figure-eight), lowered so that ``FLOOR_PERCENTILE`` of them lie under it."""
+    centre = xz.mean(axis=0)
+    d = xz - centre
+    _, sv, vt = np.linalg.svd(d, full_matrices=False)
+    spread = sv / np.sqrt(max(len(xz), 1)) * np.sqrt(12.0)    # a uniform spread's length
+    axes = vt[spread >= TILT_SPREAD * rough]
+    slope = np.zeros(2)
+    if len(axes):
+        u = d @ axes.T                                           # (N, k)
+        a = np.column_stack([np.ones(len(u)), u])
+        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+        slope = coef[1:] @ axes
+        if not np.hypot(*slope) <= MAX_TILT:
+            slope = np.zeros(2)
+    rest = y - d @ slope
+    level = float(np.percentile(rest, FLOOR_PERCENTILE)) - float(centre @ slope)
+    return Floor(level, (float(slope[0]), float(slope[1])))
+
+
 def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
-                     ) -> tuple[float, float]:
-    """(floor height, standing height) of a +Y-up motion, from the motion.
+                     ) -> tuple[Floor, float]:
+    """(floor, standing height) of a +Y-up motion, from the motion.
 
     The feet are each leg's ankle, toe and End Sites below them; a foot is
     planted where its lowest point moves slower than ``PLANTED_SPEED`` heights
-    per second.  The floor is the ``FLOOR_PERCENTILE`` of the planted feet's
-    lowest points (all feet's when none is planted).  The height is the head top
-    (highest point of the head's sub-tree, End Sites included) above the floor,
-    median over the upright frames (all frames when none is upright).
+    per second.  The floor is the plane under the planted feet's lowest points
+    (:func:`_plane`; all feet's when none is planted).  The height is the head
+    top (highest point of the head's sub-tree, End Sites included) above the
+    floor under the root, median over the upright frames (all frames when none
+    is upright).
     """
     skel = m.skeleton
     wq, wp = world_transforms(skel, m.trans, m.rot)
@@ -232,18 +288,20 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
 
     head_pts = points_below(roles.head)
     top = allp[:, head_pts, 1].max(axis=1)                       # (F,)
+    under_root = wp[:, 0][:, [0, 2]]                             # (F, 2)
     feet = [leg[2] for leg in (roles.left, roles.right) if leg[2] >= 0]
     if not feet:
         low_all = allp[:, :, 1].min(axis=1)
-        floor = float(np.percentile(low_all, FLOOR_PERCENTILE))
-        return floor, float(np.median(top - floor))
-    lows, speeds = [], []
+        floor = Floor(float(np.percentile(low_all, FLOOR_PERCENTILE)))
+        return floor, float(np.median(top - floor.level))
+    lows, speeds, places = [], [], []
     for a in feet:
         pts = points_below(a)
         y = allp[:, pts, 1]                                      # (F, P)
         k = np.argmin(y, axis=1)
         lows.append(y[np.arange(len(y)), k])
         xz = allp[:, pts][np.arange(len(y)), k][:, [0, 2]]
+        places.append(xz)
         v = np.zeros(len(y))
         if len(y) > 1:
             step = np.linalg.norm(np.diff(xz, axis=0), axis=1) * m.fps
@@ -251,13 +309,16 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
             v[0] = step[0]
         speeds.append(v)
     low, speed = np.stack(lows, 1), np.stack(speeds, 1)          # (F, 2)
+    where = np.stack(places, 1)                                  # (F, 2, 2)
     rough = float(np.median(top - low.min(axis=1)))
     planted = speed < PLANTED_SPEED * max(rough, 1e-9)
-    sample = low[planted] if planted.any() else low.ravel()
-    floor = float(np.percentile(sample, FLOOR_PERCENTILE))
+    if not planted.any():
+        planted = np.ones_like(planted)
+    floor = _plane(where[planted], low[planted], rough)
     up = wp[:, roles.head] - wp[:, roles.hips]
     upright = up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
-    h = (top - floor)[upright] if upright.any() else top - floor
+    above = top - floor.under(under_root)
+    h = above[upright] if upright.any() else above
     return floor, float(np.median(h))
 
 
