@@ -23,6 +23,7 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 | `frozen` | frames whose every joint equals the previous frame's           | 0                   |
 | `toe`    | lowest foot point below the PCAL's ground, % H                 | >= -1               |
 | `acc`    | hips' horizontal acceleration p99, H/s^2 (30 fps, quadratic Savitzky-Golay over 0.2 s, as padlc's report) | <= 1.5 x sources' |
+| `plant`  | median height of the ankles where they stand still (under 0.3 % H a 1/30 s step), % H, and the sources' (``indep.planted_height``) | reported (tests: within 1.25) |
 
 Sources: the clips padlc plays for walks and runs (the database's own entries of those
 actions: its folders, pace folders such as ``walk_slow/`` as their action), each
@@ -36,7 +37,9 @@ height: CMU walks whose planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps
 those at 4.5 % and more 0.00-0.03; and with the part of a take played: the PyMO
 figure-8's first second skates 0.53 of its steps, the take 0.27); the JSON keeps the
 whole clips' share, frame-weighted, as ``skate_clip_bar`` and the kind median as
-``skate_median``.  A cell that misses its bar is marked ``*``; the last
+``skate_median``.  A source's floor is :func:`source_floor`, the lower envelope of its
+feet; a render's, the PCAL's ground.  ``plant`` says whether a render's feet stand
+where its sources' stood: a foot that hovers a few % H over the floor skates no step.  A cell that misses its bar is marked ``*``; the last
 line counts the misses per column.  Renders are measured at the PCAL's height of the
 subject, sources at their own measured standing height.
 
@@ -170,8 +173,8 @@ def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:
     uncounted (CMU walk 07_06 skated 0.05 of its steps against 0.21 under its feet).
     A plain moving minimum (the floor before) lags a tilt by half its window: the
     built-in walks and runs tilted to a 2 % grade read 0.9-3.1 % H under their floor
-    with it, within 0.3 % with the opening (bench/README.md), and so too few of a
-    tilted take's contacts counted.  A level clip's floor is its lowest point either way."""
+    with it, within 0.3 % with the opening (tests/test_motion_bar.py), and so too few
+    of a tilted take's contacts counted.  A level clip's floor is its lowest point either way."""
     from scipy.ndimage import grey_opening
 
     low = indep.heights(take, take.points()[:, indep.foot_points(take)]).min(axis=1)
@@ -184,8 +187,9 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
     """The bars' source figures per kind (``walk`` and ``run``: the clips padlc plays
     for them, :func:`_source_files`; a kind without clips takes the walk's): median
     skating share; pooled p99 of per-frame pop and of root acceleration, at 30 fps,
-    each clip at its own standing height."""
-    rows: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"walk": [], "run": []}
+    each clip at its own standing height; the median of the clips' planted ankle
+    heights (``indep.planted_height``)."""
+    rows: dict[str, list[tuple[float, np.ndarray, np.ndarray, float]]] = {"walk": [], "run": []}
     by_clip: dict[str, float] = {}
     steps: dict[str, tuple[np.ndarray, int, float]] = {}
     for f, kind, clip in _source_files(library, tmp):
@@ -202,7 +206,8 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
         pop = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / h
-        rows[kind].append((skate, pop, _acc(t30, h)))
+        rows[kind].append((skate, pop, _acc(t30, h),
+                           indep.planted_height(take, h, source_floor(take))))
         by_clip[clip] = skate
     out: dict[str, Any] = {"by_clip": by_clip, "steps": steps}
     for kind in ("walk", "run"):
@@ -210,7 +215,11 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
         out[kind] = {"clips": len(rows[kind]),
                      "skate": float(np.median([g[0] for g in got])),
                      "pop_p99": float(np.percentile(np.concatenate([g[1] for g in got]), 99)),
-                     "acc_p99": float(np.percentile(np.concatenate([g[2] for g in got]), 99))}
+                     "acc_p99": float(np.percentile(np.concatenate([g[2] for g in got]), 99)),
+                     "plant": float(np.nanmedian([g[3] for g in got]))
+                     if not np.isnan([g[3] for g in got]).all() else float("nan")}
+    if np.isnan(out["run"]["plant"]):          # a run's ankles are never still: the walk's
+        out["run"]["plant"] = out["walk"]["plant"]
     return out
 
 
@@ -350,7 +359,8 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,
             "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc_p99,
-            "acc_ratio": acc_ratio}
+            "acc_ratio": acc_ratio, "plant": indep.planted_height(take, h, ground),
+            "plant_source": runs * src["run"]["plant"] + (1 - runs) * src["walk"]["plant"]}
 
 
 def misses(row: dict[str, float]) -> list[str]:
@@ -452,7 +462,8 @@ def _fmt(row: dict[str, float], bad: list[str]) -> str:
             f"{100 * row['pop']:5.1f}/{100 * row['pop'] / row['pop_ratio']:4.1f}{m('pop')} "
             f"{row['rate_min']:4.2f}-{row['rate_max']:4.2f} {100 * row['rate_out']:3.0f}%{m('rate')} "
             f"{row['frozen']:5d}{m('frozen')} {100 * row['toe']:6.2f}{m('toe')} "
-            f"{row['acc']:5.2f} {row['acc_ratio']:4.2f}x{m('acc')}")
+            f"{row['acc']:5.2f} {row['acc_ratio']:4.2f}x{m('acc')} "
+            f"{100 * row['plant']:4.1f}/{100 * row['plant_source']:3.1f}")
 
 
 def main() -> int:
@@ -486,10 +497,12 @@ def main() -> int:
                   f"{src['run']['clips']} clips): skate {src['walk']['skate']:.3f} / "
                   f"{src['run']['skate']:.3f}, pop p99 {100 * src['walk']['pop_p99']:.2f} / "
                   f"{100 * src['run']['pop_p99']:.2f} % H, root acc p99 "
-                  f"{src['walk']['acc_p99']:.2f} / {src['run']['acc_p99']:.2f} H/s^2")
+                  f"{src['walk']['acc_p99']:.2f} / {src['run']['acc_p99']:.2f} H/s^2, "
+                  f"planted ankles {100 * src['walk']['plant']:.2f} / "
+                  f"{100 * src['run']['plant']:.2f} % H")
             head = (f"{'story':13s} {'subject':8s} {'pos mean/max %':15s} {'skate/bar':12s}"
                     f"{'pop/bar %':11s} {'rate, out':15s} {'frozen':6s} {'toe %':7s} "
-                    f"{'acc p99, /bar':13s}")
+                    f"{'acc p99, /bar':13s}  {'plant/src %'}")
             print(head)
             print("-" * len(head))
             db = _db(library, tmp)

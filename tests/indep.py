@@ -377,6 +377,24 @@ def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
     return out
 
 
+def planted_height(take: Take, height: float, floor: float | np.ndarray = 0.0,
+                   still: float = 0.003) -> float:
+    """The median height above ``floor`` (one height, or ``(F,)`` per frame) of the
+    ankle joints (foot joints but the toes) in the 1/30 s steps (resampled to 30 fps)
+    in which they move less than ``still`` x height: where a planted foot stands, in
+    heights.  A render's against its sources' says whether its feet stand where the
+    capture's stood, or hover over the floor (a hovering foot skates no step)."""
+    joints = [j for j, n in enumerate(take.names) if FOOT.search(n) and "toe" not in n.lower()]
+    if not joints:
+        raise ValueError(f"{take.path}: no ankle or foot joint")
+    p = resample(take, take.positions[:, joints])
+    ground = np.asarray(floor, float)
+    h = heights(take, p) - (resample(take, ground)[:, None] if ground.ndim else ground)
+    d = np.linalg.norm(np.diff(horizontal(take, p), axis=0), axis=2)
+    stand = h[1:][d < still * height]
+    return float(np.median(stand)) / height if stand.size else float("nan")
+
+
 def cadence(take: Take, height: float, on: float = 0.012, off: float = 0.03) -> float:
     """Foot strikes per second.  Per side (l/r by joint name; unnamed sides together) the side's
     foot height is its lowest foot point (:func:`foot_points`) along up, measured from its own

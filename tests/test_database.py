@@ -797,3 +797,63 @@ def test_a_database_with_more_motion_than_the_cap_is_refused_at_the_clip(tmp_pat
         load_database(CMU, cache=False, max_joint_frames=50_000)
     d = info.value.diagnostics[0]
     assert "frames x joints" in d.message and d.file and d.file.endswith(".bvh")
+
+
+# A capture's floor is seldom level: the CMU walks' planted feet rise or fall by
+# 2-7 % of the height over a take.  The loader levels the clip on the plane under
+# its planted feet (retarget.Floor), so a foot stands at one height all along.
+
+def _still_ankle_spread(m: Motion, height: float, names: tuple[str, ...]) -> float:
+    """p90 - p10 of the ankles' heights in the frames in which they stand still
+    (slower than 0.1 heights per second), in heights."""
+    p = m.positions()
+    ys = []
+    for name in names:
+        j = m.skeleton.names.index(name)
+        v = np.linalg.norm(np.diff(p[:, j, [0, 2]], axis=0), axis=1) * m.fps
+        ys.append(p[1:, j, 1][v < 0.1 * height])
+    y = np.concatenate(ys)
+    return float(np.percentile(y, 90) - np.percentile(y, 10)) / height
+
+
+@needs_cmu
+@pytest.mark.parametrize("name", [n for n in NAMES if n.startswith("walk/")])
+def test_a_cmu_walks_tilted_floor_is_levelled(folder_db: ClipDatabase, name: str) -> None:
+    clip = next(c for c in folder_db.clips if c.name == name)
+    take = parse_bvh((CMU / f"{name}.bvh").read_text(), name)
+    raw = Motion(take.skeleton, take.fps, take.trans[5:], take.rot[5:])   # no T-pose
+    h = folder_db.height
+    before = _still_ankle_spread(raw, h, ("lFoot", "rFoot"))
+    after = _still_ankle_spread(clip.motion, h, ("lFoot", "rFoot"))
+    assert clip.info is not None and clip.info.floor_grade > 0.003
+    assert after < 0.7 * before, (before, after)
+    assert after < 0.03
+
+
+def test_a_tilted_take_loads_as_its_level_self(tmp_path: Path) -> None:
+    """The built-in walk turned 2 degrees about X (a capture floor's tilt) loads with
+    its feet at the heights of the level walk's, its height and its floor's grade."""
+    from scipy.spatial.transform import Rotation
+
+    import mocap_fixtures as fx
+    from padlc.motion.library import write_library
+
+    level, tilted = tmp_path / "level", tmp_path / "tilted"
+    write_library(level, 30.0, 60.0)
+    shutil.copytree(level, tilted)
+    walk = tilted / "walk" / "walk.bvh"
+    turned = fx.rotate_take(fx.read(walk), Rotation.from_euler("x", 2.0, degrees=True))
+    walk.write_text(fx.dumps(turned), encoding="utf-8")
+    a, b = (next(c for c in load_database(f).clips if c.name == "walk/walk")
+            for f in (level, tilted))
+    assert a.info is not None and b.info is not None
+    assert a.info.floor_grade == 0.0
+    assert b.info.floor_grade == pytest.approx(math.tan(math.radians(2.0)), rel=0.15)
+    assert b.info.height == pytest.approx(a.info.height, rel=0.005)
+    legs = tuple(n for n in a.motion.skeleton.names if "foot" in n.lower() or "ankle" in n.lower())
+    assert legs
+    ya, yb = (np.percentile(_lowest(c.motion), [5, 50]) for c in (a, b))
+    np.testing.assert_allclose(yb, ya, atol=0.004 * a.info.height)
+    spread = [_still_ankle_spread(c.motion, c.info.height, legs[:2])  # type: ignore[union-attr]
+              for c in (a, b)]
+    assert spread[1] < spread[0] + 0.004, spread

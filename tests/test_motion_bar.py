@@ -13,6 +13,7 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
 * no frozen frames (every joint equal to the previous frame's), on every library:
   a database with no standing material breathes (:func:`padlc.motion.idle.breathing`);
 * toes never more than 1 % of the height below the PCAL's ground;
+* planted ankles within 1.25 % of the height of where the source clips' stood;
 * walks and runs play their clips at no less than 0.8x (the render's sidecar rates on
   every frame that moves, each one known): starts and stops keep a walking cadence,
   no slow motion.  (This reads what the render says of itself; the foot strikes of a
@@ -111,6 +112,24 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
 @pytest.mark.slow
 @pytest.mark.parametrize("story", sorted(quality.GENERATED))
 @pytest.mark.parametrize("library", LIBRARIES)
+def test_planted_feet_stand_where_the_sources_stood(renders: dict[str, Path],
+                                                   sources: dict[str, dict], library: str,
+                                                   story: str) -> None:
+    """A render's planted ankles stand within 1.25 % of the height of where its
+    source clips' stood (``indep.planted_height``, each over its own floor: the PCAL's
+    ground, and the source's ``quality.source_floor``).  The CMU clips held to one
+    floor height each hovered 1.8 % H over it in the median row, up to 2.7 %: their
+    capture floors tilt, and those feet skated no step."""
+    for name, _, doc in _takes(renders, library, story):
+        row = quality.measure(renders[library] / story / f"{name}.bvh", doc, name,
+                              sources[library])
+        assert abs(row["plant"] - row["plant_source"]) <= 0.0125, (name, row["plant"],
+                                                                 row["plant_source"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("library", LIBRARIES)
 def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], library: str,
                                                   story: str) -> None:
     """The sidecar's rates (source seconds per second, the time warp's) on every frame
@@ -129,28 +148,28 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching): the
-#: built-in start-and-stop's skating (0.201, as before PCAL sampled the ramps, but the
-#: frames it plays now skate 0.199 in their clips, against 0.207); the PyMO rig's one figure-8 walk skates more than the
-#: frames it plays on the brisk walk, the group and the run, and the run (no run
-#: material: 1.25x and 1.3x strides) pops.
+#: built-in start-and-stop's skating (0.201 against 0.199 in the frames it plays); the
+#: CMU brisk walk's largest pop, 1.03x the bar; the PyMO rig's one figure-8 walk skates
+#: more than the frames it plays on the zig-zag, the long straight and the run (its
+#: swinging toes pass under the 5 % contact height), and the run (no run material:
+#: 1.25x and 1.3x strides) pops.  (Its brisk walk and the group pass since the clips
+#: are levelled on their floor: their feet stand where the capture's stood.)
 KNOWN: dict[tuple[str, str], set[str]] = {
     ("builtin", "startstop"): {"skate"},
-    ("pymo", "brisk"): {"skate"},
-    ("pymo", "group"): {"skate"},
+    ("cmu", "brisk"): {"pop"},
+    ("pymo", "corners"): {"skate"},
+    ("pymo", "longstraight"): {"skate"},
     ("pymo", "run"): {"skate", "pop"},
 }
 
 #: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
 #: skate 0.198 against 0.190; the CMU run's start (the planner's ramp and the clip's own
-#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk plays
-#: the runs and the brisk walk past 1.25x and skates more than the frames it plays where
-#: it starts, stops and runs.
+#: surge) passes its root acceleration bar by 1.2x; the PyMO rig's one figure-8 walk
+#: plays the run past 1.25x, and pops there.
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
     ("builtin", "corners"): {"skate"},
     ("cmu", "run"): {"acc"},
-    ("pymo", "brisk"): {"rate"},
-    ("pymo", "run"): {"skate", "pop", "rate"},
-    ("pymo", "startstop"): {"skate"},
+    ("pymo", "run"): {"pop", "rate"},
 }
 
 
@@ -192,3 +211,27 @@ def _bars_hold(renders: dict[str, Path], sources: dict[str, dict], library: str,
         assert bad <= known, (name, sorted(bad - known), row)
         seen |= bad
     assert seen == known, f"no longer missed: {sorted(known - seen)}: take them off the list"
+
+
+@pytest.mark.parametrize("stem", ["walk/walk", "walk/brisk", "run/run"])
+def test_the_source_floor_follows_a_tilted_take(tmp_path: Path, stem: str) -> None:
+    """``quality.source_floor`` of a built-in clip turned to a 2 % grade (a CMU walk's
+    floor) is within 0.4 % of the height of the turned floor under the hips, in the
+    median frame (a moving minimum of the feet, the bench's floor before, lags a tilt by
+    half its window: 0.9-3.1 % H under it on these clips)."""
+    from scipy.spatial.transform import Rotation
+
+    import mocap_fixtures as fx
+    from padlc.motion.library import write_library
+
+    write_library(tmp_path, 30.0, 60.0)
+    path = tmp_path / f"{stem}.bvh"
+    turn = Rotation.from_euler("x", np.degrees(np.arctan(0.02)), degrees=True)
+    path.write_text(fx.dumps(fx.rotate_take(fx.read(path), turn)), encoding="utf-8")
+    take = indep.load(path)
+    h = indep.standing_height(take)
+    n = turn.apply([0.0, 1.0, 0.0])                     # the turned floor's normal
+    hips = take.positions[:, indep.root_joint(take)]
+    truth = -(n[0] * hips[:, 0] + n[2] * hips[:, 2]) / n[1]  # the floor's height under them
+    err = quality.source_floor(take) - truth
+    assert abs(float(np.median(err))) < 0.004 * h, float(np.median(err)) / h

@@ -240,7 +240,10 @@ def test_cmu_sources_figures_are_plausible() -> None:
     feet = foot_joints(db.skeleton)
     walks = [("walk", c.motion) for c in db.clips if c.action == "walk"]
     sf = measures.source_figures(walks, feet, 30.0)
-    assert 0.0 < sf.skate_ratio < 0.2
+    # levelled on their floors' planes (retarget.Floor), the walks skate 0.28 of their
+    # steps by padlc's report; the independent reader, on the raw files over their
+    # feet's lower envelope (bench/quality.py's source_floor), finds 0.27
+    assert 0.15 < sf.skate_ratio < 0.35
     assert sf.floor_min == 0.0             # each clip stands on its own lowest foot point
     cad = [c for _, _, c in sf.cadence]
     assert 1.3 < float(np.median(cad)) < 2.2     # foot strikes per second

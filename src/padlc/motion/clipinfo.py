@@ -2,7 +2,8 @@
 
 Per clip: its action, frames and length, the up axis of its file (and whether
 it was found or forced), the unit its height suggests, its standing height in
-its own units and on the database's skeleton, the retargeting scale, its travel
+its own units and on the database's skeleton, the retargeting scale, the tilt of
+its capture floor (levelled: ``retarget.Floor``), its travel
 speed, the joint that carries its motion, and its place in the motion graph
 (edges out and in, poor transitions).  Per database: the roles of the
 skeleton's joints and how each was found, and the files that were skipped and
@@ -40,6 +41,7 @@ def info_data(db: ClipDatabase, graph: MotionGraph) -> dict[str, Any]:
             "source_height": round(info.source_height, 4) if info else None,
             "height": round(info.height, 4) if info else round(height, 4),
             "scale": round(info.scale, 6) if info else 1.0,
+            "floor_grade": round(info.floor_grade, 6) if info else 0.0,
             "speed": round(c.speed, 4),
             "speed_heights": round(c.speed / height, 4) if height > 0 else None,
             "root": info.root if info else db.skeleton.names[0],
@@ -87,7 +89,7 @@ def describe_info(db: ClipDatabase, graph: MotionGraph) -> str:
     out.extend(_table([("role", "joint", "found by")] + [
         (r["role"], r["joint"] or "-", r["how"] or "-") for r in data["roles"]], {0, 1, 2}))
     head = ("action", "clip", "frames", "up", "units", "src height", "height", "scale",
-            "heights/s", "root", "graph")
+            "floor", "heights/s", "root", "graph")
     rows: list[tuple[str, ...]] = [head]
     for c in data["clips"]:
         g = c["graph"]
@@ -97,11 +99,12 @@ def describe_info(db: ClipDatabase, graph: MotionGraph) -> str:
                      c["up"] + ("!" if c["up_forced"] else ""), c["units"],
                      "-" if c["source_height"] is None else f"{c['source_height']:.4g}",
                      f"{c['height']:.4g}", f"{c['scale']:.4g}",
+                     f"{100 * c['floor_grade']:.1f}%" if c["floor_grade"] else "level",
                      "-" if c["speed_heights"] is None else f"{c['speed_heights']:.2f}",
                      c["root"] + (f" (dropped {', '.join(c['dropped_joints'])})"
                                   if c["dropped_joints"] else ""), graph_cell))
     out.append(f"clips ({len(db.clips)}; up '!': forced)")
-    out.extend(_table(rows, {0, 1, 3, 4, 9, 10}))
+    out.extend(_table(rows, {0, 1, 3, 4, 10, 11}))
     if data["skipped"]:
         out.append(f"skipped ({len(data['skipped'])})")
         out.extend(f"  {s['file']}: {s['why']}" for s in data["skipped"])

@@ -13,8 +13,9 @@ hierarchy, other bone lengths) are retargeted onto the reference skeleton (the
 first usable clip's, or the index's ``[skeleton] reference``).
 
 Each clip is then normalised as the paper does: its root starts at the origin
-facing +Z, and its floor -- a low percentile of the planted feet's heights, not
-the single lowest point, so a noisy capture stands on the ground -- at y = 0.
+facing +Z, and its floor -- a plane under the planted feet, lowered to a low
+percentile of their heights, not the single lowest point, so a noisy capture
+stands on the ground and a tilted one walks level (``retarget.Floor``) -- at y = 0.
 The database's standing height is measured from the clips' upright frames (head
 top above the floor), not from the rest pose.  A leading T-pose and its
 blend-out (frames whose joint speed is far above the clip's own) are dropped.
@@ -80,22 +81,23 @@ class ClipInfo:
     height: float                # standing height on the database's skeleton
     speed: float                 # mean horizontal root speed, units/s
     retargeted: bool = False     # put on the reference's bone lengths
+    floor_grade: float = 0.0     # the capture floor's tilt, levelled (rise per unit run)
 
     def to_json(self) -> str:
         return json.dumps([self.up, self.up_forced, self.root, list(self.dropped),
                            [list(r) for r in self.roles], [list(h) for h in self.how],
                            self.source_height, self.units, self.scale, self.height,
-                           self.speed, self.retargeted])
+                           self.speed, self.retargeted, self.floor_grade])
 
     @staticmethod
     def from_json(text: str) -> ClipInfo:
         v = json.loads(text)
-        if not (isinstance(v, list) and len(v) == 12):
+        if not (isinstance(v, list) and len(v) == 13):
             raise ValueError("bad clip info")
         return ClipInfo(str(v[0]), bool(v[1]), str(v[2]), tuple(str(d) for d in v[3]),
                         tuple((str(a), str(b)) for a, b in v[4]),
                         tuple((str(a), str(b)) for a, b in v[5]), float(v[6]), str(v[7]),
-                        float(v[8]), float(v[9]), float(v[10]), bool(v[11]))
+                        float(v[8]), float(v[9]), float(v[10]), bool(v[11]), float(v[12]))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -242,23 +244,28 @@ def _blend_in_frames(pos: Positions) -> int:
 
 def normalise(m: Motion, floor: Floor | None = None) -> tuple[Motion, Positions]:
     """Root to the origin facing +Z at frame 0, ``floor`` (default: the clip's
-    lowest point) at height 0: each frame lowered by the floor's height under
-    its root (a tilted capture floor levelled)."""
-    under = floor.under(m.trans[:, 0][:, [0, 2]]) if floor is not None else None  # (F,)
-    pos = forward_kinematics(m.skeleton, m.trans[:1], m.rot[:1])    # frame 0's facing
-    head = facing(m.skeleton, pos, m.rot[:1])[0]
-    turn = qyaw(-head)
+    lowest point) at height 0; a tilted floor is first turned level
+    (:meth:`Floor.levelling`)."""
     trans = m.trans.copy()
     rot = m.rot.copy()
+    ground: float | None = None
+    if floor is not None:
+        tilt, ground = floor.levelling()
+        trans[:, 0] = qrot(tilt[None], trans[:, 0])
+        rot[:, 0] = qmul(tilt[None], rot[:, 0])
+    pos = forward_kinematics(m.skeleton, trans[:1], rot[:1])        # frame 0's facing
+    head = facing(m.skeleton, pos, rot[:1])[0]
+    turn = qyaw(-head)
     origin = trans[0, 0].copy()
     trans[:, 0, 0] -= origin[0]
     trans[:, 0, 2] -= origin[2]
     trans[:, 0] = qrot(turn[None], trans[:, 0])
     rot[:, 0] = qmul(turn[None], rot[:, 0])
     p = Motion(m.skeleton, m.fps, trans, rot).positions()
-    ground = np.full(m.frames, p[..., 1].min()) if under is None else under
+    if ground is None:
+        ground = float(p[..., 1].min())
     trans[:, 0, 1] -= ground
-    p[..., 1] -= ground[:, None]
+    p[..., 1] -= ground
     return Motion(m.skeleton, m.fps, trans, rot), p
 
 
@@ -424,7 +431,7 @@ def _finish(c: Canonical, ref: Canonical | None, name: str, first: str) -> _Load
     info = ClipInfo(c.up, c.up_forced, c.motion.skeleton.names[0], c.dropped,
                     tuple(sorted(roles.as_names(out.skeleton).items())), roles.how,
                     src_height, units_guess(src_height), scale, height,
-                    _speed(out), retargeted)
+                    _speed(out), retargeted, floor.grade)
     return _Loaded(out, pos, info)
 
 

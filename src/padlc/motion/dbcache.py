@@ -149,9 +149,9 @@ def _skeleton(v: object) -> Skeleton:
 
 def check_info_json(v: object) -> None:
     """The types of a ``ClipInfo.to_json`` list (before ``ClipInfo.from_json``
-    converts them): 12 fields, strings, flags, lists of strings and of pairs, numbers."""
+    converts them): 13 fields, strings, flags, lists of strings and of pairs, numbers."""
     (up, forced, root, dropped, roles, how, source_height, units, scale, height, speed,
-     retargeted) = items(v, 12)
+     retargeted, grade) = items(v, 13)
     for s in (up, root, units):
         text(s)
     for b in (forced, retargeted):
@@ -159,7 +159,7 @@ def check_info_json(v: object) -> None:
     texts(dropped)
     pairs(roles)
     pairs(how)
-    for x in (source_height, scale, height, speed):
+    for x in (source_height, scale, height, speed, grade):
         num(x)
 
 
@@ -182,7 +182,8 @@ def check_info(info: Any, names: Sequence[str],
         if seen is not None:
             seen.add(table)
     need(0.0 <= info.source_height <= BIG and 0.0 <= info.height <= BIG
-         and 0.0 <= info.speed <= BIG and 0.0 < info.scale <= BIG)
+         and 0.0 <= info.speed <= BIG and 0.0 < info.scale <= BIG
+         and 0.0 <= info.floor_grade <= BIG)
 
 
 def _diag(d: Diagnostic) -> list[Any]:

@@ -220,8 +220,10 @@ class Floor:
     while a plane through them leaves 0.6-1.2 %; held to one height, the feet
     of one end of a take stand in the floor and those of the other hover over
     it.  ``slope`` is (0, 0) where the planted feet do not spread far enough to
-    tell a tilt (``TILT_SPREAD``), or where the fit is steeper than
-    ``MAX_TILT`` (a clip that climbs: its rise is its own, not the floor's)."""
+    tell a tilt (``TILT_SPREAD``), where the fit is under ``MIN_TILT`` (a level
+    clip stays as it is: the heel-to-toe roll of a synthetic walk's planted feet
+    reads 0.15 %), or where it is steeper than ``MAX_TILT`` (a clip that climbs:
+    its rise is its own, not the floor's)."""
 
     level: float
     slope: tuple[float, float] = (0.0, 0.0)
@@ -236,8 +238,20 @@ class Floor:
         """The floor's steepest rise per unit of horizontal travel."""
         return float(np.hypot(*self.slope))
 
+    def levelling(self) -> tuple[Quats, float]:
+        """``(q (4,), height)``: the turn that takes the plane's normal to +Y (about a
+        horizontal axis through the origin), and the plane's height after it.  A turn,
+        not a shift: shifted by the floor's height under the root, a planted foot
+        half a stride away would rise or sink by the grade times that distance over
+        its stance; turned, the feet stand level and the body leans by the tilt
+        (atan(grade): 1.1 degrees at a 2 % grade)."""
+        n = np.array([-self.slope[0], 1.0, -self.slope[1]])
+        norm = float(np.linalg.norm(n))
+        return _quat_between(n / norm, np.array([0.0, 1.0, 0.0])), self.level / norm
+
 
 TILT_SPREAD = 0.5           # heights: the planted feet's spread that can tell a tilt
+MIN_TILT = 0.005            # rise per unit run (0.3 degrees): below, the floor is level
 MAX_TILT = 0.1              # rise per unit run (5.7 degrees): steeper is the clip's own
 
 
@@ -257,7 +271,7 @@ def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
         a = np.column_stack([np.ones(len(u)), u])
         coef = np.linalg.lstsq(a, y, rcond=None)[0]
         slope = coef[1:] @ axes
-        if not np.hypot(*slope) <= MAX_TILT:
+        if not MIN_TILT <= np.hypot(*slope) <= MAX_TILT:
             slope = np.zeros(2)
     rest = y - d @ slope
     level = float(np.percentile(rest, FLOOR_PERCENTILE)) - float(centre @ slope)
@@ -317,7 +331,7 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
     floor = _plane(where[planted], low[planted], rough)
     up = wp[:, roles.head] - wp[:, roles.hips]
     upright = up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
-    above = top - floor.under(under_root)
+    above = (top - floor.under(under_root)) / np.sqrt(1.0 + floor.grade ** 2)
     h = above[upright] if upright.any() else above
     return floor, float(np.median(h))
 
