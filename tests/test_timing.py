@@ -216,7 +216,7 @@ def test_a_short_window_corners_at_most_twice_the_lateral_limit() -> None:
     (sqrt 2 x the speed, give or take the knots' whole frames) and the straights go
     past the fastest pace instead; the old ladder (x2, x4, then off) swept the arc at
     the straights' pace."""
-    from padlc.plan.corners import fillet
+    from padlc.plan.corners import fillet, sharp_corners
 
     h = 30.0
     radius = 0.35 * h
@@ -229,12 +229,15 @@ def test_a_short_window_corners_at_most_twice_the_lateral_limit() -> None:
     def arc_speed(relax: float | None) -> tuple[float, float]:
         """(mean speed over the arc, fastest knot-to-knot speed), heights/s."""
         t = natural_timing(arc, 0, 140, FPS, (lo, hi), acc, True, True, 0.002 * h, lateral,
-                           None, 0.0, None, None, relax)
+                           None, 0.0, None, None, relax,
+                           corners=sharp_corners(poly, arc))   # as the planner passes
         assert t is not None
-        on = [k for k, p in enumerate(t.knots)
-              if np.min(np.linalg.norm(inner - p, axis=1)) < 1e-6]
-        spent = (t.frames[on[-1]] - t.frames[on[0]]) / FPS
+        # when the walk passes the arc's ends: the knots' frames against the distance
+        # walked along them (the arc is walked through: its vertices need not be knots)
         seg = np.linalg.norm(np.diff(t.knots, axis=0), axis=1)
+        walked = np.concatenate([[0.0], np.cumsum(seg)])
+        enter = float(np.linalg.norm(inner[0] - arc[0]))
+        spent = float(np.diff(np.interp([enter, enter + length], walked, t.frames))[0]) / FPS
         top = float((seg / np.maximum(np.diff(t.frames), 1) * FPS).max())
         return length / spent / h, top / h
 
