@@ -148,14 +148,14 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching): the
-#: built-in start-and-stop's skating (0.201 against 0.199 in the frames it plays); the
 #: CMU brisk walk's largest pop, 1.03x the bar; the PyMO rig's one figure-8 walk skates
 #: more than the frames it plays on the zig-zag, the long straight and the run (its
 #: swinging toes pass under the 5 % contact height), and the run (no run material:
 #: 1.25x and 1.3x strides) pops.  (Its brisk walk and the group pass since the clips
-#: are levelled on their floor: their feet stand where the capture's stood.)
+#: are levelled on their floor: their feet stand where the capture's stood; the
+#: built-in start-and-stop, 0.201 against 0.199, since it steps round where it turns
+#: back: 0.165, padlc.motion.turnstep.)
 KNOWN: dict[tuple[str, str], set[str]] = {
-    ("builtin", "startstop"): {"skate"},
     ("cmu", "brisk"): {"pop"},
     ("pymo", "corners"): {"skate"},
     ("pymo", "longstraight"): {"skate"},

@@ -228,6 +228,13 @@ class RenderConfig:
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
+    # a body turning on the spot (a walk setting off in a new direction after standing)
+    # steps round, a foot at a time, no more than turn_step_degrees of the turn a step,
+    # each step lifted turn_step_lift heights (padlc.motion.turnstep; with lock_feet);
+    # off: the turn carries its feet round across the floor
+    step_turns: bool = True
+    turn_step_degrees: float = 60.0
+    turn_step_lift: float = 0.07
     clip_up: str | None = None          # the BVH clips' up axis ("z", "-y", ...); None: found
     # the path's kinks (PCAL's knots: ramp steps, arc chords, corners) rounded by a
     # Gaussian of this many seconds (sigma) before the heading and the foot lock; 0: off

@@ -371,11 +371,13 @@ def _wrap(a: float | Floats) -> Floats:
 
 
 def solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
-              h: int, k: int, a: int, t: Points3, yaw: Floats, toe: int = -1) -> None:
+              h: int, k: int, a: int, t: Points3, yaw: Floats, toe: int = -1,
+              foot: Quats | None = None) -> None:
     """Two-bone IK, in place: the frames ``idx`` of ``rot`` turned so that the leg
     hip ``h``, knee ``k``, ankle ``a`` reaches ``t (n, 3)`` (as far as it can), the
-    foot keeping its world orientation turned by ``yaw (n,)``; ``wq``, ``wp``: those
-    frames' world rotations and positions."""
+    foot keeping its world orientation turned by ``yaw (n,)`` (``foot (n, 4)``: the
+    foot's world orientation itself, ``yaw`` unused); ``wq``, ``wp``: those frames'
+    world rotations and positions."""
     H, K, A = wp[:, h], wp[:, k], wp[:, a]
     l1 = np.linalg.norm(K - H, axis=1)
     l2 = np.linalg.norm(A - K, axis=1)
@@ -410,7 +412,7 @@ def solve_leg(skel: Skeleton, rot: Quats, wq: Quats, wp: Positions, idx: Ints,
     parent_w = wq[:, hip_parent] if hip_parent >= 0 else np.tile([1.0, 0, 0, 0], (len(idx), 1))
     thigh_w = qmul(q1, wq[:, h])
     shin_w = qmul(q2, qmul(q1, wq[:, k]))
-    foot_w = qmul(qyaw(yaw), wq[:, a])                # the planted foot keeps its heading
+    foot_w = qmul(qyaw(yaw), wq[:, a]) if foot is None else foot  # the planted foot's heading
     rot[idx, h] = qmul(qconj(parent_w), thigh_w)
     rot[idx, k] = qmul(qconj(thigh_w), shin_w)
     rot[idx, a] = qmul(qconj(shin_w), foot_w)

@@ -188,8 +188,11 @@ def chains(segs: list[Segment]) -> list[tuple[Points2, float] | None]:
 
 def turn_smoothly(trans: Positions, rot: Quats, head: Floats, pivot: Points2,
                   steer: Bools, seams: list[int], cuts: list[int], rate: float,
-                  window: int) -> None:
-    """Hold the timeline's heading to ``rate`` radians per frame (in place).
+                  window: int) -> Floats:
+    """Hold the timeline's heading to ``rate`` radians per frame (in place), and
+    return the steered heading the body was given, ``(T,)`` unwrapped radians (an
+    in-place action's own turning left out: :mod:`padlc.motion.turnstep` reads
+    where the body turns on the spot from it).
 
     ``head (T,)`` is the heading each frame was given, ``pivot (T, 2)`` the
     point (x, z) each frame turns about, ``steer (T,) bool`` the frames whose
@@ -201,13 +204,13 @@ def turn_smoothly(trans: Positions, rot: Quats, head: Floats, pivot: Points2,
     """
     n = len(head)
     if n < 2:
-        return
+        return np.asarray(head, float).copy()
     seam = np.zeros(n, bool)
     seam[[t for t in seams if 0 < t < n]] = True
     d = np.diff(head)
     inc = np.where(seam[1:], _wrap(d), np.where(steer[1:], d, 0.0))
     want = head[0] + np.concatenate([[0.0], np.cumsum(inc)])
-    got = want.copy()
+    got: Floats = want.copy()
     bounds = [0] + sorted(t for t in set(cuts) if 0 < t < n) + [n]
     for a, b in zip(bounds, bounds[1:], strict=False):
         if b - a > 1:
@@ -215,10 +218,11 @@ def turn_smoothly(trans: Positions, rot: Quats, head: Floats, pivot: Points2,
     turn = got - want
     idx = np.nonzero(np.abs(turn) > 1e-12)[0]
     if len(idx) == 0:
-        return
+        return got
     c = turn[idx]
     rot[idx, 0] = qmul(qyaw(c), rot[idx, 0])
     rel = trans[idx, 0][:, [0, 2]] - pivot[idx]
     xz = pivot[idx] + turn_xz(c, rel)
     trans[idx, 0, 0] = xz[:, 0]
     trans[idx, 0, 2] = xz[:, 1]
+    return got

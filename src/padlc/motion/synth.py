@@ -135,9 +135,10 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     if segs and cfg.root_smooth_seconds > 0:
         smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts,
                     _turn_backs(segs))
+    steered = np.unwrap(head)
     if segs and cfg.max_turn_rate > 0:
-        turn_smoothly(trans, rot, head, pivot, steer, seams, story_cuts,
-                      math.radians(cfg.max_turn_rate) / doc.fps, nb)
+        steered = turn_smoothly(trans, rot, head, pivot, steer, seams, story_cuts,
+                                math.radians(cfg.max_turn_rate) / doc.fps, nb)
     for t0 in seams:
         blend_seam(trans, rot, t0, nb, track)
         if t0 not in story_cuts:
@@ -160,6 +161,9 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps), cuts=story_cuts,
                         planted=source_plants(db, track) & (rates <= cfg.max_rate)[:, None])
+    if segs and cfg.lock_feet and cfg.step_turns:      # (feet planted: stepped round)
+        from .turnstep import step_turns
+        out = step_turns(out, height, steered, story_cuts, cfg, lock)
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,

@@ -1,0 +1,104 @@
+"""Turning on the spot in steps (padlc.motion.turnstep), read back independently.
+
+The generated start-and-stop story of ``bench/quality.py`` walks, stops, waits and
+walks back: the body turns 180 degrees where it stands before the walk back.  Its
+render with the built-in library is read by ``tests/indep.py``; over the turn, a
+foot joint under the 5 % contact height either stands still or is lifted off the
+floor: no sliding step (the standard skating test, 1.4 % of the height per 1/30 s),
+where the same render without stepping slides its feet round with the body.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import indep
+from padlc import pcal
+from padlc.config import DEFAULT
+from padlc.motion import turnstep
+from padlc.motion.skeleton import Motion
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import quality  # noqa: E402
+
+
+def _render(tmp: Path, sets: list[str]) -> tuple[indep.Take, pcal.Document]:
+    stories = quality._stories("generated", tmp)
+    story = next(s for s in stories if s.stem == "startstop")
+    out = tmp / ("on" if not sets else "off")
+    doc = quality.render_story(story, None, DEFAULT.render.synthesis, out, sets)
+    return indep.load(out / "sid.bvh"), doc
+
+
+def _turn_frames(doc: pcal.Document, take: indep.Take) -> np.ndarray:
+    """The take's frames where the body turns round: about the walk back's first
+    frame, the time half a turn takes at the body's fastest turn either side (the
+    first steps of the walk are the foot lock's)."""
+    sid = doc.subject("sid").id
+    back = next(p for p in doc.paths if p.subject == sid and p.action == "walk"
+                and p.start_frame >= 250)
+    at = back.start_frame / doc.fps * take.fps
+    half = 180.0 / DEFAULT.render.max_turn_rate / 2 * take.fps
+    f = np.arange(take.frames)
+    keep: np.ndarray = (f >= at - half) & (f <= at + half)
+    return keep
+
+
+def _sliding_steps(take: indep.Take, doc: pcal.Document) -> int:
+    h = doc.subject("sid").body.height
+    ground = indep.plan_positions(doc, "sid", np.arange(take.frames) / take.fps * doc.fps)[:, 1]
+    steps = indep.skating_steps(take, h, floor=ground)
+    keep = indep.resample(take, _turn_frames(doc, take).astype(float)) > 0.5
+    return int(steps[keep[:-1] & keep[1:]].sum())
+
+
+@pytest.mark.slow
+def test_a_turn_on_the_spot_steps_instead_of_sliding(tmp_path: Path) -> None:
+    on, doc = _render(tmp_path, [])
+    off, doc_off = _render(tmp_path, ["render.step_turns=False"])
+    stepped, slid = _sliding_steps(on, doc), _sliding_steps(off, doc_off)
+    assert slid >= 5, slid                  # without steps the turn drags the feet
+    assert stepped == 0, (stepped, slid)
+    # and the feet are lifted for it: each foot's highest point over the turn
+    h = doc.subject("sid").body.height
+    keep = _turn_frames(doc, on)
+    feet = indep.heights(on, on.points()[:, indep.foot_points(on)])[keep]
+    assert float(feet.max()) > 0.06 * h
+
+
+def _motion(frames: int, fps: float, root_speed: float, height: float) -> Motion:
+    """A two-joint stand-in whose root moves along +Z at ``root_speed`` heights/s."""
+    from padlc.motion.skeleton import Skeleton
+    skel = Skeleton(("Hips", "Spine"), np.array([-1, 0]), np.zeros((2, 3)),
+                    (("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation",
+                      "Yrotation"), ("Zrotation", "Xrotation", "Yrotation")), (None, None))
+    trans = np.zeros((frames, 2, 3))
+    trans[:, 0, 2] = np.arange(frames) / fps * root_speed * height
+    rot = np.tile([1.0, 0.0, 0.0, 0.0], (frames, 2, 1))
+    return Motion(skel, fps, trans, rot)
+
+
+@pytest.mark.parametrize("speed, turned, found", [
+    (0.0, 180.0, True),       # a turn where it stands
+    (1.0, 180.0, False),      # a walk round a corner: its clip steps
+    (0.0, 20.0, False),       # a small turn: the lock's
+    (0.0, 0.0, False),        # an in-place action's own spin is not steered
+])
+def test_turns_are_the_steered_heading_turning_where_the_body_stands(
+        speed: float, turned: float, found: bool) -> None:
+    fps, h = 30.0, 30.0
+    m = _motion(60, fps, speed, h)
+    steered = np.zeros(60)
+    steered[15:45] = np.linspace(0.0, math.radians(turned), 30)
+    steered[45:] = math.radians(turned)
+    got = turnstep.turns(m, h, steered, [])
+    assert bool(got) == found, got
+    if found:
+        (a, b), = got
+        assert a <= 17 and b >= 42
+        assert turnstep.turns(m, h, steered, [30]) != got      # never across a cut
