@@ -147,16 +147,15 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike), with the default synthesis (motion matching): the
-#: CMU brisk walk's largest pop, 1.03x the bar; the PyMO rig's one figure-8 walk skates
-#: more than the frames it plays on the zig-zag, the long straight and the run (its
-#: swinging toes pass under the 5 % contact height), and the run (no run material:
-#: 1.25x and 1.3x strides) pops.  (Its brisk walk and the group pass since the clips
-#: are levelled on their floor: their feet stand where the capture's stood; the
-#: built-in start-and-stop, 0.201 against 0.199, since it steps round where it turns
-#: back: 0.165, padlc.motion.turnstep.)
+#: subjects of a story alike), with the default synthesis (motion matching): the PyMO
+#: rig's one figure-8 walk skates more than the frames it plays on the zig-zag, the long
+#: straight and the run (its swinging toes pass under the 5 % contact height), and the
+#: run (no run material: 1.25x and 1.3x strides) pops.  (Its brisk walk and the group
+#: pass since the clips are levelled on their floor: their feet stand where the
+#: capture's stood; the built-in start-and-stop, 0.201 against 0.199, since it steps
+#: round where it turns back: 0.165, padlc.motion.turnstep; the CMU brisk walk's pop,
+#: 1.03x, since the foot lock no longer pushes a foot on along its way.)
 KNOWN: dict[tuple[str, str], set[str]] = {
-    ("cmu", "brisk"): {"pop"},
     ("pymo", "corners"): {"skate"},
     ("pymo", "longstraight"): {"skate"},
     ("pymo", "run"): {"skate", "pop"},

@@ -460,3 +460,24 @@ def test_foot_lock_correction_never_snaps() -> None:
     assert np.allclose(out[:20, 2] + out[::-1][:20, 2], 6.8)   # spread evenly either side
     hold = np.cumsum(np.full((20, 3), 0.3), axis=0)
     assert np.array_equal(_slew(hold, np.full(20, 0.6)), hold)
+
+
+def test_foot_lock_correction_never_pushes_a_foot_on() -> None:
+    """footlock._slew with the foot's own way (``ahead``): a correction may hold the
+    foot back as fast as its steps allow (the pin cancels the foot's motion), but it
+    moves the foot on along its way by no more than ``cap`` a frame -- a pin ahead of
+    a fast low swing drew the foot there faster than the swing itself (a pop)."""
+    from padlc.motion.footlock import _slew
+    ahead = np.tile([0.0, 0.0, 1.0], (40, 1))          # the foot moves along +z
+    step, cap = np.full(40, 2.0), np.full(40, 0.25)
+    on = np.zeros((40, 3))
+    on[20:, 2] = 3.0                                   # a correction jumping forward ...
+    out = _slew(on, step, ahead, cap)
+    d = np.diff(out, axis=0)
+    assert d[:, 2].max() <= 0.25 + 1e-12
+    assert out[0, 2] == 0.0 and out[-1, 2] == 3.0
+    back = -on                                         # ... and one jumping back
+    held = _slew(back, step, ahead, cap)
+    assert np.diff(held, axis=0)[:, 2].min() < -1.0    # as fast as the steps allow
+    assert np.abs(np.diff(held, axis=0)).max() <= 2.0 + 1e-12
+    assert np.array_equal(_slew(on, step), _slew(on, step, None, None))

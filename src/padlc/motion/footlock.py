@@ -263,7 +263,15 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             step = weight * own \
                 + config.lock_max_speed * height / motion.fps
             step[cut] = np.inf
-            lim = _slew(off, step)
+            # and never pushes the foot on along its own way faster than lock_max_speed:
+            # a pin ahead of a fast low swing drew it there at the swing's speed and more
+            # (CMU brisk walk: 0.19 heights in a frame where the clip's foot moved 0.13)
+            moves = np.r_[np.zeros((1, 3)), np.diff(wp[:, a], axis=0)]
+            ahead = moves / np.maximum(own, 1e-12)[:, None]
+            ahead[own < 1e-9 * height] = 0.0
+            cap = np.full(motion.frames, config.lock_max_speed * height / motion.fps)
+            cap[cut] = np.inf
+            lim = _slew(off, step, ahead, cap)
             # the planted foot's heading correction, likewise: no faster than the
             # foot's own turn plus the body's limit (a pin's heading never snaps)
             own_turn = np.r_[0.0, np.abs(_wrap(np.diff(foot_heading)))]
@@ -325,32 +333,46 @@ def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Flo
     return carried
 
 
-def _slew(x: Floats, step: Floats) -> Floats:
+def _slew(x: Floats, step: Floats, ahead: Floats | None = None,
+          cap: Floats | None = None) -> Floats:
     """``x (F, D)`` with no change from frame ``i - 1`` to ``i`` longer than ``step[i]``
-    (``(F,)``): the mean of the sequence clamped forwards and of the one clamped
+    (``(F,)``), nor, where ``ahead (F, D)`` gives a unit direction, more than ``cap[i]``
+    along ``ahead[i]``: the mean of the sequence clamped forwards and of the one clamped
     backwards, so that a jump is spread evenly over the frames either side of it
-    (each bounds every step, so their mean does too)."""
-    fwd = _clamp(x, step)
-    bwd = _clamp(x[::-1], np.r_[step[1:], 0.0][::-1])[::-1]
+    (each bounds every step, and the bounds are convex, so their mean does too)."""
+    if ahead is None or cap is None:
+        ahead, cap = np.zeros_like(x), np.full(len(x), np.inf)
+    fwd = _clamp(x, step, ahead, cap)
+    back = np.r_[ahead[1:], np.zeros_like(ahead[:1])]
+    bwd = _clamp(x[::-1], np.r_[step[1:], 0.0][::-1], -back[::-1],
+                 np.r_[cap[1:], np.inf][::-1])[::-1]
     out: Floats = (fwd + bwd) / 2
     return out
 
 
-def _clamp(x: Floats, step: Floats) -> Floats:
+def _clamp(x: Floats, step: Floats, ahead: Floats, cap: Floats) -> Floats:
     """``x (F, D)`` clamped forwards so that no step ``i - 1 -> i`` is longer than
-    ``step[i]``.  Only the stretches from a step too long, until the clamped
-    sequence meets ``x`` again, are walked frame by frame (usually none)."""
+    ``step[i]`` or goes more than ``cap[i]`` along ``ahead[i]``.  Only the stretches
+    from a step too long, until the clamped sequence meets ``x`` again, are walked
+    frame by frame (usually none)."""
     out = x.copy()
-    d = np.linalg.norm(np.diff(x, axis=0), axis=1) if x.ndim > 1 else np.abs(np.diff(x))
+    dx = np.diff(x, axis=0)
+    d = np.linalg.norm(dx, axis=1) if x.ndim > 1 else np.abs(dx)
+    along = np.sum(dx * ahead[1:], axis=1) if x.ndim > 1 else dx * ahead[1:]
     done = 0
-    for i0 in np.nonzero(d > step[1:])[0] + 1:
+    for i0 in np.nonzero((d > step[1:]) | (along > cap[1:]))[0] + 1:
         i = max(int(i0), done)
         while i < len(out):
             dv = out[i] - out[i - 1]
+            fwd = float(dv @ ahead[i])
+            if fwd > cap[i]:
+                dv = dv - (fwd - cap[i]) * ahead[i]
             n = float(np.sqrt(dv @ dv))
-            if n <= step[i]:
+            if n > step[i]:
+                dv = dv * (step[i] / n)
+            elif fwd <= cap[i]:
                 break                       # unclamped: out[i] is x[i] again
-            out[i] = out[i - 1] + dv * (step[i] / n)
+            out[i] = out[i - 1] + dv
             i += 1
         done = i
     return out
