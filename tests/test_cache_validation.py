@@ -817,6 +817,8 @@ DB_EDITS: dict[str, Callable[[dict[str, Any]], None]] = {
     "clip info not JSON": _edit(lambda m: _clip(m).__setitem__("info", "[1, 2")),
     "clip info too short": _edit(lambda m: _clip(m).__setitem__(
         "info", json.dumps(json.loads(_clip(m)["info"])[:11]))),
+    "clip info of the 12-field format": _edit(lambda m: _clip(m).__setitem__(
+        "info", json.dumps(json.loads(_clip(m)["info"])[:12]))),
     "clip info a list": _edit(lambda m: _clip(m).__setitem__("info", [])),
     "info up axis w": _info_edit(0, "w"),
     "info role joint unknown": _edit(lambda m: _clip(m).__setitem__("info", _ghost_head(
@@ -826,6 +828,9 @@ DB_EDITS: dict[str, Callable[[dict[str, Any]], None]] = {
     "info units furlongs": _info_edit(7, "furlong"),
     "info scale zero": _info_edit(8, 0.0),
     "info height NaN": _info_edit(9, NAN),
+    "info floor grade negative": _info_edit(12, -0.1),
+    "info floor grade NaN": _info_edit(12, NAN),
+    "info floor grade a string": _info_edit(12, "0.02"),
     "skeleton names numbers": _edit(lambda m: m["skeleton"].__setitem__(
         "names", list(range(len(m["skeleton"]["names"]))))),
     "skeleton one name less": _edit(lambda m: m["skeleton"]["names"].pop()),

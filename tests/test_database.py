@@ -822,10 +822,10 @@ def test_a_cmu_walks_tilted_floor_is_levelled(folder_db: ClipDatabase, name: str
     clip = next(c for c in folder_db.clips if c.name == name)
     take = parse_bvh((CMU / f"{name}.bvh").read_text(), name)
     raw = Motion(take.skeleton, take.fps, take.trans[5:], take.rot[5:])   # no T-pose
-    h = folder_db.height
-    before = _still_ankle_spread(raw, h, ("lFoot", "rFoot"))
-    after = _still_ankle_spread(clip.motion, h, ("lFoot", "rFoot"))
     assert clip.info is not None and clip.info.floor_grade > 0.003
+    # (each in its own units: the file's, and the database's skeleton's)
+    before = _still_ankle_spread(raw, clip.info.source_height, ("lFoot", "rFoot"))
+    after = _still_ankle_spread(clip.motion, clip.info.height, ("lFoot", "rFoot"))
     assert after < 0.7 * before, (before, after)
     assert after < 0.03
 
@@ -848,7 +848,7 @@ def test_a_tilted_take_loads_as_its_level_self(tmp_path: Path) -> None:
             for f in (level, tilted))
     assert a.info is not None and b.info is not None
     assert a.info.floor_grade == 0.0
-    assert b.info.floor_grade == pytest.approx(math.tan(math.radians(2.0)), rel=0.15)
+    assert b.info.floor_grade == pytest.approx(math.tan(math.radians(2.0)), rel=0.03)
     assert b.info.height == pytest.approx(a.info.height, rel=0.005)
     legs = tuple(n for n in a.motion.skeleton.names if "foot" in n.lower() or "ankle" in n.lower())
     assert legs

@@ -71,34 +71,56 @@ def test_a_turn_on_the_spot_steps_instead_of_sliding(tmp_path: Path) -> None:
     assert float(feet.max()) > 0.06 * h
 
 
-def _motion(frames: int, fps: float, root_speed: float, height: float) -> Motion:
-    """A two-joint stand-in whose root moves along +Z at ``root_speed`` heights/s."""
-    from padlc.motion.skeleton import Skeleton
+def _motion(frames: int, fps: float, root_speed: float, height: float,
+            spin: float = 0.0) -> Motion:
+    """A two-joint stand-in whose root moves along +Z at ``root_speed`` heights/s and
+    spins ``spin`` degrees over the take (its own turning, which turns() never reads)."""
+    from padlc.motion.skeleton import Skeleton, qyaw
     skel = Skeleton(("Hips", "Spine"), np.array([-1, 0]), np.zeros((2, 3)),
                     (("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation",
                       "Yrotation"), ("Zrotation", "Xrotation", "Yrotation")), (None, None))
     trans = np.zeros((frames, 2, 3))
     trans[:, 0, 2] = np.arange(frames) / fps * root_speed * height
     rot = np.tile([1.0, 0.0, 0.0, 0.0], (frames, 2, 1))
+    rot[:, 0] = qyaw(np.radians(np.linspace(0.0, spin, frames)))
     return Motion(skel, fps, trans, rot)
 
 
-@pytest.mark.parametrize("speed, turned, found", [
-    (0.0, 180.0, True),       # a turn where it stands
-    (1.0, 180.0, False),      # a walk round a corner: its clip steps
-    (0.0, 20.0, False),       # a small turn: the lock's
-    (0.0, 0.0, False),        # an in-place action's own spin is not steered
+def _steered(frames: int, *legs: tuple[int, int, float]) -> np.ndarray:
+    """A steered heading (radians) turning ``degrees`` from frame ``a`` to ``b`` for
+    each ``(a, b, degrees)``, still between."""
+    out = np.zeros(frames)
+    for a, b, deg in legs:
+        out[a:b] += np.linspace(0.0, math.radians(deg), b - a)
+        out[b:] += math.radians(deg)
+    return out
+
+
+@pytest.mark.parametrize("speed, turned, spin, found", [
+    (0.0, 180.0, 0.0, True),      # a turn where it stands
+    (1.5, 180.0, 0.0, False),     # a walk round a corner: its clip steps
+    (0.5, 180.0, 0.0, False),     # turning while it walks on: never standing
+    (0.0, 20.0, 0.0, False),      # a small turn: the lock's
+    (0.0, 0.0, 360.0, False),     # an in-place spin: the body turns, the steering does not
 ])
 def test_turns_are_the_steered_heading_turning_where_the_body_stands(
-        speed: float, turned: float, found: bool) -> None:
+        speed: float, turned: float, spin: float, found: bool) -> None:
     fps, h = 30.0, 30.0
-    m = _motion(60, fps, speed, h)
-    steered = np.zeros(60)
-    steered[15:45] = np.linspace(0.0, math.radians(turned), 30)
-    steered[45:] = math.radians(turned)
-    got = turnstep.turns(m, h, steered, [])
+    m = _motion(60, fps, speed, h, spin)
+    got = turnstep.turns(m, h, _steered(60, (15, 45, turned)), [])
     assert bool(got) == found, got
     if found:
         (a, b), = got
         assert a <= 17 and b >= 42
-        assert turnstep.turns(m, h, steered, [30]) != got      # never across a cut
+
+
+def test_a_turn_is_never_across_a_cut_and_a_turn_back_is_a_second_turn() -> None:
+    fps, h = 30.0, 30.0
+    m = _motion(90, fps, 0.0, h)
+    whole = turnstep.turns(m, h, _steered(90, (10, 70, 360.0)), [])
+    assert len(whole) == 1
+    cut = turnstep.turns(m, h, _steered(90, (10, 70, 360.0)), [40])
+    assert cut and all(not a < 40 <= b for a, b in cut)
+    # 120 degrees one way, a pause, 120 back: two turns (their net is nothing)
+    there_and_back = _steered(90, (5, 35, 120.0), (40, 70, -120.0))
+    assert len(turnstep.turns(m, h, there_and_back, [])) == 2

@@ -37,6 +37,7 @@ checked to the last value.)
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import zlib
 from collections.abc import Sequence
@@ -295,6 +296,7 @@ def _clips(records: list[Any], skel: Skeleton, fps: float, data: np.ndarray, mak
         pos = data[at + 7 * k:at + 10 * k].reshape(f, j, 3)
         at += 10 * k
         if info is not None:
+            check_info_json(json.loads(text(info)))    # (types first: from_json converts)
             info = make_info(text(info))
             check_info(info, skel.names, seen)
             need(info.speed == speed)

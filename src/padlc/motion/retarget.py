@@ -251,6 +251,7 @@ class Floor:
 
 
 TILT_SPREAD = 0.5           # heights: the planted feet's spread that can tell a tilt
+FIT_BAND = 0.02             # heights over the low envelope: the points the plane is fitted to
 MIN_TILT = 0.005            # rise per unit run (0.3 degrees): below, the floor is level
 MAX_TILT = 0.1              # rise per unit run (5.7 degrees): steeper is the clip's own
 
@@ -259,7 +260,16 @@ def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
     """The :class:`Floor` under planted foot points ``xz (N, 2)`` at heights
     ``y (N,)``: a least-squares plane along the directions in which the points
     spread ``TILT_SPREAD`` heights or more (one direction for a straight walk, two
-    for a figure-eight), lowered so that ``FLOOR_PERCENTILE`` of them lie under it."""
+    for a figure-eight), fitted again to the points within ``FIT_BAND`` heights of
+    the first fit's low envelope (the speed test lets in a rolling foot's heel or toe
+    lifted up to a tenth of the height: they pulled a level walk's fit to a 0.5 %
+    grade, and a 2-degree take's 7 % short of its tilt), then lowered so that
+    ``FLOOR_PERCENTILE`` of them lie under it.  Non-finite points are left out
+    (none left: a NaN floor, which the loader reports)."""
+    ok = np.isfinite(xz).all(axis=1) & np.isfinite(y)
+    if not ok.any():
+        return Floor(float("nan"))
+    xz, y = xz[ok], y[ok]
     centre = xz.mean(axis=0)
     d = xz - centre
     _, sv, vt = np.linalg.svd(d, full_matrices=False)
@@ -269,7 +279,11 @@ def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
     if len(axes):
         u = d @ axes.T                                           # (N, k)
         a = np.column_stack([np.ones(len(u)), u])
-        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+        keep = np.ones(len(y), bool)
+        for _ in range(2):
+            coef = np.linalg.lstsq(a[keep], y[keep], rcond=None)[0]
+            res = y - a @ coef
+            keep = res <= np.percentile(res, FLOOR_PERCENTILE) + FIT_BAND * rough
         slope = coef[1:] @ axes
         if not MIN_TILT <= np.hypot(*slope) <= MAX_TILT:
             slope = np.zeros(2)
@@ -301,8 +315,9 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
         return [i for i, o in enumerate(owner) if o in sub]
 
     head_pts = points_below(roles.head)
-    top = allp[:, head_pts, 1].max(axis=1)                       # (F,)
-    under_root = wp[:, 0][:, [0, 2]]                             # (F, 2)
+    crown = np.argmax(allp[:, head_pts, 1], axis=1)              # (F,) the head's top point
+    top_p = allp[:, head_pts][np.arange(len(crown)), crown]      # (F, 3)
+    top = top_p[:, 1]                                            # (F,)
     feet = [leg[2] for leg in (roles.left, roles.right) if leg[2] >= 0]
     if not feet:
         low_all = allp[:, :, 1].min(axis=1)
@@ -331,7 +346,8 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
     floor = _plane(where[planted], low[planted], rough)
     up = wp[:, roles.head] - wp[:, roles.hips]
     upright = up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
-    above = (top - floor.under(under_root)) / np.sqrt(1.0 + floor.grade ** 2)
+    # (the head top's distance from the plane: its height once the clip is turned level)
+    above = (top - floor.under(top_p[:, [0, 2]])) / np.sqrt(1.0 + floor.grade ** 2)
     h = above[upright] if upright.any() else above
     return floor, float(np.median(h))
 

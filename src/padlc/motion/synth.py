@@ -135,7 +135,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     if segs and cfg.root_smooth_seconds > 0:
         smooth_path(trans, pivot, cfg.root_smooth_seconds * doc.fps, story_cuts,
                     _turn_backs(segs))
-    steered = np.unwrap(head)
+    steered = None                      # (no turn limit: no steered heading, no steps)
     if segs and cfg.max_turn_rate > 0:
         steered = turn_smoothly(trans, rot, head, pivot, steer, seams, story_cuts,
                                 math.radians(cfg.max_turn_rate) / doc.fps, nb)
@@ -161,7 +161,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps), cuts=story_cuts,
                         planted=source_plants(db, track) & (rates <= cfg.max_rate)[:, None])
-    if segs and cfg.lock_feet and cfg.step_turns:      # (feet planted: stepped round)
+    if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
         from .turnstep import step_turns
         out = step_turns(out, height, steered, story_cuts, cfg, lock)
     if segs:

@@ -40,7 +40,7 @@ from scipy.ndimage import uniform_filter1d
 from ..arrays import Floats, Points3, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import foot_joints
-from .footlock import ankles, below, solve_leg, world
+from .footlock import ankles, below, separate_chains, solve_leg, world
 from .heading import turn_xz
 from .skeleton import Motion, qmul, qslerp, qyaw
 
@@ -71,6 +71,9 @@ def turns(motion: Motion, height: float, steered: Floats, cuts: list[int]
     for c in cuts:
         if 0 < c < n:
             turning[c - 1] = False
+    # a turn one way, then back the other, is two turns (their net can be nothing)
+    way = np.sign(uniform_filter1d(np.gradient(steered), w, mode="nearest"))
+    turning[1:] &= ~((way[1:] * way[:-1]) < 0)
     seed = turning & (speed < TURN_SPEED)
     out = []
     edges = np.flatnonzero(np.diff(np.r_[0, turning.astype(np.int8), 0]))
@@ -80,7 +83,7 @@ def turns(motion: Motion, height: float, steered: Floats, cuts: list[int]
         # (from where it stands: a walk that arrives turning keeps its clip's steps)
         a = a + int(np.argmax(seed[a:b + 1]))
         if b - a + 1 >= shortest and \
-                abs(float(steered[b] - steered[a])) >= math.radians(TURN_MIN):
+                float(np.abs(np.diff(steered[a:b + 1])).sum()) >= math.radians(TURN_MIN):
             out.append((int(a), int(b)))
     return out
 
@@ -93,18 +96,22 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
     IK weights (the foot lock's), set to 1 over the turns whose legs this re-solves."""
     found = turns(motion, height, steered, cuts)
     legs = ankles(motion)
-    if not found or len(legs) != 2:
-        return motion
     skel = motion.skeleton
+    # (a leg hanging from the root itself would turn the whole body when solved)
+    if not found or len(legs) != 2 or any(
+            int(skel.parents[int(skel.parents[a])]) <= 0 for a in legs):
+        return motion
     rot = motion.rot.copy()
     wq, wp = world(motion)
     feet = foot_joints(skel)
     plan = {a: (wp[:, a].copy(), wq[:, a].copy()) for a in legs}   # target, foot rotation
+    toes_of = [next((f for f in feet if f != a and below(skel, f, a)), -1) for a in legs]
     touched = np.zeros(motion.frames, bool)
     for a0, b0 in found:
-        _schedule(a0, b0, legs, wp, wq, steered, height, motion.fps, config, plan)
+        _schedule(a0, b0, legs, toes_of, wp, wq, steered, height, motion.fps, config, plan)
         touched[a0:b0 + 1] = True
     idx = np.flatnonzero(touched)
+    separate = separate_chains(skel, legs)
     for a in legs:
         k = int(skel.parents[a])
         h = int(skel.parents[k])
@@ -113,9 +120,11 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
         if weights is not None:
             acc = weights.setdefault(a, np.zeros(motion.frames))
             acc[idx] = 1.0
-        # (the legs are separate chains, as ankles() found them: solving one leaves
-        # the other's hip, knee and ankle where the input had them)
-        solve_leg(skel, rot, wq[idx], wp[idx], idx, h, k, a, target[idx],
+        # (where the legs are separate chains, solving one leaves the other's hip, knee
+        # and ankle where the input had them: the input's transforms serve)
+        wq_n, wp_n = (wq, wp) if separate else world(Motion(skel, motion.fps,
+                                                            motion.trans, rot))
+        solve_leg(skel, rot, wq_n[idx], wp_n[idx], idx, h, k, a, target[idx],
                   np.zeros(len(idx)), toes[0] if toes else -1, foot[idx])
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
@@ -129,20 +138,27 @@ def _stance(wp: Points3, steered: Floats, f: int, a0: int, at: int) -> Points3:
     return out
 
 
-def _schedule(a0: int, b0: int, legs: list[int], wp: Points3, wq: Quats, steered: Floats,
-              height: float, fps: float, config: RenderConfig,
+def _schedule(a0: int, b0: int, legs: list[int], toes_of: list[int], wp: Points3,
+              wq: Quats, steered: Floats, height: float, fps: float, config: RenderConfig,
               plan: dict[int, tuple[Points3, Quats]]) -> None:
     """In place: ``plan``'s ankle targets and foot rotations of both feet over the turn
     ``a0``..``b0`` (see the module notes)."""
-    total = float(steered[b0] - steered[a0])
-    slots = max(2, int(math.ceil(abs(math.degrees(total)) / max(config.turn_step_degrees,
-                                                                 1e-9))))
+    total = float(steered[b0] - steered[a0])         # (one way: turns() splits at a turn back)
+    turned = float(np.abs(np.diff(steered[a0:b0 + 1])).sum())
+    slots = max(2, int(math.ceil(math.degrees(turned) / max(config.turn_step_degrees, 1e-9))))
     step = max(int(round(STEP_SECONDS * fps)), 1)
     slots = max(2, min(slots, (b0 - a0) // step))  # each foot steps at least once
     bounds = [a0 + int(round(k * (b0 - a0) / slots)) for k in range(slots + 1)]
-    # the open step: the foot on the side the body turns to goes first
+    # the open step: the foot on the side the body turns to goes first (the side from
+    # the pose: the feet's own forward, ankle to toe; the steered heading holds still
+    # over an in-place action's own turning, so it need not be where the body faces)
     root = 0.5 * (wp[a0, legs[0]] + wp[a0, legs[1]])
     fwd = np.array([math.sin(steered[a0]), math.cos(steered[a0])])   # (x, z)
+    toes = [toe for toe in toes_of if toe >= 0]
+    if len(toes) == 2:
+        along = sum((wp[a0, t] - wp[a0, f])[[0, 2]] for t, f in zip(toes_of, legs, strict=True))
+        if float(np.linalg.norm(along)) > 1e-9 * height:
+            fwd = along / np.linalg.norm(along)
     side = [float(fwd[0] * (wp[a0, f, 2] - root[2]) - fwd[1] * (wp[a0, f, 0] - root[0]))
             for f in legs]
     first = 0 if (side[0] < side[1]) == (total > 0) else 1
