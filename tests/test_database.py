@@ -857,3 +857,33 @@ def test_a_tilted_take_loads_as_its_level_self(tmp_path: Path) -> None:
     spread = [_still_ankle_spread(c.motion, c.info.height, legs[:2])  # type: ignore[union-attr]
               for c in (a, b)]
     assert spread[1] < spread[0] + 0.004, spread
+
+
+def test_clips_info_reports_each_clips_floor_grade(tmp_path: Path) -> None:
+    """``padlc clips info``: a column ``floor`` says "level" or the grade a clip was
+    turned level by, and the JSON carries ``floor_grade``."""
+    import json
+
+    from click.testing import CliRunner
+    from scipy.spatial.transform import Rotation
+
+    import mocap_fixtures as fx
+    from padlc.cli import cli
+    from padlc.motion.library import write_library
+
+    write_library(tmp_path, 30.0, 60.0)
+    walk = tmp_path / "walk" / "walk.bvh"
+    turned = fx.rotate_take(fx.read(walk), Rotation.from_euler("x", 2.0, degrees=True))
+    walk.write_text(fx.dumps(turned), encoding="utf-8")
+    r = CliRunner().invoke(cli, ["clips", "info", str(tmp_path)], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    head = next(line for line in r.output.splitlines() if "floor" in line and "clip" in line)
+    assert "floor" in head.split()
+    rows = {line.split()[1]: line.split() for line in r.output.splitlines()
+            if len(line.split()) > 2 and line.split()[1] in ("walk/walk", "walk/stroll")}
+    assert "3.5%" in rows["walk/walk"] and "level" in rows["walk/stroll"]
+    r = CliRunner().invoke(cli, ["clips", "info", str(tmp_path), "--format", "json"],
+                           catch_exceptions=False)
+    grades = {c["name"]: c["floor_grade"] for c in json.loads(r.output)["clips"]}
+    assert grades["walk/walk"] == pytest.approx(math.tan(math.radians(2.0)), rel=0.03)
+    assert grades["walk/stroll"] == 0.0
