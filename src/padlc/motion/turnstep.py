@@ -112,10 +112,9 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
         touched[a0:b0 + 1] = True
     idx = np.flatnonzero(touched)
     separate = separate_chains(skel, legs)
-    for a in legs:
+    for a, toe in zip(legs, toes_of, strict=True):
         k = int(skel.parents[a])
         h = int(skel.parents[k])
-        toes = [f for f in feet if f != a and below(skel, f, a)]
         target, foot = plan[a]
         if weights is not None:
             acc = weights.setdefault(a, np.zeros(motion.frames))
@@ -125,7 +124,7 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
         wq_n, wp_n = (wq, wp) if separate else world(Motion(skel, motion.fps,
                                                             motion.trans, rot))
         solve_leg(skel, rot, wq_n[idx], wp_n[idx], idx, h, k, a, target[idx],
-                  np.zeros(len(idx)), toes[0] if toes else -1, foot[idx])
+                  np.zeros(len(idx)), toe, foot[idx])
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
 
 
