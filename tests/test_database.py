@@ -887,3 +887,14 @@ def test_clips_info_reports_each_clips_floor_grade(tmp_path: Path) -> None:
     grades = {c["name"]: c["floor_grade"] for c in json.loads(r.output)["clips"]}
     assert grades["walk/walk"] == pytest.approx(math.tan(math.radians(2.0)), rel=0.03)
     assert grades["walk/stroll"] == 0.0
+
+
+@needs_cmu
+def test_a_walk_on_uneven_ground_is_not_levelled(tmp_path: Path) -> None:
+    """CMU 03_02 steps up onto something 15 % of the height high and down again: its
+    planted feet stray 15 % H about any plane, so no plane is its floor (one would lean
+    it 5.7 degrees), while the straight walks beside it are levelled."""
+    db = load_database(_copy(tmp_path / "db", ["walk_uneven/03_02", "walk/07_06"]))
+    grade = {c.name: c.info.floor_grade for c in db.clips if c.info is not None}
+    assert grade["walk_uneven/03_02"] == 0.0
+    assert grade["walk/07_06"] > 0.01

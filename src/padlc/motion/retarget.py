@@ -222,8 +222,11 @@ class Floor:
     it.  ``slope`` is (0, 0) where the planted feet do not spread far enough to
     tell a tilt (``TILT_SPREAD``), where the fit is under ``MIN_TILT`` (a level
     clip stays as it is: the heel-to-toe roll of a synthetic walk's planted feet
-    reads 0.15 %), or where it is steeper than ``MAX_TILT`` (a clip that climbs:
-    its rise is its own, not the floor's)."""
+    reads 0.15 %), where it is steeper than ``MAX_TILT`` (a clip that climbs:
+    its rise is its own, not the floor's), or where the planted feet stray from it by
+    more than ``MAX_BUMPS`` (p10 to p90: terrain, not a tilted floor -- the CMU walks
+    keep within 0.5-2.8 % of theirs, the walk on uneven ground 03_02, which steps up
+    onto something 15 % high and down, 15.5 %: a plane would lean it 5.7 degrees)."""
 
     level: float
     slope: tuple[float, float] = (0.0, 0.0)
@@ -254,6 +257,7 @@ TILT_SPREAD = 0.5           # heights: the planted feet's spread that can tell a
 FIT_BAND = 0.02             # heights over the low envelope: the points the plane is fitted to
 MIN_TILT = 0.005            # rise per unit run (0.3 degrees): below, the floor is level
 MAX_TILT = 0.1              # rise per unit run (5.7 degrees): steeper is the clip's own
+MAX_BUMPS = 0.05            # heights: feet this far about the plane (p10-p90) walk on terrain
 
 
 def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
@@ -285,7 +289,8 @@ def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
             res = y - a @ coef
             keep = res <= np.percentile(res, FLOOR_PERCENTILE) + FIT_BAND * rough
         slope = coef[1:] @ axes
-        if not MIN_TILT <= np.hypot(*slope) <= MAX_TILT:
+        bumps = float(np.percentile(res, 90) - np.percentile(res, 10))
+        if not MIN_TILT <= np.hypot(*slope) <= MAX_TILT or bumps > MAX_BUMPS * rough:
             slope = np.zeros(2)
     rest = y - d @ slope
     level = float(np.percentile(rest, FLOOR_PERCENTILE)) - float(centre @ slope)
