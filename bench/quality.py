@@ -404,10 +404,16 @@ def render_story(path: Path, db: Path | None, method: str, out: Path, sets: list
                  ) -> pcal.Document:
     """``padlc compile`` into ``OUT/plan.pcal``, then render as ``padlc render -o OUT/
     --method METHOD`` does (through the same pipeline calls, so that ``--set`` can change
-    the render config): OUT/<subject>.bvh, its sidecar and provenance."""
+    the render config, and a ``plan.`` one the plan's): OUT/<subject>.bvh, its sidecar and provenance."""
     out.mkdir(parents=True, exist_ok=True)
     plan = out / "plan.pcal"
-    _invoke(["compile", str(path), "-o", str(plan), "-q"])
+    plan_sets = [s for s in sets if s.startswith("plan.")]
+    if plan_sets:      # planned through the pipeline, so that --set can change the plan
+        planning = _override(DEFAULT, plan_sets)
+        pipeline.write_plan(pipeline.compile_story(pipeline.read_story(path, planning),
+                                                   planning), plan)
+    else:
+        _invoke(["compile", str(path), "-o", str(plan), "-q"])
     planned = pipeline.read_plan(str(plan))
     config = replace(planned.config, render=replace(planned.config.render, synthesis=method))
     config = _override(config, [s for s in sets if s.startswith("render.")])
@@ -474,7 +480,7 @@ def main() -> int:
     ap.add_argument("--method", default=DEFAULT.render.synthesis, choices=["graph", "matching"],
                     help="synthesis method (default: the renderer's, RenderConfig.synthesis)")
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                    help="render with this config field changed (e.g. render.lock_feet=False)")
+                    help="plan or render with this config field changed (e.g. render.lock_feet=False, plan.run_accel=3.0)")
     ap.add_argument("--keep", type=Path, help="keep the renders in this folder")
     ap.add_argument("--json", type=Path, help="also write the results as JSON")
     ap.add_argument("--tiny", action="store_true",

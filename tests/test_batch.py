@@ -720,8 +720,8 @@ def test_a_stopped_batch_writes_its_summary_and_resumes(
     # s1 finishes first; "long" is being worked on when the signal comes and needs
     # far longer than the grace period; most of the others never start
     names = ["s1", "long", *[f"s{i}" for i in range(2, 11)]]
-    stories = write(tmp_path / "stories", {n: big_story(300, 50) if n == "long" else
-                                           big_story(20, 50 + i) for i, n in enumerate(names)})
+    stories = write(tmp_path / "stories", {n: big_story(300, 30) if n == "long" else
+                                           big_story(20, 30 + i) for i, n in enumerate(names)})
     out = tmp_path / "out"
     # "long" compiles in about 0.5-1 s on a loaded 2-core machine: a grace period
     # well under that, or it may finish in time

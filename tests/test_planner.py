@@ -357,3 +357,48 @@ def test_compiled_straighten_keeps_the_points_of_the_python_loop() -> None:
             continue
         assert loop(p, g, poses).tolist() == correct.straighten(p, g, poses).tolist()
         checked += 1
+
+
+def _natural_warnings(tmp_path: Path, statement: str) -> list:  # noqa: ANN001
+    from shots import OPEN_SCENE
+
+    wall = ('\n[[object]]\nname = "wall"\nshape = "box"\nsize = [320, 30, 20]\n'
+            'position = [260, 15, 70]\n')      # x 100-420, z 60-80
+    (tmp_path / "open.toml").write_text(OPEN_SCENE + wall, encoding="utf-8")
+    story = tmp_path / "n.padl"
+    story.write_text('scene "open.toml".\nfps 30.\ncharacter a: human, height 30.\n'
+                     + statement + "\n", encoding="utf-8")
+    plan = _plan(story)
+    return [d for d in plan.warnings if "naturally" in d.message]
+
+
+def test_a_window_too_short_for_a_natural_run_is_warned_with_the_frames_it_needs(
+        tmp_path: Path) -> None:
+    """A run round the end of a wall (out 60 units, along 70, back 60: about 6.5 heights
+    and four corners) whose window is short of what a natural run takes, but within
+    2.5x its pace (so no "must run at" warning): its corners are swept faster than a
+    run's sideways limit, and the planner says so, with the frames that would do; given
+    those frames, it says nothing."""
+    import re
+
+    turn = "(150, 0, 40), target: (150, 0, 110)."
+    for window, speed in ((95, None), (75, "3.6 heights/s, past a natural run's 1.4-3.2")):
+        tight = _natural_warnings(tmp_path, f"run, a, 0-{window - 1}, {turn}")
+        assert len(tight) == 1, tight
+        d = tight[0]
+        assert f"'a' cannot run naturally in {window} frames" in d.message
+        assert (speed in d.message) if speed else ("heights/s, past" not in d.message)
+        assert re.search(r"corners at [\d.]+x a natural run's sideways acceleration "
+                         r"\(3 heights/s²\)", d.message), d.message
+        assert (d.span.line, d.span.col) == (4, 9)
+        frames = int(re.search(r"about (\d+) frames", d.hint).group(1))
+        assert 95 < frames < 130
+    # (the corners are relaxed 1.5x, as far as turn_relax_max goes; the shorter window
+    # squeezes the whole run: every acceleration x (95 / 75)² or so more)
+    assert "1.5x" in _natural_warnings(tmp_path, f"run, a, 0-94, {turn}")[0].message
+    assert _natural_warnings(tmp_path, f"run, a, 0-{frames - 1}, {turn}") == []
+    # a straight walk past its fastest pace (1.4 heights/s), but not 2.5x its pace
+    fast = _natural_warnings(tmp_path, "walk, a, 0-59, (40, 0, 40), target: (130, 0, 40).")
+    assert len(fast) == 1 and "heights/s, past a natural walk's 0.6-1.4" in fast[0].message
+    assert "corners" not in fast[0].message
+    assert _natural_warnings(tmp_path, "walk, a, 0-3, (40, 0, 40), target: (130, 0, 40).") == []

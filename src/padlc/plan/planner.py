@@ -45,7 +45,7 @@ from .correct import (
 from .resolve import GridCache, Resolved, Resolver
 from .search import Prefetch, Searcher, multi_path
 from .select import Candidate, select
-from .timing import FrameError, natural_seconds, natural_timing, spread_frames
+from .timing import FrameError, Timing, natural_seconds, natural_timing, spread_frames
 
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
 #: How a statement meets its neighbours: (arrives moving, goes on moving, degrees the
@@ -620,6 +620,36 @@ class _Planner:
                 a.time_span, f"{pace} {nominal:.0f} units/s: give it about {frames} frames"
                 + (", or make it a run" if run_ok else "")))
 
+    def _check_natural(self, a: Action, name: str, body: Body, timing: Timing, window: int,
+                       slowest: float, fastest: float, lateral: float) -> None:
+        """Warn of a window too short for the statement within its natural limits:
+        its cruise past the fastest natural pace, or its corners past their lateral
+        acceleration (relaxed so that the rest need not go faster).  A statement past
+        ``max_speed_factor`` times its pace has :meth:`_check_speed`'s warning instead."""
+        over_pace = timing.top > fastest * (1 + 1e-6)
+        if not over_pace and timing.relax == 1.0:
+            return
+        length = float(np.hypot(*np.diff(timing.knots, axis=0).T).sum())
+        if length * self.story.fps / window > \
+                self.config.plan.max_speed_factor * self._nominal_speed(a, body):
+            return                  # (too fast to animate: _check_speed's warning)
+        h = body.height
+        what = []
+        if over_pace:
+            what.append(f"{timing.top / h:.1f} heights/s, past a natural {a.action}'s "
+                        f"{slowest / h:.1f}-{fastest / h:.1f}")
+        if timing.relax != 1.0:
+            what.append("corners at full speed" if timing.relax == 0.0 else
+                        f"corners at {timing.relax:.2g}x a natural {a.action}'s sideways "
+                        f"acceleration ({lateral / h:g} heights/s²)")
+        frames = int(math.ceil(timing.natural * self.story.fps)) + 1
+        message = (f"'{name}' cannot {a.action} naturally in {window} frames: "
+                   + "; ".join(what))
+        if not any(d.span == a.time_span and d.message == message for d in self.diags):
+            self.diags.append(warning(message, a.time_span,
+                                      f"a natural {a.action} takes about {frames} frames "
+                                      "over this path"))
+
     # whole story ------------------------------------------------------------
     def run(self) -> Plan:
         self.prefetch = self._prefetch()
@@ -919,6 +949,9 @@ class _Planner:
                 if timing is not None:
                     break
         if timing is not None:
+            self._check_natural(a, sp.subject, body, timing,
+                                sp.end_frame - sp.start_frame + 1, lo * body.height,
+                                hi * body.height, lateral)
             # (heights linear along the line between its vertices: the draped ones follow
             # the ground)
             pts = [(_round(float(p[0])), _round(float(y)), _round(float(p[1])))

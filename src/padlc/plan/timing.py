@@ -88,6 +88,10 @@ class Timing:
     speed: float                 # cruise speed, units/s
     eased_out: bool              # it stops at the end (False: it goes on moving)
     heights: Floats              # (n,) each knot's height, linear along the polyline
+    # how it keeps within its natural limits (the planner warns where it does not):
+    top: float = 0.0             # its fastest speed, units/s
+    relax: float = 1.0           # factor on its corners' lateral limit (0: no limit)
+    natural: float = 0.0         # seconds it needs within every natural limit
 
 
 def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
@@ -199,8 +203,12 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     for where, lim_end, eased in ((0.0, v_in, ease_in), (length, v_out, ease_out)):
         if lim_end is not None and not eased:
             at, limit = np.append(at, where), np.append(limit, lim_end)
+    # (the fewest seconds within every natural limit: the planner warns of a window
+    # shorter than that)
+    natural = float(_profile(length, v_max, accel, ease_in, ease_out, at, limit)[1][-1])
     ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
         tuple(sorted({r for r in (1.0, 2.0, 4.0) if r < relax_max} | {max(relax_max, 1.0)}))
+    relax, limited = 1.0, len(at) > 0
     for relax in ladder:
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)
@@ -228,8 +236,11 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     s_prof, t_prof = _profile(length, v, accel, ease_in, ease_out, at, limit)
     move = float(t_prof[-1])
     if move > seconds:              # (a bound the bisection could not meet: squeeze)
+        # (every speed x k, every acceleration x k²)
+        relax *= (move / seconds) ** 2
         t_prof = t_prof * (seconds / move)
         move = seconds
+    top = float(np.max(np.diff(s_prof) / np.maximum(np.diff(t_prof), 1e-12)))
 
     def time_at(q: Floats) -> Floats:
         out: Floats = np.interp(q, s_prof, t_prof)
@@ -269,7 +280,8 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     keep = _simplify(xyz, vertex_f - start, tolerance)
     pts: Points2 = xyz[keep][:, [0, 2]]
     all_f = start + keep.astype(np.int64)
-    return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1])
+    return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1], top,
+                  relax if limited else 1.0, natural)
 
 
 def _simplify(pos: Floats, fixed: Ints, tolerance: float) -> Ints:
