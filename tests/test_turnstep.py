@@ -124,3 +124,43 @@ def test_a_turn_is_never_across_a_cut_and_a_turn_back_is_a_second_turn() -> None
     # 120 degrees one way, a pause, 120 back: two turns (their net is nothing)
     there_and_back = _steered(90, (5, 35, 120.0), (40, 70, -120.0))
     assert len(turnstep.turns(m, h, there_and_back, [])) == 2
+
+
+@pytest.mark.parametrize("walk_off", [0.0, 0.3, 0.6])
+def test_a_long_last_step_swings_no_faster_than_a_swing(walk_off: float) -> None:
+    """A turn of 120 degrees in 13 frames at 24 fps (two slots of about a quarter
+    second) while the walk sets off ``walk_off`` heights: each foot's last step comes
+    down where the synthesis has it at the turn's end, as far as that.  Its ankle
+    target never moves faster than ``SWING_SPEED`` heights/s (the PyMO courtyard
+    guard's 0.58-height last step went 0.19 heights a frame, 4.6 heights/s, with the
+    travel held to the slot's middle 70 %), and a short step still lifts first and
+    comes down before it travels: nothing moves in the slot's first and last frames."""
+    h, fps, a0, b0 = 30.0, 24.0, 5, 17
+    n = 24
+    steered = np.interp(np.arange(n), [a0, b0], [0.0, math.radians(120)])
+    wp = np.zeros((n, 3, 3))
+    wp[:, 0, 2] = np.interp(np.arange(n), [a0, b0], [0.0, walk_off * h])
+    for j, side in ((1, 1.0), (2, -1.0)):
+        rel = np.stack([np.full(n, 0.1 * h * side), np.zeros(n)], axis=1)
+        c, s = np.cos(steered), np.sin(steered)
+        wp[:, j, 0] = wp[:, 0, 0] + c * rel[:, 0] + s * rel[:, 1]
+        wp[:, j, 2] = wp[:, 0, 2] - s * rel[:, 0] + c * rel[:, 1]
+        wp[:, j, 1] = 0.05 * h
+    wq = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (n, 3, 4)).copy()
+    plan = {a: (wp[:, a].copy(), wq[:, a].copy()) for a in (1, 2)}
+    turnstep._schedule(a0, b0, [1, 2], [-1, -1], wp, wq, steered, h, fps,
+                       DEFAULT.render, plan)
+    for a in (1, 2):
+        target = plan[a][0]
+        speed = np.linalg.norm(np.diff(target[a0:b0 + 1, [0, 2]], axis=0), axis=1) * fps / h
+        # (each foot steps once, in a slot of 6 frames; a step too long for SWING_SPEED
+        # even over its whole slot swings as slowly as the slot allows)
+        dist = float(np.linalg.norm((target[b0] - target[a0])[[0, 2]])) / h
+        bound = max(turnstep.SWING_SPEED, 1.5 * dist / (6 / fps))
+        assert speed.max() <= 1.05 * bound, (a, speed.max(), bound)
+        middle = 1.5 * dist / (6 * 0.7 / fps)      # (travelling in the middle 70 % only)
+        assert middle <= turnstep.SWING_SPEED or speed.max() < 0.9 * middle, (a, speed.max())
+        assert np.allclose(target[b0], wp[b0, a])           # where the synthesis has it
+    if walk_off == 0.0:     # a short step: still still at its slot's ends
+        moved = np.linalg.norm(np.diff(plan[1][0][a0:b0 + 1, [0, 2]], axis=0), axis=1)
+        assert moved[0] < 1e-9 * h or moved[-1] < 1e-9 * h

@@ -23,7 +23,11 @@ slot a foot lifts by ``turn_step_lift`` heights, travels to where the synthesise
 motion has it at the slot's end (at the turn's end, for each foot's last step) and
 comes down, turning its heading with it; meanwhile the other foot stands where it
 last came down, its heading held.  The lift rises over the slot's first quarter and
-the foot travels in its middle 70 % (a foot that travels while it is low slides).  At the
+the foot travels in its middle 70 % (a foot that travels while it is low slides), or
+more of the slot where that would swing it faster than ``SWING_SPEED`` at its peak: a
+last step can be long, where the walk sets off while the body still turns (on the PyMO
+rig, the courtyard guard's turn back set a foot down 0.58 heights away a quarter second
+later, at 4.6 heights/s; a walking swing peaks near 2.5x the walk's 0.8-1.4).  At the
 turn's first and last frames every foot is where the synthesiser put it: no blend.
 
 Glossary: ``T`` frames; ``steered (T,)`` radians about +Y (0 = facing +Z),
@@ -49,6 +53,8 @@ TURN_SPEED = 0.3            # heights/s: ... where the root moves slower than th
 TURN_WALK = 1.0             # and on while it turns, the root slower than this
 TURN_MIN = 30.0             # degrees: a shorter turn keeps its feet as the lock left them
 STEP_SECONDS = 0.25         # a step takes this long or longer: a turn of two is the shortest
+TRAVEL_MARGIN = 0.15        # a foot travels in its slot's middle 70 % ...
+SWING_SPEED = 3.0           # heights/s: ... or more of it, to swing no faster than this
 SMOOTH_SECONDS = 0.2        # the rate and the speed are read over this window
 
 
@@ -137,6 +143,15 @@ def _stance(wp: Points3, steered: Floats, f: int, a0: int, at: int) -> Points3:
     return out
 
 
+def _travel_margin(dist: float, seconds: float, height: float) -> float:
+    """The share of a step's slot at either end in which its foot lifts or comes down
+    without travelling: ``TRAVEL_MARGIN``, less where travelling only the rest would
+    swing the foot faster than ``SWING_SPEED`` at its peak (smoothstep's, 1.5x its
+    mean), none at all where even the whole slot would."""
+    need = 1.5 * dist / max(seconds * SWING_SPEED * height, 1e-12)    # share of the slot
+    return float(np.clip((1.0 - need) / 2.0, 0.0, TRAVEL_MARGIN))
+
+
 def _schedule(a0: int, b0: int, legs: list[int], toes_of: list[int], wp: Points3,
               wq: Quats, steered: Floats, height: float, fps: float, config: RenderConfig,
               plan: dict[int, tuple[Points3, Quats]]) -> None:
@@ -190,11 +205,13 @@ def _schedule(a0: int, b0: int, legs: list[int], toes_of: list[int], wp: Points3
         land_rot = wq[b0, mover] if k == slots - 1 else standing(mover, land_at)
         if k < slots - 1:
             land[1] = floor[mover]
-        go = np.clip((u - 0.15) / 0.7, 0.0, 1.0)
+        start, start_rot = held[mover]
+        s0 = _travel_margin(float(np.linalg.norm((land - start)[[0, 2]])),
+                            (e1 - e0) / fps, height)
+        go = np.clip((u - s0) / (1.0 - 2.0 * s0), 0.0, 1.0)
         go = go * go * (3 - 2 * go)                                   # (n,) the travel
         up = np.clip(np.minimum(u, 1.0 - u) / 0.25, 0.0, 1.0)
         up = up * up * (3 - 2 * up)                                   # (n,) the lift
-        start, start_rot = held[mover]
         target, foot = plan[mover]
         target[frames] = start + go[:, None] * (land - start)
         target[frames, 1] += lift * up
