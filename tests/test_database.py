@@ -898,3 +898,38 @@ def test_a_walk_on_uneven_ground_is_not_levelled(tmp_path: Path) -> None:
     grade = {c.name: c.info.floor_grade for c in db.clips if c.info is not None}
     assert grade["walk_uneven/03_02"] == 0.0
     assert grade["walk/07_06"] > 0.01
+
+
+PYMO = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "other" / "pymo"
+
+
+@pytest.mark.parametrize("source", ["cmu", "pymo"])
+def test_a_walk_only_database_stands_flat_on_both_feet(tmp_path: Path, source: str) -> None:
+    """A database with walks only (no idle clip) stands, for every wait and every
+    action it lacks, on a pose from its walks: both feet set down flat, each foot joint
+    within 1 % of the height of where it stands flat in the clip (its 5th percentile).
+    Picked as it was, among the slowest frames, the PyMO figure-8's stood on one leg,
+    its left ankle 10.7 % H off the floor; CMU 07_01's its left ankle 8.3 %."""
+    from padlc.motion.contacts import foot_joints
+    from padlc.motion.database import standing_pose
+
+    root = tmp_path / "db"
+    if source == "cmu":
+        if not CMU.is_dir():
+            pytest.skip(f"no CMU clips at {CMU}")
+        _copy(root, ["walk/07_01"])
+    else:
+        files = sorted(PYMO.glob("*.bvh")) if PYMO.is_dir() else []
+        if not files:
+            pytest.skip(f"no PyMO clip at {PYMO}")
+        (root / "walk").mkdir(parents=True)
+        (root / "walk" / files[0].name).symlink_to(files[0])
+    db = load_database(root)
+    trans, rot = standing_pose(db)
+    skel = db.clips[0].motion.skeleton
+    pos = world_transforms(skel, trans[None], rot[None])[1][0]               # (J, 3)
+    feet = list(foot_joints(skel))
+    assert len(db.clips) == 1 and len(feet) >= (4 if source == "pymo" else 2)
+    lift = pos[feet, 1] - np.percentile(db.clips[0].pos[:, feet, 1], 5, axis=0)   # (K,)
+    assert float(np.abs(lift).max()) <= 0.01 * db.height, \
+        dict(zip([skel.names[f] for f in feet], (lift / db.height).round(4), strict=True))

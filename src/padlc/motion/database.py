@@ -31,13 +31,14 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import cast
 
 import numpy as np
 
-from ..arrays import Floats, Ints, Points3, Positions, Quats
+from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..cachecheck import BIG, LOAD_ERRORS, in_range, need, open_entry, read_npz
 from ..cachecheck import store as store_entry
 from ..config import DEFAULT
@@ -50,6 +51,7 @@ from .clipindex import Entry, Index, read_index
 from .retarget import (
     Canonical,
     Floor,
+    _quat_between,
     canonical,
     first_difference,
     floor_and_height,
@@ -612,6 +614,35 @@ def _load_notes(clips: tuple[Clip, ...]) -> list[Diagnostic]:
     return out
 
 
+FEET_DOWN = 0.02            # heights: a foot this near its clip's floor stands on it
+
+
+def _both_feet_down(skel: Skeleton, pos: Positions, height: float) -> Bools:
+    """(F,): the frames of a clip's world positions ``pos (F, J, 3)`` that stand flat
+    on both feet: every foot joint (ankles and toes,
+    :func:`~padlc.motion.contacts.foot_joints`) within ``FEET_DOWN`` heights of its
+    own lowest over the clip (its 5th percentile); where no frame does, those whose
+    feet each have their lowest joint so (a heel or a toe down); all False for a
+    skeleton without two feet."""
+    from .contacts import foot_joints
+    from .footlock import below
+
+    feet = foot_joints(skel)
+    tops = [f for f in feet if int(skel.parents[f]) not in feet]       # the ankles
+    if len(tops) < 2:
+        return np.zeros(pos.shape[0], bool)
+    y = pos[:, list(feet), 1]                                            # (F, K)
+    near = y <= np.percentile(y, 5, axis=0) + FEET_DOWN * height
+    flat: Bools = np.asarray(near.all(axis=1))
+    if flat.any():
+        return flat
+    out = np.ones(pos.shape[0], bool)
+    for a in tops:
+        mine = [k for k, f in enumerate(feet) if f == a or below(skel, f, a)]
+        out &= np.asarray(near[:, mine].any(axis=1))
+    return out
+
+
 def standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
     """(trans (J, 3), rot (J, 4)) of a standing frame (see :func:`_standing_pose`);
     computed once per database, returned as fresh copies."""
@@ -624,8 +655,13 @@ def _standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
     """(trans (J, 3), rot (J, 4)) of a standing frame.
 
     An ``idle``/``stand`` clip's first frame when there is one; otherwise, among
-    the database's slowest frames (the slowest tenth), the one closest to the
-    database's typical pose, so that a stray T-pose is never chosen.
+    the frames that stand on both feet (:func:`_both_feet_down`; all frames where
+    none does), the slowest tenth, the one closest to the database's typical pose,
+    so that a stray T-pose is never chosen.  (Among all frames, a walk-only
+    database's pick stood on one leg: the PyMO figure-8's, its left ankle 10.7 %
+    of the height off the floor, which every wait and every missing action then
+    held up -- the planted ankles of its renders stood 1.6-4.5 % H above the
+    source's.)
     """
     for name in ("idle", "stand"):
         act = db.resolve(name)
@@ -634,6 +670,7 @@ def _standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
             return c.motion.trans[0].copy(), c.motion.rot[0].copy()
     rel: list[Positions] = []
     speed: list[Floats] = []
+    down: list[Bools] = []
     where: list[tuple[int, int]] = []
     for i, c in enumerate(db.clips):
         if c.frames < 3:
@@ -642,15 +679,56 @@ def _standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
         v = np.linalg.norm(np.diff(c.pos, axis=0), axis=2).mean(axis=1) * c.motion.fps
         rel.append(r[1:])
         speed.append(v)
+        down.append(_both_feet_down(c.motion.skeleton, c.pos, db.height)[1:])
         where.extend((i, k + 1) for k in range(len(v)))
     allrel = np.concatenate(rel)
     allspeed = np.concatenate(speed)
+    pool = np.concatenate(down)
+    if not pool.any():
+        pool[:] = True
     typical = np.median(allrel, axis=0)
-    slow = np.nonzero(allspeed <= np.quantile(allspeed, 0.1))[0]
+    slow = np.nonzero(pool & (allspeed <= np.quantile(allspeed[pool], 0.1)))[0]
     dist = np.linalg.norm(allrel[slow] - typical, axis=2).mean(axis=1)
     i, k = where[int(slow[int(np.argmin(dist))])]
-    c = db.clips[i]
-    return c.motion.trans[k].copy(), c.motion.rot[k].copy()
+    return _flat_feet(db.clips[i], k, db.height)
+
+
+def _flat_feet(c: Clip, k: int, height: float) -> tuple[Points3, Quats]:
+    """(trans (J, 3), rot (J, 4)): clip ``c``'s frame ``k`` with each foot set down
+    flat where it is (legs solved by :func:`~padlc.motion.footlock.solve_leg`): its
+    ankle at its height over the clip's floor when it stands flat, and its toes at
+    theirs (the 5th percentiles over the clip).  A walk's frame stands on both feet
+    only in its double support, a heel or a toe off the floor."""
+    from .contacts import foot_joints
+    from .footlock import ankles, below, solve_leg, world
+
+    m = c.motion
+    one = Motion(m.skeleton, m.fps, m.trans[k:k + 1].copy(), m.rot[k:k + 1].copy())
+    skel = m.skeleton
+    rot = one.rot.copy()
+    feet = foot_joints(skel)
+    floor = np.percentile(c.pos[:, :, 1], 5, axis=0)                    # (J,)
+    for a in ankles(one):
+        hip, knee = int(skel.parents[int(skel.parents[a])]), int(skel.parents[a])
+        wq, wp = world(Motion(skel, m.fps, one.trans, rot))
+        toes = [f for f in feet if f != a and below(skel, f, a)]
+        target = wp[0, a].copy()
+        target[1] = floor[a]
+        foot = wq[0, a][None].copy()
+        if toes:
+            t = toes[int(np.argmax(np.linalg.norm(wp[0, toes] - wp[0, a], axis=1)))]
+            now = wp[0, t] - wp[0, a]
+            flat = now.copy()
+            run = float(np.hypot(now[0], now[2]))
+            drop = float(np.clip(floor[t] - floor[a], -np.linalg.norm(now), np.linalg.norm(now)))
+            if run > 1e-9 * height:      # the same length, the flat standing pitch
+                across = math.sqrt(max(float(np.dot(now, now)) - drop * drop, 0.0))
+                flat = np.array([now[0] / run * across, drop, now[2] / run * across])
+            foot = qmul(_quat_between(now / np.linalg.norm(now), flat / np.linalg.norm(flat)),
+                        wq[0, a])[None]
+        solve_leg(skel, rot, wq, wp, np.array([0]), hip, knee, a, target[None],
+                  np.zeros(1), toes[0] if toes else -1, foot)
+    return one.trans[0].copy(), rot[0].copy()
 
 
 # describing ------------------------------------------------------------------------

@@ -10,7 +10,7 @@ is played forwards and backwards in turn (a ping-pong loop: the pose never
 jumps, and standing sway and breathing read the same either way), at the
 clips' own pace, with its small drift removed and its sway kept.  A database
 where nothing stands (walks and runs only, mid-stride at both ends) gets
-standing material generated from its standing frame: the spine breathes and
+standing material generated from its standing frame (both feet set down flat): the spine breathes and
 the hips shift their weight from side to side (:func:`breathing`; the foot lock
 keeps the feet planted), looped, never one frame held.
 
