@@ -2,7 +2,8 @@
 
 The generated stories of ``bench/quality.py`` (a stroll, a brisk walk, a run, a start,
 stop, wait and return, a zig-zag of corners, a long straight with time to spare, a
-group of three; over an open ground) are compiled and rendered by ``padlc`` with the
+group of three; over an open ground) and the three examples (``examples/``: their own
+scenes, several subjects, waves, waits and runs) are compiled and rendered by ``padlc`` with the
 built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk of
 ``../shared/mocap/other``), and every written BVH is read back by ``tests/indep.py``:
 
@@ -22,7 +23,7 @@ built-in library, the shared CMU clips and a second rig (the PyMO figure-8 walk 
 and every bar of the matrix (``quality.misses``: skating against the played frames' own,
 the largest pop against 1.5x the sources' p99, playback rates within 0.8-1.25, root
 acceleration against 1.5x the sources' p99, with the three above) holds on every
-generated story and library but the misses listed in ``KNOWN``: no new miss, and a
+story and library but the misses listed in ``KNOWN``: no new miss, and a
 known one that is gone must leave the list (issue 13 says why each stands).  The
 renders use the default synthesis, ``RenderConfig.synthesis``.
 """
@@ -45,13 +46,16 @@ sys.path.insert(0, str(ROOT / "bench"))
 import quality  # noqa: E402
 
 LIBRARIES = ["builtin", "cmu", "pymo"]
+#: the generated stories and the examples (courtyard, square, village: their scenes,
+#: several subjects, waits, waves and runs)
+STORIES = sorted(quality.GENERATED) + sorted(p.stem for p in (ROOT / "examples").glob("*.padl"))
 
 
 def _render_all(tmp: Path, method: str) -> dict[str, Path]:
     """library -> folder of the generated stories' renders by ``method`` (one
     sub-folder a story)."""
     out: dict[str, Path] = {}
-    stories = quality._stories("generated", tmp)
+    stories = quality._stories("all", tmp)
     for library in LIBRARIES:
         if library == "cmu" and not quality.CMU.is_dir() or \
                 library == "pymo" and not quality.PYMO.is_file():
@@ -85,7 +89,7 @@ def _takes(renders: dict[str, Path], library: str, story: str
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_root_follows_the_pcal(renders: dict[str, Path], library: str, story: str) -> None:
     for name, take, doc in _takes(renders, library, story):
@@ -96,7 +100,7 @@ def test_root_follows_the_pcal(renders: dict[str, Path], library: str, story: st
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path],
                                                         library: str, story: str) -> None:
@@ -110,7 +114,7 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_planted_feet_stand_where_the_sources_stood(renders: dict[str, Path],
                                                    sources: dict[str, dict], library: str,
@@ -128,7 +132,7 @@ def test_planted_feet_stand_where_the_sources_stood(renders: dict[str, Path],
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], library: str,
                                                   story: str) -> None:
@@ -155,9 +159,18 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: capture's stood; the built-in start-and-stop, 0.201 against 0.199, since it steps
 #: round where it turns back: 0.165, padlc.motion.turnstep; the CMU brisk walk's pop,
 #: 1.03x, since the foot lock no longer pushes a foot on along its way.)
+#: The examples: the courtyard's cat on the CMU clips starts its run at the planner's
+#: 4 heights/s² with the CMU run's own surge on top (1.01x); the PyMO rig has no run
+#: material, and the courtyard's cat and the square's alice run on its walk at up to
+#: 3.2 heights/s (pops 1.05x and 1.04x, alice's root acceleration 1.04x and skating
+#: 0.490 against 0.486); the square's bob skates 0.47 against 0.43 (the figure-8's toes
+#: swing under the contact height, as on the long straight).
 KNOWN: dict[tuple[str, str], set[str]] = {
     ("pymo", "longstraight"): {"skate"},
     ("pymo", "run"): {"skate", "pop"},
+    ("cmu", "courtyard"): {"acc"},
+    ("pymo", "courtyard"): {"pop"},
+    ("pymo", "square"): {"skate", "pop", "acc"},
 }
 
 #: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
@@ -166,7 +179,19 @@ KNOWN: dict[tuple[str, str], set[str]] = {
 #: 1.10x and 1.03x (the graph's walk through the CMU clips changed with the levelling's
 #: trimmed fit: their skating went 0.10 -> 0.02 of steps, a different walk); the PyMO
 #: rig's one figure-8 walk plays the run past 1.25x, and pops there.
+#: The examples: the built-in courtyard's guard plays a seam's clip at up to 1.32x (1 %
+#: of its frames) and skates 0.161 against 0.154, its cat skates 0.155 against 0.112 and
+#: starts its run at 1.09x the root acceleration bar (1.03x on the CMU clips); the
+#: built-in village's bob skates 0.196 against 0.187; the PyMO rig's one walk, which the
+#: graph can only loop, leaves the courtyard guard and the village's alice 11-16 % H off
+#: their paths at the worst frame, and plays the runs at up to 2.7x.
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
+    ("builtin", "courtyard"): {"rate", "acc", "skate"},
+    ("builtin", "village"): {"skate"},
+    ("cmu", "courtyard"): {"acc"},
+    ("pymo", "courtyard"): {"skate", "rate", "pos", "pop"},
+    ("pymo", "square"): {"rate", "pop"},
+    ("pymo", "village"): {"rate", "pos"},
     ("builtin", "corners"): {"skate"},
     ("cmu", "brisk"): {"pop"},
     ("cmu", "group"): {"pop"},
@@ -185,7 +210,7 @@ def sources(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_the_matrix_bars_hold_but_the_known_misses(renders: dict[str, Path],
                                                    sources: dict[str, dict], library: str,
@@ -194,7 +219,7 @@ def test_the_matrix_bars_hold_but_the_known_misses(renders: dict[str, Path],
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", sorted(quality.GENERATED))
+@pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_the_graph_keeps_its_bars_but_the_known_misses(graph_renders: dict[str, Path],
                                                        sources: dict[str, dict],
