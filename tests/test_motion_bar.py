@@ -152,25 +152,23 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching): the PyMO
-#: rig's one figure-8 walk skates more than the frames it plays on the long straight and
-#: the run (its swinging toes pass under the 5 % contact height), and the run (no run
-#: material: 1.25x and 1.3x strides) pops.  (Its brisk walk and the group
-#: pass since the clips are levelled on their floor: their feet stand where the
-#: capture's stood; the built-in start-and-stop, 0.201 against 0.199, since it steps
-#: round where it turns back: 0.165, padlc.motion.turnstep; the CMU brisk walk's pop,
-#: 1.03x, since the foot lock no longer pushes a foot on along its way.)
-#: The examples: the courtyard's cat on the CMU clips starts its run at the planner's
-#: 4 heights/s² with the CMU run's own surge on top (1.01x); the PyMO rig has no run
-#: material, and the courtyard's cat and the square's alice run on its walk at up to
-#: 3.2 heights/s (pops 1.05x and 1.04x, alice's root acceleration 1.04x and skating
-#: 0.490 against 0.486); the square's bob skates 0.47 against 0.43 (the figure-8's toes
-#: swing under the contact height, as on the long straight).
+#: rig's one figure-8 walk skates more than the frames it plays on the long straight
+#: (its swinging toes pass under the 5 % contact height; its own frames skate 0.37 of
+#: their steps).  (Its run passes since motion matching lengthens no stride,
+#: RenderConfig.match_max_stride: stretched 1.3x it skated 0.390 against 0.356 and
+#: popped 1.03x; its brisk walk and the group since the clips are levelled on their
+#: floor; the built-in start-and-stop since it steps round where it turns back:
+#: padlc.motion.turnstep; the CMU brisk walk's pop since the foot lock no longer pushes
+#: a foot on along its way.)  The examples: the courtyard's cat on the CMU clips starts
+#: its run at the planner's 4 heights/s² with the CMU run's own surge on top (1.01x the
+#: root acceleration bar); on the PyMO rig, which has no run material, the square's
+#: alice runs on its walk at up to 3.2 heights/s (root acceleration 1.04x, skating
+#: 0.490 against 0.486), and its bob skates 0.47 against 0.43 (the figure-8's toes, as
+#: on the long straight).
 KNOWN: dict[tuple[str, str], set[str]] = {
     ("pymo", "longstraight"): {"skate"},
-    ("pymo", "run"): {"skate", "pop"},
     ("cmu", "courtyard"): {"acc"},
-    ("pymo", "courtyard"): {"pop"},
-    ("pymo", "square"): {"skate", "pop", "acc"},
+    ("pymo", "square"): {"skate", "acc"},
 }
 
 #: The same with the motion graph (``--method graph``): the built-in zig-zag's corners

@@ -218,6 +218,14 @@ class RenderConfig:
     # beyond that the clips play faster (a database without runs asked to run)
     max_play_rate: float = 1.25
     max_stride: float = 1.3
+    # motion matching's stride warp lengthens no step past this (its search picks the
+    # clips whose pace fits the path within match_rate_band; where none does, a database
+    # without runs asked to run, its feet keep the clip's steps, the foot lock holding
+    # them): at max_stride's 1.3, a walk stretched into a run popped (the PyMO rig's run,
+    # the courtyard's cat and the square's alice: 1.03-1.06x the pop bar) and the run
+    # skated 0.390 against 0.356; at 1.0, 0.89-0.94x and 0.353 (bench/quality.py; the
+    # CMU and built-in rows move by under 0.05 of steps, none past a bar)
+    match_max_stride: float = 1.0
     # steps as long as the body's travel (padlc.motion.stride): the feet moved along the
     # body's forward by the path's travel over the clip's, before the foot lock
     stride_warp: bool = True

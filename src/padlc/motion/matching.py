@@ -46,8 +46,8 @@ choices:
   held within ``match_rate_band`` (0.8-1.25x): where the path asks for less
   (the first steps of a start, the last of a stop) the clip plays at 0.8x and the
   stride warp shortens the steps (:mod:`padlc.motion.stride`, as for the graph;
-  it lengthens them, up to ``max_stride``, where the path asks for more than
-  1.25x); nothing plays in slow motion, nothing is frozen.  There is no early
+  it lengthens them only up to ``match_max_stride``, 1.0 by default: a walk stretched
+  into a run popped); nothing plays in slow motion, nothing is frozen.  There is no early
   arrival: the root is on the PCAL at every frame.  A loop's clip plays on
   round its loop; another clip that runs out forces a search.
 - **Transitions** are inertialised (Bollo 2016; Holden's offset form): at a
@@ -163,7 +163,7 @@ class Matcher:
         stride = None
         if len(s) >= 3:
             stride = stride_ratio(np.r_[ds, ds[-1]], np.r_[travel, travel[-1]], self.fps,
-                                  self.cfg.max_stride)
+                                  self.cfg.match_max_stride)
         return Piece(out_t, rot, head, last, q[:, [0, 2]].copy(), True, joins,
                      float(np.median(rates)), rates, track, stride,
                      float(travel.sum()) * self.scale)
