@@ -69,6 +69,38 @@ def test_continuing_statements_do_not_stop_between(tmp_path: Path) -> None:
     assert (v < 0.4 * np.median(v)).sum() <= 1, "no stop at the join"
 
 
+def test_a_statement_that_goes_on_at_another_pace_ramps_from_the_speed_it_came_at(
+        tmp_path: Path) -> None:
+    """A brisk walk (100 units, 3.3 heights, in 3 s) that goes on straight into a slow
+    one (100 units in 10 s: the slowest pace, then a wait) slows from its pace to the
+    next one's at the walk's ramp acceleration, not in one frame (it stepped from 1.37
+    to 0.6 heights/s there: 23 heights/s² in a frame); and a slow walk (5 s) going on
+    into a brisker one (3.6 s) speeds up so."""
+    from shots import OPEN_SCENE
+
+    (tmp_path / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
+    a = DEFAULT.plan.accel * H
+    for first, second in (("0-90", "91-400"), ("0-150", "151-260")):
+        end = int(first.split("-")[1])
+        story = tmp_path / "j.padl"
+        story.write_text('scene "open.toml".\nfps 30.\ncharacter alice: human, height 30.\n'
+                         f"walk, alice, {first}, (40, 0, 40), target: (140, 0, 40).\n"
+                         f"walk, alice, {second}, here, target: (240, 0, 40).\n",
+                         encoding="utf-8")
+        doc = pipeline.compile_story(pipeline.read_story(story)).document
+        v = _speeds(doc, "alice", end - 20, end + 40)                     # (60,)
+        before, after = np.median(v[:8]), np.median(v[-8:])
+        assert abs(before - after) > 0.3 * H, (first, before / H, after / H)   # two paces
+        # the speed's change over any 6 frames (PCAL samples a ramp with a knot every
+        # few frames), but across the join (its still step: PCAL's format)
+        w, join = 6, 20
+        dv = [abs(v[i + w] - v[i]) * FPS / w for i in range(len(v) - w)
+              if not i <= join <= i + w]
+        assert max(dv) <= 1.3 * a, (first, max(dv) / H)
+        across = abs(v[join + 1] - v[join - 1]) * FPS / 2       # (the frames either side)
+        assert across <= 1.3 * a, (first, across / H)
+
+
 def test_a_statement_that_turns_back_stops_first(tmp_path: Path) -> None:
     """Walking to a point and straight back (PlanConfig.carry_turn): the subject ramps
     down to a stop at the turn and up again, instead of reversing at full pace in one

@@ -50,7 +50,7 @@ from .timing import FrameError, Timing, natural_seconds, natural_timing, spread_
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
 #: How a statement meets its neighbours: (arrives moving, goes on moving, degrees the
 #: way turns into it, degrees it turns out of it)
-Flags = tuple[bool, bool, float, float]
+Flags = tuple[bool, bool, float, float, float]   # moving_in, goes_on, turn_in, turn_out, v_in
 WAIT_ACTION = crowd.WAIT_ACTION    # the action of a wait (an early arrival, a yield)
 SECONDS_PER_CELL = 1e-7        # a search visiting every cell (bench/planner.py, 1024² grids)
 
@@ -753,6 +753,7 @@ class _Planner:
         order = sorted(self.plans, key=lambda p: (ids[p.subject], p.start_frame))
         moving_in = False                   # the subject arrives at this plan still moving
         turn_in = 0.0                       # ... round this many degrees
+        arrive = 0.0                        # ... at this speed (units/s)
         got: list[tuple[pcal.Path, ...]] = []
         flags: list[Flags] = []
         for k, sp in enumerate(order):
@@ -767,9 +768,10 @@ class _Planner:
                        and after.start_frame == sp.end_frame + 1 and len(after.polyline) > 1
                        and turn_out <= self.config.plan.carry_turn)
             flags.append((moving_in, goes_on, turn_in if moving_in else 0.0,
-                          turn_out if goes_on else 0.0))
+                          turn_out if goes_on else 0.0, arrive if moving_in else 0.0))
             paths, moving_in = self._paths(sp, ids[sp.subject], *flags[-1])
             turn_in = turn_out
+            arrive = _end_speed(paths, self.story.fps)
             got.append(tuple(paths))
         if self.config.plan.crowd == "spacetime" and len(names) > 1:
             got = self._crowd(order, got, flags, ids)
@@ -890,19 +892,20 @@ class _Planner:
             new = replace(sp, candidates=tuple(cands), chosen=chosen, polyline=poly)
             turns = (_turn(before, poly) if before is not None else flags[2],
                      _turn(poly, after) if after is not None else flags[3])
-            paths, _ = self._paths(new, sid, flags[0], flags[1], *turns)
+            paths, _ = self._paths(new, sid, flags[0], flags[1], *turns, flags[4])
         finally:
             self.grid, self._costs = saved[0], saved[1]
             del self.diags[saved[2]:]
         return (poly, tuple(paths)) if paths else None
 
     def _paths(self, sp: StatementPlan, sid: int, moving_in: bool = False,
-               goes_on: bool = False, turn_in: float = 0.0, turn_out: float = 0.0
-               ) -> tuple[list[pcal.Path], bool]:
+               goes_on: bool = False, turn_in: float = 0.0, turn_out: float = 0.0,
+               arrive: float = 0.0) -> tuple[list[pcal.Path], bool]:
         """The PCAL paths of one statement, and whether the subject is still moving
-        at its end.  ``moving_in``: it arrives moving from the statement before;
-        ``goes_on``: a moving statement follows on the next frame; ``turn_in``,
-        ``turn_out``: degrees the way turns there."""
+        at its end.  ``moving_in``: it arrives moving from the statement before, at
+        ``arrive`` units/s (0: unknown), and changes speed from there at its ramps'
+        acceleration; ``goes_on``: a moving statement follows on the next frame;
+        ``turn_in``, ``turn_out``: degrees the way turns there."""
         a = sp.action
         params = _params(a)
         poly = sp.polyline
@@ -945,7 +948,8 @@ class _Planner:
                                         pc.knot_tolerance * body.height, lateral, sharp,
                                         pc.corner_jump_seconds, v_in, v_out,
                                         pc.turn_relax_max, corners,
-                                        np.array([self._point3(p)[1] for p in line]))
+                                        np.array([self._point3(p)[1] for p in line]),
+                                        arrive if moving_in and arrive > 0 else None)
                 if timing is not None:
                     break
         if timing is not None:
@@ -1103,6 +1107,18 @@ def _junction(turn: float, lateral: float, seconds: float) -> float | None:
     if seconds <= 0 or lateral <= 0 or half < 1e-6:
         return None
     return lateral * seconds / (2 * half)
+
+
+def _end_speed(paths: list[pcal.Path], fps: float) -> float:
+    """Units/s the last of ``paths`` (PCAL's straight runs at constant speed) walks:
+    the speed a statement ends at (0 where it stands or waits)."""
+    if not paths:
+        return 0.0
+    p = paths[-1]
+    frames = p.end_frame - p.start_frame
+    if frames <= 0:
+        return 0.0
+    return math.dist(p.start, p.end) / frames * fps
 
 
 def _turn(before: Points2, after: Points2) -> float:

@@ -130,14 +130,19 @@ def _at_sharp(polyline: Points2, sharp: Points2 | None) -> Bools:
 
 
 def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: bool,
-             at: Floats, limit: Floats, n: int = 600) -> tuple[Floats, Floats]:
+             at: Floats, limit: Floats, n: int = 600, v0: float | None = None
+             ) -> tuple[Floats, Floats]:
     """(s (n,), t (n,)): arc length against time of a walk that cruises at ``v``,
     starts and stops at rest where ``ease_in``/``ease_out`` (ramps of ``accel``),
     and keeps below ``limit`` at arc lengths ``at`` (a forward and a backward pass
     over the speed limits, the usual way of timing a path under an acceleration
-    bound)."""
+    bound).  ``v0``: not eased in, it arrives at this speed and ramps from it to
+    ``v`` (up or down) at ``accel``; None: it starts at ``v``."""
     s = np.linspace(0.0, length, n)
     vmax = np.full(n, v)
+    if v0 is not None and not ease_in:
+        # (slowing from a faster arrival: its cap falls from v0 at accel)
+        vmax = np.maximum(vmax, np.sqrt(np.maximum(v0 * v0 - 2 * accel * s, 0.0)))
     if len(at):
         idx = np.clip(np.searchsorted(s, at), 0, n - 1)
         np.minimum.at(vmax, idx, limit)
@@ -146,6 +151,8 @@ def _profile(length: float, v: float, accel: float, ease_in: bool, ease_out: boo
     w = vmax ** 2                       # w[i] = min(W[i], w[i-1] + c): a running minimum
     if ease_in:
         w[0] = 0.0
+    elif v0 is not None:
+        w[0] = min(w[0], v0 * v0)
     k = np.arange(n) * c
     w = np.minimum.accumulate(w - k) + k
     if ease_out:
@@ -162,8 +169,8 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                    tolerance: float, turn_accel: float = 0.0, sharp: Points2 | None = None,
                    jump_seconds: float = 0.0, v_in: float | None = None,
                    v_out: float | None = None, relax_max: float | None = None,
-                   corners: Points2 | None = None, heights: Floats | None = None
-                   ) -> Timing | None:
+                   corners: Points2 | None = None, heights: Floats | None = None,
+                   v0: float | None = None) -> Timing | None:
     """The timing of a walk along ``polyline (k, 2)`` from frame ``start`` to at
     most ``end``: ramps of ``accel`` (units/s²) where it starts from and stops at
     rest, corners (rounded ones: :mod:`padlc.plan.corners`) no faster than a
@@ -187,6 +194,9 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     eased), at a turn into or out of the statement beside it, relaxed with the corners';
     ``relax_max``: the corners' lateral limit is relaxed at most this many times (then
     the walk goes faster than the fastest pace instead); None: x2, x4, then off.
+    ``v0``: the speed it arrives at, not eased in (the statement before goes on into
+    it): it ramps from there to its cruise at ``accel`` instead of changing speed at
+    once (None: at once, as a statement with no speed before it).
     None when the frames cannot hold the polyline's vertices (the caller falls back to
     an even speed)."""
     seg = np.hypot(*np.diff(polyline, axis=0).T)
@@ -205,7 +215,8 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
             at, limit = np.append(at, where), np.append(limit, lim_end)
     # (the fewest seconds within every natural limit: the planner warns of a window
     # shorter than that)
-    natural = float(_profile(length, v_max, accel, ease_in, ease_out, at, limit)[1][-1])
+    natural = float(_profile(length, v_max, accel, ease_in, ease_out, at, limit,
+                             v0=v0)[1][-1])
     ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
         tuple(sorted({r for r in (1.0, 2.0, 4.0) if r < relax_max} | {max(relax_max, 1.0)}))
     relax, limited = 1.0, len(at) > 0
@@ -215,12 +226,12 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
             break
         lim = limit * math.sqrt(relax)
         if relax == ladder[-1] or float(_profile(length, v_max, accel, ease_in, ease_out, at,
-                                                 lim)[1][-1]) <= seconds:
+                                                 lim, v0=v0)[1][-1]) <= seconds:
             limit = lim
             break
 
     def duration(v: float, e_out: bool) -> float:
-        return float(_profile(length, v, accel, ease_in, e_out, at, limit)[1][-1])
+        return float(_profile(length, v, accel, ease_in, e_out, at, limit, v0=v0)[1][-1])
 
     if duration(v_min, ease_out) >= seconds:
         # the slowest pace is not early: the cruise speed that fills the window
@@ -233,7 +244,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         v = hi
     else:                           # early at the slowest pace: walk it, stop, wait
         v, ease_out = v_min, True
-    s_prof, t_prof = _profile(length, v, accel, ease_in, ease_out, at, limit)
+    s_prof, t_prof = _profile(length, v, accel, ease_in, ease_out, at, limit, v0=v0)
     move = float(t_prof[-1])
     if move > seconds:              # (a bound the bisection could not meet: squeeze)
         # (every speed x k, every acceleration x k²)
