@@ -903,21 +903,30 @@ def test_a_walk_on_uneven_ground_is_not_levelled(tmp_path: Path) -> None:
 PYMO = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "other" / "pymo"
 
 
-@pytest.mark.parametrize("source", ["cmu", "pymo"])
+@pytest.mark.parametrize("source", ["cmu", "cmu-run", "pymo"])
 def test_a_walk_only_database_stands_flat_on_both_feet(tmp_path: Path, source: str) -> None:
     """A database with walks only (no idle clip) stands, for every wait and every
     action it lacks, on a pose from its walks: both feet set down flat, each foot joint
-    within 1 % of the height of where it stands flat in the clip (its 5th percentile).
-    Picked as it was, among the slowest frames, the PyMO figure-8's stood on one leg,
-    its left ankle 10.7 % H off the floor; CMU 07_01's its left ankle 8.3 %."""
+    within 1 % of the height of where it stands flat in the clip (its 5th percentile),
+    and each foot's tip (its End Site: CMU's feet have no toe joints) never lower than
+    the clip's own lowest and within 2.5 % H of its 5th percentile (toes stay as bent as
+    captured).  Picked as it was, among the slowest frames, the PyMO figure-8's stood on
+    one leg, its left ankle 10.7 % H off the floor; CMU 07_01's its left ankle 8.3 %.  A
+    run-only database (CMU 02_03: no frame on both feet) is set down so too (its pitched
+    foot once put a toe tip 4.5 % H through the floor)."""
     from padlc.motion.contacts import foot_joints
     from padlc.motion.database import standing_pose
 
     root = tmp_path / "db"
-    if source == "cmu":
+    if source.startswith("cmu"):
         if not CMU.is_dir():
             pytest.skip(f"no CMU clips at {CMU}")
-        _copy(root, ["walk/07_01"])
+        if source == "cmu":
+            _copy(root, ["walk/07_01"])
+        else:
+            dst = root / "run" / "02_03.bvh"
+            dst.parent.mkdir(parents=True)
+            shutil.copyfile(CMU / "run" / "02_03.bvh", dst)
     else:
         files = sorted(PYMO.glob("*.bvh")) if PYMO.is_dir() else []
         if not files:
@@ -926,10 +935,20 @@ def test_a_walk_only_database_stands_flat_on_both_feet(tmp_path: Path, source: s
         (root / "walk" / files[0].name).symlink_to(files[0])
     db = load_database(root)
     trans, rot = standing_pose(db)
-    skel = db.clips[0].motion.skeleton
-    pos = world_transforms(skel, trans[None], rot[None])[1][0]               # (J, 3)
+    clip = db.clips[0]
+    skel = clip.motion.skeleton
+    wq, wp = world_transforms(skel, trans[None], rot[None])
     feet = list(foot_joints(skel))
     assert len(db.clips) == 1 and len(feet) >= (4 if source == "pymo" else 2)
-    lift = pos[feet, 1] - np.percentile(db.clips[0].pos[:, feet, 1], 5, axis=0)   # (K,)
+    lift = wp[0, feet, 1] - np.percentile(clip.pos[:, feet, 1], 5, axis=0)      # (K,)
     assert float(np.abs(lift).max()) <= 0.01 * db.height, \
         dict(zip([skel.names[f] for f in feet], (lift / db.height).round(4), strict=True))
+    cq = world_transforms(skel, clip.motion.trans, clip.motion.rot)[0]          # (F, J, 4)
+    tips = [f for f in feet if skel.end_sites[f] is not None]
+    assert tips
+    for f in tips:
+        off = np.asarray(skel.end_sites[f], dtype=float)
+        mine = float(wp[0, f, 1] + qrot(wq[0, f], off)[1])
+        theirs = clip.pos[:, f, 1] + qrot(cq[:, f], off)[:, 1]                     # (F,)
+        assert mine >= float(theirs.min()) - 0.002 * db.height, (skel.names[f], mine)
+        assert mine <= float(np.percentile(theirs, 5)) + 0.025 * db.height, (skel.names[f], mine)

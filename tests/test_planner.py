@@ -402,3 +402,29 @@ def test_a_window_too_short_for_a_natural_run_is_warned_with_the_frames_it_needs
     assert len(fast) == 1 and "heights/s, past a natural walk's 0.6-1.4" in fast[0].message
     assert "corners" not in fast[0].message
     assert _natural_warnings(tmp_path, "walk, a, 0-3, (40, 0, 40), target: (130, 0, 40).") == []
+
+
+def test_the_natural_window_warning_names_its_cause_and_never_doubles_the_speed_one(
+        tmp_path: Path) -> None:
+    """A short straight walk whose ramps alone do not fit (9 units in 19 frames: its
+    peak under the fastest pace) is warned, for its accelerations; a walk that comes in
+    from a run slows from the run's speed and is not warned for it when its window is
+    long enough; and on either side of 2.5x the pace exactly one of the two warnings
+    is given (they once tested different lengths: both, or neither, within a cell)."""
+    ramps = _natural_warnings(tmp_path, "walk, a, 0-18, (40, 0, 40), target: (49, 0, 40).")
+    assert len(ramps) == 1 and "starts, stops and turns at" in ramps[0].message, ramps
+    assert "past a natural" not in ramps[0].message
+    after_run = _natural_warnings(tmp_path, "run, a, 0-59, (40, 0, 40), target: (200, 0, 40).\n"
+                                  "walk, a, 60-259, here, target: (300, 0, 40).")
+    assert [d.span.line for d in after_run] == [4], after_run     # the run's own, only
+    from shots import OPEN_SCENE
+
+    (tmp_path / "open.toml").write_text(OPEN_SCENE, encoding="utf-8")
+    for tenths in range(580, 625, 5):
+        story = tmp_path / "n.padl"
+        story.write_text('scene "open.toml".\nfps 30.\ncharacter a: human, height 30.\n'
+                         f"walk, a, 0-29, (40, 0, 40), target: ({40 + tenths / 10}, 0, 40).\n",
+                         encoding="utf-8")
+        said = [d.message for d in _plan(story).warnings]
+        both = [m for m in said if "naturally" in m or "must walk at" in m]
+        assert len(both) == 1, (tenths, said)

@@ -99,6 +99,17 @@ def test_a_statement_that_goes_on_at_another_pace_ramps_from_the_speed_it_came_a
         assert max(dv) <= 1.3 * a, (first, max(dv) / H)
         across = abs(v[join + 1] - v[join - 1]) * FPS / 2       # (the frames either side)
         assert across <= 1.3 * a, (first, across / H)
+    # a second window too short even so (61 frames: the planner warns) keeps the speed
+    # it arrives at too, its accelerations raised instead (a squeeze of the whole
+    # profile scaled that speed with the rest: 0.71 -> 1.09 heights/s across the join)
+    story = tmp_path / "j.padl"
+    story.write_text('scene "open.toml".\nfps 30.\ncharacter alice: human, height 30.\n'
+                     "walk, alice, 0-150, (40, 0, 40), target: (140, 0, 40).\n"
+                     "walk, alice, 151-211, here, target: (240, 0, 40).\n", encoding="utf-8")
+    plan = pipeline.compile_story(pipeline.read_story(story))
+    assert any("cannot walk naturally in 61 frames" in d.message for d in plan.warnings)
+    v = _speeds(plan.document, "alice", 130, 190)
+    assert abs(v[21] - v[19]) <= 0.2 * H, (v[19] / H, v[21] / H)
 
 
 def test_a_statement_that_turns_back_stops_first(tmp_path: Path) -> None:

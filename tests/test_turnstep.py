@@ -134,7 +134,8 @@ def test_a_long_last_step_swings_no_faster_than_a_swing(walk_off: float) -> None
     target never moves faster than ``SWING_SPEED`` heights/s (the PyMO courtyard
     guard's 0.58-height last step went 0.19 heights a frame, 4.6 heights/s, with the
     travel held to the slot's middle 70 %), and a short step still lifts first and
-    comes down before it travels: nothing moves in the slot's first and last frames."""
+    comes down before it travels: it moves under 5 % of its step in its slot's first
+    and last frames."""
     h, fps, a0, b0 = 30.0, 24.0, 5, 17
     n = 24
     steered = np.interp(np.arange(n), [a0, b0], [0.0, math.radians(120)])
@@ -161,6 +162,11 @@ def test_a_long_last_step_swings_no_faster_than_a_swing(walk_off: float) -> None
         middle = 1.5 * dist / (6 * 0.7 / fps)      # (travelling in the middle 70 % only)
         assert middle <= turnstep.SWING_SPEED or speed.max() < 0.9 * middle, (a, speed.max())
         assert np.allclose(target[b0], wp[b0, a])           # where the synthesis has it
-    if walk_off == 0.0:     # a short step: still still at its slot's ends
-        moved = np.linalg.norm(np.diff(plan[1][0][a0:b0 + 1, [0, 2]], axis=0), axis=1)
-        assert moved[0] < 1e-9 * h or moved[-1] < 1e-9 * h
+    if walk_off == 0.0:     # a short step: hardly moving at its slot's ends
+        bounds = [(a0, 11), (11, b0)]               # (two slots of 6 frames)
+        for a in (1, 2):
+            xz = plan[a][0][:, [0, 2]]
+            e0, e1 = max(bounds, key=lambda b: float(np.linalg.norm(xz[b[1]] - xz[b[0]])))
+            moved = np.linalg.norm(np.diff(xz[e0:e1 + 1], axis=0), axis=1)   # its slot's
+            assert moved[0] < 0.05 * moved.sum() and moved[-1] < 0.05 * moved.sum(), \
+                (a, moved / moved.sum())

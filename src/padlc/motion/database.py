@@ -708,6 +708,7 @@ def _flat_feet(c: Clip, k: int, height: float) -> tuple[Points3, Quats]:
     rot = one.rot.copy()
     feet = foot_joints(skel)
     floor = np.percentile(c.pos[:, :, 1], 5, axis=0)                    # (J,)
+    clip_wq = world(m)[0]                                                # (F, J, 4)
     for a in ankles(one):
         hip, knee = int(skel.parents[int(skel.parents[a])]), int(skel.parents[a])
         wq, wp = world(Motion(skel, m.fps, one.trans, rot))
@@ -715,12 +716,23 @@ def _flat_feet(c: Clip, k: int, height: float) -> tuple[Points3, Quats]:
         target = wp[0, a].copy()
         target[1] = floor[a]
         foot = wq[0, a][None].copy()
-        if toes:
-            t = toes[int(np.argmax(np.linalg.norm(wp[0, toes] - wp[0, a], axis=1)))]
-            now = wp[0, t] - wp[0, a]
+        # the foot's tip, pitched flat: its ball (the toe joint on the ankle; a toe
+        # chain's farther joints bend with the toes), else the ankle's End Site (a
+        # foot without toe joints: CMU's)
+        ball = [t for t in toes if int(skel.parents[t]) == a] or toes
+        tip: Points3 | None = None
+        if ball:
+            t = ball[int(np.argmin(np.linalg.norm(wp[0, ball] - wp[0, a], axis=1)))]
+            tip, tip_floor = wp[0, t] - wp[0, a], float(floor[t])
+        elif skel.end_sites[a] is not None:
+            off = np.asarray(skel.end_sites[a], dtype=np.float64)
+            tip = qrot(wq[0, a], off)
+            tip_floor = float(np.percentile(c.pos[:, a, 1] + qrot(clip_wq[:, a], off)[:, 1], 5))
+        if tip is not None and float(np.linalg.norm(tip)) > 1e-9 * height:
+            now = tip
             flat = now.copy()
             run = float(np.hypot(now[0], now[2]))
-            drop = float(np.clip(floor[t] - floor[a], -np.linalg.norm(now), np.linalg.norm(now)))
+            drop = float(np.clip(tip_floor - floor[a], -np.linalg.norm(now), np.linalg.norm(now)))
             if run > 1e-9 * height:      # the same length, the flat standing pitch
                 across = math.sqrt(max(float(np.dot(now, now)) - drop * drop, 0.0))
                 flat = np.array([now[0] / run * across, drop, now[2] / run * across])

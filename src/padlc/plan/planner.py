@@ -49,8 +49,8 @@ from .timing import FrameError, Timing, natural_seconds, natural_timing, spread_
 
 RUNS = ("run", "jog")          # actions timed with the run's natural speeds
 #: How a statement meets its neighbours: (arrives moving, goes on moving, degrees the
-#: way turns into it, degrees it turns out of it)
-Flags = tuple[bool, bool, float, float, float]   # moving_in, goes_on, turn_in, turn_out, v_in
+#: way turns into it, degrees it turns out of it, the speed it arrives at: units/s)
+Flags = tuple[bool, bool, float, float, float]
 WAIT_ACTION = crowd.WAIT_ACTION    # the action of a wait (an early arrival, a yield)
 SECONDS_PER_CELL = 1e-7        # a search visiting every cell (bench/planner.py, 1024² grids)
 
@@ -620,30 +620,40 @@ class _Planner:
                 a.time_span, f"{pace} {nominal:.0f} units/s: give it about {frames} frames"
                 + (", or make it a run" if run_ok else "")))
 
-    def _check_natural(self, a: Action, name: str, body: Body, timing: Timing, window: int,
-                       slowest: float, fastest: float, lateral: float) -> None:
-        """Warn of a window too short for the statement within its natural limits:
-        its cruise past the fastest natural pace, or its corners past their lateral
-        acceleration (relaxed so that the rest need not go faster).  A statement past
-        ``max_speed_factor`` times its pace has :meth:`_check_speed`'s warning instead."""
-        over_pace = timing.top > fastest * (1 + 1e-6)
-        if not over_pace and timing.relax == 1.0:
+    def _check_natural(self, sp: StatementPlan, body: Body, timing: Timing,
+                       slowest: float, fastest: float, lateral: float, arrive: float) -> None:
+        """Warn of a window shorter than the statement needs within its natural limits
+        (``timing.natural``), naming what gives: its cruise past the fastest natural
+        pace (``arrive``: the speed it comes in at, from which it may slow), its corners
+        past their lateral acceleration (relaxed so that the rest need not go faster),
+        or every acceleration (ramps and corners) where even that was short.  A
+        statement past ``max_speed_factor`` times its pace has :meth:`_check_speed`'s
+        warning instead (the same test, on the same length)."""
+        a, fps = sp.action, self.story.fps
+        window = sp.end_frame - sp.start_frame + 1
+        if timing.natural * fps <= (window - 1) * (1 + 1e-9):
             return
-        length = float(np.hypot(*np.diff(timing.knots, axis=0).T).sum())
-        if length * self.story.fps / window > \
-                self.config.plan.max_speed_factor * self._nominal_speed(a, body):
+        length = sp.chosen.length if sp.chosen is not None and sp.chosen.length > 0 else \
+            float(np.hypot(*np.diff(timing.knots, axis=0).T).sum())
+        if length / (window / fps) > self.config.plan.max_speed_factor \
+                * self._nominal_speed(a, body):
             return                  # (too fast to animate: _check_speed's warning)
         h = body.height
         what = []
-        if over_pace:
+        if timing.top > max(fastest, arrive) * (1 + 1e-6):
             what.append(f"{timing.top / h:.1f} heights/s, past a natural {a.action}'s "
                         f"{slowest / h:.1f}-{fastest / h:.1f}")
         if timing.relax != 1.0:
             what.append("corners at full speed" if timing.relax == 0.0 else
                         f"corners at {timing.relax:.2g}x a natural {a.action}'s sideways "
                         f"acceleration ({lateral / h:g} heights/s²)")
-        frames = int(math.ceil(timing.natural * self.story.fps)) + 1
-        message = (f"'{name}' cannot {a.action} naturally in {window} frames: "
+        if timing.squeeze > 1.05:
+            what.append(f"starts, stops and turns at {timing.squeeze:.2g}x a natural "
+                        f"{a.action}'s accelerations")
+        if not what:
+            what.append("faster than its natural limits")
+        frames = int(math.ceil(timing.natural * fps - 1e-9)) + 1
+        message = (f"'{sp.subject}' cannot {a.action} naturally in {window} frames: "
                    + "; ".join(what))
         if not any(d.span == a.time_span and d.message == message for d in self.diags):
             self.diags.append(warning(message, a.time_span,
@@ -953,9 +963,8 @@ class _Planner:
                 if timing is not None:
                     break
         if timing is not None:
-            self._check_natural(a, sp.subject, body, timing,
-                                sp.end_frame - sp.start_frame + 1, lo * body.height,
-                                hi * body.height, lateral)
+            self._check_natural(sp, body, timing, lo * body.height, hi * body.height,
+                                lateral, arrive if moving_in else 0.0)
             # (heights linear along the line between its vertices: the draped ones follow
             # the ground)
             pts = [(_round(float(p[0])), _round(float(y)), _round(float(p[1])))
@@ -1118,7 +1127,8 @@ def _end_speed(paths: list[pcal.Path], fps: float) -> float:
     frames = p.end_frame - p.start_frame
     if frames <= 0:
         return 0.0
-    return math.dist(p.start, p.end) / frames * fps
+    # (horizontal, as the timing's arc lengths: a draped run's height left out)
+    return math.hypot(p.end[0] - p.start[0], p.end[2] - p.start[2]) / frames * fps
 
 
 def _turn(before: Points2, after: Points2) -> float:

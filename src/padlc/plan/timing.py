@@ -91,6 +91,7 @@ class Timing:
     # how it keeps within its natural limits (the planner warns where it does not):
     top: float = 0.0             # its fastest speed, units/s
     relax: float = 1.0           # factor on its corners' lateral limit (0: no limit)
+    squeeze: float = 1.0         # factor on every acceleration, where even that was short
     natural: float = 0.0         # seconds it needs within every natural limit
 
 
@@ -210,6 +211,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     # than the fastest natural pace: their lateral limit is relaxed (x2, x4, off; or
     # up to relax_max, and the rest goes faster)
     at, limit = _corner_limits(polyline, cum, turn_accel, sharp, jump_seconds)
+    cornered = len(at) > 0          # (its corners' limits, before the junctions' join them)
     for where, lim_end, eased in ((0.0, v_in, ease_in), (length, v_out, ease_out)):
         if lim_end is not None and not eased:
             at, limit = np.append(at, where), np.append(limit, lim_end)
@@ -219,7 +221,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
                              v0=v0)[1][-1])
     ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
         tuple(sorted({r for r in (1.0, 2.0, 4.0) if r < relax_max} | {max(relax_max, 1.0)}))
-    relax, limited = 1.0, len(at) > 0
+    relax = 1.0
     for relax in ladder:
         if relax == 0.0:
             at, limit = np.zeros(0), np.zeros(0)
@@ -246,11 +248,33 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
         v, ease_out = v_min, True
     s_prof, t_prof = _profile(length, v, accel, ease_in, ease_out, at, limit, v0=v0)
     move = float(t_prof[-1])
-    if move > seconds:              # (a bound the bisection could not meet: squeeze)
-        # (every speed x k, every acceleration x k²)
-        relax *= (move / seconds) ** 2
+    squeeze = 1.0
+    if move > seconds and v0 is None:
+        # (a bound the bisection could not meet: squeeze, every speed x k, every
+        # acceleration x k²)
+        squeeze = (move / seconds) ** 2
         t_prof = t_prof * (seconds / move)
         move = seconds
+    elif move > seconds:
+        # (arriving at v0: a squeeze would scale that speed too, a jump at the join;
+        # the ramps' and corners' accelerations are raised instead, by the least factor
+        # that fits, a bisection)
+        def fits(f: float) -> bool:
+            return float(_profile(length, v, accel * f, ease_in, ease_out, at,
+                                  limit * math.sqrt(f), v0=v0)[1][-1]) <= seconds
+
+        lo_f, hi_f = 1.0, 2.0
+        while not fits(hi_f) and hi_f < 1e6:
+            lo_f, hi_f = hi_f, hi_f * 2
+        for _ in range(40):
+            mid = (lo_f + hi_f) / 2
+            lo_f, hi_f = (lo_f, mid) if fits(mid) else (mid, hi_f)
+        squeeze = hi_f
+        s_prof, t_prof = _profile(length, v, accel * squeeze, ease_in, ease_out, at,
+                                  limit * math.sqrt(squeeze), v0=v0)
+        if float(t_prof[-1]) > seconds:                 # (past 1e6: squeeze the rest)
+            t_prof = t_prof * (seconds / float(t_prof[-1]))
+        move = min(float(t_prof[-1]), seconds)
     top = float(np.max(np.diff(s_prof) / np.maximum(np.diff(t_prof), 1e-12)))
 
     def time_at(q: Floats) -> Floats:
@@ -292,7 +316,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     pts: Points2 = xyz[keep][:, [0, 2]]
     all_f = start + keep.astype(np.int64)
     return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1], top,
-                  relax if limited else 1.0, natural)
+                  relax if cornered else 1.0, squeeze, natural)
 
 
 def _simplify(pos: Floats, fixed: Ints, tolerance: float) -> Ints:
