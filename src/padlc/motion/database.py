@@ -617,7 +617,7 @@ def _load_notes(clips: tuple[Clip, ...]) -> list[Diagnostic]:
 FEET_DOWN = 0.02            # heights: a foot this near its clip's floor stands on it
 
 
-def _both_feet_down(skel: Skeleton, pos: Positions, height: float) -> Bools:
+def _both_feet_down(motion: Motion, pos: Positions, height: float) -> Bools:
     """(F,): the frames of a clip's world positions ``pos (F, J, 3)`` that stand flat
     on both feet: every foot joint (ankles and toes,
     :func:`~padlc.motion.contacts.foot_joints`) within ``FEET_DOWN`` heights of its
@@ -625,10 +625,11 @@ def _both_feet_down(skel: Skeleton, pos: Positions, height: float) -> Bools:
     feet each have their lowest joint so (a heel or a toe down); all False for a
     skeleton without two feet."""
     from .contacts import foot_joints
-    from .footlock import below
+    from .footlock import ankles, below
 
+    skel = motion.skeleton
     feet = foot_joints(skel)
-    tops = [f for f in feet if int(skel.parents[f]) not in feet]       # the ankles
+    tops = ankles(motion)                   # (the legs the foot lock and _flat_feet solve)
     if len(tops) < 2:
         return np.zeros(pos.shape[0], bool)
     y = pos[:, list(feet), 1]                                            # (F, K)
@@ -679,7 +680,7 @@ def _standing_pose(db: ClipDatabase) -> tuple[Points3, Quats]:
         v = np.linalg.norm(np.diff(c.pos, axis=0), axis=2).mean(axis=1) * c.motion.fps
         rel.append(r[1:])
         speed.append(v)
-        down.append(_both_feet_down(c.motion.skeleton, c.pos, db.height)[1:])
+        down.append(_both_feet_down(c.motion, c.pos, db.height)[1:])
         where.extend((i, k + 1) for k in range(len(v)))
     allrel = np.concatenate(rel)
     allspeed = np.concatenate(speed)
