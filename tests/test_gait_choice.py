@@ -64,7 +64,9 @@ def _story(subjects: dict[str, tuple[str, float]]) -> str:
     lines += [f"character {n}: human, height 30, width 4, arm 10." for n in subjects]
     for k, (name, (action, speed)) in enumerate(subjects.items()):
         dist = 380 if action == "run" else 300
-        ramp = 0.5 if action == "run" else 0.7
+        # the seconds the ramps from rest and to a stop add at the config's accelerations
+        accel = DEFAULT.plan.run_accel if action == "run" else DEFAULT.plan.accel
+        ramp = speed / accel + 0.1
         end = int((dist / H / speed + ramp) * 30)
         z = 30 + 60 * k
         lines.append(f"{action}, {name}, 0-{end}, (10, 0, {z}), target: ({10 + dist}, 0, {z}).")
@@ -122,7 +124,7 @@ def _frame_rates(prov: dict) -> tuple[np.ndarray, list[str]]:
 def test_cruising_gaits_play_within_the_band(rendered: Path, subject: str) -> None:
     """On every frame at cruise, the clip plays within 0.8-1.25x of its own pace, by
     the provenance file's runs and by the sidecar's rates alike; and the clip is
-    the variant nearest the statement's speed."""
+    the variant nearest the statement's speed (until the stop is in sight)."""
     doc = pcal.read(str(rendered / "gaits.pcal"))
     prov = json.loads((rendered / f"{subject}.provenance.json").read_text(encoding="utf-8"))
     side = json.loads((rendered / f"{subject}.bvh.padlc.json").read_text(encoding="utf-8"))
@@ -137,7 +139,12 @@ def test_cruising_gaits_play_within_the_band(rendered: Path, subject: str) -> No
     action, speed = STRAIGHTS[subject]
     nearest = min((s for s in GAITS if clip_name(s).startswith(action + "/")),
                   key=lambda s: abs(math.log(GAITS[s].speed / speed)))
-    assert {clip[f] for f in frames} == {clip_name(nearest)}, subject
+    # (motion matching sees max(match_horizons) seconds ahead: in the cruise's last such
+    # stretch the stop's ramp is in its query, and a slower variant may take over)
+    ahead = int(math.ceil(max(DEFAULT.render.match_horizons) * doc.fps))
+    steady = [f for f in frames if f <= frames[-1] - ahead]
+    assert len(steady) >= 30, subject
+    assert {clip[f] for f in steady} == {clip_name(nearest)}, subject
 
 
 def test_speeds_between_variants_stay_in_the_band() -> None:

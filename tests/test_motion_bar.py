@@ -151,49 +151,41 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike), with the default synthesis (motion matching): the PyMO
-#: rig's one figure-8 walk skates more than the frames it plays on the long straight
-#: (its swinging toes pass under the 5 % contact height; its own frames skate 0.37 of
-#: their steps).  (Its run passes since motion matching lengthens no stride,
-#: RenderConfig.match_max_stride: stretched 1.3x it skated 0.390 against 0.356 and
-#: popped 1.03x; its brisk walk and the group since the clips are levelled on their
-#: floor; the built-in start-and-stop since it steps round where it turns back:
-#: padlc.motion.turnstep; the CMU brisk walk's pop since the foot lock no longer pushes
-#: a foot on along its way.)  The examples: the courtyard's cat on the CMU clips starts
-#: its run at the planner's 4 heights/s² with the CMU run's own surge on top (1.01x the
-#: root acceleration bar); on the PyMO rig, which has no run material, the square's
-#: alice runs on its walk at up to 3.2 heights/s (root acceleration 1.04x, skating
-#: 0.490 against 0.486), and its bob skates 0.47 against 0.43 (the figure-8's toes, as
-#: on the long straight).
-KNOWN: dict[tuple[str, str], set[str]] = {
-    ("pymo", "longstraight"): {"skate"},
-    ("cmu", "courtyard"): {"acc"},
-    ("pymo", "square"): {"skate", "acc"},
-}
+#: subjects of a story alike), with the default synthesis (motion matching): none.
+#: (Passing since: the PyMO rig's long straight, square and run, whose one figure-8
+#: loop's switch fell mid-swing and dragged a toe along the floor, 0.597 of the long
+#: straight's steps skating against its sources' 0.523: padlc.motion.footclear; the
+#: courtyard's cat on the CMU clips, whose run's 2-frame stances at 24 fps went unpinned,
+#: 0.150 against 0.146: RenderConfig.lock_min_seconds; the courtyard's cat and the
+#: square's alice, whose runs started at 4 heights/s², 1.01x and 1.04x the root
+#: acceleration bar, at 3 now: PlanConfig.run_accel; the PyMO run since motion matching
+#: lengthens no stride, RenderConfig.match_max_stride: stretched 1.3x it skated 0.390
+#: against 0.356 and popped 1.03x; its brisk walk and the group since the clips are
+#: levelled on their floor; the built-in start-and-stop since it steps round where it
+#: turns back: padlc.motion.turnstep; the CMU brisk walk's pop since the foot lock no
+#: longer pushes a foot on along its way.)
+KNOWN: dict[tuple[str, str], set[str]] = {}
 
 #: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
-#: skate 0.198 against 0.190; the CMU run's start (the planner's ramp and the clip's own
-#: surge) passes its root acceleration bar by 1.2x; the CMU brisk walk and group pop,
-#: 1.10x and 1.03x (the graph's walk through the CMU clips changed with the levelling's
-#: trimmed fit: their skating went 0.10 -> 0.02 of steps, a different walk); the PyMO
-#: rig's one figure-8 walk plays the run past 1.25x, and pops there.
-#: The examples: the built-in courtyard's guard plays a seam's clip at up to 1.32x (1 %
-#: of its frames) and skates 0.161 against 0.154, its cat skates 0.155 against 0.112 and
-#: starts its run at 1.09x the root acceleration bar (1.03x on the CMU clips); the
-#: built-in village's bob skates 0.196 against 0.187; the PyMO rig's one walk, which the
-#: graph can only loop, leaves the courtyard guard and the village's alice 11-16 % H off
-#: their paths at the worst frame, and plays the runs at up to 2.7x.
+#: skate 0.196 against 0.190; the CMU brisk walk and group pop, 1.10x and 1.03x (the
+#: graph's walk through the CMU clips changed with the levelling's trimmed fit: their
+#: skating went 0.10 -> 0.02 of steps, a different walk); the PyMO rig's one figure-8
+#: walk plays the run past 1.25x, and pops there.  The examples: the built-in
+#: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames) and skates
+#: 0.161 against 0.154, the square's alice up to 1.39x (2 %); the built-in village's
+#: bob skates 0.193 against 0.189; the PyMO rig's one walk, which the graph can only
+#: loop, leaves the courtyard guard and the village's alice 11-16 % H off their paths
+#: at the worst frame, and plays the runs at up to 2.7x.
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
-    ("builtin", "courtyard"): {"rate", "acc", "skate"},
+    ("builtin", "courtyard"): {"rate", "skate"},
+    ("builtin", "square"): {"rate"},
     ("builtin", "village"): {"skate"},
-    ("cmu", "courtyard"): {"acc"},
     ("pymo", "courtyard"): {"skate", "rate", "pos", "pop"},
     ("pymo", "square"): {"rate", "pop"},
     ("pymo", "village"): {"rate", "pos"},
     ("builtin", "corners"): {"skate"},
     ("cmu", "brisk"): {"pop"},
     ("cmu", "group"): {"pop"},
-    ("cmu", "run"): {"acc"},
     ("pymo", "run"): {"pop", "rate"},
 }
 

@@ -382,12 +382,13 @@ def test_a_window_too_short_for_a_natural_run_is_warned_with_the_frames_it_needs
     import re
 
     turn = "(150, 0, 40), target: (150, 0, 110)."
-    for window, speed in ((95, None), (75, "3.6 heights/s, past a natural run's 1.4-3.2")):
+    for window, speed in ((105, False), (75, True)):
         tight = _natural_warnings(tmp_path, f"run, a, 0-{window - 1}, {turn}")
         assert len(tight) == 1, tight
         d = tight[0]
         assert f"'a' cannot run naturally in {window} frames" in d.message
-        assert (speed in d.message) if speed else ("heights/s, past" not in d.message)
+        past = re.search(r"3\.\d heights/s, past a natural run's 1\.4-3\.2", d.message)
+        assert bool(past) == speed, d.message
         assert re.search(r"corners at [\d.]+x a natural run's sideways acceleration "
                          r"\(3 heights/s²\)", d.message), d.message
         assert (d.span.line, d.span.col) == (4, 9)

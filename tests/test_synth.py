@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import shutil
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -481,3 +482,54 @@ def test_foot_lock_correction_never_pushes_a_foot_on() -> None:
     assert np.diff(held, axis=0)[:, 2].min() < -1.0    # as fast as the steps allow
     assert np.abs(np.diff(held, axis=0)).max() <= 2.0 + 1e-12
     assert np.array_equal(_slew(on, step), _slew(on, step, None, None))
+
+
+LEG_H = 30.0
+
+
+def _one_leg(fps: float, frames: int, low: tuple[int, int], speed: float) -> Motion:
+    """A straight leg (hip, knee, ankle) under hips moving along +Z at ``speed``
+    heights/s; the ankle 2 % H over the floor on frames ``low`` (inclusive), 20 % H
+    elsewhere."""
+    from padlc.motion.skeleton import Skeleton
+
+    names = ("Hips", "RightUpLeg", "RightLeg", "RightFoot")
+    offsets = np.array([[0.0, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, -0.25, 0.0],
+                        [0.0, -0.25, 0.0]]) * LEG_H
+    rot_ch = ("Zrotation", "Xrotation", "Yrotation")
+    skel = Skeleton(names, np.array([-1, 0, 1, 2]), offsets,
+                    (("Xposition", "Yposition", "Zposition") + rot_ch, rot_ch, rot_ch, rot_ch),
+                    (None, None, None, (0.0, -0.02 * LEG_H, 0.05 * LEG_H)))
+    trans = np.tile(offsets, (frames, 1, 1))
+    trans[:, 0, 2] = np.arange(frames) / fps * speed * LEG_H
+    trans[:, 0, 1] = 0.7 * LEG_H
+    trans[low[0]:low[1] + 1, 0, 1] = 0.52 * LEG_H
+    rot = np.tile([1.0, 0.0, 0.0, 0.0], (frames, 4, 1))
+    return Motion(skel, fps, trans, rot)
+
+
+@pytest.mark.parametrize(("fps", "frames", "pinned"),
+                         [(24.0, 2, True), (30.0, 3, True), (30.0, 2, False)])
+def test_a_run_stance_of_two_frames_at_24_fps_is_pinned(fps: float, frames: int,
+                                                        pinned: bool) -> None:
+    """A contact of ``lock_min_seconds`` or more, in whole frames, is pinned: two frames
+    at 24 fps (a run's stance: three at least, before, and the courtyard cat's feet slid
+    through their stances on the CMU runs), three at 30; two at 30 fps are not (they
+    held the PyMO rig's heel strikes up); with ``lock_min_seconds`` past it, none is."""
+    from padlc.motion.footlock import lock_feet
+
+    low = (20, 20 + frames - 1)
+    motion = _one_leg(fps, 40, low, 0.2)
+    ankle = 3
+    for cfg, want in ((DEFAULT.render, pinned),
+                      (replace(DEFAULT.render, lock_min_seconds=0.2), False)):
+        weights: dict[int, np.ndarray] = {}
+        out = lock_feet(motion, LEG_H, config=cfg, weights=weights)
+        w = weights.get(ankle, np.zeros(motion.frames))
+        assert bool((w[low[0]:low[1] + 1] > 0.99).all()) == want, (fps, w[16:26])
+        p = out.positions()[:, ankle, :]
+        moved = float(np.linalg.norm(p[low[1], [0, 2]] - p[low[0], [0, 2]]))
+        if want:            # held where it stood (it slid 0.2 heights/s)
+            assert moved < 1e-3 * LEG_H
+        else:
+            assert moved > 0.9 * 0.2 * LEG_H * (frames - 1) / fps

@@ -7,6 +7,7 @@ not on the timing function's own numbers."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -312,10 +313,15 @@ def test_a_ramp_is_sampled_not_stepped() -> None:
     11 heights/s² read over 0.2 s against the 4 asked)."""
     pts = np.array([[0.0, 0.0], [12 * H, 0.0]])
     acc = DEFAULT.plan.run_accel * H
-    t = natural_timing(pts, 0, 150, FPS, (1.4 * H, 3.2 * H), acc, True, True,
+    # a window for a cruise at 2.4 heights/s between the ramps (12 / v + v / a seconds)
+    end = int(math.ceil((12 / 2.4 + 2.4 / DEFAULT.plan.run_accel) * FPS))
+    t = natural_timing(pts, 0, end, FPS, (1.4 * H, 3.2 * H), acc, True, True,
                        DEFAULT.plan.knot_tolerance * H)
     assert t is not None
-    assert float(_read_acc(t).max()) <= 1.15 * acc
+    # (the knots keep within knot_tolerance of the ramp, so each steps the speed by about
+    # sqrt(8 tolerance acc): relative to acc it reads larger the gentler the ramp, 1.16x
+    # at 3 heights/s², 1.08x at 4)
+    assert float(_read_acc(t).max()) <= 1.2 * acc
     # and the knots are few where the speed holds: the cruise is one straight run
     assert len(t.frames) < 0.6 * (t.frames[-1] - t.frames[0])
 

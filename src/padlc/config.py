@@ -126,14 +126,17 @@ class PlanConfig:
     # changes or the way bends; 3 a second, before, stepped a run's speed by 1.3
     # heights/s at each, 11 heights/s^2 read over 0.2 s); a window longer than the
     # slowest pace needs arrives early and waits (a stationary "stand" path).
-    # "even": the paper's constant speed over the whole window.
+    # "even": the paper's constant speed over the whole window.  A run starts at 3
+    # heights/s² (about 5 m/s²; at 4, with the run's own sway on top, the hips of the
+    # courtyard's cat read 1.01x the CMU runs' 1.5 x p99 and the square's alice, on
+    # the PyMO walk, 1.04x; at 3 both pass, on windows 6-10 % longer).
     timing: str = "natural"
     walk_speed_min: float = 0.6
     walk_speed_max: float = 1.4
     run_speed_min: float = 1.4
     run_speed_max: float = 3.2
     accel: float = 1.2
-    run_accel: float = 4.0
+    run_accel: float = 3.0
     knot_tolerance: float = 0.002
     # a walk or run that the subject's next statement continues on the next frame goes
     # on moving into it, unless the way turns more than this (degrees) there: then it
@@ -254,6 +257,12 @@ class RenderConfig:
     # generously than the report's (these factors x MeasureConfig's thresholds) so
     # that the report's contact frames fall inside the pinned run, not in the blend
     lock_blend_seconds: float = 0.15
+    # a contact shorter than this many seconds (rounded to frames, 2 at least) is not
+    # pinned: a run's stance at 24 fps lasts 2-3 frames, and at 3 frames (before) the
+    # courtyard cat's feet slid through theirs on the CMU runs, 0.150 of its steps
+    # against 0.146 (0.099 at 2).  At 30 fps it stays 3: pinned at 2 there, the PyMO
+    # rig's heel strikes held its start-and-stop's ankles 1.4 % H over its sources'
+    lock_min_seconds: float = 0.09
     lock_height_factor: float = 1.5
     lock_speed_factor: float = 1.6
     # the foot lock's correction of a foot changes, frame to frame, by no more than the
@@ -289,6 +298,12 @@ class RenderConfig:
     # not left for another
     match_band_travel: float = 0.5
     match_halflife: float = 0.1
+    # a foot that a switch's inertialised rotations take lower than the same decay of
+    # its height from the old source to the new, and lower than this many heights over
+    # the floor, is lifted to it by leg IK (padlc.motion.footclear; 0: off): a switch
+    # mid-swing dragged the PyMO rig's toe along the floor, skating 0.597 of the long
+    # straight's steps against its sources' 0.523 (0.477 with the lift)
+    match_foot_clearance: float = 0.06
     # a clip played faster than captured has its root's sway about the path scaled by
     # 1 / rate: the sway moves at its captured speed, and the time warp does not
     # multiply its acceleration by rate² (motion.stride.sway_scale; both methods)

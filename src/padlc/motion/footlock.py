@@ -50,8 +50,11 @@ def _between(a: Points3, b: Points3) -> Quats:
 
 def ankles(motion: Motion) -> list[int]:
     """Ankle joints: foot joints whose parent (knee) and grandparent (hip) exist."""
+    return ankle_joints(motion.skeleton)
 
-    skel = motion.skeleton
+
+def ankle_joints(skel: Skeleton) -> list[int]:
+    """Ankle joints of ``skel`` (:func:`ankles`)."""
     out: list[int] = []
     for f in foot_joints(skel):
         k = int(skel.parents[f])
@@ -92,8 +95,8 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
     return runs
 
 
-def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: int = 3,
-              passes: int = 2, config: RenderConfig = DEFAULT.render,
+def lock_feet(motion: Motion, height: float, blend: int | None = None,
+              min_run: int | None = None, passes: int = 2, config: RenderConfig = DEFAULT.render,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
               cuts: list[int] | None = None, planted: Bools | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
@@ -109,8 +112,11 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None, min_run: 
     ended (the story moves the character): no pin, blend or speed bound reaches across
     one.  ``planted (F, K)``: where each foot (:func:`foot_joints`) is planted in the
     source clip: there a low foot is in contact however fast it moves (a clip played
-    faster than the body travels slides its planted foot backwards)."""
+    faster than the body travels slides its planted foot backwards).  ``min_run``: the
+    fewest frames of a contact that is pinned (None: ``config.lock_min_seconds``)."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
+    if min_run is None:
+        min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
     for _ in range(passes):
         motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [],
                             planted)

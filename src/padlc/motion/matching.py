@@ -60,7 +60,9 @@ choices:
   joints' velocity offset is not carried (the weight starts flat, so their
   velocity is the new source's), which keeps one blend weight per frame; the
   root's is (:class:`_Offset`): the hips keep the old source's velocity at the
-  switch and ease to the new one's.
+  switch and ease to the new one's.  Each foot's lowest point is inertialised in
+  height the same way, and a foot the rotations' blend sinks below that near the
+  floor is lifted to it (:mod:`padlc.motion.footclear`).
 
 Glossary: ``n`` output frames of the segment; ``g`` a fractional candidate index
 (candidate ``floor(g)`` blended towards the next frame of its clip);
@@ -78,6 +80,7 @@ import numpy as np
 from ..arrays import Floats, Ints, Points2, Quats
 from ..config import RenderConfig
 from .database import ClipDatabase
+from .footclear import Switch, clear_feet
 from .heading import path_heading, turn_xz
 from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
 from .pieces import Piece
@@ -261,7 +264,9 @@ class Matcher:
         database units; rot ``(n, J, 4)``) with each switch's offset decaying, and
         their track; ``rates (n,)`` the rates they play at."""
         trans, rot = _sample(md, g)
+        raw_trans, raw_rot = trans.copy(), rot.copy()   # the new sources' own poses
         raw_root = trans[:, 0].copy()               # the new sources' own root, per frame
+        olds: list[Switch] = []                     # for the feet's clearance
         n = len(g)
         a = np.floor(g).astype(np.int64)
         track = Track(np.full(n, CLIP, np.int64), np.full(n, PLAYS, np.int64),
@@ -283,6 +288,7 @@ class Matcher:
             ahead = old + step <= md.last[int(old)]
             nxt = old + step if ahead else old - step
             ot, orot = _sample(md, np.array([old, nxt]))
+            ot_raw, orot_raw = ot.copy(), orot.copy()
             if off is not None:
                 ot, orot = off.apply(ot, orot, np.array([i0, i0 + (1 if ahead else -1)]), w)
             v_old = (ot[1, 0] - ot[0, 0]) * (1.0 if ahead else -1.0)
@@ -300,6 +306,9 @@ class Matcher:
             end = min(i1, i0 + max(len(w), int(math.ceil(SPRING_SPENT / y))))
             trans[i0:end], rot[i0:end] = off.apply(trans[i0:end], rot[i0:end],
                                                    np.arange(i0, end), w)
+            olds.append((i0, ot_raw[0], orot_raw[0], i1))
+        clear_feet(self.db.skeleton, trans, rot, raw_trans, raw_rot, olds, w,
+                   self.cfg.match_foot_clearance * self.db.height)
         if self.cfg.calm_sway:
             trans[:, 0, 0::2] *= sway_scale(rates, self.fps)[:, None]
         return trans, rot, track
