@@ -302,8 +302,11 @@ class RenderConfig:
     # its height from the old source to the new, and lower than this many heights over
     # the floor, is lifted to it by leg IK (padlc.motion.footclear; 0: off): a switch
     # mid-swing dragged the PyMO rig's toe along the floor, skating 0.597 of the long
-    # straight's steps against its sources' 0.523 (0.477 with the lift)
+    # straight's steps against its sources' 0.523 (0.472 with the lift)
     match_foot_clearance: float = 0.06
+    # ... never where the new source plants the foot, and coming off (and on) about
+    # those frames by at most this many heights per second
+    match_foot_plant_speed: float = 0.3
     # a clip played faster than captured has its root's sway about the path scaled by
     # 1 / rate: the sway moves at its captured speed, and the time warp does not
     # multiply its acceleration by rate² (motion.stride.sway_scale; both methods)

@@ -11,14 +11,24 @@ source had it at 3.1 % and the new one at 5.9 %, sliding forward at 0.07 heights
 frame (a skating step of the standard measure, and a foot scuffing the floor).
 
 Here each foot's lowest point (its ankle and the joints below it) is
-inertialised too, in height alone: at a switch the offset between the height the
-old source (with its own offset still decaying) would give the foot and the new
-source's decays by the same weights as the joints' offsets.  Where the rotation
-blend leaves the foot lower than that, and lower than ``clearance`` over the floor,
-the leg (hip, knee, ankle) is re-solved by two-bone IK so that the foot rises to
-it, its ankle keeping its place across the floor and the foot its orientation.
-Feet are only raised, never lowered, and only near the floor (a foot in the air
-swings as blended): a planted foot is the foot lock's.
+inertialised too, in its height above the root: at a switch the offset between
+the old source's (with its own offset still decaying) and the new source's decays
+by the same weights as the joints' offsets (no velocity offset, as the joints'
+own: the foot takes the new source's way up or down at the switch, as every joint
+does); the root's own height is the blended pose's (its spring).  Where the
+rotation blend leaves the foot lower than that, and lower than ``clearance`` over
+the floor, the leg (hip, knee, ankle) is re-solved by two-bone IK so that the foot
+rises to it, its ankle keeping its place across the floor and the foot its
+orientation.  Feet are only raised, never lowered; only near the floor (a foot in
+the air swings as blended); and never where the new source has that foot planted:
+a planted foot is the foot lock's (lifted to a decaying swing height, the PyMO
+run's last stand was pinned 7.6 % H over the floor).  A leg whose hip is the
+skeleton's root is left alone (turning the root would tilt the body).
+
+Tried: the height's velocity offset carried too (a spring, as the matcher's
+root's): the foot kept falling into the dip after the switch, and the long
+straight skated 0.557 of its steps again (0.472 without); the lift's growth or its
+fall bounded to 0.15-0.3 heights/s: it came too late for the dip (0.558).
 
 Glossary: ``n`` frames of the segment, ``J`` joints, ``L`` legs; poses are
 body-frame (database units, the clip's floor at height 0).
@@ -26,80 +36,112 @@ body-frame (database units, the clip's floor at height 0).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
-from ..arrays import Floats, Quats
-from .contacts import foot_joints
+from ..arrays import Bools, Floats, Quats
+from .contacts import contacts, foot_joints
+from .database import ClipDatabase
 from .footlock import ankle_joints, below, separate_chains, solve_leg
 from .skeleton import Skeleton, world_transforms
 
-#: One switch: ``(frame, trans (J, 3), rot (J, 4))``, the old source's raw pose at
-#: the switch frame (no offset), and the next switch's frame (or ``n``).
-Switch = tuple[int, Floats, Quats, int]
+#: One switch: ``(frame, trans (J, 3), rot (J, 4))``: the frame and the old source's
+#: raw pose there (no offset).
+Switch = tuple[int, Floats, Quats]
+
+#: A leg: hip, knee, ankle and the foot's joints (the ankle and those below it).
+Leg = tuple[int, int, int, list[int]]
 
 
-def _legs(skel: Skeleton) -> list[tuple[int, int, int, list[int]]]:
-    """Per leg: hip, knee, ankle and the foot's joints (the ankle and those below it)."""
+@functools.lru_cache(maxsize=8)
+def clip_plants(db: ClipDatabase) -> tuple[Bools, ...]:
+    """Per clip of ``db``, ``(F, K)``: where each foot (:func:`foot_joints`) is planted
+    in the clip itself (low and slow in the clip's own space; made once per database)."""
+    feet = foot_joints(db.skeleton)
+    return tuple(contacts(c.pos, feet, c.motion.fps, db.height) for c in db.clips)
+
+
+def legs_of(skel: Skeleton) -> list[Leg]:
+    """The legs whose hip is a joint of its own (not the skeleton's root: turning the
+    root to reach a foot would tilt the whole body)."""
     feet = foot_joints(skel)
-    out = []
+    out: list[Leg] = []
     for a in ankle_joints(skel):
         k = int(skel.parents[a])
-        mine = [f for f in feet if f == a or below(skel, f, a)]
-        out.append((int(skel.parents[k]), k, a, mine))
+        h = int(skel.parents[k])
+        if int(skel.parents[h]) < 0:
+            continue
+        out.append((h, k, a, [f for f in feet if f == a or below(skel, f, a)]))
     return out
 
 
-def _lows(skel: Skeleton, trans: Floats, rot: Quats,
-          legs: list[tuple[int, int, int, list[int]]]) -> Floats:
-    """``(m, L)`` each leg's lowest foot joint height in poses ``trans (m, J, 3)``,
-    ``rot (m, J, 4)``."""
+def leg_plants(skel: Skeleton, legs: Sequence[Leg], plants: Bools) -> Bools:
+    """``(n, L)`` from ``plants (n, K)`` (per foot joint, :func:`foot_joints`): a leg is
+    planted where any joint of its foot is."""
+    feet = list(foot_joints(skel))
+    out: Bools = np.stack([plants[:, [feet.index(f) for f in mine]].any(axis=1)
+                           for *_, mine in legs], axis=1)
+    return out
+
+
+def _lows(skel: Skeleton, trans: Floats, rot: Quats, legs: Sequence[Leg]) -> Floats:
+    """``(m, L)`` each leg's lowest foot joint height above the root in poses
+    ``trans (m, J, 3)``, ``rot (m, J, 4)``."""
     _, wp = world_transforms(skel, trans, rot)
-    return np.stack([wp[:, mine, 1].min(axis=1) for *_, mine in legs], axis=1)
+    return np.stack([wp[:, mine, 1].min(axis=1) for *_, mine in legs], axis=1) \
+        - wp[:, :1, 1]
 
 
 def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw_trans: Floats,
                raw_rot: Quats, switches: Sequence[Switch], weights: Floats,
-               clearance: float) -> int:
+               clearance: float, planted: Bools | None = None, step: float = np.inf) -> int:
     """In place: ``rot (n, J, 4)`` of the inertialised poses (with ``trans (n, J, 3)``)
     with every leg whose lowest foot point is below its inertialised height and below
     ``clearance`` (database units over the floor) lifted to the lower of the two.
-    ``raw_trans``, ``raw_rot``: the new sources' own poses, per frame, without offsets;
-    ``switches``: each switch's frame, the old source's raw pose there, and the next
-    switch's frame; ``weights (m,)``: the offsets' decay from a switch's frame on.
-    Returns the number of leg-frames lifted."""
-    legs = _legs(skel)
+    ``raw_trans``, ``raw_rot``: the new sources' own poses, per frame, without
+    offsets; ``switches``: each switch's frame and the old source's raw pose there, in
+    order; ``weights (m,)``: the offsets' decay from a switch's frame on (the joints');
+    ``planted (n, K)``: where the new source has each foot (:func:`foot_joints`)
+    planted: no lift there, and at most ``step`` (database units) more a frame away
+    from those frames.  Returns the number of leg-frames lifted."""
+    legs = legs_of(skel)
     n = len(rot)
     if not legs or not switches or clearance <= 0 or n == 0:
         return 0
-    raw = _lows(skel, raw_trans, raw_rot, legs)            # (n, L) the sources' own
+    raw = _lows(skel, raw_trans, raw_rot, legs)             # (n, L) the sources' own
     offset = np.zeros((n, len(legs)))                       # the height offsets, decaying
     m = len(weights)
     prev: tuple[int, Floats] | None = None                  # (frame, offset) of the last
-    for i0, old_t, old_r, i1 in switches:
+    for i0, old_t, old_r in switches:
         old = _lows(skel, old_t[None], old_r[None], legs)[0]
         if prev is not None and i0 - prev[0] < m:
             old = old + weights[i0 - prev[0]] * prev[1]     # its own offset, still decaying
         e = old - raw[i0]
         end = min(i0 + m, n)
-        offset[i0:end] = weights[:end - i0, None] * e[None]
-        if i1 < end:
-            offset[i1:end] = 0.0                            # the next switch's from there on
+        offset[i0:end] = weights[:end - i0, None] * e[None]  # (the next switch's from it on)
         prev = (i0, e)
-    want = np.minimum(raw + offset, clearance)
+    keep = None if planted is None else leg_plants(skel, legs, planted)
     separate = separate_chains(skel, [a for _, _, a, _ in legs])
     wq, wp = world_transforms(skel, trans, rot)
+    want = np.minimum(wp[:, 0, 1][:, None] + raw + offset, clearance)   # (n, L)
     lifted = 0
     for col, (h, k, a, mine) in enumerate(legs):
         if col and not separate:        # a leg shares joints with one solved before
             wq, wp = world_transforms(skel, trans, rot)
-        lack = want[:, col] - wp[:, mine, 1].min(axis=1)
-        idx = np.flatnonzero(lack > 1e-9 * max(clearance, 1.0))
+        lift = np.maximum(want[:, col] - wp[:, mine, 1].min(axis=1), 0.0)
+        if keep is not None and keep[:, col].any():
+            # none where the new source plants the foot, and on and off by at most
+            # ``step`` a frame about those frames (dropped in one, a foot landing came
+            # down up to 1.8 % H in a frame)
+            lift = np.minimum(lift, step * distance_transform_edt(~keep[:, col]))
+        idx = np.flatnonzero(lift > 1e-9 * max(clearance, 1.0))
         if not idx.size:
             continue
         target = wp[idx, a].copy()
-        target[:, 1] += lack[idx]
+        target[:, 1] += lift[idx]
         toes = [f for f in mine if f != a]
         solve_leg(skel, rot, wq[idx], wp[idx], idx, h, k, a, target, np.zeros(len(idx)),
                   toes[0] if toes else -1)

@@ -80,7 +80,7 @@ import numpy as np
 from ..arrays import Floats, Ints, Points2, Quats
 from ..config import RenderConfig
 from .database import ClipDatabase
-from .footclear import Switch, clear_feet
+from .footclear import Switch, clear_feet, clip_plants
 from .heading import path_heading, turn_xz
 from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
 from .pieces import Piece
@@ -306,9 +306,14 @@ class Matcher:
             end = min(i1, i0 + max(len(w), int(math.ceil(SPRING_SPENT / y))))
             trans[i0:end], rot[i0:end] = off.apply(trans[i0:end], rot[i0:end],
                                                    np.arange(i0, end), w)
-            olds.append((i0, ot_raw[0], orot_raw[0], i1))
-        clear_feet(self.db.skeleton, trans, rot, raw_trans, raw_rot, olds, w,
-                   self.cfg.match_foot_clearance * self.db.height)
+            olds.append((i0, ot_raw[0], orot_raw[0]))
+        if olds and self.cfg.match_foot_clearance > 0:
+            plants = clip_plants(self.db)
+            planted = np.stack([plants[int(c)][min(int(round(f)), len(plants[int(c)]) - 1)]
+                                for c, f in zip(track.clip, track.frame, strict=True)])
+            clear_feet(self.db.skeleton, trans, rot, raw_trans, raw_rot, olds, w,
+                       self.cfg.match_foot_clearance * self.db.height, planted,
+                       self.cfg.match_foot_plant_speed * self.db.height / self.fps)
         if self.cfg.calm_sway:
             trans[:, 0, 0::2] *= sway_scale(rates, self.fps)[:, None]
         return trans, rot, track

@@ -38,9 +38,10 @@ from ..arrays import Bools, Floats, Points2, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from ..errors import Diagnostic, warning
 from ..pcal import Document
-from .contacts import contacts, foot_joints
+from .contacts import foot_joints
 from .database import ClipDatabase
 from .floor import keep_above_floor
+from .footclear import clip_plants
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import MovingMaker, Synthesiser, blend_seam, ease
@@ -247,13 +248,6 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
 
 
 @functools.lru_cache(maxsize=8)
-def _clip_plants(db: ClipDatabase) -> tuple[Bools, ...]:
-    """Per clip of ``db``, ``(F, K)``: where each foot (:func:`foot_joints`) is planted
-    in the clip itself (low and slow in the clip's own space)."""
-    feet = foot_joints(db.skeleton)
-    return tuple(contacts(c.pos, feet, c.motion.fps, db.height) for c in db.clips)
-
-
 def source_plants(db: ClipDatabase, track: Track) -> Bools:
     """``(T, K)``: the frames whose source clip frame has each foot planted, by the
     timeline's ``track`` (clip frames only; rounded to the nearest source frame).
@@ -264,7 +258,7 @@ def source_plants(db: ClipDatabase, track: Track) -> Bools:
     only where the clip plays at most ``max_rate`` times its own pace: a clip that
     hardly travels, warped to a walk's pace, says nothing of where a walk's feet
     stand)."""
-    plants = _clip_plants(db)
+    plants = clip_plants(db)
     k = len(foot_joints(db.skeleton))
     out = np.zeros((len(track), k), bool)
     for i in np.unique(track.clip[track.kind == CLIP]):
