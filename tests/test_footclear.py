@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from padlc.motion.contacts import foot_joints
-from padlc.motion.footclear import clear_feet, legs_of
+from padlc.motion.footclear import clear_feet, foot_lows, legs_of
 from padlc.motion.library import builtin_database
 from padlc.motion.skeleton import Skeleton, euler_to_quat, qmul, world_transforms
 
@@ -46,8 +46,15 @@ def _low(skel: Skeleton, trans: np.ndarray, rot: np.ndarray) -> np.ndarray:
     return np.stack([wp[:, mine, 1].min(axis=1) for *_, mine in legs_of(skel)], axis=1)
 
 
-def _at_zero(trans: np.ndarray, raw: np.ndarray) -> list:
-    return [(0, trans[0], raw[0])]
+def _src(skel: Skeleton, trans: np.ndarray, raw: np.ndarray) -> np.ndarray:
+    """(n, L) the new source's lowest foot points above the root, as clear_feet takes
+    them."""
+    return foot_lows(skel, trans, raw, legs_of(skel))
+
+
+def _at_zero(skel: Skeleton, trans: np.ndarray, raw: np.ndarray) -> list:
+    """One switch at frame 0 from the new source itself: no height offset."""
+    return [(0, _src(skel, trans, raw)[0])]
 
 
 def test_a_sunk_foot_near_the_floor_rises_to_its_source_and_stays_in_place() -> None:
@@ -60,7 +67,7 @@ def test_a_sunk_foot_near_the_floor_rises_to_its_source_and_stays_in_place() -> 
     wq0, wp0 = world_transforms(skel, trans, rot)
     out = rot.copy()
     # one switch at frame 0 from the new source itself: no height offset to decay
-    lifted = clear_feet(skel, trans, out, trans, raw, _at_zero(trans, raw),
+    lifted = clear_feet(skel, trans, out, _src(skel, trans, raw), _at_zero(skel, trans, raw),
                         np.ones(len(rot)), CLEAR)
     after = _low(skel, trans, out)
     assert lifted == int(sunk.sum())
@@ -83,7 +90,7 @@ def test_a_foot_in_the_air_swings_as_blended() -> None:
     rot = _sunk(skel, raw, 12.0)
     for clearance in (-1.0, float(_low(skel, trans, rot).min())):
         out = rot.copy()
-        lifted = clear_feet(skel, trans, out, trans, raw, _at_zero(trans, raw),
+        lifted = clear_feet(skel, trans, out, _src(skel, trans, raw), _at_zero(skel, trans, raw),
                             np.ones(len(rot)), clearance)
         assert lifted == 0 and np.array_equal(out, rot)
 
@@ -108,8 +115,9 @@ def test_the_old_sources_height_decays_into_the_new_through_every_switch() -> No
     assert e[col] > 0.02 * H
     w = np.linspace(1.0, 0.0, 10)
     out = raw.copy()
-    clear_feet(skel, trans, out, trans, raw, [(0, trans[k], raw[k]), (2, trans[2], raw[2])],
-               w, 1.0 * H)
+    src = _src(skel, trans, raw)
+    old = _src(skel, trans[k:k + 1], raw[k:k + 1])[0]
+    clear_feet(skel, trans, out, src, [(0, old), (2, src[2])], w, 1.0 * H)
     held = (_low(skel, trans, out) - _low(skel, trans, raw))[:, col] / e[col]
     chain = np.r_[w[:2], w[2] * w]              # 1, w1, then w2 decaying again
     assert np.allclose(held[:12], chain, atol=0.01)
@@ -124,7 +132,8 @@ def test_a_foot_the_new_source_plants_is_the_foot_locks() -> None:
     feet = list(foot_joints(skel))
     legs = legs_of(skel)
     free = rot.copy()
-    clear_feet(skel, trans, free, trans, raw, _at_zero(trans, raw), np.ones(len(rot)), CLEAR)
+    clear_feet(skel, trans, free, _src(skel, trans, raw), _at_zero(skel, trans, raw),
+               np.ones(len(rot)), CLEAR)
     lift_free = _low(skel, trans, free) - _low(skel, trans, rot)
     col = int(np.argmax(lift_free.max(axis=0)))
     peak = int(np.argmax(lift_free[:, col]))
@@ -134,8 +143,8 @@ def test_a_foot_the_new_source_plants_is_the_foot_locks() -> None:
     planted[peak + 1:, [feet.index(f) for f in mine]] = True
     step = 0.001 * H
     out = rot.copy()
-    clear_feet(skel, trans, out, trans, raw, _at_zero(trans, raw), np.ones(len(rot)), CLEAR,
-               planted, step)
+    clear_feet(skel, trans, out, _src(skel, trans, raw), _at_zero(skel, trans, raw),
+               np.ones(len(rot)), CLEAR, planted, step)
     lift = _low(skel, trans, out) - _low(skel, trans, rot)
     assert np.abs(lift[peak + 1:, col]).max() < 1e-9             # planted: left alone
     ahead = np.arange(len(rot))[:peak + 1]
@@ -149,8 +158,8 @@ def test_a_segment_of_a_frame_or_two(n: int) -> None:
     skel, trans, raw = _walk()
     rot = _sunk(skel, raw, 12.0)[:n]
     out = rot.copy()
-    switches = _at_zero(trans, raw) if n else []
-    clear_feet(skel, trans[:n], out, trans[:n], raw[:n], switches, np.ones(3), CLEAR)
+    switches = _at_zero(skel, trans, raw) if n else []
+    clear_feet(skel, trans[:n], out, _src(skel, trans, raw)[:n], switches, np.ones(3), CLEAR)
     assert out.shape == rot.shape and np.isfinite(out).all()
 
 

@@ -46,14 +46,34 @@ from ..arrays import Bools, Floats, Quats
 from .contacts import contacts, foot_joints
 from .database import ClipDatabase
 from .footlock import ankle_joints, below, separate_chains, solve_leg
+from .matchfeatures import MatchDatabase
 from .skeleton import Skeleton, world_transforms
 
-#: One switch: ``(frame, trans (J, 3), rot (J, 4))``: the frame and the old source's
-#: raw pose there (no offset).
-Switch = tuple[int, Floats, Quats]
+#: One switch: its frame, and the old source's own lowest foot point above the root
+#: there, per leg ``(L,)`` (no offset).
+Switch = tuple[int, Floats]
 
 #: A leg: hip, knee, ankle and the foot's joints (the ankle and those below it).
 Leg = tuple[int, int, int, list[int]]
+
+
+@functools.lru_cache(maxsize=8)
+def candidate_lows(md: MatchDatabase, skel: Skeleton) -> Floats:
+    """``(N, L)`` :func:`foot_lows` of every candidate pose of ``md`` (made once)."""
+    return foot_lows(skel, md.trans, md.rot, legs_of(skel))
+
+
+def sampled_lows(md: MatchDatabase, skel: Skeleton, g: Floats) -> Floats:
+    """``(m, L)`` the lowest foot points above the root of fractional candidates ``g
+    (m,)``, as the matcher samples their poses (blended between a clip's frames:
+    here the heights, linearly: within 0.02 % of the height of the slerped poses' on
+    the CMU clips, 0.3 % on the built-in library's 60 fps ones)."""
+    table = candidate_lows(md, skel)
+    a = np.floor(g).astype(np.int64)
+    b = np.minimum(a + 1, md.last[a])
+    f = (g - a)[:, None]
+    out: Floats = table[a] * (1 - f) + table[b] * f
+    return out
 
 
 @functools.lru_cache(maxsize=8)
@@ -87,23 +107,26 @@ def leg_plants(skel: Skeleton, legs: Sequence[Leg], plants: Bools) -> Bools:
     return out
 
 
-def _lows(skel: Skeleton, trans: Floats, rot: Quats, legs: Sequence[Leg]) -> Floats:
+def foot_lows(skel: Skeleton, trans: Floats, rot: Quats, legs: Sequence[Leg]) -> Floats:
     """``(m, L)`` each leg's lowest foot joint height above the root in poses
     ``trans (m, J, 3)``, ``rot (m, J, 4)``."""
+    if not legs:
+        return np.zeros((len(trans), 0))
     _, wp = world_transforms(skel, trans, rot)
     return np.stack([wp[:, mine, 1].min(axis=1) for *_, mine in legs], axis=1) \
         - wp[:, :1, 1]
 
 
-def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw_trans: Floats,
-               raw_rot: Quats, switches: Sequence[Switch], weights: Floats,
-               clearance: float, planted: Bools | None = None, step: float = np.inf) -> int:
+def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw: Floats,
+               switches: Sequence[Switch], weights: Floats, clearance: float,
+               planted: Bools | None = None, step: float = np.inf) -> int:
     """In place: ``rot (n, J, 4)`` of the inertialised poses (with ``trans (n, J, 3)``)
     with every leg whose lowest foot point is below its inertialised height and below
     ``clearance`` (database units over the floor) lifted to the lower of the two.
-    ``raw_trans``, ``raw_rot``: the new sources' own poses, per frame, without
-    offsets; ``switches``: each switch's frame and the old source's raw pose there, in
-    order; ``weights (m,)``: the offsets' decay from a switch's frame on (the joints');
+    ``raw (n, L)``: the new sources' own lowest foot points above the root, per frame
+    and leg (:func:`legs_of`, :func:`foot_lows`); ``switches``: each switch's frame and
+    the old source's own lowest foot points above the root there ``(L,)``, in order;
+    ``weights (m,)``: the offsets' decay from a switch's frame on (the joints');
     ``planted (n, K)``: where the new source has each foot (:func:`foot_joints`)
     planted: no lift there, and at most ``step`` (database units) more a frame away
     from those frames.  Returns the number of leg-frames lifted."""
@@ -111,39 +134,47 @@ def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw_trans: Floats,
     n = len(rot)
     if not legs or not switches or clearance <= 0 or n == 0:
         return 0
-    raw = _lows(skel, raw_trans, raw_rot, legs)             # (n, L) the sources' own
-    offset = np.zeros((n, len(legs)))                       # the height offsets, decaying
     m = len(weights)
+    # only the frames a switch's offset reaches: elsewhere the pose is the source's own
+    near = np.zeros(n, bool)
+    for i0, _ in switches:
+        near[i0:i0 + m] = True
+    fr = np.flatnonzero(near)                               # (p,) those frames
+    offset = np.zeros((n, len(legs)))                       # the height offsets, decaying
     prev: tuple[int, Floats] | None = None                  # (frame, offset) of the last
-    for i0, old_t, old_r in switches:
-        old = _lows(skel, old_t[None], old_r[None], legs)[0]
+    for i0, old in switches:
         if prev is not None and i0 - prev[0] < m:
             old = old + weights[i0 - prev[0]] * prev[1]     # its own offset, still decaying
         e = old - raw[i0]
         end = min(i0 + m, n)
         offset[i0:end] = weights[:end - i0, None] * e[None]  # (the next switch's from it on)
         prev = (i0, e)
-    keep = None if planted is None else leg_plants(skel, legs, planted)
+    raw, offset = raw[fr], offset[fr]
+    cap = np.full((len(fr), len(legs)), np.inf)
+    if planted is not None:
+        # none where the new source plants the foot, and on and off by at most ``step``
+        # a frame about those frames (dropped in one, a foot landing came down up to
+        # 1.8 % H in a frame)
+        keep = leg_plants(skel, legs, planted)
+        for col in range(len(legs)):
+            if keep[:, col].any():
+                cap[:, col] = step * distance_transform_edt(~keep[:, col])[fr]
     separate = separate_chains(skel, [a for _, _, a, _ in legs])
-    wq, wp = world_transforms(skel, trans, rot)
-    want = np.minimum(wp[:, 0, 1][:, None] + raw + offset, clearance)   # (n, L)
+    wq, wp = world_transforms(skel, trans[fr], rot[fr])
+    want = np.minimum(wp[:, 0, 1][:, None] + raw + offset, clearance)   # (p, L)
     lifted = 0
     for col, (h, k, a, mine) in enumerate(legs):
         if col and not separate:        # a leg shares joints with one solved before
-            wq, wp = world_transforms(skel, trans, rot)
-        lift = np.maximum(want[:, col] - wp[:, mine, 1].min(axis=1), 0.0)
-        if keep is not None and keep[:, col].any():
-            # none where the new source plants the foot, and on and off by at most
-            # ``step`` a frame about those frames (dropped in one, a foot landing came
-            # down up to 1.8 % H in a frame)
-            lift = np.minimum(lift, step * distance_transform_edt(~keep[:, col]))
-        idx = np.flatnonzero(lift > 1e-9 * max(clearance, 1.0))
-        if not idx.size:
+            wq, wp = world_transforms(skel, trans[fr], rot[fr])
+        lift = np.minimum(np.maximum(want[:, col] - wp[:, mine, 1].min(axis=1), 0.0),
+                          cap[:, col])
+        sel = np.flatnonzero(lift > 1e-9 * max(clearance, 1.0))
+        if not sel.size:
             continue
-        target = wp[idx, a].copy()
-        target[:, 1] += lift[idx]
+        target = wp[sel, a].copy()
+        target[:, 1] += lift[sel]
         toes = [f for f in mine if f != a]
-        solve_leg(skel, rot, wq[idx], wp[idx], idx, h, k, a, target, np.zeros(len(idx)),
+        solve_leg(skel, rot, wq[sel], wp[sel], fr[sel], h, k, a, target, np.zeros(len(sel)),
                   toes[0] if toes else -1)
-        lifted += int(idx.size)
+        lifted += int(sel.size)
     return lifted

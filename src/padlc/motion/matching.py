@@ -80,7 +80,7 @@ import numpy as np
 from ..arrays import Floats, Ints, Points2, Quats
 from ..config import RenderConfig
 from .database import ClipDatabase
-from .footclear import Switch, clear_feet, clip_plants
+from .footclear import Switch, clear_feet, clip_plants, sampled_lows
 from .heading import path_heading, turn_xz
 from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
 from .pieces import Piece
@@ -264,9 +264,9 @@ class Matcher:
         database units; rot ``(n, J, 4)``) with each switch's offset decaying, and
         their track; ``rates (n,)`` the rates they play at."""
         trans, rot = _sample(md, g)
-        raw_trans, raw_rot = trans.copy(), rot.copy()   # the new sources' own poses
         raw_root = trans[:, 0].copy()               # the new sources' own root, per frame
-        olds: list[Switch] = []                     # for the feet's clearance
+        olds: list[float] = []                      # the old sources' g, for the feet
+        at: list[int] = []
         n = len(g)
         a = np.floor(g).astype(np.int64)
         track = Track(np.full(n, CLIP, np.int64), np.full(n, PLAYS, np.int64),
@@ -288,7 +288,6 @@ class Matcher:
             ahead = old + step <= md.last[int(old)]
             nxt = old + step if ahead else old - step
             ot, orot = _sample(md, np.array([old, nxt]))
-            ot_raw, orot_raw = ot.copy(), orot.copy()
             if off is not None:
                 ot, orot = off.apply(ot, orot, np.array([i0, i0 + (1 if ahead else -1)]), w)
             v_old = (ot[1, 0] - ot[0, 0]) * (1.0 if ahead else -1.0)
@@ -306,12 +305,19 @@ class Matcher:
             end = min(i1, i0 + max(len(w), int(math.ceil(SPRING_SPENT / y))))
             trans[i0:end], rot[i0:end] = off.apply(trans[i0:end], rot[i0:end],
                                                    np.arange(i0, end), w)
-            olds.append((i0, ot_raw[0], orot_raw[0]))
+            olds.append(old)
+            at.append(i0)
         if olds and self.cfg.match_foot_clearance > 0:
             plants = clip_plants(self.db)
-            planted = np.stack([plants[int(c)][min(int(round(f)), len(plants[int(c)]) - 1)]
-                                for c, f in zip(track.clip, track.frame, strict=True)])
-            clear_feet(self.db.skeleton, trans, rot, raw_trans, raw_rot, olds, w,
+            planted = np.zeros((n, plants[0].shape[1]), bool)
+            for c in np.unique(track.clip):
+                rows = np.flatnonzero(track.clip == c)
+                fr = np.clip(np.rint(track.frame[rows]), 0, len(plants[c]) - 1)
+                planted[rows] = plants[c][fr.astype(np.int64)]
+            skel = self.db.skeleton
+            lows = sampled_lows(md, skel, np.r_[g, olds])
+            switched: list[Switch] = list(zip(at, lows[n:], strict=True))
+            clear_feet(skel, trans, rot, lows[:n], switched, w,
                        self.cfg.match_foot_clearance * self.db.height, planted,
                        self.cfg.match_foot_plant_speed * self.db.height / self.fps)
         if self.cfg.calm_sway:
