@@ -151,6 +151,13 @@ def test_a_foot_the_new_source_plants_is_the_foot_locks() -> None:
     assert (lift[:peak + 1, col] <= step * (peak + 1 - ahead) + 1e-6 * H).all()
     other = [c for c in range(len(legs)) if c != col]
     assert np.allclose(lift[:, other], lift_free[:, other])      # the other foot as before
+    # with no bound, it comes off at the planted frames themselves
+    out = rot.copy()
+    clear_feet(skel, trans, out, _src(skel, trans, raw), _at_zero(skel, trans, raw),
+               np.ones(len(rot)), CLEAR, planted)
+    lift = _low(skel, trans, out) - _low(skel, trans, rot)
+    assert np.abs(lift[peak + 1:, col]).max() < 1e-9
+    assert np.allclose(lift[:peak + 1], lift_free[:peak + 1])
 
 
 @pytest.mark.parametrize("n", [0, 1, 2])

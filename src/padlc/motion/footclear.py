@@ -47,6 +47,7 @@ from .contacts import contacts, foot_joints
 from .database import ClipDatabase
 from .footlock import ankle_joints, below, separate_chains, solve_leg
 from .matchfeatures import MatchDatabase
+from .provenance import CLIP, Track
 from .skeleton import Skeleton, world_transforms
 
 #: One switch: its frame, and the old source's own lowest foot point above the root
@@ -82,6 +83,26 @@ def clip_plants(db: ClipDatabase) -> tuple[Bools, ...]:
     in the clip itself (low and slow in the clip's own space; made once per database)."""
     feet = foot_joints(db.skeleton)
     return tuple(contacts(c.pos, feet, c.motion.fps, db.height) for c in db.clips)
+
+
+def source_plants(db: ClipDatabase, track: Track) -> Bools:
+    """``(T, K)``: the frames whose source clip frame has each foot planted, by the
+    timeline's ``track`` (clip frames only; rounded to the nearest source frame).
+    Where a clip plays faster than the body travels (a start or a stop, played at
+    no less than ``min_play_rate``), its planted foot slides backwards in the
+    output, too fast for a contact found from the output alone: the foot lock
+    pins it all the same (:func:`padlc.motion.footlock.lock_feet`'s ``planted``;
+    only where the clip plays at most ``max_rate`` times its own pace: a clip that
+    hardly travels, warped to a walk's pace, says nothing of where a walk's feet
+    stand)."""
+    plants = clip_plants(db)
+    k = len(foot_joints(db.skeleton))
+    out = np.zeros((len(track), k), bool)
+    for i in np.unique(track.clip[track.kind == CLIP]):
+        rows = np.flatnonzero((track.kind == CLIP) & (track.clip == i))
+        frames = np.clip(np.rint(track.frame[rows]), 0, len(plants[i]) - 1).astype(np.int64)
+        out[rows] = plants[int(i)][frames]
+    return out
 
 
 def legs_of(skel: Skeleton) -> list[Leg]:
@@ -158,7 +179,8 @@ def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw: Floats,
         keep = leg_plants(skel, legs, planted)
         for col in range(len(legs)):
             if keep[:, col].any():
-                cap[:, col] = step * distance_transform_edt(~keep[:, col])[fr]
+                d = distance_transform_edt(~keep[:, col])[fr]       # frames from one
+                cap[:, col] = step * d if np.isfinite(step) else np.where(d > 0, np.inf, 0.0)
     separate = separate_chains(skel, [a for _, _, a, _ in legs])
     wq, wp = world_transforms(skel, trans[fr], rot[fr])
     want = np.minimum(wp[:, 0, 1][:, None] + raw + offset, clearance)   # (p, L)

@@ -80,7 +80,7 @@ import numpy as np
 from ..arrays import Floats, Ints, Points2, Quats
 from ..config import RenderConfig
 from .database import ClipDatabase
-from .footclear import Switch, clear_feet, clip_plants, sampled_lows
+from .footclear import Switch, clear_feet, sampled_lows, source_plants
 from .heading import path_heading, turn_xz
 from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
 from .pieces import Piece
@@ -308,12 +308,7 @@ class Matcher:
             olds.append(old)
             at.append(i0)
         if olds and self.cfg.match_foot_clearance > 0:
-            plants = clip_plants(self.db)
-            planted = np.zeros((n, plants[0].shape[1]), bool)
-            for c in np.unique(track.clip):
-                rows = np.flatnonzero(track.clip == c)
-                fr = np.clip(np.rint(track.frame[rows]), 0, len(plants[c]) - 1)
-                planted[rows] = plants[c][fr.astype(np.int64)]
+            planted = source_plants(self.db, track)
             skel = self.db.skeleton
             lows = sampled_lows(md, skel, np.r_[g, olds])
             switched: list[Switch] = list(zip(at, lows[n:], strict=True))

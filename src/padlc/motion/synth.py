@@ -28,7 +28,6 @@ w, x, y, z); headings are radians about +Y (0 = facing +Z).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -41,7 +40,7 @@ from ..pcal import Document
 from .contacts import foot_joints
 from .database import ClipDatabase
 from .floor import keep_above_floor
-from .footclear import clip_plants
+from .footclear import source_plants
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
 from .pieces import MovingMaker, Synthesiser, blend_seam, ease
@@ -245,27 +244,6 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
     trans[:, 0, 0] += shift[:, 0]
     trans[:, 0, 2] += shift[:, 1]
     pivot[:] = new
-
-
-@functools.lru_cache(maxsize=8)
-def source_plants(db: ClipDatabase, track: Track) -> Bools:
-    """``(T, K)``: the frames whose source clip frame has each foot planted, by the
-    timeline's ``track`` (clip frames only; rounded to the nearest source frame).
-    Where a clip plays faster than the body travels (a start or a stop, played at
-    no less than ``min_play_rate``), its planted foot slides backwards in the
-    output, too fast for a contact found from the output alone: the foot lock
-    pins it all the same (:func:`padlc.motion.footlock.lock_feet`'s ``planted``;
-    only where the clip plays at most ``max_rate`` times its own pace: a clip that
-    hardly travels, warped to a walk's pace, says nothing of where a walk's feet
-    stand)."""
-    plants = clip_plants(db)
-    k = len(foot_joints(db.skeleton))
-    out = np.zeros((len(track), k), bool)
-    for i in np.unique(track.clip[track.kind == CLIP]):
-        rows = np.flatnonzero((track.kind == CLIP) & (track.clip == i))
-        frames = np.clip(np.rint(track.frame[rows]), 0, len(plants[i]) - 1).astype(np.int64)
-        out[rows] = plants[int(i)][frames]
-    return out
 
 
 def _standing(track: Track, rot: Quats, fps: float) -> Bools:
