@@ -333,8 +333,8 @@ def test_an_arc_is_walked_through_within_its_lateral_limit(turn: float, frames: 
     corners.MAX_STEP degrees): the chords are not knots of their own (a vertex rounded to
     a whole frame stepped the speed by up to half a frame in a few), PCAL samples the
     profile along the arc, every knot on the polyline, and an independent reader's
-    acceleration stays within 10% of the larger of the ramps' and the arc's lateral
-    bound (relaxed at most ``turn_relax_max`` times).  (The chord-vertex knots of
+    acceleration stays within 10% of the vector sum of the ramps' and the arc's lateral
+    bound (as far as it was relaxed, at most ``turn_relax_max`` times).  (The chord-vertex knots of
     before, on the arcs of before, read 1.2 times it.)"""
     from padlc.plan.corners import fillet
 
@@ -358,5 +358,10 @@ def test_an_arc_is_walked_through_within_its_lateral_limit(turn: float, frames: 
                 / np.einsum("ij,ij->i", d, d)[None], 0.0, 1.0)
     off = np.linalg.norm(t.knots[:, None] - (seg_a[None] + w[..., None] * d[None]), axis=2)
     assert float(off.min(axis=1).max()) < 1e-3               # every knot is on the line
-    bound = max(acc, pc.turn_relax_max * lateral)
+    # (where the braking into the arc gives way to its sideways acceleration, a 0.2 s
+    # reading spans both: their vector sum, with the arc's as far as it was relaxed,
+    # t.relax.  The larger of the two alone, with the relaxation's most, is what this
+    # bound was: a sharp turn on a window just long enough read 1.17x it, on the ramps
+    # of 3 heights/s² as on those of 4, 1.19x)
+    bound = float(np.hypot(acc, t.relax * lateral))
     assert float(np.percentile(_read_acc(t), 99)) <= 1.1 * bound
