@@ -709,6 +709,7 @@ def _flat_feet(c: Clip, k: int, height: float) -> tuple[Points3, Quats]:
     rot = one.rot.copy()
     feet = foot_joints(skel)
     floor = np.percentile(c.pos[:, :, 1], 5, axis=0)                    # (J,)
+    clip_wq: Quats | None = None           # (F, J, 4) the clip's, for End Site feet (once)
     for a in ankles(one):
         hip, knee = int(skel.parents[int(skel.parents[a])]), int(skel.parents[a])
         wq, wp = world(Motion(skel, m.fps, one.trans, rot))
@@ -727,7 +728,8 @@ def _flat_feet(c: Clip, k: int, height: float) -> tuple[Points3, Quats]:
         elif skel.end_sites[a] is not None:
             off = np.asarray(skel.end_sites[a], dtype=np.float64)
             tip = qrot(wq[0, a], off)
-            clip_wq = world(m)[0]                                        # (F, J, 4)
+            if clip_wq is None:
+                clip_wq = world(m)[0]
             tip_floor = float(np.percentile(c.pos[:, a, 1] + qrot(clip_wq[:, a], off)[:, 1], 5))
         if tip is not None and float(np.linalg.norm(tip)) > 1e-9 * height:
             now = tip
