@@ -952,3 +952,63 @@ def test_a_walk_only_database_stands_flat_on_both_feet(tmp_path: Path, source: s
         theirs = clip.pos[:, f, 1] + qrot(cq[:, f], off)[:, 1]                     # (F,)
         assert mine >= float(theirs.min()) - 0.002 * db.height, (skel.names[f], mine)
         assert mine <= float(np.percentile(theirs, 5)) + 0.025 * db.height, (skel.names[f], mine)
+
+
+def test_a_floor_that_drifts_under_the_feet_is_followed(tmp_path: Path) -> None:
+    """The PyMO figure-8 with its root raised and lowered by 2 % of the height over the
+    take (a capture floor's drift: no plane fits it, the walk turns back and forth over
+    the same floor) loads with its feet where the take's own stand, frame by frame: its
+    lowest points within a quarter of the drift of the undrifted take's (p95); levelled
+    by one plane, they kept all of it (2.0 % H against 2.0 %)."""
+    import mocap_fixtures as fx
+    from padlc.motion.floor import foot_points
+
+    if not (PYMO / "AV_8Walk_Meredith_HVHA_Rep1.bvh").is_file():
+        pytest.skip(f"no PyMO clip at {PYMO}")
+    take = fx.read(PYMO / "AV_8Walk_Meredith_HVHA_Rep1.bvh")
+    for name in ("flat", "drift"):
+        (tmp_path / name / "walk").mkdir(parents=True)
+    (tmp_path / "flat" / "walk" / "w.bvh").write_text(fx.dumps(take), encoding="utf-8")
+    cols, axes = take.cols(0, "position")
+    t = np.linspace(0.0, 1.0, len(take.motion))
+    source_height = 58.8                                # the take's, in its units
+    drift = 0.02 * source_height * np.sin(2 * np.pi * t)
+    take.motion[:, cols[axes.index("Y")]] += drift
+    (tmp_path / "drift" / "walk" / "w.bvh").write_text(fx.dumps(take), encoding="utf-8")
+    a, b = (load_database(tmp_path / k, cache=False) for k in ("flat", "drift"))
+    assert a.roles is not None
+    feet = [a.roles.left[2], a.roles.right[2]]
+    ca, cb = a.clips[0], b.clips[0]
+    assert ca.info is not None
+    d = foot_points(cb.motion, feet) - foot_points(ca.motion, feet)
+    d -= np.median(d)
+    left = float(np.percentile(np.abs(d), 95)) / ca.info.height
+    was = float(np.percentile(np.abs(drift), 95)) / source_height
+    assert left < 0.25 * was, (left, was)
+
+
+def test_terrain_under_the_feet_is_not_taken_for_a_drifting_floor() -> None:
+    """retarget._settle: feet stepping up onto something 15 % H high for a third of a
+    take walk on terrain: the floor's level moves to where most of the take's feet
+    touch and no drift is taken off (the performer stays up there, as captured); a
+    drift of 1 % H is followed, and a level floor is left as it is."""
+    from padlc.motion.retarget import Floor, _settle
+
+    fps, n = 30.0, 300
+    t = np.arange(n) / fps
+    swing = 0.04 * np.clip(np.sin(2 * np.pi * t), 0.0, None)      # one foot's rise, H
+    low = np.stack([swing, np.roll(swing, 15)], axis=1)          # (F, 2)
+    where = np.zeros((n, 2, 2))
+    flat = _settle(Floor(0.0), low, where, fps, 1.0)
+    assert flat.level == pytest.approx(0.0, abs=1e-9)
+    assert flat.drift is not None and np.abs(flat.drift).max() < 1e-9
+    up = low.copy()
+    up[100:200] += 0.15
+    box = _settle(Floor(0.0), up, where, fps, 1.0)
+    assert box.drift is None and box.level == pytest.approx(0.0, abs=1e-9)
+    slow = low + 0.01 * np.sin(2 * np.pi * t / 10.0)[:, None]
+    followed = _settle(Floor(0.0), slow, where, fps, 1.0)
+    assert followed.drift is not None
+    mid = slice(60, 240)
+    err = followed.level + followed.drift[mid] - 0.01 * np.sin(2 * np.pi * t[mid] / 10.0)
+    assert np.abs(err).max() < 0.004

@@ -151,48 +151,49 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike), with the default synthesis (motion matching).  The PyMO
-#: rig's run skates 0.337 of its 187 steps against the played frames' 0.330 (63 steps
-#: against 62): the rig has no run, and its one walk, played at 1.25x, is asked to
-#: run; its toe-offs pass at 4.8-5.2 % H, the contact height (it passed, 0.353 against
-#: 0.356, on the run's window of before, at 4 heights/s²; the lift of a planted foot,
-#: since left to the foot lock, had it at 0.326 and one foot 7.6 % H over the floor in
-#: its last stand).  (Passing since: the PyMO rig's long straight, square and run, whose one figure-8
-#: loop's switch fell mid-swing and dragged a toe along the floor, 0.597 of the long
-#: straight's steps skating against its sources' 0.523, 0.472 now: padlc.motion.footclear; the
-#: courtyard's cat on the CMU clips, whose run's 2-frame stances at 24 fps went unpinned,
-#: 0.150 against 0.146: RenderConfig.lock_min_seconds; the courtyard's cat and the
-#: square's alice, whose runs started at 4 heights/s², 1.01x and 1.04x the root
-#: acceleration bar, at 3 now: PlanConfig.run_accel; the PyMO run since motion matching
-#: lengthens no stride, RenderConfig.match_max_stride: stretched 1.3x it skated 0.390
-#: against 0.356 and popped 1.03x; its brisk walk and the group since the clips are
-#: levelled on their floor; the built-in start-and-stop since it steps round where it
-#: turns back: padlc.motion.turnstep; the CMU brisk walk's pop since the foot lock no
-#: longer pushes a foot on along its way.)
+#: subjects of a story alike), with the default synthesis (motion matching).  The
+#: built-in square's alice skates 0.159 of her steps against the played frames' 0.158:
+#: the foot lock held a sliding contact's foot at the height it came down at, heel
+#: first, and it hovered there through the stance and swung on from there, out of
+#: the measure's reach (0.146); held no higher than where it settles, her planted
+#: ankles stand 0.36 % H over her sources' (0.94 % before) and the rest of the
+#: built-in library's 0.38 % in the median row (0.80 %).  (Passing since: the PyMO
+#: rig's run, whose toes swung through 4.0-5.0 % H where the capture's passed 5.1-6.2 %
+#: over its own floor, 0.337 of its steps skating against 0.330: the database levelled
+#: the figure-8 on its planted feet's 5th percentile, 0.7 % H over where its toes touch,
+#: and the touch drifts 1.2 % H over the take; the floor follows it now (retarget's
+#: _settle), 0.203 against 0.330; the PyMO rig's long straight, square and run, whose
+#: one figure-8 loop's switch fell mid-swing and dragged a toe along the floor, 0.597
+#: of the long straight's steps skating against its sources' 0.523:
+#: padlc.motion.footclear; the courtyard's cat on the CMU clips, whose run's 2-frame
+#: stances at 24 fps went unpinned, 0.150 against 0.146: RenderConfig.lock_min_seconds;
+#: the courtyard's cat and the square's alice, whose runs started at 4 heights/s²,
+#: 1.01x and 1.04x the root acceleration bar, at 3 now: PlanConfig.run_accel; the PyMO
+#: run since motion matching lengthens no stride, RenderConfig.match_max_stride:
+#: stretched 1.3x it skated 0.390 against 0.356 and popped 1.03x; its brisk walk and
+#: the group since the clips are levelled on their floor; the built-in start-and-stop
+#: since it steps round where it turns back: padlc.motion.turnstep; the CMU brisk
+#: walk's pop since the foot lock no longer pushes a foot on along its way.)
 KNOWN: dict[tuple[str, str], set[str]] = {
-    ("pymo", "run"): {"skate"},
+    ("builtin", "square"): {"skate"},
 }
 
-#: The same with the motion graph (``--method graph``): the built-in zig-zag's corners
-#: skate 0.196 against 0.190; the CMU brisk walk and group pop, 1.10x and 1.03x (the
-#: graph's walk through the CMU clips changed with the levelling's trimmed fit: their
-#: skating went 0.10 -> 0.02 of steps, a different walk); the PyMO rig's one figure-8
+#: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8
 #: walk plays the run past 1.25x, and pops there.  The examples: the built-in
 #: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames) and skates
-#: 0.161 against 0.154, the square's alice up to 1.39x (2 %); the built-in village's
-#: bob skates 0.193 against 0.189; the PyMO rig's one walk, which the graph can only
-#: loop, leaves the courtyard guard and the village's alice 11-16 % H off their paths
-#: at the worst frame, and plays the runs at up to 2.7x.
+#: 0.172 against 0.154, the square's alice up to 1.39x (2 %); the built-in village's
+#: bob skates 0.197 against 0.189; the PyMO rig's one walk, which the graph can only
+#: loop, leaves the courtyard guard 13.6 % H off its path at the worst frame, and plays
+#: the runs at up to 2.7x.  (Passing since the floor follows the figure-8's touch and
+#: a sliding contact's foot settles: the built-in zig-zag's skating, the CMU brisk
+#: walk's and group's pops, the PyMO courtyard's skating and village's position.)
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
     ("builtin", "courtyard"): {"rate", "skate"},
     ("builtin", "square"): {"rate"},
     ("builtin", "village"): {"skate"},
-    ("pymo", "courtyard"): {"skate", "rate", "pos", "pop"},
+    ("pymo", "courtyard"): {"rate", "pos", "pop"},
     ("pymo", "square"): {"rate", "pop"},
-    ("pymo", "village"): {"rate", "pos"},
-    ("builtin", "corners"): {"skate"},
-    ("cmu", "brisk"): {"pop"},
-    ("cmu", "group"): {"pop"},
+    ("pymo", "village"): {"rate"},
     ("pymo", "run"): {"pop", "rate"},
 }
 

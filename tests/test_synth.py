@@ -533,3 +533,39 @@ def test_a_run_stance_of_two_frames_at_24_fps_is_pinned(fps: float, frames: int,
             assert moved < 1e-3 * LEG_H
         else:
             assert moved > 0.9 * 0.2 * LEG_H * (frames - 1) / fps
+
+
+def test_a_sliding_contact_is_held_where_it_came_down_but_no_higher_than_it_settles(
+) -> None:
+    """A foot the synthesis slides through its stance (the body outpacing the clip) is
+    pinned where it came down, across the floor; its ankle came down heel first,
+    3.5 % H up, and sinks to 2 % as the foot flattens.  The pin holds it there across
+    the floor but lets it sink: held at its landing's height, the foot hovered 1.5 % H
+    over where the clip set it down for the rest of the stance (and a hovering foot
+    skates no step in the measure).  Its height is the ankle's where it is slowest, the
+    heart of the contact, as an unsliding contact's pin is."""
+    from padlc.motion.footlock import SLIDING, lock_feet
+
+    fps, low, speed = 30.0, (20, 33), 0.2
+    motion = _one_leg(fps, 50, low, speed)
+    assert speed * (low[1] - low[0]) / fps > SLIDING          # it slides: held at landing
+    trans = motion.trans.copy()
+    trans[low[0]:low[0] + 2, 0, 1] += 0.015 * LEG_H            # heel strike, then flat
+    # the body slows through mid-stance, as a walk's does (the contact's heart)
+    v = speed * LEG_H / fps * (1.0 - 0.5 * np.exp(-0.5 * ((np.arange(50) - 27) / 3.0) ** 2))
+    trans[:, 0, 2] = np.r_[0.0, np.cumsum(v[1:])]
+    motion = Motion(motion.skeleton, fps, trans, motion.rot)
+    ankle = 3
+    weights: dict[int, np.ndarray] = {}
+    out = lock_feet(motion, LEG_H, weights=weights)
+    w = weights.get(ankle, np.zeros(motion.frames))
+    flat = np.arange(low[0] + 2, low[1] + 1)
+    assert (w[flat] > 0.99).all(), w[low[0]:low[1] + 1]
+    p, q = out.positions()[:, ankle], motion.positions()[:, ankle]
+    assert np.ptp(p[flat][:, [0, 2]], axis=0).max() < 1e-3 * LEG_H     # held
+    assert float(np.linalg.norm(p[flat[0], [0, 2]] - q[low[0], [0, 2]])) < 0.02 * LEG_H
+    # (about the heart: later the body walks on from the pin and the straight leg, at
+    # full stretch, cannot reach down so far)
+    heart = np.arange(low[0] + 2, 31)
+    assert (p[heart, 1] <= q[heart, 1] + 0.003 * LEG_H).all(), \
+        (p[heart, 1] - q[heart, 1]) / LEG_H

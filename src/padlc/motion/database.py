@@ -247,7 +247,7 @@ def _blend_in_frames(pos: Positions) -> int:
 def normalise(m: Motion, floor: Floor | None = None) -> tuple[Motion, Positions]:
     """Root to the origin facing +Z at frame 0, ``floor`` (default: the clip's
     lowest point) at height 0; a tilted floor is first turned level
-    (:meth:`Floor.levelling`)."""
+    (:meth:`Floor.levelling`), and a drifting one's drift taken off the root."""
     trans = m.trans.copy()
     rot = m.rot.copy()
     ground: float | None = None
@@ -268,6 +268,9 @@ def normalise(m: Motion, floor: Floor | None = None) -> tuple[Motion, Positions]
         ground = float(p[..., 1].min())
     trans[:, 0, 1] -= ground
     p[..., 1] -= ground
+    if floor is not None and floor.drift is not None:
+        trans[:, 0, 1] -= floor.drift
+        p[..., 1] -= floor.drift[:, None]
     return Motion(m.skeleton, m.fps, trans, rot), p
 
 

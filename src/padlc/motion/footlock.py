@@ -4,7 +4,8 @@ Path following keeps the stride matched to the travel, but turning the body
 along a curved path (and blending seams) still slides a planted foot a
 little.  After synthesis, each foot's contact phases are found (low and
 slow, as the quality report measures them); during a contact the ankle is
-pinned where the contact began, with a short blend in and out, and the leg
+pinned where it is slowest (a foot that slides, where it came down, no higher than
+where it settles), with a short blend in and out, and the leg
 (hip -> knee -> ankle) is re-solved so the ankle reaches the pin: the knee
 stays in its own bend plane and the foot keeps its world orientation.
 
@@ -181,6 +182,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
                 else np.zeros(1)
             slowest = r0 + int(np.argmin(speed))
+            settled = slowest
             if float(np.linalg.norm(seg[-1] - seg[0])) > SLIDING * height:
                 # a foot the synthesis slides along the floor (a clip outpacing the
                 # travel): held where it came down, as a foot is, so that the pin
@@ -197,6 +199,16 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             drift = np.zeros((r1 - r0 + 1, 3))
             drift[1:] = np.cumsum(wp[frames, bearer] - wp[frames - 1, bearer], axis=0)
             m, pinned = slowest, wp[r0:r1 + 1, a] - (drift - drift[slowest - r0])
+            if settled != slowest:
+                # held where it came down, but no higher than where it settles: a
+                # foot comes down heel first and its ankle sinks as it flattens; held
+                # at its landing's height, a sliding contact's foot hovered over the
+                # floor (planted ankles over their sources', median row: the built-in
+                # library's renders 0.80 % H, 0.38 % now; the PyMO long straight's
+                # 1.12 %, 0.33 % now) and swung on from there, out of the skating
+                # measure's reach
+                sunk = wp[r0:r1 + 1, a, 1] - (drift[:, 1] - drift[settled - r0, 1])
+                pinned[:, 1] = np.minimum(pinned[:, 1], sunk)
             if still is not None and bool(still[r0:r1 + 1].any()):
                 # a stop: held where it came down across the floor (not in the air:
                 # the blend into the stand may still lower it), unless the stand's

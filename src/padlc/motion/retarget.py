@@ -21,10 +21,10 @@ Every clip of a database goes through two steps before the motion graph sees it:
    leg lengths (so strides and hip height fit the reference's legs).
 
 :func:`floor_and_height` then measures, from the motion and not the rest pose,
-the floor (:class:`Floor`: a plane under the feet while they are planted, lowered
-to a low percentile of their heights, so that a tilted capture floor is levelled
-and one noisy frame cannot lift the body) and the standing height (head top above
-the floor, median over upright frames).
+the floor (:class:`Floor`: a plane under the feet while they are planted, so that a
+tilted capture floor is levelled, moved to where the feet touch it, and that touch's
+drift over the take, so that the feet stand at one height all along) and the
+standing height (head top above the floor, median over upright frames).
 
 Glossary: ``F`` frames, ``J`` joints; ``pos (F, J, 3)`` world joint positions;
 quaternions ``(w, x, y, z)``.
@@ -33,9 +33,10 @@ quaternions ``(w, x, y, z)``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import grey_opening, uniform_filter1d
 
 from ..arrays import Floats, Positions, Quats
 from .roles import Roles, find_roles, leg_length, side_of
@@ -213,7 +214,9 @@ def retarget(m: Motion, roles: Roles, ref: Skeleton, ref_roles: Roles) -> tuple[
 @dataclass(frozen=True, slots=True)
 class Floor:
     """A capture's floor under its planted feet: the plane
-    ``height = level + slope . (x, z)`` in the clip's own (+Y up) coordinates.
+    ``height = level + slope . (x, z)`` in the clip's own (+Y up) coordinates, and
+    ``drift``: the floor's height over that plane at each frame (where the feet touch
+    it; None: none, :func:`_settle`).
 
     A capture's floor is seldom level: over a CMU walk's few metres its planted
     feet rise or fall by 2-7 % of the performer's height (a tilted calibration),
@@ -230,6 +233,8 @@ class Floor:
 
     level: float
     slope: tuple[float, float] = (0.0, 0.0)
+    #: ``(F,)`` the floor's height over the plane at each frame of its clip, or None
+    drift: Floats | None = field(default=None, compare=False, repr=False)
 
     def under(self, xz: Floats) -> Floats:
         """``(N,)`` the floor's height under ``xz (N, 2)``."""
@@ -297,6 +302,38 @@ def _plane(xz: Floats, y: Floats, rough: float) -> Floor:
     return Floor(level, (float(slope[0]), float(slope[1])))
 
 
+def _settle(floor: Floor, low: Floats, where: Floats, fps: float, rough: float) -> Floor:
+    """``floor`` moved to where the feet touch it, frame by frame.
+
+    The plane is fitted under the planted feet, but where a capture's feet touch the
+    floor is the lowest foot point of each stride (a rolling toe, a heel strike), and
+    the two differ by the rig's End Sites and by the capture's drift: on the PyMO
+    figure-8 the planted feet's 5th percentile sat 0.7 % H over the toes' touch
+    (the render's swinging toes passed 1 % H lower than the capture's over its own
+    floor), and over the take that touch wanders by 1.2 % H about the plane.  The
+    lowest foot point of each frame over the plane, its lower envelope over
+    ``TOUCH_SECONDS`` (a grey opening: a swing or a flight shorter than that is cut),
+    smoothed over as long again, is the floor under the feet at each frame: its
+    median moves ``level``, the rest is ``drift``.  A drift wider than ``MAX_BUMPS``
+    (p5-p95) is terrain the performer walks over, not the floor's: kept as captured
+    (the median moves, no drift)."""
+    k = np.argmin(low, axis=1)
+    idx = np.arange(len(low))
+    y = low[idx, k] - floor.under(where[idx, k])                  # (F,)
+    if len(y) < 3 or not np.isfinite(y).all():
+        return floor
+    w = int(round(TOUCH_SECONDS * fps)) | 1
+    env = uniform_filter1d(grey_opening(y, size=w, mode="nearest"), w, mode="nearest")
+    mid = float(np.median(env))
+    drift: Floats | None = env - mid
+    if float(np.percentile(env, 95) - np.percentile(env, 5)) > MAX_BUMPS * rough:
+        drift = None
+    return Floor(floor.level + mid, floor.slope, drift)
+
+
+TOUCH_SECONDS = 1.5         # a floor's touch: the lowest foot point over this long
+
+
 def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
                      ) -> tuple[Floor, float]:
     """(floor, standing height) of a +Y-up motion, from the motion.
@@ -304,7 +341,8 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
     The feet are each leg's ankle, toe and End Sites below them; a foot is
     planted where its lowest point moves slower than ``PLANTED_SPEED`` heights
     per second.  The floor is the plane under the planted feet's lowest points
-    (:func:`_plane`; all feet's when none is planted).  The height is the head
+    (:func:`_plane`; all feet's when none is planted), settled where they touch it
+    (:func:`_settle`).  The height is the head
     top (highest point of the head's sub-tree, End Sites included) above the
     floor under the root, median over the upright frames (all frames when none
     is upright).
@@ -349,6 +387,7 @@ def floor_and_height(m: Motion, roles: Roles, pos: Positions | None = None
     if not planted.any():
         planted = np.ones_like(planted)
     floor = _plane(where[planted], low[planted], rough)
+    floor = _settle(floor, low, where, m.fps, rough)
     up = wp[:, roles.head] - wp[:, roles.hips]
     upright = up[:, 1] > UPRIGHT * np.linalg.norm(up, axis=1)
     # (the head top's distance from the plane: its height once the clip is turned level)
