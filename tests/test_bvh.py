@@ -649,3 +649,42 @@ def test_fuzz_parse_gives_motion_or_padlc_error(text: str) -> None:
     assert motion.fps > 0      # may be inf: see test_frame_time_with_infinite_fps
     assert np.all(np.isfinite(motion.trans))
     assert np.all(np.isfinite(motion.rot))
+
+
+@pytest.mark.parametrize("rel", ["walk/07_01.bvh", "run/09_01.bvh"])
+def test_world_transforms_of_some_joints_are_the_whole_passs_bit_for_bit(rel: str) -> None:
+    """``world_transforms(..., joints)``: the joints asked for and their ancestors get
+    exactly the whole pass's values (the same arithmetic), every other joint NaN (a
+    joint read that was not computed shows); the quaternion product and the rotation
+    of vectors equal numpy's cross-product formulation bit for bit."""
+    from padlc.motion.skeleton import _cross, qmul, world_transforms
+
+    path = CMU / rel
+    if not path.is_file():
+        pytest.skip(f"no CMU clip at {path}")
+    m = read_bvh(path)
+    skel = m.skeleton
+    feet = tuple(j for j, n in enumerate(skel.names) if "foot" in n.lower() or "toe" in n.lower())
+    assert feet
+    wq, wp = world_transforms(skel, m.trans, m.rot)
+    sq, sp = world_transforms(skel, m.trans, m.rot, feet)
+    need = set()
+    for j in feet:
+        while j >= 0:
+            need.add(j)
+            j = int(skel.parents[j])
+    need_l = sorted(need)
+    other = sorted(set(range(skel.size)) - need)
+    assert other, "a leg is not the whole skeleton"
+    assert np.array_equal(sq[:, need_l], wq[:, need_l]) and np.array_equal(sp[:, need_l], wp[:, need_l])
+    assert np.isnan(sq[:, other]).all() and np.isnan(sp[:, other]).all()
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(3,))
+    assert np.array_equal(_cross(a, b), np.cross(a, b))
+    p, q = rng.normal(size=(6, 5, 4)), rng.normal(size=(5, 4))
+    aw, ax, ay, az = np.moveaxis(p, -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.broadcast_to(q, p.shape), -1, 0)
+    want = np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
+                    axis=-1)
+    assert np.array_equal(qmul(p, q), want)

@@ -33,7 +33,7 @@ def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
         if int(skel.parents[j]) in sub:
             sub.add(j)
     joints = sorted(sub)
-    wq, wp = world_transforms(skel, motion.trans, motion.rot)
+    wq, wp = world_transforms(skel, motion.trans, motion.rot, tuple(joints))
     ys = [wp[:, joints, 1]]
     for j in joints:
         e = skel.end_sites[j]

@@ -133,7 +133,7 @@ def foot_lows(skel: Skeleton, trans: Floats, rot: Quats, legs: Sequence[Leg]) ->
     ``trans (m, J, 3)``, ``rot (m, J, 4)``."""
     if not legs:
         return np.zeros((len(trans), 0))
-    _, wp = world_transforms(skel, trans, rot)
+    _, wp = world_transforms(skel, trans, rot, tuple(sorted({f for *_, m in legs for f in m})))
     return np.stack([wp[:, mine, 1].min(axis=1) for *_, mine in legs], axis=1) \
         - wp[:, :1, 1]
 
@@ -182,12 +182,13 @@ def clear_feet(skel: Skeleton, trans: Floats, rot: Quats, raw: Floats,
                 d = distance_transform_edt(~keep[:, col])[fr]       # frames from one
                 cap[:, col] = step * d if np.isfinite(step) else np.where(d > 0, np.inf, 0.0)
     separate = separate_chains(skel, [a for _, _, a, _ in legs])
-    wq, wp = world_transforms(skel, trans[fr], rot[fr])
+    need = tuple(sorted({f for *_, mine in legs for f in mine}))    # (and ancestors)
+    wq, wp = world_transforms(skel, trans[fr], rot[fr], need)
     want = np.minimum(wp[:, 0, 1][:, None] + raw + offset, clearance)   # (p, L)
     lifted = 0
     for col, (h, k, a, mine) in enumerate(legs):
         if col and not separate:        # a leg shares joints with one solved before
-            wq, wp = world_transforms(skel, trans[fr], rot[fr])
+            wq, wp = world_transforms(skel, trans[fr], rot[fr], need)
         lift = np.minimum(np.maximum(want[:, col] - wp[:, mine, 1].min(axis=1), 0.0),
                           cap[:, col])
         sel = np.flatnonzero(lift > 1e-9 * max(clearance, 1.0))

@@ -32,6 +32,13 @@ def world(motion: Motion) -> tuple[Quats, Positions]:
     return world_transforms(motion.skeleton, motion.trans, motion.rot)
 
 
+def leg_world(motion: Motion) -> tuple[Quats, Positions]:
+    """World transforms of the feet (:func:`foot_joints`) and their ancestors (the
+    legs, the root); the other joints' are NaN (the lock reads none of them)."""
+    return world_transforms(motion.skeleton, motion.trans, motion.rot,
+                            tuple(foot_joints(motion.skeleton)))
+
+
 def _between(a: Points3, b: Points3) -> Quats:
     """Shortest-arc quaternions turning directions a (n, 3) onto b (n, 3)."""
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
@@ -135,7 +142,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         return motion
 
     rot = motion.rot.copy()
-    wq0, wp = world(motion)
+    wq0, wp = leg_world(motion)
     separate = separate_chains(skel, legs)
     feet = foot_joints(skel)
     # find contacts a little more generously than the quality report does, so
@@ -316,7 +323,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         if separate:
             wq, wp2 = wq0, wp
         else:
-            wq, wp2 = world(Motion(skel, motion.fps, motion.trans, rot))
+            wq, wp2 = leg_world(Motion(skel, motion.fps, motion.trans, rot))
         solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)

@@ -173,13 +173,18 @@ def quat_to_euler(q: Quats, order: str) -> Floats:
     raise ValueError(f"cannot write rotation channels '{order}': need three axes")
 
 
-def world_transforms(skel: Skeleton, trans: Positions, rot: Quats
-                     ) -> tuple[Quats, Positions]:
-    """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of every joint."""
+def world_transforms(skel: Skeleton, trans: Positions, rot: Quats,
+                     joints: tuple[int, ...] | None = None) -> tuple[Quats, Positions]:
+    """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of every joint, or
+    of ``joints`` and their ancestors only (the others' entries NaN: the foot lock and
+    the feet's clearance need the legs, a third of a CMU skeleton's joints)."""
     f, j = rot.shape[:2]
     wq = np.empty((f, j, 4))
     wp = np.empty((f, j, 3))
-    roots, levels = _levels(tuple(int(p) for p in skel.parents))
+    roots, levels = _levels(tuple(int(p) for p in skel.parents), joints)
+    if joints is not None:
+        wq.fill(np.nan)
+        wp.fill(np.nan)
     wq[:, roots] = rot[:, roots]
     wp[:, roots] = trans[:, roots]
     # a level's joints at once (the same arithmetic per joint as one at a time: the
@@ -191,17 +196,26 @@ def world_transforms(skel: Skeleton, trans: Positions, rot: Quats
 
 
 @functools.lru_cache(maxsize=64)
-def _levels(parents: tuple[int, ...]) -> tuple[Ints, list[tuple[Ints, Ints]]]:
+def _levels(parents: tuple[int, ...], joints: tuple[int, ...] | None = None
+            ) -> tuple[Ints, list[tuple[Ints, Ints]]]:
     """The roots of a skeleton given by its ``parents``, and its other joints by depth:
-    ``(joints, their parents)`` per level, shallowest first."""
+    ``(joints, their parents)`` per level, shallowest first; with ``joints``, only
+    those and their ancestors."""
     depth = np.zeros(len(parents), np.int64)
     for k, p in enumerate(parents):
         depth[k] = 0 if p < 0 else depth[p] + 1
     par = np.asarray(parents, np.int64)
-    roots = np.flatnonzero(depth == 0)
-    levels = [(np.flatnonzero(depth == d), par[depth == d])
+    keep = np.ones(len(parents), bool)
+    if joints is not None:
+        keep[:] = False
+        for k in joints:
+            while k >= 0 and not keep[k]:
+                keep[k] = True
+                k = parents[k]
+    roots = np.flatnonzero((depth == 0) & keep)
+    levels = [(np.flatnonzero((depth == d) & keep), par[(depth == d) & keep])
               for d in range(1, int(depth.max(initial=0)) + 1)]
-    return roots, levels
+    return roots, [lv for lv in levels if len(lv[0])]
 
 
 def forward_kinematics(skel: Skeleton, trans: Positions, rot: Quats) -> Positions:
