@@ -126,23 +126,34 @@ def contacts(positions: Positions, feet: Sequence[int], fps: float, height: floa
     round-off cannot flip it (the built-in library's planted ankle sits exactly
     ``CONTACT_HEIGHT`` above its toe).
     """
-    from scipy.ndimage import minimum_filter1d
-
     positions = np.asarray(positions, dtype=np.float64)
     f, k = positions.shape[0], len(feet)
     if f == 0 or k == 0:
         return np.zeros((f, k), bool)
-    y = positions[:, list(feet), 1]                         # (F, K)
-    window = max(int(round(ground_window * fps)), 1)
-    ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
-    up = y - ground[:, None]
-    speed = foot_speeds(positions, feet, fps, speed_window)
+    up, speed = lows_and_speeds(positions, feet, fps, ground_window, speed_window)
     if band <= 0:
         planted: Bools = (up < height_tol * height) & (speed < speed_tol * height)
         return planted
     lo, hi = 1.0 - band, 1.0 + band
     return hysteresis((up < lo * height_tol * height) & (speed < lo * speed_tol * height),
                       (up > hi * height_tol * height) | (speed > hi * speed_tol * height))
+
+
+def lows_and_speeds(positions: Positions, feet: Sequence[int], fps: float,
+                    ground_window: float = GROUND_WINDOW, speed_window: float = SPEED_WINDOW
+                    ) -> tuple[Floats, Floats]:
+    """``(F, K)`` each foot's height over the ground (the lowest foot height within
+    ``ground_window`` seconds) and ``(F, K)`` its horizontal speed (:func:`foot_speeds`):
+    what :func:`contacts` compares with its thresholds (``positions (F, J, 3)``, at
+    least one frame and one foot)."""
+    from scipy.ndimage import minimum_filter1d
+
+    positions = np.asarray(positions, dtype=np.float64)
+    y = positions[:, list(feet), 1]                         # (F, K)
+    window = max(int(round(ground_window * fps)), 1)
+    ground = minimum_filter1d(y.min(axis=1), size=window, mode="nearest")   # (F,)
+    up: Floats = y - ground[:, None]
+    return up, foot_speeds(positions, feet, fps, speed_window)
 
 
 def hysteresis(enter: Bools, leave: Bools) -> Bools:

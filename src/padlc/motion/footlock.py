@@ -14,11 +14,12 @@ Glossary: ``wq (F, J, 4)`` world rotations, ``wp (F, J, 3)`` world positions.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
-from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, contacts, foot_joints
+from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, foot_joints, lows_and_speeds
 from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
@@ -147,19 +148,17 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     feet = foot_joints(skel)
     # find contacts a little more generously than the quality report does, so
     # that its contact frames fall inside the pinned run, not in the blend
-    con_all = contacts(wp, tuple(feet), motion.fps, height,
-                       height_tol=config.lock_height_factor * CONTACT_HEIGHT,
-                       speed_tol=config.lock_speed_factor * CONTACT_SPEED)
+    # (one pass for both: their heights and speeds are the same)
+    up, speed = lows_and_speeds(wp, tuple(feet), motion.fps)
+    low = up < config.lock_height_factor * CONTACT_HEIGHT * height
+    con_all = low & (speed < config.lock_speed_factor * CONTACT_SPEED * height)
     anyway = np.zeros_like(con_all)
     if still is not None and still.any():
         anyway |= still[:, None]
     if planted is not None and planted.any():
         anyway |= planted
     if anyway.any():
-        low = contacts(wp, tuple(feet), motion.fps, height,
-                       height_tol=config.lock_height_factor * CONTACT_HEIGHT,
-                       speed_tol=np.inf)
-        con_all = np.where(anyway, low, con_all)
+        con_all = np.where(anyway, low & (speed < np.inf), con_all)
     cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
@@ -181,16 +180,20 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
         toes = [f for f in feet if f != a and below(skel, f, a)]
         pins: list[tuple[int, int]] = []
+        xz = wp[:, a][:, [0, 2]]
+        step_xz = np.linalg.norm(xz[1:] - xz[:-1], axis=1)                # (T - 1,)
+        mid_xz = np.linalg.norm((xz[2:] - xz[:-2]) / 2.0, axis=1)        # (T - 2,)
         for r0, r1 in _runs(con_a):
             if r1 - r0 + 1 < min_run:
                 continue
             # pin where the foot is slowest: the heart of the contact
-            seg = wp[r0:r1 + 1, a][:, [0, 2]]
-            speed = np.linalg.norm(np.gradient(seg, axis=0), axis=1) if len(seg) > 1 \
+            # (np.gradient of the contact's x, z: one-sided at its ends, central
+            # between, the same numbers as on the stretch alone)
+            pace = np.r_[step_xz[r0], mid_xz[r0:r1 - 1], step_xz[r1 - 1]] if r1 > r0 \
                 else np.zeros(1)
-            slowest = r0 + int(np.argmin(speed))
+            slowest = r0 + int(np.argmin(pace))
             settled = slowest
-            if float(np.linalg.norm(seg[-1] - seg[0])) > SLIDING * height:
+            if float(np.linalg.norm(wp[r1, a, [0, 2]] - wp[r0, a, [0, 2]])) > SLIDING * height:
                 # a foot the synthesis slides along the floor (a clip outpacing the
                 # travel): held where it came down, as a foot is, so that the pin
                 # starts with no correction and grows with the slide
@@ -377,30 +380,41 @@ def _slew(x: Floats, step: Floats, ahead: Floats | None = None,
 
 def _clamp(x: Floats, step: Floats, ahead: Floats, cap: Floats) -> Floats:
     """``x (F, D)`` clamped forwards so that no step ``i - 1 -> i`` is longer than
-    ``step[i]`` or goes more than ``cap[i]`` along ``ahead[i]``.  Only the stretches
-    from a step too long, until the clamped sequence meets ``x`` again, are walked
-    frame by frame (usually none)."""
-    out = x.copy()
-    dx = np.diff(x, axis=0)
-    d = np.linalg.norm(dx, axis=1) if x.ndim > 1 else np.abs(dx)
-    along = np.sum(dx * ahead[1:], axis=1) if x.ndim > 1 else dx * ahead[1:]
-    done = 0
-    for i0 in np.nonzero((d > step[1:]) | (along > cap[1:]))[0] + 1:
-        i = max(int(i0), done)
-        while i < len(out):
-            dv = out[i] - out[i - 1]
-            fwd = float(dv @ ahead[i])
-            if fwd > cap[i]:
-                dv = dv - (fwd - cap[i]) * ahead[i]
-            n = float(np.sqrt(dv @ dv))
-            if n > step[i]:
-                dv = dv * (step[i] / n)
-            elif fwd <= cap[i]:
-                break                       # unclamped: out[i] is x[i] again
-            out[i] = out[i - 1] + dv
-            i += 1
-        done = i
+    ``step[i]`` or goes more than ``cap[i]`` along ``ahead[i]`` (``(F, D)``): from a
+    step too long, until the clamped sequence meets ``x`` again."""
+    out = np.array(x, np.float64, order="C")
+    _clamp_walk(out, np.ascontiguousarray(step, np.float64),
+                np.ascontiguousarray(ahead, np.float64), np.ascontiguousarray(cap, np.float64))
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clamp_walk(out: Floats, step: Floats, ahead: Floats,
+                cap: Floats) -> None:  # pragma: no cover (compiled)
+    # Written by hand in numba: a sequential walk, frame on frame (each step starts
+    # from the clamped frame before); in numpy, 0.2 ms a call, 6 ms of a 150 ms
+    # render.  Where out[i - 1] is x[i - 1], out[i] is x[i] until clamped here.
+    n_frames, dims = out.shape
+    dv = np.empty(dims)
+    for i in range(1, n_frames):
+        fwd = 0.0
+        for d in range(dims):
+            dv[d] = out[i, d] - out[i - 1, d]
+            fwd += dv[d] * ahead[i, d]
+        if fwd > cap[i]:
+            for d in range(dims):
+                dv[d] -= (fwd - cap[i]) * ahead[i, d]
+        n = 0.0
+        for d in range(dims):
+            n += dv[d] * dv[d]
+        n = np.sqrt(n)
+        if n > step[i]:
+            for d in range(dims):
+                dv[d] *= step[i] / n
+        elif fwd <= cap[i]:
+            continue                        # unclamped: out[i] stays x[i]
+        for d in range(dims):
+            out[i, d] = out[i - 1, d] + dv[d]
 
 
 def below(skel: Skeleton, j: int, a: int) -> bool:

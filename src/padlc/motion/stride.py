@@ -21,7 +21,7 @@ import numpy as np
 
 from ..arrays import Floats
 from .contacts import foot_joints
-from .footlock import ankles, below, separate_chains, solve_leg, world
+from .footlock import ankles, below, leg_world, separate_chains, solve_leg
 from .heading import smooth
 from .skeleton import Motion
 
@@ -64,13 +64,13 @@ def warp_strides(motion: Motion, stride: Floats, head: Floats,
     rot = motion.rot.copy()
     feet = foot_joints(skel)
     fwd = np.stack([np.sin(head[idx]), np.zeros(len(idx)), np.cos(head[idx])], -1)   # (n, 3)
-    wq, wp = world(motion)
+    wq, wp = leg_world(motion)     # (the legs are all the IK reads)
     separate = separate_chains(skel, legs)      # (then one leg's IK moves no other)
     for a in legs:
         k = int(skel.parents[a])
         h = int(skel.parents[k])
         if not separate:
-            wq, wp = world(Motion(skel, motion.fps, motion.trans, rot))
+            wq, wp = leg_world(Motion(skel, motion.fps, motion.trans, rot))
         rel = wp[idx, a] - wp[idx, 0]
         ahead = np.sum(rel * fwd, axis=1)                                   # (n,)
         target = wp[idx, a] + ((stride[idx] - 1.0) * ahead)[:, None] * fwd

@@ -44,7 +44,7 @@ from scipy.ndimage import uniform_filter1d
 from ..arrays import Floats, Points3, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import foot_joints
-from .footlock import ankles, below, separate_chains, solve_leg, world
+from .footlock import ankles, below, leg_world, separate_chains, solve_leg
 from .heading import turn_xz
 from .skeleton import Motion, qmul, qslerp, qyaw
 
@@ -108,7 +108,7 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
             int(skel.parents[int(skel.parents[a])]) <= 0 for a in legs):
         return motion
     rot = motion.rot.copy()
-    wq, wp = world(motion)
+    wq, wp = leg_world(motion)     # (the legs are all the IK reads)
     feet = foot_joints(skel)
     plan = {a: (wp[:, a].copy(), wq[:, a].copy()) for a in legs}   # target, foot rotation
     toes_of = [next((f for f in feet if f != a and below(skel, f, a)), -1) for a in legs]
@@ -127,8 +127,8 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
             acc[idx] = 1.0
         # (where the legs are separate chains, solving one leaves the other's hip, knee
         # and ankle where the input had them: the input's transforms serve)
-        wq_n, wp_n = (wq, wp) if separate else world(Motion(skel, motion.fps,
-                                                            motion.trans, rot))
+        wq_n, wp_n = (wq, wp) if separate else leg_world(Motion(skel, motion.fps,
+                                                                motion.trans, rot))
         solve_leg(skel, rot, wq_n[idx], wp_n[idx], idx, h, k, a, target[idx],
                   np.zeros(len(idx)), toe, foot[idx])
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
