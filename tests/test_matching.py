@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import indep
 from padlc import pipeline
@@ -27,7 +29,7 @@ from padlc.motion.bvh import dumps_bvh, write_bvh
 from padlc.motion.heading import smooth, smooth_fit
 from padlc.motion.library import builtin_database
 from padlc.motion.matchfeatures import GROUPS, is_loop, match_database
-from padlc.motion.matching import _Offset, inertial_weights
+from padlc.motion.matching import TIE, _nearest, _Offset, inertial_weights
 from padlc.motion.render import prepare, render
 from padlc.motion.skeleton import Motion, qmul, qslerp
 from padlc.plan import Plan
@@ -309,3 +311,65 @@ def test_a_faster_play_keeps_the_hips_captured_sway_speed(tmp_path: Path, method
                      float(indep.root_deviation(take, plan.document, "sam")["mean"]))
     assert out[True][0] < 0.9 * out[False][0], out
     assert out[True][1] < out[False][1], out
+
+
+def _search_case(seed: int, n: int, d: int = 27, k: int = 3) -> tuple:
+    """A search's inputs at random: ``n`` candidates of ``d`` features, the first ``k``
+    the travel, each with the band of travel it can follow about its own."""
+    rng = np.random.default_rng(seed)
+    f = rng.normal(size=(n, d))
+    lo = f[:, :k] - rng.uniform(0.0, 0.5, size=(n, k))
+    hi = f[:, :k] + rng.uniform(0.0, 0.5, size=(n, k))
+    q = rng.normal(size=d) * rng.uniform(0.2, 1.5)
+    return rng, f, lo, hi, q
+
+
+def _brute_force(f: np.ndarray, lo: np.ndarray, hi: np.ndarray, q: np.ndarray, k: int,
+                 keep: float, a: int, b: int) -> np.ndarray:
+    """(n,) the band-aware costs as the module notes define them, term by term: the
+    squared distance, the travel's part of it costing ``keep`` of itself where the
+    band can follow it and in full beyond."""
+    plain = ((f - q) ** 2).sum(axis=1)
+    travel = ((f[:, :k] - q[:k]) ** 2).sum(axis=1)
+    beyond = (np.maximum(q[:k] - hi, 0.0) + np.minimum(q[:k] - lo, 0.0)) ** 2
+    cost = plain - (1.0 - keep) * (travel - beyond.sum(axis=1))
+    cost[a:b] = np.inf
+    return cost
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 400), keep=st.floats(0.0, 1.0),
+       skip=st.tuples(st.integers(0, 400), st.integers(0, 60)))
+def test_the_search_is_the_band_aware_brute_force(seed: int, n: int, keep: float,
+                                                 skip: tuple[int, int]) -> None:
+    """The compiled search (matching._nearest, which makes only the candidates that can
+    win band-aware) finds the cheapest of the costs computed in full, and its cost."""
+    _, f, lo, hi, q = _search_case(seed, n)
+    a = min(skip[0], n - 1)
+    b = min(a + skip[1], n - 1)              # (never every candidate)
+    ref = _brute_force(f, lo, hi, q, 3, keep, a, b)
+    got, cost = _nearest(np.ascontiguousarray(f.T), (f * f).sum(axis=1),
+                         (f[:, :3] ** 2).sum(axis=1), lo, hi, q, 3, keep, a, b, TIE,
+                         np.empty(n), np.empty(n))
+    least = float(ref.min())
+    assert not a <= got < b
+    assert ref[got] <= least + TIE + 1e-12, (got, ref[got], least)
+    assert cost + float(q @ q) == pytest.approx(ref[got], abs=1e-9)
+    assert (ref[:got] > least + TIE - 1e-12).all()       # none before it as cheap
+
+
+def test_the_search_breaks_a_tie_for_the_first_candidate_whatever_the_rounding() -> None:
+    """Two candidates whose features agree to round-off (a clip's repeated cycles: 4e-14
+    on the built-in walk) are a tie, and the first wins it, also where the later one
+    computes the cheaper by a hair."""
+    rng, f, lo, hi, q = _search_case(7, 300)
+    f[250] = f[40] - 3e-14 * np.sign(f[40] - q)           # the later one nearer by a hair
+    lo[250], hi[250] = lo[40], hi[40]
+    f[40] = q + 0.01 * rng.normal(size=q.shape)            # both the nearest by far
+    f[250] = f[40] - 3e-14 * np.sign(f[40] - q)
+    ref = _brute_force(f, lo, hi, q, 3, 0.5, 0, 0)
+    assert ref[250] < ref[40] and int(np.argmin(ref)) == 250
+    got, _ = _nearest(np.ascontiguousarray(f.T), (f * f).sum(axis=1),
+                      (f[:, :3] ** 2).sum(axis=1), lo, hi, q, 3, 0.5, 0, 0, TIE,
+                      np.empty(300), np.empty(300))
+    assert got == 40

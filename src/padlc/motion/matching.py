@@ -28,8 +28,8 @@ choices:
   segment that continues the one before on the next frame goes on from that
   one's last frame).
 - **Search** every ``match_search_seconds`` of output, by brute force over the
-  candidates that have room to play until the next search (numpy: a few
-  thousand candidates of two dozen numbers take tens of microseconds); also
+  candidates that have room to play until the next search (compiled with numba:
+  six thousand candidates of 27 numbers take about 45 microseconds); also
   whenever the playing clip runs out.  The cost is the squared distance, but for
   the travel: the part of the path's travel a candidate can follow by playing
   within ``match_rate_band`` costs only ``match_band_travel`` of its plain
@@ -75,6 +75,7 @@ import functools
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..arrays import Floats, Ints, Points2, Quats
@@ -99,6 +100,10 @@ CUT = 0.005
 SAME_SECONDS = 0.25
 #: The root's spring is spent (dropped) this many time constants on: e^-12 (1 + 12) < 1e-4.
 SPRING_SPENT = 12.0
+#: Search costs (squared, in the features' normalised units) this close to the least
+#: are a tie, which the first candidate wins: a clip's repeated cycles have features
+#: equal to 4e-14, and rounding, not the data, picked among them.
+TIE = 1e-9
 
 
 def inertial_weights(halflife: float, fps: float) -> Floats:
@@ -374,7 +379,7 @@ def _on(g: float, a: int, last: list[int], loop: list[tuple[bool, int]]) -> floa
 
 class _Search:
     """Brute-force nearest candidates: the squared distance ``|f|^2 - 2 f.q + |q|^2``
-    of every candidate with room to play, from one matrix-vector product."""
+    of every candidate with room to play, in one compiled pass (:func:`_nearest`)."""
 
     def __init__(self, md: MatchDatabase, room: int, band: tuple[float, float],
                  keep: float) -> None:
@@ -398,17 +403,15 @@ class _Search:
         # the features are (increasing: clipping commutes with it)
         travel = md.raw[:, :k]
         # (a band that leaves out 1x still covers the clip's own travel: the excess
-        # is then part of the plain difference, which _banded's bound relies on)
+        # is then part of the plain difference, which _nearest's bound relies on)
         own = md.feats[:, :k]
         self.t_lo = np.minimum((travel * band[0] - md.mean[:k]) * md.weight[:k], own)
         self.t_hi = np.maximum((travel * band[1] - md.mean[:k]) * md.weight[:k], own)
         self.c_lo, self.c_hi = self.t_lo[self.cand], self.t_hi[self.cand]
         f_k = feats[:, :k]
         self.sq_k = np.einsum("nd,nd->n", f_k, f_k)
-        # (D, N) and (k, N): ``q @ feats_t`` reads the table in the order it is stored,
-        # faster than ``feats @ q`` on this shape
+        # (D, N): the table as the search (_nearest) reads it, candidate after candidate
         self.feats_t = np.ascontiguousarray(feats.T)
-        self.f_kt = np.ascontiguousarray(f_k.T)
 
     def best(self, traj: Floats, now: int | None, rate: float = 1.0,
              skip: tuple[int, int] | None = None) -> tuple[int, float, float]:
@@ -416,65 +419,111 @@ class _Search:
         candidate ``now`` played at ``rate`` (its velocities scaled by it; None: the
         trajectory alone), candidates ``skip = (a, b)`` (inclusive, within ``now``'s
         clip) left out: its index, its cost and the cost of ``now`` itself (inf:
-        none)."""
+        none).  Costs within ``TIE`` of the least are a tie, won by the first
+        candidate (a fixed order, whatever the rounding)."""
         md, nt = self.md, self.md.trajectory
+        n_c = len(self.cand)
         if now is None:
-            cost = traj @ self.feats_t[:nt]
-            cost *= -2.0
-            cost += self.sq_traj
-            k, c = self._banded(cost, traj)
-            return k, c + float(traj @ traj), math.inf
+            n, c = _nearest(self.feats_t[:nt], self.sq_traj, self.sq_k, self.c_lo, self.c_hi,
+                            np.ascontiguousarray(traj, np.float64), self.k, self.keep, 0, 0,
+                            TIE, np.empty(n_c), np.empty(n_c))
+            return int(self.cand[n]), c + float(traj @ traj), math.inf
         raw = md.raw[now]
         q = np.concatenate([traj, md.normalise(np.where(self.moving, raw * rate, raw))[nt:]])
-        # (in place, from the transposed table: a third of the time of
-        # ``sq - 2.0 * (feats @ q)``, ~25 us of 6,000 candidates)
-        cost = q @ self.feats_t
-        cost *= -2.0
-        cost += self.sq
+        a = b = 0
         if skip is not None:
             first = now - int(md.frame[now])             # the clip's first candidate
             a = int(np.searchsorted(self.cand, max(skip[0], first), side="left"))
             b = int(np.searchsorted(self.cand, skip[1], side="right"))
-            if b - a < len(cost):
-                cost[a:b] = math.inf
-        k, c = self._banded(cost, traj)
+            if b - a >= n_c:                             # (never all of them)
+                a = b = 0
+        n, c = _nearest(self.feats_t, self.sq, self.sq_k, self.c_lo, self.c_hi, q, self.k,
+                        self.keep, a, b, TIE, np.empty(n_c), np.empty(n_c))
         # the cost of the playing frame, by the same terms (one row: plain floats)
         want = traj[:self.k]
         d = md.feats[now] - q
         plain = d[:self.k]
         e = np.maximum(want - self.t_hi[now], 0.0) + np.minimum(want - self.t_lo[now], 0.0)
         here = float(d @ d) - (1.0 - self.keep) * (float(plain @ plain) - float(e @ e))
-        return k, c + float(q @ q), here
-
-    def _banded(self, cost: Floats, traj: Floats) -> tuple[int, float]:
-        """The cheapest candidate of the plain costs ``cost (m,)`` (overwritten) with
-        their travel part made band-aware (:meth:`best`), and its cost: with ``p`` the
-        plain travel part and ``E <= p`` the excess beyond the band, the band-aware
-        cost ``cost - (1 - keep) (p - E)`` lies between ``low = cost - (1 - keep) p``
-        and ``cost``; only a candidate whose ``low`` is at most the least ``cost`` can
-        be the cheapest (the one of the least ``cost`` is among them), so only those
-        are made band-aware.  Ties go to the first (a fixed order)."""
-        want = traj[:self.k]
-        least = float(cost.min())
-        low = want @ self.f_kt
-        low *= -2.0
-        low += self.sq_k
-        low += float(want @ want)
-        low *= -(1.0 - self.keep)
-        low += cost
-        near = np.flatnonzero(low <= least)
-        band = low[near]
-        band += (1.0 - self.keep) * _excess(want, self.c_lo[near], self.c_hi[near])
-        j = int(np.argmin(band))
-        return int(self.cand[near[j]]), float(band[j])
+        return int(self.cand[n]), c + float(q @ q), here
 
 
-def _excess(want: Floats, lo: Floats, hi: Floats) -> Floats:
-    """(m,) the squared part of the travel ``want (k,)`` beyond each candidate's band
-    ``[lo, hi]`` ``(m, k)``, summed over the horizons."""
-    e = np.maximum(want - hi, 0.0) + np.minimum(want - lo, 0.0)
-    out: Floats = np.einsum("ij,ij->i", e, e)
-    return out
+@numba.njit(cache=True, nogil=True)
+def _nearest(ft: Floats, sq: Floats, sqk: Floats, clo: Floats, chi: Floats, q: Floats,
+             k_n: int, keep: float, a: int, b: int, tie: float, acc: Floats, trav: Floats
+             ) -> tuple[int, float]:  # pragma: no cover (compiled)
+    """The cheapest of the candidates ``ft (D, N)`` (their features, transposed; ``sq
+    (N,)`` their squared norms) for the query ``q (D,)``, ``a <= n < b`` left out, and
+    its cost less ``|q|^2``: the squared distance with the travel part (the first
+    ``k_n`` features; ``sqk (N,)`` their squared norms; ``clo``, ``chi`` ``(N, k_n)``
+    the travel each can follow within the rate band) made band-aware.  With ``p``
+    the plain travel part and ``E <= p`` its excess beyond the band, the band-aware
+    cost ``cost - (1 - keep) (p - E)`` lies between ``low = cost - (1 - keep) p`` and
+    ``cost``, so only a candidate whose ``low`` is at most the least ``cost`` can be
+    the cheapest (the one of the least ``cost`` is among them): only those are made
+    band-aware.  ``acc``, ``trav``: (N,) scratch.  Ties (within ``tie``) go to the
+    first candidate; (0, inf) if every cost is undefined.
+
+    Written by hand in numba: in numpy the matrix-vector product and the band's
+    dozen passes over the candidates were 120 us a search, 200 searches of a 13 s
+    two-character render (25 ms of 130); fused here, 45 us."""
+    d_n, n_c = ft.shape
+    for n in range(n_c):                     # the travel features' products first ...
+        trav[n] = 0.0
+    for j in range(k_n):
+        qj = q[j]
+        row = ft[j]
+        for n in range(n_c):
+            trav[n] += row[n] * qj
+    for n in range(n_c):                     # ... then all of them, four rows a pass
+        acc[n] = trav[n]
+    d = k_n
+    while d + 4 <= d_n:
+        q0, q1, q2, q3 = q[d], q[d + 1], q[d + 2], q[d + 3]
+        r0, r1, r2, r3 = ft[d], ft[d + 1], ft[d + 2], ft[d + 3]
+        for n in range(n_c):
+            acc[n] += r0[n] * q0 + r1[n] * q1 + r2[n] * q2 + r3[n] * q3
+        d += 4
+    while d < d_n:
+        qd = q[d]
+        row = ft[d]
+        for n in range(n_c):
+            acc[n] += row[n] * qd
+        d += 1
+    for n in range(n_c):                     # the plain cost, less |q|^2
+        acc[n] = sq[n] - 2.0 * acc[n]
+    for n in range(max(a, 0), min(b, n_c)):
+        acc[n] = np.inf
+    least = np.inf
+    for n in range(n_c):
+        if acc[n] < least:
+            least = acc[n]
+    ww = 0.0
+    for j in range(k_n):
+        ww += q[j] * q[j]
+    m1 = 1.0 - keep
+    for n in range(n_c):                     # low (the travel's plain part, p, taken off)
+        trav[n] = acc[n] - m1 * (sqk[n] - 2.0 * trav[n] + ww)
+    best = np.inf
+    for n in range(n_c):
+        low = trav[n]
+        if low <= least + tie:
+            e = 0.0                          # the excess beyond the band, squared
+            for j in range(k_n):
+                over = q[j] - chi[n, j]
+                under = q[j] - clo[n, j]
+                v = (over if over > 0.0 else 0.0) + (under if under < 0.0 else 0.0)
+                e += v * v
+            low += m1 * e
+            trav[n] = low
+            if low < best:
+                best = low
+        else:
+            trav[n] = np.inf
+    for n in range(n_c):
+        if trav[n] <= best + tie:
+            return n, trav[n]
+    return 0, np.inf
 
 
 @functools.lru_cache(maxsize=8)
