@@ -31,8 +31,10 @@ measured at its own standing height, at 30 fps, by the same functions; per kind 
 run) the bar uses the pooled per-frame p99 of pop and root acceleration, and a
 subject's frames are held to the bars of the kind of PCAL path under them.  The skating
 bar is the played frames' own: per moving frame, whether the source clip's own 1/30 s
-step at the frame it played skates (:func:`_played_skate`, from the provenance), as a
-share (the share moves with how low a rig's ankle joints sit against the 5 % contact
+step at the frame it played skates (:func:`_played_skate`, from the provenance), at each
+phase of the take's frames against the 30 fps samples, averaged (two at 60 fps: the
+built-in stroll's two equal cycles, of an odd number of 60 fps frames, read 0.184 and
+0.154 at one phase), as a share (the share moves with how low a rig's ankle joints sit against the 5 % contact
 height: CMU walks whose planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps,
 those at 4.5 % and more 0.00-0.03; and with the part of a take played: the PyMO
 figure-8's first second skates 0.53 of its steps, the take 0.27); the JSON keeps the
@@ -200,7 +202,14 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
             take = take.cut(cut)
         h = indep.standing_height(take)
         t30 = _at30(take)
-        flags = indep.skating_steps(take, h, floor=source_floor(take), band=BAND)
+        # the steps at every phase of the take's frames against the 30 fps samples (a
+        # 60 fps take: two): a cycle of an odd number of frames starts on the other
+        # phase from the one before, and the two read other steps as skating (the
+        # built-in stroll's two equal cycles: 0.184 and 0.154 of their steps at one
+        # phase), so a render that plays one or the other got another bar
+        phases = max(int(round(take.fps / 30.0)), 1)
+        flags = [indep.skating_steps(take, h, floor=source_floor(take), band=BAND,
+                                     phase=i / take.fps) for i in range(phases)]
         steps[clip] = (flags, full - cut, take.fps)
         skate = indep.skating_steps_share(take, h, floor=source_floor(take), band=BAND)
         r = indep.root_joint(t30)
@@ -288,7 +297,8 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
     """The skating share of the source material a render played: "no worse than the
     source clips' own".  Per moving frame, the source clip's own 1/30 s step at the
     frame it played (the provenance's runs, unrolled; a frame blended from two clips
-    counts the one it blends into), skating or not: the share of the *played frames*
+    counts the one it blends into), skating or not, averaged over the phases of the
+    take's frames against the 30 fps samples: the share of the *played frames*
     (a matcher that loops a take's first second plays its slowest, most sliding steps:
     the PyMO figure-eight's first second skates 0.53 of its steps, the whole take
     0.27).  ``frames=False``: each frame takes its whole clip's share instead (the bar
@@ -317,8 +327,10 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
             raise ValueError(f"{name}: the database's clip is longer than its take")
         lead = max(lead, 0.0)
         f = r["frame"] + np.arange(n) * (r.get("rate") or 0.0) * per_f
-        k = np.clip(np.floor((f / fps + lead) * 30.0).astype(int), 0, len(flags) - 1)
-        per[a:a + n] = flags[k]
+        t = f / fps + lead                                   # seconds into the take
+        per[a:a + n] = np.mean([
+            phased[np.clip(np.floor((t - i / take_fps) * 30.0).astype(int), 0,
+                           len(phased) - 1)] for i, phased in enumerate(flags)], axis=0)
     return float(per[moving].mean()) if moving.any() else float(per.mean())
 
 

@@ -303,12 +303,14 @@ def floor_height(take: Take, height: float | None = None) -> dict[str, float]:
             "contact_fraction": float(c.mean())}
 
 
-def resample(take: Take, points: np.ndarray, fps: float = 30.0) -> np.ndarray:
-    """``points`` (F, ...) linearly resampled from the take's fps to ``fps``."""
+def resample(take: Take, points: np.ndarray, fps: float = 30.0, start: float = 0.0
+             ) -> np.ndarray:
+    """``points`` (F, ...) linearly resampled from the take's fps to ``fps``, the first
+    sample ``start`` seconds into the take."""
     from scipy.interpolate import interp1d
 
     t = np.arange(points.shape[0]) / take.fps
-    return interp1d(t, points, axis=0)(np.minimum(np.arange(0.0, t[-1] + 1e-9, 1.0 / fps),
+    return interp1d(t, points, axis=0)(np.minimum(np.arange(start, t[-1] + 1e-9, 1.0 / fps),
                                                    t[-1]))
 
 
@@ -345,8 +347,8 @@ def skating_steps_share(take: Take, height: float, floor: float | np.ndarray = 0
 
 
 def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
-                  contact: float = 0.05, slide: float = 0.014, band: float = 0.0
-                  ) -> np.ndarray:
+                  contact: float = 0.05, slide: float = 0.014, band: float = 0.0,
+                  phase: float = 0.0) -> np.ndarray:
     """Issue 13's foot skating steps: the 1/30 s steps (resampled to 30 fps) in
     which some ankle, foot or toe *joint* (no End Sites) in contact at both ends slides
     horizontally more than ``slide`` x height.  In contact: its height above ``floor``
@@ -354,13 +356,15 @@ def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
     above ``(contact + band)`` x height (hysteresis, as the issue asks of the report;
     written here as a plain per-joint loop).  ``floor``: one height, or ``(F,)`` per
     frame of the take (the PCAL's ground under the subject).  Returns ``(S - 1,)`` bool,
-    S the 30 fps samples: step k, from sample k to k + 1, skates."""
+    S the 30 fps samples, the first ``phase`` seconds into the take: step k, from sample
+    k to k + 1, skates."""
     joints = [j for j, n in enumerate(take.names) if FOOT.search(n)]
     if not joints:
         raise ValueError(f"{take.path}: no joint named foot/toe/ankle")
-    p = resample(take, take.positions[:, joints])
+    p = resample(take, take.positions[:, joints], start=phase)
     ground = np.asarray(floor, float)
-    h = heights(take, p) - (resample(take, ground)[:, None] if ground.ndim else ground)
+    h = heights(take, p) - (resample(take, ground, start=phase)[:, None] if ground.ndim
+                            else ground)
     on = h < contact * height
     if band > 0:
         for k in range(h.shape[1]):

@@ -153,6 +153,25 @@ def test_skating_ratio_is_small_on_real_walks() -> None:
     assert sk["ratio"] < 0.1 and sk["contact_steps"] > 50 and sk["of_all"] < 0.02
 
 
+def test_skating_steps_at_a_phase_read_the_takes_other_frames() -> None:
+    """``phase``: the 30 fps samples start that far into the take; on a 120 fps CMU
+    walk, a phase of k frames reads every fourth frame from frame k (to 1e-5 H: the
+    file's frame time is rounded, 0.0083333 s), and the
+    phases' steps are the same motion seen on other samples (their shares close)."""
+    take = cmu("walk/06_01.bvh")
+    h = indep.standing_height(take)
+    feet = take.positions[:, :3]
+    for k in range(4):
+        got = indep.resample(take, feet, start=k / take.fps)
+        assert np.allclose(got, feet[k::4][:len(got)], rtol=0.0, atol=1e-5 * h)
+    low = float(take.points()[:, indep.foot_points(take)][..., 1].min())
+    shares = [indep.skating_steps(take, h, floor=low, phase=k / take.fps).mean()
+              for k in range(4)]
+    # (0.164, 0.165, 0.141, 0.124: one phase alone is a noisy reading of the take)
+    assert len({round(float(x), 12) for x in shares}) > 1         # other samples ...
+    assert 0.05 < min(shares) and max(shares) - min(shares) < 0.06  # ... of one motion
+
+
 def test_skating_ratio_sees_a_sliding_body() -> None:
     """The same walk, every point dragged 3 % of height per 1/30 s sideways: all contact steps
     skate."""

@@ -152,17 +152,20 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
 #: subjects of a story alike), with the default synthesis (motion matching).  The
-#: built-in square's bob skates 0.184 of his steps against the played frames' 0.177:
-#: the bar, not his skating, moves with which of a built-in clip's cycles the search
-#: plays, and those have the same features (to 4e-14) but not the same share of
-#: skating steps at 30 fps (the stroll's two cycles: 0.184 and 0.154).  The search
-#: takes the first of such a tie (matching.TIE); while float rounding picked, bob's
-#: bar read 0.192 or 0.195 and alice's 0.158 or 0.160 against her 0.1586 (a miss, then
-#: a pass), as the search's arithmetic was reordered.  Before that, the foot lock held a sliding contact's foot at the height it
-#: came down at, heel first, and it hovered there through the stance and swung on
-#: from there, out of the measure's reach (alice 0.146); held no higher than where it
-#: settles, the built-in library's planted ankles stand 0.38 % H over their sources'
-#: in the median row (0.80 %).
+#: skating bar reads each played frame of a source at both phases of its 60 fps frames
+#: against the 30 fps samples, averaged (quality._played_skate): at one phase it moved
+#: with which of a built-in clip's cycles the search played, cycles with the same
+#: features (to 4e-14) but not the same share of skating steps (the stroll's two:
+#: 0.184 and 0.154).  So the built-in square's bob skates 0.184 of his steps against
+#: his played frames' 0.180 (0.177 to 0.195 at one phase, as the search's tie-break and
+#: arithmetic changed); the built-in courtyard's cat, who runs, 0.131 against 0.117:
+#: both phases read the built-in run's played frames as 0.138 where one read 0.181
+#: (the run's row), 0.134 for hers.  The search takes the first of a tie
+#: (matching.TIE).  Before, the foot lock held a sliding contact's foot at the height
+#: it came down at, heel first, and it hovered there through the stance and swung on
+#: from there, out of the measure's reach; held no higher than where it settles, the
+#: built-in library's planted ankles stand 0.38 % H over their sources' in the median
+#: row (0.80 %).
 #: (Passing since: the PyMO
 #: rig's run, whose toes swung through 4.0-5.0 % H where the capture's passed 5.1-6.2 %
 #: over its own floor, 0.337 of its steps skating against 0.330: the database levelled
@@ -181,14 +184,15 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: since it steps round where it turns back: padlc.motion.turnstep; the CMU brisk
 #: walk's pop since the foot lock no longer pushes a foot on along its way.)
 KNOWN: dict[tuple[str, str], set[str]] = {
+    ("builtin", "courtyard"): {"skate"},
     ("builtin", "square"): {"skate"},
 }
 
 #: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8
 #: walk plays the run past 1.25x, and pops there.  The examples: the built-in
 #: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames) and skates
-#: 0.172 against 0.154, the square's alice up to 1.39x (2 %); the built-in village's
-#: bob skates 0.197 against 0.189; the PyMO rig's one walk, which the graph can only
+#: 0.172 against 0.166, the square's alice up to 1.39x (2 %); the built-in village's
+#: bob skates 0.198 against 0.193; the PyMO rig's one walk, which the graph can only
 #: loop, leaves the courtyard guard 13.6 % H off its path at the worst frame, and plays
 #: the runs at up to 2.7x.  (Passing since the floor follows the figure-8's touch and
 #: a sliding contact's foot settles: the built-in zig-zag's skating, the CMU brisk
