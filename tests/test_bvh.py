@@ -656,8 +656,9 @@ def test_world_transforms_of_some_joints_are_the_whole_passs_bit_for_bit(rel: st
     """``world_transforms(..., joints)``: the joints asked for and their ancestors get
     exactly the whole pass's values (the same arithmetic), every other joint NaN (a
     joint read that was not computed shows); the quaternion product and the rotation
-    of vectors equal numpy's cross-product formulation bit for bit."""
-    from padlc.motion.skeleton import _cross, qmul, world_transforms
+    of vectors (numba's) equal numpy's expressions of them bit for bit, on strided views
+    and broadcast shapes too."""
+    from padlc.motion.skeleton import cross3, qmul, qrot, world_transforms
 
     path = CMU / rel
     if not path.is_file():
@@ -680,7 +681,7 @@ def test_world_transforms_of_some_joints_are_the_whole_passs_bit_for_bit(rel: st
     assert np.isnan(sq[:, other]).all() and np.isnan(sp[:, other]).all()
     rng = np.random.default_rng(1)
     a, b = rng.normal(size=(50, 3)), rng.normal(size=(3,))
-    assert np.array_equal(_cross(a, b), np.cross(a, b))
+    assert np.array_equal(cross3(a, b), np.cross(a, b))
     p, q = rng.normal(size=(6, 5, 4)), rng.normal(size=(5, 4))
     aw, ax, ay, az = np.moveaxis(p, -1, 0)
     bw, bx, by, bz = np.moveaxis(np.broadcast_to(q, p.shape), -1, 0)
@@ -688,3 +689,8 @@ def test_world_transforms_of_some_joints_are_the_whole_passs_bit_for_bit(rel: st
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw],
                     axis=-1)
     assert np.array_equal(qmul(p, q), want)
+    assert np.array_equal(qmul(p[::2, 2], q[::-2]), qmul(p[::2, 2].copy(), q[::-2].copy()))
+    v = rng.normal(size=(6, 5, 3))
+    t = 2.0 * np.cross(p[..., 1:], v)
+    assert np.array_equal(qrot(p, v), v + p[..., :1] * t + np.cross(p[..., 1:], t))
+    assert np.array_equal(qrot(q[0], v), qrot(np.broadcast_to(q[0], (6, 5, 4)), v))

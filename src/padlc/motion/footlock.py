@@ -20,7 +20,7 @@ import numpy as np
 from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, foot_joints, lows_and_speeds
-from .skeleton import Motion, Skeleton, heading, qconj, qmul, qrot, qyaw, world_transforms
+from .skeleton import Motion, Skeleton, cross3, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
 SLIDING = 0.05           # heights: a contact whose foot travels this far slides (pin at landing)
@@ -44,7 +44,7 @@ def _between(a: Points3, b: Points3) -> Quats:
     """Shortest-arc quaternions turning directions a (n, 3) onto b (n, 3)."""
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
     b = b / np.linalg.norm(b, axis=1, keepdims=True)
-    c = np.cross(a, b)
+    c = cross3(a, b)
     d = np.sum(a * b, axis=1)
     q = np.concatenate([(1.0 + d)[:, None], c], axis=1)
     bad = (1.0 + d) < 1e-9          # opposite directions: any perpendicular axis

@@ -16,8 +16,11 @@ Glossary (fairmotion's, with BVH conventions):
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
+import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -88,14 +91,31 @@ class Motion:
 
 # quaternions (w, x, y, z) ---------------------------------------------------------
 
+# (Written by hand in numba, as generalised ufuncs: numpy's expressions of these made
+# a dozen temporaries a call, and the renderer makes hundreds of calls on a few
+# hundred quaternions each -- 44 us for a (20, 31) pair, 3.7 us here.  The products,
+# sums and differences are numpy's, in its order, without fused multiply-adds: the
+# same bits, which tests/test_bvh.py checks.)
+
+#: numba.guvectorize, typed for mypy (numba's own is not annotated)
+_gufunc: Callable[..., Callable[[Callable[..., None]], Any]] = numba.guvectorize
+
+
+@_gufunc(["void(float64[:], float64[:], float64[:])"], "(k),(k)->(k)", nopython=True,
+         cache=True)
+def _qmul(a: Quats, b: Quats, out: Quats) -> None:  # pragma: no cover (compiled)
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+
+
 def qmul(a: Quats, b: Quats) -> Quats:
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out: Quats = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    """The Hamilton products of quaternions ``a (..., 4)`` and ``b (..., 4)``
+    (broadcasting)."""
+    out: Quats = _qmul(a, b)
     return out
 
 
@@ -104,20 +124,30 @@ def qconj(q: Quats) -> Quats:
     return out
 
 
+@_gufunc(["void(float64[:], float64[:], float64[:])"], "(k),(m)->(m)", nopython=True,
+         cache=True)
+def _qrot(q: Quats, v: Points3, out: Points3) -> None:  # pragma: no cover (compiled)
+    w, u0, u1, u2 = q[0], q[1], q[2], q[3]
+    v0, v1, v2 = v[0], v[1], v[2]
+    t0 = 2.0 * (u1 * v2 - u2 * v1)
+    t1 = 2.0 * (u2 * v0 - u0 * v2)
+    t2 = 2.0 * (u0 * v1 - u1 * v0)
+    out[0] = v0 + w * t0 + (u1 * t2 - u2 * t1)
+    out[1] = v1 + w * t1 + (u2 * t0 - u0 * t2)
+    out[2] = v2 + w * t2 + (u0 * t1 - u1 * t0)
+
+
 def qrot(q: Quats, v: Points3) -> Points3:
-    """Rotate vectors ``v (..., 3)`` by quaternions ``q (..., 4)``."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * _cross(u, v)
-    out: Points3 = v + w * t + _cross(u, t)
+    """Rotate vectors ``v (..., 3)`` by quaternions ``q (..., 4)``:
+    ``v + w t + u x t`` with ``t = 2 u x v`` (``u`` the vector part)."""
+    out: Points3 = _qrot(q, v)
     return out
 
 
-def _cross(a: Points3, b: Points3) -> Points3:
+def cross3(a: Points3, b: Points3) -> Points3:
     """``np.cross`` of broadcasting ``(..., 3)`` arrays: the same products and
     differences in the same order, so the same bits, without its axis moves and
-    checks (2.0-2.7x faster on a render's (400, 3, 3) to (40, 3) arrays; qrot, two
-    of them, runs in every forward-kinematics pass)."""
+    checks (2.0-2.7x faster on a render's (400, 3, 3) to (40, 3) arrays)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     out: Points3 = np.empty(np.broadcast_shapes(a.shape, b.shape))
