@@ -15,6 +15,7 @@ report's measures (:mod:`padlc.motion.measures`) decide every contact with it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -53,8 +54,10 @@ def rest_height(skel: Skeleton) -> float:
     return float(y.max() - y.min())
 
 
+@functools.lru_cache(maxsize=64)
 def foot_joints(skel: Skeleton) -> tuple[int, ...]:
-    """Sorted indices of the foot joints of ``skel``.
+    """Sorted indices of the foot joints of ``skel`` (remembered per skeleton object:
+    a render asks a hundred times).
 
     A joint is a foot when its name contains foot, toe or ankle (any case) and it
     is a leaf or all its children are feet too (so ``LeftFoot -> LeftToeBase``
