@@ -22,6 +22,7 @@ import numpy as np
 
 from ..arrays import Bools, Floats, Points3, Positions
 from ..config import DEFAULT
+from .savgol import savgol
 from .skeleton import Skeleton, forward_kinematics
 
 #: A foot is low enough for contact below this fraction of the height above the ground.
@@ -97,8 +98,6 @@ def foot_speeds(positions: Positions, feet: Sequence[int], fps: float,
     120 fps capture from reading as sliding, so clips and renders at different
     frame rates compare fairly.
     """
-    from scipy.signal import savgol_filter
-
     positions = np.asarray(positions, dtype=np.float64)
     f, k = positions.shape[0], len(feet)
     xz = positions[:, list(feet)][..., [0, 2]]              # (F, K, 2)
@@ -109,7 +108,7 @@ def foot_speeds(positions: Positions, feet: Sequence[int], fps: float,
     else:
         half = max(int(round(window_seconds * fps / 2)), 1)
         window = min(2 * half + 1, f if f % 2 else f - 1)
-        v = savgol_filter(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0, mode="interp")
+        v = savgol(xz, window, 2, deriv=1, delta=1.0 / fps, axis=0)
     speed: Floats = np.linalg.norm(v, axis=-1)
     return speed
 

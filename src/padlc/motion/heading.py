@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from ..arrays import Bools, Floats, Points2, Positions, Quats
+from .savgol import savgol
 from .segments import Segment, continues
 from .skeleton import qmul, qyaw
 
@@ -74,13 +75,11 @@ def smooth_fit(x: Floats, n: int, order: int = 2) -> Floats:
     to 1.8x its amplitude, about twice what the moving average's ends let through.
     On the captures here the trade pays (the matcher's hips against the PCAL: CMU
     mean 1.2 -> 0.6 % of the height, the figure-eight's worst frame 7.9 -> 5.9 %)."""
-    from scipy.signal import savgol_filter
-
     m = min(n, len(x))
     m -= 1 - m % 2                                   # odd, at most len(x)
     if m <= order:
         return np.asarray(x, np.float64).copy()
-    out: Floats = savgol_filter(np.asarray(x, np.float64), m, order, axis=0, mode="interp")
+    out: Floats = savgol(np.asarray(x, np.float64), m, order, axis=0)
     return out
 
 

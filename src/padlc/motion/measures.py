@@ -59,6 +59,7 @@ from ..pcal import Path
 from ..pcal.track import positions as track_positions
 from .contacts import hysteresis as hysteresis  # re-exported: the contact rule
 from .database import ClipDatabase, standing_height
+from .savgol import savgol
 from .segments import segments_of
 from .skeleton import Motion, Skeleton, qrot, world_transforms
 
@@ -266,15 +267,13 @@ def root_acceleration(root: Positions, fps: float, config: MeasureConfig = DEFAU
     """``(G,)`` the root's acceleration (units/s², 3-D norm) on 30 fps samples of
     ``root (F, 3)``: the second derivative of a quadratic Savitzky-Golay fit over
     ``accel_window`` seconds."""
-    from scipy.signal import savgol_filter
-
     r = resample(root, fps)
     g = r.shape[0]
     half = max(int(round(config.accel_window * SAMPLE_FPS / 2)), 1)
     window = 2 * half + 1
     if g < window:
         return np.zeros(g)
-    a = savgol_filter(r, window, 2, deriv=2, delta=1.0 / SAMPLE_FPS, axis=0, mode="interp")
+    a = savgol(r, window, 2, deriv=2, delta=1.0 / SAMPLE_FPS, axis=0)
     acc: Floats = np.linalg.norm(a, axis=-1)
     return acc
 
