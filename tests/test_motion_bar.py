@@ -160,7 +160,10 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: his played frames' 0.180 (0.177 to 0.195 at one phase, as the search's tie-break and
 #: arithmetic changed); the built-in courtyard's cat, who runs, 0.131 against 0.117:
 #: both phases read the built-in run's played frames as 0.138 where one read 0.181
-#: (the run's row), 0.134 for hers.  The search takes the first of a tie
+#: (the run's row), 0.134 for hers.  Her skating steps are toe-offs, and the courtyard
+#: plays at 24 fps: its 30 fps samples interpolate a toe that leaves the floor between
+#: two frames.  The same story at 30 and 60 fps (its frames scaled with the rate):
+#: 0.122 against 0.119, 0.108 against 0.122.  The search takes the first of a tie
 #: (matching.TIE).  Before, the foot lock held a sliding contact's foot at the height
 #: it came down at, heel first, and it hovered there through the stance and swung on
 #: from there, out of the measure's reach; held no higher than where it settles, the
