@@ -193,7 +193,7 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
     heights (``indep.planted_height``)."""
     rows: dict[str, list[tuple[float, np.ndarray, np.ndarray, float]]] = {"walk": [], "run": []}
     by_clip: dict[str, float] = {}
-    steps: dict[str, tuple[np.ndarray, int, float]] = {}
+    steps: dict[str, tuple[list[np.ndarray], int, float]] = {}
     for f, kind, clip in _source_files(library, tmp):
         take = indep.load(f)
         full = take.frames
@@ -328,8 +328,9 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
         lead = max(lead, 0.0)
         f = r["frame"] + np.arange(n) * (r.get("rate") or 0.0) * per_f
         t = f / fps + lead                                   # seconds into the take
+        # (a frame on a sample is that sample's step: 1e-6 of a step over round-off)
         per[a:a + n] = np.mean([
-            phased[np.clip(np.floor((t - i / take_fps) * 30.0).astype(int), 0,
+            phased[np.clip(np.floor((t - i / take_fps) * 30.0 + 1e-6).astype(int), 0,
                            len(phased) - 1)] for i, phased in enumerate(flags)], axis=0)
     return float(per[moving].mean()) if moving.any() else float(per.mean())
 

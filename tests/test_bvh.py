@@ -694,3 +694,7 @@ def test_world_transforms_of_some_joints_are_the_whole_passs_bit_for_bit(rel: st
     t = 2.0 * np.cross(p[..., 1:], v)
     assert np.array_equal(qrot(p, v), v + p[..., :1] * t + np.cross(p[..., 1:], t))
     assert np.array_equal(qrot(q[0], v), qrot(np.broadcast_to(q[0], (6, 5, 4)), v))
+    with pytest.raises(ValueError, match="qmul"):
+        qmul(p[..., :3], q)                          # (no quaternion: refused, not misread)
+    with pytest.raises(ValueError, match="qrot"):
+        qrot(p, p)

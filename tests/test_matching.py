@@ -338,12 +338,13 @@ def _brute_force(f: np.ndarray, lo: np.ndarray, hi: np.ndarray, q: np.ndarray, k
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**31), n=st.integers(2, 400), keep=st.floats(0.0, 1.0),
+@given(seed=st.integers(0, 2**31), n=st.integers(2, 400), keep=st.floats(-0.5, 1.5),
        skip=st.tuples(st.integers(0, 400), st.integers(0, 60)))
 def test_the_search_is_the_band_aware_brute_force(seed: int, n: int, keep: float,
                                                  skip: tuple[int, int]) -> None:
     """The compiled search (matching._nearest, which makes only the candidates that can
-    win band-aware) finds the cheapest of the costs computed in full, and its cost."""
+    win band-aware) finds the cheapest of the costs computed in full, and its cost;
+    also for a ``keep`` outside 0-1, where its bound does not hold and it prunes none."""
     _, f, lo, hi, q = _search_case(seed, n)
     a = min(skip[0], n - 1)
     b = min(a + skip[1], n - 1)              # (never every candidate)

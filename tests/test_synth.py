@@ -461,6 +461,12 @@ def test_foot_lock_correction_never_snaps() -> None:
     assert np.allclose(out[:20, 2] + out[::-1][:20, 2], 6.8)   # spread evenly either side
     hold = np.cumsum(np.full((20, 3), 0.3), axis=0)
     assert np.array_equal(_slew(hold, np.full(20, 0.6)), hold)
+    # (a NaN frame stays one frame: the frames after it are their own again)
+    from padlc.motion.footlock import _clamp
+    gap = np.cumsum(np.ones((8, 3)), axis=0)
+    gap[3, 0] = np.nan
+    got = _clamp(gap, np.full(8, np.inf), np.zeros((8, 3)), np.full(8, np.inf))
+    assert np.isnan(got[3, 0]) and np.array_equal(got[4:], gap[4:])
 
 
 def test_foot_lock_correction_never_pushes_a_foot_on() -> None:

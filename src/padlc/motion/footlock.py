@@ -408,6 +408,8 @@ def _clamp_walk(out: Floats, step: Floats, ahead: Floats,
         for d in range(dims):
             n += dv[d] * dv[d]
         n = np.sqrt(n)
+        if not (n == n and fwd == fwd):
+            continue                        # a NaN frame is left as it is, as before
         if n > step[i]:
             for d in range(dims):
                 dv[d] *= step[i] / n

@@ -498,6 +498,8 @@ def _nearest(ft: Floats, sq: Floats, sqk: Floats, clo: Floats, chi: Floats, q: F
     for n in range(n_c):
         if acc[n] < least:
             least = acc[n]
+    if not 0.0 <= keep <= 1.0:
+        least = np.inf                       # (the bound holds for 0 <= keep <= 1 only)
     ww = 0.0
     for j in range(k_n):
         ww += q[j] * q[j]

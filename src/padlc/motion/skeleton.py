@@ -115,6 +115,8 @@ def _qmul(a: Quats, b: Quats, out: Quats) -> None:  # pragma: no cover (compiled
 def qmul(a: Quats, b: Quats) -> Quats:
     """The Hamilton products of quaternions ``a (..., 4)`` and ``b (..., 4)``
     (broadcasting)."""
+    if np.shape(a)[-1] != 4 or np.shape(b)[-1] != 4:
+        raise ValueError(f"qmul: quaternions are (..., 4), not {np.shape(a)} and {np.shape(b)}")
     out: Quats = _qmul(a, b)
     return out
 
@@ -140,6 +142,9 @@ def _qrot(q: Quats, v: Points3, out: Points3) -> None:  # pragma: no cover (comp
 def qrot(q: Quats, v: Points3) -> Points3:
     """Rotate vectors ``v (..., 3)`` by quaternions ``q (..., 4)``:
     ``v + w t + u x t`` with ``t = 2 u x v`` (``u`` the vector part)."""
+    if np.shape(q)[-1] != 4 or np.shape(v)[-1] != 3:
+        raise ValueError(f"qrot: a quaternion (..., 4) and a vector (..., 3), not "
+                         f"{np.shape(q)} and {np.shape(v)}")
     out: Points3 = _qrot(q, v)
     return out
 
