@@ -399,6 +399,34 @@ def planted_height(take: Take, height: float, floor: float | np.ndarray = 0.0,
     return float(np.median(stand)) / height if stand.size else float("nan")
 
 
+def planted_swivel(take: Take, height: float, still: float = 0.001) -> dict[str, object]:
+    """The most a planted foot turns about its ankle: per ankle joint (foot joints but
+    the toes) with a child joint (its toe), over each run of frames in which the ankle
+    moves less than ``still`` x height a frame across the floor, the range of the
+    ankle-to-toe heading in degrees; the largest, with its joint and frames.  A foot
+    that stands turns little; one held at its stand's heading while the body turned
+    round swivels about its pinned ankle, its toe sweeping the floor."""
+    worst: dict[str, object] = {"degrees": 0.0, "joint": None, "frames": None}
+    up = _up(take)[0]
+    across = [i for i in range(3) if i != up]
+    for a, name in enumerate(take.names):
+        if not FOOT.search(name) or "toe" in name.lower():
+            continue
+        kids = np.flatnonzero(take.parents == a)
+        if not kids.size:
+            continue
+        v = take.positions[:, int(kids[0])] - take.positions[:, a]
+        heading = np.degrees(np.unwrap(np.arctan2(v[:, across[0]], v[:, across[1]])))
+        step = np.linalg.norm(np.diff(take.positions[:, a][:, across], axis=0), axis=1)
+        calm = np.r_[False, step < still * height, False]
+        edges = np.flatnonzero(np.diff(calm.astype(np.int8)))
+        for s, e in zip(edges[::2], edges[1::2], strict=True):   # steps s..e-1: frames s..e
+            turn = float(np.ptp(heading[s:e + 1]))
+            if turn > float(worst["degrees"]):  # type: ignore[arg-type]
+                worst = {"degrees": turn, "joint": name, "frames": (int(s), int(e))}
+    return worst
+
+
 def cadence(take: Take, height: float, on: float = 0.012, off: float = 0.03) -> float:
     """Foot strikes per second.  Per side (l/r by joint name; unnamed sides together) the side's
     foot height is its lowest foot point (:func:`foot_points`) along up, measured from its own

@@ -114,6 +114,23 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("story", ["square", "village"])
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_a_planted_foot_does_not_swivel_after_a_turn(renders: dict[str, Path], library: str,
+                                                     story: str) -> None:
+    """In the square and the village, characters wave or stand, turn on the spot and
+    walk off.  A foot whose ankle stands still turns less than 35 degrees about it
+    (``indep.planted_swivel``).  The foot lock had held a foot at its stand's heading
+    across the turn: the built-in square's bob swivelled his right foot 118 degrees
+    about its pinned ankle as he set off, alice hers 65, the village's bob his left 71;
+    the worst is now alice's 27, her standing foot turning as her last turn step comes
+    down."""
+    for name, take, doc in _takes(renders, library, story):
+        worst = indep.planted_swivel(take, doc.subject(name).body.height)
+        assert float(worst["degrees"]) < 35.0, (name, worst)  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_planted_feet_stand_where_the_sources_stood(renders: dict[str, Path],
@@ -156,9 +173,8 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: against the 30 fps samples, averaged (quality._played_skate): at one phase it moved
 #: with which of a built-in clip's cycles the search played, cycles with the same
 #: features (to 4e-14) but not the same share of skating steps (the stroll's two:
-#: 0.184 and 0.154).  So the built-in square's bob skates 0.184 of his steps against
-#: his played frames' 0.180 (0.177 to 0.195 at one phase, as the search's tie-break and
-#: arithmetic changed); the built-in courtyard's cat, who runs, 0.131 against 0.117:
+#: 0.184 and 0.154).  So the built-in courtyard's cat, who runs, skates 0.131 of her
+#: steps against her played frames' 0.117:
 #: both phases read the built-in run's played frames as 0.138 where one read 0.181
 #: (the run's row), 0.134 for hers.  Her skating steps are toe-offs, and the courtyard
 #: plays at 24 fps: its 30 fps samples interpolate a toe that leaves the floor between
@@ -185,10 +201,13 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: stretched 1.3x it skated 0.390 against 0.356 and popped 1.03x; its brisk walk and
 #: the group since the clips are levelled on their floor; the built-in start-and-stop
 #: since it steps round where it turns back: padlc.motion.turnstep; the CMU brisk
-#: walk's pop since the foot lock no longer pushes a foot on along its way.)
+#: walk's pop since the foot lock no longer pushes a foot on along its way; the
+#: built-in square's bob, 0.184 against 0.180, since the lock takes a foot's heading
+#: from where a turn on the spot leaves it (footlock's ``turned``): held at his stand's
+#: heading, his right foot swivelled about its ankle as he walked off, 17 of his 62
+#: skating steps; 0.139 now.)
 KNOWN: dict[tuple[str, str], set[str]] = {
     ("builtin", "courtyard"): {"skate"},
-    ("builtin", "square"): {"skate"},
 }
 
 #: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8

@@ -107,7 +107,8 @@ def _runs(mask: Bools) -> list[tuple[int, int]]:
 def lock_feet(motion: Motion, height: float, blend: int | None = None,
               min_run: int | None = None, passes: int = 2, config: RenderConfig = DEFAULT.render,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
-              cuts: list[int] | None = None, planted: Bools | None = None) -> Motion:
+              cuts: list[int] | None = None, planted: Bools | None = None,
+              turned: list[int] | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -122,20 +123,25 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
     one.  ``planted (F, K)``: where each foot (:func:`foot_joints`) is planted in the
     source clip: there a low foot is in contact however fast it moves (a clip played
     faster than the body travels slides its planted foot backwards).  ``min_run``: the
-    fewest frames of a contact that is pinned (None: ``config.lock_min_seconds``)."""
+    fewest frames of a contact that is pinned (None: ``config.lock_min_seconds``).
+    ``turned``: the last frames of turns on the spot whose feet
+    :func:`padlc.motion.turnstep.step_turns` steps round after the lock: a contact
+    held across one keeps its pin's place, but from there on the heading the body
+    turned the foot to, in one frame (inside the turn's steps, which take the foot
+    from the lock's pose at the turn's first frame to its pose at the last)."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     if min_run is None:
         min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
     for _ in range(passes):
         motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [],
-                            planted)
+                            planted, turned or [])
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
                still: Bools | None = None, cuts: list[int] | None = None,
-               planted: Bools | None = None) -> Motion:
+               planted: Bools | None = None, turned: list[int] | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -160,6 +166,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     if anyway.any():
         con_all = np.where(anyway, low & (speed < np.inf), con_all)
     cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
+    ends = sorted(b for b in set(turned or []) if 0 < b < motion.frames)
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or below(skel, f, a)]
@@ -241,7 +248,15 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 n1 = int(after.min()) - 1 if after.size else r1
                 pinned = pinned[n0 - r0:n1 - r0 + 1]
                 r0, r1 = n0, n1
-            pin_yaw = float(foot_heading[m])
+            pin_yaw = np.full(r1 - r0 + 1, float(foot_heading[m]))        # (n,)
+            for b in ends:
+                # a turn on the spot ends in the contact: the foot's heading from there
+                # is where the body's turn took it (held at its stand's heading, the
+                # built-in square's bob swivelled his planted right foot 118 degrees
+                # about its ankle as he walked off after his turn, the toe sliding 0.2
+                # heights: 17 of the 62 sliding steps of his take)
+                if r0 < b <= r1:
+                    pin_yaw[b - r0:] = foot_heading[b]
             pins.append((r0, r1))
             lo, hi = max(r0 - blend, 0), min(r1 + blend, motion.frames - 1)
             for c in cut:                   # nor does its blend in or out
@@ -272,7 +287,10 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     into = at < r0
                     held[into] = wp[at[into], a] + pinned[0] - wp[r0, a]
             target[at] = wp[at, a] * (1 - wm)[:, None] + held * wm[:, None]
-            yaw[at] = _wrap(pin_yaw - foot_heading[near]) * wm
+            yaw[at] = _wrap(pin_yaw[near - r0] - foot_heading[near]) * wm
+            for b in ends:
+                if r1 < b <= hi:            # (nor is the heading held letting go)
+                    yaw[at[at >= b]] = 0.0
         carried = _carry_through_swings(pins, target, yaw, weight, wp[:, a],
                                         int(round(SWING_SECONDS * motion.fps)), cut)
         if config.lock_max_speed > 0 and weight.any():
@@ -305,6 +323,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             own_turn = np.r_[0.0, np.abs(_wrap(np.diff(foot_heading)))]
             turn = own_turn + np.radians(config.max_turn_rate or 360.0) / motion.fps
             turn[cut] = np.inf
+            turn[ends] = np.inf
             yaw = _slew(np.where(active, yaw, 0.0)[:, None], turn)[:, 0]
             size = np.linalg.norm(lim, axis=1)
             added = (weight == 0) & ((size > 1e-9 * height) | (carried & (yaw != 0)))

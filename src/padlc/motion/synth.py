@@ -151,6 +151,11 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
                            out=weight[t0:t0 + len(w)])
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
+    turned: list[int] = []              # where turns on the spot end, their feet stepped
+    if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
+        from .turnstep import steps_feet, turns
+        if steps_feet(skel):
+            turned = [b for _, b in turns(out, height, steered, story_cuts)]
     if cfg.lock_feet:
         from .footlock import lock_feet
         # A gait played faster than its clips swings its feet in fewer frames:
@@ -159,7 +164,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
-                        still=_standing(track, rot, doc.fps), cuts=story_cuts,
+                        still=_standing(track, rot, doc.fps), cuts=story_cuts, turned=turned,
                         planted=source_plants(db, track) & (rates <= cfg.max_rate)[:, None])
     if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
         from .turnstep import step_turns

@@ -44,9 +44,9 @@ from scipy.ndimage import uniform_filter1d
 from ..arrays import Floats, Points3, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import foot_joints
-from .footlock import ankles, below, leg_world, separate_chains, solve_leg
+from .footlock import ankle_joints, ankles, below, leg_world, separate_chains, solve_leg
 from .heading import turn_xz
-from .skeleton import Motion, qmul, qslerp, qyaw
+from .skeleton import Motion, Skeleton, qmul, qslerp, qyaw
 
 TURN_RATE = 60.0            # degrees/s: the steered heading turning faster turns on the spot ...
 TURN_SPEED = 0.3            # heights/s: ... where the root moves slower than this,
@@ -94,6 +94,13 @@ def turns(motion: Motion, height: float, steered: Floats, cuts: list[int]
     return out
 
 
+def steps_feet(skel: Skeleton) -> bool:
+    """Whether :func:`step_turns` steps ``skel``'s feet: two legs, neither hanging from
+    the root itself (solving such a leg would turn the whole body)."""
+    legs = ankle_joints(skel)
+    return len(legs) == 2 and all(int(skel.parents[int(skel.parents[a])]) > 0 for a in legs)
+
+
 def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
                config: RenderConfig = DEFAULT.render,
                weights: dict[int, Floats] | None = None) -> Motion:
@@ -103,9 +110,7 @@ def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
     found = turns(motion, height, steered, cuts)
     legs = ankles(motion)
     skel = motion.skeleton
-    # (a leg hanging from the root itself would turn the whole body when solved)
-    if not found or len(legs) != 2 or any(
-            int(skel.parents[int(skel.parents[a])]) <= 0 for a in legs):
+    if not found or not steps_feet(skel):
         return motion
     rot = motion.rot.copy()
     wq, wp = leg_world(motion)     # (the legs are all the IK reads)
