@@ -34,7 +34,12 @@ bar is the played frames' own: per moving frame, whether the source clip's own 1
 step at the frame it played skates (:func:`_played_skate`, from the provenance), at each
 phase of the take's frames against the 30 fps samples, averaged (two at 60 fps: the
 built-in stroll's two equal cycles, of an odd number of 60 fps frames, read 0.184 and
-0.154 at one phase), as a share (the share moves with how low a rig's ankle joints sit against the 5 % contact
+0.154 at one phase), read as a render at the story's frame rate holds it
+(:func:`played_steps`: the clip sampled at that rate, then on 30 fps samples; at 30
+fps, the clip's own frames; the courtyard's 24 fps reads the built-in runs 0.154 of
+their steps skating where their own frames read 0.132, the CMU runs 0.070 where 0.095;
+the JSON keeps the reading at the clips' own frames as ``skate_own_fps_bar``), as a
+share (the share moves with how low a rig's ankle joints sit against the 5 % contact
 height: CMU walks whose planted ankles sit at 2.5-3 % H skate 0.10-0.20 of steps,
 those at 4.5 % and more 0.00-0.03; and with the part of a take played: the PyMO
 figure-8's first second skates 0.53 of its steps, the take 0.27); the JSON keeps the
@@ -193,7 +198,7 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
     heights (``indep.planted_height``)."""
     rows: dict[str, list[tuple[float, np.ndarray, np.ndarray, float]]] = {"walk": [], "run": []}
     by_clip: dict[str, float] = {}
-    steps: dict[str, tuple[list[np.ndarray], int, float]] = {}
+    steps: dict[str, tuple[indep.Take, float, np.ndarray, int]] = {}
     for f, kind, clip in _source_files(library, tmp):
         take = indep.load(f)
         full = take.frames
@@ -207,10 +212,7 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
         # phase from the one before, and the two read other steps as skating (the
         # built-in stroll's two equal cycles: 0.184 and 0.154 of their steps at one
         # phase), so a render that plays one or the other got another bar
-        phases = max(int(round(take.fps / 30.0)), 1)
-        flags = [indep.skating_steps(take, h, floor=source_floor(take), band=BAND,
-                                     phase=i / take.fps) for i in range(phases)]
-        steps[clip] = (flags, full - cut, take.fps)
+        steps[clip] = (take, h, source_floor(take), full - cut)
         skate = indep.skating_steps_share(take, h, floor=source_floor(take), band=BAND)
         r = indep.root_joint(t30)
         rel = t30.positions - t30.positions[:, r:r + 1]
@@ -218,7 +220,7 @@ def source_figures(library: str, tmp: Path) -> dict[str, Any]:
         rows[kind].append((skate, pop, _acc(t30, h),
                            indep.planted_height(take, h, source_floor(take))))
         by_clip[clip] = skate
-    out: dict[str, Any] = {"by_clip": by_clip, "steps": steps}
+    out: dict[str, Any] = {"by_clip": by_clip, "steps": steps, "played": {}}
     for kind in ("walk", "run"):
         got = rows[kind] or rows["walk"]
         out[kind] = {"clips": len(rows[kind]),
@@ -292,8 +294,64 @@ def _rates(data: dict[str, Any]) -> tuple[float, float, float]:
     return float(v.min()), float(v.max()), out
 
 
+def _phases(period: float, step: float, most: int = 8) -> list[float]:
+    """The offsets (seconds, in [0, ``period``)) at which a grid of ``step`` falls
+    against a grid of ``period`` (both from 0): ``j * step mod period`` over the
+    first integers ``j``, at most ``most`` (30 fps samples against 24 fps frames: five,
+    1/120 s apart; against 30 or 60 fps frames: one)."""
+    out: list[float] = []
+    for j in range(240):
+        x = (j * step) % period
+        if x > period - 1e-9:
+            x = 0.0
+        if all(abs(x - y) > 1e-9 for y in out):
+            out.append(x)
+    out.sort()
+    return out[::max(len(out) // most, 1)][:most]
+
+
+def played_steps(src: dict[str, Any], clip: str, fps: float
+                 ) -> list[tuple[float, np.ndarray]]:
+    """The source clip's skating steps as a render at ``fps`` plays it, at every
+    phase: the take sampled at ``fps`` (its joints linearly interpolated between its
+    frames, as a render at that rate holds a pose a frame), then measured as a render
+    is (``indep.skating_steps``: 30 fps samples), for each offset of its frames against
+    the take's (the take's own frames within one ``fps`` frame) and of the 30 fps
+    samples against its frames (:func:`_phases`).  A 24 fps render's samples fall
+    between its frames, and a toe that leaves the floor between two of them is
+    interpolated low and moving, and the reading moves either way with the rig: played
+    unchanged at 24 fps, the built-in run clips skate 0.133-0.158 of their steps (median
+    0.154) where they skate 0.104-0.137 (0.132) at 30 fps; the CMU runs 0.070 in the
+    median where they skate 0.095, and 0.127 at 60 fps.  At 30 fps this is the take's
+    own steps at each phase of its frames.  Returns
+    ``[(first sample's seconds into the take, (S - 1,) flags)]``; remembered in
+    ``src["played"]``."""
+    key = (clip, round(fps, 6))
+    if key in src["played"]:
+        return src["played"][key]
+    from scipy.interpolate import interp1d
+    take, h, floor, _ = src["steps"][clip]
+    t = np.arange(take.frames) / take.fps
+    out: list[tuple[float, np.ndarray]] = []
+    own = max(int(math.ceil(take.fps / fps - 1e-3)), 1)   # the take's frames in one of fps's
+    for i in range(own):
+        at = np.arange(i / take.fps, t[-1] + 1e-9, 1.0 / fps)
+        if at.size < 3:
+            continue
+        pos = interp1d(t, take.positions, axis=0)(at)
+        ground = np.interp(at, t, floor) if np.ndim(floor) else floor
+        played = replace(take, positions=pos, fps=fps, motion=take.motion[:0],
+                         rotations=take.rotations[:0], end_positions=take.end_positions[:0],
+                         cache={"up": indep.up_axis(take)})
+        for ph in _phases(1.0 / fps, 1.0 / 30.0):
+            flags = indep.skating_steps(played, h, floor=ground, band=BAND, phase=ph)
+            out.append((i / take.fps + ph, flags))
+    src["played"][key] = out
+    return out
+
+
 def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
-                  src: dict[str, Any], frames: bool = True) -> float:
+                  src: dict[str, Any], frames: bool = True, at_fps: bool = True) -> float:
     """The skating share of the source material a render played: "no worse than the
     source clips' own".  Per moving frame, the source clip's own 1/30 s step at the
     frame it played (the provenance's runs, unrolled; a frame blended from two clips
@@ -316,7 +374,9 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
         if not frames or name not in src["steps"]:
             per[a:a + n] = src["by_clip"][name]
             continue
-        flags, take_frames, take_fps = src["steps"][name]
+        take, _, _, take_frames = src["steps"][name]
+        take_fps = take.fps
+        phased = played_steps(src, name, float(data["fps"]) if at_fps else 30.0)
         # the database drops only a take's leading frames (a T-pose): its frame 0 is
         # the take's time (take's length - clip's length); the built-in library's
         # files, written at 30 fps, round a cycle to whole frames at that rate, so
@@ -330,8 +390,8 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
         t = f / fps + lead                                   # seconds into the take
         # (a frame on a sample is that sample's step: 1e-6 of a step over round-off)
         per[a:a + n] = np.mean([
-            phased[np.clip(np.floor((t - i / take_fps) * 30.0 + 1e-6).astype(int), 0,
-                           len(phased) - 1)] for i, phased in enumerate(flags)], axis=0)
+            flags[np.clip(np.floor((t - first) * 30.0 + 1e-6).astype(int), 0,
+                          len(flags) - 1)] for first, flags in phased], axis=0)
     return float(per[moving].mean()) if moving.any() else float(per.mean())
 
 
@@ -368,6 +428,7 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
     return {"pos_mean": dev["mean"] / h, "pos_max": dev["max"] / h, "skate": skate,
             "skate_bar": _played_skate(data, moving, kinds, src),
             "skate_clip_bar": _played_skate(data, moving, kinds, src, frames=False),
+            "skate_own_fps_bar": _played_skate(data, moving, kinds, src, at_fps=False),
             "skate_median": runs * src["run"]["skate"] + (1 - runs) * src["walk"]["skate"],
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,
@@ -539,7 +600,7 @@ def main() -> int:
                     results.append({"library": library, "story": story.stem,
                                     "subject": name, **row, "misses": bad,
                                     "sources": {k: v for k, v in src.items()
-                                                if k != "steps"}})
+                                                if k not in ("steps", "played")}})
         print("\nmisses (subject rows):", ", ".join(f"{k} {v}" for k, v in
                                                    sorted(counts.items())) or "none")
         if a.json:

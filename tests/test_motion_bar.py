@@ -168,23 +168,22 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 
 
 #: (library, story) -> the bars a subject of it misses today, in the matrix's names (all
-#: subjects of a story alike), with the default synthesis (motion matching).  The
-#: skating bar reads each played frame of a source at both phases of its 60 fps frames
-#: against the 30 fps samples, averaged (quality._played_skate): at one phase it moved
-#: with which of a built-in clip's cycles the search played, cycles with the same
-#: features (to 4e-14) but not the same share of skating steps (the stroll's two:
-#: 0.184 and 0.154).  So the built-in courtyard's cat, who runs, skates 0.131 of her
-#: steps against her played frames' 0.117:
-#: both phases read the built-in run's played frames as 0.138 where one read 0.181
-#: (the run's row), 0.134 for hers.  Her skating steps are toe-offs, and the courtyard
-#: plays at 24 fps: its 30 fps samples interpolate a toe that leaves the floor between
-#: two frames.  The same story at 30 and 60 fps (its frames scaled with the rate):
-#: 0.122 against 0.119, 0.108 against 0.122.  The search takes the first of a tie
-#: (matching.TIE).  Before, the foot lock held a sliding contact's foot at the height
-#: it came down at, heel first, and it hovered there through the stance and swung on
-#: from there, out of the measure's reach; held no higher than where it settles, the
-#: built-in library's planted ankles stand 0.38 % H over their sources' in the median
-#: row (0.80 %).
+#: subjects of a story alike), with the default synthesis (motion matching): none.  The
+#: skating bar reads each played frame of a source at every phase of its frames against
+#: the 30 fps samples, averaged (quality._played_skate): at one phase it moved with
+#: which of a built-in clip's cycles the search played, cycles with the same features
+#: (to 4e-14) but not the same share of skating steps (the stroll's two: 0.184 and
+#: 0.154).  It reads them as a render at the story's frame rate holds them
+#: (quality.played_steps): the built-in courtyard's cat, who runs at 24 fps, skates
+#: 0.131 of her steps, against 0.117 of her played frames' read at their own 60 fps
+#: frames and 0.137 read at 24 (her skating steps are toe-offs: the 30 fps samples
+#: interpolate a toe that leaves the floor between two frames; the same story at 30 and
+#: 60 fps, its frames scaled with the rate: 0.108 against 0.115, 0.118 against 0.119).
+#: The search takes the first of a tie (matching.TIE).  Before, the foot lock held a
+#: sliding contact's foot at the height it came down at, heel first, and it hovered
+#: there through the stance and swung on from there, out of the measure's reach; held
+#: no higher than where it settles, the built-in library's planted ankles stand 0.38 % H
+#: over their sources' in the median row (0.80 %).
 #: (Passing since: the PyMO
 #: rig's run, whose toes swung through 4.0-5.0 % H where the capture's passed 5.1-6.2 %
 #: over its own floor, 0.337 of its steps skating against 0.330: the database levelled
@@ -206,21 +205,22 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: from where a turn on the spot leaves it (footlock's ``turned``): held at his stand's
 #: heading, his right foot swivelled about its ankle as he walked off, 17 of his 62
 #: skating steps; 0.139 now.)
-KNOWN: dict[tuple[str, str], set[str]] = {
-    ("builtin", "courtyard"): {"skate"},
-}
+KNOWN: dict[tuple[str, str], set[str]] = {}
 
 #: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8
 #: walk plays the run past 1.25x, and pops there.  The examples: the built-in
-#: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames) and skates
-#: 0.172 against 0.166, the square's alice up to 1.39x (2 %); the built-in village's
+#: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames), the
+#: square's alice up to 1.39x (2 %); the built-in village's
 #: bob skates 0.198 against 0.193; the PyMO rig's one walk, which the graph can only
 #: loop, leaves the courtyard guard 13.6 % H off its path at the worst frame, and plays
 #: the runs at up to 2.7x.  (Passing since the floor follows the figure-8's touch and
 #: a sliding contact's foot settles: the built-in zig-zag's skating, the CMU brisk
-#: walk's and group's pops, the PyMO courtyard's skating and village's position.)
+#: walk's and group's pops, the PyMO courtyard's skating and village's position; the
+#: built-in courtyard's guard and cat, 0.172 against 0.166 and 0.103 against 0.099,
+#: since the bar reads the sources at the courtyard's 24 fps: 0.166 against 0.176,
+#: 0.103 against 0.124.)
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
-    ("builtin", "courtyard"): {"rate", "skate"},
+    ("builtin", "courtyard"): {"rate"},
     ("builtin", "square"): {"rate"},
     ("builtin", "village"): {"skate"},
     ("pymo", "courtyard"): {"rate", "pos", "pop"},
