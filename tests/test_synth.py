@@ -575,3 +575,37 @@ def test_a_sliding_contact_is_held_where_it_came_down_but_no_higher_than_it_sett
     heart = np.arange(low[0] + 2, 31)
     assert (p[heart, 1] <= q[heart, 1] + 0.003 * LEG_H).all(), \
         (p[heart, 1] - q[heart, 1]) / LEG_H
+
+
+def test_a_contact_across_a_turn_on_the_spot_takes_the_turns_heading_from_its_end(
+) -> None:
+    """The body turns 90 degrees on the spot over frames 20-30 while the foot stands
+    (frames 10-45 low).  The lock holds a planted foot's heading: without ``turned``,
+    at its stand's heading to the end of the contact, where the turn's steps
+    (turnstep) had left it turned with the body, so that it swivelled back about its
+    ankle as the walk set off (the built-in square's bob, 118 degrees).  With the
+    turn's last frame in ``turned``, from there on it keeps the heading the turn gave
+    it; before, the stand's."""
+    from padlc.motion.footlock import lock_feet
+    from padlc.motion.skeleton import heading, qyaw, world_transforms
+
+    fps, frames = 30.0, 60
+    motion = _one_leg(fps, frames, (10, 45), 0.0)
+    rot = motion.rot.copy()
+    turn = np.radians(np.clip((np.arange(frames) - 20) / 10.0, 0.0, 1.0) * 90.0)
+    rot[:, 0] = qyaw(turn)
+    motion = Motion(motion.skeleton, fps, motion.trans, rot)
+    ankle = 3
+
+    def foot_heading(m: Motion) -> np.ndarray:
+        wq, _ = world_transforms(m.skeleton, m.trans, m.rot)
+        return np.degrees(heading(wq[:, ankle]))
+
+    still = np.zeros(frames, bool)
+    still[5:50] = True                      # the body stands (idle material)
+    held = foot_heading(lock_feet(motion, LEG_H, still=still))
+    turned = foot_heading(lock_feet(motion, LEG_H, still=still, turned=[30]))
+    after = np.arange(31, 44)
+    assert np.abs(held[after]).max() < 1.0, held[after]             # the stand's
+    assert np.abs(turned[after] - 90.0).max() < 1.0, turned[after]  # the turn's
+    assert np.abs(turned[12:20]).max() < 1.0                         # before: the stand's
