@@ -306,8 +306,11 @@ def _phases(period: float, step: float, most: int = 8) -> list[float]:
             x = 0.0
         if all(abs(x - y) > 1e-9 for y in out):
             out.append(x)
-    out.sort()
-    return out[::max(len(out) // most, 1)][:most]
+    if len(out) > most:
+        # no short common cycle (29.97 fps): the first offsets bunch in one part of
+        # the frame; take ``most`` spread evenly across it instead
+        return [k * period / most for k in range(most)]
+    return sorted(out)
 
 
 def played_steps(src: dict[str, Any], clip: str, fps: float
@@ -316,14 +319,15 @@ def played_steps(src: dict[str, Any], clip: str, fps: float
     phase: the take sampled at ``fps`` (its joints linearly interpolated between its
     frames, as a render at that rate holds a pose a frame), then measured as a render
     is (``indep.skating_steps``: 30 fps samples), for each offset of its frames against
-    the take's (the take's own frames within one ``fps`` frame) and of the 30 fps
+    the take's (the take's own frames within one ``fps`` frame, or one 30 fps sample
+    where ``fps`` is finer) and of the 30 fps
     samples against its frames (:func:`_phases`).  A 24 fps render's samples fall
     between its frames, and a toe that leaves the floor between two of them is
     interpolated low and moving, and the reading moves either way with the rig: played
     unchanged at 24 fps, the built-in run clips skate 0.133-0.158 of their steps (median
     0.154) where they skate 0.104-0.137 (0.132) at 30 fps; the CMU runs 0.070 in the
-    median where they skate 0.095, and 0.127 at 60 fps.  At 30 fps this is the take's
-    own steps at each phase of its frames.  Returns
+    median where they skate 0.095.  At 30 fps, and at 60 fps from each of its frames,
+    this is the take's own steps at each phase of its frames.  Returns
     ``[(first sample's seconds into the take, (S - 1,) flags)]``; remembered in
     ``src["played"]``."""
     key = (clip, round(fps, 6))
@@ -333,11 +337,14 @@ def played_steps(src: dict[str, Any], clip: str, fps: float
     take, h, floor, _ = src["steps"][clip]
     t = np.arange(take.frames) / take.fps
     out: list[tuple[float, np.ndarray]] = []
-    own = max(int(math.ceil(take.fps / fps - 1e-3)), 1)   # the take's frames in one of fps's
+    # the take's frames in one frame of fps, or in one 30 fps sample where fps is finer
+    # (at 60 fps the samples fall on every other frame: on either, from any frame)
+    own = max(int(math.ceil(take.fps / min(fps, 30.0) - 1e-3)), 1)
     for i in range(own):
         at = np.arange(i / take.fps, t[-1] + 1e-9, 1.0 / fps)
         if at.size < 3:
             continue
+        at = np.minimum(at, t[-1])                   # (the grid's last over by round-off)
         pos = interp1d(t, take.positions, axis=0)(at)
         ground = np.interp(at, t, floor) if np.ndim(floor) else floor
         played = replace(take, positions=pos, fps=fps, motion=take.motion[:0],

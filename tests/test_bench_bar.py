@@ -10,6 +10,7 @@ frames at five offsets, 1/120 s apart.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,9 @@ def test_the_samples_offsets_against_a_frame_rate() -> None:
     assert quality._phases(1 / 60, 1 / 30) == [0.0]
     got = quality._phases(1 / 24, 1 / 30)
     assert np.allclose(got, np.arange(5) / 120)
-    assert len(quality._phases(1 / 23.976, 1 / 30)) <= 8      # (a rate with no short cycle)
+    # a rate with no short cycle: spread evenly across the frame, not bunched
+    got = quality._phases(1 / 29.97, 1 / 30)
+    assert np.allclose(got, np.arange(8) / 8 / 29.97)
 
 
 def _src(take: indep.Take) -> dict[str, Any]:
@@ -52,6 +55,24 @@ def test_at_30_fps_the_played_steps_are_the_takes_own_at_each_phase() -> None:
                                   phase=k / take.fps)
         assert np.array_equal(flags, own), k
     assert quality.played_steps(src, "run", 30.0) is got    # remembered
+    # at 60 fps the samples fall on every other frame: from any of the take's frames
+    at60 = quality.played_steps(src, "run", 60.0)
+    assert len(at60) == len(got)
+    for (f60, s60), (f30, s30) in zip(at60, got, strict=True):
+        assert abs(f60 - f30) < 1e-12 and np.array_equal(s60, s30)
+
+
+def test_a_take_of_a_round_rate_is_read_to_its_last_frame() -> None:
+    """A 60.0 fps take whose last frame the 24 fps grid meets but for round-off
+    (107 frames: the grid's last point passes it by 1e-16) reads, not raises."""
+    if not RUN.is_file():
+        pytest.skip("the shared mocap set is not here")
+    take = indep.load(RUN).cut(5)
+    take = dataclasses.replace(take, fps=60.0, positions=take.positions[:107],
+                               motion=take.motion[:107], rotations=take.rotations[:107],
+                               end_positions=take.end_positions[:107], cache={})
+    got = quality.played_steps(_src(take), "run", 24.0)
+    assert got and all(np.isfinite(flags.astype(float)).all() for _, flags in got)
 
 
 @pytest.mark.skipif(not RUN.is_file(), reason="the shared mocap set is not here")

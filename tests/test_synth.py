@@ -609,3 +609,27 @@ def test_a_contact_across_a_turn_on_the_spot_takes_the_turns_heading_from_its_en
     assert np.abs(held[after]).max() < 1.0, held[after]             # the stand's
     assert np.abs(turned[after] - 90.0).max() < 1.0, turned[after]  # the turn's
     assert np.abs(turned[12:20]).max() < 1.0                         # before: the stand's
+
+
+def test_no_heading_is_carried_across_a_turns_end_between_two_contacts() -> None:
+    """Two contacts (frames 10-26 and 34-45) a short swing apart, the body turning 90
+    degrees over frames 20-30 between them: the swing's carried correction brings no
+    heading of the first pin across the turn's end (the second contact was held at
+    85 degrees, its foot creeping 71, 76, 81, 85 after the turn, where the turn had
+    given it 90)."""
+    from padlc.motion.footlock import lock_feet
+    from padlc.motion.skeleton import heading, qyaw, world_transforms
+
+    fps, frames = 30.0, 60
+    motion = _one_leg(fps, frames, (10, 26), 0.0)
+    trans = motion.trans.copy()
+    trans[34:46, 0, 1] = 0.52 * LEG_H
+    rot = motion.rot.copy()
+    rot[:, 0] = qyaw(np.radians(np.clip((np.arange(frames) - 20) / 10.0, 0.0, 1.0) * 90.0))
+    motion = Motion(motion.skeleton, fps, trans, rot)
+    still = np.zeros(frames, bool)
+    still[5:50] = True
+    out = lock_feet(motion, LEG_H, still=still, turned=[30])
+    wq, _ = world_transforms(out.skeleton, out.trans, out.rot)
+    got = np.degrees(heading(wq[:, 3]))
+    assert np.abs(got[30:46] - 90.0).max() < 1.0, got[28:46]

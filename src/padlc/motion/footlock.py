@@ -128,7 +128,8 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
     :func:`padlc.motion.turnstep.step_turns` steps round after the lock: a contact
     held across one keeps its pin's place, but from there on the heading the body
     turned the foot to, in one frame (inside the turn's steps, which take the foot
-    from the lock's pose at the turn's first frame to its pose at the last)."""
+    from the lock's pose at the turn's first frame to its pose at the last; without
+    them, the foot's heading would change there in one frame)."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     if min_run is None:
         min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
@@ -292,7 +293,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 if r1 < b <= hi:            # (nor is the heading held letting go)
                     yaw[at[at >= b]] = 0.0
         carried = _carry_through_swings(pins, target, yaw, weight, wp[:, a],
-                                        int(round(SWING_SECONDS * motion.fps)), cut)
+                                        int(round(SWING_SECONDS * motion.fps)), cut, ends)
         if config.lock_max_speed > 0 and weight.any():
             # the correction (pin - foot) changes by no more than the synthesised
             # foot's own step plus lock_max_speed heights/s (holding a pin cancels the
@@ -352,8 +353,8 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
 
 
 def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Floats,
-                          weight: Floats, foot: Points3, longest: int, cut: list[int]
-                          ) -> Bools:
+                          weight: Floats, foot: Points3, longest: int, cut: list[int],
+                          ends: list[int] | None = None) -> Bools:
     """In place: between two pins of one foot (``pins``, their first and last frames)
     at most ``longest`` frames apart, with no cut between, what the pins' blends let go
     of (1 - ``weight``) is not left to the synthesised foot (``foot (T, 3)``) but to
@@ -362,8 +363,10 @@ def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Flo
     a slowing or turning body was caught up in the blend's few frames, the swing made
     at twice its speed.  The height keeps the blends.  ``target``, ``yaw``: the blended
     pins; ``weight``: their weights (left alone: the frames the carry corrects are marked
-    by the size of their correction, as those of the slew are).  Returns ``(T,)``: the
-    frames carried."""
+    by the size of their correction, as those of the slew are).  ``ends``: the last frames
+    of turns on the spot (:func:`lock_feet`'s ``turned``): no heading is carried across
+    one (the turn gives the foot its heading there).  Returns ``(T,)``: the frames
+    carried."""
     carried = np.zeros(len(weight), bool)
     for (_, e0), (s1, _) in zip(pins, pins[1:], strict=False):
         if s1 - e0 < 2 or s1 - e0 > longest or any(e0 < c <= s1 for c in cut):
@@ -375,7 +378,8 @@ def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Flo
         free = 1.0 - weight[t]                          # (n,) what the blends let go
         for ax in (0, 2):
             target[t, ax] += free * ((1 - u) * off0[ax] + u * off1[ax])
-        yaw[t] += free * ((1 - u) * yaw[e0] + u * yaw[s1])
+        if not any(e0 < b <= s1 for b in ends or []):
+            yaw[t] += free * ((1 - u) * yaw[e0] + u * yaw[s1])
         carried[t] = True
     return carried
 
