@@ -131,6 +131,33 @@ def test_a_planted_foot_does_not_swivel_after_a_turn(renders: dict[str, Path], l
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("story", ["courtyard", "longstraight", "square"])
+@pytest.mark.parametrize("library", ["builtin", "pymo"])
+def test_a_character_that_stops_stands_on_both_feet(renders: dict[str, Path], library: str,
+                                                    story: str) -> None:
+    """Where a character stands a second or more (no PCAL path moves under it), each
+    foot's lowest joint stands, in the median frame, within 2.5 % of the height of the
+    PCAL's ground (the built-in stand's toes rest on the floor; the PyMO rig's at
+    1.5 %).  A walk's last step too far from the stand's own pose for the foot lock's
+    stop (``footlock.STOP_REACH``) had kept the foot where it came down, out of the
+    leg's reach from the stand: the built-in courtyard's guard stood 5 s with his right
+    foot 5.2 % H up, the PyMO long straight's lou 4.2 %; they step into the stand now."""
+    for name, take, doc in _takes(renders, library, story):
+        h = doc.subject(name).body.height
+        ground = indep.plan_positions(doc, name,
+                                      np.arange(take.frames) / take.fps * doc.fps)[:, 1]
+        stand = ~quality._moving(doc, name, take.frames, take.fps)
+        if stand.sum() < take.fps:
+            continue
+        for side in ("l", "r"):
+            feet = [j for j, n in enumerate(take.names)
+                    if indep.FOOT.search(n) and indep.side(n) == side]
+            low = (indep.heights(take, take.positions[:, feet]) - ground[:, None]).min(axis=1)
+            assert float(np.median(low[stand])) < 0.025 * h, (name, side,
+                                                              float(np.median(low[stand])) / h)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_planted_feet_stand_where_the_sources_stood(renders: dict[str, Path],

@@ -27,6 +27,9 @@ SLIDING = 0.05           # heights: a contact whose foot travels this far slides
 KNEE_LEAD = 0.05         # the IK's bend plane leans this much (x the thigh) over the toes
 SWING_SECONDS = 0.6      # a swing this short carries one pin's correction into the next's
 LAND_SPEED = 2.5        # heights/s: a foot landing faster is not drawn to its landing spot
+STOP_STEP_SECONDS = 0.3  # a stop too far for the stand's pose steps into it this long
+SETTLE = 0.002           # heights a frame: the stand's foot has settled moving less
+STEP_LIFT = 0.25         # ... lifting its foot, and setting it down, in this share of it
 
 
 def world(motion: Motion) -> tuple[Quats, Positions]:
@@ -168,6 +171,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         con_all = np.where(anyway, low & (speed < np.inf), con_all)
     cut = sorted(c for c in set(cuts or []) if 0 < c < motion.frames)
     ends = sorted(b for b in set(turned or []) if 0 < b < motion.frames)
+    busy: list[tuple[int, int]] = []        # the stops' steps so far: one foot at a time
     for a in legs:
         # the ankle is planted when it, or one of its toes, is in contact
         mine = [i for i, f in enumerate(feet) if f == a or below(skel, f, a)]
@@ -227,6 +231,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 # measure's reach
                 sunk = wp[r0:r1 + 1, a, 1] - (drift[:, 1] - drift[settled - r0, 1])
                 pinned[:, 1] = np.minimum(pinned[:, 1], sunk)
+            step_at, step_go, land_at = -1, np.zeros(0), -1
             if still is not None and bool(still[r0:r1 + 1].any()):
                 # a stop: held where it came down across the floor (not in the air:
                 # the blend into the stand may still lower it), unless the stand's
@@ -236,6 +241,19 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 reach = np.linalg.norm((held - wp[r0:r1 + 1, a])[:, [0, 2]], axis=1)
                 if float(reach.max()) <= STOP_REACH * height:
                     m, pinned = r0, held
+                else:
+                    # too far for that: held where it came down until the body stands,
+                    # then a step into the stand's own place (kept there, the leg could
+                    # not reach it from the stand: the built-in courtyard's guard stood
+                    # 5 s with his right foot 4.2 % H in the air)
+                    stepped = _stop_step(wp[r0:r1 + 1, a], pinned, still[r0:r1 + 1],
+                                         busy, r0, max(int(round(STOP_STEP_SECONDS
+                                                                 * motion.fps)), 2),
+                                         config.turn_step_lift * height,
+                                         SETTLE * height)
+                    if stepped is not None:
+                        pinned, step_at, step_go, land_at = stepped
+                        busy.append((step_at, step_at + len(step_go) - 1))
             # a pin the leg cannot hold (the body has walked on from it) lets go:
             # the contact is the frames about the pin's within lock_max_reach of it
             # (a stop's pin has its own bound, STOP_REACH, from the stand's foot)
@@ -250,6 +268,12 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 pinned = pinned[n0 - r0:n1 - r0 + 1]
                 r0, r1 = n0, n1
             pin_yaw = np.full(r1 - r0 + 1, float(foot_heading[m]))        # (n,)
+            if r0 <= step_at <= r1:
+                # the stop's step turns the foot to the stand's heading as it travels
+                span_s = np.arange(step_at, min(step_at + len(step_go), r1 + 1))
+                turn = float(_wrap(foot_heading[land_at] - pin_yaw[step_at - r0]))
+                pin_yaw[span_s - r0] = pin_yaw[step_at - r0] + step_go[:len(span_s)] * turn
+                pin_yaw[span_s[-1] - r0 + 1:] = pin_yaw[span_s[-1] - r0]
             for b in ends:
                 # a turn on the spot ends in the contact: the foot's heading from there
                 # is where the body's turn took it (held at its stand's heading, the
@@ -350,6 +374,51 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def _stop_step(foot: Points3, pinned: Points3, stands: Bools, busy: list[tuple[int, int]],
+               r0: int, n: int, lift: float, settle: float
+               ) -> tuple[Points3, int, Floats, int] | None:
+    """A stop's step into the stand: ``pinned (n, 3)``, the contact's pin, kept to
+    the body's first standing frame (``stands (n,)``), then over ``n`` frames lifted by
+    ``lift`` and carried to where the synthesised foot (``foot (n, 3)``) settles
+    (moving less than ``settle`` a frame), and held there across the floor, at the
+    synthesised foot's height, to the stretch's last standing frame (then as the pin
+    goes on from there).  The lift rises over the step's first quarter and falls over
+    its last, the foot travelling only between, lifted (a foot that travels while
+    it rises is low and moving: a sliding step); after another foot's step (``busy``: absolute first
+    and last frames), not with it.  ``r0``: the contact's first frame.  Returns the new
+    pin, the step's first frame and its travel ``(n + 1,)`` (0 to 1), and the frame
+    whose heading the foot takes; None where the contact ends too soon for a step."""
+    if not stands.any():
+        return None
+    s0 = int(np.argmax(stands))
+    for b0, b1 in sorted(busy):
+        if b0 - r0 <= s0 + n and s0 <= b1 - r0:
+            s0 = b1 - r0 + 1
+    e = s0 + n
+    if e > len(foot) - 1:
+        return None
+    last = s0 + int(np.argmin(stands[s0:])) - 1 if not stands[s0:].all() else len(foot) - 1
+    last = max(last, e)
+    # it comes down where the synthesised foot settles (the blend into the stand done)
+    pace = np.linalg.norm(np.diff(foot[e:last + 1], axis=0), axis=1)       # (last - e,)
+    calm = np.flatnonzero(pace < settle)
+    land_at = e + int(calm[0]) if calm.size else last
+    u = np.arange(n + 1) / n
+    go = np.clip((u - STEP_LIFT) / (1.0 - 2.0 * STEP_LIFT), 0.0, 1.0)
+    go = go * go * (3 - 2 * go)
+    up = np.clip(np.minimum(u, 1.0 - u) / STEP_LIFT, 0.0, 1.0)
+    up = up * up * (3 - 2 * up)
+    out = pinned.copy()
+    start, land = pinned[s0].copy(), foot[land_at].copy()
+    out[s0:e + 1] = start + go[:, None] * (land - start)
+    out[s0:e + 1, 1] = start[1] + go * (foot[s0:e + 1, 1] - start[1]) + lift * up
+    out[e + 1:last + 1, 0], out[e + 1:last + 1, 2] = land[0], land[2]
+    out[e + 1:last + 1, 1] = foot[e + 1:last + 1, 1]
+    # (on from the stand, as the pin was from there: where the body moves again)
+    out[last + 1:] = pinned[last + 1:] - pinned[last] + out[last]
+    return out, r0 + s0, go, r0 + land_at
 
 
 def _carry_through_swings(pins: list[tuple[int, int]], target: Points3, yaw: Floats,
