@@ -141,7 +141,11 @@ def test_a_character_that_stops_stands_on_both_feet(renders: dict[str, Path], li
     1.5 %).  A walk's last step too far from the stand's own pose for the foot lock's
     stop (``footlock.STOP_REACH``) had kept the foot where it came down, out of the
     leg's reach from the stand: the built-in courtyard's guard stood 5 s with his right
-    foot 5.2 % H up, the PyMO long straight's lou 4.2 %; they step into the stand now."""
+    foot 5.2 % H up, the PyMO long straight's lou 4.2 %; they step into the stand now.
+    (The village's alice waves where her walk ends, turning to the well: her right foot
+    stood 2.8 % H up, 0.0 now that a wave stands where its clip's feet are planted; her
+    left stands 2.7 % up while she turns, slower than a turn on the spot, until it
+    steps.)"""
     for name, take, doc in _takes(renders, library, story):
         h = doc.subject(name).body.height
         ground = indep.plan_positions(doc, name,

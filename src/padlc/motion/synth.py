@@ -163,9 +163,13 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         # into the swing and let the foot go in one frame (a pop).  The blend
         # follows the fastest tempo of the subject's statements.
         lock_blend = max(int(round(cfg.lock_blend_seconds * doc.fps / max(tempo, 1.0))), 2)
+        plants = source_plants(db, track) & (rates <= cfg.max_rate)[:, None]
+        # (an action that goes nowhere stands where its clip has every foot planted:
+        # a wave does, a dance's footwork does not)
+        standing = _in_place(segs, total) & plants.all(axis=1) if plants.shape[1] else None
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
-                        still=_standing(track, rot, doc.fps), cuts=story_cuts, turned=turned,
-                        planted=source_plants(db, track) & (rates <= cfg.max_rate)[:, None])
+                        still=_standing(track, rot, doc.fps, standing),
+                        cuts=story_cuts, turned=turned, planted=plants)
     if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
         from .turnstep import step_turns
         out = step_turns(out, height, steered, story_cuts, cfg, lock)
@@ -251,13 +255,27 @@ def smooth_path(trans: Positions, pivot: Points2, sigma: float, cut_at: list[int
     pivot[:] = new
 
 
-def _standing(track: Track, rot: Quats, fps: float) -> Bools:
+def _in_place(segs: list[Segment], total: int) -> Bools:
+    """``(T,)``: the frames of statements that go nowhere (a wave, a wait)."""
+    out = np.zeros(total, bool)
+    for seg in segs:
+        if not seg.moving:
+            out[max(seg.start_frame, 0):min(seg.end_frame + 1, total)] = True
+    return out
+
+
+def _standing(track: Track, rot: Quats, fps: float, in_place: Bools | None = None) -> Bools:
     """``(T,)``: the frames where the body stands still (idle or held material, and
-    the blend into it) and does not turn faster than ``STILL_TURN`` degrees a
+    the blend into it; ``in_place (T,)``: the frames of statements that go nowhere, a
+    wave's: the built-in village's alice waved 2 s with both feet 2.3-2.8 % H in the
+    air, the lock holding them where her walk's last steps came down, out of reach)
+    and does not turn faster than ``STILL_TURN`` degrees a
     second (over a 0.5 s window): there the foot lock keeps the feet where they came
     down (:func:`padlc.motion.footlock.lock_feet`); a body turning on the spot moves
     its feet with it."""
     still: Bools = track.kind != CLIP
+    if in_place is not None:
+        still = still | in_place
     if len(rot) < 3 or not still.any():
         return still
     yaw = np.unwrap(body_heading(rot[:, 0]))                  # (T,) the root's yaw
