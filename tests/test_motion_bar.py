@@ -323,3 +323,29 @@ def test_the_source_floor_follows_a_tilted_take(tmp_path: Path, stem: str) -> No
     truth = -(n[0] * hips[:, 0] + n[2] * hips[:, 2]) / n[1]  # the floor's height under them
     err = quality.source_floor(take) - truth
     assert abs(float(np.median(err))) < 0.004 * h, float(np.median(err)) / h
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not quality.CMU.is_dir(), reason="no CMU clips here")
+def test_a_dance_keeps_its_footwork(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An action that goes nowhere stands, for the foot lock, only where its clip has
+    every foot planted (``synth._in_place``): a CMU dance's steps are its own, foot for
+    foot, as with no statement counted as a stand (counting the dance's every frame
+    pinned its footwork, its feet up to 0.55 heights from the clip's)."""
+    from padlc.motion import synth
+
+    folder = tmp_path / "stories"
+    folder.mkdir()
+    (folder / "open.toml").write_text(quality.OPEN, encoding="utf-8")
+    story = folder / "dance.padl"
+    story.write_text(quality.HEAD + quality._who("dee")
+                     + "walk, dee, 0-120, (40, 0, 100), target: (120, 0, 100).\n"
+                     + "dance, dee, 121-400, here.\n", encoding="utf-8")
+    doc = quality.render_story(story, quality.CMU, DEFAULT.render.synthesis, tmp_path / "on", [])
+    monkeypatch.setattr(synth, "_in_place", lambda segs, total: np.zeros(total, bool))
+    quality.render_story(story, quality.CMU, DEFAULT.render.synthesis, tmp_path / "off", [])
+    on, off = indep.load(tmp_path / "on" / "dee.bvh"), indep.load(tmp_path / "off" / "dee.bvh")
+    feet = [j for j, n in enumerate(on.names) if indep.FOOT.search(n)]
+    h = doc.subject("dee").body.height
+    moved = np.linalg.norm(on.positions[130:400, feet] - off.positions[130:400, feet], axis=2)
+    assert float(moved.max()) < 1e-6 * h, float(moved.max()) / h
