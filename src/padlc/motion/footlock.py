@@ -27,9 +27,9 @@ SLIDING = 0.05           # heights: a contact whose foot travels this far slides
 KNEE_LEAD = 0.05         # the IK's bend plane leans this much (x the thigh) over the toes
 SWING_SECONDS = 0.6      # a swing this short carries one pin's correction into the next's
 LAND_SPEED = 2.5        # heights/s: a foot landing faster is not drawn to its landing spot
-STOP_STEP_SECONDS = 0.3  # a stop too far for the stand's pose steps into it this long
-SETTLE = 0.002           # heights a frame: the stand's foot has settled moving less
-STEP_LIFT = 0.25         # ... lifting its foot, and setting it down, in this share of it
+STOP_STEP_SECONDS = 0.3  # a stop too far for the stand's pose steps into it this long,
+STEP_LIFT = 0.25         # ... lifting its foot, and setting it down, in this share of it,
+SETTLE = 0.002           # ... where the stand's foot settles (heights a frame, moving less)
 
 
 def world(motion: Motion) -> tuple[Quats, Positions]:
@@ -245,7 +245,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                     # too far for that: held where it came down until the body stands,
                     # then a step into the stand's own place (kept there, the leg could
                     # not reach it from the stand: the built-in courtyard's guard stood
-                    # 5 s with his right foot 4.2 % H in the air)
+                    # 5 s with his right foot 5.2 % H in the air)
                     stepped = _stop_step(wp[r0:r1 + 1, a], pinned, still[r0:r1 + 1],
                                          busy, r0, max(int(round(STOP_STEP_SECONDS
                                                                  * motion.fps)), 2),
@@ -385,9 +385,10 @@ def _stop_step(foot: Points3, pinned: Points3, stands: Bools, busy: list[tuple[i
     (moving less than ``settle`` a frame), and held there across the floor, at the
     synthesised foot's height, to the stretch's last standing frame (then as the pin
     goes on from there).  The lift rises over the step's first quarter and falls over
-    its last, the foot travelling only between, lifted (a foot that travels while
-    it rises is low and moving: a sliding step); after another foot's step (``busy``: absolute first
-    and last frames), not with it.  ``r0``: the contact's first frame.  Returns the new
+    its last, the foot travelling only between, lifted (a foot that travels while it
+    rises is low and moving: a sliding step); after another foot's step (``busy``:
+    absolute first and last frames), not with it.  ``r0``: the contact's first frame.
+    Returns the new
     pin, the step's first frame and its travel ``(n + 1,)`` (0 to 1), and the frame
     whose heading the foot takes; None where the contact ends too soon for a step."""
     if not stands.any():

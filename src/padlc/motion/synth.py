@@ -151,11 +151,14 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
                            out=weight[t0:t0 + len(w)])
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
-    turned: list[int] = []              # where turns on the spot end, their feet stepped
+    # the turns on the spot whose feet step (turnstep), found before the lock, which
+    # leaves what they read (the root, the steered heading) as it is: the lock takes
+    # each foot's heading from where a turn ends
+    stepped: list[tuple[int, int]] = []
     if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
         from .turnstep import steps_feet, turns
         if steps_feet(skel):
-            turned = [b for _, b in turns(out, height, steered, story_cuts)]
+            stepped = turns(out, height, steered, story_cuts)
     if cfg.lock_feet:
         from .footlock import lock_feet
         # A gait played faster than its clips swings its feet in fewer frames:
@@ -169,10 +172,10 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         standing = _in_place(segs, total) & plants.all(axis=1) if plants.shape[1] else None
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps, standing),
-                        cuts=story_cuts, turned=turned, planted=plants)
-    if segs and cfg.lock_feet and cfg.step_turns and steered is not None:
+                        cuts=story_cuts, turned=[b for _, b in stepped], planted=plants)
+    if stepped and steered is not None:
         from .turnstep import step_turns
-        out = step_turns(out, height, steered, story_cuts, cfg, lock)
+        out = step_turns(out, height, steered, story_cuts, cfg, lock, found=stepped)
     if segs:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
         out = keep_above_floor(out, _ground_line(segs, total), feet,
@@ -267,7 +270,7 @@ def _in_place(segs: list[Segment], total: int) -> Bools:
 def _standing(track: Track, rot: Quats, fps: float, in_place: Bools | None = None) -> Bools:
     """``(T,)``: the frames where the body stands still (idle or held material, and
     the blend into it; ``in_place (T,)``: the frames of statements that go nowhere, a
-    wave's: the built-in village's alice waved 2 s with both feet 2.3-2.8 % H in the
+    wave's: the built-in village's alice waved 2 s with her feet 2.2 and 2.8 % H in the
     air, the lock holding them where her walk's last steps came down, out of reach)
     and does not turn faster than ``STILL_TURN`` degrees a
     second (over a 0.5 s window): there the foot lock keeps the feet where they came

@@ -103,11 +103,14 @@ def steps_feet(skel: Skeleton) -> bool:
 
 def step_turns(motion: Motion, height: float, steered: Floats, cuts: list[int],
                config: RenderConfig = DEFAULT.render,
-               weights: dict[int, Floats] | None = None) -> Motion:
+               weights: dict[int, Floats] | None = None,
+               found: list[tuple[int, int]] | None = None) -> Motion:
     """A copy of ``motion`` whose feet step through its turns on the spot
     (:func:`turns`; see the module notes).  ``weights``: per ankle, its ``(T,)`` leg
-    IK weights (the foot lock's), set to 1 over the turns whose legs this re-solves."""
-    found = turns(motion, height, steered, cuts)
+    IK weights (the foot lock's), set to 1 over the turns whose legs this re-solves.
+    ``found``: those turns, if already found (on the same root and heading)."""
+    if found is None:
+        found = turns(motion, height, steered, cuts)
     legs = ankles(motion)
     skel = motion.skeleton
     if not found or not steps_feet(skel):
