@@ -114,17 +114,18 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("story", ["square", "village"])
+@pytest.mark.parametrize("story", ["courtyard", "square", "startstop", "village"])
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_a_planted_foot_does_not_swivel_after_a_turn(renders: dict[str, Path], library: str,
                                                      story: str) -> None:
-    """In the square and the village, characters wave or stand, turn on the spot and
-    walk off.  A foot whose ankle stands still turns less than 35 degrees about it
+    """In these stories characters stand, wave or wait, turn on the spot and walk
+    off.  A foot whose ankle stands still turns less than 35 degrees about it
     (``indep.planted_swivel``).  The foot lock had held a foot at its stand's heading
     across the turn: the built-in square's bob swivelled his right foot 118 degrees
-    about its pinned ankle as he set off, alice hers 65, the village's bob his left 71;
-    the worst is now alice's 27, her standing foot turning as her last turn step comes
-    down."""
+    about its pinned ankle as he set off, alice hers 65, the village's bob his left 71.
+    And the turn's steps set the foot that steps first down, for the last time, at the
+    body's heading, then turned it on the floor to the turn's end's as the other foot
+    stepped: the PyMO courtyard guard's, 52 degrees in 4 frames.  The worst is now 20."""
     for name, take, doc in _takes(renders, library, story):
         worst = indep.planted_swivel(take, doc.subject(name).body.height)
         assert float(worst["degrees"]) < 35.0, (name, worst)  # type: ignore[arg-type]

@@ -210,7 +210,10 @@ def _schedule(a0: int, b0: int, legs: list[int], toes_of: list[int], wp: Points3
             land = wp[b0, mover].copy()
         else:       # its place in the stance it turned from, turned with the body
             land = _stance(wp, steered, mover, a0, land_at)
-        land_rot = wq[b0, mover] if k == slots - 1 else standing(mover, land_at)
+        # (each foot's last step comes down turned as at the turn's end: landing turned
+        # with the body instead, the foot that stepped first turned on the floor to it
+        # while the other stepped, the PyMO courtyard guard's 52 degrees in 4 frames)
+        land_rot = wq[b0, mover] if last[mover] == k else standing(mover, land_at)
         if k < slots - 1:
             land[1] = floor[mover]
         start, start_rot = held[mover]
