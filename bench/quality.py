@@ -333,20 +333,18 @@ def played_steps(src: dict[str, Any], clip: str, fps: float
     key = (clip, round(fps, 6))
     if key in src["played"]:
         return src["played"][key]
-    from scipy.interpolate import interp1d
     take, h, floor, _ = src["steps"][clip]
-    t = np.arange(take.frames) / take.fps
     out: list[tuple[float, np.ndarray]] = []
     # the take's frames in one frame of fps, or in one 30 fps sample where fps is finer
     # (at 60 fps the samples fall on every other frame: on either, from any frame)
     own = max(int(math.ceil(take.fps / min(fps, 30.0) - 1e-3)), 1)
     for i in range(own):
-        at = np.arange(i / take.fps, t[-1] + 1e-9, 1.0 / fps)
-        if at.size < 3:
+        # (indep.resample: the take's frames linearly at fps from i, to its last frame)
+        pos = indep.resample(take, take.positions, fps=fps, start=i / take.fps)
+        if len(pos) < 3:
             continue
-        at = np.minimum(at, t[-1])                   # (the grid's last over by round-off)
-        pos = interp1d(t, take.positions, axis=0)(at)
-        ground = np.interp(at, t, floor) if np.ndim(floor) else floor
+        ground = indep.resample(take, floor, fps=fps, start=i / take.fps) \
+            if np.ndim(floor) else floor
         played = replace(take, positions=pos, fps=fps, motion=take.motion[:0],
                          rotations=take.rotations[:0], end_positions=take.end_positions[:0],
                          cache={"up": indep.up_axis(take)})
