@@ -133,7 +133,8 @@ def scene_options(fn: F) -> F:
     """Options that change how the scene is read and rasterised."""
     fn = click.option("--cell", type=FiniteRange(min=pcal_options.MIN_CELL,
                                                  max=pcal_options.MAX_CELL), default=None,
-                      help="Grid cell size in scene units (default 1, as in the paper).")(fn)
+                      help="Grid cell size in scene units (default 1, as in the paper, or half "
+                      "the narrowest character's width where that is finer).")(fn)
     fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
                       help="Up axis of mesh scenes (glTF is y; default y).")(fn)
     fn = click.option("--footprints", type=click.Choice(["surface", "hull"]), default=None,

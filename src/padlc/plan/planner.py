@@ -26,7 +26,7 @@ from ..config import DEFAULT, Config
 from ..errors import Diagnostic, PlanError, error, warning
 from ..model import Body
 from ..padl.story import Absolute, Action, Here, Position, RelativeTo, Story
-from ..scene.grid import Grid, auto_margin, build_grid
+from ..scene.grid import DEFAULT_CELL, Grid, auto_margin, build_grid, story_cell
 from ..scene.load import load_scene
 from ..scene.model import Scene
 from . import crowd
@@ -114,7 +114,13 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
         if seeds:
             xs, zs = [s[0] for s in seeds], [s[2] for s in seeds]
             focus = (min(xs), min(zs), max(xs), max(zs))
-        return build_grid(scene, config, _absolute_points(story), margin, seeds,
+        pts = _absolute_points(story)
+        if config.plan.cell is None:
+            # (None: the cell the characters ask for, recorded in the PCAL as it is)
+            narrow = min((c.body.width for c in story.characters), default=None)
+            config = replace(config, plan=replace(
+                config.plan, cell=story_cell(scene, config, narrow, pts, margin, focus)))
+        return build_grid(scene, config, pts, margin, seeds,
                           tall.body.height if tall else None, focus)
     except PlanError as exc:
         if tall is None or any(o.kind == "terrain" for o in scene.objects):
@@ -142,7 +148,7 @@ def _cells(pts: Points2, scene: Scene | None, config: Config) -> float:
         boxes.append(scene.bounds())
     if not boxes:
         return 0.0
-    cell = config.plan.cell
+    cell = config.plan.cell or DEFAULT_CELL
     return float(((max(b[2] for b in boxes) - min(b[0] for b in boxes)) / cell + 2)
                  * ((max(b[3] for b in boxes) - min(b[1] for b in boxes)) / cell + 2))
 
@@ -195,6 +201,9 @@ class _Planner:
         self.n = candidates or config.plan.candidates
         self.seed = seed
         self.grid = story_grid(story, scene, config)
+        if config.plan.cell is None:        # the PCAL records the cell the grid has
+            self.config = config = replace(config, plan=replace(config.plan,
+                                                                cell=self.grid.cell))
         self.resolver = Resolver(self.grid, scene, config)
         self.searcher = Searcher(self.grid.shape)
         self.diags: list[Diagnostic] = []

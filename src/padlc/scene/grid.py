@@ -34,6 +34,9 @@ from ..config import DEFAULT, Config
 from ..errors import PlanError
 from .model import Circle, Rect, Scene
 
+#: The cell size, in scene units, without a finer one asked for (Hao & Lin's 1x1).
+DEFAULT_CELL = 1.0
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Grid:
@@ -233,12 +236,12 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
     return grid
 
 
-def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
-                margin: float | None, seeds: Sequence[tuple[float, float, float]],
-                headroom: float | None, focus: tuple[float, float, float, float] | None
-                ) -> Grid:
+def _extent(scene: Scene, config: Config, extra_points: Points2 | None,
+            margin: float | None, focus: tuple[float, float, float, float] | None
+            ) -> tuple[float, float, float, float, float]:
+    """The region :func:`build_grid` grids, ``(x_min, z_min, x_max, z_max)``, before its
+    border, and the border (``margin``, 0 with terrain or a focus)."""
     pc = config.plan
-    cell = pc.cell
     terrain = [o for o in scene.objects if o.kind == "terrain"]
     xs0, zs0, xs1, zs1 = scene.bounds()
     if extra_points is not None and len(extra_points) and not terrain:
@@ -257,6 +260,59 @@ def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
             xs0, zs0 = max(xs0, fx0), max(zs0, fz0)
             xs1, zs1 = min(xs1, fx1), min(zs1, fz1)
             margin = 0.0
+    return float(xs0), float(zs0), float(xs1), float(zs1), float(margin)
+
+
+def story_cell(scene: Scene, config: Config, narrowest: float | None,
+               extra_points: Points2 | None = None, margin: float | None = None,
+               focus: tuple[float, float, float, float] | None = None) -> float:
+    """The cell :func:`build_grid` uses for a story whose narrowest character is
+    ``narrowest`` wide (None: no character): ``config.plan.cell`` when set; else
+    :data:`DEFAULT_CELL` (the paper's 1x1), or ``narrowest / cells_per_width`` where
+    that is finer, made coarser (never above :data:`DEFAULT_CELL`) until the grid
+    keeps within ``max_cells``.
+
+    A cell holds a pose when its centre clears the nearest blocked cell by half the
+    pose (:meth:`Grid.fits`), but a path crosses cells anywhere, not at their centres:
+    on cells wider than the body, a path along a wall's stepped edge cut its corners
+    (a 1.7 m, 0.4 m wide walker on the shared truck-town scene's 1 m cells passed
+    within 0.05 m of a house, its body 0.15 m into it; on 0.2 m cells, nowhere within
+    0.2 m)."""
+    pc = config.plan
+    if pc.cell is not None:
+        return pc.cell
+    if narrowest is None or pc.cells_per_width <= 0 \
+            or narrowest / pc.cells_per_width >= DEFAULT_CELL:
+        return DEFAULT_CELL
+    xs0, zs0, xs1, zs1, pad = _extent(scene, config, extra_points, margin, focus)
+    area_w, area_h = xs1 - xs0 + 2 * pad, zs1 - zs0 + 2 * pad
+
+    def cells(c: float) -> float:
+        return (math.ceil(area_w / c) + 1) * (math.ceil(area_h / c) + 1)
+
+    fine = narrowest / pc.cells_per_width
+    if not (math.isfinite(area_w) and math.isfinite(area_h)) or cells(DEFAULT_CELL) > pc.max_cells:
+        return DEFAULT_CELL         # (too large even so: build_grid says so)
+    if cells(fine) <= pc.max_cells:
+        return fine
+    # the finest cell (3 significant digits) that keeps the grid within the limit
+    c = max(fine, math.sqrt(area_w * area_h / pc.max_cells))
+    while True:
+        q = 10.0 ** (math.floor(math.log10(c)) - 2)
+        c = float(f"{math.ceil(c / q - 1e-9) * q:.3g}")
+        if cells(c) <= pc.max_cells or c >= DEFAULT_CELL:
+            return min(c, DEFAULT_CELL)
+        c *= 1.01
+
+
+def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
+                margin: float | None, seeds: Sequence[tuple[float, float, float]],
+                headroom: float | None, focus: tuple[float, float, float, float] | None
+                ) -> Grid:
+    pc = config.plan
+    cell = pc.cell if pc.cell is not None else DEFAULT_CELL
+    terrain = [o for o in scene.objects if o.kind == "terrain"]
+    xs0, zs0, xs1, zs1, margin = _extent(scene, config, extra_points, margin, focus)
     fw = (xs1 - xs0 + 2 * margin) / cell + 2
     fh = (zs1 - zs0 + 2 * margin) / cell + 2
     if not (math.isfinite(fw) and math.isfinite(fh)) or fw * fh > 1e15:   # beyond int maths
