@@ -378,6 +378,30 @@ def test_a_pop_inside_a_statement_is_reported() -> None:
     assert clean.segments[0].seam_jump == pytest.approx(1.0, abs=1e-9)     # the travel
 
 
+def test_joint_jumps_discount_a_climb_but_not_a_hop() -> None:
+    # a body carried up a slope (4 up for every 10 along, a frame) does not pop ...
+    climb = line(0, 990, 100)
+    climb[:, 1] += np.arange(100) * 4.0
+    assert steps.joint_jumps(motion(climb).positions()).max() == pytest.approx(0.0, abs=1e-9)
+    # ... a root bobbing 2 up and down a frame scores no more than its bob (a median
+    # of its rises and falls, taken for a climb, would have made it 4) ...
+    bob = line(0, 990, 100)
+    bob[:, 1] += 2.0 * (np.arange(100) % 2)
+    assert steps.joint_jumps(motion(bob).positions()).max() <= 2.0 + 1e-9
+    # ... and a hop of 10 up for one frame on the climb scores in full (its neighbours
+    # the share of it the mean climb over their steps takes)
+    hop = climb.copy()
+    hop[60, 1] += 10.0
+    jumps = steps.joint_jumps(motion(hop).positions())
+    assert jumps[59] == pytest.approx(10.0) and jumps[60] == pytest.approx(10.0)
+    assert np.delete(jumps, [59, 60]).max() <= 10.0 / (2 * steps.SEAM_FRAMES + 1) + 1e-9
+    # a cut the story asks for up onto a ledge 50 higher: no step about it pops
+    ledge = line(0, 990, 100)
+    ledge[60:, 1] += 50.0
+    cut = steps.joint_jumps(motion(ledge).positions(), cuts=[59])
+    assert cut.max() == pytest.approx(0.0, abs=1e-9)
+
+
 def test_joint_jumps_discount_travel_but_not_a_teleport() -> None:
     # a body carried at 10 units a frame does not pop ...
     fast = motion(line(0, 990, 100)).positions()

@@ -38,14 +38,17 @@ def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     """``(F - 1,)``: the largest 3-D joint displacement of each step beyond what the
     root's travel explains (units).
 
-    The root's *steady* horizontal travel at step ``k`` is the median (x and z
-    apart) of its horizontal steps over the ``2 * SEAM_FRAMES + 1`` steps
-    centred on ``k``; each joint's step less that travel is its jump.  A body
-    carried along at any speed scores its own limb motion only, while a pop of
-    any joint, the root included (a teleport of one or two frames is outvoted by
-    its neighbours), scores in full.  ``cuts``: steps ``k`` (frame ``k`` to
-    ``k + 1``) where the story itself moves the character (a PADL cut); there
-    the root's own step is taken as its travel, so only the pose change counts.
+    The root's *steady* travel at step ``k``: across the floor, the median (x and z
+    apart) of its steps over the ``2 * SEAM_FRAMES + 1`` steps centred on ``k``; up,
+    its mean rise per step over them.  Each joint's step less that travel is its
+    jump.  A body carried along at any speed, up a slope as on the flat, scores its
+    own limb motion only (counting the climb, a run up the shared truck town's 1 m
+    bank scored 1.6 x its clips' 99th percentile in three frames of steady
+    climbing), while a pop of any joint, the root included (a teleport of one or two
+    frames is outvoted by its neighbours), scores in full (a jump up or down of the
+    whole body, less the 1 / (2 * SEAM_FRAMES + 1) of it the mean takes).  ``cuts``: steps ``k`` (frame ``k`` to ``k + 1``) where the story
+    itself moves the character (a PADL cut); there the root's own step is taken as
+    its travel, so only the pose change counts.
     """
     from scipy.ndimage import median_filter
 
@@ -57,9 +60,18 @@ def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     travel = np.zeros((f - 1, 3))
     travel[:, [0, 2]] = median_filter(d[:, 0][:, [0, 2]], size=(2 * SEAM_FRAMES + 1, 1),
                                       mode="nearest")
+    # (the climb, as the mean rise per step over those steps: a root bobbing in step
+    # averages out, where the median of its alternating rises and falls is one of them;
+    # a cut's own rise is left out of its neighbours')
+    rise = d[:, 0, 1].copy()
+    rise[[k for k in cuts if 0 <= k < f - 1]] = 0.0
+    climbed = np.r_[0.0, np.cumsum(rise)]                    # (F,)
+    at = np.arange(f - 1)
+    lo, hi = np.maximum(at - SEAM_FRAMES, 0), np.minimum(at + 1 + SEAM_FRAMES, f - 1)
+    travel[:, 1] = (climbed[hi] - climbed[lo]) / (hi - lo)
     for k in cuts:
         if 0 <= k < f - 1:
-            travel[k, [0, 2]] = d[k, 0, [0, 2]]
+            travel[k] = d[k, 0]
     jumps: Floats = np.linalg.norm(d - travel[:, None, :], axis=-1).max(axis=1)
     return jumps
 
