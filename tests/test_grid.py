@@ -453,6 +453,25 @@ def test_distance_words_order_without_terrain() -> None:
     assert xs[0] < xs[1] < xs[2] < xs[3]
 
 
+def test_a_blocked_cell_of_no_object_is_not_inside_none() -> None:
+    # the walkable-surface model blocks cells that no one object blocks (no floor with
+    # headroom the story's places reach): the error says so, not "inside 'None'"
+    scene, _ = _turned_scene()
+    config = _cfg(1.0)
+    grid = build_grid(scene, config)
+    blocked = grid.blocked.copy()
+    cell = grid.to_cell(-40.0, -40.0)
+    blocked[cell] = True
+    clearance = grid.clearance.copy()
+    clearance[cell] = 0.0
+    assert grid.owner[cell] == -1
+    g = Grid(grid.x0, grid.z0, grid.cell, blocked, grid.owner, grid.ground, clearance)
+    d = Resolver(g, scene, config).resolve(Absolute((-39.5, 0.0, -39.5), SPAN), MIN_POSE,
+                                           HEIGHT)
+    assert isinstance(d, Diagnostic) and "None" not in d.message
+    assert "where the character has no floor to stand on" in d.message
+
+
 def test_position_inside_obstacle_is_an_error(
         turned: tuple[Scene, SceneObject, Resolver]) -> None:
     _, _, res = turned

@@ -152,7 +152,11 @@ class Resolver:
                 if g.owner[cell] == -2:
                     what = "off the scene's ground"
                 elif g.blocked[cell]:
-                    what = f"inside '{self._owner_name(cell)}'"
+                    # (a walkable-surface cell blocked by no one object: no floor with
+                    # headroom there that the story's places reach)
+                    name = self._owner_name(cell)
+                    what = f"inside '{name}'" if name is not None else \
+                        "where the character has no floor to stand on"
                 else:
                     what = f"too close to {self._nearest_owner(cell)} for the character " \
                         "to stand"
