@@ -430,3 +430,49 @@ def test_the_reports_skating_is_what_an_independent_reader_counts(tmp_path: File
         assert abs(subj["skate_ratio"] - ours) <= 0.005, (subj["subject"], subj["skate_ratio"],
                                                          ours)
         assert indep.skating_steps_share(take, subj["height"], ground) <= ours + 1e-12
+
+
+def _held(clip: Motion, fps: float, start: int) -> Motion:
+    """``clip`` as a render at ``fps`` holds it from its frame ``start``: each joint's
+    rotation slerped (scipy) and the translations lerped between its frames."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    t = np.arange(clip.frames) / clip.fps
+    at = np.arange(start / clip.fps, t[-1] + 1e-9, 1.0 / fps)
+    trans = np.stack([np.stack([np.interp(at, t, clip.trans[:, j, c]) for c in range(3)], -1)
+                      for j in range(clip.skeleton.size)], 1)
+    rot = np.empty((len(at), clip.skeleton.size, 4))
+    for j in range(clip.skeleton.size):
+        q = clip.rot[:, j]                                         # (w, x, y, z)
+        r = Slerp(t, Rotation.from_quat(q[:, [1, 2, 3, 0]]))(at).as_quat()
+        rot[:, j] = r[:, [3, 0, 1, 2]]
+    return Motion(clip.skeleton, fps, trans, rot)
+
+
+def test_sources_are_read_as_a_render_at_its_rate_holds_them() -> None:
+    from padlc.motion.library import builtin_database
+
+    db = builtin_database()
+    feet = foot_joints(db.skeleton)
+    run = next(c.motion for c in db.clips if c.name == "run/jog")
+    own = measures.source_figures([("run", run)], feet, 30.0)
+    # where the 30 fps samples fall on a render's frames, its own frames' reading
+    for fps in (30.0, 60.0):
+        assert measures.source_figures([("run", run)], feet, 30.0, fps=fps) == own
+    # at 24 fps: from each of its frames within a 24 fps frame, as a render holds it
+    # (the render's frames slerped between the clip's; a toe leaving the floor between
+    # two 30 fps samples reads low and moving: 0.163 of the steps skate, 0.130 at its
+    # own frames)
+    got = measures.source_figures([("run", run)], feet, 30.0, fps=24.0)
+    held = [measures.source_figures([("run", _held(run, 24.0, i))], feet, 30.0)
+            for i in range(3)]                                    # 60 / 24: 3 frames
+    # (each held motion stands on its own lowest point: the clip's is the same, bar
+    # the frames between the clip's it no longer holds)
+    steps = [measures._source_track(_held(run, 24.0, i), feet, 30.0, DEFAULT.measure)[0][0]
+             for i in range(3)]
+    pooled = sum(int(t.skating.sum()) for t in steps) / sum(t.skating.shape[0] for t in steps)
+    assert got.skate_ratio == pytest.approx(pooled, abs=1e-12)
+    assert got.skate_ratio > own.skate_ratio + 0.02
+    assert got.accel_p99 == pytest.approx(np.percentile(np.concatenate(
+        [t.accel for t in steps]), DEFAULT.measure.clip_step_percentile), rel=1e-9)
+    assert got.cadence[0][2] == pytest.approx(held[0].cadence[0][2], rel=0.02)

@@ -61,7 +61,7 @@ from .contacts import hysteresis as hysteresis  # re-exported: the contact rule
 from .database import ClipDatabase, standing_height
 from .savgol import savgol
 from .segments import segments_of
-from .skeleton import Motion, Skeleton, qrot, world_transforms
+from .skeleton import Motion, Skeleton, qrot, qslerp, world_transforms
 
 #: The rate every foot and acceleration measure is taken at (frames per second).
 SAMPLE_FPS = 30.0
@@ -367,51 +367,89 @@ def clip_speed(root: Positions, fps: float, window: float = 1.0) -> float:
 
 #: Source clip measures already taken: ``(id(clip), body) -> (track, speed)``; the
 #: caller keeps the clips alive while it keeps the cache.
-SourceCache = dict[tuple[int, float, float | None], tuple[Track, float]]
+SourceCache = dict[tuple[int, float, float | None, float | None],
+                   tuple[tuple[Track, ...], float]]
+
+
+def frames_fall_on_samples(fps: float) -> bool:
+    """Whether the 30 fps samples the measures read fall on frames of a motion at
+    ``fps`` (30, 60, 120 fps: each sample is a frame; 24 or 25: they fall between)."""
+    k = fps / SAMPLE_FPS
+    return k >= 1.0 - 1e-9 and abs(k - round(k)) <= 1e-6
 
 
 def _source_track(clip: Motion, feet: Sequence[int], body: float, config: MeasureConfig,
-                  clip_height: float | None = None) -> tuple[Track, float]:
+                  clip_height: float | None = None, fps: float | None = None
+                  ) -> tuple[tuple[Track, ...], float]:
     """The :class:`Track` of a source clip scaled to ``body`` (from ``clip_height``,
     the database's measured standing height, as the renderer scales; without it the
     rest pose's), standing on its own lowest foot point, and its travel speed
-    (units/s)."""
+    (units/s).  With ``fps`` (a render's rate) on which the 30 fps samples do not fall
+    (:func:`frames_fall_on_samples`), the clip as a render at that rate holds it: its
+    poses at that rate (joint rotations slerped between its frames, as the renderer
+    samples a clip), from each of its frames within one frame at that rate, one
+    track each.  A 24 fps render is read on 30 fps samples between its frames, where
+    a toe leaving the floor is interpolated low and moving: read so, the built-in run
+    clips skate 0.15 of their steps where their own frames skate 0.13."""
     h = clip_height if clip_height else standing_height(clip.skeleton)
     scale = body / h if h > 0 else 1.0
     m = Motion(clip.skeleton.scaled(scale), clip.fps, clip.trans * scale, clip.rot)
     pos = m.positions()
     pts, _ = foot_points(m, feet)
     floor = float(pts[..., 1].min()) if pts.size else 0.0
-    return track(m, feet, body, floor, config, positions=pos), clip_speed(pos[:, 0], m.fps)
+    speed = clip_speed(pos[:, 0], m.fps)
+    if fps is None or frames_fall_on_samples(fps) or clip.frames < 2:
+        return (track(m, feet, body, floor, config, positions=pos),), speed
+    tracks: list[Track] = []
+    last = clip.frames - 1
+    for i in range(max(int(math.ceil(clip.fps / fps - 1e-3)), 1)):
+        tau = np.arange(float(i), last + 1e-9, clip.fps / fps)        # (G,) clip frames
+        if len(tau) < 3:
+            continue
+        a = np.minimum(np.floor(tau).astype(np.int64), last)
+        b = np.minimum(a + 1, last)
+        f = tau - a
+        held = Motion(m.skeleton, fps, m.trans[a] * (1 - f)[:, None, None]
+                      + m.trans[b] * f[:, None, None],
+                      qslerp(m.rot[a], m.rot[b], f[:, None]))
+        tracks.append(track(held, feet, body, floor, config))
+    if not tracks:
+        return (track(m, feet, body, floor, config, positions=pos),), speed
+    return tuple(tracks), speed
 
 
 def source_figures(clips: Sequence[tuple[str, Motion]], feet: Sequence[int], body: float,
                    config: MeasureConfig = DEFAULT.measure, cache: SourceCache | None = None,
-                   clip_height: float | None = None) -> SourceFigures:
+                   clip_height: float | None = None, fps: float | None = None
+                   ) -> SourceFigures:
     """:class:`SourceFigures` of ``clips`` (``(action, motion)`` pairs; ``feet``
-    the foot joints of their skeleton, ``body`` the character's height);
-    ``cache`` keeps each clip's measures for the next call."""
+    the foot joints of their skeleton, ``body`` the character's height), read as a
+    render at ``fps`` holds them (None: at their own frames; see :func:`_source_track`:
+    each figure pools the readings from each of a clip's frames, the cadence and the
+    frozen frames from its first frame); ``cache`` keeps each clip's measures for the
+    next call."""
     skate_n = steps_n = frozen = 0
     low_min = math.inf
     planted: list[Floats] = [np.zeros(0)]
     accel: list[Floats] = [np.zeros(0)]
     cadence: list[tuple[str, float, float]] = []
     for action, clip in clips:
-        key = (id(clip), float(body), clip_height)
+        key = (id(clip), float(body), clip_height, fps)
         got = cache.get(key) if cache is not None else None
         if got is None:
-            got = _source_track(clip, feet, body, config, clip_height)
+            got = _source_track(clip, feet, body, config, clip_height, fps)
             if cache is not None:
                 cache[key] = got
-        t, speed = got
-        skate_n += int(t.skating.sum())
-        steps_n += t.skating.shape[0]
-        frozen += int(t.frozen.sum())
-        low_min = min(low_min, float(t.lowest.min()) if t.lowest.size else 0.0)
-        planted.append(t.planted[np.isfinite(t.planted)])
-        accel.append(t.accel)
+        tracks, speed = got
+        for t in tracks:
+            skate_n += int(t.skating.sum())
+            steps_n += t.skating.shape[0]
+            low_min = min(low_min, float(t.lowest.min()) if t.lowest.size else 0.0)
+            planted.append(t.planted[np.isfinite(t.planted)])
+            accel.append(t.accel)
+        frozen += int(tracks[0].frozen.sum())
         if clip.frames > 1:
-            cadence.append((action, speed, cadence_of(t.strike_at)))
+            cadence.append((action, speed, cadence_of(tracks[0].strike_at)))
     pl, ac = np.concatenate(planted), np.concatenate(accel)
     return SourceFigures(
         clips=len(clips), skate_ratio=skate_n / steps_n if steps_n else math.nan,

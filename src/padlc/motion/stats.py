@@ -513,13 +513,13 @@ class _Honest:
                     labelled.setdefault(id(m), (action, m))
             if labelled:
                 self.overall_sources = source_figures(list(labelled.values()), feet, self.h,
-                                                      config, cache, source_height)
+                                                      config, cache, source_height, motion.fps)
             done: dict[tuple[int, ...], SourceFigures] = {}
             for action, clips in sources.items():
                 key = tuple(id(m) for m in clips)
                 if clips and key not in done:
                     done[key] = source_figures([(action, m) for m in clips], feet, self.h,
-                                               config, cache, source_height)
+                                               config, cache, source_height, motion.fps)
                 if clips:
                     fig = done[key]
                     # the cadence table under this action's name (one set of clips may
