@@ -577,6 +577,38 @@ def test_a_sliding_contact_is_held_where_it_came_down_but_no_higher_than_it_sett
         (p[heart, 1] - q[heart, 1]) / LEG_H
 
 
+def test_a_foot_that_came_down_high_settles_on_the_floor() -> None:
+    """A standing foot (frames 20-35 low, not sliding) comes down 1.5 % H high for
+    four frames, then stands on the floor, as a foot landing heel first sinks as it
+    flattens.  Pinned at its slowest frame's height, the first, it stood 1.5 % H over
+    the floor for the whole stance (the built-in village's alice, 2.9 % for 20 frames).
+    Given the floor, the pin keeps no higher than the synthesised ankle, down to where
+    the foot's lowest point (its End Site) stands on the floor; never lower."""
+    from padlc.motion.footlock import lock_feet
+    from padlc.motion.measures import foot_points
+
+    low = (20, 35)
+    motion = _one_leg(30.0, 50, low, 0.0)
+    trans = motion.trans.copy()
+    trans[20:24, 0, 1] += 0.015 * LEG_H
+    motion = Motion(motion.skeleton, motion.fps, trans, motion.rot)
+    ankle = 3
+
+    def lowest(m: Motion) -> np.ndarray:
+        return foot_points(m, [ankle])[0][..., 1].min(axis=1)
+
+    ground = float(lowest(motion)[30])                 # the flat foot's, on the floor
+    floor = np.full(motion.frames, ground)
+    stand = np.arange(26, low[1] + 1)
+    held = lowest(lock_feet(motion, LEG_H))
+    assert (held[stand] - ground > 0.012 * LEG_H).all()         # (the old pin: hovering)
+    out = lowest(lock_feet(motion, LEG_H, floor=floor))
+    assert np.abs(out[stand] - ground).max() < 0.001 * LEG_H
+    # a floor higher than the synthesised foot: the pin is not raised to it
+    up = lowest(lock_feet(motion, LEG_H, floor=floor + 0.05 * LEG_H))
+    assert (up[stand] <= held[stand] + 1e-9).all()
+
+
 def test_a_contact_across_a_turn_on_the_spot_takes_the_turns_heading_from_its_end(
 ) -> None:
     """The body turns 90 degrees on the spot over frames 20-30 while the foot stands

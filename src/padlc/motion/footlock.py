@@ -111,7 +111,7 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
               min_run: int | None = None, passes: int = 2, config: RenderConfig = DEFAULT.render,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
               cuts: list[int] | None = None, planted: Bools | None = None,
-              turned: list[int] | None = None) -> Motion:
+              turned: list[int] | None = None, floor: Floats | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -138,14 +138,15 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
         min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
     for _ in range(passes):
         motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [],
-                            planted, turned or [])
+                            planted, turned or [], floor)
     return motion
 
 
 def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
                still: Bools | None = None, cuts: list[int] | None = None,
-               planted: Bools | None = None, turned: list[int] | None = None) -> Motion:
+               planted: Bools | None = None, turned: list[int] | None = None,
+               floor: Floats | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -191,6 +192,12 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         weight = np.zeros(motion.frames)
         con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
         toes = [f for f in feet if f != a and below(skel, f, a)]
+        touch = None
+        if floor is not None:
+            # (F,) the ankle's height at which the foot's lowest point (its joints and
+            # their End Sites, turned as synthesised: the solve keeps the foot's
+            # orientation) stands on the floor
+            touch = floor - (_foot_lowest(skel, wq0, wp, [a, *toes]) - wp[:, a, 1])
         pins: list[tuple[int, int]] = []
         xz = wp[:, a][:, [0, 2]]
         step_xz = np.linalg.norm(xz[1:] - xz[:-1], axis=1)                # (T - 1,)
@@ -231,6 +238,15 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 # measure's reach
                 sunk = wp[r0:r1 + 1, a, 1] - (drift[:, 1] - drift[settled - r0, 1])
                 pinned[:, 1] = np.minimum(pinned[:, 1], sunk)
+            if touch is not None:
+                # and no higher than the synthesised ankle, down to where the foot stands
+                # on the floor: its height is the source's own roll (the heel coming
+                # down, rising again to the toes); held at its slowest frame's height, a
+                # foot that came down heel first stood on its heel with its toes up (the
+                # built-in village's alice, 2.9 % H for 20 frames of a stance)
+                lowered = np.maximum(np.minimum(pinned[:, 1], wp[r0:r1 + 1, a, 1]),
+                                     touch[r0:r1 + 1])
+                pinned[:, 1] = np.minimum(pinned[:, 1], lowered)
             step_at, step_go, land_at = -1, np.zeros(0), -1
             if still is not None and bool(still[r0:r1 + 1].any()):
                 # a stop: held where it came down across the floor (not in the air:
@@ -374,6 +390,19 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
+
+
+def _foot_lowest(skel: Skeleton, wq: Quats, wp: Positions, joints: list[int]) -> Floats:
+    """``(F,)`` the lowest height of the foot ``joints`` and their End Sites (``wq``,
+    ``wp`` world transforms, ``(F, J, 4)`` and ``(F, J, 3)``)."""
+    out = wp[:, joints, 1].min(axis=1)
+    for j in joints:
+        e = skel.end_sites[j]
+        if e is not None:
+            tip = wp[:, j] + qrot(wq[:, j], np.asarray(e, np.float64))
+            out = np.minimum(out, tip[:, 1])
+    lowest: Floats = out
+    return lowest
 
 
 def _stop_step(foot: Points3, pinned: Points3, stands: Bools, busy: list[tuple[int, int]],

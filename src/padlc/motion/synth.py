@@ -172,7 +172,8 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         standing = _in_place(segs, total) & plants.all(axis=1) if plants.shape[1] else None
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps, standing),
-                        cuts=story_cuts, turned=[b for _, b in stepped], planted=plants)
+                        cuts=story_cuts, turned=[b for _, b in stepped], planted=plants,
+                        floor=_ground_line(segs, total) if segs else None)
     if stepped and steered is not None:
         from .turnstep import step_turns
         out = step_turns(out, height, steered, story_cuts, cfg, lock, found=stepped)
