@@ -408,3 +408,23 @@ def test_a_repeat_that_does_not_fit_its_frames_is_said(builtin: tuple, tmp_path:
         "1.2 s), and ends mid-play"]
     assert short[0].hint == "give the statement about 2.4 s, or fewer repeats"
     assert said(72) == [] and said(60) == []          # (the examples' two waves in 2 s)
+
+
+@pytest.mark.parametrize(("speed", "warned"), [(4.2, True), (2.5, False)])
+def test_a_run_faster_than_its_clips_go_is_warned_of(builtin: tuple, speed: float,
+                                                     warned: bool) -> None:
+    """A PCAL run at 4.2 heights/s over the built-in runs (the fastest 2.9 at its own
+    pace, 3.6 at the 1.25x top of the band) plays its clips at the top rate nearly
+    throughout and falls behind: render says so, and what to do; at 2.5 it does not."""
+    db, graph = builtin
+    frames = 150
+    length = speed * 30.0 * (frames - 1) / 30.0
+    doc = pcal.loads("pcal 1.\nfps 30.\nsubject 1 rex: human, height 30, width 4, arm 10.\n"
+                     f"path 1: (0, 0, 0), (0, 0, {length:.4f}), 0, {frames - 1}, run, "
+                     "statement: 1.\n")
+    _, warns = render(doc, db, graph)
+    fast = [w for w in warns if "faster than its clips go" in w.message]
+    assert bool(fast) == warned, [w.message for w in warns]
+    if warned:
+        assert "'rex' runs" in fast[0].message and "frames 0-149" in fast[0].message
+        assert "--speeds-from" in (fast[0].hint or "")

@@ -50,6 +50,9 @@ from .skeleton import Motion
 from .skeleton import heading as body_heading
 from .stride import warp_strides
 
+#: A moving statement whose clips play at their top rate on more than this share of
+#: its frames is warned of (:func:`_too_fast`).
+CAPPED_SHARE = 0.25
 FLOOR_SECONDS = 0.15        # the floor lift is smoothed over this either side
 STILL_TURN = 20.0           # degrees/s: a standing body turning faster moves its feet
 
@@ -122,6 +125,7 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         trans[:], rot[:] = t, r
         track.put(0, synth.idle_track(total, NO_PATHS))
         filled[:] = True
+    synth.warnings.extend(_too_fast(segs, rates, cfg, subj.name, height, doc.fps))
     # frames without a statement: stand where the subject is
     gaps = _gap_starts(filled)
     _fill_gaps(synth, trans, rot, filled, segs, head, pivot, track)
@@ -301,6 +305,36 @@ def _maker(db: ClipDatabase, scale: float, fps: float, cfg: RenderConfig
         from .matching import Matcher
         return Matcher(db, scale, fps, cfg)
     raise ValueError(f"unknown synthesis {cfg.synthesis!r} (graph, matching)")
+
+
+def _too_fast(segs: list[Segment], rates: Floats, cfg: RenderConfig, who: str,
+              height: float, fps: float) -> list[Diagnostic]:
+    """A warning per moving statement that plays its clips at the most they are
+    played at (``match_rate_band``'s top; the motion graph's ``max_play_rate``) on
+    more than :data:`CAPPED_SHARE` of its frames: its PCAL is faster than the clips
+    go, and the body falls behind it and hunts for faster material (the shared truck
+    town's run, planned at the default run speeds, at 3.1 heights/s over CMU runs of
+    2.3-2.6: at 1.25x on 61 % of its frames, switching clips five times a second)."""
+    top = cfg.match_rate_band[1] if cfg.synthesis == "matching" else cfg.max_play_rate
+    out: list[Diagnostic] = []
+    for seg in segs:
+        if not seg.moving or seg.end_frame < seg.start_frame:
+            continue
+        r = rates[seg.start_frame:seg.end_frame + 1]
+        capped = float(np.mean(np.nan_to_num(r) >= top - 1e-6))
+        if capped <= CAPPED_SHARE:
+            continue
+        steps = np.linalg.norm(np.diff(seg.points[:, [0, 2]], axis=0), axis=1)
+        spans = np.maximum(np.diff(seg.knots), 1e-9)
+        fastest = float((steps / spans).max()) * fps / height if len(steps) else 0.0
+        out.append(warning(
+            f"'{who}' {seg.action}s faster than its clips go: at {top:g}x, the fastest "
+            f"they are played, on {100 * capped:.0f} % of frames {seg.start_frame}-"
+            f"{seg.end_frame} (its PCAL up to {fastest:.2f} heights/s); it falls behind "
+            "and hunts for faster clips",
+            hint="give the statement more frames, or plan with the clips' own speeds "
+                 "(padlc STORY -o OUT.pcal --speeds-from DIR)"))
+    return out
 
 
 def _ground_line(segs: list[Segment], total: int) -> Floats:
