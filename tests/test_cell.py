@@ -129,16 +129,45 @@ def test_a_narrow_character_gets_a_fine_cell(tmp_path: Path) -> None:
 
 def test_a_grid_too_large_for_the_fine_cell_is_coarsened_to_fit(tmp_path: Path) -> None:
     ss = yard(tmp_path, 400.0)
-    cfg = replace(DEFAULT, plan=replace(DEFAULT.plan, max_cells=1_000_000))
-    cell = story_cell(ss.scene, cfg, 0.3)
-    assert 0.15 < cell <= DEFAULT_CELL
-    assert (math.ceil(400 / cell) + 1) ** 2 <= 1_000_000          # within the limit
-    assert (math.ceil(400 / (cell * 0.99)) + 1) ** 2 > 1_000_000   # and no finer
-    assert float(f"{cell:.3g}") == cell                            # a round number
-    grid = padlc.story_scene(str(tmp_path / "yard.padl"), cfg).grid
-    assert grid.cell == cell and grid.blocked.size <= 1_000_000
+    for cfg, budget in ((replace(DEFAULT, plan=replace(DEFAULT.plan, auto_cells=1_000_000)),
+                         1_000_000),
+                        (replace(DEFAULT, plan=replace(DEFAULT.plan, max_cells=600_000)),
+                         600_000),
+                        (DEFAULT, DEFAULT.plan.auto_cells)):
+        cell = story_cell(ss.scene, cfg, 0.3)
+        assert 0.15 < cell <= DEFAULT_CELL
+        assert float(f"{cell:.3g}") == cell                        # three digits ...
+        assert (math.ceil(400 / cell) + 1) ** 2 <= budget         # ... within the budget
+        finer = float(f"{cell - 10 ** (math.floor(math.log10(cell)) - 2):.3g}")
+        assert (math.ceil(400 / finer) + 1) ** 2 > budget         # ... the finest that is
+        grid = padlc.story_scene(str(tmp_path / "yard.padl"), cfg).grid
+        assert grid.cell == cell and grid.blocked.size <= budget
     # a cell set is kept, whatever the characters
     fixed = replace(cfg, plan=replace(cfg.plan, cell=0.5))
     assert story_cell(ss.scene, fixed, 0.3) == 0.5
     # and the paper's cell where nobody is narrow
     assert story_cell(ss.scene, cfg, 4.0) == DEFAULT_CELL
+
+
+def test_only_characters_that_go_somewhere_ask_for_a_cell(tmp_path: Path) -> None:
+    # a 0.01-wide pebble declared and never used, or only standing, changes nothing (it
+    # made the square's grid 425 times larger); walking, it asks for its cell, within
+    # the working size
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    base = (examples / "square.padl").read_text()
+    (tmp_path / "square.toml").write_text((examples / "square.toml").read_text())
+    pebble = "character pebble: object, height 0.1, width 0.01, arm 0.\n"
+    text = base.replace("character bob:", pebble + "character bob:", 1)
+    plain = padlc.compile_story(padlc.read_story(str(examples / "square.padl")))
+    for extra, cell in (("", DEFAULT_CELL), ("stand, pebble, 0-100, (100, 0, 100).\n",
+                                             DEFAULT_CELL)):
+        (tmp_path / "s.padl").write_text(text + extra)
+        plan = padlc.compile_story(padlc.read_story(str(tmp_path / "s.padl")))
+        assert plan.grid.cell == cell
+        alice = [p for p in plan.document.paths if p.subject == 1]
+        assert alice == [p for p in plain.document.paths if p.subject == 1]
+    (tmp_path / "s.padl").write_text(
+        text + "walk, pebble, 0-200, (100, 0, 100), target: (140, 0, 140).\n")
+    ss = padlc.story_scene(str(tmp_path / "s.padl"))
+    assert 0.005 < ss.grid.cell < DEFAULT_CELL
+    assert ss.grid.blocked.size <= DEFAULT.plan.auto_cells

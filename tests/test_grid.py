@@ -469,7 +469,7 @@ def test_a_blocked_cell_of_no_object_is_not_inside_none() -> None:
     d = Resolver(g, scene, config).resolve(Absolute((-39.5, 0.0, -39.5), SPAN), MIN_POSE,
                                            HEIGHT)
     assert isinstance(d, Diagnostic) and "None" not in d.message
-    assert "where the character has no floor to stand on" in d.message
+    assert "on no floor the character can reach from the story's places" in d.message
 
 
 def test_position_inside_obstacle_is_an_error(

@@ -427,4 +427,16 @@ def test_a_run_faster_than_its_clips_go_is_warned_of(builtin: tuple, speed: floa
     assert bool(fast) == warned, [w.message for w in warns]
     if warned:
         assert "'rex' runs" in fast[0].message and "frames 0-149" in fast[0].message
+        assert f"up to {speed:.2f} heights/s" in fast[0].message
         assert "--speeds-from" in (fast[0].hint or "")
+    # a last path of one frame, a knot a frame after the one before: no speed of its own
+    one = pcal.loads("pcal 1.\nfps 30.\nsubject 1 rex: human, height 30, width 4, arm 10.\n"
+                     f"path 1: (0, 0, 0), (0, 0, {length:.4f}), 0, {frames - 2}, run, "
+                     "statement: 1.\n"
+                     f"path 1: (0, 0, {length:.4f}), (0, 0, {length + 1:.4f}), {frames - 1}, "
+                     f"{frames - 1}, run, statement: 1.\n")
+    fast = [w for w in render(one, db, graph)[1] if "faster than its clips go" in w.message]
+    assert bool(fast) == warned
+    if warned:
+        shown = float(fast[0].message.split("up to ")[1].split(" heights")[0])
+        assert shown < 2 * speed

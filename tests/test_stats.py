@@ -400,6 +400,11 @@ def test_joint_jumps_discount_a_climb_but_not_a_hop() -> None:
     ledge[60:, 1] += 50.0
     cut = steps.joint_jumps(motion(ledge).positions(), cuts=[59])
     assert cut.max() == pytest.approx(0.0, abs=1e-9)
+    # ... nor one on a climb: the cut's own rise is no part of its neighbours' climb
+    ledge = climb.copy()
+    ledge[60:, 1] += 50.0
+    cut = steps.joint_jumps(motion(ledge).positions(), cuts=[59])
+    assert cut.max() == pytest.approx(0.0, abs=1e-9)
 
 
 def test_joint_jumps_discount_travel_but_not_a_teleport() -> None:

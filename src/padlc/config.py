@@ -74,10 +74,11 @@ class PlanConfig:
     # Grid cell size in scene units.  None: the paper's 1x1, or a finer cell where a
     # character is narrower than cells_per_width cells (a metre-scale scene's 0.4 m
     # wide human on 1 m cells: the paths clipped walls' corners by up to 0.15 m),
-    # coarser again (never above 1) where the grid would pass max_cells
+    # coarser again (never above 1) where the grid would pass auto_cells
     # (padlc.scene.grid.story_cell).  The PCAL records the cell used.
     cell: float | None = None
     cells_per_width: float = 2.0
+    auto_cells: int = 4_000_000     # ... and no finer than keeps the grid within this
     candidates: int = 3             # N of the multi-path A* (the paper's experiment)
     connectivity: int = 4           # 4 (the paper) or 8 (octile option)
     # Candidates 2..N avoid a band of spread x MAX/2 around earlier ones (0: the

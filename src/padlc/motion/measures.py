@@ -389,8 +389,8 @@ def _source_track(clip: Motion, feet: Sequence[int], body: float, config: Measur
     poses at that rate (joint rotations slerped between its frames, as the renderer
     samples a clip), from each of its frames within one frame at that rate, one
     track each.  A 24 fps render is read on 30 fps samples between its frames, where
-    a toe leaving the floor is interpolated low and moving: read so, the built-in run
-    clips skate 0.15 of their steps where their own frames skate 0.13."""
+    a toe leaving the floor is interpolated low and moving: read so, the built-in jog
+    skates 0.163 of its steps where its own frames skate 0.130."""
     h = clip_height if clip_height else standing_height(clip.skeleton)
     scale = body / h if h > 0 else 1.0
     m = Motion(clip.skeleton.scaled(scale), clip.fps, clip.trans * scale, clip.rot)

@@ -46,7 +46,8 @@ def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     bank scored 1.6 x its clips' 99th percentile in three frames of steady
     climbing), while a pop of any joint, the root included (a teleport of one or two
     frames is outvoted by its neighbours), scores in full (a jump up or down of the
-    whole body, less the 1 / (2 * SEAM_FRAMES + 1) of it the mean takes).  ``cuts``: steps ``k`` (frame ``k`` to ``k + 1``) where the story
+    whole body, less the share of it the mean takes: 1 / (2 * SEAM_FRAMES + 1), more
+    within SEAM_FRAMES of either end, where the window is cut short).  ``cuts``: steps ``k`` (frame ``k`` to ``k + 1``) where the story
     itself moves the character (a PADL cut); there the root's own step is taken as
     its travel, so only the pose change counts.
     """
@@ -64,11 +65,14 @@ def joint_jumps(positions: Positions, cuts: Sequence[int] = ()) -> Floats:
     # averages out, where the median of its alternating rises and falls is one of them;
     # a cut's own rise is left out of its neighbours')
     rise = d[:, 0, 1].copy()
-    rise[[k for k in cuts if 0 <= k < f - 1]] = 0.0
+    counted = np.ones(f - 1)
+    inside = [k for k in cuts if 0 <= k < f - 1]
+    rise[inside], counted[inside] = 0.0, 0.0
     climbed = np.r_[0.0, np.cumsum(rise)]                    # (F,)
+    steps = np.r_[0.0, np.cumsum(counted)]
     at = np.arange(f - 1)
     lo, hi = np.maximum(at - SEAM_FRAMES, 0), np.minimum(at + 1 + SEAM_FRAMES, f - 1)
-    travel[:, 1] = (climbed[hi] - climbed[lo]) / (hi - lo)
+    travel[:, 1] = (climbed[hi] - climbed[lo]) / np.maximum(steps[hi] - steps[lo], 1.0)
     for k in cuts:
         if 0 <= k < f - 1:
             travel[k] = d[k, 0]

@@ -309,12 +309,12 @@ def _maker(db: ClipDatabase, scale: float, fps: float, cfg: RenderConfig
 
 def _too_fast(segs: list[Segment], rates: Floats, cfg: RenderConfig, who: str,
               height: float, fps: float) -> list[Diagnostic]:
-    """A warning per moving statement that plays its clips at the most they are
-    played at (``match_rate_band``'s top; the motion graph's ``max_play_rate``) on
-    more than :data:`CAPPED_SHARE` of its frames: its PCAL is faster than the clips
-    go, and the body falls behind it and hunts for faster material (the shared truck
-    town's run, planned at the default run speeds, at 3.1 heights/s over CMU runs of
-    2.3-2.6: at 1.25x on 61 % of its frames, switching clips five times a second)."""
+    """A warning per moving statement that plays its clips at the top of their band
+    (``match_rate_band``'s; the motion graph's ``max_play_rate``, past which it
+    lengthens the stride) on more than :data:`CAPPED_SHARE` of its frames: its PCAL
+    is faster than its clips go (the shared truck town's run, planned at the default
+    run speeds, at 3.1 heights/s over CMU runs of 2.3-2.6: at 1.25x on 60 % of its
+    frames, the matcher switching clips five times a second)."""
     top = cfg.match_rate_band[1] if cfg.synthesis == "matching" else cfg.max_play_rate
     out: list[Diagnostic] = []
     for seg in segs:
@@ -324,14 +324,17 @@ def _too_fast(segs: list[Segment], rates: Floats, cfg: RenderConfig, who: str,
         capped = float(np.mean(np.nan_to_num(r) >= top - 1e-6))
         if capped <= CAPPED_SHARE:
             continue
+        # (its PCAL's fastest run of at least a frame: a knot a frame after the one
+        # before it, at the statement's end, is no speed of its own)
         steps = np.linalg.norm(np.diff(seg.points[:, [0, 2]], axis=0), axis=1)
-        spans = np.maximum(np.diff(seg.knots), 1e-9)
-        fastest = float((steps / spans).max()) * fps / height if len(steps) else 0.0
+        spans = np.diff(seg.knots)
+        whole = spans >= 1.0 - 1e-9
+        fastest = float((steps[whole] / spans[whole]).max()) * fps / height \
+            if whole.any() else 0.0
         out.append(warning(
-            f"'{who}' {seg.action}s faster than its clips go: at {top:g}x, the fastest "
-            f"they are played, on {100 * capped:.0f} % of frames {seg.start_frame}-"
-            f"{seg.end_frame} (its PCAL up to {fastest:.2f} heights/s); it falls behind "
-            "and hunts for faster clips",
+            f"'{who}' {seg.action}s faster than its clips go: it plays them at the top "
+            f"of their band ({top:g}x) on {100 * capped:.0f} % of frames "
+            f"{seg.start_frame}-{seg.end_frame}, its PCAL up to {fastest:.2f} heights/s",
             hint="give the statement more frames, or plan with the clips' own speeds "
                  "(padlc STORY -o OUT.pcal --speeds-from DIR)"))
     return out

@@ -117,7 +117,7 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
         pts = _absolute_points(story)
         if config.plan.cell is None:
             # (None: the cell the characters ask for, recorded in the PCAL as it is)
-            narrow = min((c.body.width for c in story.characters), default=None)
+            narrow = _narrowest_walker(story)
             config = replace(config, plan=replace(
                 config.plan, cell=story_cell(scene, config, narrow, pts, margin, focus)))
         return build_grid(scene, config, pts, margin, seeds,
@@ -138,6 +138,16 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
         raise PlanError.at(tall.span, d.message, f"the scene gets a border of {margin:,.0f} units "
                            f"for '{tall.name}' (height {tall.body.height:,.0f}) to move in; "
                            "use a larger cell size (--cell)") from None
+
+
+def _narrowest_walker(story: Story) -> float | None:
+    """The narrowest width (times its statement's ``scale``) of a subject that goes
+    somewhere (a statement with a target); None: no one does.  A character declared
+    and never used, or one that only stands (a prop), asks for no cell of its own (a
+    0.01-wide pebble beside the square's walkers made their grid 425 times larger)."""
+    widths = [story.character(name).body.width * (a.scale or 1.0)
+              for a in story.actions if a.target is not None for name in a.subjects]
+    return min(widths) if widths else None
 
 
 def _cells(pts: Points2, scene: Scene | None, config: Config) -> float:

@@ -153,10 +153,10 @@ class Resolver:
                     what = "off the scene's ground"
                 elif g.blocked[cell]:
                     # (a walkable-surface cell blocked by no one object: no floor with
-                    # headroom there that the story's places reach)
+                    # room and headroom there that the story's places reach)
                     name = self._owner_name(cell)
                     what = f"inside '{name}'" if name is not None else \
-                        "where the character has no floor to stand on"
+                        "on no floor the character can reach from the story's places"
                 else:
                     what = f"too close to {self._nearest_owner(cell)} for the character " \
                         "to stand"

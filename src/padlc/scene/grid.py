@@ -270,7 +270,8 @@ def story_cell(scene: Scene, config: Config, narrowest: float | None,
     ``narrowest`` wide (None: no character): ``config.plan.cell`` when set; else
     :data:`DEFAULT_CELL` (the paper's 1x1), or ``narrowest / cells_per_width`` where
     that is finer, made coarser (never above :data:`DEFAULT_CELL`) until the grid
-    keeps within ``max_cells``.
+    keeps within ``auto_cells`` (a working size; ``max_cells`` is where a grid is
+    refused): the finest such cell of three significant digits.
 
     A cell holds a pose when its centre clears the nearest blocked cell by half the
     pose (:meth:`Grid.fits`), but a path crosses cells anywhere, not at their centres:
@@ -291,18 +292,35 @@ def story_cell(scene: Scene, config: Config, narrowest: float | None,
         return (math.ceil(area_w / c) + 1) * (math.ceil(area_h / c) + 1)
 
     fine = narrowest / pc.cells_per_width
-    if not (math.isfinite(area_w) and math.isfinite(area_h)) or cells(DEFAULT_CELL) > pc.max_cells:
+    budget = min(pc.auto_cells, pc.max_cells)
+    if not (math.isfinite(area_w) and math.isfinite(area_h)) or cells(DEFAULT_CELL) > budget:
         return DEFAULT_CELL         # (too large even so: build_grid says so)
-    if cells(fine) <= pc.max_cells:
+    if cells(fine) <= budget:
         return fine
-    # the finest cell (3 significant digits) that keeps the grid within the limit
-    c = max(fine, math.sqrt(area_w * area_h / pc.max_cells))
-    while True:
-        q = 10.0 ** (math.floor(math.log10(c)) - 2)
-        c = float(f"{math.ceil(c / q - 1e-9) * q:.3g}")
-        if cells(c) <= pc.max_cells or c >= DEFAULT_CELL:
-            return min(c, DEFAULT_CELL)
-        c *= 1.01
+    # the finest cell of three significant digits that keeps the grid within the budget
+    # (cells(c) falls as c grows: up from the estimate until it fits, then down while
+    # the next finer one does)
+    c = _digits(max(fine, math.sqrt(area_w * area_h / budget)), up=True)
+    while cells(c) > budget and c < DEFAULT_CELL:
+        c = _digits(c, step=1)
+    while c > fine and cells(finer := _digits(c, step=-1)) <= budget:
+        c = finer
+    return min(c, DEFAULT_CELL)
+
+
+def _digits(c: float, up: bool = False, step: int = 0) -> float:
+    """``c`` to three significant digits (rounded up with ``up``), then ``step`` units
+    of its third digit on (0.0485 -> 0.0486 with ``step=1``; 0.100 -> 0.0999 with -1)."""
+    e = math.floor(math.log10(c)) - 2              # the third digit's place
+    k = math.ceil(c / 10.0 ** e - 1e-9) if up else round(c / 10.0 ** e)   # 100..1000
+    if k >= 1000:
+        k, e = 100, e + 1
+    k += step
+    if k < 100:
+        k, e = 999, e - 1
+    elif k >= 1000:
+        k, e = 100, e + 1
+    return float(f"{k * 10.0 ** e:.3g}")
 
 
 def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
