@@ -365,3 +365,64 @@ def test_an_arc_is_walked_through_within_its_lateral_limit(turn: float, frames: 
     # of 3 heights/s² as on those of 4, 1.19x)
     bound = float(np.hypot(acc, t.relax * lateral))
     assert float(np.percentile(_read_acc(t), 99)) <= 1.1 * bound
+
+
+def _bank() -> tuple[np.ndarray, np.ndarray]:
+    """A run's line over a bank: 60 level, up 20 over the next 24 (40 degrees), level
+    again for 60 (the shared truck town's 1 m bank, at the paper's 30-unit height)."""
+    pts = np.array([[0.0, 0.0], [60.0, 0.0], [84.0, 0.0], [144.0, 0.0]])
+    return pts, np.array([0.0, 0.0, 20.0, 20.0])
+
+
+def _timed(end: int, heights: np.ndarray | None) -> object:
+    pts = _bank()[0]
+    lo, hi = DEFAULT.plan.run_speed_min * H, DEFAULT.plan.run_speed_max * H
+    acc, turn = DEFAULT.plan.run_accel * H, DEFAULT.plan.run_turn_accel * H
+    t = natural_timing(pts, 0, end, FPS, (lo, hi), acc, True, True, 0.002 * H, turn,
+                       heights=heights)
+    assert t is not None
+    return t
+
+
+def _speed_at(t: object, x: float) -> float:
+    """The PCAL's speed about the knot nearest ``x`` (units/s)."""
+    q, f = t.knots, t.frames                                  # type: ignore[attr-defined]
+    k = int(np.argmin(np.abs(q[:, 0] - x)))
+    a, b = max(k - 1, 0), min(k + 1, len(f) - 1)
+    return float(np.linalg.norm(q[b] - q[a]) / (f[b] - f[a]) * FPS)
+
+
+def test_a_change_of_slope_is_passed_as_a_corner_is() -> None:
+    """Where the way's grade changes the run bends in the vertical plane: the timing
+    slows there, to about sqrt(lateral acceleration x the bend's radius), as at a
+    corner, where the same run on the level passes at full pace; heights all equal
+    change nothing."""
+    ys = _bank()[1]
+    turn = DEFAULT.plan.run_turn_accel * H
+    bank = _timed(400, ys)
+    end = int(math.ceil(bank.natural * FPS))                    # type: ignore[attr-defined]
+    bank, level, flat = _timed(end, ys), _timed(end, None), _timed(end, np.zeros(4))
+    assert np.array_equal(level.knots, flat.knots)             # type: ignore[attr-defined]
+    assert np.array_equal(level.frames, flat.frames)           # type: ignore[attr-defined]
+    assert bank.slopes == 1.0                                  # type: ignore[attr-defined]
+    bend = math.atan2(20.0, 24.0)                              # 40 degrees
+    limit = math.sqrt(turn * math.hypot(20.0, 24.0) / (2 * math.sin(bend / 2)))
+    for x in (60.0, 84.0):
+        assert _speed_at(bank, x) <= 1.05 * limit, x
+        assert _speed_at(level, x) >= 1.15 * limit, x
+
+
+def test_a_window_too_short_for_its_slopes_passes_them_faster_first() -> None:
+    """A window too short to slow at the slopes passes them faster (x2, x4, then at
+    pace) before anything else gives: held to them, the rest of the run sprinted (the
+    truck town's, at 5.6 heights/s between its banks); its natural time still counts
+    them, for the planner's warning."""
+    ys = _bank()[1]
+    hi = DEFAULT.plan.run_speed_max * H
+    level = _timed(400, None)
+    fastest = level.natural * FPS                              # type: ignore[attr-defined]
+    for end, slopes in ((int(math.ceil(fastest)), 2.0), (int(math.floor(fastest)), 0.0)):
+        short = _timed(end, ys)
+        assert short.slopes == slopes, end                     # type: ignore[attr-defined]
+        assert short.top <= hi * (1 + 1e-6)                    # type: ignore[attr-defined]
+        assert short.natural * FPS > end                       # type: ignore[attr-defined]
