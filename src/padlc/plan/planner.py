@@ -666,10 +666,6 @@ class _Planner:
             what.append("corners at full speed" if timing.relax == 0.0 else
                         f"corners at {timing.relax:.2g}x a natural {a.action}'s sideways "
                         f"acceleration ({lateral / h:g} heights/s²)")
-        if timing.slopes != 1.0:
-            what.append("changes of slope at full speed" if timing.slopes == 0.0 else
-                        f"changes of slope at {timing.slopes:.2g}x a natural "
-                        f"{a.action}'s acceleration over them ({lateral / h:g} heights/s²)")
         if timing.squeeze > 1.05:
             what.append(f"starts, stops and turns at {timing.squeeze:.2g}x a natural "
                         f"{a.action}'s accelerations")

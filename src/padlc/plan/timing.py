@@ -93,7 +93,6 @@ class Timing:
     relax: float = 1.0           # factor on its corners' lateral limit (0: no limit)
     squeeze: float = 1.0         # factor on every acceleration, where even that was short
     natural: float = 0.0         # seconds it needs within every natural limit
-    slopes: float = 1.0          # factor on its slopes' limit, likewise (0: no limit)
 
 
 def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
@@ -119,29 +118,6 @@ def _corner_limits(polyline: Points2, cum: Floats, turn_accel: float,
         jump = turn_accel * jump_seconds / (2 * np.sin(np.maximum(turn, 1e-6) / 2))
         limit = np.where(at, np.minimum(limit, jump), limit)
     return cum[1:-1], limit
-
-
-def _slope_limits(polyline: Points2, heights: Floats | None, cum: Floats,
-                  accel: float) -> tuple[Floats, Floats]:
-    """(arc lengths, speed limits) at the interior vertices where the way's grade
-    changes (``heights (k,)``, a draped run's): a vertex bending the way by ``d`` in
-    the vertical plane, between chords of length ``c``, lies on a vertical circle of
-    radius about ``c / (2 sin(d / 2))``, passed at most at ``sqrt(accel * radius)``,
-    as a corner is.  At full pace, the shared truck town's run went up a 1 m bank,
-    from level to 40 degrees in a stride, rising at 4.9 m/s two frames after it met
-    the bank: the hips' acceleration on its PCAL alone reached 20 heights/s²."""
-    if heights is None or len(polyline) < 3 or accel <= 0:
-        return np.zeros(0), np.zeros(0)
-    y = np.asarray(heights, np.float64)
-    run = np.hypot(*np.diff(polyline, axis=0).T)                       # (k - 1,)
-    rise = np.diff(y)
-    pitch = np.arctan2(rise, np.maximum(run, 1e-12))
-    bend = np.abs(np.diff(pitch))                                       # (k - 2,)
-    chord = np.hypot(run, rise)
-    chord = np.minimum(chord[:-1], chord[1:])
-    bent = bend > 1e-6
-    radius = chord[bent] / (2 * np.sin(bend[bent] / 2))
-    return cum[1:-1][bent], np.sqrt(accel * radius)
 
 
 def _at_sharp(polyline: Points2, sharp: Points2 | None) -> Bools:
@@ -239,28 +215,10 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     for where, lim_end, eased in ((0.0, v_in, ease_in), (length, v_out, ease_out)):
         if lim_end is not None and not eased:
             at, limit = np.append(at, where), np.append(limit, lim_end)
-    # its slopes', too: a grade that changes is a bend in the vertical plane.  A window
-    # too short for them walks them faster first (x2, x4, then at pace), before its
-    # corners are: held to them, the truck town's run, short of frames, sprinted at
-    # 5.6 heights/s between its banks
-    slope_at, slope_limit = _slope_limits(polyline, heights, cum, turn_accel)
     # (the fewest seconds within every natural limit: the planner warns of a window
     # shorter than that)
-    natural = float(_profile(length, v_max, accel, ease_in, ease_out,
-                             np.append(at, slope_at), np.append(limit, slope_limit),
+    natural = float(_profile(length, v_max, accel, ease_in, ease_out, at, limit,
                              v0=v0)[1][-1])
-    slope_relax = 1.0
-    if len(slope_at):
-        for slope_relax in (1.0, 2.0, 4.0, 0.0):
-            if slope_relax == 0.0:
-                break
-            lim = np.append(limit, slope_limit * math.sqrt(slope_relax))
-            if float(_profile(length, v_max, accel, ease_in, ease_out,
-                              np.append(at, slope_at), lim, v0=v0)[1][-1]) <= seconds:
-                break
-        if slope_relax:
-            at, limit = np.append(at, slope_at), \
-                np.append(limit, slope_limit * math.sqrt(slope_relax))
     ladder = (1.0, 2.0, 4.0, 0.0) if relax_max is None else \
         tuple(sorted({r for r in (1.0, 2.0, 4.0) if r < relax_max} | {max(relax_max, 1.0)}))
     relax = 1.0
@@ -358,8 +316,7 @@ def natural_timing(polyline: Points2, start: int, end: int, fps: float,
     pts: Points2 = xyz[keep][:, [0, 2]]
     all_f = start + keep.astype(np.int64)
     return Timing(pts, all_f, int(all_f[-1]), v, ease_out, xyz[keep, 1], top,
-                  relax if cornered else 1.0, squeeze, natural,
-                  slope_relax if len(slope_at) else 1.0)
+                  relax if cornered else 1.0, squeeze, natural)
 
 
 def _simplify(pos: Floats, fixed: Ints, tolerance: float) -> Ints:
