@@ -171,3 +171,13 @@ def test_only_characters_that_go_somewhere_ask_for_a_cell(tmp_path: Path) -> Non
     ss = padlc.story_scene(str(tmp_path / "s.padl"))
     assert 0.005 < ss.grid.cell < DEFAULT_CELL
     assert ss.grid.blocked.size <= DEFAULT.plan.auto_cells
+
+
+def test_a_statements_scale_narrows_the_walker(tmp_path: Path) -> None:
+    # a 4-wide human walking at scale 0.25 is 1 wide: cells of 0.5
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    (tmp_path / "square.toml").write_text((examples / "square.toml").read_text())
+    (tmp_path / "s.padl").write_text(
+        'scene "square.toml".\ncharacter kim: human, height 30, width 4, arm 10.\n'
+        "walk, kim, 0-200, (100, 0, 100), target: (140, 0, 140), scale: 0.25.\n")
+    assert padlc.story_scene(str(tmp_path / "s.padl")).grid.cell == pytest.approx(0.5)

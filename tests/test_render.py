@@ -429,7 +429,7 @@ def test_a_run_faster_than_its_clips_go_is_warned_of(builtin: tuple, speed: floa
         assert "'rex' runs" in fast[0].message and "frames 0-149" in fast[0].message
         assert f"up to {speed:.2f} heights/s" in fast[0].message
         assert "--speeds-from" in (fast[0].hint or "")
-    # a last path of one frame, a knot a frame after the one before: no speed of its own
+    # a last path of one frame (two knots on one frame): no speed of its own
     one = pcal.loads("pcal 1.\nfps 30.\nsubject 1 rex: human, height 30, width 4, arm 10.\n"
                      f"path 1: (0, 0, 0), (0, 0, {length:.4f}), 0, {frames - 2}, run, "
                      "statement: 1.\n"

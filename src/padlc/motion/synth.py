@@ -324,8 +324,8 @@ def _too_fast(segs: list[Segment], rates: Floats, cfg: RenderConfig, who: str,
         capped = float(np.mean(np.nan_to_num(r) >= top - 1e-6))
         if capped <= CAPPED_SHARE:
             continue
-        # (its PCAL's fastest run of at least a frame: a knot a frame after the one
-        # before it, at the statement's end, is no speed of its own)
+        # (its PCAL's fastest run of at least a frame: a one-frame last path puts two
+        # knots on one frame, a span of none, no speed of its own)
         steps = np.linalg.norm(np.diff(seg.points[:, [0, 2]], axis=0), axis=1)
         spans = np.diff(seg.knots)
         whole = spans >= 1.0 - 1e-9
