@@ -181,3 +181,19 @@ def test_a_statements_scale_narrows_the_walker(tmp_path: Path) -> None:
         'scene "square.toml".\ncharacter kim: human, height 30, width 4, arm 10.\n'
         "walk, kim, 0-200, (100, 0, 100), target: (140, 0, 140), scale: 0.25.\n")
     assert padlc.story_scene(str(tmp_path / "s.padl")).grid.cell == pytest.approx(0.5)
+
+
+@needs_town
+def test_a_run_over_the_towns_slopes_keeps_its_height_smooth(tmp_path: Path) -> None:
+    # the PCAL's heights follow the ground between cell centres: taken cell by cell, the
+    # run's own vertical acceleration was 10.7 heights/s² in the 99th percentile over
+    # the town's slopes (stairs, and a zigzag where it crossed cells diagonally); 7.4 now
+    from padlc.motion.measures import root_acceleration
+
+    story = tmp_path / "town.padl"
+    story.write_text(TOWN_STORY.format(scene=TOWN.as_posix()).replace("0-660", "0-830"))
+    doc = padlc.compile_story(padlc.read_story(str(story))).document
+    ben = doc.subject("ben")
+    xyz = plan_positions(doc, "ben", np.arange(0, 831, dtype=float))
+    up = root_acceleration(xyz * [0.0, 1.0, 0.0], doc.fps, DEFAULT.measure)
+    assert float(np.percentile(up, 99)) < 8.5 * ben.body.height

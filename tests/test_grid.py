@@ -574,3 +574,24 @@ def test_a_large_grid_is_cached_and_read_back_equal(tmp_path, monkeypatch) -> No
     files[0].write_bytes(files[0].read_bytes()[:100])           # damaged: rebuilt
     third = build_grid(scene, DEFAULT)
     np.testing.assert_array_equal(first.clearance, third.clearance)
+
+
+def test_the_ground_between_cell_centres_is_bilinear_over_free_cells() -> None:
+    """A slope rising 0.1 a cell along z: taken cell by cell it read as stairs; between
+    cell centres the height is bilinear, so along the slope it rises evenly, equal to
+    each cell's own at its centre; a blocked cell's ground (no floor) is left out."""
+    rows, cols = 6, 5
+    ground = np.repeat(np.arange(rows, dtype=float)[:, None] * 0.1, cols, axis=1)
+    blocked = np.zeros((rows, cols), bool)
+    blocked[:, 4] = True
+    ground[:, 4] = 0.0
+    g = Grid(0.0, 0.0, 1.0, blocked, np.full((rows, cols), -1, np.int32), ground,
+             np.ones((rows, cols), np.float32))
+    zs = np.linspace(0.5, 5.5, 51)
+    ys = np.array([g.ground_at(2.5, z) for z in zs])
+    assert np.allclose(ys, (zs - 0.5) * 0.1, atol=1e-12)          # even, no steps
+    for r in range(rows):
+        assert g.ground_at(1.5, r + 0.5) == pytest.approx(0.1 * r)  # a centre: its own
+    # beside the blocked column, only the free cells count: not pulled to 0
+    assert g.ground_at(3.9, 2.5) == pytest.approx(0.2)
+    assert g.ground_at(-1.0, 2.5) == 0.0                            # outside the grid

@@ -1030,9 +1030,7 @@ class _Planner:
 
     def _point3(self, xz: Floats) -> tuple[float, float, float]:
         x, z = float(xz[0]), float(xz[1])
-        cell = self.grid.to_cell(x, z)
-        y = float(self.grid.ground[cell]) if self.grid.inside(*cell) else 0.0
-        return (_round(x), _round(y), _round(z))
+        return (_round(x), _round(self.grid.ground_at(x, z)), _round(z))
 
 
 @dataclass(frozen=True, slots=True)
@@ -1082,7 +1080,9 @@ def drape(g: Grid, poly: Points2, tol: float) -> Points2:
 
     def ground(p: Floats) -> float:
         r, c = g.to_cell(float(p[0]), float(p[1]))
-        return float(g.ground[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
+        if not g.inside(r, c):
+            return float(g.ground[min(max(r, 0), h - 1), min(max(c, 0), w - 1)])
+        return g.ground_at(float(p[0]), float(p[1]))
 
     out = [poly[0]]
     for a, b in zip(poly[:-1], poly[1:], strict=True):
