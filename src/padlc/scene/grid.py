@@ -78,7 +78,7 @@ class Grid:
         slope read as stairs (flat across a cell, a step at its edge) and a diagonal
         across it as a zigzag: on the shared truck town's 0.2 m cells the hips of a
         run following such heights accelerated up and down by 10.7 heights/s² in the
-        99th percentile, 7.2 on this."""
+        99th percentile, 7.4 on this."""
         h, w = self.shape
         row, col = self.to_cell(x, z)
         if not self.inside(row, col):
