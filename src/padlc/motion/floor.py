@@ -20,8 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
-from ..arrays import Floats
-from .skeleton import Motion, qrot, world_transforms
+from ..arrays import Floats, Positions, Quats
+from .skeleton import Motion, Skeleton, qrot, world_transforms
 
 
 def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
@@ -34,7 +34,13 @@ def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
             sub.add(j)
     joints = sorted(sub)
     wq, wp = world_transforms(skel, motion.trans, motion.rot, tuple(joints))
-    ys = [wp[:, joints, 1]]
+    return lowest_point(skel, wq, wp, joints)
+
+
+def lowest_point(skel: Skeleton, wq: Quats, wp: Positions, joints: Sequence[int]) -> Floats:
+    """(T,) height of the lowest of ``joints`` and their End Sites, from world
+    transforms ``wq (T, J, 4)``, ``wp (T, J, 3)`` already made."""
+    ys = [wp[:, list(joints), 1]]
     for j in joints:
         e = skel.end_sites[j]
         if e is not None:

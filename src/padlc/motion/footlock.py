@@ -20,6 +20,7 @@ import numpy as np
 from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, foot_joints, lows_and_speeds
+from .floor import lowest_point
 from .skeleton import Motion, Skeleton, cross3, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
@@ -197,7 +198,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             # (F,) the ankle's height at which the foot's lowest point (its joints and
             # their End Sites, turned as synthesised: the solve keeps the foot's
             # orientation) stands on the floor
-            touch = floor - (_foot_lowest(skel, wq0, wp, [a, *toes]) - wp[:, a, 1])
+            touch = floor - (lowest_point(skel, wq0, wp, [a, *toes]) - wp[:, a, 1])
         pins: list[tuple[int, int]] = []
         xz = wp[:, a][:, [0, 2]]
         step_xz = np.linalg.norm(xz[1:] - xz[:-1], axis=1)                # (T - 1,)
@@ -390,19 +391,6 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         solve_leg(skel, rot, wq[idx], wp2[idx], idx, h, k, a, target[idx], yaw[idx],
                   toes[0] if toes else -1)
     return Motion(skel, motion.fps, motion.trans.copy(), rot)
-
-
-def _foot_lowest(skel: Skeleton, wq: Quats, wp: Positions, joints: list[int]) -> Floats:
-    """``(F,)`` the lowest height of the foot ``joints`` and their End Sites (``wq``,
-    ``wp`` world transforms, ``(F, J, 4)`` and ``(F, J, 3)``)."""
-    out = wp[:, joints, 1].min(axis=1)
-    for j in joints:
-        e = skel.end_sites[j]
-        if e is not None:
-            tip = wp[:, j] + qrot(wq[:, j], np.asarray(e, np.float64))
-            out = np.minimum(out, tip[:, 1])
-    lowest: Floats = out
-    return lowest
 
 
 def _stop_step(foot: Points3, pinned: Points3, stands: Bools, busy: list[tuple[int, int]],
