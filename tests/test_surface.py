@@ -95,12 +95,12 @@ def assert_walks_on_surfaces(doc: pcal.Document, tris: np.ndarray, height: float
                 assert near >= radius - cell, (x, y, z, frac, ang, near)
 
 
-def compile_text(folder: Path, text: str, cell: float, footprints: str = "surface"
-                 ) -> padlc.Plan:
+def compile_text(folder: Path, text: str, cell: float | None, footprints: str = "surface",
+                 ground_plane: str = "auto") -> padlc.Plan:
     story = folder / "s.padl"
     story.write_text(text, encoding="utf-8")
     d = padlc.DEFAULT
-    config = replace(d, scene=replace(d.scene, footprints=footprints),
+    config = replace(d, scene=replace(d.scene, footprints=footprints, ground_plane=ground_plane),
                      plan=replace(d.plan, cell=cell))
     return padlc.compile_story(padlc.read_story(story, config), config)
 
@@ -180,6 +180,82 @@ def test_hull_footprints_keep_the_old_behaviour(tmp_path: Path) -> None:
     assert "shell" in str(exc.value)
 
 
+# the ground plane: laid for objects on nothing, not around a scene's own floors ---------
+
+OUTSIDE = (-3.0, 3.0)                  # beside the house's west wall, on no floor of its own
+
+
+def make_open_room(folder: Path) -> Path:
+    """A room whose west side is open: a thin floor (5 cm, within a step of the
+    ground under it) and three walls, in one mesh."""
+    room = trimesh.util.concatenate([
+        _box("floor", (0, -0.05, 0), (6, 0, 6)),
+        _box("wallS", (0, 0, -0.2), (6, 3, 0)), _box("wallN", (0, 0, 6), (6, 3, 6.2)),
+        _box("wallE", (6, 0, 0), (6.2, 3, 6))])
+    s = trimesh.Scene()
+    s.add_geometry(room, node_name="room", geom_name="room")
+    path = folder / "room.glb"
+    path.write_bytes(s.export(file_type="glb"))
+    return path
+
+
+ROOM_STORY = ('scene "room.glb".\ncharacter bob: human, height 1.75, width 0.4, arm 0.6.\n'
+              "walk, bob, 0-300, (1, 0, 1), target: (5, 0, 5).\n")
+
+
+def test_a_scene_with_its_own_floor_gets_no_plane_around_it(tmp_path: Path) -> None:
+    """The story's places stand on the room's floor: beyond its open side is no floor
+    (off the scene's ground), not a plane to walk out onto."""
+    make_open_room(tmp_path)
+    g = compile_text(tmp_path, ROOM_STORY, 0.1).grid
+    out = g.to_cell(*OUTSIDE)
+    assert g.blocked[out] and g.owner[out] == -2
+    assert not g.blocked[g.to_cell(1.0, 1.0)]
+    old = compile_text(tmp_path, ROOM_STORY, 0.1, ground_plane="always").grid
+    assert not old.blocked[old.to_cell(*OUTSIDE)]           # the plane, walked onto
+    assert float(old.ground[old.to_cell(*OUTSIDE)]) == pytest.approx(-0.05)   # the room's foot
+    # on the floor, the same grid either way
+    (r0, c0), (r1, c1) = old.to_cell(0.5, 0.5), old.to_cell(5.5, 5.5)
+    assert np.array_equal(g.blocked[r0:r1, c0:c1], old.blocked[r0:r1, c0:c1])
+    assert np.array_equal(g.ground[r0:r1, c0:c1], old.ground[r0:r1, c0:c1])
+    # a closed house: the outside is unreached either way, but it is no floor now
+    make_house(tmp_path)
+    g = compile_text(tmp_path, HOUSE_STORY, 0.1).grid
+    assert g.owner[g.to_cell(*OUTSIDE)] == -2
+
+
+def test_a_place_on_no_floor_of_the_scene_keeps_the_plane(tmp_path: Path) -> None:
+    """A story that starts outside the house stands on nothing the scene has: the plane
+    is laid, as for houses modelled as boxes; with ``never`` that start is an error at
+    its own position."""
+    make_house(tmp_path)
+    text = HOUSE_STORY.replace("(1, 0, 1)", "(-3, 0, 3)")
+    g = compile_text(tmp_path, text, 0.1).grid
+    assert not g.blocked[g.to_cell(*OUTSIDE)]
+    with pytest.raises(padlc.PadlcError) as exc:
+        compile_text(tmp_path, text, 0.1, ground_plane="never")
+    d = exc.value.diagnostics[0]
+    assert "(-3, 0, 3) is off the scene's ground" in d.message
+    assert d.span is not None and d.span.line == 3
+
+
+def test_the_ground_plane_option_is_recorded_and_read_back(tmp_path: Path) -> None:
+    from padlc import pipeline
+    from padlc.pcal.options import options_of, problem
+
+    make_open_room(tmp_path)
+    plan = compile_text(tmp_path, ROOM_STORY, 0.1, ground_plane="always")
+    assert ("ground_plane", "always") in options_of(plan.config)
+    assert all(k != "ground_plane" for k, _ in options_of(padlc.DEFAULT))
+    out = tmp_path / "s.pcal"
+    pipeline.write_plan(plan, out)
+    planned = pipeline.read_plan(str(out))
+    assert planned.config.scene.ground_plane == "always"
+    g = planned.grid()
+    assert g is not None and not g.blocked[g.to_cell(*OUTSIDE)]     # the grid it was planned on
+    assert "one of auto, always, never" in (problem("ground_plane", "sometimes") or "")
+
+
 # third-party scenes ----------------------------------------------------------------------
 
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/scenes is not here")
@@ -195,6 +271,24 @@ def test_living_room_walks_inside_the_room(tmp_path: Path) -> None:
     doc = plan.document
     assert reached(doc, (0.0, 8.0))
     assert_walks_on_surfaces(doc, scene_triangles(glb), 1.75, 0.09 * 1.75, 0.3, 0.05)
+
+
+@needs_shared
+def test_the_navigation_level_is_walked_on_its_floors_only(tmp_path: Path) -> None:
+    """The shared navigation level is floors, ramps and platforms in the air (one
+    OBJ object).  With a plane laid under it, a walk to a platform the floors do not
+    lead to left the level through a gap and walked round it in the void; now every
+    sampled point stands on the level, and the planner says the target is out of reach."""
+    obj = SHARED / "navigation_level" / "level_mesh.obj"
+    text = (f'scene "{obj}".\nfps 30.\ncharacter ann: human, height 1.7, width 0.4, arm 0.6.\n'
+            "walk, ann, 0-400, (0.3, 0, 3.2), target: (5.9, 1.03, 1.9).\n")
+    tris = scene_triangles(obj)
+    plan = compile_text(tmp_path, text, None)
+    assert [d for d in plan.warnings if "cannot reach" in d.message]
+    assert_walks_on_surfaces(plan.document, tris, 1.7, 0.09 * 1.7, 0.3, plan.grid.cell)
+    old = compile_text(tmp_path, text, None, ground_plane="always").document
+    with pytest.raises(AssertionError, match="nothing under"):
+        assert_walks_on_surfaces(old, tris, 1.7, 0.09 * 1.7, 0.3, plan.grid.cell)
 
 
 @needs_shared
@@ -299,3 +393,20 @@ def test_a_deck_edge_is_not_a_way_down(tmp_path: Path) -> None:
     xs = [p.end[0] for p in doc.paths]
     assert max(xs) > 20 or min(xs) < 10                 # down one of the ramps
     assert g.blocked[g.to_cell(15.0, 8.05)] or g.blocked[g.to_cell(15.0, 7.95)]
+
+
+def test_ground_plane_on_the_command_line(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from padlc.cli import cli
+
+    make_open_room(tmp_path)
+    story = tmp_path / "s.padl"
+    story.write_text(ROOM_STORY, encoding="utf-8")
+    out = tmp_path / "s.pcal"
+    r = CliRunner().invoke(cli, [str(story), "-o", str(out), "--cell", "0.1",
+                                 "--ground-plane", "always", "-q"])
+    assert r.exit_code == 0, r.output
+    assert "ground_plane: always" in out.read_text(encoding="utf-8")
+    r = CliRunner().invoke(cli, ["check", str(story), "--ground-plane", "sometimes"])
+    assert r.exit_code == 2 and "'sometimes' is not one of" in r.output

@@ -141,6 +141,11 @@ def scene_options(fn: F) -> F:
                       help="Mesh scenes: 'surface' (default) finds where a character can walk "
                       "from the triangles (rooms, doors, headroom, steps); 'hull' blocks each "
                       "object's convex footprint.")(fn)
+    fn = click.option("--ground-plane", type=click.Choice(["auto", "always", "never"]),
+                      default=None,
+                      help="Mesh scenes without terrain: lay a ground plane at the scene's "
+                      "foot.  'auto' (default): unless the story's positions all stand on "
+                      "the scene's own floors (a level, a room: nothing outside is floor).")(fn)
     fn = click.option("--terrain-pattern", "terrain", multiple=True, metavar="GLOB",
                       help="Names of walkable terrain objects in mesh scenes (repeatable; "
                       "default ground*, terrain*, floor*).")(fn)
@@ -151,7 +156,7 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
             candidates: int | None = None, octile: bool = False,
             max_detour: float | None = None, correction: str | None = None,
             footprints: str | None = None, timing: str | None = None,
-            crowd: str | None = None) -> Config:
+            crowd: str | None = None, ground_plane: str | None = None) -> Config:
     cfg = DEFAULT
     plan = cfg.plan
     if crowd is not None:
@@ -175,6 +180,8 @@ def _config(cell: float | None, up: str | None, terrain: tuple[str, ...],
         scene = replace(scene, terrain_patterns=tuple(terrain))
     if footprints is not None:
         scene = replace(scene, footprints=footprints)
+    if ground_plane is not None:
+        scene = replace(scene, ground_plane=ground_plane)
     return replace(cfg, plan=plan, scene=scene)
 
 
@@ -229,8 +236,8 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
                 timing: str | None, crowd: str | None, speeds_from: str | None,
                 explain: bool, plot: str | None,
                 plot_view: str, plot_subjects: tuple[str, ...], cell: float | None,
-                up: str | None, footprints: str | None, terrain: tuple[str, ...],
-                quiet: bool) -> None:
+                up: str | None, footprints: str | None, ground_plane: str | None,
+                terrain: tuple[str, ...], quiet: bool) -> None:
     """Plan STORY and write its paths as PCAL."""
     if plot is not None and Path(plot).suffix.lower() not in (".png", ".svg"):
         raise click.BadParameter("the map must be a .png or .svg file", param_hint="--plot")
@@ -248,7 +255,7 @@ def compile_cmd(story: str, output: str, fmt: str, seed: int, candidates: int | 
     from .batch.jobs import scene_inputs
 
     config = _config(cell, up, terrain, candidates, octile, max_detour, correction, footprints,
-                     timing, crowd)
+                     timing, crowd, ground_plane)
     speed_notes: tuple[str, ...] = ()
     if speeds_from is not None:
         if speeds_from != "builtin" and not Path(speeds_from).is_dir():
@@ -298,10 +305,10 @@ def _check_plot_subjects(names: Sequence[str], story: Story) -> None:
 @quiet_opt
 @user_errors
 def check_cmd(story: str, cell: float | None, up: str | None, footprints: str | None,
-              terrain: tuple[str, ...], quiet: bool) -> None:
+              ground_plane: str | None, terrain: tuple[str, ...], quiet: bool) -> None:
     """Parse and check STORY; print what it understood and how each position
     resolves in the scene, without planning paths."""
-    config = _config(cell, up, terrain, footprints=footprints)
+    config = _config(cell, up, terrain, footprints=footprints, ground_plane=ground_plane)
     checked = read_story(story, config)
     _print_warnings(checked.warnings, quiet)
     from .plan.planner import load_story_scene

@@ -62,6 +62,10 @@ class SceneConfig:
     # (padlc.scene.surface: spans, headroom, steps); "hull" blocks each object's
     # convex footprint, whatever is inside or above it (the old behaviour).
     footprints: str = "surface"
+    # Mesh scenes without terrain: "auto" lays a ground plane at the meshes' foot
+    # unless the story's own positions all stand on the meshes' own floors (a game
+    # level, a room's shell: nothing around them is floor); "always", "never".
+    ground_plane: str = "auto"
     max_slope: float = 45.0         # degrees: steeper surfaces are walls
     step_ratio: float = 0.09        # highest step climbed, x the tallest character's height
                                     # (about a third of the knee height)

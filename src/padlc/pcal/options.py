@@ -33,6 +33,7 @@ ALWAYS = ("cell", "up", "terrain", "footprints", "connectivity", "candidates", "
           "spread", "correction")
 _WORDS: dict[str, tuple[str, ...]] = {"up": ("y", "z"), "correction": ("clearance", "paper"),
                                       "footprints": ("surface", "hull"),
+                                      "ground_plane": ("auto", "always", "never"),
                                       "simplify": ("true", "false"),
                                       "timing": ("natural", "even"),
                                       "crowd": ("spacetime", "off")}

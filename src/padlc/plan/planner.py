@@ -120,8 +120,9 @@ def story_grid(story: Story, scene: Scene, config: Config = DEFAULT) -> Grid:
             narrow = _narrowest_walker(story)
             config = replace(config, plan=replace(
                 config.plan, cell=story_cell(scene, config, narrow, pts, margin, focus)))
+        # (the story's absolute positions come first among the seeds, as in pts)
         return build_grid(scene, config, pts, margin, seeds,
-                          tall.body.height if tall else None, focus)
+                          tall.body.height if tall else None, focus, own_seeds=len(pts))
     except PlanError as exc:
         if tall is None or any(o.kind == "terrain" for o in scene.objects):
             raise

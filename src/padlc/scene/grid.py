@@ -231,7 +231,8 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
                extra_points: Points2 | None = None, margin: float | None = None,
                seeds: Sequence[tuple[float, float, float]] = (),
                headroom: float | None = None,
-               focus: tuple[float, float, float, float] | None = None) -> Grid:
+               focus: tuple[float, float, float, float] | None = None,
+               own_seeds: int = 0) -> Grid:
     """Rasterise ``scene`` (Algorithm 1).  ``extra_points (n, 2)`` (x, z) must lie
     in the grid too (absolute positions of the story).
 
@@ -239,7 +240,10 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
     (:mod:`padlc.scene.surface`) when ``config.scene.footprints`` is "surface":
     ``seeds`` are the story's places ``(x, y, z)`` the walk starts from and
     ``headroom`` the tallest character's height.  Objects without triangles (a
-    TOML box or cylinder) block their footprints, as in the paper.
+    TOML box or cylinder) block their footprints, as in the paper.  Without
+    terrain, a plane is laid at the meshes' foot (``config.scene.ground_plane``):
+    with "auto", unless the first ``own_seeds`` seeds (the story's own positions)
+    all stand on the meshes' own floors.
 
     ``focus`` (x_min, z_min, x_max, z_max): the part of the scene the story uses.
     A scene more than ``config.plan.focus_ratio`` times that region's area (a 2 km
@@ -250,12 +254,13 @@ def build_grid(scene: Scene, config: Config = DEFAULT,
     all of the above: the same story on the same scene builds it once."""
     from . import gridcache
 
-    entry = gridcache.entry_path(scene, config, extra_points, margin, seeds, headroom, focus)
+    entry = gridcache.entry_path(scene, config, extra_points, margin, seeds, headroom, focus,
+                                 own_seeds)
     hit = gridcache.load(entry) if entry is not None and entry.is_file() else None
     if hit is not None:
         x0, z0, cell, (blocked, owner, ground, clearance) = hit
         return Grid(x0, z0, cell, blocked, owner, ground, clearance)
-    grid = _build_grid(scene, config, extra_points, margin, seeds, headroom, focus)
+    grid = _build_grid(scene, config, extra_points, margin, seeds, headroom, focus, own_seeds)
     if entry is not None:
         gridcache.store(entry, (grid.x0, grid.z0, grid.cell,
                                 (grid.blocked, grid.owner, grid.ground, grid.clearance)))
@@ -351,8 +356,8 @@ def _digits(c: float, up: bool = False, step: int = 0) -> float:
 
 def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
                 margin: float | None, seeds: Sequence[tuple[float, float, float]],
-                headroom: float | None, focus: tuple[float, float, float, float] | None
-                ) -> Grid:
+                headroom: float | None, focus: tuple[float, float, float, float] | None,
+                own_seeds: int = 0) -> Grid:
     pc = config.plan
     cell = pc.cell if pc.cell is not None else DEFAULT_CELL
     terrain = [o for o in scene.objects if o.kind == "terrain"]
@@ -384,15 +389,14 @@ def _build_grid(scene: Scene, config: Config, extra_points: Points2 | None,
         tall = headroom if headroom is not None else 0.0
         parts: list[tuple[Floats, int]] = [(np.asarray(o.triangles, np.float64), i)
                                            for i, o in meshes]
-        if not terrain:             # nothing to stand on: a plane at the scene's foot
-            y = min(o.y_min for _, o in meshes)
-            X0, Z0, X1, Z1 = x0 - cell, z0 - cell, x0 + (w + 1) * cell, z0 + (h + 1) * cell
-            parts.append((np.array([[[X0, y, Z0], [X0, y, Z1], [X1, y, Z1]],
-                                    [[X0, y, Z0], [X1, y, Z1], [X1, y, Z0]]], np.float64), -1))
+        # without terrain, a plane at the scene's foot, where it is asked for
+        plane = None if terrain or config.scene.ground_plane == "never" else \
+            min(o.y_min for _, o in meshes)
         from .surface import walkable
         blocked, level, owner = walkable(
             parts, x0, z0, cell, shape, config.scene.max_slope,
-            config.scene.step_ratio * tall, tall, seeds)
+            config.scene.step_ratio * tall, tall, seeds, plane,
+            own_seeds if config.scene.ground_plane == "auto" else 0)
         ground[...] = level
     elif terrain:
         covered = np.zeros(shape, bool)

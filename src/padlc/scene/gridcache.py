@@ -96,14 +96,16 @@ _FAR = 1e12                     # grid origins and cell sizes: finite, and sane
 def entry_path(scene: Scene, config: Config, extra_points: np.ndarray | None,
                margin: float | None, seeds: Sequence[tuple[float, float, float]],
                headroom: float | None,
-               focus: tuple[float, float, float, float] | None) -> Path | None:
+               focus: tuple[float, float, float, float] | None, own_seeds: int = 0
+               ) -> Path | None:
     """Where the grid of these ``build_grid`` arguments would be stored (None: no cache)."""
     folder = cache_dir()
     if folder is None:
         return None
     h = hashlib.sha256()
     h.update(repr((CACHE_VERSION, config.plan, config.scene, config.bodies, scene.name,
-                   margin, [tuple(map(float, s)) for s in seeds], headroom, focus)).encode())
+                   margin, [tuple(map(float, s)) for s in seeds], headroom, focus,
+                   own_seeds)).encode())
     if extra_points is not None:
         pts = np.ascontiguousarray(extra_points, np.float64)
         h.update(repr(pts.shape).encode())

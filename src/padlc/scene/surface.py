@@ -201,6 +201,24 @@ def _best_span(idx, target, reach, step, headroom, hs, he, hit_y, hit_up, ws, we
 
 
 @numba.njit(cache=True, nogil=True)
+def _seed_span(idx, y, step, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo, wall_hi
+               ):  # pragma: no cover
+    """The span a seed at height ``y`` in cell ``idx`` stands on (nan: none): the
+    standable span within a step of its height; a seed below every surface of its
+    cell ((x, 0, z) written over a hill) takes the nearest one, but not one above a
+    floor that is there and taken (a seat over the floor)."""
+    best = _best_span(idx, y, step, step, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
+                      wall_hi)
+    if np.isnan(best):
+        for j in range(hs[idx], he[idx]):
+            if hit_up[j] and abs(hit_y[j] - y) <= step:
+                return best
+        best = _best_span(idx, y, np.inf, step, headroom, hs, he, hit_y, hit_up, ws, we,
+                          wall_lo, wall_hi)
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def _flood(h, w, seeds, seed_y, step, climb, headroom, hs, he, hit_y, hit_up, ws, we, wall_lo,
            wall_hi, level, rank):  # pragma: no cover
     """Walk from each seed cell in turn, to the end, before the next one starts, to
@@ -214,19 +232,8 @@ def _flood(h, w, seeds, seed_y, step, climb, headroom, hs, he, hit_y, hit_up, ws
         idx = seeds[k]
         if not np.isnan(level[idx]):
             continue
-        # the standable span within a step of the seed's height; a seed below every
-        # surface of its cell ((x, 0, z) written over a hill) takes the nearest one,
-        # but not one above a floor that is there and taken (a seat over the floor)
-        y = _best_span(idx, seed_y[k], step, step, headroom, hs, he, hit_y, hit_up, ws, we,
+        y = _seed_span(idx, seed_y[k], step, headroom, hs, he, hit_y, hit_up, ws, we,
                        wall_lo, wall_hi)
-        if np.isnan(y):
-            near = False
-            for j in range(hs[idx], he[idx]):
-                if hit_up[j] and abs(hit_y[j] - seed_y[k]) <= step:
-                    near = True
-            if not near:
-                y = _best_span(idx, seed_y[k], np.inf, step, headroom, hs, he, hit_y, hit_up,
-                               ws, we, wall_lo, wall_hi)
         if np.isnan(y):
             continue
         level[idx] = y
@@ -276,10 +283,40 @@ def _seams(level: np.ndarray, rank: np.ndarray, climb: float) -> Mask:
     return out
 
 
+def _lay_plane(y: float, x0: float, z0: float, cell: float, shape: tuple[int, int],
+               cos_slope: float, hs: np.ndarray, hit_y: np.ndarray, hit_up: np.ndarray,
+               hit_owner: np.ndarray, hit_count: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The hits (``hs (H*W + 1,)`` and the CSR arrays) with a plane at height ``y``
+    under the grid (two triangles a cell beyond it, owner -1) after each cell's
+    own hits, as if scanned last; ``hit_count (H*W,)`` is raised in place."""
+    h, w = shape
+    n = h * w
+    X0, Z0, X1, Z1 = x0 - cell, z0 - cell, x0 + (w + 1) * cell, z0 + (h + 1) * cell
+    tris = np.array([[[X0, y, Z0], [X0, y, Z1], [X1, y, Z1]],
+                     [[X0, y, Z0], [X1, y, Z1], [X1, y, Z0]]], np.float64)
+    e64, ef, eb, e16 = (np.zeros(0, np.int64), np.zeros(0, np.float64), np.zeros(0, np.bool_),
+                        np.zeros(0, np.int32))
+    count, no_walls = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    _scan(tris, x0, z0, cell, h, w, cos_slope, False, e64, ef, eb, e16, e64, ef, ef, e16, -1,
+          count, no_walls)
+    out = np.zeros(n + 1, np.int64)
+    np.cumsum(hit_count + count, out=out[1:])
+    of = np.repeat(np.arange(n), hit_count)                  # each old hit's cell
+    dest = np.arange(len(hit_y)) + (out[:-1] - hs[:-1])[of]
+    y2, up2 = np.empty(out[-1], np.float64), np.empty(out[-1], np.bool_)
+    owner2 = np.empty(out[-1], np.int32)
+    y2[dest], up2[dest], owner2[dest] = hit_y, hit_up, hit_owner
+    _scan(tris, x0, z0, cell, h, w, cos_slope, True, out[:-1] + hit_count, y2, up2, owner2,
+          e64, ef, ef, e16, -1, count, no_walls)
+    hit_count += count
+    return out, y2, up2, owner2
+
+
 def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell: float,
              shape: tuple[int, int], max_slope: float, step: float, headroom: float,
-             seeds: Sequence[tuple[float, float, float]]
-             ) -> tuple[Mask, CellValues, np.ndarray]:
+             seeds: Sequence[tuple[float, float, float]], plane: float | None = None,
+             own_seeds: int = 0) -> tuple[Mask, CellValues, np.ndarray]:
     """The walkable-surface model of the triangles on the grid.
 
     ``parts``: each object's ``triangles (n, 3, 3) float64`` (world, +Y up) with
@@ -290,6 +327,14 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
     float64`` (each walkable cell's level; 0 where blocked) and ``owner (H, W)
     int32`` (the object whose geometry is nearest above a blocked cell's floor,
     -1 none known, -2 no walkable surface at all).
+
+    ``plane``: the height of a ground plane under the whole grid (owner -1), for
+    objects that stand on nothing of their own (houses as boxes); None: none.  It is
+    laid unless the first ``own_seeds`` seeds (the story's own positions; 0: it is
+    always laid) all stand on the triangles' own spans: a scene that brings its
+    floors (a game level, a room's shell) has nothing around them to walk on (with
+    the plane, a path on the shared navigation level left it through a gap and
+    walked round it in the void).
     """
     h, w = shape
     n = h * w
@@ -318,11 +363,20 @@ def walkable(parts: Sequence[tuple[np.ndarray, int]], x0: float, z0: float, cell
               wall_lo, wall_hi, wall_owner, index, hit_count, wall_count)
     he, we = hs[1:], ws[1:]
     seed_cells, seed_y = [], []
-    for sx, sy, sz in seeds:
+    own = 0                                 # the story's own positions standing on the scene
+    for k, (sx, sy, sz) in enumerate(seeds):
         c, r = int(math.floor((sx - x0) / cell)), int(math.floor((sz - z0) / cell))
         if 0 <= r < h and 0 <= c < w:
             seed_cells.append(r * w + c)
             seed_y.append(sy)
+            if k < own_seeds and not np.isnan(_seed_span(
+                    r * w + c, float(sy), float(step), float(headroom), hs, he, hit_y, hit_up,
+                    ws, we, wall_lo, wall_hi)):
+                own += 1
+    if plane is not None and (own_seeds <= 0 or own < own_seeds):
+        hs, hit_y, hit_up, hit_owner = _lay_plane(
+            plane, x0, z0, cell, shape, cos_slope, hs, hit_y, hit_up, hit_owner, hit_count)
+        he = hs[1:]
     level = np.full(n, np.nan)
     rank = np.full(n, -1, np.int64)
     # A walkable slope rises up to cell x tan(max_slope) from one cell centre to the
