@@ -69,6 +69,7 @@ import ast
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 from dataclasses import replace
@@ -400,14 +401,43 @@ def _played_skate(data: dict[str, Any], moving: np.ndarray, kind: np.ndarray,
     return float(per[moving].mean()) if moving.any() else float(per.mean())
 
 
+_GROUNDS: dict[Path, indep.SceneGround] = {}
+
+
+def scene_ground(doc: pcal.Document, folder: Path) -> indep.SceneGround | None:
+    """The ground of the story's scene, read from its triangles (tests/indep.SceneGround),
+    where the scene is a mesh file; None for a TOML scene (flat: the PCAL's heights)."""
+    story = pipeline.locate_story(doc.story, folder / "plan.pcal")
+    if story is None:
+        return None
+    found = re.search(r'^\s*scene\s+"([^"]+)"', Path(story).read_text(encoding="utf-8"), re.M)
+    if found is None or not found[1].lower().endswith((".glb", ".gltf", ".obj")):
+        return None
+    scene = (Path(story).parent / found[1]).resolve()
+    if scene not in _GROUNDS:
+        _GROUNDS[scene] = indep.SceneGround(scene)
+    return _GROUNDS[scene]
+
+
 def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
             ) -> dict[str, float]:
+    """One rendered subject's row.  Its feet are measured over the ground under each
+    foot point: the scene's triangles where it is a mesh (on a slope the downhill foot
+    stands below the PCAL's height under the body), else the PCAL's heights."""
     take = indep.load(bvh)
     h = doc.subject(name).body.height
     dev = indep.root_deviation(take, doc, name)
     ground = indep.plan_positions(doc, name, np.arange(take.frames) / take.fps * doc.fps)[:, 1]
-    feet = indep.heights(take, take.points()[:, indep.foot_points(take)])
-    toe = float(((feet - ground[:, None]).min(axis=1)).min() / h)
+    reader = scene_ground(doc, bvh.parent)
+    points = take.points()[:, indep.foot_points(take)]
+    feet = indep.heights(take, points)
+    if reader is None:
+        toe = float(((feet - ground[:, None]).min(axis=1)).min() / h)
+        skate_floor = plant_floor = ground
+    else:
+        toe = float(np.nanmin(feet - reader.under(points, 0.25 * h)) / h)
+        skate_floor = reader.under(take.positions[:, indep.foot_joints(take)], 0.25 * h)
+        plant_floor = reader.under(take.positions[:, indep.ankle_joints(take)], 0.25 * h)
     t30 = _at30(take)
     kind = _kinds(doc, name, t30.frames, 30.0)
     r = indep.root_joint(t30)
@@ -425,7 +455,7 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
                 acc_ratio, acc_p99 = p99 / (1.5 * src[k]["acc_p99"]), p99
     runs = float(np.mean(kind == "run"))
     moving = _moving(doc, name, take.frames, take.fps)
-    skate = indep.skating_steps_share(take, h, floor=ground, band=BAND, frames=moving)
+    skate = indep.skating_steps_share(take, h, floor=skate_floor, band=BAND, frames=moving)
     prov = bvh.with_name(bvh.stem + ".provenance.json")
     kinds = _kinds(doc, name, take.frames, take.fps)
     data = json.loads(prov.read_text(encoding="utf-8"))      # the render's provenance
@@ -438,7 +468,7 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
             "pop": float(pop[worst]), "pop_ratio": float(pop[worst] / pop_bar[worst]),
             "rate_min": lo, "rate_max": hi, "rate_out": out,
             "frozen": indep.frozen_frames(take)["frozen"], "toe": toe, "acc": acc_p99,
-            "acc_ratio": acc_ratio, "plant": indep.planted_height(take, h, ground),
+            "acc_ratio": acc_ratio, "plant": indep.planted_height(take, h, plant_floor),
             "plant_source": runs * src["run"]["plant"] + (1 - runs) * src["walk"]["plant"]}
 
 
@@ -498,7 +528,7 @@ def render_story(path: Path, db: Path | None, method: str, out: Path, sets: list
     config = _override(config, [s for s in sets if s.startswith("render.")])
     doc = planned.document
     rendering = pipeline.render_document(doc, config, None if db is None else str(db),
-                                         source=str(plan))
+                                         source=str(plan), grid=pipeline.render_grid(planned)[0])
     story = statement_story(planned.story_path, planned.config)
     paths = {s.name: out / f"{s.name}.bvh" for s in doc.subjects}
     pipeline.write_rendering(rendering, paths, config, None if db is None else str(db), story)

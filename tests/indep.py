@@ -355,16 +355,17 @@ def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
     below ``contact`` x height; with ``band`` > 0, a joint stays in contact until it rises
     above ``(contact + band)`` x height (hysteresis, as the issue asks of the report;
     written here as a plain per-joint loop).  ``floor``: one height, or ``(F,)`` per
-    frame of the take (the PCAL's ground under the subject).  Returns ``(S - 1,)`` bool,
+    frame of the take (the PCAL's ground under the subject), or ``(F, K)`` under each of
+    the :func:`foot_joints` (:class:`SceneGround`).  Returns ``(S - 1,)`` bool,
     S the 30 fps samples, the first ``phase`` seconds into the take: step k, from sample
     k to k + 1, skates."""
-    joints = [j for j, n in enumerate(take.names) if FOOT.search(n)]
+    joints = foot_joints(take)
     if not joints:
         raise ValueError(f"{take.path}: no joint named foot/toe/ankle")
     p = resample(take, take.positions[:, joints], start=phase)
     ground = np.asarray(floor, float)
-    h = heights(take, p) - (resample(take, ground, start=phase)[:, None] if ground.ndim
-                            else ground)
+    under = resample(take, ground, start=phase) if ground.ndim else ground
+    h = heights(take, p) - (under[:, None] if under.ndim == 1 else under)
     on = h < contact * height
     if band > 0:
         for k in range(h.shape[1]):
@@ -381,19 +382,88 @@ def skating_steps(take: Take, height: float, floor: float | np.ndarray = 0.0,
     return out
 
 
+def ankle_joints(take: Take) -> list[int]:
+    """The foot joints but the toes, that :func:`planted_height` reads."""
+    return [j for j, n in enumerate(take.names) if FOOT.search(n) and "toe" not in n.lower()]
+
+
+def foot_joints(take: Take) -> list[int]:
+    """The ankle, foot and toe *joints* (no End Sites) :func:`skating_steps` reads."""
+    return [j for j, n in enumerate(take.names) if FOOT.search(n)]
+
+
+class SceneGround:
+    """The ground under points, read from a scene file's own triangles (trimesh loads
+    them, with its node transforms; +Y up): the highest upward-facing surface at or
+    below each point (and at most ``reach`` above it: a foot a little into the ground
+    still finds it), by a barycentric test over the triangles of a bucket grid.  No
+    padlc code: padlc's planner grid samples the ground at cell centres."""
+
+    def __init__(self, path: str | Path, bucket: float = 1.0) -> None:
+        import trimesh
+
+        s = trimesh.load(str(path), force="scene")
+        tris = []
+        for node in s.graph.nodes_geometry:
+            T, g = s.graph[node]
+            geom = s.geometry[g]
+            if hasattr(geom, "triangles") and len(geom.faces):
+                tris.append(trimesh.transform_points(geom.vertices, T)[geom.faces])
+        t = np.concatenate(tris)
+        n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        self.t = t[n[:, 1] > 0.5 * np.linalg.norm(n, axis=1)]
+        self.b = float(bucket)
+        lo = np.floor(self.t[:, :, [0, 2]].min(axis=1) / self.b).astype(int)
+        hi = np.floor(self.t[:, :, [0, 2]].max(axis=1) / self.b).astype(int)
+        self.buckets: dict[tuple[int, int], list[int]] = {}
+        for i in range(len(self.t)):
+            for bx in range(lo[i, 0], hi[i, 0] + 1):
+                for bz in range(lo[i, 1], hi[i, 1] + 1):
+                    self.buckets.setdefault((bx, bz), []).append(i)
+
+    def under(self, points: np.ndarray, reach: float) -> np.ndarray:
+        """``(...)`` the ground under ``points (..., 3)`` (nan: none)."""
+        flat = np.asarray(points, float).reshape(-1, 3)
+        out = np.full(len(flat), np.nan)
+        keys = np.floor(flat[:, [0, 2]] / self.b).astype(int)
+        order = np.lexsort((keys[:, 1], keys[:, 0]))
+        cut = np.flatnonzero(np.any(np.diff(keys[order], axis=0) != 0, axis=1)) + 1
+        for group in np.split(order, cut):           # the points of one bucket at a time
+            idx = self.buckets.get((int(keys[group[0], 0]), int(keys[group[0], 1])))
+            if not idx:
+                continue
+            a, b, c = (self.t[idx, k][None] for k in range(3))      # (1, n, 3)
+            x, y, z = (flat[group, k][:, None] for k in range(3))   # (m, 1)
+            det = (b[..., 2] - c[..., 2]) * (a[..., 0] - c[..., 0]) \
+                + (c[..., 0] - b[..., 0]) * (a[..., 2] - c[..., 2])
+            ok = np.abs(det) > 1e-12
+            det = np.where(ok, det, 1.0)
+            l1 = ((b[..., 2] - c[..., 2]) * (x - c[..., 0])
+                  + (c[..., 0] - b[..., 0]) * (z - c[..., 2])) / det
+            l2 = ((c[..., 2] - a[..., 2]) * (x - c[..., 0])
+                  + (a[..., 0] - c[..., 0]) * (z - c[..., 2])) / det
+            l3 = 1.0 - l1 - l2
+            ys = l1 * a[..., 1] + l2 * b[..., 1] + l3 * c[..., 1]           # (m, n)
+            hit = ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l3 >= -1e-9) & (ys <= y + reach)
+            best = np.where(hit, ys, -np.inf).max(axis=1)
+            out[group] = np.where(np.isfinite(best), best, np.nan)
+        return out.reshape(np.shape(points)[:-1])
+
+
 def planted_height(take: Take, height: float, floor: float | np.ndarray = 0.0,
                    still: float = 0.003) -> float:
-    """The median height above ``floor`` (one height, or ``(F,)`` per frame) of the
-    ankle joints (foot joints but the toes) in the 1/30 s steps (resampled to 30 fps)
+    """The median height above ``floor`` (one height, ``(F,)`` per frame, or ``(F, A)``
+    under each of :func:`ankle_joints`) of the ankle joints (foot joints but the toes) in the 1/30 s steps (resampled to 30 fps)
     in which they move less than ``still`` x height: where a planted foot stands, in
     heights.  A render's against its sources' says whether its feet stand where the
     capture's stood, or hover over the floor (a hovering foot skates no step)."""
-    joints = [j for j, n in enumerate(take.names) if FOOT.search(n) and "toe" not in n.lower()]
+    joints = ankle_joints(take)
     if not joints:
         raise ValueError(f"{take.path}: no ankle or foot joint")
     p = resample(take, take.positions[:, joints])
     ground = np.asarray(floor, float)
-    h = heights(take, p) - (resample(take, ground)[:, None] if ground.ndim else ground)
+    under = resample(take, ground) if ground.ndim else ground
+    h = heights(take, p) - (under[:, None] if under.ndim == 1 else under)
     d = np.linalg.norm(np.diff(horizontal(take, p), axis=0), axis=2)
     stand = h[1:][d < still * height]
     return float(np.median(stand)) / height if stand.size else float("nan")

@@ -402,7 +402,8 @@ def test_the_reports_skating_is_what_an_independent_reader_counts(tmp_path: File
     report's figure (``render --report``) and the independent reader's on the written
     BVH (tests/indep.skating_steps_share, its own forward kinematics and contact loop,
     with the report's 1% hysteresis band) agree within half a percentage point; without the
-    band the reader counts fewer contacts, never more skating."""
+    band the reader counts fewer contacts, never more skating.  Both read the ground under
+    each foot (the reader from the scene's triangles)."""
     import indep
     if library == "cmu" and not (CMU / "walk").is_dir():
         pytest.skip("shared CMU mocap not present")
@@ -422,10 +423,19 @@ def test_the_reports_skating_is_what_an_independent_reader_counts(tmp_path: File
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "rep.json").read_text())
     doc = pipeline.read_plan(str(tmp_path / "s.pcal")).document
+    # the ground under each foot joint, from the scene's own triangles (the village's
+    # paths cross a hill); the square's TOML scene is flat: the PCAL's heights
+    scene = tmp_path / f"{story}.glb"
+    reader = indep.SceneGround(scene) if scene.is_file() else None
     for subj in report["subjects"]:
         take = indep.load(tmp_path / "r" / f"{subj['subject']}.bvh")
         sid = doc.subject(subj["subject"]).id
         ground = indep.plan_positions(doc, sid, np.arange(take.frames, dtype=float))[:, 1]
+        if reader is not None:
+            under = reader.under(take.positions[:, indep.foot_joints(take)],
+                                 0.25 * subj["height"])
+            assert not np.isnan(under).any()
+            ground = under
         ours = indep.skating_steps_share(take, subj["height"], ground, band=0.01)
         assert abs(subj["skate_ratio"] - ours) <= 0.005, (subj["subject"], subj["skate_ratio"],
                                                          ours)

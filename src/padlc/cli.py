@@ -393,9 +393,11 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
             bar.set_postfix_str(name)
             bar.update(1)
 
+    grid, notes = pipeline.render_grid(planned)         # the ground the feet stand on
+    _print_warnings(notes, quiet)
     try:
         rendering = pipeline.render_document(doc, config, db_folder, cache=not no_cache,
-                                             source=pcal_file, progress=done)
+                                             source=pcal_file, progress=done, grid=grid)
     finally:
         if bar is not None:
             bar.close()
@@ -420,7 +422,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
     if report is not None:
         from .motion.report_table import format_report
         _print_warnings(planned.warnings, quiet)
-        reps = pipeline.measure_rendering(rendering, planned.grid(), config)
+        reps = pipeline.measure_rendering(rendering, grid, config)
         from .plan.proximity import approaches, format_approaches
         near = approaches(planned.document, planned.config)
         write_text(report, report_json(reps, near))

@@ -250,6 +250,10 @@ class RenderConfig:
     min_rate: float = 0.5               # a gait slower than this share of its pace arrives
                                         # early and stands instead
     lock_feet: bool = True              # pin planted feet by leg IK after synthesis
+    # with the scene's ground (render finds the PCAL's story): each foot stands on the
+    # ground under it, not under the body, the pelvis lowered for the downhill foot
+    # (smoothed over this many seconds either side; padlc.motion.terrain); 0: off
+    terrain_seconds: float = 0.25
     # a body turning on the spot (a walk setting off in a new direction after standing)
     # steps round, a foot at a time, no more than turn_step_degrees of the turn a step,
     # each step lifted turn_step_lift heights (padlc.motion.turnstep; with lock_feet);

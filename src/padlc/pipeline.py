@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 from . import pcal
 from .config import DEFAULT, Config
-from .errors import Diagnostic, warning
+from .errors import Diagnostic, PadlcError, warning
 from .fileio import write_text
 from .padl import read_story as _read_story
 from .padl.story import Story
@@ -137,6 +137,28 @@ class Planned:
         return ss.grid if ss is not None else None
 
 
+def render_grid(planned: Planned) -> tuple[Grid | None, tuple[Diagnostic, ...]]:
+    """The grid the story was planned on, for :func:`render_document` to stand the
+    feet on its ground, and warnings: None where the story is not found or its scene
+    cannot be read (the feet stand on the PCAL's heights under the body, said where
+    those vary: on a slope the uphill foot goes into it)."""
+    heights = {p.start[1] for p in planned.document.paths} | \
+        {p.end[1] for p in planned.document.paths}
+    if planned.story_path is None:
+        if len(heights) <= 1:
+            return None, ()
+        return None, (warning("the story is not found, so each foot stands at the PCAL's "
+                              "height under the body, not on the ground under the foot",
+                              hint="keep the story (and its scene) beside the PCAL file",
+                              file=planned.path),)
+    try:
+        return planned.grid(), ()
+    except PadlcError as exc:
+        return None, (warning(f"the story's scene cannot be read ({exc.first.message}), so "
+                              "each foot stands at the PCAL's height under the body",
+                              file=planned.story_path),)
+
+
 def locate_story(named: str | None, pcal_path: str | Path) -> str | None:
     """The story a PCAL file names: beside the PCAL file (where padlc writes it
     relative to), else as written (older files: relative to where compile ran)."""
@@ -176,16 +198,20 @@ class Rendering:
 
 def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | None = None,
                     *, cache: bool = True, source: str | None = None,
-                    progress: Callable[[str], None] | None = None) -> Rendering:
+                    progress: Callable[[str], None] | None = None,
+                    grid: Grid | None = None) -> Rendering:
     """Synthesise ``doc``'s motion over the clip database at ``bvh_db`` (None: the
     built-in library).  ``source``: the PCAL file, for errors; ``progress(name)``
-    is called as each subject is done."""
+    is called as each subject is done; ``grid``: the one the story was planned on
+    (:meth:`Planned.grid`), whose ground the feet stand on (None: the PCAL's height
+    under the body is every foot's floor: on a slope the uphill foot went into it)."""
     from .motion.render import check_length, prepare, render
 
     check_length(doc, source)
     rc = config.render
     db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache, up=rc.clip_up)
-    results, warns = render(doc, db, graph, rc, source=source, progress=progress)
+    results, warns = render(doc, db, graph, rc, source=source, progress=progress,
+                            ground=None if grid is None else grid.ground_under)
     return Rendering(doc, tuple(results), db, graph, tuple(warns))
 
 

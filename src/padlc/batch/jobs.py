@@ -267,7 +267,7 @@ def run_job(job: Job) -> JobResult:
             from .. import pcal
             written = pcal.read(str(pcal_path), plan.config)
             rendering = pipeline.render_document(written, plan.config, job.bvh_db,
-                                                 source=str(pcal_path))
+                                                 source=str(pcal_path), grid=plan.grid)
             warns.extend(d.render() for d in rendering.warnings)
             from ..export.scaling import bvh_warnings
             warns.extend(d.render() for d in bvh_warnings(written, str(pcal_path)))

@@ -10,18 +10,33 @@ lift is a smooth envelope of the per-frame deficits (a running maximum over
 it is never less than a frame's deficit and never changes faster than the
 deficits themselves allow: no pop.
 
+With the scene's ground (:mod:`padlc.motion.terrain`), each foot point is compared
+with the ground under it instead.
+
 Glossary: ``T`` frames; ``ground (T,)`` floor height under the root per frame.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from ..arrays import Floats, Positions, Quats
 from .skeleton import Motion, Skeleton, qrot, world_transforms
+
+#: The scene's ground under points ``x, z (N,)``: ``(N,)`` heights (the planner grid's
+#: :meth:`~padlc.scene.grid.Grid.ground_under`; :mod:`padlc.motion.terrain`).
+GroundField = Callable[[Floats, Floats], Floats]
+
+
+def ground_heights(ground: GroundField, points: Positions) -> Floats:
+    """``(T, P)``: the ground under each of ``points (T, P, 3)``."""
+    flat = points.reshape(-1, 3)
+    out: Floats = np.asarray(ground(flat[:, 0], flat[:, 2]), np.float64).reshape(
+        points.shape[:-1])
+    return out
 
 
 def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
@@ -37,6 +52,25 @@ def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
     return lowest_point(skel, wq, wp, joints)
 
 
+def _foot_positions(motion: Motion, feet: Sequence[int]) -> Positions:
+    """``(T, P, 3)``: the world positions of the feet ``feet``'s joints, those
+    below them and their End Sites."""
+    skel = motion.skeleton
+    sub = set(int(j) for j in feet)
+    for j in range(skel.size):
+        if int(skel.parents[j]) in sub:
+            sub.add(j)
+    joints = sorted(sub)
+    wq, wp = world_transforms(skel, motion.trans, motion.rot, tuple(joints))
+    pts = [wp[:, joints]]
+    for j in joints:
+        e = skel.end_sites[j]
+        if e is not None:
+            pts.append((wp[:, j] + qrot(wq[:, j], np.asarray(e, np.float64)[None]))[:, None])
+    out: Positions = np.concatenate(pts, axis=1)
+    return out
+
+
 def lowest_point(skel: Skeleton, wq: Quats, wp: Positions, joints: Sequence[int]) -> Floats:
     """(T,) height of the lowest of ``joints`` and their End Sites, from world
     transforms ``wq (T, J, 4)``, ``wp (T, J, 3)`` already made."""
@@ -49,12 +83,19 @@ def lowest_point(skel: Skeleton, wq: Quats, wp: Positions, joints: Sequence[int]
     return low
 
 
-def keep_above_floor(motion: Motion, ground: Floats, feet: Sequence[int], window: int,
-                     tolerance: float = 0.0) -> Motion:
-    """``motion`` raised where its feet go more than ``tolerance`` below ``ground``."""
+def keep_above_floor(motion: Motion, ground: Floats | GroundField, feet: Sequence[int],
+                     window: int, tolerance: float = 0.0) -> Motion:
+    """``motion`` raised where its feet go more than ``tolerance`` below ``ground``:
+    ``(T,)`` the floor's height under the body each frame, or the scene's ground
+    (a :data:`GroundField`), read under each foot point."""
     if not len(feet) or motion.frames == 0:
         return motion
-    deficit = np.maximum(ground - tolerance - foot_points(motion, feet), 0.0)
+    if callable(ground):
+        pts = _foot_positions(motion, feet)                                  # (T, P, 3)
+        deficit = np.maximum((ground_heights(ground, pts) - tolerance
+                              - pts[..., 1]).max(axis=1), 0.0)
+    else:
+        deficit = np.maximum(ground - tolerance - foot_points(motion, feet), 0.0)
     if not deficit.any():
         return motion
     w = max(int(window), 1)

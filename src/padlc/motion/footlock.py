@@ -20,7 +20,7 @@ import numpy as np
 from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, foot_joints, lows_and_speeds
-from .floor import lowest_point
+from .floor import GroundField, ground_heights, lowest_point
 from .skeleton import Motion, Skeleton, cross3, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
@@ -112,7 +112,8 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
               min_run: int | None = None, passes: int = 2, config: RenderConfig = DEFAULT.render,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
               cuts: list[int] | None = None, planted: Bools | None = None,
-              turned: list[int] | None = None, floor: Floats | None = None) -> Motion:
+              turned: list[int] | None = None, floor: Floats | None = None,
+              ground: GroundField | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -133,13 +134,16 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
     held across one keeps its pin's place, but from there on the heading the body
     turned the foot to, in one frame (inside the turn's steps, which take the foot
     from the lock's pose at the turn's first frame to its pose at the last; without
-    them, the foot's heading would change there in one frame)."""
+    them, the foot's heading would change there in one frame).  ``floor (F,)``: the
+    floor under the body, no pinned foot goes below it; ``ground``: the scene's ground
+    (:mod:`padlc.motion.terrain`), read under each foot instead, its contacts found
+    over it."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     if min_run is None:
         min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
     for _ in range(passes):
         motion = _lock_once(motion, height, nb, min_run, config, weights, still, cuts or [],
-                            planted, turned or [], floor)
+                            planted, turned or [], floor, ground)
     return motion
 
 
@@ -147,7 +151,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
                still: Bools | None = None, cuts: list[int] | None = None,
                planted: Bools | None = None, turned: list[int] | None = None,
-               floor: Floats | None = None) -> Motion:
+               floor: Floats | None = None, ground: GroundField | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -161,7 +165,13 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     # find contacts a little more generously than the quality report does, so
     # that its contact frames fall inside the pinned run, not in the blend
     # (one pass for both: their heights and speeds are the same)
-    up, speed = lows_and_speeds(wp, tuple(feet), motion.fps)
+    if ground is not None:
+        # heights over the ground under each foot (speeds are across it: the same)
+        over = wp.copy()
+        over[:, feet, 1] -= ground_heights(ground, wp[:, feet])
+        up, speed = lows_and_speeds(over, tuple(feet), motion.fps)
+    else:
+        up, speed = lows_and_speeds(wp, tuple(feet), motion.fps)
     low = up < config.lock_height_factor * CONTACT_HEIGHT * height
     con_all = low & (speed < config.lock_speed_factor * CONTACT_SPEED * height)
     anyway = np.zeros_like(con_all)
@@ -194,11 +204,13 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         con_self = np.asarray(con_all[:, feet.index(a)]) if a in feet else con_a
         toes = [f for f in feet if f != a and below(skel, f, a)]
         touch = None
-        if floor is not None:
+        under = floor if ground is None else \
+            ground_heights(ground, wp[:, a][:, None])[:, 0]            # (F,) under the ankle
+        if under is not None:
             # (F,) the ankle's height at which the foot's lowest point (its joints and
             # their End Sites, turned as synthesised: the solve keeps the foot's
             # orientation) stands on the floor
-            touch = floor - (lowest_point(skel, wq0, wp, [a, *toes]) - wp[:, a, 1])
+            touch = under - (lowest_point(skel, wq0, wp, [a, *toes]) - wp[:, a, 1])
         pins: list[tuple[int, int]] = []
         xz = wp[:, a][:, [0, 2]]
         step_xz = np.linalg.norm(xz[1:] - xz[:-1], axis=1)                # (T - 1,)

@@ -33,8 +33,10 @@ Definitions (thresholds: :class:`padlc.config.MeasureConfig`, fractions of ``H``
   above the floor at both samples, with hysteresis) slides more than
   ``skate_distance`` horizontally in that 1/30 s; no speed cap (the standard
   foot skating ratio of trajectory-controlled motion synthesis).
-- the floor is the PCAL's ground height at each frame for a rendering, and a
-  source clip's own lowest foot point (End Sites included) for a source clip.
+- the floor is the PCAL's ground height at each frame for a rendering (with the
+  planner's grid, the scene's ground under each foot point: on a slope the
+  uphill foot stands above the ground under the body, the downhill one below),
+  and a source clip's own lowest foot point (End Sites included) for a source clip.
 - *floor*: the lowest foot point less the floor, per frame; its minimum and the
   frames below ``-floor_tolerance``.
 - *planted height*: the height of a standing leg's lowest point above the floor.
@@ -59,6 +61,7 @@ from ..pcal import Path
 from ..pcal.track import positions as track_positions
 from .contacts import hysteresis as hysteresis  # re-exported: the contact rule
 from .database import ClipDatabase, standing_height
+from .floor import GroundField, ground_heights
 from .savgol import savgol
 from .segments import segments_of
 from .skeleton import Motion, Skeleton, qrot, qslerp, world_transforms
@@ -145,6 +148,14 @@ def ground_contact(height: Floats, body: float, config: MeasureConfig = DEFAULT.
     return hysteresis(height < lo, height > hi)
 
 
+def _per_point(floor: Floats) -> Floats:
+    """A floor of ``(G,)`` (one height a sample) or ``(G, P)`` (one under each point),
+    to subtract from ``(G, P)`` heights."""
+    floor = np.asarray(floor, np.float64)
+    out: Floats = floor if floor.ndim == 2 else floor[:, None]
+    return out
+
+
 def skating_steps(points: Positions, floor: Floats, body: float,
                   config: MeasureConfig = DEFAULT.measure) -> Bools:
     """``(G - 1,) bool``: the steps (30 fps samples ``points (G, P, 3)``, ``floor
@@ -153,7 +164,7 @@ def skating_steps(points: Positions, floor: Floats, body: float,
     g = points.shape[0]
     if g < 2 or points.shape[1] == 0:
         return np.zeros(max(g - 1, 0), bool)
-    contact = ground_contact(points[..., 1] - floor[:, None], body, config)   # (G, P)
+    contact = ground_contact(points[..., 1] - _per_point(floor), body, config)   # (G, P)
     both = contact[1:] & contact[:-1]
     slide = np.linalg.norm(np.diff(points[..., [0, 2]], axis=0), axis=-1)      # (G - 1, P)
     skating: Bools = np.any(both & (slide > config.skate_distance * body), axis=1)
@@ -175,7 +186,8 @@ def stance(points: Positions, legs: Ints, floor: Floats, body: float,
     xz = points[..., [0, 2]]
     v = np.gradient(xz, 1.0 / SAMPLE_FPS, axis=0)                               # (G, P, 2)
     sp = np.linalg.norm(v, axis=-1)                                            # (G, P)
-    low = np.stack([(points[:, legs == k, 1] - floor[:, None]).min(axis=1)
+    under = np.broadcast_to(_per_point(floor), points.shape[:2])                 # (G, P)
+    low = np.stack([(points[:, legs == k, 1] - under[:, legs == k]).min(axis=1)
                     for k in range(n_legs)], axis=1)                           # (G, L)
     speed = np.stack([sp[:, legs == k].mean(axis=1) for k in range(n_legs)], axis=1)
     down = ground_contact(low, body, config)
@@ -296,16 +308,21 @@ class Track:
     accel: Floats           # (G,) root acceleration, units/s²
 
 
-def track(motion: Motion, feet: Sequence[int], body: float, floor: Floats | float = 0.0,
-          config: MeasureConfig = DEFAULT.measure, positions: Positions | None = None
-          ) -> Track:
+def track(motion: Motion, feet: Sequence[int], body: float,
+          floor: Floats | float | GroundField = 0.0, config: MeasureConfig = DEFAULT.measure,
+          positions: Positions | None = None) -> Track:
     """All the measures of ``motion`` (``body``: the character's height; ``floor``:
-    ``(F,)`` or one height; ``positions``: its joint positions, if known)."""
+    ``(F,)`` or one height, or the scene's ground, read under each foot point;
+    ``positions``: its joint positions, if known)."""
     pos = motion.positions() if positions is None else positions
     f = pos.shape[0]
-    fl = np.broadcast_to(np.asarray(floor, np.float64), (f,)).copy()
     pts, legs = foot_points(motion, feet)
-    lowest = pts[..., 1].min(axis=1) - fl if pts.shape[1] else np.zeros(f)
+    if callable(floor):
+        fl = ground_heights(floor, pts)                                        # (F, P)
+        lowest = (pts[..., 1] - fl).min(axis=1) if pts.shape[1] else np.zeros(f)
+    else:
+        fl = np.broadcast_to(np.asarray(floor, np.float64), (f,)).copy()
+        lowest = pts[..., 1].min(axis=1) - fl if pts.shape[1] else np.zeros(f)
     p30 = resample(pts, motion.fps)
     f30 = resample(fl, motion.fps)
     g = p30.shape[0]
@@ -315,13 +332,15 @@ def track(motion: Motion, feet: Sequence[int], body: float, floor: Floats | floa
     n_legs = stand.shape[1]
     planted = np.full((g, n_legs), np.nan)
     for k in range(n_legs):
-        low = p30[:, legs == k, 1].min(axis=1) - f30
+        low = (p30[:, legs == k, 1] - _per_point(f30)[:, legs == k]).min(axis=1) \
+            if f30.ndim == 2 else p30[:, legs == k, 1].min(axis=1) - f30
         planted[stand[:, k], k] = low[stand[:, k]]
     root = pos[:, 0] if pos.shape[1] else np.zeros((f, 3))
     return Track(fps=motion.fps, body=body, lowest=lowest,
                  frozen=frozen_frames(pos, motion.fps, body, config),
                  frame_of=sample_frames(g, motion.fps),
-                 skating=skating_steps(joints, f30, body, config), stand=stand,
+                 skating=skating_steps(joints, f30[:, :len(feet)] if f30.ndim == 2 else f30,
+                                       body, config), stand=stand,
                  planted=planted, strike_at=strikes(stand, keep),
                  accel=root_acceleration(root, motion.fps, config))
 

@@ -13,6 +13,7 @@ from ..errors import Diagnostic, MotionError
 from ..pcal import Document
 from .bvh import MAX_FRAMES
 from .database import ClipDatabase, load_database
+from .floor import GroundField
 from .graph import MotionGraph, build_graph
 from .skeleton import Motion
 from .synth import render_subject
@@ -87,10 +88,11 @@ def check_size(doc: Document, joints: int, source: str | None = None,
 
 def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
            config: RenderConfig | None = None, source: str | None = None,
-           progress: Callable[[str], None] | None = None
+           progress: Callable[[str], None] | None = None, ground: GroundField | None = None
            ) -> tuple[list[tuple[str, Motion]], list[Diagnostic]]:
     """One motion per subject of ``doc`` (``source``: the PCAL file, for errors);
-    ``progress(name)`` is called after each subject."""
+    ``progress(name)`` is called after each subject; ``ground``: the scene's ground
+    for the feet (:func:`padlc.motion.synth.render_subject`)."""
     if not doc.subjects:
         raise MotionError("the PCAL document has no subjects to render")
     check_length(doc, source)
@@ -98,7 +100,7 @@ def render(doc: Document, db: ClipDatabase, graph: MotionGraph,
     out: list[tuple[str, Motion]] = []
     warns: list[Diagnostic] = list(db.warnings) + list(graph.warnings)
     for s in doc.subjects:
-        m, w = render_subject(db, graph, doc, s.id, config)
+        m, w = render_subject(db, graph, doc, s.id, config, ground)
         out.append((s.name, m))
         warns.extend(w)
         if progress is not None:

@@ -65,6 +65,7 @@ from .contacts import (
     foot_joints,
     foot_speeds,
 )
+from .floor import GroundField
 from .measures import SourceCache, SourceFigures, Track, plan_track, source_figures, track
 from .report_table import format_report as format_report  # re-exported, beside measure
 from .segments import Segment, segments_of
@@ -438,7 +439,8 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     top = int(np.argmax(jumps)) if jumps.size else -1
     honest = _Honest(motion, subj, segs, story_cuts(segs), feet, pos, root, config,
                      _sources(sources, reference, segs), rates,
-                     {} if source_cache is None else source_cache, source_height)
+                     {} if source_cache is None else source_cache, source_height,
+                     None if grid is None else grid.ground_under)
     segments = [replace(st, **honest.segment(seg)) for st, seg in zip(segments, segs,
                                                                        strict=True)]
     return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
@@ -485,12 +487,16 @@ class _Honest:
                  cut_frames: Sequence[int], feet: Sequence[int], pos: Floats, root: Floats,
                  config: MeasureConfig, sources: Mapping[str, Sequence[Motion]] | None,
                  rates: Floats | None, cache: SourceCache,
-                 source_height: float | None = None) -> None:
+                 source_height: float | None = None, ground: GroundField | None = None
+                 ) -> None:
         n = motion.frames
         self.n, self.fps, self.h, self.cfg = n, motion.fps, float(subj.body.height), config
         plan, self.covered = plan_track((p for s in segs for p in s.paths), n)
         self.error = np.linalg.norm(root - plan[:, [0, 2]], axis=1)                # (F,)
-        self.t: Track = track(motion, feet, self.h, plan[:, 1], config, positions=pos)
+        # (the floor: the ground under each foot where the scene is known, else the
+        # PCAL's height under the body)
+        self.t: Track = track(motion, feet, self.h, plan[:, 1] if ground is None else ground,
+                              config, positions=pos)
         # root acceleration: the samples whose fit window reaches over a cut are the
         # story's own jump, not the motion's
         acc = self.t.accel.copy()

@@ -11,7 +11,8 @@ meet, the difference between the last pose and the new one is decayed over
 ``blend_seconds`` (an ease-out weight on a slerp of every joint rotation, and
 on the root height), never a pop.  Last, the feet are pinned where they stand
 (:mod:`padlc.motion.footlock`) and the body is raised wherever a foot would go
-below the floor (:mod:`padlc.motion.floor`).  ``rates`` records, per frame, how
+below the floor (:mod:`padlc.motion.floor`); given the scene's ground, each foot
+stands on the ground under it first (:mod:`padlc.motion.terrain`).  ``rates`` records, per frame, how
 fast the clips play (source seconds per second), and ``provenance`` which
 statement, PCAL path and clip frame made each frame, or what generated it
 (:mod:`padlc.motion.provenance`).
@@ -39,7 +40,7 @@ from ..errors import Diagnostic, warning
 from ..pcal import Document
 from .contacts import foot_joints
 from .database import ClipDatabase
-from .floor import keep_above_floor
+from .floor import GroundField, keep_above_floor
 from .footclear import source_plants
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
@@ -49,6 +50,7 @@ from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
 from .skeleton import heading as body_heading
 from .stride import warp_strides
+from .terrain import fit_terrain
 
 #: A moving statement whose clips play at their top rate on more than this share of
 #: its frames is warned of (:func:`_too_fast`).
@@ -70,8 +72,11 @@ class SynthMotion(Motion):
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
-                   config: RenderConfig | None = None) -> tuple[SynthMotion, list[Diagnostic]]:
+                   config: RenderConfig | None = None, ground: GroundField | None = None
+                   ) -> tuple[SynthMotion, list[Diagnostic]]:
     """The animation of one subject, at the document's fps, skeleton scaled to its height.
+    ``ground``: the scene's ground, for the feet to stand on (None: the PCAL's height
+    under the body is every foot's floor).
 
     The motion is a :class:`SynthMotion`: its ``joins`` list every frame where a
     new source starts (see the module notes)."""
@@ -155,6 +160,12 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
                            out=weight[t0:t0 + len(w)])
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
+    line = _ground_line(segs, total) if segs else None
+    if line is None or cfg.terrain_seconds <= 0:
+        ground = None
+    if ground is not None and line is not None:
+        out = fit_terrain(out, ground, line, height,
+                          max(int(round(cfg.terrain_seconds * doc.fps)), 1))
     # the turns on the spot whose feet step (turnstep), found before the lock, which
     # leaves what they read (the root, the steered heading) as it is: the lock takes
     # each foot's heading from where a turn ends
@@ -177,13 +188,13 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps, standing),
                         cuts=story_cuts, turned=[b for _, b in stepped], planted=plants,
-                        floor=_ground_line(segs, total) if segs else None)
+                        floor=line, ground=ground)
     if stepped and steered is not None:
         from .turnstep import step_turns
         out = step_turns(out, height, steered, story_cuts, cfg, lock, found=stepped)
-    if segs:
+    if line is not None:
         feet = db.roles.feet if db.roles is not None else foot_joints(skel)
-        out = keep_above_floor(out, _ground_line(segs, total), feet,
+        out = keep_above_floor(out, line if ground is None else ground, feet,
                                max(int(round(FLOOR_SECONDS * doc.fps)), 1))
     marks = tuple(sorted(t for t in joins if 0 < t < total))
     prov = build(subj.name, doc, db, segs, seg_of, track, lock)

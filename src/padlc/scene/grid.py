@@ -97,6 +97,32 @@ class Grid:
             return float(self.ground[row, col])
         return total / weight
 
+    def ground_under(self, x: Floats, z: Floats) -> Floats:
+        """:meth:`ground_at` of many points at once: ``x, z (N,)`` -> ``(N,)``, the same
+        numbers (the same sums in the same order)."""
+        x, z = np.asarray(x, np.float64), np.asarray(z, np.float64)
+        h, w = self.shape
+        fx = (x - self.x0) / self.cell - 0.5
+        fz = (z - self.z0) / self.cell - 0.5
+        c0, r0 = np.floor(fx).astype(np.int64), np.floor(fz).astype(np.int64)
+        tx, tz = fx - c0, fz - r0
+        total, weight = np.zeros(x.shape), np.zeros(x.shape)
+        for dr, wr in ((0, 1.0 - tz), (1, tz)):
+            for dc, wc in ((0, 1.0 - tx), (1, tx)):
+                r, c = r0 + dr, c0 + dc
+                ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+                rr, cc = np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)
+                ww = np.where(ok & ~self.blocked[rr, cc], wr * wc, 0.0)
+                total += ww * self.ground[rr, cc].astype(np.float64)
+                weight += ww
+        row = np.floor((z - self.z0) / self.cell).astype(np.int64)
+        col = np.floor((x - self.x0) / self.cell).astype(np.int64)
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        own = self.ground[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)].astype(np.float64)
+        out: Floats = np.where(inside, np.where(weight > 1e-12, total / np.where(
+            weight > 1e-12, weight, 1.0), own), 0.0)
+        return out
+
     def inside(self, row: int, col: int) -> bool:
         h, w = self.shape
         return 0 <= row < h and 0 <= col < w

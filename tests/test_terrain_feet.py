@@ -1,0 +1,146 @@
+"""Feet on the ground under them (padlc.motion.terrain), judged by an independent reader.
+
+A hill made here (3 m high, 40 m long, slopes up to 13 degrees, one glTF terrain mesh);
+a walk and a run over it.  Each rendered BVH is read by tests/indep.py (its own forward
+kinematics) and every foot point (joints and End Sites) is compared with the ground
+under *that point*, read from the scene's own triangles (indep.SceneGround), not with
+padlc's grid nor with the PCAL's height under the body.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+import indep
+from padlc import pipeline
+from padlc.cli import cli
+
+H = 1.75
+STORY = ('scene "hill.glb".\nfps 30.\n'
+         "character ann: human, height 1.75, width 0.4, arm 0.6.\n"
+         "character ben: human, height 1.75, width 0.4, arm 0.6.\n"
+         "walk, ann, 0-900, (-2, 0, 1), target: (-2, 0, 39).\n"
+         "run, ben, 0-420, (2, 0, 1), target: (2, 0, 39).\n")
+
+
+def make_hill(path: Path, amp: float = 3.0, length: float = 40.0) -> None:
+    """A cosine hill along +Z between flat ground, on a 0.5 m mesh, named 'ground'."""
+    xs, zs = np.arange(-10, 10.01, 0.5), np.arange(-5, length + 5.01, 0.5)
+    X, Z = np.meshgrid(xs, zs)
+    Y = np.where((Z > 0) & (Z < length), amp * (1 - np.cos(2 * np.pi * Z / length)) / 2, 0.0)
+    n = len(xs)
+    faces = []
+    for r in range(len(zs) - 1):
+        for c in range(n - 1):
+            a, b, d, e = r * n + c, r * n + c + 1, (r + 1) * n + c, (r + 1) * n + c + 1
+            faces += [[a, d, b], [b, d, e]]                      # normals up
+    mesh = trimesh.Trimesh(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1),
+                           np.array(faces), process=False)
+    s = trimesh.Scene()
+    s.add_geometry(mesh, node_name="ground", geom_name="ground")
+    path.write_bytes(s.export(file_type="glb"))
+
+
+def figures(take: indep.Take, ground: indep.SceneGround) -> dict[str, float]:
+    pts = take.points()[:, indep.foot_points(take)]
+    low = np.nanmin(indep.heights(take, pts) - ground.under(pts, 0.25 * H), axis=1) / H
+    r = indep.root_joint(take)
+    rel = take.positions - take.positions[:, r:r + 1]
+    step = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1) / H
+    joints = take.positions[:, indep.foot_joints(take)]
+    return {"lowest": float(low.min()), "below": int((low < -0.01).sum()),
+            "step": float(step.max()),
+            "skate": indep.skating_steps_share(take, H, ground.under(joints, 0.25 * H),
+                                               band=0.01)}
+
+
+@pytest.fixture(scope="module")
+def hill(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """The hill's story compiled; rendered beside its story, and again from a PCAL
+    copied where no story is (the feet on the PCAL's heights under the body)."""
+    root = tmp_path_factory.mktemp("hill")
+    make_hill(root / "hill.glb")
+    (root / "hill.padl").write_text(STORY, encoding="utf-8")
+    runner = CliRunner()
+    r = runner.invoke(cli, [str(root / "hill.padl"), "-o", str(root / "hill.pcal"), "-q"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(cli, ["render", str(root / "hill.pcal"), "-o", str(root / "on") + "/",
+                            "--report", str(root / "rep.json"), "-q"])
+    assert r.exit_code == 0, r.output
+    alone = root / "alone"
+    alone.mkdir()
+    shutil.copyfile(root / "hill.pcal", alone / "hill.pcal")
+    r = runner.invoke(cli, ["render", str(alone / "hill.pcal"), "-o", str(root / "off") + "/"])
+    assert r.exit_code == 0, r.output
+    ground = indep.SceneGround(root / "hill.glb")
+    out: dict[str, object] = {"root": root, "warned": r.output}
+    for tag in ("on", "off"):
+        for name in ("ann", "ben"):
+            out[f"{tag}/{name}"] = figures(indep.load(root / tag / f"{name}.bvh"), ground)
+    return out
+
+
+@pytest.mark.parametrize("name", ["ann", "ben"])
+def test_no_foot_goes_into_the_hill(hill: dict, name: str) -> None:
+    on, off = hill[f"on/{name}"], hill[f"off/{name}"]
+    assert on["below"] == 0 and on["lowest"] >= -0.01, on
+    # on the PCAL's heights alone (the old render), the uphill foot went into the slope
+    assert off["below"] > 50 and off["lowest"] < -0.04, off
+
+
+@pytest.mark.parametrize("name", ["ann", "ben"])
+def test_the_legs_do_not_pop_or_skate_more_for_it(hill: dict, name: str) -> None:
+    """A leg re-solved to a raised ankle folded and its knee flipped over (0.45 heights
+    in a frame) before swinging feet were carried with the body: the largest joint step
+    stays about the render's without the ground's."""
+    on, off = hill[f"on/{name}"], hill[f"off/{name}"]
+    assert on["step"] <= max(1.25 * off["step"], 0.1), (on, off)
+    assert on["skate"] <= off["skate"] + 0.01, (on, off)
+
+
+def test_the_report_reads_the_ground_under_the_feet(hill: dict) -> None:
+    import json
+
+    rep = json.loads((hill["root"] / "rep.json").read_text(encoding="utf-8"))
+    for subj in rep["subjects"]:
+        assert subj["floor_frames"] == 0 and subj["floor_min_h"] >= -0.01, subj
+
+
+def test_without_the_story_render_says_so(hill: dict) -> None:
+    assert "the story is not found" in hill["warned"]
+    assert "not on the ground under the foot" in hill["warned"]
+
+
+def test_flat_ground_is_left_as_it_is(tmp_path: Path) -> None:
+    """On flat ground the feet's ground is the body's: the same motion with the grid as
+    without it, to the bit."""
+    root = Path(__file__).resolve().parents[1] / "examples"
+    for f in root.glob("square.*"):
+        shutil.copyfile(f, tmp_path / f.name)
+    r = CliRunner().invoke(cli, [str(tmp_path / "square.padl"), "-o", str(tmp_path / "s.pcal"),
+                                 "-q"])
+    assert r.exit_code == 0, r.output
+    planned = pipeline.read_plan(str(tmp_path / "s.pcal"))
+    grid, notes = pipeline.render_grid(planned)
+    assert grid is not None and not notes
+    with_ground = pipeline.render_document(planned.document, planned.config, grid=grid)
+    without = pipeline.render_document(planned.document, planned.config)
+    for (_, a), (_, b) in zip(with_ground.motions, without.motions, strict=True):
+        assert np.array_equal(a.trans, b.trans) and np.array_equal(a.rot, b.rot)
+
+
+def test_ground_under_is_ground_at(hill: dict) -> None:
+    """The grid's vectorised ground is its per-point one, exactly."""
+    g = pipeline.read_plan(str(hill["root"] / "hill.pcal")).grid()
+    assert g is not None
+    rng = np.random.default_rng(3)
+    x = rng.uniform(g.x0 - 2, g.x0 + g.shape[1] * g.cell + 2, 3000)
+    z = rng.uniform(g.z0 - 2, g.z0 + g.shape[0] * g.cell + 2, 3000)
+    assert np.array_equal(g.ground_under(x, z),
+                          np.array([g.ground_at(a, b) for a, b in zip(x, z, strict=True)]))
