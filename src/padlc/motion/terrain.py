@@ -13,8 +13,8 @@ Given the scene's ground (``ground(x, z)``, the planner grid's
 - each ankle keeps its clip's height over the floor, the floor being the ground
   under the ankle rather than under the root: it is raised (uphill) or lowered
   (downhill) by the ground's rise from the one to the other, ``d (T, L)`` (at most
-  ``MAX_RISE``); a foot up in the air is carried with the body instead, as it
-  swings, kept above the ground (``AIRBORNE``);
+  ``MAX_RISE``; no leg folded past ``FOLD`` for it); over falling ground a foot up
+  in the air is carried with the body instead, kept above the ground (``AIRBORNE``);
 - the pelvis is lowered by what the legs need to reach their ankles no more
   stretched than they are (a bent, swinging leg to ``STRETCH`` of its length
   first; :func:`_reach`), through a running maximum and a moving average of
@@ -49,13 +49,18 @@ from .skeleton import Motion, Skeleton, qmul
 
 #: Below this share of the height, a foot's ground is its body's (nothing to do).
 FLAT = 1e-4
-#: A foot whose lowest point is this high over its body's floor (shares of the height)
-#: stands on the ground under it, and this high is carried with the body (a foot
-#: swinging over the far side of a bank, or a ledge's edge, stays up; raised by the
-#: ground's rise and the pelvis's drop both, a run's swinging foot folded its leg
-#: against the hip and the knee flipped over, 0.45 heights in a frame), in between
-#: eased; never below the ground.
+#: Over a falling ground, a foot whose lowest point is this high over its body's floor
+#: (shares of the height) stands on the ground under it, and this high is carried with
+#: the body (a foot swinging over the far side of a bank, or a ledge's edge, stays
+#: up; it follows the ground down as it lands), in between eased; never below the
+#: ground.  Over a rising ground it always keeps its height over it (carried, a
+#: walk's swinging feet skimmed the slope: landing 9 % of the height a frame fast,
+#: 0.22 of its steps skating on a 13-degree hill).
 AIRBORNE = (0.02, 0.08)
+#: A raised ankle comes no nearer its hip than this share of the leg's length (raised by
+#: the ground's rise and the pelvis's drop both, a run's swinging foot folded its leg
+#: against the hip and the knee flipped over, 0.45 heights in a frame).
+FOLD = 0.5
 #: A foot's floor is at most this far (a share of the height) above or below its body's.
 MAX_RISE = 0.2
 #: A leg bent more than this (hip to ankle, over its length) stretches before the
@@ -110,6 +115,18 @@ def _reach(hip: Points3, knee: Points3, ankle: Points3, rise: Floats) -> Floats:
     return out
 
 
+def _unfolded(hip: Points3, knee: Points3, ankle: Points3, lift: Floats) -> Floats:
+    """``lift (T,)`` of the ankle, less where it would bring the ankle nearer the hip
+    than ``FOLD`` of the leg's length (never below the clip's own ankle: a run's knee
+    comes up further than that in its swing)."""
+    length = np.linalg.norm(knee - hip, axis=1) + np.linalg.norm(ankle - knee, axis=1)
+    v = ankle - hip
+    across = v[:, 0] ** 2 + v[:, 2] ** 2
+    ceiling = -np.sqrt(np.maximum((FOLD * length) ** 2 - across, 0.0))     # (T,) of v_y
+    out: Floats = np.maximum(np.minimum(v[:, 1] + lift, ceiling), v[:, 1]) - v[:, 1]
+    return out
+
+
 def fit_terrain(motion: Motion, ground: GroundField, line: Floats, height: float,
                 window: int) -> Motion:
     """``motion`` with its feet on ``ground`` (see the module notes)."""
@@ -140,10 +157,13 @@ def fit_terrain(motion: Motion, ground: GroundField, line: Floats, height: float
     wp[..., 1] -= drop[:, None]
     frames = np.arange(motion.frames)
     for i, (h, k, a, toes) in enumerate(legs):
-        # down: on the ground under it; up in the air: carried with the body, never
-        # below the ground (its lowest point), as the clip has it over its floor
+        # as high over the ground under it as the clip has it over its floor; a foot up
+        # in the air over a falling ground is carried with the body instead (never below
+        # the ground: its lowest point); no leg folded past FOLD of its length by it
+        full = d[:, i] + drop
+        lift = np.where(d[:, i] >= 0, full, np.maximum(down[:, i] * full, full - up[:, i]))
         target = wp[:, a].copy()
-        target[:, 1] += np.maximum(down[:, i] * (d[:, i] + drop), d[:, i] + drop - up[:, i])
+        target[:, 1] += _unfolded(wp[:, h], wp[:, k], wp[:, a], lift)
         foot = qmul(_tilt(ground, wp[:, a], SLOPE_SPAN * height), wq[:, a])
         solve_leg(motion.skeleton, rot, wq, wp, frames, h, k, a, target,
                   np.zeros(motion.frames), toe=toes[0] if toes else -1, foot=foot)
