@@ -4,7 +4,7 @@ the way an independent reader would, against the source clips measured the same 
 Stories: the example stories (``examples/*.padl``) and generated ones over an open
 ground (``--stories``): a stroll, a brisk walk, a run, a walk that starts, stops, waits
 and walks back, a zig-zag of corners, a long straight with time to spare, and a group
-of three.  Libraries (``--libraries``): the built-in one (``builtin``), the shared CMU
+of three; and a walk and a run over a hill (``tests/shots.write_hill``).  Libraries (``--libraries``): the built-in one (``builtin``), the shared CMU
 clips (``cmu``, ``../shared/mocap/cmu``, read in place) and a second rig (``pymo``: the
 PyMO figure-8 walk of ``../shared/mocap/other``, linked into a temporary ``walk/``
 folder).  Each story is compiled and rendered by padlc's command line
@@ -21,7 +21,7 @@ Measured per subject (H: the subject's height in the PCAL), the issue's "done me
 | `pop`    | largest per-frame joint move relative to the hips, % H (at 30 fps) | <= 1.5 x sources' p99 |
 | `rate`   | playback rates of clip frames (the provenance's runs, joins and blended frames left out): min-max, share outside the band | 0.8 - 1.25 |
 | `frozen` | frames whose every joint equals the previous frame's           | 0                   |
-| `toe`    | lowest foot point below the PCAL's ground, % H                 | >= -1               |
+| `toe`    | lowest foot point below the ground under it, % H (a mesh scene's triangles, read by ``indep.SceneGround``; a TOML scene's: the PCAL's heights) | >= -1 |
 | `acc`    | hips' horizontal acceleration p99, H/s^2 (30 fps, quadratic Savitzky-Golay over 0.2 s, as padlc's report) | <= 1.5 x sources' |
 | `plant`  | median height of the ankles where they stand still (under 0.3 % H a 1/30 s step), % H, and the sources' (``indep.planted_height``) | reported (tests: within 1.25) |
 
@@ -45,7 +45,8 @@ those at 4.5 % and more 0.00-0.03; and with the part of a take played: the PyMO
 figure-8's first second skates 0.53 of its steps, the take 0.27); the JSON keeps the
 whole clips' share, frame-weighted, as ``skate_clip_bar`` and the kind median as
 ``skate_median``.  A source's floor is :func:`source_floor`, the lower envelope of its
-feet; a render's, the PCAL's ground.  ``plant`` says whether a render's feet stand
+feet; a render's, the ground under each foot point (the scene's triangles; the
+PCAL's heights for a flat TOML scene).  ``plant`` says whether a render's feet stand
 where its sources' stood: a foot that hovers a few % H over the floor skates no step.  A cell that misses its bar is marked ``*``; the last
 line counts the misses per column.  Renders are measured at the PCAL's height of the
 subject, sources at their own measured standing height.
@@ -87,6 +88,7 @@ from padlc.cli import cli  # noqa: E402
 from padlc.config import DEFAULT, Config  # noqa: E402
 from padlc.motion import provenance  # noqa: E402
 from padlc.motion.provenance import statement_story  # noqa: E402
+from shots import HILL_STORY, write_hill  # noqa: E402  (the terrain tests' hill)
 from shots import OPEN_SCENE as OPEN  # noqa: E402  (the tests' open ground)
 
 SHARED = ROOT.parent / "shared"
@@ -126,6 +128,8 @@ GENERATED = {
     + "walk, lou, 0-900, (20, 0, 300), target: (400, 0, 300).\n",
     "group": HEAD + _who("ann", "ben", "cal")
     + "walk, {ann, ben, cal}, 0-300, (60, 0, 80), target: (300, 0, 320).\n",
+    # over a 3 m hill (slopes up to 13 degrees), in metres: its own glTF scene
+    "hill": HILL_STORY,
 }
 
 
@@ -563,6 +567,7 @@ def _stories(which: str, tmp: Path) -> list[Path]:
         folder = tmp / "stories"
         folder.mkdir(exist_ok=True)
         (folder / "open.toml").write_text(OPEN, encoding="utf-8")
+        write_hill(folder / "hill.glb")
         for name, text in GENERATED.items():
             (folder / f"{name}.padl").write_text(text, encoding="utf-8")
             out.append(folder / f"{name}.padl")

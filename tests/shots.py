@@ -52,3 +52,35 @@ def make_shot(tmp: Path, text: str, db: str | None = None) -> Shot:
     planned = pipeline.read_plan(str(pcal))
     rendering = pipeline.render_document(planned.document, planned.config, db)
     return Shot(tmp, story, pcal, planned, rendering, load_story_scene(story, planned.config))
+
+
+#: A walk and a run over :func:`write_hill`'s hill, in metres (tests/test_terrain_feet.py,
+#: bench/quality.py).
+HILL_STORY = ('scene "hill.glb".\nfps 30.\n'
+              "character ann: human, height 1.75, width 0.4, arm 0.6.\n"
+              "character ben: human, height 1.75, width 0.4, arm 0.6.\n"
+              "walk, ann, 0-900, (-2, 0, 1), target: (-2, 0, 39).\n"
+              "run, ben, 0-420, (2, 0, 1), target: (2, 0, 39).\n")
+
+
+def write_hill(path: Path, amp: float = 3.0, length: float = 40.0) -> None:
+    """A glTF scene: a cosine hill ``amp`` metres high along +Z from z = 0 to ``length``
+    (slopes up to 13 degrees), flat ground either side, x from -10 to 10, one terrain
+    mesh 'ground' on a 0.5 m grid, its faces' normals up."""
+    import numpy as np
+    import trimesh
+
+    xs, zs = np.arange(-10, 10.01, 0.5), np.arange(-5, length + 5.01, 0.5)
+    X, Z = np.meshgrid(xs, zs)
+    Y = np.where((Z > 0) & (Z < length), amp * (1 - np.cos(2 * np.pi * Z / length)) / 2, 0.0)
+    n = len(xs)
+    faces = []
+    for r in range(len(zs) - 1):
+        for c in range(n - 1):
+            a, b, d, e = r * n + c, r * n + c + 1, (r + 1) * n + c, (r + 1) * n + c + 1
+            faces += [[a, d, b], [b, d, e]]
+    mesh = trimesh.Trimesh(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1),
+                           np.array(faces), process=False)
+    s = trimesh.Scene()
+    s.add_geometry(mesh, node_name="ground", geom_name="ground")
+    path.write_bytes(s.export(file_type="glb"))

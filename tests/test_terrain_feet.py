@@ -14,37 +14,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 from click.testing import CliRunner
 
 import indep
 from padlc import pipeline
 from padlc.cli import cli
+from shots import HILL_STORY as STORY
+from shots import write_hill as make_hill
 
 H = 1.75
-STORY = ('scene "hill.glb".\nfps 30.\n'
-         "character ann: human, height 1.75, width 0.4, arm 0.6.\n"
-         "character ben: human, height 1.75, width 0.4, arm 0.6.\n"
-         "walk, ann, 0-900, (-2, 0, 1), target: (-2, 0, 39).\n"
-         "run, ben, 0-420, (2, 0, 1), target: (2, 0, 39).\n")
-
-
-def make_hill(path: Path, amp: float = 3.0, length: float = 40.0) -> None:
-    """A cosine hill along +Z between flat ground, on a 0.5 m mesh, named 'ground'."""
-    xs, zs = np.arange(-10, 10.01, 0.5), np.arange(-5, length + 5.01, 0.5)
-    X, Z = np.meshgrid(xs, zs)
-    Y = np.where((Z > 0) & (Z < length), amp * (1 - np.cos(2 * np.pi * Z / length)) / 2, 0.0)
-    n = len(xs)
-    faces = []
-    for r in range(len(zs) - 1):
-        for c in range(n - 1):
-            a, b, d, e = r * n + c, r * n + c + 1, (r + 1) * n + c, (r + 1) * n + c + 1
-            faces += [[a, d, b], [b, d, e]]                      # normals up
-    mesh = trimesh.Trimesh(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1),
-                           np.array(faces), process=False)
-    s = trimesh.Scene()
-    s.add_geometry(mesh, node_name="ground", geom_name="ground")
-    path.write_bytes(s.export(file_type="glb"))
 
 
 def figures(take: indep.Take, ground: indep.SceneGround) -> dict[str, float]:
