@@ -107,10 +107,20 @@ def test_no_frozen_frames_and_no_toes_through_the_floor(renders: dict[str, Path]
     for name, take, doc in _takes(renders, library, story):
         h = doc.subject(name).body.height
         assert indep.frozen_frames(take)["frozen"] == 0, name
-        ground = indep.plan_positions(doc, name,
-                                      np.arange(take.frames) / take.fps * doc.fps)[:, 1]
-        feet = indep.heights(take, take.points()[:, indep.foot_points(take)])
-        assert float((feet - ground[:, None]).min()) >= -0.01 * h, name
+        points = take.points()[:, indep.foot_points(take)]
+        feet = indep.heights(take, points)
+        # the ground under each foot point: a mesh scene's triangles (the village's
+        # plaza is 0.3 units up: a foot stepping off it is not through the floor), a
+        # TOML scene's PCAL heights
+        reader = quality.scene_ground(doc, renders[library] / story)
+        if reader is None:
+            ground = indep.plan_positions(doc, name,
+                                          np.arange(take.frames) / take.fps * doc.fps)[:, 1]
+            under = np.broadcast_to(ground[:, None], feet.shape)
+        else:
+            under = reader.under(points, 0.25 * h)
+            assert not np.isnan(under).any(), name
+        assert float((feet - under).min()) >= -0.01 * h, name
 
 
 @pytest.mark.slow
@@ -237,28 +247,35 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: from where a turn on the spot leaves it (footlock's ``turned``): held at his stand's
 #: heading, his right foot swivelled about its ankle as he walked off, 17 of his 62
 #: skating steps; 0.139 now.)
-KNOWN: dict[tuple[str, str], set[str]] = {}
+#: The hill (a 13-degree slope, padlc.motion.terrain): the built-in run skates 0.145
+#: of its steps against its played frames' 0.132 (its toe-offs, as the courtyard cat's
+#: at other frame counts; off the hill, 0.118 against 0.138); without the terrain feet
+#: 0.221, its toes 5.5 % H into the slope.
+KNOWN: dict[tuple[str, str], set[str]] = {("builtin", "hill"): {"skate"}}
 
 #: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8
 #: walk plays the run past 1.25x, and pops there.  The examples: the built-in
 #: courtyard's guard plays a seam's clip at up to 1.32x (1 % of its frames), the
-#: square's alice up to 1.39x (2 %); the built-in village's
-#: bob skates 0.198 against 0.193; the PyMO rig's one walk, which the graph can only
+#: square's alice up to 1.39x (2 %); the PyMO rig's one walk, which the graph can only
 #: loop, leaves the courtyard guard 13.6 % H off its path at the worst frame, and plays
 #: the runs at up to 2.7x.  (Passing since the floor follows the figure-8's touch and
 #: a sliding contact's foot settles: the built-in zig-zag's skating, the CMU brisk
 #: walk's and group's pops, the PyMO courtyard's skating and village's position; the
 #: built-in courtyard's guard and cat, 0.172 against 0.166 and 0.103 against 0.099,
 #: since the bar reads the sources at the courtyard's 24 fps: 0.166 against 0.176,
-#: 0.103 against 0.124.)
+#: 0.103 against 0.124; the built-in village's bob, 0.198 against 0.193 read over the
+#: PCAL's heights, since his feet stand on the ground under them and are read so: 0.189,
+#: where the old render reads 0.185 but with a toe 1.0 % H into the plaza's edge.)
 KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
     ("builtin", "courtyard"): {"rate"},
     ("builtin", "square"): {"rate"},
-    ("builtin", "village"): {"skate"},
     ("pymo", "courtyard"): {"rate", "pos", "pop"},
     ("pymo", "square"): {"rate", "pop"},
     ("pymo", "village"): {"rate"},
     ("pymo", "run"): {"pop", "rate"},
+    # the hill: the built-in run 0.128 against 0.127; the PyMO rig's run as on the flat
+    ("builtin", "hill"): {"skate"},
+    ("pymo", "hill"): {"pop", "rate"},
 }
 
 
