@@ -439,9 +439,14 @@ def measure(bvh: Path, doc: pcal.Document, name: str, src: dict[str, Any]
         toe = float(((feet - ground[:, None]).min(axis=1)).min() / h)
         skate_floor = plant_floor = ground
     else:
-        toe = float(np.nanmin(feet - reader.under(points, 0.25 * h)) / h)
-        skate_floor = reader.under(take.positions[:, indep.foot_joints(take)], 0.25 * h)
-        plant_floor = reader.under(take.positions[:, indep.ankle_joints(take)], 0.25 * h)
+        # (a point with no surface within a quarter of the height above it, say a foot
+        # deeper in the ground than that, is read against the PCAL's height: not hidden)
+        def under(pts: np.ndarray) -> np.ndarray:
+            out = reader.under(pts, 0.25 * h)
+            return np.where(np.isnan(out), ground.reshape((-1,) + (1,) * (out.ndim - 1)), out)
+        toe = float((feet - under(points)).min() / h)
+        skate_floor = under(take.positions[:, indep.foot_joints(take)])
+        plant_floor = under(take.positions[:, indep.ankle_joints(take)])
     t30 = _at30(take)
     kind = _kinds(doc, name, t30.frames, 30.0)
     r = indep.root_joint(t30)

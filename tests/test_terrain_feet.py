@@ -9,6 +9,7 @@ padlc's grid nor with the PCAL's height under the body.
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -122,3 +123,100 @@ def test_ground_under_is_ground_at(hill: dict) -> None:
     z = rng.uniform(g.z0 - 2, g.z0 + g.shape[0] * g.cell + 2, 3000)
     assert np.array_equal(g.ground_under(x, z),
                           np.array([g.ground_at(a, b) for a, b in zip(x, z, strict=True)]))
+
+
+def test_the_pcal_heights_are_kept(hill: dict, tmp_path: Path) -> None:
+    """A PCAL whose heights are not the ground under its paths (edited by hand, or
+    planned on a scene changed since) keeps its own heights, the feet standing on them
+    plus the ground's rise, and render says so.  Raised by a metre, the hill's render is
+    the same render a metre up, within about the planner's drape tolerance (its heights
+    keep within 0.02 heights of the ground; the render's feet stand on the ground itself);
+    placed by the grid's heights instead, the feet were pulled 0.3-0.44 m below the
+    raised PCAL and the hips sank 0.36 m."""
+    from dataclasses import replace
+
+    from padlc import pcal
+
+    root = hill["root"]
+    doc = pcal.read(str(root / "hill.pcal"))
+    up = replace(doc, paths=tuple(replace(p, start=(p.start[0], p.start[1] + 1.0, p.start[2]),
+                                          end=(p.end[0], p.end[1] + 1.0, p.end[2]))
+                                  for p in doc.paths))
+    planned = pipeline.read_plan(str(root / "hill.pcal"))
+    grid = planned.grid()
+    normal = pipeline.render_document(doc, planned.config, grid=grid)
+    raised = pipeline.render_document(up, planned.config, grid=grid)
+    assert not [w for w in normal.warnings if "off the scene's ground" in w.message]
+    said = [w for w in raised.warnings if "off the scene's ground" in w.message]
+    assert len(said) == 2
+    import re
+    found = re.search(r"up to ([0-9.]+) heights", said[0].message)
+    assert found and 0.55 <= float(found[1]) <= 0.6, said[0].message   # 1 m, a 1.75 m body
+    for (_, m), (_, n) in zip(normal.motions, raised.motions, strict=True):
+        # (the lock's pins come out a little otherwise here and there: a frame's joints
+        # up to 0.05 heights apart, in 1 % of them more than 0.02)
+        up_by = np.abs(n.positions()[..., 1] - 1.0 - m.positions()[..., 1]) / H
+        assert np.median(up_by) <= 0.01 and np.percentile(up_by, 99) <= 0.03, up_by.max()
+        assert up_by.max() <= 0.06
+
+
+def test_a_raised_flat_floor_is_left_as_it_is(tmp_path: Path) -> None:
+    """A flat floor at 7.3 (not 0): its grid's ground, a weighted mean of 7.3s, is an ulp
+    off the PCAL's 7.3 in places, and that ulp flipped a foot-lock decision (the guard's
+    feet moved by up to 0.16 % H over 28 frames); a rise within a ten-thousandth of the
+    height is none, and the render is the one without the ground, to the bit."""
+    import trimesh
+
+    plane = trimesh.creation.box(extents=(60.0, 0.2, 60.0))
+    plane.apply_translation((0.0, 7.2, 0.0))
+    s = trimesh.Scene()
+    s.add_geometry(plane, node_name="ground", geom_name="ground")
+    (tmp_path / "flat.glb").write_bytes(s.export(file_type="glb"))
+    (tmp_path / "flat.padl").write_text(
+        'scene "flat.glb".\nfps 30.\ncharacter bob: human, height 1.75, width 0.4, arm 0.6.\n'
+        "walk, bob, 0-300, (-10, 7.3, -3), target: (10, 7.3, 4).\n"
+        "run, bob, 301-500, here, target: (-10, 7.3, 8).\n", encoding="utf-8")
+    r = CliRunner().invoke(cli, [str(tmp_path / "flat.padl"), "-o", str(tmp_path / "f.pcal"),
+                                 "-q"])
+    assert r.exit_code == 0, r.output
+    planned = pipeline.read_plan(str(tmp_path / "f.pcal"))
+    grid = planned.grid()
+    assert grid is not None
+    free = ~grid.blocked
+    assert np.allclose(grid.ground[free], 7.3)
+    with_ground = pipeline.render_document(planned.document, planned.config, grid=grid)
+    without = pipeline.render_document(planned.document, planned.config)
+    for (_, a), (_, b) in zip(with_ground.motions, without.motions, strict=True):
+        assert np.array_equal(a.trans, b.trans) and np.array_equal(a.rot, b.rot)
+
+
+def test_no_floor_is_nan_not_zero() -> None:
+    """Under a blocked cell centre's neighbourhood, or off the grid, the feet's ground is
+    unknown (nan: the body's floor is taken), not the blocked cell's 0 (a floor at 7.3
+    read as 7.3 units of ground missing under a toe)."""
+    from padlc.scene.grid import Grid
+
+    blocked = np.zeros((4, 4), bool)
+    blocked[:, 2:] = True
+    ground = np.where(blocked, 0.0, 7.3)
+    g = Grid(0.0, 0.0, 1.0, blocked, np.full((4, 4), -1, np.int32), ground,
+             np.ones((4, 4), np.float32))
+    x = np.array([0.5, 1.9, 3.5, 9.0])
+    z = np.array([0.5, 1.5, 1.5, 1.0])
+    got = g.floor_under(x, z)
+    assert got[:2] == pytest.approx([7.3, 7.3]) and np.isnan(got[2:]).all()
+    assert g.ground_under(x, z)[2] == 0.0                 # (the planner's: the cell's own)
+
+
+def test_stats_without_the_story_says_the_feet_are_read_otherwise(hill: dict,
+                                                                  tmp_path: Path) -> None:
+    root = hill["root"]
+    for f in ("ann.bvh", "ann.bvh.padlc.json"):
+        shutil.copyfile(root / "on" / f, tmp_path / f)
+    shutil.copyfile(root / "hill.pcal", tmp_path / "hill.pcal")
+    r = CliRunner().invoke(cli, ["stats", str(tmp_path / "ann.bvh"), "--pcal",
+                                 str(tmp_path / "hill.pcal")])
+    assert r.exit_code == 0, r.output
+    assert "rendered standing on the scene's ground" in r.output
+    side = json.loads((root / "on" / "ann.bvh.padlc.json").read_text(encoding="utf-8"))
+    assert side["feet"] == "ground"

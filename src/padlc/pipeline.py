@@ -9,8 +9,9 @@ and returns frozen results::
     plan = padlc.compile_story(story, seed=0)
     padlc.write_plan(plan, "village.pcal")
     planned = padlc.read_plan("village.pcal")
-    rendering = padlc.render_document(planned.document, planned.config)
-    reports = padlc.measure_rendering(rendering, planned.grid())
+    grid = planned.grid()           # the grid it was planned on: the feet stand on its ground
+    rendering = padlc.render_document(planned.document, planned.config, grid=grid)
+    reports = padlc.measure_rendering(rendering, grid)
 
 A PCAL document records the options it was planned with and its story's path
 relative to itself (:mod:`padlc.pcal.options`); :func:`read_plan` applies the
@@ -154,8 +155,8 @@ def render_grid(planned: Planned) -> tuple[Grid | None, tuple[Diagnostic, ...]]:
     try:
         return planned.grid(), ()
     except PadlcError as exc:
-        return None, (warning(f"the story's scene cannot be read ({exc.first.message}), so "
-                              "each foot stands at the PCAL's height under the body",
+        return None, (warning(f"the story or its scene cannot be read ({exc.first.message}), "
+                              "so each foot stands at the PCAL's height under the body",
                               file=planned.story_path),)
 
 
@@ -180,7 +181,8 @@ def read_plan(path: str, config: Config = DEFAULT, story: str | None = None) -> 
     warns: list[Diagnostic] = []
     if found is None and doc.story:
         warns.append(warning(f"the story it names, '{doc.story}', is not beside it nor here: "
-                             "the scene is left out (obstacle measures, drawing)",
+                             "the scene is left out (obstacle measures, drawing; feet are "
+                             "measured against the PCAL's heights)",
                              hint="give --story STORY.padl", file=path))
     return Planned(path, doc, cfg, found, tuple(warns))
 
@@ -211,7 +213,7 @@ def render_document(doc: pcal.Document, config: Config = DEFAULT, bvh_db: str | 
     rc = config.render
     db, graph = prepare(bvh_db, rc.window, rc.cost, cache=cache, up=rc.clip_up)
     results, warns = render(doc, db, graph, rc, source=source, progress=progress,
-                            ground=None if grid is None else grid.ground_under)
+                            ground=None if grid is None else grid.floor_under)
     return Rendering(doc, tuple(results), db, graph, tuple(warns))
 
 
@@ -263,7 +265,9 @@ def _sidecar_json(name: str, motion: Motion, text: str, config: Config,
             "database": None if database is None else os.path.abspath(database),
             "window": config.render.window, "synthesis": config.render.synthesis,
             "joins": None if joins is None else [int(j) for j in joins],
-            "rates": _rates_list(rates)}
+            "rates": _rates_list(rates),
+            # where its feet stood: the scene's uneven ground, or the PCAL's heights
+            "feet": "ground" if getattr(motion, "terrain", False) else "pcal"}
     return json.dumps(data, ensure_ascii=False, allow_nan=False) + "\n"
 
 
@@ -414,6 +418,12 @@ def measure_files(files: Sequence[tuple[str, str]], planned: Planned,
                 dbs[key] = (builtin_database() if folder is None
                             else load_database(folder, min_frames=window))
             db = dbs[key]
+        if side is not None and side.get("feet") == "ground" and grid is None:
+            warns.append(warning(f"'{subject}' was rendered standing on the scene's ground; "
+                                 "without the story its feet are measured against the PCAL's "
+                                 "heights (floor, skating and planted figures differ from "
+                                 "render --report's)", hint="give --story STORY.padl",
+                                 file=path))
         reports.extend(measure_motions([(subject, m)], planned.document, grid,
                                        config=planned.config, database=db, source_cache=cache))
     return tuple(reports), tuple(warns)

@@ -20,7 +20,7 @@ import numpy as np
 from ..arrays import Bools, Floats, Ints, Points3, Positions, Quats
 from ..config import DEFAULT, RenderConfig
 from .contacts import CONTACT_HEIGHT, CONTACT_SPEED, foot_joints, lows_and_speeds
-from .floor import GroundField, ground_heights, lowest_point
+from .floor import Terrain, lowest_point
 from .skeleton import Motion, Skeleton, cross3, heading, qconj, qmul, qrot, qyaw, world_transforms
 
 STOP_REACH = 0.12        # heights: a stop's pin at most this far from the stand's own foot
@@ -113,7 +113,7 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
               weights: dict[int, Floats] | None = None, still: Bools | None = None,
               cuts: list[int] | None = None, planted: Bools | None = None,
               turned: list[int] | None = None, floor: Floats | None = None,
-              ground: GroundField | None = None) -> Motion:
+              ground: Terrain | None = None) -> Motion:
     """A copy of ``motion`` with each ankle pinned during its contacts (contacts
     are found again after each pass: pinning can make neighbours count).
     ``weights``, if given, gets per ankle joint whose leg is re-solved its
@@ -135,9 +135,9 @@ def lock_feet(motion: Motion, height: float, blend: int | None = None,
     turned the foot to, in one frame (inside the turn's steps, which take the foot
     from the lock's pose at the turn's first frame to its pose at the last; without
     them, the foot's heading would change there in one frame).  ``floor (F,)``: the
-    floor under the body, no pinned foot goes below it; ``ground``: the scene's ground
-    (:mod:`padlc.motion.terrain`), read under each foot instead, its contacts found
-    over it."""
+    floor under the body, no pinned foot goes below it; ``ground``: the floor under
+    each foot on uneven ground (:class:`padlc.motion.floor.Terrain`), read instead, its
+    contacts found over it."""
     nb = blend if blend is not None else max(int(round(config.lock_blend_seconds * motion.fps)), 2)
     if min_run is None:
         min_run = max(int(round(config.lock_min_seconds * motion.fps)), 2)
@@ -151,7 +151,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                config: RenderConfig, weights: dict[int, Floats] | None = None,
                still: Bools | None = None, cuts: list[int] | None = None,
                planted: Bools | None = None, turned: list[int] | None = None,
-               floor: Floats | None = None, ground: GroundField | None = None) -> Motion:
+               floor: Floats | None = None, ground: Terrain | None = None) -> Motion:
 
     skel = motion.skeleton
     legs = ankles(motion)
@@ -168,7 +168,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
     if ground is not None:
         # heights over the ground under each foot (speeds are across it: the same)
         over = wp.copy()
-        over[:, feet, 1] -= ground_heights(ground, wp[:, feet])
+        over[:, feet, 1] -= ground.under(wp[:, feet])
         up, speed = lows_and_speeds(over, tuple(feet), motion.fps)
     else:
         up, speed = lows_and_speeds(wp, tuple(feet), motion.fps)
@@ -205,7 +205,7 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
         toes = [f for f in feet if f != a and below(skel, f, a)]
         touch = None
         under = floor if ground is None else \
-            ground_heights(ground, wp[:, a][:, None])[:, 0]            # (F,) under the ankle
+            ground.under(wp[:, a][:, None])[:, 0]                      # (F,) under the ankle
         if under is not None:
             # (F,) the ankle's height at which the foot's lowest point (its joints and
             # their End Sites, turned as synthesised: the solve keeps the foot's

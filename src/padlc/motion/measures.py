@@ -61,7 +61,7 @@ from ..pcal import Path
 from ..pcal.track import positions as track_positions
 from .contacts import hysteresis as hysteresis  # re-exported: the contact rule
 from .database import ClipDatabase, standing_height
-from .floor import GroundField, ground_heights
+from .floor import Terrain
 from .savgol import savgol
 from .segments import segments_of
 from .skeleton import Motion, Skeleton, qrot, qslerp, world_transforms
@@ -309,16 +309,17 @@ class Track:
 
 
 def track(motion: Motion, feet: Sequence[int], body: float,
-          floor: Floats | float | GroundField = 0.0, config: MeasureConfig = DEFAULT.measure,
+          floor: Floats | float | Terrain = 0.0, config: MeasureConfig = DEFAULT.measure,
           positions: Positions | None = None) -> Track:
     """All the measures of ``motion`` (``body``: the character's height; ``floor``:
-    ``(F,)`` or one height, or the scene's ground, read under each foot point;
+    ``(F,)`` or one height, or the :class:`~padlc.motion.floor.Terrain`, read under
+    each foot point;
     ``positions``: its joint positions, if known)."""
     pos = motion.positions() if positions is None else positions
     f = pos.shape[0]
     pts, legs = foot_points(motion, feet)
-    if callable(floor):
-        fl = ground_heights(floor, pts)                                        # (F, P)
+    if isinstance(floor, Terrain):
+        fl = floor.under(pts)                                                  # (F, P)
         lowest = (pts[..., 1] - fl).min(axis=1) if pts.shape[1] else np.zeros(f)
     else:
         fl = np.broadcast_to(np.asarray(floor, np.float64), (f,)).copy()

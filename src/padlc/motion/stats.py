@@ -7,7 +7,8 @@ and with the source clips the database plays them from.
 The headline figures are the *honest* ones, what an independent reader of the
 BVH and the PCAL would measure (:mod:`padlc.motion.measures` defines them):
 position error against the PCAL position at each frame, the foot skating ratio
-on 30 fps samples, floor penetration against the PCAL ground, planted-foot
+on 30 fps samples, floor penetration against the floor (the PCAL's heights, plus
+the scene's ground's rise under each foot where ``grid`` is given), planted-foot
 height, cadence against the sources' cadence at the statement's speed, the
 playback rate (when the synthesiser says), frozen frames, the largest pop and
 the root's acceleration, each beside the same measure on the source clips.
@@ -65,7 +66,7 @@ from .contacts import (
     foot_joints,
     foot_speeds,
 )
-from .floor import GroundField
+from .floor import GroundField, Terrain, foot_positions
 from .measures import SourceCache, SourceFigures, Track, plan_track, source_figures, track
 from .report_table import format_report as format_report  # re-exported, beside measure
 from .segments import Segment, segments_of
@@ -73,6 +74,7 @@ from .segments import cuts as story_cuts
 from .skeleton import Motion
 from .steps import SEAM_FRAMES as SEAM_FRAMES  # re-exported: one of the documented names
 from .steps import clip_measures, frame_steps, joint_jumps
+from .terrain import FLAT, TRUST
 
 # The defaults of MeasureConfig (padlc.config), by their documented names.
 ARRIVE_TOL = DEFAULT.measure.arrive_tol
@@ -362,7 +364,8 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
 
     The honest measures (:mod:`padlc.motion.measures`, whose notes define
     them): ``error_*`` against the PCAL position at each frame, ``skate_ratio``,
-    ``floor_*`` (the floor is the PCAL height at each frame), ``planted_*``,
+    ``floor_*`` (the floor is the PCAL height at each frame, and with ``grid`` the
+    ground's rise to under each foot, :class:`padlc.motion.floor.Terrain`), ``planted_*``,
     ``cadence``, ``frozen_frames``, ``accel_*`` (the root's; steps near a cut
     left out) and the playback rate ``rate_*``: ``rates (F,)``, the clip
     playback rate at each frame (nan where no clip plays), by default the
@@ -440,7 +443,7 @@ def measure(motion: Motion, doc: Document, subject: str | int, grid: Grid | None
     honest = _Honest(motion, subj, segs, story_cuts(segs), feet, pos, root, config,
                      _sources(sources, reference, segs), rates,
                      {} if source_cache is None else source_cache, source_height,
-                     None if grid is None else grid.ground_under)
+                     None if grid is None else grid.floor_under)
     segments = [replace(st, **honest.segment(seg)) for st, seg in zip(segments, segs,
                                                                        strict=True)]
     return QualityReport(subject=subj.name, height=height, fps=fps, frames=n,
@@ -493,10 +496,15 @@ class _Honest:
         self.n, self.fps, self.h, self.cfg = n, motion.fps, float(subj.body.height), config
         plan, self.covered = plan_track((p for s in segs for p in s.paths), n)
         self.error = np.linalg.norm(root - plan[:, [0, 2]], axis=1)                # (F,)
-        # (the floor: the ground under each foot where the scene is known, else the
-        # PCAL's height under the body)
-        self.t: Track = track(motion, feet, self.h, plan[:, 1] if ground is None else ground,
-                              config, positions=pos)
+        # (the floor: the ground under each foot where the scene is known and uneven
+        # there, as the render stood them, else the PCAL's height under the body)
+        floor: Floats | Terrain = plan[:, 1]
+        if ground is not None:
+            under = Terrain.of(ground, plan[:, 1], plan[:, [0, 2]], FLAT * self.h,
+                               TRUST * self.h)
+            if under.uneven(foot_positions(motion, feet)):
+                floor = under
+        self.t: Track = track(motion, feet, self.h, floor, config, positions=pos)
         # root acceleration: the samples whose fit window reaches over a cut are the
         # story's own jump, not the motion's
         acc = self.t.accel.copy()

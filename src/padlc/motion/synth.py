@@ -40,7 +40,7 @@ from ..errors import Diagnostic, warning
 from ..pcal import Document
 from .contacts import foot_joints
 from .database import ClipDatabase
-from .floor import GroundField, keep_above_floor
+from .floor import GroundField, Terrain, foot_positions, keep_above_floor
 from .footclear import source_plants
 from .graph import MotionGraph
 from .heading import chains, turn_smoothly
@@ -50,7 +50,7 @@ from .segments import Segment, cuts, segments_of
 from .skeleton import Motion
 from .skeleton import heading as body_heading
 from .stride import warp_strides
-from .terrain import fit_terrain
+from .terrain import FLAT, TRUST, fit_terrain
 
 #: A moving statement whose clips play at their top rate on more than this share of
 #: its frames is warned of (:func:`_too_fast`).
@@ -69,6 +69,7 @@ class SynthMotion(Motion):
     joins: tuple[int, ...] = ()
     rates: Floats | None = None     # (T,) source seconds played per second; None: unknown
     provenance: Provenance | None = None    # the source of every frame; None: unknown
+    terrain: bool = False           # its feet stand on the scene's uneven ground (terrain.py)
 
 
 def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject: int,
@@ -161,11 +162,22 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
     joins.update(seams)
     out = Motion(skel, doc.fps, trans, rot)
     line = _ground_line(segs, total) if segs else None
-    if line is None or cfg.terrain_seconds <= 0:
-        ground = None
-    if ground is not None and line is not None:
-        out = fit_terrain(out, ground, line, height,
-                          max(int(round(cfg.terrain_seconds * doc.fps)), 1))
+    feet = db.roles.feet if db.roles is not None else foot_joints(skel)
+    terrain = None                      # flat ground under the feet: the PCAL's heights
+    if ground is not None and line is not None and cfg.terrain_seconds > 0:
+        # (the ground under the body: its path's point, where it turns about)
+        under = Terrain.of(ground, line, pivot, FLAT * height, TRUST * height)
+        off = under.disagrees()
+        if off > 0:
+            synth.warnings.append(warning(
+                f"'{subj.name}': the PCAL's heights are up to {off / height:.2f} heights off "
+                "the scene's ground under its paths; there its feet keep the PCAL's heights",
+                hint="was the PCAL edited, or the story's scene changed since it was planned? "
+                     "compile it again"))
+        if under.uneven(foot_positions(out, feet)):
+            terrain = under
+            out = fit_terrain(out, terrain, height,
+                              max(int(round(cfg.terrain_seconds * doc.fps)), 1))
     # the turns on the spot whose feet step (turnstep), found before the lock, which
     # leaves what they read (the root, the steered heading) as it is: the lock takes
     # each foot's heading from where a turn ends
@@ -188,17 +200,17 @@ def render_subject(db: ClipDatabase, graph: MotionGraph, doc: Document, subject:
         out = lock_feet(out, height, blend=lock_blend, config=cfg, weights=lock,
                         still=_standing(track, rot, doc.fps, standing),
                         cuts=story_cuts, turned=[b for _, b in stepped], planted=plants,
-                        floor=line, ground=ground)
+                        floor=line, ground=terrain)
     if stepped and steered is not None:
         from .turnstep import step_turns
         out = step_turns(out, height, steered, story_cuts, cfg, lock, found=stepped)
     if line is not None:
-        feet = db.roles.feet if db.roles is not None else foot_joints(skel)
-        out = keep_above_floor(out, line if ground is None else ground, feet,
+        out = keep_above_floor(out, line if terrain is None else terrain, feet,
                                max(int(round(FLOOR_SECONDS * doc.fps)), 1))
     marks = tuple(sorted(t for t in joins if 0 < t < total))
     prov = build(subj.name, doc, db, segs, seg_of, track, lock)
-    return (SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates, prov),
+    return (SynthMotion(out.skeleton, out.fps, out.trans, out.rot, marks, rates, prov,
+                        terrain is not None),
             synth.warnings)
 
 

@@ -8,11 +8,14 @@ run's 23 % (0.4 m), with 160 and 216 frames a foot more than 1 % below the
 ground under it, while the report, measuring against the ground line, saw none.
 
 Given the scene's ground (``ground(x, z)``, the planner grid's
-:meth:`~padlc.scene.grid.Grid.ground_under`), before the foot lock:
+:meth:`~padlc.scene.grid.Grid.floor_under`), before the foot lock:
 
 - each ankle keeps its clip's height over the floor, the floor being the ground
-  under the ankle rather than under the root: it is raised (uphill) or lowered
-  (downhill) by the ground's rise from the one to the other, ``d (T, L)`` (at most
+  under the ankle rather than under the body (:class:`padlc.motion.floor.Terrain`:
+  the ground, or the PCAL's own heights where those are not the ground, plus the
+  ground's rise from under the body's path to under the foot): it is raised (uphill)
+  or lowered
+  (downhill) by that rise, ``d (T, L)`` (at most
   ``MAX_RISE``; no leg folded past ``FOLD`` for it); over falling ground a foot up
   in the air is carried with the body instead, kept above the ground (``AIRBORNE``);
 - the pelvis is lowered by what the legs need to reach their ankles no more
@@ -29,7 +32,8 @@ Given the scene's ground (``ground(x, z)``, the planner grid's
   differences over a tenth of the height either side, at most ``MAX_TILT``).
 
 The foot lock and the floor pass then read each foot's height over the ground
-under it (:func:`padlc.motion.floor.ground_heights`).  Flat ground leaves the motion as it is.
+under it (:meth:`padlc.motion.floor.Terrain.under`).  Flat ground leaves the motion as
+it is (:func:`padlc.motion.synth.render_subject` then passes no terrain at all).
 
 Glossary: ``T`` frames, ``L`` legs; ``line (T,)`` the ground under the root.
 """
@@ -43,12 +47,15 @@ from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from ..arrays import Floats, Points3, Positions, Quats
 from .contacts import foot_joints
-from .floor import GroundField, ground_heights, lowest_point
+from .floor import GroundField, Terrain, lowest_point
 from .footlock import _between, ankle_joints, below, leg_world, solve_leg
 from .skeleton import Motion, Skeleton, qmul
 
 #: Below this share of the height, a foot's ground is its body's (nothing to do).
 FLAT = 1e-4
+#: PCAL heights within this share of the height of the ground under the path are on it
+#: (the planner drapes within 0.02); further off (twice this and more), their own.
+TRUST = 0.05
 #: Over a falling ground, a foot whose lowest point is this high over its body's floor
 #: (shares of the height) stands on the ground under it, and this high is carried with
 #: the body (a foot swinging over the far side of a bank, or a ledge's edge, stays
@@ -86,11 +93,14 @@ def _legs(skel: Skeleton) -> list[tuple[int, int, int, list[int]]]:
     return out
 
 
-def _tilt(ground: GroundField, at: Positions, span: float) -> Quats:
-    """``(T, 4)``: the turn from +Y to the ground's normal under ``at (T, 3)``."""
+def _tilt(ground: GroundField, at: Positions, span: float, rise: Floats) -> Quats:
+    """``(T, 4)``: the turn from +Y to the ground's normal under ``at (T, 3)`` (none
+    where the ground is the body's floor, ``rise`` 0, or unknown around it)."""
     x, z = at[:, 0], at[:, 2]
     dx = (ground(x + span, z) - ground(x - span, z)) / (2 * span)
     dz = (ground(x, z + span) - ground(x, z - span)) / (2 * span)
+    known = np.isfinite(dx) & np.isfinite(dz) & (rise != 0)
+    dx, dz = np.where(known, dx, 0.0), np.where(known, dz, 0.0)
     steep = math.tan(math.radians(MAX_TILT))
     grade = np.hypot(dx, dz)
     cap = np.where(grade > steep, steep / np.maximum(grade, 1e-12), 1.0)
@@ -127,16 +137,16 @@ def _unfolded(hip: Points3, knee: Points3, ankle: Points3, lift: Floats) -> Floa
     return out
 
 
-def fit_terrain(motion: Motion, ground: GroundField, line: Floats, height: float,
-                window: int) -> Motion:
-    """``motion`` with its feet on ``ground`` (see the module notes)."""
+def fit_terrain(motion: Motion, terrain: Terrain, height: float, window: int) -> Motion:
+    """``motion`` with its feet on ``terrain`` (see the module notes)."""
     legs = _legs(motion.skeleton)
     if not legs or motion.frames == 0:
         return motion
     wq, wp = leg_world(motion)
     ankles = [a for _, _, a, _ in legs]
-    d = ground_heights(ground, wp[:, ankles]) - line[:, None]                  # (T, L)
-    if not (np.abs(d) > FLAT * height).any():
+    line, ground = terrain.line, terrain.ground
+    d = terrain.under(wp[:, ankles]) - line[:, None]                         # (T, L)
+    if not d.any():
         return motion
     d = np.clip(d, -MAX_RISE * height, MAX_RISE * height)
     # (T, L): how far each foot's lowest point is over its body's floor, and how much
@@ -164,7 +174,7 @@ def fit_terrain(motion: Motion, ground: GroundField, line: Floats, height: float
         lift = np.where(d[:, i] >= 0, full, np.maximum(down[:, i] * full, full - up[:, i]))
         target = wp[:, a].copy()
         target[:, 1] += _unfolded(wp[:, h], wp[:, k], wp[:, a], lift)
-        foot = qmul(_tilt(ground, wp[:, a], SLOPE_SPAN * height), wq[:, a])
+        foot = qmul(_tilt(ground, wp[:, a], SLOPE_SPAN * height, d[:, i]), wq[:, a])
         solve_leg(motion.skeleton, rot, wq, wp, frames, h, k, a, target,
                   np.zeros(motion.frames), toe=toes[0] if toes else -1, foot=foot)
     return Motion(motion.skeleton, motion.fps, trans, rot)

@@ -8,7 +8,10 @@ sets on the command line (``cell``, ``up``, ``terrain``, ``footprints``, ``conne
 ``candidates``, ``max_detour``, ``spread``, ``correction``); every other
 scene or plan number only when it differs from its default (a library user's
 ``Config``).  ``terrain`` is repeated, one glob per entry; an empty string
-stands for "no terrain patterns".
+stands for "no terrain patterns".  ``ground_plane`` is written only when it is not
+"auto": a PCAL written before it existed (when a mesh scene without terrain always
+stood on a plane) is read back as "auto", whose grid differs from the one it was
+planned on only around a scene that brings its own floors.
 """
 
 from __future__ import annotations

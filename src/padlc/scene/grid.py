@@ -100,6 +100,23 @@ class Grid:
     def ground_under(self, x: Floats, z: Floats) -> Floats:
         """:meth:`ground_at` of many points at once: ``x, z (N,)`` -> ``(N,)``, the same
         numbers (the same sums in the same order)."""
+        total, weight, inside, own = self._bilinear(x, z)
+        out: Floats = np.where(inside, np.where(weight > 1e-12, total / np.where(
+            weight > 1e-12, weight, 1.0), own), 0.0)
+        return out
+
+    def floor_under(self, x: Floats, z: Floats) -> Floats:
+        """:meth:`ground_under`, but nan where no floor is known: no free cell centre
+        among the four nearest (a blocked cell's ground is no floor: 0 in the surface
+        model), or off the grid (the feet, :class:`padlc.motion.floor.Terrain`)."""
+        total, weight, _, _ = self._bilinear(x, z)
+        out: Floats = np.where(weight > 1e-12, total / np.where(weight > 1e-12, weight, 1.0),
+                               np.nan)
+        return out
+
+    def _bilinear(self, x: Floats, z: Floats) -> tuple[Floats, Floats, Mask, Floats]:
+        """The weighted sum and the weights of the free cell centres about each point
+        ``x, z (N,)``, whether it is on the grid, and its own cell's ground."""
         x, z = np.asarray(x, np.float64), np.asarray(z, np.float64)
         h, w = self.shape
         fx = (x - self.x0) / self.cell - 0.5
@@ -119,9 +136,7 @@ class Grid:
         col = np.floor((x - self.x0) / self.cell).astype(np.int64)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
         own = self.ground[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)].astype(np.float64)
-        out: Floats = np.where(inside, np.where(weight > 1e-12, total / np.where(
-            weight > 1e-12, weight, 1.0), own), 0.0)
-        return out
+        return total, weight, inside, own
 
     def inside(self, row: int, col: int) -> bool:
         h, w = self.shape
