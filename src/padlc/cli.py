@@ -347,7 +347,10 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
                cost: str, window: int, clip_up: str | None, synthesis: str | None,
                no_cache: bool,
                quiet: bool) -> None:
-    """Synthesise motion along the paths of PCAL_FILE: one BVH per subject."""
+    """Synthesise motion along the paths of PCAL_FILE: one BVH per subject.
+
+    The feet stand on the ground of the story's scene (the story PCAL_FILE names, found
+    beside it); without it, on the PCAL's heights."""
     from . import pipeline
     from .motion.provenance import goes_beside, provenance_path, statement_story
     from .motion.render import output_paths, report_json
