@@ -29,7 +29,8 @@ Given the scene's ground (``ground(x, z)``, the planner grid's
 - each leg (hip, knee, ankle) is re-solved by two-bone IK
   (:func:`padlc.motion.footlock.solve_leg`) to the new ankle, the foot turned
   from the level to the ground's slope under it (its normal, from the ground's
-  differences over a tenth of the height either side, at most ``MAX_TILT``).
+  differences over a tenth of the height either side, at most ``MAX_TILT``) where
+  it is near the ground (``TILTED``).
 
 The foot lock and the floor pass then read each foot's height over the ground
 under it (:meth:`padlc.motion.floor.Terrain.under`).  Flat ground leaves the motion as
@@ -68,6 +69,12 @@ AIRBORNE = (0.02, 0.08)
 #: the ground's rise and the pelvis's drop both, a run's swinging foot folded its leg
 #: against the hip and the knee flipped over, 0.45 heights in a frame).
 FOLD = 0.5
+#: A foot whose lowest point is this high over its body's floor (shares of the height)
+#: is turned to the slope under it fully, and this high not at all (a walk's feet swing
+#: lower than that: turned while they swing, they come down on the slope with no turn
+#: to make; a run's swing high, and turned there with every crease of the ground they
+#: passed over, a toe moved 0.185 heights in a frame on the truck town's bank).
+TILTED = (0.1, 0.2)
 #: A foot's floor is at most this far (a share of the height) above or below its body's.
 MAX_RISE = 0.2
 #: A leg bent more than this (hip to ankle, over its length) stretches before the
@@ -174,7 +181,14 @@ def fit_terrain(motion: Motion, terrain: Terrain, height: float, window: int) ->
         lift = np.where(d[:, i] >= 0, full, np.maximum(down[:, i] * full, full - up[:, i]))
         target = wp[:, a].copy()
         target[:, 1] += _unfolded(wp[:, h], wp[:, k], wp[:, a], lift)
-        foot = qmul(_tilt(ground, wp[:, a], SLOPE_SPAN * height, d[:, i]), wq[:, a])
+        # turned to the slope near it (high in the air, as the clip has it: TILTED)
+        tilt = _tilt(ground, wp[:, a], SLOPE_SPAN * height, d[:, i])
+        near = np.clip((TILTED[1] * height - up[:, i:i + 1])
+                       / ((TILTED[1] - TILTED[0]) * height), 0.0, 1.0)
+        near = near * near * (3 - 2 * near)
+        tilt = tilt * near + np.array([1.0, 0.0, 0.0, 0.0]) * (1 - near)
+        tilt /= np.linalg.norm(tilt, axis=1, keepdims=True)
+        foot = qmul(tilt, wq[:, a])
         solve_leg(motion.skeleton, rot, wq, wp, frames, h, k, a, target,
                   np.zeros(motion.frames), toe=toes[0] if toes else -1, foot=foot)
     return Motion(motion.skeleton, motion.fps, trans, rot)
