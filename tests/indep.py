@@ -392,6 +392,21 @@ def foot_joints(take: Take) -> list[int]:
     return [j for j, n in enumerate(take.names) if FOOT.search(n)]
 
 
+def scene_triangles(path: str | Path) -> np.ndarray:
+    """``(n, 3, 3)`` world triangles of a mesh scene file, +Y up (trimesh loads it, with
+    its own node transforms)."""
+    import trimesh
+
+    s = trimesh.load(str(path), force="scene")
+    out = []
+    for node in s.graph.nodes_geometry:
+        T, g = s.graph[node]
+        geom = s.geometry[g]
+        if hasattr(geom, "triangles") and len(geom.faces):
+            out.append(trimesh.transform_points(geom.vertices, T)[geom.faces])
+    return np.concatenate(out)
+
+
 class SceneGround:
     """The ground under points, read from a scene file's own triangles (trimesh loads
     them, with its node transforms; +Y up): the highest upward-facing surface at or
@@ -400,16 +415,7 @@ class SceneGround:
     padlc code: padlc's planner grid samples the ground at cell centres."""
 
     def __init__(self, path: str | Path, bucket: float = 1.0) -> None:
-        import trimesh
-
-        s = trimesh.load(str(path), force="scene")
-        tris = []
-        for node in s.graph.nodes_geometry:
-            T, g = s.graph[node]
-            geom = s.geometry[g]
-            if hasattr(geom, "triangles") and len(geom.faces):
-                tris.append(trimesh.transform_points(geom.vertices, T)[geom.faces])
-        t = np.concatenate(tris)
+        t = scene_triangles(path)
         n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
         self.t = t[n[:, 1] > 0.5 * np.linalg.norm(n, axis=1)]
         self.b = float(bucket)

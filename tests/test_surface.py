@@ -21,6 +21,7 @@ import pytest
 import trimesh
 
 import padlc
+from indep import scene_triangles  # (trimesh's own loading of a mesh file)
 from padlc import pcal
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
@@ -28,16 +29,6 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
 
 # an independent ray caster ---------------------------------------------------------
 
-def scene_triangles(path: Path) -> np.ndarray:
-    """``(n, 3, 3)`` world triangles of a mesh file, +Y up (trimesh's own transforms)."""
-    s = trimesh.load(str(path), force="scene")
-    out = []
-    for node in s.graph.nodes_geometry:
-        T, g = s.graph[node]
-        geom = s.geometry[g]
-        if hasattr(geom, "triangles") and len(geom.faces):
-            out.append(trimesh.transform_points(geom.vertices, T)[geom.faces])
-    return np.concatenate(out)
 
 
 def ray_hits(tris: np.ndarray, origin: np.ndarray, direction: np.ndarray

@@ -105,19 +105,26 @@ class Terrain:
 def foot_points(motion: Motion, feet: Sequence[int]) -> Floats:
     """(T,) height of the lowest point of the feet ``feet`` (joint indices; their
     descendants and End Sites included) at each frame."""
-    skel = motion.skeleton
-    sub = set(int(j) for j in feet)
-    for j in range(skel.size):
-        if int(skel.parents[j]) in sub:
-            sub.add(j)
-    joints = sorted(sub)
-    wq, wp = world_transforms(skel, motion.trans, motion.rot, tuple(joints))
-    return lowest_point(skel, wq, wp, joints)
+    joints, wq, wp = _feet_world(motion, feet)
+    return lowest_point(motion.skeleton, wq, wp, joints)
 
 
 def foot_positions(motion: Motion, feet: Sequence[int]) -> Positions:
     """``(T, P, 3)``: the world positions of the feet ``feet``'s joints, those
     below them and their End Sites."""
+    joints, wq, wp = _feet_world(motion, feet)
+    pts = [wp[:, joints]]
+    for j in joints:
+        e = motion.skeleton.end_sites[j]
+        if e is not None:
+            pts.append((wp[:, j] + qrot(wq[:, j], np.asarray(e, np.float64)[None]))[:, None])
+    out: Positions = np.concatenate(pts, axis=1)
+    return out
+
+
+def _feet_world(motion: Motion, feet: Sequence[int]) -> tuple[list[int], Quats, Positions]:
+    """The feet ``feet`` and the joints below them (sorted), and the world transforms
+    (only theirs and their ancestors' are made)."""
     skel = motion.skeleton
     sub = set(int(j) for j in feet)
     for j in range(skel.size):
@@ -125,13 +132,7 @@ def foot_positions(motion: Motion, feet: Sequence[int]) -> Positions:
             sub.add(j)
     joints = sorted(sub)
     wq, wp = world_transforms(skel, motion.trans, motion.rot, tuple(joints))
-    pts = [wp[:, joints]]
-    for j in joints:
-        e = skel.end_sites[j]
-        if e is not None:
-            pts.append((wp[:, j] + qrot(wq[:, j], np.asarray(e, np.float64)[None]))[:, None])
-    out: Positions = np.concatenate(pts, axis=1)
-    return out
+    return joints, wq, wp
 
 
 def lowest_point(skel: Skeleton, wq: Quats, wp: Positions, joints: Sequence[int]) -> Floats:
