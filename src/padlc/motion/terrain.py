@@ -13,11 +13,10 @@ Given the scene's ground (``ground(x, z)``, the planner grid's
 - each ankle keeps its clip's height over the floor, the floor being the ground
   under the ankle rather than under the body (:class:`padlc.motion.floor.Terrain`:
   the ground, or the PCAL's own heights where those are not the ground, plus the
-  ground's rise from under the body's path to under the foot): it is raised (uphill)
-  or lowered
-  (downhill) by that rise, ``d (T, L)`` (at most
-  ``MAX_RISE``; no leg folded past ``FOLD`` for it); over falling ground a foot up
-  in the air is carried with the body instead, kept above the ground (``AIRBORNE``);
+  ground's rise from under the body's path to under the foot): it is raised
+  (uphill) or lowered (downhill) by ``d (T, L)``, at most ``MAX_RISE``, no leg
+  folded past ``FOLD`` for it; over falling ground a foot up in the air is carried
+  with the body instead, kept above the ground (``AIRBORNE``);
 - the pelvis is lowered by what the legs need to reach their ankles no more
   stretched than they are (a bent, swinging leg to ``STRETCH`` of its length
   first; :func:`_reach`), through a running maximum and a moving average of
