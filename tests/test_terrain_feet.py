@@ -106,7 +106,8 @@ def test_flat_ground_is_left_as_it_is(tmp_path: Path) -> None:
                                  "-q"])
     assert r.exit_code == 0, r.output
     planned = pipeline.read_plan(str(tmp_path / "s.pcal"))
-    grid, notes = pipeline.render_grid(planned)
+    assert pipeline.render_grid(planned) == (None, ())      # boxes on flat ground: no grid
+    grid, notes = pipeline.render_grid(planned, report=True)
     assert grid is not None and not notes
     with_ground = pipeline.render_document(planned.document, planned.config, grid=grid)
     without = pipeline.render_document(planned.document, planned.config)

@@ -396,7 +396,7 @@ def render_cmd(pcal_file: str, db_folder: str | None, output: str | None, report
             bar.set_postfix_str(name)
             bar.update(1)
 
-    grid, notes = pipeline.render_grid(planned)         # the ground the feet stand on
+    grid, notes = pipeline.render_grid(planned, report is not None)   # the feet's ground
     _print_warnings(notes, quiet)
     try:
         rendering = pipeline.render_document(doc, config, db_folder, cache=not no_cache,

@@ -138,11 +138,14 @@ class Planned:
         return ss.grid if ss is not None else None
 
 
-def render_grid(planned: Planned) -> tuple[Grid | None, tuple[Diagnostic, ...]]:
+def render_grid(planned: Planned, report: bool = False
+                ) -> tuple[Grid | None, tuple[Diagnostic, ...]]:
     """The grid the story was planned on, for :func:`render_document` to stand the
     feet on its ground, and warnings: None where the story is not found or its scene
     cannot be read (the feet stand on the PCAL's heights under the body, said where
-    those vary: on a slope the uphill foot goes into it)."""
+    those vary: on a slope the uphill foot goes into it), and where the scene is boxes
+    and cylinders on level ground (:func:`_flat`: the feet's ground is the PCAL's)
+    unless ``report`` (the report's obstacle measure reads the grid too)."""
     heights = {p.start[1] for p in planned.document.paths} | \
         {p.end[1] for p in planned.document.paths}
     if planned.story_path is None:
@@ -153,11 +156,31 @@ def render_grid(planned: Planned) -> tuple[Grid | None, tuple[Diagnostic, ...]]:
                               hint="keep the story (and its scene) beside the PCAL file",
                               file=planned.path),)
     try:
+        if not report and _flat(load_story_scene(
+                _read_story(planned.story_path, planned.config), planned.config)):
+            return None, ()
         return planned.grid(), ()
     except PadlcError as exc:
         return None, (warning(f"the story or its scene cannot be read ({exc.first.message}), "
                               "so each foot stands at the PCAL's height under the body",
                               file=planned.story_path),)
+
+
+def _flat(scene: Scene) -> bool:
+    """Whether ``scene`` is boxes and cylinders on level ground: no obstacle mesh, and
+    every terrain mesh's upward faces (its top: a slab's sides and bottom are no
+    ground) at one height."""
+    import numpy as np
+
+    meshes = [o for o in scene.objects if o.triangles is not None]
+    if any(o.kind != "terrain" for o in meshes):
+        return False
+    heights: set[float] = set()
+    for o in meshes:
+        t = np.asarray(o.triangles, np.float64).reshape(-1, 3, 3)
+        up = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])[:, 1] > 0
+        heights |= set(np.unique(t[up][..., 1]).tolist())
+    return len(heights) <= 1
 
 
 def locate_story(named: str | None, pcal_path: str | Path) -> str | None:
