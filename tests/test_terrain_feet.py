@@ -221,3 +221,35 @@ def test_stats_without_the_story_says_the_feet_are_read_otherwise(hill: dict,
     assert "rendered standing on the scene's ground" in r.output
     side = json.loads((root / "on" / "ann.bvh.padlc.json").read_text(encoding="utf-8"))
     assert side["feet"] == "ground"
+
+
+@pytest.mark.parametrize("case, level", [("slab", True), ("slope", False),
+                                         ("slope_flipped", False), ("two_slabs", False)])
+def test_render_skips_the_grid_only_on_level_ground(tmp_path: Path, case: str,
+                                                    level: bool) -> None:
+    """Render builds no grid for boxes on level ground (the feet's ground is the
+    PCAL's); a slope is not level whichever way its faces are wound (a mirrored glTF
+    node turns them over: taken by its upward faces only, it read as level and the
+    render dropped the ground), nor are slabs at two heights."""
+    import trimesh
+
+    from padlc.pipeline import _flat
+    from padlc.scene.load import load_scene
+
+    s = trimesh.Scene()
+    if case in ("slab", "two_slabs"):
+        box = trimesh.creation.box(extents=(20.0, 0.5, 20.0))
+        box.apply_translation((0.0, -0.25, 0.0))
+        s.add_geometry(box, node_name="ground1", geom_name="ground1")
+        if case == "two_slabs":
+            step = trimesh.creation.box(extents=(5.0, 0.3, 5.0))
+            step.apply_translation((0.0, 0.15, 0.0))
+            s.add_geometry(step, node_name="ground2", geom_name="ground2")
+    else:
+        v = np.array([[-10, 0, -10], [10, 0, -10], [10, 5, 10], [-10, 5, 10]], float)
+        f = np.array([[0, 2, 1], [0, 3, 2]]) if case == "slope" else np.array([[0, 1, 2],
+                                                                               [0, 2, 3]])
+        s.add_geometry(trimesh.Trimesh(v, f, process=False), node_name="ground1",
+                       geom_name="ground1")
+    (tmp_path / "g.glb").write_bytes(s.export(file_type="glb"))
+    assert _flat(load_scene(tmp_path / "g.glb")) is level

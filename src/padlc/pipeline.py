@@ -156,7 +156,8 @@ def render_grid(planned: Planned, report: bool = False
                               hint="keep the story (and its scene) beside the PCAL file",
                               file=planned.path),)
     try:
-        if not report and _flat(load_story_scene(
+        # (a PCAL whose heights vary is on no level ground, whatever its scene says)
+        if not report and len(heights) <= 1 and _flat(load_story_scene(
                 _read_story(planned.story_path, planned.config), planned.config)):
             return None, ()
         return planned.grid(), ()
@@ -168,19 +169,28 @@ def render_grid(planned: Planned, report: bool = False
 
 def _flat(scene: Scene) -> bool:
     """Whether ``scene`` is boxes and cylinders on level ground: no obstacle mesh, and
-    every terrain mesh's upward faces (its top: a slab's sides and bottom are no
-    ground) at one height."""
+    every terrain mesh's faces that are not walls level (either way up: a mirrored node
+    turns its faces' winding over), at its top or, a slab's bottom, its foot, and every
+    terrain's top at one height."""
     import numpy as np
 
     meshes = [o for o in scene.objects if o.triangles is not None]
     if any(o.kind != "terrain" for o in meshes):
         return False
-    heights: set[float] = set()
+    tops: set[float] = set()
     for o in meshes:
         t = np.asarray(o.triangles, np.float64).reshape(-1, 3, 3)
-        up = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])[:, 1] > 0
-        heights |= set(np.unique(t[up][..., 1]).tolist())
-    return len(heights) <= 1
+        ny = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])[:, 1]
+        y = t[np.abs(ny) > 1e-12][..., 1]                       # (n, 3): the faces not walls
+        if not len(y):
+            continue
+        if np.any(y.max(axis=1) != y.min(axis=1)):
+            return False                                        # a slope
+        top, foot = float(y.max()), float(y.min())
+        if not set(np.unique(y).tolist()) <= {top, foot}:
+            return False                                        # steps
+        tops.add(top)
+    return len(tops) <= 1
 
 
 def locate_story(named: str | None, pcal_path: str | Path) -> str | None:

@@ -74,8 +74,8 @@ class Terrain:
         off = line - base
         gap = np.abs(off)
         u = np.clip((gap - trust) / max(trust, 1e-12), 0.0, 1.0)
-        body = np.where(np.isfinite(off) & (gap > flat), base + off * (u * u * (3 - 2 * u)),
-                        line)
+        body = np.where(np.isfinite(off) & (gap > flat) & (u < 1),
+                        base + off * (u * u * (3 - 2 * u)), line)     # (past 2 x trust: line)
         return cls(ground, line, base, body, float(flat), float(trust))
 
     def rise(self, points: Positions) -> Floats:

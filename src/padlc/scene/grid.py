@@ -108,7 +108,8 @@ class Grid:
     def floor_under(self, x: Floats, z: Floats) -> Floats:
         """:meth:`ground_under`, but nan where no floor is known: no free cell centre
         among the four nearest (a blocked cell's ground is no floor: 0 in the surface
-        model), or off the grid (the feet, :class:`padlc.motion.floor.Terrain`)."""
+        model; more than half a cell off the grid, none is there) (the feet,
+        :class:`padlc.motion.floor.Terrain`)."""
         total, weight, _, _ = self._bilinear(x, z)
         out: Floats = np.where(weight > 1e-12, total / np.where(weight > 1e-12, weight, 1.0),
                                np.nan)
