@@ -122,12 +122,16 @@ def make_house(folder: Path) -> Path:
         # the middle wall, with a door 1.2 wide from z = 2.4 to 3.6
         _box("midA", (5.9, 0, 0), (6.1, 3, 2.4)), _box("midB", (5.9, 0, 3.6), (6.1, 3, 6)),
     ]
-    shell = trimesh.util.concatenate(parts)
+    return _write_glb(folder / "house.glb", {"shell": trimesh.util.concatenate(parts),
+                                             "table": _box("table", (2, 0, 2), (4, 0.75, 4)),
+                                             "lamp": _box("lamp", (8, 2.2, 2), (10, 2.4, 4))})
+
+
+def _write_glb(path: Path, nodes: dict[str, trimesh.Trimesh]) -> Path:
+    """A glb scene of ``nodes`` (name -> mesh) at ``path``."""
     s = trimesh.Scene()
-    s.add_geometry(shell, node_name="shell", geom_name="shell")
-    s.add_geometry(_box("table", (2, 0, 2), (4, 0.75, 4)), node_name="table", geom_name="table")
-    s.add_geometry(_box("lamp", (8, 2.2, 2), (10, 2.4, 4)), node_name="lamp", geom_name="lamp")
-    path = folder / "house.glb"
+    for name, mesh in nodes.items():
+        s.add_geometry(mesh, node_name=name, geom_name=name)
     path.write_bytes(s.export(file_type="glb"))
     return path
 
@@ -183,11 +187,7 @@ def make_open_room(folder: Path) -> Path:
         _box("floor", (0, -0.05, 0), (6, 0, 6)),
         _box("wallS", (0, 0, -0.2), (6, 3, 0)), _box("wallN", (0, 0, 6), (6, 3, 6.2)),
         _box("wallE", (6, 0, 0), (6.2, 3, 6))])
-    s = trimesh.Scene()
-    s.add_geometry(room, node_name="room", geom_name="room")
-    path = folder / "room.glb"
-    path.write_bytes(s.export(file_type="glb"))
-    return path
+    return _write_glb(folder / "room.glb", {"room": room})
 
 
 ROOM_STORY = ('scene "room.glb".\ncharacter bob: human, height 1.75, width 0.4, arm 0.6.\n'

@@ -156,11 +156,12 @@ def render_grid(planned: Planned, report: bool = False
                               hint="keep the story (and its scene) beside the PCAL file",
                               file=planned.path),)
     try:
+        story = _read_story(planned.story_path, planned.config)
+        scene = load_story_scene(story, planned.config)
         # (a PCAL whose heights vary is on no level ground, whatever its scene says)
-        if not report and len(heights) <= 1 and _flat(load_story_scene(
-                _read_story(planned.story_path, planned.config), planned.config)):
+        if not report and len(heights) <= 1 and _flat(scene):
             return None, ()
-        return planned.grid(), ()
+        return story_grid(story, scene, planned.config), ()     # (as planned.grid() does)
     except PadlcError as exc:
         return None, (warning(f"the story or its scene cannot be read ({exc.first.message}), "
                               "so each foot stands at the PCAL's height under the body",
