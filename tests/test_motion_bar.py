@@ -247,11 +247,11 @@ def test_walks_and_runs_never_play_in_slow_motion(renders: dict[str, Path], libr
 #: from where a turn on the spot leaves it (footlock's ``turned``): held at his stand's
 #: heading, his right foot swivelled about its ankle as he walked off, 17 of his 62
 #: skating steps; 0.139 now.)
-#: The hill (a 13-degree slope, padlc.motion.terrain): the built-in run skates 0.145
-#: of its steps against its played frames' 0.132 (its toe-offs, as the courtyard cat's
-#: at other frame counts; off the hill, 0.118 against 0.138); without the terrain feet
-#: 0.221, its toes 5.5 % H into the slope.
-KNOWN: dict[tuple[str, str], set[str]] = {("builtin", "hill"): {"skate"}}
+#: (The hill, a 13-degree slope, padlc.motion.terrain, passes since a landing foot
+#: comes down as synthesised, not drawn down to its pin early: the built-in run skated
+#: 0.145 of its steps against its played frames' 0.132, now 0.124; without the terrain
+#: feet 0.221, its toes 5.5 % H into the slope.)
+KNOWN: dict[tuple[str, str], set[str]] = {}
 
 #: The same with the motion graph (``--method graph``): the PyMO rig's one figure-8
 #: walk plays the run past 1.25x, and pops there.  The examples: the built-in
@@ -273,8 +273,8 @@ KNOWN_GRAPH: dict[tuple[str, str], set[str]] = {
     ("pymo", "square"): {"rate", "pop"},
     ("pymo", "village"): {"rate"},
     ("pymo", "run"): {"pop", "rate"},
-    # the hill: the built-in run 0.128 against 0.127; the PyMO rig's run as on the flat
-    ("builtin", "hill"): {"skate"},
+    # the hill: the PyMO rig's run as on the flat (the built-in run, 0.128 against 0.127,
+    # since a landing foot comes down as synthesised: 0.114)
     ("pymo", "hill"): {"pop", "rate"},
 }
 

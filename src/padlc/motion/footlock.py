@@ -326,9 +326,9 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
             more = w > weight[span]                  # a stronger pin than one before wins
             at, wm = span[more], w[more]
             weight[at] = wm
-            # into the pin, the foot is drawn to where it lands; out of it, the pin's
-            # correction fades (a swinging foot blended toward where it was pinned is
-            # held back ever more as it swings away, then let go in a leap)
+            # into the pin, the foot is drawn across the floor to where it lands; out of
+            # it, the pin's correction fades (a swinging foot blended toward where it was
+            # pinned is held back ever more as it swings away, then let go in a leap)
             near = np.clip(at, r0, r1)
             held = pinned[near - r0]
             out = at > r1
@@ -337,9 +337,17 @@ def _lock_once(motion: Motion, height: float, blend: int, min_run: int,
                 # a foot coming down faster than LAND_SPEED (a run's) is not drawn to
                 # its landing in the blend's frame or two (a leap): the correction fades in
                 v_in = float(np.linalg.norm(wp[r0, a] - wp[lo, a])) / (r0 - lo) * motion.fps
+                into = at < r0
                 if v_in > LAND_SPEED * height:
-                    into = at < r0
                     held[into] = wp[at[into], a] + pinned[0] - wp[r0, a]
+                else:
+                    # nor down to the pin's height: the foot comes down as synthesised,
+                    # the first contact frame's offset fading in (drawn down to the pin,
+                    # a landing foot came low early while still travelling: the built-in
+                    # run's toe 4.5 % H up where its source's is 6 %, sliding 1.6 % H a
+                    # 1/30 s, a skating step before every landing; the courtyard cat,
+                    # played at 18 lengths, skated more than its clips at 11, now 6)
+                    held[into, 1] = wp[at[into], a, 1] + pinned[0, 1] - wp[r0, a, 1]
             target[at] = wp[at, a] * (1 - wm)[:, None] + held * wm[:, None]
             yaw[at] = _wrap(pin_yaw[near - r0] - foot_heading[near]) * wm
             for b in ends:
