@@ -158,9 +158,11 @@ def _acc(t30: indep.Take, h: float) -> np.ndarray:
 
 
 def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
-    """(file, 'walk' or 'run') of the clips padlc plays for walks and runs: the
-    database's own entries (its folders, pace folders as their action) of those two."""
+    """(file, 'walk' or 'run', clip name) of the clips padlc plays for walks and runs:
+    the database's own entries (its folders, pace folders as their action, start and
+    stop folders as theirs) of those two."""
     from padlc.motion.clipindex import read_index
+    from padlc.motion.matchfeatures import TRANSITIONS
 
     if library == "pymo":
         return [(PYMO, "walk", f"walk/{PYMO.stem}")]
@@ -171,8 +173,11 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
             lib.write_library(folder, H, 60.0)    # as the renderer's built-in database
     else:
         folder = CMU
-    return [(e.path, e.action, e.name) for e in read_index(folder).entries
-            if e.action in ("walk", "run")]
+    # (an action's start and stop clips, which the matcher plays for it, count as it)
+    kinds = {f"{k}_{t}": k for k in ("walk", "run") for t in TRANSITIONS} | {"walk": "walk",
+                                                                           "run": "run"}
+    return [(e.path, kinds[e.action], e.name) for e in read_index(folder).entries
+            if e.action in kinds]
 
 
 def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:

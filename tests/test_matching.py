@@ -28,8 +28,16 @@ from padlc.config import DEFAULT, RenderConfig
 from padlc.motion.bvh import dumps_bvh, write_bvh
 from padlc.motion.heading import smooth, smooth_fit
 from padlc.motion.library import builtin_database
-from padlc.motion.matchfeatures import GROUPS, is_loop, match_database
+from padlc.motion.matchfeatures import (
+    GROUPS,
+    STEADY,
+    STEADY_ROOM,
+    _transition_span,
+    is_loop,
+    match_database,
+)
 from padlc.motion.matching import TIE, _nearest, _Offset, inertial_weights
+from padlc.motion.provenance import CLIP
 from padlc.motion.render import prepare, render
 from padlc.motion.skeleton import Motion, qmul, qslerp
 from padlc.plan import Plan
@@ -158,7 +166,9 @@ def test_features_are_built_once_per_database(library: tuple) -> None:
     args = (db, "walk", c.match_horizons, c.match_weights, c.smooth_seconds)
     md = match_database(*args)
     assert match_database(*args) is md
-    assert len(md.clip) == sum(db.clips[int(i)].frames for i in db.indices("walk"))
+    own = np.isin(md.clip, db.indices("walk"))              # (and a start's frames, below)
+    assert own.sum() == sum(db.clips[int(i)].frames for i in db.indices("walk"))
+    assert (md.first <= np.arange(len(md.clip))).all() and (md.last >= np.arange(len(md.clip))).all()
     assert md.feats.shape[1] == 4 * len(c.match_horizons) + 15
     assert len(c.match_weights) == len(GROUPS)
     assert np.isfinite(md.feats).all()
@@ -374,3 +384,75 @@ def test_the_search_breaks_a_tie_for_the_first_candidate_whatever_the_rounding()
                       (f[:, :3] ** 2).sum(axis=1), lo, hi, q, 3, 0.5, 0, 0, TIE,
                       np.empty(300), np.empty(300))
     assert got == 40
+
+
+def test_transition_spans_cut_a_start_at_its_steady_pace_and_a_stop_before_it_slows() -> None:
+    """matchfeatures._transition_span: a start's candidates run from its first frame to
+    where it first reaches STEADY of its steady pace, plus STEADY_ROOM seconds; a stop's
+    from STEADY_ROOM before where it last walks at that pace, to its end."""
+    fps, h = 30.0, 2.0
+    pace = np.r_[np.zeros(15), np.linspace(0.0, 1.0, 31)[1:], np.ones(60)]   # heights/s
+    dist = np.r_[0.0, np.cumsum(pace[1:] * h / fps)]
+    a, b = _transition_span(dist, "start", fps, h)
+    reach = int(np.flatnonzero(np.gradient(dist) * fps / h >= STEADY)[0])
+    assert a == 0 and b == reach + round(STEADY_ROOM * fps)
+    assert 15 + 0.8 * 30 <= reach <= 15 + 30
+    a, b = _transition_span(dist[::-1].max() - dist[::-1], "stop", fps, h)
+    assert b == len(dist) and a == len(dist) - 1 - reach - round(STEADY_ROOM * fps)
+
+
+@pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+def test_starts_play_the_database_start_material(planned: Plan) -> None:
+    """Issue 13: "transitions through start, stop and turn material where the database
+    has it".  The shared CMU set's walk_start/10_04 starts from standing: motion
+    matching searches its start (to its steady pace, and half a second on) with the
+    walks, and plays it in the first half second of each walk that starts from a stand
+    (every subject's first, cal's second after his wait); the graph method plays the
+    walks alone."""
+    db, graph = prepare(str(CMU))
+    start = [int(i) for i in db.indices("walk_start")]
+    assert start
+    c = DEFAULT.render
+    md = match_database(db, "walk", c.match_horizons, c.match_weights, c.smooth_seconds)
+    rows = np.flatnonzero(np.isin(md.clip, start))
+    assert 0 < len(rows) < db.clips[start[0]].frames                  # its start only
+    assert (md.first[rows] == rows[0]).all() and (md.last[rows] == rows[-1]).all()
+    assert (md.frame[rows] == np.arange(len(rows))).all() and not md.loop[rows].any()
+    doc = planned.document
+    for method, plays in (("matching", True), ("graph", False)):
+        results, _ = render(doc, db, graph, replace(c, synthesis=method))
+        for name in ("sam", "cal", "ann"):
+            prov = dict(results)[name].provenance
+            moving = set(_moving_frames(doc, name).tolist())
+            firsts = sorted(f for f in moving if f - 1 not in moving)
+            assert firsts
+            names = np.array([prov.clips[k].name if k >= 0 else "" for k in prov.clip])
+            played = np.isin(names, [db.clips[i].name for i in start]) & (prov.kind == CLIP)
+            for a in firsts:
+                assert bool(played[a:a + 15].any()) == plays, (method, name, a)
+
+
+@pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
+def test_a_stop_clip_offers_its_last_frames_and_renders(tmp_path: Path, planned: Plan) -> None:
+    """A ``walk_stop/`` clip's candidates are its last frames, from STEADY_ROOM before
+    it last walks at its steady pace: their frames are the clip's own (not counted from
+    0), each knows its clip's first and last candidate, and a render that lands there
+    reads the right source frames (links to the shared clips, not copies)."""
+    for folder, name in (("walk", "07_06"), ("walk", "08_01"), ("walk_stop", "07_01")):
+        (tmp_path / folder).mkdir(exist_ok=True)
+        (tmp_path / folder / f"{name}.bvh").symlink_to(CMU / "walk" / f"{name}.bvh")
+    db, graph = prepare(str(tmp_path))
+    c = DEFAULT.render
+    md = match_database(db, "walk", c.match_horizons, c.match_weights, c.smooth_seconds)
+    stop = int(db.indices("walk_stop")[0])
+    rows = np.flatnonzero(md.clip == stop)
+    frames = db.clips[stop].frames
+    assert rows.size and md.frame[rows[-1]] == frames - 1 and md.frame[rows[0]] > 0
+    assert (np.diff(md.frame[rows]) == 1).all()
+    assert (md.first[rows] == rows[0]).all() and (md.last[rows] == rows[-1]).all()
+    results, _ = render(planned.document, db, graph, MATCHING)
+    for _, motion in results:
+        prov = motion.provenance
+        for k in range(len(prov.clip)):
+            if prov.kind[k] == CLIP and prov.clips[prov.clip[k]].name == "walk_stop/07_01":
+                assert md.frame[rows[0]] <= prov.frame[k] <= frames - 1

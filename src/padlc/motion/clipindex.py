@@ -3,7 +3,11 @@
 Without an index a clip's action is its sub-folder (``walk/02_01.bvh`` is a
 walk); a sub-folder named for a pace of an action (``walk_slow/``, ``run_fast/``:
 :data:`PACES`) holds more clips of that action, among which the synthesiser picks by
-speed (a stroll plays the slow walks), and its name is an alias of the action.  An index lists the clips, cuts named clips out of longer takes, maps
+speed (a stroll plays the slow walks), and its name is an alias of the action.  A
+sub-folder ``<action>_start/`` or ``<action>_stop/`` is an action of its own, the
+action's transition material: clips that start from standing or come to a stand, whose
+transitions motion matching searches with the action's clips
+(:data:`padlc.motion.matchfeatures.TRANSITIONS`).  An index lists the clips, cuts named clips out of longer takes, maps
 action names, and says what the loader cannot guess about the rig::
 
     [[clip]]

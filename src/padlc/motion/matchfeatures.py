@@ -1,7 +1,11 @@
 """The candidates of motion matching: every frame of an action's clips, with its features.
 
 :func:`match_database` turns the clips of one action into one table of
-candidate frames, built once per :class:`~padlc.motion.database.ClipDatabase`
+candidate frames (with the transitions of the action's start and stop clips,
+``<action>_start`` and ``<action>_stop``: a start's frames from standing until it
+first walks at its steady pace, half a second on; a stop's from half a second before
+it last walks at it; their features are those of the whole take, so a start's last
+candidates look ahead into its walk), built once per :class:`~padlc.motion.database.ClipDatabase`
 and action (kept in memory, :func:`functools.lru_cache`: the last 8 tables,
 and so their databases, stay alive; no disk cache: a table takes milliseconds).
 Each candidate is described in *its body's frame*: the origin is its clip's root
@@ -96,7 +100,9 @@ class MatchDatabase:
     """Every frame of one action's clips as a candidate (see the module notes).
 
     ``clip (N,)`` the database clip of each candidate, ``frame (N,)`` its frame in
-    it, ``last (N,)`` the candidate index of its clip's last frame; ``trans``
+    it, ``first (N,)`` and ``last (N,)`` the candidate indices of its clip's first and
+    last candidates (a transition clip's are the frames of its transition,
+    :func:`_transition_span`); ``trans``
     ``(N, J, 3)`` and ``rot (N, J, 4)`` the pose in the body frame (the root's
     translation: its sway (x, z) about the smoothed path, turned into the body
     frame, and its height y; the root's rotation about the smoothed facing);
@@ -109,6 +115,7 @@ class MatchDatabase:
 
     clip: Ints
     frame: Ints
+    first: Ints
     last: Ints
     trans: Positions
     rot: Quats
@@ -225,6 +232,15 @@ def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
     return trans, rot, dist, raw, loop
 
 
+#: An action's transition material: ``<action>_start`` clips start from standing,
+#: ``<action>_stop`` clips come to a stand (folders named so, or an index's actions).
+TRANSITIONS = ("start", "stop")
+#: A start is over where its pace first reaches this share of its steady pace ...
+STEADY = 0.9
+#: ... and its candidates run this many seconds on (a stop's, this many before).
+STEADY_ROOM = 0.5
+
+
 @functools.lru_cache(maxsize=8)
 def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                    weights: tuple[float, ...], smooth_seconds: float) -> MatchDatabase:
@@ -233,14 +249,24 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
     idx = [int(i) for i in db.indices(action)]
     if not idx:
         raise ValueError(f"no clips of action {action!r}")
+    own = len(idx)
+    idx += [int(i) for t in TRANSITIONS for i in db.indices(f"{action}_{t}")]
     feet = ankles(db.clips[idx[0]].motion)[:2]
     hz = horizon_frames(horizons, db.fps)
     win = max(int(round(smooth_seconds * db.fps)), 1)
     parts = [_clip_table(db, i, feet, hz, win) for i in idx]
+    spans = [(0, len(p[1])) for p in parts[:own]]
+    spans += [_transition_span(parts[k][2], db.clips[i].action.rsplit("_", 1)[1], db.fps,
+                               db.height) for k, i in enumerate(idx) if k >= own]
+    parts = [(p[0][a:b], p[1][a:b], p[2][a:b], p[3][a:b], p[4] and (a, b) == (0, len(p[1])))
+             for p, (a, b) in zip(parts, spans, strict=True)]
+    offset = np.array([a for a, _ in spans], np.int64)   # (clips,) source frame of the first
     lengths = np.array([len(p[1]) for p in parts], np.int64)
     start = np.concatenate([[0], np.cumsum(lengths)])
     clip = np.repeat(np.array(idx, np.int64), lengths)
-    frame = np.concatenate([np.arange(n, dtype=np.int64) for n in lengths])
+    frame = np.concatenate([np.arange(n, dtype=np.int64) + a
+                            for n, a in zip(lengths, offset, strict=True)])
+    first = np.repeat(start[:-1], lengths)
     last = np.repeat(start[1:] - 1, lengths)
     trans = np.concatenate([p[0] for p in parts])
     rot = np.concatenate([p[1] for p in parts])
@@ -257,11 +283,31 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                                                     np.cumsum((0,) + sizes[:-1]), strict=True)])
     mean = raw.mean(axis=0)
     feats = (raw - mean) * weight
-    out = MatchDatabase(clip, frame, last, trans, rot, dist, raw, mean, weight, feats, 4 * k,
-                        loop)
-    for a in (clip, frame, last, trans, rot, dist, raw, mean, weight, feats, loop):
+    out = MatchDatabase(clip, frame, first, last, trans, rot, dist, raw, mean, weight, feats,
+                        4 * k, loop)
+    for a in (clip, frame, first, last, trans, rot, dist, raw, mean, weight, feats, loop):
         a.flags.writeable = False
     return out
+
+
+def _transition_span(dist: Floats, kind: str, fps: float, height: float) -> tuple[int, int]:
+    """The frames ``[a, b)`` of a start or stop clip (arc length ``dist (F,)`` of its
+    smoothed root path) that are its transition: a start's frames until it first
+    walks at its steady pace (STEADY of the median pace of its second half), a stop's
+    from where it last walks at the steady pace of its first half; ``STEADY_ROOM``
+    seconds more of the walk, for a search to land and play on from."""
+    v = np.gradient(dist) * fps / height if len(dist) > 1 else np.zeros(len(dist))
+    n = len(v)
+    room = int(round(STEADY_ROOM * fps))
+    if kind == "start":
+        pace = float(np.median(v[n // 2:]))
+        at = np.flatnonzero(v >= STEADY * pace)
+        end = int(at[0]) if at.size else n
+        return 0, min(end + room, n)
+    pace = float(np.median(v[:max(n // 2, 1)]))
+    at = np.flatnonzero(v >= STEADY * pace)
+    begin = int(at[-1]) if at.size else 0
+    return max(begin - room, 0), n
 
 
 def room_frames(search_seconds: float, max_rate: float, db_fps: float) -> int:

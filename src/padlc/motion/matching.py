@@ -11,7 +11,10 @@ rate, seam blends, foot lock, floor, provenance) is shared.
 The method (Clavet 2016; Holden, Kanoun, Perepichka and Popa 2020), with our
 choices:
 
-- **Candidates**: every frame of the action's clips
+- **Candidates**: every frame of the action's clips, and the transitions of its
+  start and stop clips where the database has them (``walk_start/``: a start from
+  standing until it walks at its steady pace; the starts of walks then play a
+  captured start)
   (:mod:`padlc.motion.matchfeatures`: how far the root travels and how it turns
   ``match_horizons`` seconds ahead, in the body's frame; both ankles' positions
   and velocities; the hip velocity; normalised per feature group and weighted by
@@ -394,7 +397,7 @@ class _Search:
         self.dist, self.last = md.dist.tolist(), md.last.tolist()
         self.clip = md.clip.tolist()
         # per candidate: (its clip is a loop, the loop's period in frames)
-        periods = md.last - (np.arange(len(md.clip)) - md.frame)
+        periods = md.last - md.first
         self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
         self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
         self.k = k = nt // 4                             # the travel columns
@@ -432,7 +435,7 @@ class _Search:
         q = np.concatenate([traj, md.normalise(np.where(self.moving, raw * rate, raw))[nt:]])
         a = b = 0
         if skip is not None:
-            first = now - int(md.frame[now])             # the clip's first candidate
+            first = int(md.first[now])                   # the clip's first candidate
             a = int(np.searchsorted(self.cand, max(skip[0], first), side="left"))
             b = int(np.searchsorted(self.cand, skip[1], side="right"))
             if b - a >= n_c:                             # (never all of them)
