@@ -89,6 +89,31 @@ def _takes(renders: dict[str, Path], library: str, story: str
 
 
 @pytest.mark.slow
+def test_the_built_in_walk_and_run_render_as_a_walk_and_a_run(renders: dict[str, Path]
+                                                             ) -> None:
+    """Issue 13: the built-in walk and run are rebuilt "(a run has a flight phase; a
+    walk's stance knee within the mocap range)" -- as rendered, not only as written
+    (tests/test_library_gaits.py reads the clips).  The independent reader's stance
+    knee bend (``gait_measures``) has its median within the sources' 25-41 degrees on
+    the built-in renders of the stroll, the brisk walk, the corners and the start-stop
+    (29, 36, 31 and 28 degrees measured; the old walk crouched at 53-63), and the run
+    has both feet off the floor in a fifth of its frames or more (0.30; its clips
+    0.315).  (The long straight's 0.42 heights/s, slower than any of the library's
+    walks, bends its stance knee 16 degrees.)"""
+    from test_library_gaits import gait_measures
+
+    if "builtin" not in renders:
+        pytest.skip("no built-in renders")
+    for story, name in (("stroll", "sam"), ("brisk", "bea"), ("corners", "cora"),
+                        ("startstop", "sid")):
+        knee = gait_measures(indep.load(renders["builtin"] / story / f"{name}.bvh"),
+                             quality.H)["knee_median"]
+        assert 25.0 <= knee <= 41.0, (story, knee)
+    run = gait_measures(indep.load(renders["builtin"] / "run" / "ray.bvh"), quality.H)
+    assert run["flight"] >= 0.2, run
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("story", STORIES)
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_root_follows_the_pcal(renders: dict[str, Path], library: str, story: str) -> None:
