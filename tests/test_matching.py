@@ -30,6 +30,8 @@ from padlc.motion.heading import smooth, smooth_fit
 from padlc.motion.library import builtin_database
 from padlc.motion.matchfeatures import (
     GROUPS,
+    MOVING,
+    START,
     STEADY,
     STEADY_ROOM,
     _transition_span,
@@ -387,26 +389,30 @@ def test_the_search_breaks_a_tie_for_the_first_candidate_whatever_the_rounding()
 
 
 def test_transition_spans_cut_a_start_at_its_steady_pace_and_a_stop_before_it_slows() -> None:
-    """matchfeatures._transition_span: a start's candidates run from its first frame to
-    where it first reaches STEADY of its steady pace, plus STEADY_ROOM seconds; a stop's
-    from STEADY_ROOM before where it last walks at that pace, to its end."""
+    """matchfeatures._transition_span: a start's candidates run from where it first
+    moves at MOVING of its steady pace (its standing lead left out) to where it first
+    reaches STEADY of it, plus STEADY_ROOM seconds; a stop's are the same frames of the
+    stop played backwards."""
     fps, h = 30.0, 2.0
     pace = np.r_[np.zeros(15), np.linspace(0.0, 1.0, 31)[1:], np.ones(60)]   # heights/s
     dist = np.r_[0.0, np.cumsum(pace[1:] * h / fps)]
-    a, b = _transition_span(dist, "start", fps, h)
-    reach = int(np.flatnonzero(np.gradient(dist) * fps / h >= STEADY)[0])
-    assert a == 0 and b == reach + round(STEADY_ROOM * fps)
-    assert 15 + 0.8 * 30 <= reach <= 15 + 30
-    a, b = _transition_span(dist[::-1].max() - dist[::-1], "stop", fps, h)
-    assert b == len(dist) and a == len(dist) - 1 - reach - round(STEADY_ROOM * fps)
+    v = np.gradient(dist) * fps / h
+    a, b = _transition_span(dist, True, fps, h)
+    moves, reach = int(np.flatnonzero(v >= MOVING)[0]), int(np.flatnonzero(v >= STEADY)[0])
+    assert (a, b) == (moves, reach + round(STEADY_ROOM * fps))
+    assert 14 <= a <= 15 + 3 and 15 + 0.8 * 30 <= reach <= 15 + 30
+    n = len(dist)
+    assert _transition_span(dist[-1] - dist[::-1], False, fps, h) == (n - b, n - a)
 
 
 @pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
 def test_starts_play_the_database_start_material(planned: Plan) -> None:
     """Issue 13: "transitions through start, stop and turn material where the database
     has it".  The shared CMU set's walk_start/10_04 starts from standing: motion
-    matching searches its start (to its steady pace, and half a second on) with the
-    walks, and plays it in the first half second of each walk that starts from a stand
+    matching searches its start (from its first steps to its steady pace, and half a
+    second on) with the walks where a walk starts from a stand (not elsewhere: played in
+    a cruise its slow steps had to play at the band's top rate), and plays it in the
+    first half second of each walk that starts from a stand
     (every subject's first, cal's second after his wait); the graph method plays the
     walks alone."""
     db, graph = prepare(str(CMU))
@@ -417,7 +423,8 @@ def test_starts_play_the_database_start_material(planned: Plan) -> None:
     rows = np.flatnonzero(np.isin(md.clip, start))
     assert 0 < len(rows) < db.clips[start[0]].frames                  # its start only
     assert (md.first[rows] == rows[0]).all() and (md.last[rows] == rows[-1]).all()
-    assert (md.frame[rows] == np.arange(len(rows))).all() and not md.loop[rows].any()
+    assert (np.diff(md.frame[rows]) == 1).all() and not md.loop[rows].any()
+    assert (md.part[rows] == START).all() and 0 < md.frame[rows[0]] < 0.75 * db.fps
     doc = planned.document
     for method, plays in (("matching", True), ("graph", False)):
         results, _ = render(doc, db, graph, replace(c, synthesis=method))
@@ -430,6 +437,9 @@ def test_starts_play_the_database_start_material(planned: Plan) -> None:
             played = np.isin(names, [db.clips[i].name for i in start]) & (prov.kind == CLIP)
             for a in firsts:
                 assert bool(played[a:a + 15].any()) == plays, (method, name, a)
+            # and only there: every stretch of it begins as a walk starts
+            for t in np.flatnonzero(played[1:] & ~played[:-1]) + 1:
+                assert any(a <= t <= a + 2 for a in firsts), (method, name, t)
 
 
 @pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")

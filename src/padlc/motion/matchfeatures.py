@@ -102,7 +102,8 @@ class MatchDatabase:
     ``clip (N,)`` the database clip of each candidate, ``frame (N,)`` its frame in
     it, ``first (N,)`` and ``last (N,)`` the candidate indices of its clip's first and
     last candidates (a transition clip's are the frames of its transition,
-    :func:`_transition_span`); ``trans``
+    :func:`_transition_span`), ``part (N,)`` what its clip is to the action (:data:`OWN`,
+    :data:`START`, :data:`STOP`); ``trans``
     ``(N, J, 3)`` and ``rot (N, J, 4)`` the pose in the body frame (the root's
     translation: its sway (x, z) about the smoothed path, turned into the body
     frame, and its height y; the root's rotation about the smoothed facing);
@@ -117,6 +118,7 @@ class MatchDatabase:
     frame: Ints
     first: Ints
     last: Ints
+    part: Ints
     trans: Positions
     rot: Quats
     dist: Floats
@@ -235,6 +237,12 @@ def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
 #: An action's transition material: ``<action>_start`` clips start from standing,
 #: ``<action>_stop`` clips come to a stand (folders named so, or an index's actions).
 TRANSITIONS = ("start", "stop")
+#: What a candidate's clip is to the action: its own, a start from standing, a stop.
+OWN, START, STOP = 0, 1, 2
+#: A start's candidates begin where its pace first reaches this share of its steady
+#: pace (its standing lead left out: the synthesiser stands the body before a walk);
+#: a stop's end where it last does.
+MOVING = 0.1
 #: A start is over where its pace first reaches this share of its steady pace ...
 STEADY = 0.9
 #: ... and its candidates run this many seconds on (a stop's, this many before).
@@ -256,7 +264,7 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
     win = max(int(round(smooth_seconds * db.fps)), 1)
     parts = [_clip_table(db, i, feet, hz, win) for i in idx]
     spans = [(0, len(p[1])) for p in parts[:own]]
-    spans += [_transition_span(parts[k][2], db.clips[i].action.rsplit("_", 1)[1], db.fps,
+    spans += [_transition_span(parts[k][2], db.clips[i].action.endswith("_start"), db.fps,
                                db.height) for k, i in enumerate(idx) if k >= own]
     parts = [(p[0][a:b], p[1][a:b], p[2][a:b], p[3][a:b], p[4] and (a, b) == (0, len(p[1])))
              for p, (a, b) in zip(parts, spans, strict=True)]
@@ -268,6 +276,8 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                             for n, a in zip(lengths, offset, strict=True)])
     first = np.repeat(start[:-1], lengths)
     last = np.repeat(start[1:] - 1, lengths)
+    part = np.repeat(np.array([OWN] * own + [START if db.clips[i].action.endswith("_start")
+                                             else STOP for i in idx[own:]], np.int64), lengths)
     trans = np.concatenate([p[0] for p in parts])
     rot = np.concatenate([p[1] for p in parts])
     dist = np.concatenate([p[2] for p in parts])
@@ -283,31 +293,33 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                                                     np.cumsum((0,) + sizes[:-1]), strict=True)])
     mean = raw.mean(axis=0)
     feats = (raw - mean) * weight
-    out = MatchDatabase(clip, frame, first, last, trans, rot, dist, raw, mean, weight, feats,
-                        4 * k, loop)
-    for a in (clip, frame, first, last, trans, rot, dist, raw, mean, weight, feats, loop):
+    out = MatchDatabase(clip, frame, first, last, part, trans, rot, dist, raw, mean, weight,
+                        feats, 4 * k, loop)
+    for a in (clip, frame, first, last, part, trans, rot, dist, raw, mean, weight, feats, loop):
         a.flags.writeable = False
     return out
 
 
-def _transition_span(dist: Floats, kind: str, fps: float, height: float) -> tuple[int, int]:
-    """The frames ``[a, b)`` of a start or stop clip (arc length ``dist (F,)`` of its
-    smoothed root path) that are its transition: a start's frames until it first
-    walks at its steady pace (STEADY of the median pace of its second half), a stop's
-    from where it last walks at the steady pace of its first half; ``STEADY_ROOM``
+def _transition_span(dist: Floats, start: bool, fps: float, height: float
+                     ) -> tuple[int, int]:
+    """The frames ``[a, b)`` of a start (``start``) or stop clip (arc length ``dist
+    (F,)`` of its smoothed root path) that are its transition: a start's from where it
+    first moves at MOVING of its steady pace (the median pace of its second half) until
+    it first walks at STEADY of it, a stop's from where it last walks at STEADY of the
+    steady pace of its first half until it last moves at MOVING of it; ``STEADY_ROOM``
     seconds more of the walk, for a search to land and play on from."""
     v = np.gradient(dist) * fps / height if len(dist) > 1 else np.zeros(len(dist))
     n = len(v)
     room = int(round(STEADY_ROOM * fps))
-    if kind == "start":
-        pace = float(np.median(v[n // 2:]))
-        at = np.flatnonzero(v >= STEADY * pace)
-        end = int(at[0]) if at.size else n
-        return 0, min(end + room, n)
-    pace = float(np.median(v[:max(n // 2, 1)]))
-    at = np.flatnonzero(v >= STEADY * pace)
-    begin = int(at[-1]) if at.size else 0
-    return max(begin - room, 0), n
+    if not start:                                   # a stop is a start played backwards
+        a, b = _transition_span(dist[-1] - dist[::-1], True, fps, height)
+        return n - b, n - a
+    pace = float(np.median(v[n // 2:]))
+    moves = np.flatnonzero(v >= MOVING * pace)
+    steady = np.flatnonzero(v >= STEADY * pace)
+    a = int(moves[0]) if moves.size else 0
+    b = int(steady[0]) if steady.size else n
+    return a, min(max(b, a + 1) + room, n)
 
 
 def room_frames(search_seconds: float, max_rate: float, db_fps: float) -> int:

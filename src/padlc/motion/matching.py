@@ -12,9 +12,11 @@ The method (Clavet 2016; Holden, Kanoun, Perepichka and Popa 2020), with our
 choices:
 
 - **Candidates**: every frame of the action's clips, and the transitions of its
-  start and stop clips where the database has them (``walk_start/``: a start from
-  standing until it walks at its steady pace; the starts of walks then play a
-  captured start)
+  start and stop clips where the database has them (``walk_start/``: a start's first
+  steps until it walks at its steady pace): a start's at a segment's first search
+  where it starts from a stand (no piece before it to go on from), a stop's where
+  the path's end is within a stop's travel (searched everywhere, a start's slow steps
+  were landed on in a cruise and played at the band's top rate)
   (:mod:`padlc.motion.matchfeatures`: how far the root travels and how it turns
   ``match_horizons`` seconds ahead, in the body's frame; both ankles' positions
   and velocities; the hip velocity; normalised per feature group and weighted by
@@ -86,7 +88,16 @@ from ..config import RenderConfig
 from .database import ClipDatabase
 from .footclear import Switch, clear_feet, sampled_lows, source_plants
 from .heading import path_heading, turn_xz
-from .matchfeatures import MatchDatabase, horizon_frames, match_database, room_frames, valid
+from .matchfeatures import (
+    OWN,
+    START,
+    STOP,
+    MatchDatabase,
+    horizon_frames,
+    match_database,
+    room_frames,
+    valid,
+)
 from .pieces import Piece
 from .provenance import CLIP, PLAYS, Track
 from .segments import Segment
@@ -130,12 +141,12 @@ class Matcher:
         # (action, end frame, g) of the last moving piece
         self._last: tuple[str, int, float] | None = None
 
-    def _search(self, md: MatchDatabase) -> _Search:
+    def _search(self, md: MatchDatabase, parts: tuple[int, ...] = (OWN,)) -> _Search:
         c = self.cfg
         return _search(md, room_frames(c.match_search_seconds, c.match_rate_band[1],
                                        self.db.fps),
                        (float(c.match_rate_band[0]), float(c.match_rate_band[1])),
-                       float(c.match_band_travel))
+                       float(c.match_band_travel), parts)
 
     def table(self, action: str) -> MatchDatabase:
         c = self.cfg
@@ -214,6 +225,13 @@ class Matcher:
         every = max(int(round(cfg.match_search_seconds * self.fps)), 1)
         search = self._search(md)
         dist, last, clip, loop = search.dist, search.last, search.clip, search.loop
+        # a start's material where the segment starts from a stand (no piece before it
+        # to go on from); a stop's where the path's end is within its travel
+        starting = self._search(md, (OWN, START)) if (md.part == START).any() else search
+        stopping = self._search(md, (OWN, STOP)) if (md.part == STOP).any() else search
+        stops = md.part == STOP
+        reach = float((md.dist[md.last[stops]] - md.dist[stops]).max()) if stops.any() else 0.0
+        left = np.r_[np.cumsum(ds[::-1])[::-1], 0.0]      # (n,) the path's travel still to go
         same = SAME_SECONDS * self.db.fps
         back = int(round(BACK_SECONDS * self.db.fps))
         g = np.zeros(n)
@@ -250,8 +268,9 @@ class Matcher:
             now = None if cur is None else min(int(cur), last[a])
             # never back into the stretch just played (a stutter): at least `back`
             # source frames before the playing frame of the same clip
-            k, best_cost, here = search.best(query[i], now, rates[i - 1] if i > 0 else 1.0,
-                                             None if now is None else (now - back, now))
+            pick = starting if cur is None else stopping if left[i] <= reach else search
+            k, best_cost, here = pick.best(query[i], now, rates[i - 1] if i > 0 else 1.0,
+                                           None if now is None else (now - back, now))
             if cur is None or forced:
                 old = float(k) if cur is None else min(cur, float(last[a]))
                 switches.append((i, old, float(k)))
@@ -385,12 +404,12 @@ class _Search:
     of every candidate with room to play, in one compiled pass (:func:`_nearest`)."""
 
     def __init__(self, md: MatchDatabase, room: int, band: tuple[float, float],
-                 keep: float) -> None:
+                 keep: float, parts: tuple[int, ...] = (OWN,)) -> None:
         self.md = md
         nt = md.trajectory
         self.moving = np.zeros(md.raw.shape[1], bool)    # the velocity columns
         self.moving[nt + (md.raw.shape[1] - nt - 3) // 2:] = True
-        self.cand = np.flatnonzero(valid(md, room))
+        self.cand = np.flatnonzero(valid(md, room) & np.isin(md.part, parts))
         feats = md.feats[self.cand]                      # (N, D)
         self.sq = np.einsum("nd,nd->n", feats, feats)
         self.sq_traj = np.einsum("nd,nd->n", feats[:, :nt], feats[:, :nt])
@@ -399,7 +418,8 @@ class _Search:
         # per candidate: (its clip is a loop, the loop's period in frames)
         periods = md.last - md.first
         self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
-        self.lo, self.hi = md.feats[:, :nt].min(axis=0), md.feats[:, :nt].max(axis=0)
+        own = md.feats[md.part == OWN, :nt]             # (the action's own clips' range)
+        self.lo, self.hi = own.min(axis=0), own.max(axis=0)
         self.k = k = nt // 4                             # the travel columns
         self.keep = keep
         # (N, k) the travel each candidate can follow within the band, normalised as
@@ -532,10 +552,11 @@ def _nearest(ft: Floats, sq: Floats, sqk: Floats, clo: Floats, chi: Floats, q: F
 
 
 @functools.lru_cache(maxsize=8)
-def _search(md: MatchDatabase, room: int, band: tuple[float, float], keep: float
-            ) -> _Search:
-    """The search over ``md``'s candidates with ``room`` frames left (made once)."""
-    return _Search(md, room, band, keep)
+def _search(md: MatchDatabase, room: int, band: tuple[float, float], keep: float,
+            parts: tuple[int, ...] = (OWN,)) -> _Search:
+    """The search over ``md``'s candidates of ``parts`` with ``room`` frames left
+    (made once)."""
+    return _Search(md, room, band, keep, parts)
 
 
 def _sample(md: MatchDatabase, g: Floats) -> tuple[Floats, Quats]:
