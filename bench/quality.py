@@ -162,7 +162,7 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
     the database's own entries (its folders, pace folders as their action, start and
     stop folders as theirs) of those two."""
     from padlc.motion.clipindex import read_index
-    from padlc.motion.matchfeatures import TRANSITIONS
+    from padlc.motion.database import TRANSITIONS
 
     if library == "pymo":
         return [(PYMO, "walk", f"walk/{PYMO.stem}")]

@@ -34,6 +34,7 @@ from padlc.motion.matchfeatures import (
     START,
     STEADY,
     STEADY_ROOM,
+    STOP,
     _transition_span,
     is_loop,
     match_database,
@@ -442,27 +443,59 @@ def test_starts_play_the_database_start_material(planned: Plan) -> None:
                 assert any(a <= t <= a + 2 for a in firsts), (method, name, t)
 
 
+def _slowed_to_a_stand(path: Path) -> Motion:
+    """A CMU walk whose last 1.4 s slow it to a halt and which then stands 0.6 s: a
+    stop clip made from the shared take at test time (written to a temporary folder)."""
+    from padlc.motion.bvh import read_bvh
+
+    m = read_bvh(str(path))
+    n, slow, hold = m.frames, int(1.4 * m.fps), int(0.6 * m.fps)
+    ramp = np.linspace(1.0, 0.0, slow)
+    lead = (n - 1) - float(ramp.sum())
+    tau = np.clip(np.r_[np.arange(0.0, lead, 1.0), lead + np.r_[0.0, np.cumsum(ramp)[:-1]],
+                        np.full(hold, lead + float(ramp.sum()))], 0, n - 1)
+    a = np.floor(tau).astype(np.int64)
+    b, f = np.minimum(a + 1, n - 1), tau - a
+    trans = m.trans[a] * (1 - f)[:, None, None] + m.trans[b] * f[:, None, None]
+    return Motion(m.skeleton, m.fps, trans, qslerp(m.rot[a], m.rot[b], f[:, None]))
+
+
 @pytest.mark.skipif(not CMU.is_dir(), reason=f"no CMU clips at {CMU}")
-def test_a_stop_clip_offers_its_last_frames_and_renders(tmp_path: Path, planned: Plan) -> None:
-    """A ``walk_stop/`` clip's candidates are its last frames, from STEADY_ROOM before
-    it last walks at its steady pace: their frames are the clip's own (not counted from
-    0), each knows its clip's first and last candidate, and a render that lands there
-    reads the right source frames (links to the shared clips, not copies)."""
-    for folder, name in (("walk", "07_06"), ("walk", "08_01"), ("walk_stop", "07_01")):
-        (tmp_path / folder).mkdir(exist_ok=True)
-        (tmp_path / folder / f"{name}.bvh").symlink_to(CMU / "walk" / f"{name}.bvh")
+def test_a_stop_clip_plays_where_a_walk_ends_and_only_there(tmp_path: Path,
+                                                             planned: Plan) -> None:
+    """A ``walk_stop/`` clip's candidates are its last steps, from STEADY_ROOM before it
+    last walks at its steady pace to where it last moves: their frames are the clip's own
+    (not counted from 0), each knows its clip's first and last candidate.  Motion
+    matching plays it where a walk ends in a stand within the stop's travel (sam's
+    cruise, cal's two walks) and nowhere else: not where a statement hands on to the
+    next one walking (ann's two corners), not in a cruise.  The walks are links to the
+    shared clips; the stop, one of them slowed to a stand here."""
+    for name in ("07_06", "08_01", "02_01"):
+        (tmp_path / "walk").mkdir(exist_ok=True)
+        (tmp_path / "walk" / f"{name}.bvh").symlink_to(CMU / "walk" / f"{name}.bvh")
+    (tmp_path / "walk_stop").mkdir()
+    write_bvh(str(tmp_path / "walk_stop" / "07_09.bvh"), _slowed_to_a_stand(
+        CMU / "walk" / "07_09.bvh"))
     db, graph = prepare(str(tmp_path))
     c = DEFAULT.render
     md = match_database(db, "walk", c.match_horizons, c.match_weights, c.smooth_seconds)
     stop = int(db.indices("walk_stop")[0])
     rows = np.flatnonzero(md.clip == stop)
-    frames = db.clips[stop].frames
-    assert rows.size and md.frame[rows[-1]] == frames - 1 and md.frame[rows[0]] > 0
+    assert rows.size and (md.part[rows] == STOP).all()
+    assert 0 < md.frame[rows[0]] and md.frame[rows[-1]] < db.clips[stop].frames - 1
     assert (np.diff(md.frame[rows]) == 1).all()
     assert (md.first[rows] == rows[0]).all() and (md.last[rows] == rows[-1]).all()
-    results, _ = render(planned.document, db, graph, MATCHING)
-    for _, motion in results:
-        prov = motion.provenance
-        for k in range(len(prov.clip)):
-            if prov.kind[k] == CLIP and prov.clips[prov.clip[k]].name == "walk_stop/07_01":
-                assert md.frame[rows[0]] <= prov.frame[k] <= frames - 1
+    doc = planned.document
+    results, _ = render(doc, db, graph, MATCHING)
+    for name in ("sam", "cal", "ann"):
+        prov = dict(results)[name].provenance
+        names = np.array([prov.clips[k].name if k >= 0 else "" for k in prov.clip])
+        played = (names == "walk_stop/07_09") & (prov.kind == CLIP)
+        moving = set(_moving_frames(doc, name).tolist())
+        lasts = sorted(f for f in moving if f + 1 not in moving)
+        second = int(round(doc.fps))
+        for e in lasts:                       # (ann's three statements: one walk)
+            assert played[e - second:e + 1].any(), (name, e)
+        for t in np.flatnonzero(played):      # (ann's corners, 5 and 10 s on: none)
+            assert any(e - 3 * second <= t <= e + 1 for e in lasts), (name, t)
+            assert md.frame[rows[0]] <= prov.frame[t] <= md.frame[rows[-1]] + 1

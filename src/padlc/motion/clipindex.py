@@ -7,7 +7,7 @@ speed (a stroll plays the slow walks), and its name is an alias of the action.  
 sub-folder ``<action>_start/`` or ``<action>_stop/`` is an action of its own, the
 action's transition material: clips that start from standing or come to a stand, whose
 transitions motion matching searches with the action's clips
-(:data:`padlc.motion.matchfeatures.TRANSITIONS`).  An index lists the clips, cuts named clips out of longer takes, maps
+(:data:`padlc.motion.database.TRANSITIONS`).  An index lists the clips, cuts named clips out of longer takes, maps
 action names, and says what the loader cannot guess about the rig::
 
     [[clip]]

@@ -65,6 +65,10 @@ from .skeleton import Motion, Skeleton, forward_kinematics, qmul, qrot, qyaw
 
 CACHE_VERSION = 3        # 2: clips canonical (+Y up, re-rooted), retargeted, floor from contacts; 3: floor a plane
 _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
+#: An action's transition material: ``<action>_start`` clips start from standing,
+#: ``<action>_stop`` clips come to a stand (folders named so, or an index's actions);
+#: motion matching plays their transitions (:mod:`padlc.motion.matchfeatures`).
+TRANSITIONS = ("start", "stop")
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +147,12 @@ class ClipDatabase:
 
     def indices(self, action: str) -> Ints:
         return np.array([i for i, c in enumerate(self.clips) if c.action == action], np.int64)
+
+    def transitions(self, action: str) -> Ints:
+        """The clips of ``action``'s transition material: its ``<action>_start`` and
+        ``<action>_stop`` clips (:data:`TRANSITIONS`, in that order)."""
+        return np.array([i for t in TRANSITIONS for i in self.indices(f"{action}_{t}")],
+                        np.int64)
 
     @property
     def height(self) -> float:

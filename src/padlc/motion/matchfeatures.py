@@ -234,9 +234,6 @@ def _clip_table(db: ClipDatabase, i: int, feet: list[int], hz: Ints, win: int
     return trans, rot, dist, raw, loop
 
 
-#: An action's transition material: ``<action>_start`` clips start from standing,
-#: ``<action>_stop`` clips come to a stand (folders named so, or an index's actions).
-TRANSITIONS = ("start", "stop")
 #: What a candidate's clip is to the action: its own, a start from standing, a stop.
 OWN, START, STOP = 0, 1, 2
 #: A start's candidates begin where its pace first reaches this share of its steady
@@ -258,7 +255,7 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
     if not idx:
         raise ValueError(f"no clips of action {action!r}")
     own = len(idx)
-    idx += [int(i) for t in TRANSITIONS for i in db.indices(f"{action}_{t}")]
+    idx += [int(i) for i in db.transitions(action)]
     feet = ankles(db.clips[idx[0]].motion)[:2]
     hz = horizon_frames(horizons, db.fps)
     win = max(int(round(smooth_seconds * db.fps)), 1)

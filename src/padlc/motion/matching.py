@@ -172,7 +172,13 @@ class Matcher:
                 and prev is not None and int(md.clip[int(self._last[2])]) == prev:
             start = self._last[2]
         ds = np.diff(s) / self.scale
-        g, switches, rates, travel = self._play(md, query, ds, start)
+        # the walk starts here from a stand, or ends here (no moving statement of the
+        # chain before the segment, or after it): only then may a start's material or
+        # a stop's play
+        chained = float(np.sum(np.linalg.norm(np.diff(cxz, axis=0), axis=1)))
+        begins = off <= 1e-6 * height
+        ends = off + float(s[-1]) >= chained - 1e-6 * height
+        g, switches, rates, travel = self._play(md, query, ds, start, begins, ends)
         trans, rot, track = self._frames(md, g, switches, rates)
         # the body frame onto the path
         out_t = trans * self.scale
@@ -205,18 +211,22 @@ class Matcher:
         cols += [turn_xz(-head, xz[a] - xz)[:, :1] / height for a in ahead]
         cols += [np.stack([np.sin(head[a] - head), np.cos(head[a] - head)], -1) for a in ahead]
         raw = np.concatenate(cols, axis=1)
-        # asked for more than any clip does (a sharper turn, a slower pace): the most
-        # the clips do, so that the excess does not outweigh every other feature
-        search = self._search(md)
-        out: Floats = np.clip(md.normalise_trajectory(raw), search.lo, search.hi)
+        out: Floats = md.normalise_trajectory(raw)      # (clamped by each search: _play)
         return out
 
     # the search and the playback ----------------------------------------------------
-    def _play(self, md: MatchDatabase, query: Floats, ds: Floats, start: float | None
+    def _play(self, md: MatchDatabase, query: Floats, ds: Floats, start: float | None,
+              begins: bool = True, ends: bool = True
               ) -> tuple[Floats, list[tuple[int, float, float]], Floats, Floats]:
         """Per output frame, the candidate played ``g (n,)``; the switches ``(frame,
-        g of the old source continued, g of the new)``; the rates ``(n,)``.  ``ds``
-        ``(n - 1,)``: the path's travel per frame step, in database units."""
+        g of the old source continued, g of the new)``; the rates ``(n,)``.  ``query
+        (n, trajectory)``: the normalised trajectory query (each search clamps it to
+        the range of the candidates it may land on: a sharper turn or a slower pace
+        than any of theirs asks for their most, so that the excess does not outweigh
+        every other feature); ``ds (n - 1,)``: the path's travel per frame step, in
+        database units; ``start``: the candidate the piece before ended on (None: none
+        to go on from); ``begins``, ``ends``: the walk starts from a stand with the
+        segment, ends with it."""
         cfg = self.cfg
         n = len(query)
         lo, hi = cfg.match_rate_band
@@ -225,10 +235,12 @@ class Matcher:
         every = max(int(round(cfg.match_search_seconds * self.fps)), 1)
         search = self._search(md)
         dist, last, clip, loop = search.dist, search.last, search.clip, search.loop
-        # a start's material where the segment starts from a stand (no piece before it
-        # to go on from); a stop's where the path's end is within its travel
-        starting = self._search(md, (OWN, START)) if (md.part == START).any() else search
-        stopping = self._search(md, (OWN, STOP)) if (md.part == STOP).any() else search
+        # a start's material at the first search of a walk from a stand (with no piece
+        # before it to go on from); a stop's where the walk ends within a stop's travel
+        starting = self._search(md, (OWN, START)) if begins and start is None \
+            and (md.part == START).any() else search
+        stopping = self._search(md, (OWN, STOP)) if ends and (md.part == STOP).any() \
+            else search
         stops = md.part == STOP
         reach = float((md.dist[md.last[stops]] - md.dist[stops]).max()) if stops.any() else 0.0
         left = np.r_[np.cumsum(ds[::-1])[::-1], 0.0]      # (n,) the path's travel still to go
@@ -269,7 +281,8 @@ class Matcher:
             # never back into the stretch just played (a stutter): at least `back`
             # source frames before the playing frame of the same clip
             pick = starting if cur is None else stopping if left[i] <= reach else search
-            k, best_cost, here = pick.best(query[i], now, rates[i - 1] if i > 0 else 1.0,
+            k, best_cost, here = pick.best(np.clip(query[i], pick.lo, pick.hi), now,
+                                           rates[i - 1] if i > 0 else 1.0,
                                            None if now is None else (now - back, now))
             if cur is None or forced:
                 old = float(k) if cur is None else min(cur, float(last[a]))
@@ -409,7 +422,11 @@ class _Search:
         nt = md.trajectory
         self.moving = np.zeros(md.raw.shape[1], bool)    # the velocity columns
         self.moving[nt + (md.raw.shape[1] - nt - 3) // 2:] = True
-        self.cand = np.flatnonzero(valid(md, room) & np.isin(md.part, parts))
+        mine = np.isin(md.part, parts)                   # (N,) the parts it may land on
+        ok = valid(md, room) & mine
+        if not ok.any():                                 # (every clip shorter than room)
+            ok = (md.last - np.arange(len(md.clip)) >= 1) & mine
+        self.cand = np.flatnonzero(ok)
         feats = md.feats[self.cand]                      # (N, D)
         self.sq = np.einsum("nd,nd->n", feats, feats)
         self.sq_traj = np.einsum("nd,nd->n", feats[:, :nt], feats[:, :nt])
@@ -418,8 +435,8 @@ class _Search:
         # per candidate: (its clip is a loop, the loop's period in frames)
         periods = md.last - md.first
         self.loop = list(zip(md.loop.tolist(), periods.tolist(), strict=True))
-        own = md.feats[md.part == OWN, :nt]             # (the action's own clips' range)
-        self.lo, self.hi = own.min(axis=0), own.max(axis=0)
+        # the range of the trajectory features of the clips it may land on
+        self.lo, self.hi = md.feats[mine, :nt].min(axis=0), md.feats[mine, :nt].max(axis=0)
         self.k = k = nt // 4                             # the travel columns
         self.keep = keep
         # (N, k) the travel each candidate can follow within the band, normalised as

@@ -495,8 +495,9 @@ class Rendered(Motion):
 
 def sources_of(db: ClipDatabase, paths: Iterable[Path]) -> dict[str, tuple[Motion, ...]]:
     """The source clips of each action of ``paths``: the database's clips of the
-    action it resolves to (an alias), a moving action the database lacks the walk
-    clips that play it, an action with no clips none."""
+    action it resolves to (an alias; a moving one's start and stop clips with them), a
+    moving action the database lacks the walk clips that play it, an action with no
+    clips none."""
     out: dict[str, tuple[Motion, ...]] = {}
     for seg in segments_of(paths):
         if seg.action in out and (out[seg.action] or not seg.moving):
@@ -504,6 +505,8 @@ def sources_of(db: ClipDatabase, paths: Iterable[Path]) -> dict[str, tuple[Motio
         action = db.resolve(seg.action)
         if action is None and seg.moving:
             action = db.resolve("walk")
-        out[seg.action] = (tuple(db.clips[int(i)].motion for i in db.indices(action))
-                           if action is not None else ())
+        # (a walk's and a run's start and stop clips too, which matching plays for them)
+        idx = [] if action is None else [*db.indices(action),
+                                         *(db.transitions(action) if seg.moving else ())]
+        out[seg.action] = tuple(db.clips[int(i)].motion for i in idx)
     return out
