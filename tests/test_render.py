@@ -441,3 +441,32 @@ def test_a_run_faster_than_its_clips_go_is_warned_of(builtin: tuple, speed: floa
     if warned:
         shown = float(fast[0].message.split("up to ")[1].split(" heights")[0])
         assert shown < 2 * speed
+
+
+@pytest.mark.parametrize("library", ["cmu", "builtin"])
+def test_the_foot_lock_leaves_arms_spine_and_head_as_synthesised(library: str,
+                                                                request: pytest.FixtureRequest
+                                                                ) -> None:
+    """Issue 13: "arms and spine stay as captured".  The passes after synthesis that
+    change joints (the foot lock, the steps it takes round turns on the spot, the floor)
+    re-solve the legs (hip, knee, ankle and the toes below) and lift the body; with the
+    lock and without, every other joint's local rotation -- spine, neck, head, arms,
+    hands -- and the root's are bit-identical, on the square's walks, runs, turns and
+    waits."""
+    import dataclasses
+
+    from padlc.motion.footlock import ankles, below
+    db, graph = request.getfixturevalue(library)
+    doc = plan_story(read_story(ROOT / "examples" / "square.padl")).document
+    locked, _ = render(doc, db, graph)
+    free, _ = render(doc, db, graph, dataclasses.replace(DEFAULT.render, lock_feet=False))
+    for (name, a), (_, b) in zip(locked, free, strict=True):
+        sk = a.skeleton
+        legs: set[int] = set()
+        for ankle in ankles(a):
+            hip = int(sk.parents[int(sk.parents[ankle])])
+            legs |= {hip} | {j for j in range(sk.size) if below(sk, j, hip)}
+        rest = [j for j in range(sk.size) if j not in legs]
+        assert len(rest) >= sk.size // 2, (name, len(rest))       # the upper body, and the root
+        assert np.array_equal(a.rot[:, rest], b.rot[:, rest]), name
+        assert not np.array_equal(a.rot, b.rot), name              # (the legs were solved)
