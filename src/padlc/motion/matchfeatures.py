@@ -2,10 +2,11 @@
 
 :func:`match_database` turns the clips of one action into one table of
 candidate frames (with the transitions of the action's start and stop clips,
-``<action>_start`` and ``<action>_stop``: a start's frames from standing until it
-first walks at its steady pace, half a second on; a stop's from half a second before
-it last walks at it; their features are those of the whole take, so a start's last
-candidates look ahead into its walk), built once per :class:`~padlc.motion.database.ClipDatabase`
+``<action>_start`` and ``<action>_stop``, marked by ``part``: a start's frames from its
+first steps until it first walks at its steady pace, half a second on; a stop's from
+half a second before it last walks at it to its last steps; their features are those
+of the whole take, so a start's last candidates look ahead into its walk), built once
+per :class:`~padlc.motion.database.ClipDatabase`
 and action (kept in memory, :func:`functools.lru_cache`: the last 8 tables,
 and so their databases, stay alive; no disk cache: a table takes milliseconds).
 Each candidate is described in *its body's frame*: the origin is its clip's root

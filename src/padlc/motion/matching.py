@@ -13,10 +13,12 @@ choices:
 
 - **Candidates**: every frame of the action's clips, and the transitions of its
   start and stop clips where the database has them (``walk_start/``: a start's first
-  steps until it walks at its steady pace): a start's at a segment's first search
-  where it starts from a stand (no piece before it to go on from), a stop's where
-  the path's end is within a stop's travel (searched everywhere, a start's slow steps
-  were landed on in a cruise and played at the band's top rate)
+  steps until it walks at its steady pace): a start's at the first search of a chain
+  of walks from a stand (no piece before it to go on from), a stop's where the
+  chain's end is within a stop's travel, the action's own clips elsewhere (searched
+  everywhere, a start's slow steps were landed on in a cruise and played at the
+  band's top rate); each search clamps the query to the range of the candidates it
+  may land on
   (:mod:`padlc.motion.matchfeatures`: how far the root travels and how it turns
   ``match_horizons`` seconds ahead, in the body's frame; both ankles' positions
   and velocities; the hip velocity; normalised per feature group and weighted by
@@ -25,7 +27,7 @@ choices:
   the arc length the path asks for by each horizon, where it puts the root
   sideways and how the smoothed path heading turns by then, in the body frame of
   the current frame (beyond the segment's end the subject is at its end point),
-  each number clamped to the range the candidates cover (a sharper turn or a
+  each number clamped to the range the searched candidates cover (a sharper turn or a
   slower pace than any clip's asks for the clips' most, instead of letting the
   excess outweigh the rest); its pose part is the features of the source frame
   now playing, its velocities scaled by the rate it plays at (continuity), or
