@@ -162,7 +162,7 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
     the database's own entries (its folders, pace folders as their action, start and
     stop folders as theirs) of those two."""
     from padlc.motion.clipindex import read_index
-    from padlc.motion.database import TRANSITIONS
+    from padlc.motion.database import transition_of
 
     if library == "pymo":
         return [(PYMO, "walk", f"walk/{PYMO.stem}")]
@@ -174,10 +174,9 @@ def _source_files(library: str, tmp: Path) -> list[tuple[Path, str]]:
     else:
         folder = CMU
     # (an action's start and stop clips, which the matcher plays for it, count as it)
-    kinds = {f"{k}_{t}": k for k in ("walk", "run") for t in TRANSITIONS} | {"walk": "walk",
-                                                                           "run": "run"}
-    return [(e.path, kinds[e.action], e.name) for e in read_index(folder).entries
-            if e.action in kinds]
+    kinds = [(e, (transition_of(e.action) or (e.action, ""))[0])
+             for e in read_index(folder).entries]
+    return [(e.path, kind, e.name) for e, kind in kinds if kind in ("walk", "run")]
 
 
 def source_floor(take: indep.Take, seconds: float = 1.5) -> np.ndarray:

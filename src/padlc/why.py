@@ -25,7 +25,7 @@ from .errors import Diagnostic, InputError, escape_display, warning
 from .fileio import read_capped
 from .hints import did_you_mean
 from .motion.bvh import MAX_BVH_BYTES
-from .motion.database import TRANSITIONS
+from .motion.database import transition_of
 from .motion.provenance import (
     SUFFIX,
     WHY_TEXT,
@@ -257,8 +257,7 @@ def _source(fs: FrameSource) -> list[str]:
     stands = f"; stands: {WHY_TEXT[WHYS.index(fs.why)]}" if fs.why else ""
     if fs.source == "clip" and fs.why == "missing" and c is not None:
         # (a walk's start or stop clip plays for the walk)
-        base = next((c.action[:-len(t) - 1] for t in TRANSITIONS if c.action.endswith(f"_{t}")),
-                    c.action)
+        base = (transition_of(c.action) or (c.action, ""))[0]
         stands = f"; the database has no clips of the action: {base} clips play instead"
     if fs.source == "hold" or c is None:
         return [f"  source: generated standing, breathing from the database's standing frame "

@@ -71,6 +71,13 @@ _LR = (("l", "r"), ("left", "right"), ("L", "R"), ("Left", "Right"))
 TRANSITIONS = ("start", "stop")
 
 
+def transition_of(action: str) -> tuple[str, str] | None:
+    """``(action, "start" | "stop")`` of a transition action's name (``walk_start``:
+    ``("walk", "start")``); None for any other action."""
+    base, _, kind = action.rpartition("_")
+    return (base, kind) if base and kind in TRANSITIONS else None
+
+
 @dataclass(frozen=True, slots=True)
 class ClipInfo:
     """What the loader found and did for one clip (``padlc clips info``)."""

@@ -80,7 +80,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..arrays import Bools, Floats, Ints, Positions, Quats
-from .database import ClipDatabase, facing
+from .database import ClipDatabase, facing, transition_of
 from .footlock import ankles
 from .heading import smooth, smooth_fit, turn_xz
 from .skeleton import Motion, qmul, qyaw
@@ -261,9 +261,10 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
     hz = horizon_frames(horizons, db.fps)
     win = max(int(round(smooth_seconds * db.fps)), 1)
     parts = [_clip_table(db, i, feet, hz, win) for i in idx]
+    starts = [transition_of(db.clips[i].action) == (action, "start") for i in idx[own:]]
     spans = [(0, len(p[1])) for p in parts[:own]]
-    spans += [_transition_span(parts[k][2], db.clips[i].action.endswith("_start"), db.fps,
-                               db.height) for k, i in enumerate(idx) if k >= own]
+    spans += [_transition_span(p[2], is_start, db.fps, db.height)
+              for p, is_start in zip(parts[own:], starts, strict=True)]
     parts = [(p[0][a:b], p[1][a:b], p[2][a:b], p[3][a:b], p[4] and (a, b) == (0, len(p[1])))
              for p, (a, b) in zip(parts, spans, strict=True)]
     offset = np.array([a for a, _ in spans], np.int64)   # (clips,) source frame of the first
@@ -274,8 +275,8 @@ def match_database(db: ClipDatabase, action: str, horizons: tuple[float, ...],
                             for n, a in zip(lengths, offset, strict=True)])
     first = np.repeat(start[:-1], lengths)
     last = np.repeat(start[1:] - 1, lengths)
-    part = np.repeat(np.array([OWN] * own + [START if db.clips[i].action.endswith("_start")
-                                             else STOP for i in idx[own:]], np.int64), lengths)
+    part = np.repeat(np.array([OWN] * own + [START if is_start else STOP for is_start in starts],
+                              np.int64), lengths)
     trans = np.concatenate([p[0] for p in parts])
     rot = np.concatenate([p[1] for p in parts])
     dist = np.concatenate([p[2] for p in parts])
